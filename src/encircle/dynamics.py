@@ -1,0 +1,83 @@
+"""The UAV model: a unicycle whose speed is a state (``eqn:model``).
+
+``s_i = [x, y, v, phi]``, ``x' = v cos phi``, ``y' = v sin phi``, ``v' = u[0]``,
+``phi' = u[1]``, so ``p''_i = M_i u_i`` with ``M_i = [[cos phi, -v sin phi],
+[sin phi, v cos phi]]``. The speed stays in ``[v_min, v_max]``: at a bound, a ``v'`` that
+pushes out is set to 0 (NOTES.md, decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
+Optional actuator limits clip ``|v'|`` and ``|phi'|``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .errors import ValidationError, check_real
+
+__all__ = ["UAVModel", "accel_matrix", "saturate_input"]
+
+#: state layout of one agent
+X, Y, V, PHI = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class UAVModel:
+    """Speed bounds and optional actuator limits shared by every UAV of a scenario.
+
+    Parameters
+    ----------
+    v_min, v_max : float
+        Speed bounds in m/s, ``0 < v_min < v_max``.
+    max_accel : float
+        Limit on ``|v'|`` in m/s^2, ``> 0`` (``inf``: none, the paper's setting).
+    max_turn_rate : float
+        Limit on ``|phi'|`` in rad/s, ``> 0`` (``inf``: none).
+    """
+
+    v_min: float = 5.0
+    v_max: float = 25.0
+    max_accel: float = math.inf
+    max_turn_rate: float = math.inf
+
+    def __post_init__(self):
+        vmin = check_real("uav.v_min", self.v_min, gt=0)
+        vmax = check_real("uav.v_max", self.v_max, gt=0)
+        if not vmin < vmax:
+            raise ValidationError("uav.v_min", vmin, f"< uav.v_max = {vmax:g}")
+        for name in ("max_accel", "max_turn_rate"):
+            val = getattr(self, name)
+            try:
+                val = float(val)
+            except (TypeError, ValueError):
+                raise ValidationError(f"uav.{name}", val, "a number > 0 (inf: no limit)") from None
+            if not val > 0 or math.isnan(val):
+                raise ValidationError(f"uav.{name}", val, "> 0 (inf: no limit)")
+            object.__setattr__(self, name, val)
+        object.__setattr__(self, "v_min", vmin)
+        object.__setattr__(self, "v_max", vmax)
+
+
+def accel_matrix(v, phi) -> np.ndarray:
+    """``M_i`` of ``eqn:model`` for ``v, phi: (...)``; returns ``(..., 2, 2)``."""
+    v, phi = np.asarray(v, float), np.asarray(phi, float)
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([np.stack([c, -v * s], -1), np.stack([s, v * c], -1)], -2)
+
+
+@njit(cache=True, inline="always")
+def saturate_input(v, dv, dphi, v_min, v_max, max_accel, max_turn_rate):
+    """Apply actuator limits, then the speed bound (``v' = 0`` at a bound when pushing out)."""
+    if dv > max_accel:
+        dv = max_accel
+    elif dv < -max_accel:
+        dv = -max_accel
+    if dphi > max_turn_rate:
+        dphi = max_turn_rate
+    elif dphi < -max_turn_rate:
+        dphi = -max_turn_rate
+    if (v >= v_max and dv > 0.0) or (v <= v_min and dv < 0.0):
+        dv = 0.0
+    return dv, dphi

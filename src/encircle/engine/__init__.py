@@ -1,0 +1,2 @@
+"""The compiled engine: right-hand side, integrators, batching. Internal; the public entry
+points are :func:`encircle.simulate` and :func:`encircle.simulate_many`."""

@@ -1,0 +1,103 @@
+"""Validation errors and the small checks every public constructor uses.
+
+Every bad input raises :class:`ValidationError` (a ``ValueError``) whose message names
+the field, the bad value and the allowed range, e.g.
+``tau = -0.6 is out of range: must be > -0.5``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "ValidationError",
+    "check_real",
+    "check_array",
+    "check_choice",
+    "check_int",
+]
+
+
+class ValidationError(ValueError):
+    """Bad input to encircle: the message names the field and the allowed range."""
+
+    def __init__(self, field: str, value, allowed: str):
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field} = {_show(value)} is out of range: must be {allowed}")
+
+
+def _show(value) -> str:
+    if isinstance(value, np.ndarray):
+        if value.size > 6:
+            return f"array of shape {value.shape}"
+        return np.array2string(value, separator=", ")
+    return repr(value)
+
+
+def check_real(field: str, value, *, gt=None, ge=None, lt=None, le=None) -> float:
+    """Return ``value`` as a finite float, or raise naming ``field`` and the range."""
+    parts = []
+    if gt is not None:
+        parts.append(f"> {gt:g}")
+    if ge is not None:
+        parts.append(f">= {ge:g}")
+    if lt is not None:
+        parts.append(f"< {lt:g}")
+    if le is not None:
+        parts.append(f"<= {le:g}")
+    allowed = "a finite number" + (" " + " and ".join(parts) if parts else "")
+    if isinstance(value, bool):
+        raise ValidationError(field, value, allowed)
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValidationError(field, value, allowed) from None
+    if not math.isfinite(x):
+        raise ValidationError(field, value, allowed)
+    if (gt is not None and not x > gt) or (ge is not None and not x >= ge) \
+            or (lt is not None and not x < lt) or (le is not None and not x <= le):
+        raise ValidationError(field, value, allowed)
+    return x
+
+
+def check_int(field: str, value, *, ge=None, le=None) -> int:
+    """Return ``value`` as an int within ``[ge, le]``, or raise naming ``field``."""
+    parts = []
+    if ge is not None:
+        parts.append(f">= {ge}")
+    if le is not None:
+        parts.append(f"<= {le}")
+    allowed = "an integer" + (" " + " and ".join(parts) if parts else "")
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if not (isinstance(value, float) and value.is_integer()):
+            raise ValidationError(field, value, allowed)
+    x = int(value)
+    if (ge is not None and x < ge) or (le is not None and x > le):
+        raise ValidationError(field, value, allowed)
+    return x
+
+
+def check_array(field: str, value, shape: tuple) -> np.ndarray:
+    """Return ``value`` as a finite float array of ``shape`` (``None`` = any length)."""
+    want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError(field, value, f"a numeric array of shape {want}") from None
+    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+        raise ValidationError(field, a if a.size <= 6 else f"array of shape {a.shape}",
+                              f"an array of shape {want}")
+    if not np.all(np.isfinite(a)):
+        raise ValidationError(field, a, "finite (no NaN or inf)")
+    return a
+
+
+def check_choice(field: str, value, choices) -> str:
+    """Return ``value`` if it is one of ``choices``, else raise listing them."""
+    if value not in choices:
+        raise ValidationError(field, value, "one of " + ", ".join(repr(c) for c in choices))
+    return value

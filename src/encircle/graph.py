@@ -1,0 +1,141 @@
+"""The range-limited communication graph over the n UAVs and the target.
+
+Edge weights follow the exponential communication model (``eqn:adj``)::
+
+    a_ij = exp(-sigma * r_ij / R)   if i != j and r_ij <= R, else 0
+
+and the Laplacian is ``L = D - A`` (``eqn:DminusA``, ``eqn:lapc``). Its second-smallest
+eigenvalue ``lambda_2`` (algebraic connectivity) and the Fiedler vector measure the health
+of the network. Node order everywhere: the n UAVs first, then the target (node ``n``).
+
+Everything here accepts a leading batch axis: ``positions: (..., m, 2)`` gives
+``weights: (..., m, m)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .errors import check_real
+
+__all__ = [
+    "Graph",
+    "edge_weight",
+    "weights",
+    "laplacian",
+    "algebraic_connectivity",
+    "fiedler_vector",
+    "connected_components",
+    "reaches_target",
+]
+
+
+@dataclass(frozen=True)
+class Graph:
+    """Communication model parameters (``eqn:adj``).
+
+    Parameters
+    ----------
+    R : float
+        Communication range in metres, ``> 0``.
+    sigma : float
+        Decay rate of link quality over distance, ``>= 0`` (0: unit weights in range).
+    """
+
+    R: float = 300.0
+    sigma: float = 10.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "R", check_real("graph.R", self.R, gt=0))
+        object.__setattr__(self, "sigma", check_real("graph.sigma", self.sigma, ge=0))
+
+    def weights(self, positions) -> np.ndarray:
+        """Adjacency weights ``(..., m, m)`` of agent positions ``(..., m, 2)``."""
+        return weights(positions, self.R, self.sigma)
+
+    def laplacian(self, positions) -> np.ndarray:
+        """Laplacian ``(..., m, m)`` of agent positions ``(..., m, 2)``."""
+        return laplacian(self.weights(positions))
+
+    def lambda2(self, positions) -> np.ndarray:
+        """Algebraic connectivity ``(...)`` of agent positions ``(..., m, 2)``."""
+        return algebraic_connectivity(self.laplacian(positions))
+
+
+@njit(cache=True, inline="always")
+def edge_weight(r, R, sigma):
+    """Scalar edge weight of ``eqn:adj`` for a pair at distance ``r``."""
+    if r <= R:
+        return np.exp(-sigma * r / R)
+    return 0.0
+
+
+def weights(positions, R: float, sigma: float) -> np.ndarray:
+    """Weighted adjacency matrix (``eqn:adj``).
+
+    Parameters
+    ----------
+    positions : array (..., m, 2)
+    R, sigma : float
+
+    Returns
+    -------
+    A : array (..., m, m), symmetric, zero diagonal.
+    """
+    p = np.asarray(positions, dtype=float)
+    diff = p[..., :, None, :] - p[..., None, :, :]
+    r = np.sqrt(np.sum(diff * diff, axis=-1))
+    A = np.where(r <= R, np.exp(-sigma * r / R), 0.0)
+    m = p.shape[-2]
+    A[..., np.arange(m), np.arange(m)] = 0.0
+    return A
+
+
+def laplacian(A) -> np.ndarray:
+    """``L = D - A`` (``eqn:DminusA``, ``eqn:lapc``) for ``A: (..., m, m)``."""
+    A = np.asarray(A, dtype=float)
+    L = -A.copy()
+    m = A.shape[-1]
+    L[..., np.arange(m), np.arange(m)] = A.sum(axis=-1)
+    return L
+
+
+def algebraic_connectivity(L) -> np.ndarray:
+    """Second-smallest Laplacian eigenvalue ``lambda_2`` for ``L: (..., m, m)``.
+
+    Zero (to rounding) exactly when the graph is disconnected.
+    """
+    ev = np.linalg.eigvalsh(np.asarray(L, dtype=float))
+    return ev[..., 1]
+
+
+def fiedler_vector(L) -> np.ndarray:
+    """Unit eigenvector ``(..., m)`` of ``lambda_2``, sign fixed so its first entry is >= 0."""
+    _, vecs = np.linalg.eigh(np.asarray(L, dtype=float))
+    f = vecs[..., :, 1]
+    sign = np.where(f[..., :1] < 0, -1.0, 1.0)
+    return f * sign
+
+
+def connected_components(A) -> np.ndarray:
+    """Component label ``(m,)`` of each node for one adjacency matrix ``A: (m, m)``.
+
+    Labels are numbered in order of each component's first node.
+    """
+    from scipy.sparse.csgraph import connected_components as _cc
+
+    _, labels = _cc(np.asarray(A) > 0, directed=False)
+    return labels
+
+
+def reaches_target(A) -> np.ndarray:
+    """Whether each UAV ``(n,)`` has a path to the target (the last node) in ``A: (n+1, n+1)``.
+
+    Theorem 1's spanning-tree condition, and the condition for ``L_n + B_n`` to be invertible
+    (NOTES.md, decision 3).
+    """
+    labels = connected_components(A)
+    return labels[:-1] == labels[-1]

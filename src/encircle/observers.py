@@ -1,0 +1,394 @@
+"""State observers with signed-power output injection (section "Nonlinear State Observer").
+
+Every observer here estimates a double integrator with a measured first state ``y`` and
+known inputs (NOTES decision 5)::
+
+    xh1' = xh2 + known1 + l1 sig(y - xh1)^(1 + tau_o)
+    xh2' =       known2 + l2 sig(y - xh1)^(1 + 2 tau_o)
+
+``tau_o = 0`` is the linear (Luenberger) observer of ``eqn:linObsv``; ``tau_o = -2/5`` gives
+the powers 3/5 and 1/5 of ``eqn:nonlinObsv`` and ``eqn:nonlnrObs``, a homogeneous observer of
+negative degree whose error reaches zero in finite time. The injection is driven by the
+measurable output error ``y - xh1``; the paper's ``e = v - vh`` cannot be measured.
+
+For a UAV (``eqn:model``) the double integrator is ``(z, v)`` in the coordinates of
+:func:`observer_coordinates`, with known inputs ``known1 = w`` and ``known2 = v'``.
+
+Contents: :class:`Observer` and :func:`make_observer` (the family), the compiled kernel
+:func:`observer_correction` for the engine, :func:`observer_coordinates`, the paper's
+two-state example :func:`observer_example` / :class:`ObserverExample`, and
+:func:`estimation_stats`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from encircle.analysis import sig_scalar
+from encircle.errors import ValidationError, check_array, check_choice, check_real
+
+__all__ = [
+    "Observer",
+    "make_observer",
+    "observer_correction",
+    "observer_coordinates",
+    "ObserverExample",
+    "observer_example",
+    "estimation_stats",
+    "FRACTIONAL_TAU_O",
+    "OBSERVER_KINDS",
+]
+
+#: ``tau_o`` of the paper's observer: powers ``1 + tau_o = 3/5``, ``1 + 2 tau_o = 1/5``.
+FRACTIONAL_TAU_O = -0.4
+
+#: Names accepted by :func:`make_observer` and :func:`observer_example`.
+OBSERVER_KINDS = ("linear", "fractional")
+
+
+@dataclass(frozen=True)
+class Observer:
+    """A signed-power observer for a double integrator with measured first state.
+
+    ``xh1' = xh2 + known1 + l1 sig(e)^(1+tau_o)``, ``xh2' = known2 + l2 sig(e)^(1+2 tau_o)``,
+    ``e = y - xh1`` (NOTES decision 5; ``eqn:linObsv`` at ``tau_o = 0``, ``eqn:nonlinObsv``
+    and ``eqn:nonlnrObs`` at ``tau_o = -2/5``).
+
+    Parameters
+    ----------
+    tau_o : float
+        Homogeneity degree, ``-0.5 < tau_o <= 0`` (keeps ``1 + 2 tau_o > 0``).
+    l1, l2 : float
+        Injection gains, finite and ``> 0``.
+    name : str, optional
+        Label; default ``"linear"`` for ``tau_o = 0``, ``"fractional"`` for
+        ``tau_o = -0.4``, else ``"tau_o=<value>"``.
+    """
+
+    tau_o: float
+    l1: float = 1.0
+    l2: float = 1.0
+    name: str = field(default="")
+
+    def __post_init__(self):
+        tau_o = check_real("tau_o", self.tau_o, gt=-0.5, le=0.0)
+        l1 = check_real("l1", self.l1, gt=0.0)
+        l2 = check_real("l2", self.l2, gt=0.0)
+        if not isinstance(self.name, str):
+            raise ValidationError("name", self.name, "a string")
+        name = self.name
+        if not name:
+            if tau_o == 0.0:
+                name = "linear"
+            elif tau_o == FRACTIONAL_TAU_O:
+                name = "fractional"
+            else:
+                name = f"tau_o={tau_o:g}"
+        object.__setattr__(self, "tau_o", tau_o)
+        object.__setattr__(self, "l1", l1)
+        object.__setattr__(self, "l2", l2)
+        object.__setattr__(self, "name", name)
+
+    @classmethod
+    def linear(cls, l1=1.0, l2=1.0, name="linear"):
+        """Linear observer, powers (1, 1) (``eqn:linObsv``)."""
+        return cls(0.0, l1, l2, name)
+
+    @classmethod
+    def fractional(cls, l1=1.0, l2=1.0, name="fractional"):
+        """Finite-time observer, ``tau_o = -2/5``, powers (3/5, 1/5) (``eqn:nonlinObsv``)."""
+        return cls(FRACTIONAL_TAU_O, l1, l2, name)
+
+    @property
+    def powers(self):
+        """tuple of float: the injection powers ``(1 + tau_o, 1 + 2 tau_o)``."""
+        return 1.0 + self.tau_o, 1.0 + 2.0 * self.tau_o
+
+    @property
+    def is_finite_time(self):
+        """bool: True for ``tau_o < 0`` (homogeneous of negative degree)."""
+        return self.tau_o < 0.0
+
+    def correction(self, e):
+        """Injection terms for output errors ``e`` (numpy, element-wise).
+
+        Parameters
+        ----------
+        e : array_like, any shape
+            Output error ``y - xh1``.
+
+        Returns
+        -------
+        c1, c2 : numpy.ndarray, shape of ``e``
+            ``l1 sig(e)^(1+tau_o)`` and ``l2 sig(e)^(1+2 tau_o)``.
+        """
+        e = np.asarray(e, dtype=float)
+        p1, p2 = self.powers
+        s = np.sign(e)
+        a = np.abs(e)
+        return self.l1 * s * a ** p1, self.l2 * s * a ** p2
+
+
+def make_observer(spec):
+    """Build an observer from a name, an :class:`Observer`, or ``None``.
+
+    Parameters
+    ----------
+    spec : {"linear", "fractional"} or Observer or None
+        ``"linear"`` -> :meth:`Observer.linear`, ``"fractional"`` ->
+        :meth:`Observer.fractional` (unit gains); an :class:`Observer` is returned as is;
+        ``None`` means no observer.
+
+    Returns
+    -------
+    Observer or None
+
+    Raises
+    ------
+    ValidationError
+        Field ``"observer"``, for anything else.
+    """
+    if spec is None or isinstance(spec, Observer):
+        return spec
+    if isinstance(spec, str) and spec in OBSERVER_KINDS:
+        return Observer.linear() if spec == "linear" else Observer.fractional()
+    raise ValidationError("observer", spec, "one of 'linear', 'fractional', an Observer "
+                                            "instance or None")
+
+
+@njit(cache=True)
+def observer_correction(e, tau_o, l1, l2):
+    """Compiled injection terms of the observer (NOTES decision 5).
+
+    Parameters
+    ----------
+    e : float
+        Output error ``y - xh1`` (for a UAV, ``z - zh``).
+    tau_o, l1, l2 : float
+        Observer parameters (not validated here; :class:`Observer` validates them).
+
+    Returns
+    -------
+    c1, c2 : float
+        ``l1 sig(e)^(1+tau_o)`` and ``l2 sig(e)^(1+2 tau_o)``, to add to ``xh1'`` and
+        ``xh2'``.
+    """
+    return (l1 * sig_scalar(e, 1.0 + tau_o),
+            l2 * sig_scalar(e, 1.0 + 2.0 * tau_o))
+
+
+def observer_coordinates(x, y, phi, phidot):
+    """Coordinates in which a UAV's speed is a double-integrator state.
+
+    ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'``; along
+    ``x' = v cos phi``, ``y' = v sin phi`` (``eqn:model``) this gives exactly
+    ``z' = v + w`` and ``v' = u[1]``. This is the corrected form of
+    ``eqn:stateTrnsfmEstm``, which prints ``y cos phi`` for ``y sin phi`` in ``z`` and
+    multiplies only the second term of ``w`` by ``phi'`` (NOTES decision 5).
+
+    Parameters
+    ----------
+    x, y, phi, phidot : array_like, broadcastable
+        Position, heading and turn rate (``u[2]``).
+
+    Returns
+    -------
+    z, w : numpy.ndarray, broadcast shape
+        The measured output and the known input of the speed observer.
+    """
+    x, y, phi, phidot = (np.asarray(a, dtype=float) for a in (x, y, phi, phidot))
+    c = np.cos(phi)
+    s = np.sin(phi)
+    return x * c + y * s, (y * c - x * s) * phidot
+
+
+# --------------------------------------------------------------------------------------
+# The paper's two-state example (eqn:exmpDynm, eqn:linObsv, eqn:nonlinObsv)
+# --------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _example_rhs(s, tau_o, l1, l2, out):
+    # plant eqn:exmpDynm: y1' = y2, y2' = -y1 - y2, output y1
+    out[0] = s[1]
+    out[1] = -s[0] - s[1]
+    # observer with the model's own terms as known inputs, as the paper writes them:
+    # known1 = 0, known2 = -yh1 - yh2 (eqn:linObsv / eqn:nonlinObsv)
+    c1, c2 = observer_correction(s[0] - s[2], tau_o, l1, l2)
+    out[2] = s[3] + c1
+    out[3] = -s[2] - s[3] + c2
+
+
+@njit(cache=True)
+def _example_rk4(s0, n_steps, h, tau_o, l1, l2):
+    traj = np.empty((n_steps + 1, 4))
+    s = s0.copy()
+    traj[0] = s
+    d1 = np.empty(4)
+    d2 = np.empty(4)
+    d3 = np.empty(4)
+    d4 = np.empty(4)
+    tmp = np.empty(4)
+    for k in range(n_steps):
+        _example_rhs(s, tau_o, l1, l2, d1)
+        for i in range(4):
+            tmp[i] = s[i] + 0.5 * h * d1[i]
+        _example_rhs(tmp, tau_o, l1, l2, d2)
+        for i in range(4):
+            tmp[i] = s[i] + 0.5 * h * d2[i]
+        _example_rhs(tmp, tau_o, l1, l2, d3)
+        for i in range(4):
+            tmp[i] = s[i] + h * d3[i]
+        _example_rhs(tmp, tau_o, l1, l2, d4)
+        for i in range(4):
+            s[i] = s[i] + h / 6.0 * (d1[i] + 2.0 * d2[i] + 2.0 * d3[i] + d4[i])
+        traj[k + 1] = s
+    return traj
+
+
+@dataclass(frozen=True)
+class ObserverExample:
+    """Result of :func:`observer_example`.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (T,)
+        Times.
+    states : numpy.ndarray, shape (T, 2)
+        Plant states ``(y1, y2)``.
+    estimates : numpy.ndarray, shape (T, 2)
+        Observer estimates ``(yh1, yh2)``.
+    kind : str
+        Observer name.
+    observer : Observer
+        The observer that ran.
+    integrator : str
+        ``"rk4"`` (fixed step).
+    dt : float
+        The step.
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    estimates: np.ndarray
+    kind: str
+    observer: Observer
+    integrator: str = "rk4"
+    dt: float = float("nan")
+
+    @property
+    def error(self):
+        """numpy.ndarray, shape (T, 2): ``states - estimates``."""
+        return self.states - self.estimates
+
+    @property
+    def max_abs_error(self):
+        """numpy.ndarray, shape (T,): ``max(|y1 - yh1|, |y2 - yh2|)``."""
+        return np.max(np.abs(self.error), axis=1)
+
+    def time_to(self, threshold):
+        """First time after which the max-abs error stays below ``threshold``.
+
+        Parameters
+        ----------
+        threshold : float
+            ``> 0``.
+
+        Returns
+        -------
+        float
+            The earliest ``t[k]`` such that the max-abs error is ``< threshold`` at every
+            sample from ``k`` to the end; NaN if it is not below at the last sample.
+        """
+        threshold = check_real("threshold", threshold, gt=0.0)
+        below = self.max_abs_error < threshold
+        if not below[-1]:
+            return math.nan
+        above = np.flatnonzero(~below)
+        return float(self.t[0] if above.size == 0 else self.t[above[-1] + 1])
+
+
+def observer_example(kind, t_end=20.0, dt=1e-3):
+    """Run the paper's observer example (``eqn:exmpDynm`` with ``eqn:linObsv`` or
+    ``eqn:nonlinObsv``) by fixed-step RK4 (compiled).
+
+    Plant ``y1' = y2``, ``y2' = -y1 - y2`` from ``[1, -1]``, output ``y1``; estimates from
+    ``[-1, 1]``; gains ``l1 = l2 = 1``. The fractional observer's right-hand side is not
+    Lipschitz at zero error (adaptive solvers stall), hence the fixed step; once converged
+    its error chatters at a level that shrinks like a power of ``dt``.
+
+    Parameters
+    ----------
+    kind : {"linear", "fractional"} or Observer
+        The observer.
+    t_end : float, optional
+        Final time, ``> 0``.
+    dt : float, optional
+        RK4 step, ``0 < dt <= t_end`` (the last step is shortened to land on ``t_end``).
+
+    Returns
+    -------
+    ObserverExample
+    """
+    if isinstance(kind, Observer):
+        obs = kind
+    else:
+        check_choice("kind", kind, OBSERVER_KINDS)
+        obs = make_observer(kind)
+    t_end = check_real("t_end", t_end, gt=0.0)
+    dt = check_real("dt", dt, gt=0.0, le=t_end)
+    n = max(1, int(math.ceil(t_end / dt - 1e-9)))
+    h = t_end / n
+    s0 = np.array([1.0, -1.0, -1.0, 1.0])
+    traj = _example_rk4(s0, n, h, obs.tau_o, obs.l1, obs.l2)
+    t = np.linspace(0.0, t_end, n + 1)
+    return ObserverExample(t=t, states=traj[:, :2].copy(), estimates=traj[:, 2:].copy(),
+                           kind=obs.name, observer=obs, dt=h)
+
+
+def estimation_stats(true, est, t, t_from=0.0):
+    """Statistics of the estimation error ``true - est`` for ``t >= t_from``.
+
+    Parameters
+    ----------
+    true, est : array_like, shape (T,) or (T, k)
+        True values and estimates (e.g. speeds of k UAVs).
+    t : array_like, shape (T,)
+        Times.
+    t_from : float, optional
+        Start of the window (e.g. after the observer's transient).
+
+    Returns
+    -------
+    dict
+        ``mean``, ``rms``, ``max_abs`` : numpy.ndarray, shape (k,) (per column);
+        ``mean_all``, ``rms_all``, ``max_abs_all`` : float (all columns pooled);
+        ``n_samples`` : int; ``t_from`` : float.
+    """
+    t = check_array("t", t, (None,))
+    T = t.shape[0]
+    true = np.asarray(true, dtype=float)
+    shape = (T,) if true.ndim == 1 else (T, None)
+    true = check_array("true", true, shape)
+    est = check_array("est", est, true.shape)
+    t_from = check_real("t_from", t_from)
+    if true.ndim == 1:
+        true = true[:, None]
+        est = est[:, None]
+    sel = t >= t_from
+    if not np.any(sel):
+        raise ValidationError("t_from", t_from, f"<= the last time {t[-1]:g}")
+    err = (true - est)[sel]
+    return {
+        "mean": err.mean(axis=0),
+        "rms": np.sqrt(np.mean(err ** 2, axis=0)),
+        "max_abs": np.max(np.abs(err), axis=0),
+        "mean_all": float(err.mean()),
+        "rms_all": float(np.sqrt(np.mean(err ** 2))),
+        "max_abs_all": float(np.max(np.abs(err))),
+        "n_samples": int(err.shape[0]),
+        "t_from": t_from,
+    }

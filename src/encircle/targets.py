@@ -1,0 +1,243 @@
+"""Target motions. The target never reacts to the UAVs (paper, Problem formulation), so any
+motion, even a user's Python callable or a recorded trajectory, is tabulated before the
+compiled loop runs: position, velocity and acceleration on a fine grid, interpolated inside
+(cubic Hermite for position and velocity, linear for acceleration; exact at grid nodes).
+
+Each motion is a class with one method, ``sample(t) -> (p, v, a)`` for ``t: (K,)`` giving
+three ``(K, 2)`` arrays. A new motion is a new class here; the engine does not know which
+one it runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import ValidationError, check_array, check_choice, check_real
+
+__all__ = [
+    "TargetMotion",
+    "PaperManeuver",
+    "ConstantVelocity",
+    "Circle",
+    "Waypoints",
+    "Recorded",
+    "FromCallable",
+    "tabulate",
+]
+
+
+class TargetMotion:
+    """Base class: a target trajectory known in advance."""
+
+    def sample(self, t: np.ndarray):
+        """Return position, velocity, acceleration ``(K, 2)`` each at times ``t: (K,)``."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class PaperManeuver(TargetMotion):
+    """The paper's manoeuvre: start at the origin, speed 10 m/s, heading 0, input
+    ``[0, 0.5 sin(2 pi t / 50)]`` (Simulation Results).
+
+    ``reading="cartesian"`` (default, NOTES.md decision 2) takes the input as a Cartesian
+    acceleration ``[a_x, a_y]``: ``x = 10 t``, ``y = 3.98 t - 31.7 sin(2 pi t / 50)``, a wavy
+    path. ``reading="unicycle"`` takes it as the unicycle input ``[v', phi']``: the heading
+    swings through 456 degrees and the path loops twice every 50 s.
+    """
+
+    reading: str = "cartesian"
+    speed: float = 10.0
+    heading: float = 0.0
+    amplitude: float = 0.5
+    period: float = 50.0
+
+    def __post_init__(self):
+        check_choice("target.reading", self.reading, ("cartesian", "unicycle"))
+        check_real("target.speed", self.speed, ge=0)
+        check_real("target.heading", self.heading)
+        check_real("target.amplitude", self.amplitude)
+        check_real("target.period", self.period, gt=0)
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)
+        w = 2.0 * np.pi / self.period
+        A = self.amplitude
+        c0, s0 = np.cos(self.heading), np.sin(self.heading)
+        if self.reading == "cartesian":
+            # a = A sin(w t) e_y (rotated by the initial heading); closed-form integrals.
+            along = np.stack([self.speed * t, np.zeros_like(t)], -1)
+            lat_p = A / w * t - A / w**2 * np.sin(w * t)
+            lat_v = A / w * (1.0 - np.cos(w * t))
+            lat_a = A * np.sin(w * t)
+            p_local = along + np.stack([np.zeros_like(t), lat_p], -1)
+            v_local = np.stack([np.full_like(t, self.speed), lat_v], -1)
+            a_local = np.stack([np.zeros_like(t), lat_a], -1)
+            rot = np.array([[c0, -s0], [s0, c0]])
+            return p_local @ rot.T, v_local @ rot.T, a_local @ rot.T
+        # unicycle reading: v' = 0, phi' = A sin(w t) => phi = heading + A/w (1 - cos w t)
+        phi = self.heading + A / w * (1.0 - np.cos(w * t))
+        dphi = A * np.sin(w * t)
+        v = self.speed * np.stack([np.cos(phi), np.sin(phi)], -1)
+        a = self.speed * dphi[:, None] * np.stack([-np.sin(phi), np.cos(phi)], -1)
+        p = _integrate_velocity(self, t)
+        return p, v, a
+
+    def _heading(self, t):
+        w = 2.0 * np.pi / self.period
+        return self.heading + self.amplitude / w * (1.0 - np.cos(w * t))
+
+
+def _integrate_velocity(motion: PaperManeuver, t):
+    """Position of the unicycle reading: integrate v(t) with a tight adaptive quadrature."""
+    from scipy.integrate import solve_ivp
+
+    t = np.asarray(t, dtype=float)
+    if t.size == 0:
+        return np.zeros((0, 2))
+
+    def f(tt, _):
+        phi = motion._heading(tt)
+        return [motion.speed * np.cos(phi), motion.speed * np.sin(phi)]
+
+    t_hi = max(float(t.max()), 0.0)
+    if t_hi == 0.0:
+        return np.zeros((t.size, 2))
+    sol = solve_ivp(f, (0.0, t_hi), [0.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-10,
+                    dense_output=True)
+    return sol.sol(np.clip(t, 0.0, t_hi)).T
+
+
+@dataclass(frozen=True, eq=False)
+class ConstantVelocity(TargetMotion):
+    """Straight line at constant velocity from ``start``."""
+
+    velocity: tuple = (10.0, 0.0)
+    start: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        check_array("target.velocity", self.velocity, (2,))
+        check_array("target.start", self.start, (2,))
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)[:, None]
+        v0 = np.asarray(self.velocity, float)
+        p = np.asarray(self.start, float) + v0 * t
+        return p, np.broadcast_to(v0, p.shape).copy(), np.zeros_like(p)
+
+
+@dataclass(frozen=True, eq=False)
+class Circle(TargetMotion):
+    """Uniform circular motion: ``center``, ``radius`` (m), ``speed`` (m/s, sign = direction),
+    starting at angle ``phase`` (rad)."""
+
+    center: tuple = (0.0, 0.0)
+    radius: float = 200.0
+    speed: float = 10.0
+    phase: float = 0.0
+
+    def __post_init__(self):
+        check_array("target.center", self.center, (2,))
+        check_real("target.radius", self.radius, gt=0)
+        check_real("target.speed", self.speed)
+        check_real("target.phase", self.phase)
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)
+        w = self.speed / self.radius
+        th = self.phase + w * t
+        c, s = np.cos(th), np.sin(th)
+        p = np.asarray(self.center, float) + self.radius * np.stack([c, s], -1)
+        v = self.radius * w * np.stack([-s, c], -1)
+        a = -self.radius * w * w * np.stack([c, s], -1)
+        return p, v, a
+
+
+class _Spline(TargetMotion):
+    """Shared by the motions defined by points: a C2 cubic spline of position in time."""
+
+    def _build(self, times, points, field):
+        from scipy.interpolate import CubicSpline
+
+        if times.shape[0] < 2 or np.any(np.diff(times) <= 0):
+            raise ValidationError(field, times if times.size <= 6 else f"{times.size} times",
+                                  "strictly increasing, with at least 2 samples")
+        self._spl = CubicSpline(times, points, axis=0, bc_type="natural", extrapolate=True)
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)
+        s = self._spl
+        return s(t), s(t, 1), s(t, 2)
+
+
+class Waypoints(_Spline):
+    """Pass through ``points (K, 2)`` at constant mean ``speed`` (or at given ``times (K,)``),
+    along a C2 cubic spline so the acceleration is continuous."""
+
+    def __init__(self, points, speed: float | None = 10.0, times=None):
+        pts = check_array("target.points", points, (None, 2))
+        if times is None:
+            speed = check_real("target.speed", speed, gt=0)
+            seg = np.hypot(*np.diff(pts, axis=0).T)
+            if np.any(seg <= 0):
+                raise ValidationError("target.points", "repeated point", "distinct consecutive waypoints")
+            times = np.concatenate([[0.0], np.cumsum(seg) / speed])
+        else:
+            times = check_array("target.times", times, (pts.shape[0],))
+        self.points, self.times, self.speed = pts, times, speed
+        self._build(times, pts, "target.times")
+
+
+class Recorded(_Spline):
+    """A recorded trajectory: samples ``positions (K, 2)`` at ``times (K,)``, interpolated by a
+    C2 cubic spline (velocity and acceleration are its derivatives)."""
+
+    def __init__(self, times, positions):
+        pos = check_array("target.positions", positions, (None, 2))
+        times = check_array("target.times", times, (pos.shape[0],))
+        self.times, self.positions = times, pos
+        self._build(times, pos, "target.times")
+
+
+class FromCallable(TargetMotion):
+    """A user's function ``fn(t: (K,)) -> positions (K, 2)``, or ``-> (p, v, a)`` when
+    ``derivatives=True``. Without derivatives, velocity and acceleration are those of a cubic
+    spline through the positions sampled at ``h`` seconds."""
+
+    def __init__(self, fn: Callable, derivatives: bool = False, h: float = 0.01):
+        if not callable(fn):
+            raise ValidationError("target.fn", fn, "a callable fn(t) -> positions (K, 2)")
+        self.fn, self.derivatives = fn, bool(derivatives)
+        self.h = check_real("target.h", h, gt=0)
+
+    def sample(self, t):
+        t = np.asarray(t, dtype=float)
+        if self.derivatives:
+            out = self.fn(t)
+            return tuple(check_array(f"target.fn(t)[{k}]", o, (t.size, 2)) for k, o in enumerate(out))
+        from scipy.interpolate import CubicSpline
+
+        lo, hi = float(t.min()) - 2 * self.h, float(t.max()) + 2 * self.h
+        grid = np.arange(lo, hi + self.h, self.h)
+        pos = check_array("target.fn(t)", self.fn(grid), (grid.size, 2))
+        s = CubicSpline(grid, pos, axis=0)
+        return s(t), s(t, 1), s(t, 2)
+
+
+def tabulate(motion: TargetMotion, t_end: float, h: float) -> np.ndarray:
+    """Tabulate ``motion`` on ``t = 0, h, 2h, ...`` up to past ``t_end``.
+
+    Returns
+    -------
+    table : array (K, 6)
+        Columns ``px, py, vx, vy, ax, ay``; row ``k`` is time ``k h``.
+    """
+    K = int(np.ceil(t_end / h + 1e-9)) + 2
+    t = np.arange(K) * h
+    p, v, a = motion.sample(t)
+    table = np.concatenate([np.asarray(p), np.asarray(v), np.asarray(a)], axis=1)
+    if not np.all(np.isfinite(table)):
+        raise ValidationError("target", "non-finite trajectory", "finite position, velocity, acceleration")
+    return np.ascontiguousarray(table, dtype=np.float64)
