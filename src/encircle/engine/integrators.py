@@ -318,6 +318,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
     first = True
     moved = False
     steps = 0
+    h_lim = h0
     rooted6 = np.zeros(n + 1, dtype=np.int64)
     while True:
         next_sample, refreshed = _refresh_memory(t, y, par, offsets, ttab, acc_mem, u_hold, u,
@@ -345,8 +346,10 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
         while True:
             limited = steps >= max_steps
             if limited:
-                stats[ST_LIMITED] = 1
-                h = max(h, (t_end - t) / max(1.0, 0.01 * max_steps))
+                if stats[ST_LIMITED] == 0:
+                    stats[ST_LIMITED] = 1
+                    h_lim = (t_end - t) / max(1.0, 0.01 * max_steps)
+                h = max(h, h_lim)
             h = min(h, h_max)
             last = False
             if t + h >= t_end - 1e-12 * max(1.0, t_end):

@@ -1,0 +1,32 @@
+# encircle: `make reproduce` (the paper's figures and report) and `make test`.
+# Each target does its own set-up: a virtual environment in .venv with the package, its
+# dependencies, and the compiled engine kernels cached on disk.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY      = $(VENV)/bin/python
+OUT    ?= out
+
+.PHONY: setup reproduce test bench clean
+
+setup: $(VENV)/.ready
+
+$(VENV)/.ready: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m encircle.engine.warmup
+	touch $@
+
+reproduce: setup
+	$(VENV)/bin/encircle reproduce --out $(OUT)
+
+test: setup
+	$(VENV)/bin/pytest
+
+bench: setup
+	$(PY) benchmarks/bench_engine.py
+	$(PY) benchmarks/bench_sweep.py
+
+clean:
+	rm -rf $(OUT) .pytest_cache .hypothesis

@@ -1,0 +1,31 @@
+"""Compile every engine kernel into numba's on-disk cache (run once by the set-up step),
+so that a fresh process's first ``simulate`` only loads machine code.
+
+Usage: ``python -m encircle.engine.warmup``
+"""
+
+from __future__ import annotations
+
+import time
+
+
+def warmup() -> float:
+    """Run each integrator, batched and single, with and without an observer. Returns seconds."""
+    import encircle
+    from encircle.analysis import simulate_1d
+    from encircle.observers import observer_example
+
+    t0 = time.perf_counter()
+    s = encircle.paper_scenario("A", -0.1)
+    for method in ("adaptive", "rk4"):
+        encircle.simulate(s, t_end=1.0, method=method)
+        encircle.simulate(s, t_end=1.0, method=method, observer="fractional")
+        encircle.simulate_many([s, s], t_end=1.0, method=method)
+        encircle.simulate_many([s, s], t_end=1.0, method=method, parallel=False)
+    simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
+    observer_example("fractional", t_end=0.1)
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    print(f"encircle: compiled engine kernels in {warmup():.1f} s")
