@@ -28,6 +28,10 @@ METRIC_DOCS = {
     "time_on_bound": "total time UAVs spent on a speed bound, summed over UAVs, s",
     "max_time_on_bound": "longest total time one UAV spent on a speed bound, s",
     "disconnections": "number of times a UAV lost its path to the target",
+    "speed_est_time": "first time after which every UAV's speed-estimate error stays below "
+                      "1e-3 m/s, s (NaN: never, or no observer)",
+    "speed_est_rms": "rms speed-estimate error over the second half of the run, m/s",
+    "speed_est_max": "largest speed-estimate error over the second half of the run, m/s",
 }
 
 
@@ -73,4 +77,15 @@ def metrics(result, threshold: float = 1.0) -> dict:
         "time_on_bound": float(on_time.sum()),
         "max_time_on_bound": float(on_time.max()),
         "disconnections": float(sum(1 for e in result.events if e["event"] == "lost")),
+        **_observer_metrics(result),
     }
+
+
+def _observer_metrics(result) -> dict:
+    err = result.speed_estimation_error()
+    if err is None:
+        return {"speed_est_time": float("nan"), "speed_est_rms": float("nan"),
+                "speed_est_max": float("nan")}
+    st = result.observer_stats()
+    return {"speed_est_time": convergence_time(result.t, np.abs(err), 1e-3),
+            "speed_est_rms": st["rms_all"], "speed_est_max": st["max_abs_all"]}

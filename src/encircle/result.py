@@ -107,6 +107,24 @@ class Result:
 
         return metrics(self, threshold=threshold)
 
+    def speed_estimation_error(self) -> np.ndarray | None:
+        """``speeds - speed_estimates`` of the UAVs, ``(T, n)`` (None without an observer)."""
+        if self.speed_estimates is None:
+            return None
+        return self.speeds[:, :-1] - self.speed_estimates
+
+    def observer_stats(self, t_from: float | None = None) -> dict | None:
+        """Speed-estimation error statistics for ``t >= t_from`` (default: the second half
+        of the run, after any transient): mean, rms and max-abs per UAV and pooled; see
+        :func:`encircle.observers.estimation_stats`. None without an observer."""
+        if self.speed_estimates is None:
+            return None
+        from .observers import estimation_stats
+
+        if t_from is None:
+            t_from = 0.5 * float(self.t[-1])
+        return estimation_stats(self.speeds[:, :-1], self.speed_estimates, self.t, t_from)
+
     # ------------------------------------------------------------------ export
     def to_xarray(self):
         """An ``xarray.Dataset`` with dims ``time``, ``agent``, ``uav``, ``xy``, ``input``."""
@@ -117,7 +135,7 @@ class Result:
             "position": (("time", "agent", "xy"), self.positions, {"units": "m"}),
             "speed": (("time", "agent"), self.speeds, {"units": "m/s"}),
             "heading": (("time", "agent"), self.headings, {"units": "rad"}),
-            "input": (("time", "uav", "input"), self.inputs,
+            "inputs": (("time", "uav", "input"), self.inputs,
                       {"units": "m/s^2, rad/s", "long_name": "applied [v', phi']"}),
             "lambda2": (("time",), self.lambda2, {"long_name": "algebraic connectivity"}),
             "formation_error": (("time", "uav"), self.formation_error, {"units": "m"}),
@@ -176,7 +194,7 @@ class Result:
         est = ds["speed_estimate"].values if "speed_estimate" in ds else None
         return cls(t=ds["time"].values, positions=ds["position"].values,
                    speeds=ds["speed"].values, headings=ds["heading"].values,
-                   inputs=ds["input"].values, lambda2=ds["lambda2"].values,
+                   inputs=ds["inputs"].values, lambda2=ds["lambda2"].values,
                    formation_error=ds["formation_error"].values, offsets=ds["offset"].values,
                    speed_estimates=est, events=json.loads(ds.attrs.get("events", "[]")),
                    integrator=json.loads(ds.attrs.get("integrator", "{}")),

@@ -105,6 +105,9 @@ def _project(y, par):
 @njit(cache=True)
 def _emit(k, ts, y, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted, W, G, c, tgt,
           dy, out_y, out_u):
+    """Record the sample ``k`` at time ``ts``: the (interpolated) state, speed projected onto
+    its bounds as after every step, and the inputs applied there."""
+    _project(y, par)
     out_y[k] = y
     _f(ts, y, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted, W, G, c, tgt, dy)
     out_u[k] = u

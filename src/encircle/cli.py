@@ -1,0 +1,342 @@
+"""The ``encircle`` command: run, sweep, validate, reproduce, animate.
+
+Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
+store that belongs to another sweep, an unreachable scheduler) is printed as one line on
+stderr, with exit status 2 and no traceback. ``--traceback`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+
+__all__ = ["main", "build_parser", "standard_plots", "CLIError"]
+
+
+class CLIError(Exception):
+    """A user-facing failure of a command: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``prog: message (see prog --help)``), status 2."""
+
+    def error(self, message):
+        raise CLIError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+_FMT = argparse.RawDescriptionHelpFormatter
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="encircle", formatter_class=_FMT,
+                description="Decentralized multi-UAV encirclement of a moving target: run "
+                            "scenario files, parameter sweeps and Monte Carlo batches, and "
+                            "reproduce the paper.",
+                epilog="examples:\n"
+                       "  encircle validate examples/paper-A.toml\n"
+                       "  encircle run examples/paper-A.toml --out out/paper-A\n"
+                       "  encircle sweep examples/tau-sweep.toml --out out/tau-sweep\n"
+                       "  encircle animate out/paper-A/result.nc --out paper-A.gif\n"
+                       "  encircle reproduce --out out\n"
+                       "run 'encircle COMMAND --help' for a command's options")
+    p.add_argument("--version", action="version", version=f"encircle {__version__}")
+    p.add_argument("--traceback", action="store_true", help="show tracebacks of errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def add(name, help, epilog):
+        return sub.add_parser(name, help=help, description=help, epilog="example:\n" + epilog,
+                              formatter_class=_FMT)
+
+    sets = dict(action="append", default=[], metavar="KEY=VALUE",
+                help="override a key of FILE (TOML key and value), e.g. --set t_end=20 "
+                     "or --set controller.tau=-0.2; repeatable")
+
+    r = add("run", "Simulate one scenario file: write result.nc (NetCDF), metrics.json and the "
+                   "standard plots.",
+            "  encircle run examples/paper-A.toml --out out/paper-A --set t_end=60")
+    r.add_argument("file", metavar="FILE", help="scenario file (TOML)")
+    r.add_argument("--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    r.add_argument("--set", dest="overrides", **sets)
+    r.add_argument("--no-plots", action="store_true", help="skip the plots")
+    r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    s = add("sweep", "Run a sweep file (grid and/or random initial states) into a resumable "
+                     "store: summary.parquet and summary.csv, one row per run.",
+            "  encircle sweep examples/tau-sweep.toml --out out/tau-sweep\n"
+            "  encircle sweep examples/monte-carlo-1000.toml --scheduler tcp://10.0.0.5:8786\n"
+            "rerunning the same command after a crash resumes where it stopped")
+    s.add_argument("file", metavar="FILE", help="sweep file (TOML)")
+    s.add_argument("--out", metavar="DIR", help="store directory (default: out/<FILE stem>)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask distributed scheduler address (default: run in this process)")
+    s.add_argument("--chunk-size", type=int, metavar="K", help="runs per chunk (overrides the file)")
+    s.add_argument("--save-results", action="store_true", default=None,
+                   help="also write every run's full result to DIR/results/")
+    s.add_argument("--overwrite", action="store_true",
+                   help="discard what DIR holds (also a store of a different sweep) first")
+    s.add_argument("--set", dest="overrides", **sets)
+    s.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
+    v = add("validate", "Check scenario or sweep files without running them.",
+            "  encircle validate examples/*.toml")
+    v.add_argument("files", nargs="+", metavar="FILE", help="scenario or sweep files (TOML)")
+    v.add_argument("--set", dest="overrides", **sets)
+
+    rp = add("reproduce", "Regenerate the paper's figures and the report of measured claims.",
+             "  encircle reproduce --out out")
+    rp.add_argument("--out", metavar="DIR", default="out", help="output directory (default: out)")
+    rp.add_argument("--quiet", action="store_true", help="no progress output")
+
+    a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
+                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists).",
+            "  encircle animate out/paper-A/result.nc --out paper-A.gif --frames 100 --fps 15")
+    a.add_argument("result", metavar="RESULT", help="a result file written by encircle run (NetCDF)")
+    a.add_argument("--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
+    a.add_argument("--fps", type=int, default=15, help="frames per second (default 15)")
+    a.add_argument("--frames", type=int, default=150,
+                   help="at most this many frames, evenly subsampled (default 150)")
+    a.add_argument("--dpi", type=int, default=80, help="resolution (default 80)")
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``encircle`` console script; returns (and exits with) the status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    tb = "--traceback" in argv
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            raise CLIError("encircle: a COMMAND is required (see encircle --help)")
+        status = _COMMANDS[args.command](args)
+    except SystemExit as e:  # --help / --version
+        return e.code if isinstance(e.code, int) else 0
+    except KeyboardInterrupt:
+        print("encircle: interrupted (finished sweep chunks are kept; rerun to resume)", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - every error becomes one line
+        if tb:
+            raise
+        print(_one_line(e), file=sys.stderr)
+        return 2 if _is_user_error(e) else 1
+    return status or 0
+
+
+def _is_user_error(e) -> bool:
+    from .animate import AnimationError
+    from .config import ConfigError
+    from .errors import ValidationError
+    from .sweep import SweepError
+
+    return isinstance(e, (CLIError, ConfigError, SweepError, ValidationError, AnimationError,
+                          OSError))
+
+
+def _one_line(e) -> str:
+    from .animate import AnimationError
+    from .config import ConfigError
+    from .sweep import SweepError
+
+    if isinstance(e, (CLIError, ConfigError, SweepError)):
+        msg = str(e)
+    elif isinstance(e, AnimationError):
+        msg = f"encircle animate: {e}"
+    elif isinstance(e, OSError) and e.filename:
+        msg = f"encircle: {e.filename}: {e.strerror or e}"
+    else:
+        msg = f"encircle: {type(e).__name__}: {e}"
+        if not _is_user_error(e):
+            msg += " (internal error; rerun with --traceback and report it)"
+    return " ".join(msg.split())
+
+
+def _default_out(file) -> Path:
+    return Path("out") / Path(file).stem
+
+
+# ---------------------------------------------------------------------------- commands
+def cmd_run(args) -> int:
+    from .config import load_scenario
+
+    spec = load_scenario(args.file, args.overrides)
+    out = Path(args.out) if args.out else _default_out(args.file)
+    out.mkdir(parents=True, exist_ok=True)
+    res = spec.simulate()
+    res.save(out / "result.nc")
+    m = res.metrics()
+    from .metrics import METRIC_DOCS
+
+    (out / "metrics.json").write_text(json.dumps(
+        {"scenario": spec.scenario.name, "file": str(args.file), "t_end": spec.t_end,
+         "integrator": res.integrator, "metrics": m,
+         "units": {k: METRIC_DOCS.get(k, "") for k in m}}, indent=2, default=_json_num))
+    plots = [] if args.no_plots else standard_plots(res, out)
+    if not args.quiet:
+        print(f"{spec.scenario.name}: {spec.scenario.n} UAVs, {spec.t_end:g} s, "
+              f"{res.integrator.get('method')} ({res.integrator.get('steps')} steps)")
+        w = max(len(k) for k in m)
+        for k, val in m.items():
+            print(f"  {k:<{w}}  {val:.6g}")
+        print(f"wrote {out / 'result.nc'}, {out / 'metrics.json'}"
+              + (f" and {len(plots)} plots" if plots else ""))
+    return 0
+
+
+def _json_num(o):
+    try:
+        return float(o)
+    except (TypeError, ValueError):
+        return str(o)
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise CLIError(f"encircle sweep: --chunk-size {args.chunk_size} must be >= 1")
+    sw = load_sweep(args.file, args.overrides, chunk_size=args.chunk_size,
+                    save_results=args.save_results)
+    out = Path(args.out) if args.out else _default_out(args.file)
+    table = run_sweep(sw, out, scheduler=args.scheduler, progress=not args.quiet,
+                      overwrite=args.overwrite)
+    if not args.quiet:
+        print(f"{sw.name}: {len(table)} runs -> {out / 'summary.parquet'}, {out / 'summary.csv'}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .config import is_sweep_data, load_scenario, read_toml
+    from .sweep import load_sweep
+
+    for f in args.files:
+        if is_sweep_data(read_toml(f)):
+            sw = load_sweep(f, args.overrides)
+            print(f"{f}: ok ({sw.describe()})")
+        else:
+            spec = load_scenario(f, args.overrides)
+            s = spec.scenario
+            print(f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
+                  f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
+                  f"{spec.method} integrator)")
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    try:
+        from .report import reproduce
+    except ImportError as e:
+        raise CLIError("encircle reproduce: the report module is not available in this version "
+                       f"of encircle ({e})") from None
+    path = reproduce(args.out, progress=not args.quiet)
+    if not args.quiet:
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_animate(args) -> int:
+    from .animate import animate
+    from .result import Result
+
+    src = Path(args.result)
+    if not src.is_file():
+        raise CLIError(f"{src}: file not found")
+    try:
+        res = Result.load(src)
+    except Exception as e:  # noqa: BLE001 - h5py/xarray raise many types
+        raise CLIError(f"{src}: not a result file written by encircle run ({type(e).__name__})") from None
+    out = Path(args.out) if args.out else src.with_suffix(".gif")
+    path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi)
+    print(f"wrote {path}")
+    return 0
+
+
+_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "validate": cmd_validate,
+             "reproduce": cmd_reproduce, "animate": cmd_animate}
+
+
+# ---------------------------------------------------------------------------- plots
+def standard_plots(result, out_dir) -> list[Path]:
+    """The standard plots of one run, as PNG files in ``out_dir``; returns their paths.
+
+    Uses ``encircle.plots.plot_run(result, out_dir)`` when that exists; otherwise draws the
+    paper's four panels (trajectories, inputs, speed and heading, position errors, as in
+    figs. 6-10) and ``lambda_2(t)`` (figs. 11-12) here.
+    """
+    out_dir = Path(out_dir)
+    try:
+        from .plots import plot_run
+    except ImportError:
+        plot_run = None
+    if plot_run is not None:
+        paths = plot_run(result, out_dir)
+        return [Path(p) for p in paths] if paths is not None else []
+    return _minimal_plots(result, out_dir)
+
+
+def _minimal_plots(result, out_dir: Path) -> list[Path]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    t, n = result.t, result.n
+    names = result.agent_names
+    paths = []
+
+    def save(fig, name):
+        FigureCanvasAgg(fig)
+        fig.tight_layout()
+        p = out_dir / name
+        fig.savefig(p, dpi=110)
+        paths.append(p)
+
+    fig = Figure(figsize=(6, 5))
+    ax = fig.add_subplot()
+    for i in range(n + 1):
+        style = dict(color="k", lw=1.5, ls="--") if i == n else dict(lw=1)
+        ax.plot(result.positions[:, i, 0], result.positions[:, i, 1], label=names[i], **style)
+        ax.plot(*result.positions[0, i], "o", ms=3, color=ax.lines[-1].get_color())
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="trajectories", aspect="equal")
+    ax.legend(fontsize=7)
+    save(fig, "trajectories.png")
+
+    fig = Figure(figsize=(7, 5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for i in range(n):
+        ax1.plot(t, result.inputs[:, i, 0], lw=0.8, label=names[i])
+        ax2.plot(t, result.inputs[:, i, 1], lw=0.8)
+    ax1.set(ylabel="v' (m/s^2)", title="control inputs")
+    ax2.set(ylabel="phi' (rad/s)", xlabel="t (s)")
+    ax1.legend(fontsize=7)
+    save(fig, "inputs.png")
+
+    fig = Figure(figsize=(7, 5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for i in range(n):
+        ax1.plot(t, result.speeds[:, i], lw=0.8, label=names[i])
+        ax2.plot(t, result.headings[:, i], lw=0.8)
+    ax1.set(ylabel="v (m/s)", title="speed and heading")
+    ax2.set(ylabel="phi (rad)", xlabel="t (s)")
+    ax1.legend(fontsize=7)
+    save(fig, "speed_heading.png")
+
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.add_subplot()
+    for i in range(n):
+        ax.semilogy(t, result.formation_error[:, i] + 1e-12, lw=0.8, label=names[i])
+    ax.set(xlabel="t (s)", ylabel="|p_i - p_t - P_i| (m)", title="position errors")
+    ax.legend(fontsize=7)
+    save(fig, "errors.png")
+
+    fig = Figure(figsize=(7, 3.5))
+    ax = fig.add_subplot()
+    ax.plot(t, result.lambda2, lw=1)
+    ax.set(xlabel="t (s)", ylabel="lambda_2", title="algebraic connectivity")
+    save(fig, "lambda2.png")
+    return paths
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1053 @@
+"""Figures: one function per figure kind, each taking data and returning a matplotlib Figure.
+
+Computation and plotting are separate steps: the figure functions take
+:class:`~encircle.result.Result` objects, :class:`~encircle.observers.ObserverExample`
+objects or the ``xarray.Dataset`` built by :mod:`encircle.report` (whose schema each
+function states), and never simulate. They use :class:`matplotlib.figure.Figure` directly,
+not ``pyplot``: no global state, no GUI backend, safe in a batch run.
+
+One palette is used by every figure (module constants below): a colour per UAV
+(:data:`UAV_COLORS`), black for the target, and a diverging map over ``tau``
+(:func:`tau_color`: negative blue, 0 grey, positive red) whose five paper values
+``-0.2, -0.1, 0, 0.1, 0.2`` are fixed anchors.
+
+Figure kinds (numbering of the paper, NOTES.md):
+
+=========================  ===========================================================
+:func:`fig_scenario`       Fig. 1, snapshots of a run with the communication links
+:func:`fig_formation`      Fig. 2, desired formation geometry (``eqn:obj``)
+:func:`fig_1d_convergence` Fig. 3, the 1-D system ``eqn:SysDyn1D`` for several ``tau``
+:func:`fig_observer_example` Fig. 4, linear vs fractional observer (``eqn:exmpDynm``)
+:func:`fig_observer_run`   Fig. 5, speed observers during a formation run
+:func:`fig_run`            Figs. 6-10, (a) trajectories (b) inputs (c) speed, heading
+                           (d) position errors
+:func:`fig_lambda2`        Figs. 11-12, ``lambda_2(t)`` for several runs
+:func:`fig_lemma1`         Lemma 1's residual function and its bound
+:func:`fig_proof_terms`    ``||r_s||`` against ``||F||`` and ``||(L_n+B_n)^-1||`` per run
+:func:`fig_claims`         the claims' metrics against ``tau``
+=========================  ===========================================================
+
+:func:`plot_run` writes the standard per-run plots of one Result (used by ``encircle run``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib import rc_context
+from matplotlib.colors import LinearSegmentedColormap, to_hex
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Arc, Circle, Polygon
+
+__all__ = [
+    "UAV_COLORS",
+    "TARGET_COLOR",
+    "TAU_CMAP",
+    "PAPER_TAU_COLORS",
+    "OBSERVER_COLORS",
+    "SET_STYLES",
+    "STYLE",
+    "uav_color",
+    "tau_color",
+    "tau_label",
+    "plot_trajectories",
+    "plot_inputs",
+    "plot_speed_heading",
+    "plot_errors",
+    "plot_lambda2",
+    "plot_speed_estimates",
+    "fig_scenario",
+    "fig_formation",
+    "fig_1d_convergence",
+    "fig_observer_example",
+    "fig_observer_run",
+    "fig_run",
+    "fig_lambda2",
+    "fig_lemma1",
+    "fig_proof_terms",
+    "fig_claims",
+    "run_input_limits",
+    "save_figure",
+    "plot_run",
+    "RUN_PLOTS",
+]
+
+# --------------------------------------------------------------------------------------
+# Palette and style
+# --------------------------------------------------------------------------------------
+
+#: UAV i (0-based) has colour ``UAV_COLORS[i % len]``; chosen away from the tau map's
+#: blue-grey-red so a UAV is never mistaken for a tau.
+UAV_COLORS = ("#E69F00", "#009E73", "#8E44AD", "#0099C6", "#A6761D", "#66A61E",
+              "#E7298A", "#5C5C5C")
+#: the target, in every figure
+TARGET_COLOR = "#000000"
+
+# anchors of the tau map: the paper's five values are exact anchors, +-0.3, +-0.4 (the
+# 1-D figure) interpolate towards darker ends.
+_TAU_ANCHORS = ((-0.4, "#08214F"), (-0.2, "#1F5FAD"), (-0.1, "#6BAED6"), (0.0, "#7F7F7F"),
+                (0.1, "#F4A261"), (0.2, "#C0262D"), (0.4, "#5A0010"))
+_TAU_LO, _TAU_HI = -0.4, 0.4
+#: diverging colour map over tau in [-0.4, 0.4]
+TAU_CMAP = LinearSegmentedColormap.from_list(
+    "encircle_tau", [((t - _TAU_LO) / (_TAU_HI - _TAU_LO), c) for t, c in _TAU_ANCHORS])
+#: the colours of the paper's five taus
+PAPER_TAU_COLORS = {t: c for t, c in _TAU_ANCHORS if -0.25 < t < 0.25}
+#: speed observers (Figs. 4 and 5)
+OBSERVER_COLORS = {"linear": "#B15928", "fractional": "#E7298A"}
+#: initial sets A and B, where both appear in one axes
+SET_STYLES = {"A": {"ls": "-", "marker": "o"}, "B": {"ls": "--", "marker": "s"}}
+
+#: rc settings applied inside every figure function
+STYLE = {
+    "font.size": 9.0,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9.0,
+    "legend.fontsize": 8.0,
+    "xtick.labelsize": 8.0,
+    "ytick.labelsize": 8.0,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "lines.linewidth": 1.3,
+    "legend.frameon": False,
+    "figure.dpi": 100,
+    "pdf.fonttype": 42,
+    "axes.formatter.use_mathtext": True,
+}
+
+
+def uav_color(i: int) -> str:
+    """Colour of UAV ``i`` (0-based)."""
+    return UAV_COLORS[int(i) % len(UAV_COLORS)]
+
+
+def tau_color(tau: float) -> str:
+    """Colour of ``tau`` on the diverging map (values outside [-0.4, 0.4] are clipped)."""
+    tau = float(tau)
+    for t, c in _TAU_ANCHORS:
+        if abs(tau - t) < 1e-12:
+            return c
+    x = (min(max(tau, _TAU_LO), _TAU_HI) - _TAU_LO) / (_TAU_HI - _TAU_LO)
+    return to_hex(TAU_CMAP(x))
+
+
+def tau_label(tau: float) -> str:
+    """``'τ = -0.2'`` with a true minus sign."""
+    return r"$\tau$ = " + f"{tau:+g}".replace("+0", "0").replace("-", "\u2212").lstrip("+")
+
+
+def _styled(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with rc_context(STYLE):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+def _figure(figsize, layout="constrained") -> Figure:
+    return Figure(figsize=figsize, layout=layout)
+
+
+def _panel_title(ax, letter, text):
+    ax.set_title(f"({letter}) {text}", loc="left")
+
+
+def _velocities(result):
+    v, h = result.speeds, result.headings
+    return v[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
+
+
+# --------------------------------------------------------------------------------------
+# Axes-level building blocks (shared by the figures and plot_run)
+# --------------------------------------------------------------------------------------
+
+def plot_trajectories(ax, result, *, formation=True, legend=True, t_max=None):
+    """UAV and target paths in the plane, start (open) and end (filled) markers.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    result : Result
+    formation : bool
+        Draw the final formation polygon and the desired slots ``p_t + P_i`` at the end.
+    t_max : float, optional
+        Draw up to this time (default: the whole run).
+    """
+    t = result.t
+    k = len(t) if t_max is None else int(np.searchsorted(t, t_max, side="right"))
+    P = result.positions[:k]
+    n = result.n
+    ax.plot(P[:, n, 0], P[:, n, 1], color=TARGET_COLOR, lw=1.6, label="target")
+    for i in range(n):
+        ax.plot(P[:, i, 0], P[:, i, 1], color=uav_color(i), lw=1.1, label=f"UAV {i + 1}")
+        ax.plot(*P[0, i], "o", mfc="white", mec=uav_color(i), ms=5, mew=1.2, zorder=5)
+        ax.plot(*P[-1, i], "o", color=uav_color(i), ms=4.5, zorder=5)
+    ax.plot(*P[0, n], "*", color=TARGET_COLOR, mfc="white", ms=9, zorder=6)
+    ax.plot(*P[-1, n], "*", color=TARGET_COLOR, ms=9, zorder=6)
+    if formation:
+        slots = P[-1, n] + result.offsets
+        ax.add_patch(Polygon(P[-1, :n], closed=True, fill=False, ec="0.4", lw=0.7, ls=":"))
+        ax.plot(slots[:, 0], slots[:, 1], "x", color="0.3", ms=5, mew=0.8, zorder=4)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        handles += [Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", ms=5),
+                    Line2D([], [], ls="", marker="o", color="0.3", ms=4.5)]
+        labels += ["start", "end"]
+        ax.legend(handles, labels, loc="best", ncols=2, fontsize=7.5)
+
+
+def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None):
+    """Applied inputs ``v'`` (m/s^2) and ``phi'`` (rad/s) of every UAV against time.
+
+    ``symlog`` uses a symmetric log axis (linear within +-1) so that peaks of order
+    1000 m/s^2 and the steady tracking inputs of order 0.1 are both readable; ``ylims``
+    ``((lo, hi), (lo, hi))`` fixes the limits (to compare runs).
+    """
+    t = result.t
+    for i in range(result.n):
+        ax_dv.plot(t, result.inputs[:, i, 0], color=uav_color(i), lw=1.0, label=f"UAV {i + 1}")
+        ax_dphi.plot(t, result.inputs[:, i, 1], color=uav_color(i), lw=1.0)
+    ax_dv.set_ylabel(r"$\dot v$ (m/s$^2$)")
+    ax_dphi.set_ylabel(r"$\dot\phi$ (rad/s)")
+    ax_dphi.set_xlabel("t (s)")
+    t_hi = t[-1] if t_max is None else t_max
+    units = ("m/s²", "rad/s")
+    names = (r"$|\dot v|$", r"$|\dot\phi|$")
+    for k, ax in enumerate((ax_dv, ax_dphi)):
+        if symlog:
+            ax.set_yscale("symlog", linthresh=1.0 if k == 0 else 0.1, linscale=0.6)
+        if ylims is not None:
+            ax.set_ylim(*ylims[k])
+        # peaks often sit at t = 0 (the initial error); start the axis a little before
+        ax.set_xlim(t[0] - 0.02 * (t_hi - t[0]), t_hi)
+        u = result.inputs[..., k]
+        j, i = np.unravel_index(np.argmax(np.abs(u)), u.shape)
+        ax.plot(t[j], u[j, i], "v" if u[j, i] > 0 else "^", color=uav_color(i), ms=5,
+                zorder=6, clip_on=False)
+        ax.annotate(f"peak {names[k]} = {abs(u[j, i]):.3g} {units[k]} (UAV {i + 1}, "
+                    f"t = {t[j]:.1f} s)", xy=(0.99, 0.04 if u[j, i] > 0 else 0.96),
+                    xycoords="axes fraction", ha="right", va="bottom" if u[j, i] > 0 else "top",
+                    fontsize=7.2, color="0.25")
+
+
+def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None):
+    """Speeds (with the bounds ``v_min``, ``v_max``) and headings of UAVs and target."""
+    t = result.t
+    n = result.n
+    vmin, vmax = result.params.get("v_min"), result.params.get("v_max")
+    for b in (vmin, vmax):
+        if b is not None and np.isfinite(b):
+            ax_v.axhline(b, color="0.5", lw=0.8, ls=(0, (4, 3)))
+    ax_v.plot(t, result.speeds[:, n], color=TARGET_COLOR, lw=1.4, label="target")
+    heads_t = np.unwrap(result.headings[:, n])
+    ax_phi.plot(t, heads_t, color=TARGET_COLOR, lw=1.4)
+    for i in range(n):
+        ax_v.plot(t, result.speeds[:, i], color=uav_color(i), lw=1.0, label=f"UAV {i + 1}")
+        # headings are continuous (unwrapped); shift each by whole turns so that it ends
+        # next to the target's: a UAV that turned once more is not drawn 2 pi away
+        h = result.headings[:, i]
+        h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))
+        ax_phi.plot(t, h, color=uav_color(i), lw=1.0)
+    if vmin is not None and vmax is not None:
+        pad = 0.06 * (vmax - vmin)
+        ax_v.set_ylim(vmin - pad, vmax + pad)
+        ax_v.text(1.0, vmax, r"$v_{max}$ ", transform=ax_v.get_yaxis_transform(),
+                  ha="right", va="bottom", fontsize=7, color="0.35")
+        ax_v.text(1.0, vmin, r"$v_{min}$ ", transform=ax_v.get_yaxis_transform(),
+                  ha="right", va="top", fontsize=7, color="0.35")
+    ax_v.set_ylabel("v (m/s)")
+    ax_phi.set_ylabel(r"$\phi$ (rad, mod $2\pi$)")
+    ax_phi.set_xlabel("t (s)")
+    for ax in (ax_v, ax_phi):
+        ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
+
+
+def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
+    """Formation errors ``|p_i - p_t - P_i|`` (m) with the convergence threshold and time.
+
+    On the log axis, values below ``floor`` (exact finite-time convergence gives 0) are
+    drawn at ``floor``.
+    """
+    t = result.t
+    err = result.formation_error
+    for i in range(result.n):
+        e = np.where(err[:, i] >= floor, err[:, i], np.nan) if log else err[:, i]
+        ax.plot(t, e, color=uav_color(i), lw=1.1, label=f"UAV {i + 1}")
+    if log and np.any(err < floor):
+        ax.text(0.99, 0.015, f"a line ends where the error is below {floor:g} m "
+                "(finite-time convergence reaches 0)", transform=ax.transAxes, ha="right",
+                va="bottom", fontsize=7, color="0.35")
+    ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
+    from .metrics import convergence_time  # noqa: PLC0415
+
+    tc = convergence_time(t, err, threshold)
+    if np.isfinite(tc):
+        ax.axvline(tc, color="0.4", lw=0.8, ls="--")
+        ax.annotate(f"converged ({threshold:g} m): {tc:.1f} s", xy=(tc, threshold),
+                    xytext=(6, 8), textcoords="offset points", fontsize=7.5, color="0.25")
+    if log:
+        ax.set_yscale("log")
+        ax.set_ylim(floor * 0.5, max(float(err.max()) * 2.0, 10 * threshold))
+    ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$|p_i - p_t - P_i|$ (m)")
+
+
+def plot_lambda2(ax, results, *, labels=None, colors=None, reference=None, t_max=None,
+                 styles=None):
+    """``lambda_2(t)`` of several runs, with an optional reference level (e.g. the final
+    square's ``lambda_2``)."""
+    results = list(results)
+    for k, r in enumerate(results):
+        tau = r.params.get("tau", 0.0)
+        c = colors[k] if colors is not None else tau_color(tau)
+        lab = labels[k] if labels is not None else tau_label(tau)
+        kw = styles[k] if styles is not None else {}
+        ax.plot(r.t, r.lambda2, color=c, label=lab, **{"lw": 1.4, **kw})
+    if reference is not None:
+        ax.axhline(reference, color=TARGET_COLOR, lw=0.9, ls=(0, (5, 3)),
+                   label=rf"final square, $\lambda_2$ = {reference:.4f}")
+    if results:
+        ax.set_xlim(results[0].t[0], results[0].t[-1] if t_max is None else t_max)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$\lambda_2$ (algebraic connectivity)")
+    ax.set_ylim(bottom=0)
+
+
+def plot_speed_estimates(ax, result, *, t_max=None):
+    """True speeds (solid) and the observer's estimates (dashed) of every UAV."""
+    if result.speed_estimates is None:
+        raise ValueError("result has no speed estimates (run with an observer)")
+    t = result.t
+    for i in range(result.n):
+        ax.plot(t, result.speeds[:, i], color=uav_color(i), lw=1.2, label=f"UAV {i + 1}")
+        ax.plot(t, result.speed_estimates[:, i], color=uav_color(i), lw=1.2, ls=(0, (3, 2)))
+    ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"v, $\hat v$ (m/s)")
+
+
+# --------------------------------------------------------------------------------------
+# Fig. 1: scenario snapshots
+# --------------------------------------------------------------------------------------
+
+def _links(ax, pos, R, sigma, zorder=1):
+    from .graph import weights
+
+    W = weights(pos, R, sigma)
+    wmax = W.max() if W.max() > 0 else 1.0
+    m = pos.shape[0]
+    for i in range(m):
+        for j in range(i + 1, m):
+            if W[i, j] > 0:
+                ax.plot(pos[[i, j], 0], pos[[i, j], 1], color="#5E81AC", alpha=0.75,
+                        lw=0.4 + 2.6 * W[i, j] / wmax, zorder=zorder, solid_capstyle="round")
+    return W
+
+
+@_styled
+def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None) -> Figure:
+    """Fig. 1: the UAVs, the target and the communication links at a few instants.
+
+    Each panel is centred on the target: trails since the start, headings as arrows,
+    links drawn with width proportional to the weight ``a_ij`` (``eqn:adj``), the desired
+    slots ``p_t + P_i`` and the circle of radius ``delta``.
+
+    Parameters
+    ----------
+    result : Result
+    times : sequence of float
+        Instants (s), one panel each (the nearest output sample is drawn).
+    half_width : float
+        Half-size of each panel in metres.
+    """
+    R, sigma = result.params["R"], result.params["sigma"]
+    delta = result.params.get("delta", float(np.hypot(*result.offsets.T).mean()))
+    n = result.n
+    fig = _figure((3.8 * len(times), 4.5))
+    axes = fig.subplots(1, len(times), squeeze=False)[0]
+    for k, (ax, tt) in enumerate(zip(axes, times)):
+        j = int(np.argmin(np.abs(result.t - tt)))
+        pos = result.positions[j]
+        c = pos[n]
+        ax.add_patch(Circle(c, delta, fill=False, ec="0.55", lw=0.8, ls=(0, (4, 3))))
+        W = _links(ax, pos, R, sigma)
+        j0 = max(0, j - int(round(20.0 / max(result.t[1] - result.t[0], 1e-9))))
+        ax.plot(result.positions[j0:j + 1, n, 0], result.positions[j0:j + 1, n, 1],
+                color=TARGET_COLOR, lw=1.0, alpha=0.5)
+        for i in range(n):
+            ax.plot(result.positions[j0:j + 1, i, 0], result.positions[j0:j + 1, i, 1],
+                    color=uav_color(i), lw=1.0, alpha=0.55)
+        slots = c + result.offsets
+        ax.plot(slots[:, 0], slots[:, 1], "s", mfc="none", mec="0.45", ms=9, mew=0.8)
+        vel = _velocities(result)[j]
+        for i in range(n + 1):
+            col = TARGET_COLOR if i == n else uav_color(i)
+            u = vel[i] / max(np.hypot(*vel[i]), 1e-9) * 0.11 * half_width
+            ax.annotate("", xy=pos[i] + u, xytext=pos[i],
+                        arrowprops=dict(arrowstyle="-|>", color=col, lw=1.2, mutation_scale=9),
+                        zorder=6)
+            if i < n:
+                ax.plot(*pos[i], "o", color=col, ms=8, zorder=7, mec="white", mew=0.8)
+                ax.annotate(f"{i + 1}", xy=pos[i], xytext=(-9, 6), textcoords="offset points",
+                            fontsize=8, color=col, fontweight="bold")
+        ax.plot(*c, "*", color=TARGET_COLOR, ms=13, zorder=7, mec="white", mew=0.6)
+        ax.set_xlim(c[0] - half_width, c[0] + half_width)
+        ax.set_ylim(c[1] - half_width, c[1] + half_width)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        if k == 0:
+            ax.set_ylabel("y (m)")
+        lam = result.lambda2[j]
+        nlinks = int((W > 0).sum() // 2)
+        _panel_title(ax, "abcdefgh"[k], f"t = {result.t[j]:.0f} s: {nlinks} links, "
+                                        rf"$\lambda_2$ = {lam:.3f}")
+    handles = [Line2D([], [], ls="", marker="o", color=uav_color(i), ms=7) for i in range(n)]
+    handles += [Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=10),
+                Line2D([], [], ls="", marker="s", mfc="none", mec="0.45", ms=8),
+                Line2D([], [], color="#5E81AC", lw=2.0),
+                Line2D([], [], color="0.55", lw=0.8, ls=(0, (4, 3)))]
+    labels = [f"UAV {i + 1}" for i in range(n)] + [
+        "target", r"desired slot $p_t + P_i$", r"link (width $\propto a_{ij}$)",
+        rf"radius $\delta$ = {delta:g} m"]
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 8))
+    fig.suptitle(title or f"Target-centric formation ({result.params.get('name', '')}, "
+                          f"R = {R:g} m, $\\sigma$ = {sigma:g})")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# Fig. 2: formation geometry
+# --------------------------------------------------------------------------------------
+
+def _geometry_panel(ax, angles, delta, title, warn=None):
+    n = len(angles)
+    off = delta * np.stack([np.cos(angles), np.sin(angles)], -1)
+    ax.add_patch(Circle((0, 0), delta, fill=False, ec="0.6", lw=0.8, ls=(0, (4, 3))))
+    ax.axhline(0, color="0.75", lw=0.6, zorder=0)
+    ax.axvline(0, color="0.75", lw=0.6, zorder=0)
+    ax.add_patch(Polygon(off, closed=True, fill=True, fc="#EEF3FA", ec="#5E81AC", lw=1.0,
+                         zorder=1))
+    seen = {}
+    for i in range(n):
+        col = uav_color(i)
+        ax.annotate("", xy=off[i], xytext=(0, 0), zorder=2,
+                    arrowprops=dict(arrowstyle="-|>", color=col, lw=1.1, mutation_scale=10,
+                                    shrinkA=0, shrinkB=5))
+        ax.plot(*off[i], "o", color=col, ms=10, zorder=5, mec="white", mew=0.8)
+        key = (round(off[i, 0], 6), round(off[i, 1], 6))
+        stack = seen.get(key, 0)
+        seen[key] = stack + 1
+        u = off[i] / delta
+        pos = off[i] + u * 0.24 * delta + np.array([0.0, -0.13 * delta * stack])
+        ha = "left" if u[0] > 0.3 else "right" if u[0] < -0.3 else "center"
+        ax.text(*pos, rf"UAV {i + 1}: $\psi_{i + 1}$ = {np.degrees(angles[i]):.0f}°",
+                fontsize=8, color=col, ha=ha, va="center", zorder=6,
+                bbox=dict(fc="white", ec="none", alpha=0.8, pad=0.5))
+    # psi_1 from the x axis and the spacing between neighbours 1 and 2
+    r1, r2 = 0.28 * delta, 0.46 * delta
+    a1 = np.degrees(angles[0]) % 360
+    ax.add_patch(Arc((0, 0), 2 * r1, 2 * r1, theta1=0.0, theta2=a1, color=uav_color(0), lw=1.0))
+    m1 = np.radians(a1 / 2)
+    ax.text(1.12 * r1 * np.cos(m1), 1.12 * r1 * np.sin(m1), r"$\psi_1$", fontsize=8.5,
+            color=uav_color(0), ha="left", va="bottom")
+    if n > 1:
+        a2 = np.degrees(angles[1]) % 360
+        lo, hi = (a1, a2) if a2 >= a1 else (a1, a2 + 360)
+        ax.add_patch(Arc((0, 0), 2 * r2, 2 * r2, theta1=lo, theta2=hi, color="0.35", lw=0.9))
+        m2 = np.radians(0.5 * (lo + hi))
+        ax.text(1.1 * r2 * np.cos(m2), 1.1 * r2 * np.sin(m2),
+                rf"$\psi_2 - \psi_1$ = {hi - lo:.0f}°", fontsize=8, color="0.25",
+                ha="right" if np.cos(m2) < 0 else "left", va="bottom")
+    ax.plot(0, 0, "*", color=TARGET_COLOR, ms=15, zorder=6, mec="white", mew=0.6)
+    ax.text(0.06 * delta, -0.1 * delta, "target $p_t$", fontsize=8, va="top")
+    # delta along an empty direction (half a spacing below the x axis)
+    ad = -np.pi / n
+    tip = delta * np.array([np.cos(ad), np.sin(ad)])
+    ax.annotate("", xy=tip, xytext=(0, 0),
+                arrowprops=dict(arrowstyle="<->", color="0.3", lw=0.8, shrinkA=0, shrinkB=0))
+    ax.text(*(0.55 * tip), rf"  $\delta$ = {delta:g} m", fontsize=8, color="0.2",
+            ha="left", va="top")
+    if warn:
+        ax.text(0.5, 0.015, warn, transform=ax.transAxes, ha="center", va="bottom",
+                fontsize=8, color="#C0262D")
+    lim = 1.6 * delta
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x - x_t$ (m)")
+    ax.set_ylabel(r"$y - y_t$ (m)")
+    ax.set_title(title, loc="left")
+
+
+@_styled
+def fig_formation(n=4, delta=100.0, *, angles=None, printed=True) -> Figure:
+    """Fig. 2: desired target-centric formation, ``P_i = delta [cos psi_i, sin psi_i]``.
+
+    Panel (a) is the project's reading ``psi_i = 2 pi i / n`` (NOTES decision 1) or the
+    given ``angles``; with ``printed=True`` panel (b) shows the paper's printed
+    ``psi_i = 2 pi i / 3``, which puts UAV 4 on UAV 1's slot (not used).
+    """
+    ang = (2 * np.pi * np.arange(1, n + 1) / n) if angles is None else np.asarray(angles, float)
+    fig = _figure((9.6 if printed else 5.0, 5.0))
+    axes = fig.subplots(1, 2 if printed else 1, squeeze=False)[0]
+    _geometry_panel(axes[0], ang, delta,
+                    rf"(a) used: $\psi_i = 2\pi i/n$, $\psi_{{i+1}} - \psi_i = 2\pi/{n}$")
+    if printed:
+        pa = 2 * np.pi * np.arange(1, n + 1) / 3
+        _geometry_panel(axes[1], pa, delta,
+                        r"(b) as printed: $\psi_i = 2\pi i/3$ (alternative, not used)",
+                        warn="UAV 4 gets UAV 1's slot (480° = 120°): no valid formation")
+    fig.suptitle(f"Desired formation of {n} UAVs around the target (eqn:obj): "
+                 r"$P_i = \delta\,[\cos\psi_i, \sin\psi_i]$")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# Fig. 3: the 1-D system
+# --------------------------------------------------------------------------------------
+
+@_styled
+def fig_1d_convergence(ds) -> Figure:
+    """Fig. 3: states of ``eqn:SysDyn1D`` from ``(1, -1)`` for ``tau in [-0.4, 0.4] \\ {0}``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        As built by :func:`encircle.report.data_1d_convergence`: ``x1``, ``x2``
+        (``tau``, ``time``) simulated with the project's gains ``k1``,
+        ``k2 = k1 + 1 + tau`` (attrs ``k1``); ``x1_exact``, ``x2_exact`` the closed form
+        ``eqn:soln1D``; and the worked example at ``tau = -0.4`` on ``time_ex``:
+        ``ex_x1_paper`` (the paper's gains k1 = -0.3, k2 = 0.3), ``ex_x1_project``
+        (k1 = 0.3, k2 = 0.9) and ``ex_x1_exact``.
+    """
+    fig = _figure((11.0, 3.9))
+    axes = fig.subplots(1, 3)
+    t = ds["time"].values
+    for tau in ds["tau"].values:
+        c = tau_color(tau)
+        sel = ds.sel(tau=tau)
+        axes[0].plot(t, sel["x1"].values, color=c, label=tau_label(tau))
+        axes[1].plot(t, sel["x2"].values, color=c)
+        axes[0].plot(t, sel["x1_exact"].values, color="k", lw=0.7, ls=(0, (1, 1.5)))
+        axes[1].plot(t, sel["x2_exact"].values, color="k", lw=0.7, ls=(0, (1, 1.5)))
+    k1 = ds.attrs.get("k1", 0.3)
+    axes[0].plot([], [], color="k", lw=0.7, ls=(0, (1, 1.5)), label="closed form (eqn:soln1D)")
+    axes[0].legend(ncols=2, fontsize=7.2, loc="upper right")
+    _panel_title(axes[0], "a", rf"$x_1$; $k_1$ = {k1:g}, $k_2 = k_1 + 1 + \tau$")
+    _panel_title(axes[1], "b", r"$x_2 = \dot x_1$")
+    for ax, lab in zip(axes[:2], (r"$x_1$", r"$x_2$")):
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(lab)
+        ax.set_xlim(t[0], t[-1])
+    te = ds["time_ex"].values
+    ax = axes[2]
+    ax.plot(te, ds["ex_x1_project"].values, color=tau_color(-0.4), lw=1.6,
+            label=r"project gains $k_1$ = 0.3, $k_2$ = 0.9 (stable)")
+    ax.plot(te, ds["ex_x1_paper"].values, color="#D95F02", lw=1.6,
+            label=r"paper's gains $k_1$ = −0.3, $k_2$ = 0.3 (unstable)")
+    ax.plot(te, ds["ex_x1_exact"].values, color="k", lw=1.0, ls=(0, (1, 1.5)),
+            label=r"closed form $(1 - 0.4t)^{5/2}$")
+    ts = float(ds.attrs.get("ex_settling_time", 2.5))
+    ax.axvline(ts, color="0.5", lw=0.7, ls="--")
+    ax.annotate(f"closed form reaches 0\nat t = {ts:g} s", xy=(ts, 0.55), xytext=(5, 0),
+                textcoords="offset points", fontsize=7.5, color="0.3")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$x_1$")
+    ax.set_xlim(te[0], te[-1])
+    ax.legend(fontsize=7.2, loc="lower left")
+    _panel_title(ax, "c", r"worked example, $\tau$ = −0.4: both gain readings")
+    fig.suptitle(r"Influence of $\tau$ on the convergence of the 1-D system (eqn:SysDyn1D) "
+                 r"from $(x_1, x_2) = (1, -1)$; RK4, dt = " + f"{ds.attrs.get('dt', 1e-3):g} s")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# Figs. 4 and 5: observers
+# --------------------------------------------------------------------------------------
+
+@_styled
+def fig_observer_example(examples, threshold=1e-3) -> Figure:
+    """Fig. 4: linear vs fractional observer on the two-state example (``eqn:exmpDynm``).
+
+    Parameters
+    ----------
+    examples : dict
+        ``{"linear": ObserverExample, "fractional": ObserverExample}`` from
+        :func:`encircle.observers.observer_example`.
+    threshold : float
+        Error level whose first-stay-below time is marked in panel (c).
+    """
+    fig = _figure((11.0, 3.7))
+    axes = fig.subplots(1, 3)
+    first = next(iter(examples.values()))
+    t = first.t
+    for k in range(2):
+        axes[k].plot(t, first.states[:, k], color="k", lw=1.8, label=f"state $y_{k + 1}$")
+    for kind, ex in examples.items():
+        col = OBSERVER_COLORS.get(kind, "0.3")
+        for k in range(2):
+            axes[k].plot(ex.t, ex.estimates[:, k], color=col, lw=1.3, ls=(0, (4, 1.5)),
+                         label=rf"{kind} estimate $\hat y_{k + 1}$")
+        e = np.maximum(ex.max_abs_error, 1e-12)
+        tt = ex.time_to(threshold)
+        axes[2].plot(ex.t, e, color=col, lw=1.3,
+                     label=f"{kind}: < {threshold:g} from t = {tt:.2f} s")
+        if np.isfinite(tt):
+            axes[2].axvline(tt, color=col, lw=0.8, ls="--")
+    axes[2].axhline(threshold, color="0.4", lw=0.8, ls=":")
+    axes[2].set_yscale("log")
+    axes[2].set_ylim(1e-9, 10)
+    for k, ax in enumerate(axes):
+        ax.set_xlabel("t (s)")
+        ax.set_xlim(t[0], t[-1])
+    axes[0].set_ylabel(r"$y_1$, $\hat y_1$")
+    axes[1].set_ylabel(r"$y_2$, $\hat y_2$")
+    axes[2].set_ylabel(r"$\max_k |y_k - \hat y_k|$")
+    for ax in axes:
+        ax.legend(fontsize=7.2)
+    _panel_title(axes[0], "a", "output $y_1$")
+    _panel_title(axes[1], "b", "unmeasured state $y_2$")
+    _panel_title(axes[2], "c", "estimation error")
+    fig.suptitle("Linear (eqn:linObsv) and fractional-power (eqn:nonlinObsv, powers 3/5, 1/5) "
+                 "observers; states from [1, −1], estimates from [−1, 1]")
+    return fig
+
+
+@_styled
+def fig_observer_run(results, threshold=1e-3, t_max=30.0) -> Figure:
+    """Fig. 5: speed observers of every UAV during a formation run.
+
+    Parameters
+    ----------
+    results : dict
+        ``{"fractional": Result, "linear": Result}``: the same scenario simulated with each
+        observer (``Result.speed_estimates`` not None).
+    threshold : float
+        Speed error (m/s) whose first-stay-below time is marked in the last panel.
+    t_max : float
+        Time range of the panels (s).
+    """
+    kinds = list(results)
+    fig = _figure((11.0, 3.9))
+    axes = fig.subplots(1, len(kinds) + 1, sharex=True)
+    for k, kind in enumerate(kinds):
+        r = results[kind]
+        plot_speed_estimates(axes[k], r, t_max=t_max)
+        _panel_title(axes[k], "abc"[k], f"{kind} observer: v (solid), $\\hat v$ (dashed)")
+    axes[0].legend(fontsize=7.2, loc="upper right")
+    ax = axes[-1]
+    for kind in kinds:
+        r = results[kind]
+        e = np.abs(r.speeds[:, :r.n] - r.speed_estimates).max(axis=1)
+        above = np.flatnonzero(e >= threshold)
+        tt = (r.t[above[-1] + 1] if above.size and above[-1] + 1 < len(r.t)
+              else (r.t[0] if not above.size else math.nan))
+        col = OBSERVER_COLORS.get(kind, "0.3")
+        ax.plot(r.t, np.maximum(e, 1e-12), color=col, lw=1.3,
+                label=f"{kind}: < {threshold:g} m/s from t = {tt:.1f} s")
+        if np.isfinite(tt):
+            ax.axvline(tt, color=col, lw=0.8, ls="--")
+    ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-8, 30)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(r"$\max_i |v_i - \hat v_i|$ (m/s)")
+    ax.legend(fontsize=7.2, loc="upper right")
+    _panel_title(ax, "abcd"[len(kinds)], "speed estimation error")
+    r0 = results[kinds[0]]
+    fig.suptitle(f"Speed observers during the formation run ({r0.params.get('name', '')}); "
+                 "estimates start at (v_min + v_max)/2")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# Figs. 6-10: one run in four panels
+# --------------------------------------------------------------------------------------
+
+def run_input_limits(results, margin=1.5):
+    """Common symlog limits ``((lo, hi), (lo, hi))`` for :func:`plot_inputs` over runs."""
+    lims = []
+    for k in range(2):
+        lo = min(float(r.inputs[..., k].min()) for r in results)
+        hi = max(float(r.inputs[..., k].max()) for r in results)
+        lims.append((min(lo * margin, -1.0), max(hi * margin, 1.0)))
+    return tuple(lims)
+
+
+@_styled
+def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0) -> Figure:
+    """Figs. 6-10: (a) trajectories, (b) inputs, (c) speed and heading, (d) errors.
+
+    Parameters
+    ----------
+    result : Result
+    title : str, optional
+        Figure title (default: the run's name and powers).
+    input_limits : ((lo, hi), (lo, hi)), optional
+        Fixed limits of the two input axes (see :func:`run_input_limits`), so that runs
+        with different ``tau`` can be compared by eye.
+    t_max : float, optional
+        Time range of panels (b)-(d).
+    threshold : float
+        Convergence threshold (m) marked in (d).
+    """
+    fig = _figure((11.5, 7.6))
+    top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 1.0])
+    sa, sb = top.subfigures(1, 2, width_ratios=[1.15, 1.0])
+    sc, sd = bottom.subfigures(1, 2, width_ratios=[1.15, 1.0])
+    ax_a = sa.subplots()
+    plot_trajectories(ax_a, result)
+    _panel_title(ax_a, "a", "trajectories in Cartesian coordinates")
+    ax_dv, ax_dphi = sb.subplots(2, 1, sharex=True)
+    plot_inputs(ax_dv, ax_dphi, result, ylims=input_limits, t_max=t_max)
+    ax_dv.label_outer()
+    _panel_title(ax_dv, "b", r"control inputs $u = [\dot v, \dot\phi]$ (symlog axes)")
+    ax_v, ax_phi = sc.subplots(2, 1, sharex=True)
+    plot_speed_heading(ax_v, ax_phi, result, t_max=t_max)
+    ax_v.label_outer()
+    _panel_title(ax_v, "c", "speed and heading")
+    ax_d = sd.subplots()
+    plot_errors(ax_d, result, threshold=threshold, t_max=t_max)
+    h, lab = ax_a.get_legend_handles_labels()
+    ax_d.legend(h[:result.n + 1], lab[:result.n + 1], ncols=1, fontsize=7.5, loc="upper right")
+    _panel_title(ax_d, "d", "position errors to the desired slots")
+    p = result.params
+    if title is None:
+        title = (f"{p.get('name', '')}: $\\alpha_1$ = {p.get('alpha1', float('nan')):.3g}, "
+                 f"$\\alpha_2$ = {p.get('alpha2', float('nan')):.3g}")
+    fig.suptitle(title)
+    return fig
+
+
+@_styled
+def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
+                colors=None) -> Figure:
+    """Figs. 11-12: ``lambda_2(t)`` for several runs (default colour: by ``tau``).
+
+    Parameters
+    ----------
+    results : sequence of Result
+    reference : float, optional
+        Level drawn as a dashed line (the final square's ``lambda_2``).
+    t_max : float, optional
+        Time range (s); an inset shows the whole run when it is shorter.
+    """
+    results = list(results)
+    fig = _figure((7.4, 4.4))
+    ax = fig.subplots()
+    plot_lambda2(ax, results, labels=labels, colors=colors, reference=reference, t_max=t_max)
+    ax.legend(loc="upper right", fontsize=7.8)
+    if t_max is not None and results and results[0].t[-1] > t_max:
+        ins = ax.inset_axes([0.50, 0.30, 0.30, 0.30])
+        for k, r in enumerate(results):
+            c = colors[k] if colors is not None else tau_color(r.params.get("tau", 0.0))
+            ins.plot(r.t, r.lambda2, color=c, lw=0.9)
+        if reference is not None:
+            ins.axhline(reference, color=TARGET_COLOR, lw=0.7, ls=(0, (5, 3)))
+        ins.set_xlim(results[0].t[0], results[0].t[-1])
+        ins.set_title("whole run", fontsize=7)
+        ins.tick_params(labelsize=6.5)
+        ins.grid(alpha=0.3)
+    if title:
+        ax.set_title(title, loc="left")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# The proof's key step
+# --------------------------------------------------------------------------------------
+
+@_styled
+def fig_lemma1(ds) -> Figure:
+    """Lemma 1 (``eqn:funcResidue``, ``ineq:err3``): ``f_bar(r)`` and its bound.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        As built by :func:`encircle.report.data_lemma1`: ``f`` (``power``, ``r``) for the
+        paper's fractional powers (coords ``alpha``, ``tau``, ``which``), ``bound``
+        (``power``) = ``2^(1-alpha) - 1``, ``f_max`` (``power``) the largest value on the
+        grid, and ``alpha_of_eps`` (``eps``) = ``1 - log2(1 + eps)``.
+    """
+    fig = _figure((11.0, 4.1))
+    ax, bx = fig.subplots(1, 2, width_ratios=[1.35, 1.0])
+    r = ds["r"].values
+    for k in range(ds.sizes["power"]):
+        sel = ds.isel(power=k)
+        a = float(sel["alpha"])
+        tau = float(sel["tau"])
+        which = str(sel["which"].values)
+        col = tau_color(tau)
+        ls = "-" if which == "alpha1" else (0, (5, 2))
+        ax.plot(r, sel["f"].values, color=col, ls=ls,
+                label=rf"$\{which[:-1]}_{which[-1]}$ = {a:.3g} ({tau_label(tau)})")
+        ax.axhline(float(sel["bound"]), color=col, ls=ls, lw=0.8, alpha=0.7)
+        ax.annotate(f"bound {float(sel['bound']):.3f}", xy=(r[-1], float(sel["bound"])),
+                    xytext=(-2, 2), textcoords="offset points", ha="right", va="bottom",
+                    fontsize=7, color=col)
+    ax.axvline(1.0, color="0.6", lw=0.6)
+    ax.set_xscale("log")
+    ax.set_xlim(r[0], r[-1])
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel(r"$r = |p_j - p_t| / |p_i - p_t|$")
+    ax.set_ylabel(r"$\bar f(r)$")
+    ax.legend(fontsize=7.5, loc="upper left")
+    _panel_title(ax, "a", r"residual function and its bound $2^{1-\alpha} - 1$ (thin lines)")
+    eps = ds["eps"].values
+    bx.plot(eps, ds["alpha_of_eps"].values, color="k", lw=1.4,
+            label=r"$\alpha = 1 - \log_2(1 + \epsilon)$")
+    for k in range(ds.sizes["power"]):
+        sel = ds.isel(power=k)
+        a, b, fm = float(sel["alpha"]), float(sel["bound"]), float(sel["f_max"])
+        col = tau_color(float(sel["tau"]))
+        bx.plot(b, a, "o", color=col, ms=6, zorder=5)
+        bx.plot(fm, a, "D", mfc="white", mec=col, ms=5, zorder=5)
+        bx.plot([fm, b], [a, a], color=col, lw=0.8)
+    bx.plot([], [], "o", color="0.3", label=r"bound $\epsilon = 2^{1-\alpha} - 1$")
+    bx.plot([], [], "D", mfc="white", mec="0.3", label=r"measured $\max_r \bar f(r)$")
+    bx.set_xlabel(r"$\epsilon$ (guaranteed bound on $\bar f$)")
+    bx.set_ylabel(r"power $\alpha$")
+    bx.set_xlim(0, eps[-1])
+    bx.legend(fontsize=7.5, loc="upper right")
+    _panel_title(bx, "b", r"power needed for a bound $\epsilon$; the paper's powers")
+    fig.suptitle("Lemma 1: the residual function of eqn:funcResidue for the paper's fractional "
+                 r"powers ($\tau$ < 0)")
+    return fig
+
+
+@_styled
+def fig_proof_terms(ds, *, t_max=40.0) -> Figure:
+    """The residual ``r_s`` against the homogeneous part ``F`` (``eqn:NLerrSP``) along the
+    runs, and ``||(L_n+B_n)^-1||`` against the paper's bound 1 (``eqn:normMat``).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        As built by :func:`encircle.report.data_proof_terms`: ``F_norm``, ``r_s_norm``,
+        ``ratio`` (NaN where ``F`` is negligible), ``inv_norm`` over (``run``, ``time``),
+        with coords ``set`` and ``tau`` on ``run``; attr ``paper_bound``.
+    """
+    sets = list(dict.fromkeys(ds["set"].values.tolist()))
+    fig = _figure((11.0, 8.4))
+    axes = fig.subplots(3, len(sets), sharex=True, squeeze=False)
+    t = ds["time"].values
+    for c, s in enumerate(sets):
+        runs = [k for k in range(ds.sizes["run"]) if ds["set"].values[k] == s]
+        for k in runs:
+            sel = ds.isel(run=k)
+            tau = float(sel["tau"])
+            col = tau_color(tau)
+            axes[0, c].plot(t, np.maximum(sel["F_norm"].values, 1e-14), color=col, lw=1.2,
+                            label=tau_label(tau))
+            if tau != 0.0:
+                axes[0, c].plot(t, np.maximum(sel["r_s_norm"].values, 1e-14), color=col,
+                                lw=1.0, ls=(0, (3, 1.5)))
+                axes[1, c].plot(t, sel["ratio"].values, color=col, lw=1.2, label=tau_label(tau))
+            axes[2, c].plot(t, sel["inv_norm"].values, color=col, lw=1.2, label=tau_label(tau))
+        axes[0, c].set_yscale("log")
+        axes[0, c].set_ylim(1e-6, None)
+        axes[0, c].set_ylabel(r"$\|F\|$ (solid), $\|r_s\|$ (dashed) (m/s$^2$)")
+        _panel_title(axes[0, c], "abcdef"[c], f"set {s}: homogeneous part and residual")
+        axes[1, c].set_yscale("log")
+        axes[1, c].axhline(0.1, color="0.4", lw=0.8, ls=":")
+        axes[1, c].axhline(1.0, color="#C0262D", lw=0.8, ls=":")
+        axes[1, c].set_ylim(1e-3, 2.0)
+        axes[1, c].set_ylabel(r"$\|r_s\| / \|F\|$")
+        _panel_title(axes[1, c], "abcdef"[len(sets) + c],
+                     rf"set {s}: ratio where $\|F\|$ > {ds.attrs.get('f_floor', 1e-3):g} max")
+        axes[2, c].axhline(ds.attrs.get("paper_bound", 1.0), color="k", lw=1.2, ls="--",
+                           label="paper's bound (eqn:normMat)")
+        axes[2, c].set_yscale("log")
+        axes[2, c].set_ylim(0.5, None)
+        axes[2, c].set_ylabel(r"$\|(L_n + B_n)^{-1}\|_2$")
+        axes[2, c].set_xlabel("t (s)")
+        _panel_title(axes[2, c], "abcdef"[2 * len(sets) + c],
+                     f"set {s}: true inverse norm vs the paper's bound 1")
+        for ax in axes[:, c]:
+            ax.set_xlim(t[0], min(t[-1], t_max) if t_max else t[-1])
+    axes[0, 0].legend(fontsize=7.2, ncols=2, loc="upper right")
+    axes[2, 0].legend(fontsize=7.2, ncols=2, loc="lower right")
+    fig.suptitle(r"The proof's key step measured: $\dot Z = F(Z) + R(Z)$ (eqn:NLerrSP1), "
+                 r"$r_s = -[(L_n+B_n)\otimes I_2]^{-1}(k_1\xi_1 + k_2\xi_2)$")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# The claims against tau
+# --------------------------------------------------------------------------------------
+
+@_styled
+def fig_claims(table, verdicts=None, *, panels=None) -> Figure:
+    """The metrics that decide the paper's four claims, against ``tau``, per set.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per run with columns ``set``, ``tau`` and the metrics
+        (:func:`encircle.claims.metrics_table`).
+    verdicts : list of Verdict, optional
+        From :func:`encircle.claims.evaluate`; each panel's title then says the verdict.
+    panels : sequence of (metric, claim number), optional
+        Default: smoothness (1), effort (2), peak_dv (2), lambda2_tv (3),
+        lambda2_max_rate (3), convergence_time (4).
+    """
+    from .metrics import METRIC_DOCS
+
+    panels = panels or (("smoothness", 1), ("effort", 2), ("peak_dv", 2), ("lambda2_tv", 3),
+                        ("lambda2_max_rate", 3), ("convergence_time", 4))
+    vmap = {v.number: v for v in (verdicts or [])}
+    fig = _figure((11.0, 6.4))
+    axes = fig.subplots(2, 3).ravel()
+    units = {"smoothness": "m/s²", "effort": "m/s", "peak_dv": "m/s²", "lambda2_tv": "–",
+             "lambda2_max_rate": "1/s", "convergence_time": "s", "peak_dphi": "rad/s"}
+    for ax, (metric, num) in zip(axes, panels):
+        ax.axvspan(-0.25, -0.0, color=tau_color(-0.1), alpha=0.08, lw=0)
+        ax.axvspan(0.0, 0.25, color=tau_color(0.1), alpha=0.10, lw=0)
+        for s, sty in SET_STYLES.items():
+            sub = table[table["set"] == s].sort_values("tau")
+            if sub.empty:
+                continue
+            ax.plot(sub["tau"], sub[metric], color="0.35", ls=sty["ls"], lw=1.0, zorder=2)
+            for tau, val in zip(sub["tau"], sub[metric]):
+                ax.plot(tau, val, sty["marker"], color=tau_color(tau), ms=6.5, zorder=3,
+                        mec="white" if s == "A" else "k", mew=0.6)
+        if metric.startswith("peak") or metric == "smoothness":
+            ax.set_yscale("log")
+        ax.set_xlim(-0.25, 0.25)
+        ax.set_xticks([-0.2, -0.1, 0.0, 0.1, 0.2])
+        ax.set_xlabel(r"$\tau$")
+        ax.set_ylabel(f"{metric} ({units.get(metric, '')})")
+        v = vmap.get(num)
+        head = f"claim {num}"
+        if v is not None:
+            head += ": " + ("holds" if v.holds else "does not hold")
+        ax.set_title(head, loc="left", color=("#1B7837" if v is not None and v.holds else
+                                               "#B2182B" if v is not None else "k"))
+        ax.text(0.02, 0.02, METRIC_DOCS.get(metric, "").split(",")[0][:60],
+                transform=ax.transAxes, fontsize=6.5, color="0.35", va="bottom")
+    handles = [Line2D([], [], color="0.35", ls=SET_STYLES[s]["ls"], marker=SET_STYLES[s]["marker"],
+                      mfc="0.6", mec="white" if s == "A" else "k") for s in SET_STYLES]
+    fig.legend(handles, [f"set {s}" for s in SET_STYLES], loc="outside lower center", ncols=2)
+    fig.suptitle(r"The paper's claims for $\tau$ < 0 vs $\tau$ > 0, measured "
+                 "(blue: proper powers, red: improper)")
+    return fig
+
+
+# --------------------------------------------------------------------------------------
+# Saving
+# --------------------------------------------------------------------------------------
+
+def save_figure(fig: Figure, stem, formats=("png", "pdf"), dpi=150) -> list[Path]:
+    """Write ``fig`` as ``stem.<fmt>`` for each format; returns the paths."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for fmt in formats:
+        p = stem.with_name(stem.name + "." + fmt)
+        fig.savefig(p, dpi=dpi, format=fmt, metadata=_metadata(fmt))
+        out.append(p)
+    return out
+
+
+def _metadata(fmt):
+    if fmt == "png":
+        return {"Software": "encircle"}
+    if fmt == "pdf":
+        return {"Creator": "encircle", "CreationDate": None}
+    return None
+
+
+@_styled
+def _single(kind, result, t_max=None):
+    if kind == "trajectories":
+        fig = _figure((7.5, 4.6))
+        ax = fig.subplots()
+        plot_trajectories(ax, result)
+        ax.set_title("Trajectories", loc="left")
+    elif kind == "inputs":
+        fig = _figure((7.5, 4.8))
+        a, b = fig.subplots(2, 1, sharex=True)
+        plot_inputs(a, b, result, t_max=t_max)
+        a.legend(ncols=4, fontsize=7.5, loc="upper right")
+        a.set_title(r"Control inputs $u = [\dot v, \dot\phi]$", loc="left")
+    elif kind == "speed_heading":
+        fig = _figure((7.5, 4.8))
+        a, b = fig.subplots(2, 1, sharex=True)
+        plot_speed_heading(a, b, result, t_max=t_max)
+        a.legend(ncols=5, fontsize=7.5, loc="upper right")
+        a.set_title("Speed and heading", loc="left")
+    elif kind == "errors":
+        fig = _figure((7.5, 4.2))
+        ax = fig.subplots()
+        plot_errors(ax, result, t_max=t_max)
+        ax.legend(fontsize=7.5, loc="upper right")
+        ax.set_title("Position errors", loc="left")
+    elif kind == "lambda2":
+        fig = _figure((7.5, 4.2))
+        ax = fig.subplots()
+        plot_lambda2(ax, [result], labels=[result.params.get("name", "run")], colors=["k"],
+                     t_max=t_max)
+        ax.legend(fontsize=7.5, loc="upper right")
+        ax.set_title(r"Algebraic connectivity $\lambda_2(t)$", loc="left")
+    elif kind == "speed_estimates":
+        fig = _figure((7.5, 4.2))
+        ax = fig.subplots()
+        plot_speed_estimates(ax, result, t_max=t_max)
+        ax.legend(fontsize=7.5, loc="upper right")
+        ax.set_title(r"Speeds $v$ (solid) and observer estimates $\hat v$ (dashed)", loc="left")
+    else:
+        raise ValueError(f"unknown plot kind {kind!r}")
+    name = result.params.get("name")
+    if name:
+        fig.suptitle(name, fontsize=9, x=0.99, ha="right")
+    return fig
+
+
+#: the per-run plots written by :func:`plot_run`, in order
+RUN_PLOTS = ("trajectories", "inputs", "speed_heading", "errors", "lambda2")
+
+
+def plot_run(result, out_dir, formats=("png",), dpi=150, t_max=None) -> list[Path]:
+    """Write the standard per-run plots of ``result`` into ``out_dir``.
+
+    Files: ``trajectories``, ``inputs``, ``speed_heading``, ``errors``, ``lambda2`` and,
+    when the run had an observer, ``speed_estimates``; one file per format each.
+
+    Parameters
+    ----------
+    result : Result
+    out_dir : str or Path
+        Created if missing.
+    formats : sequence of str
+        Matplotlib formats, e.g. ``("png", "pdf")``.
+    dpi : int
+        Raster resolution.
+    t_max : float, optional
+        Time range of the time plots (default: the whole run).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    kinds = list(RUN_PLOTS)
+    if result.speed_estimates is not None:
+        kinds.append("speed_estimates")
+    paths = []
+    for kind in kinds:
+        fig = _single(kind, result, t_max=t_max)
+        paths += save_figure(fig, out_dir / kind, formats=formats, dpi=dpi)
+    return paths

@@ -1,0 +1,743 @@
+"""Sweeps: a base scenario, a grid over any of its fields and/or random initial states, run
+in chunks through the batched compiled engine, locally or on a Dask cluster, into a store
+that never loses finished work.
+
+Sweep file
+----------
+::
+
+    [sweep]
+    name = "tau-sweep"              # label (default: the file's stem)
+    base = "paper-A.toml"           # scenario file to start from, relative to this file
+                                    # (optional: the [scenario] table alone may be complete)
+    chunk_size = 50                 # runs per chunk: one checkpoint file, one Dask task
+    save_results = false            # also write every run's full result (NetCDF)
+    convergence_threshold = 1.0     # m, for the convergence_time metric
+
+    [scenario]                      # scenario keys (see encircle.config) on top of the base
+    t_end = 60.0
+    integrator.rtol = 1e-6
+
+    [grid]                          # dotted scenario key path -> list of values
+    "controller.tau" = [-0.2, -0.1, 0.0, 0.1, 0.2]
+    "graph.R" = [250.0, 300.0]      # every combination runs (last key varies fastest)
+
+    [random]                        # random initial states: count draws per grid point
+    count = 100
+    seed = 0
+    x = [-150.0, 150.0]             # keys as in an [initial] table (n, relative_to, x, y,
+    y = [-150.0, 150.0]             # v, phi); n defaults to the base scenario's number of
+    v = [5.0, 10.0]                 # UAVs
+    # phi defaults to uniform on [-pi, pi)
+
+Grid keys are the key paths of a scenario file: ``controller.tau``, ``controller.k2``,
+``graph.R``, ``graph.sigma``, ``uav.v_max``, ``formation.delta``, ``target.speed``,
+``observer``, ``t_end``, ``integrator.rtol``, ``initial.v``, ... A value may be a table
+(e.g. ``"target" = [{kind = "paper"}, {kind = "circle", radius = 200.0}]``).
+``n`` (short for ``initial.n``) changes the number of UAVs; it needs random initial states
+(a ``[random]`` table, or an ``[initial]`` table in the base), since a list of initial rows
+has a fixed length, and the formation is rebuilt for each n from ``formation.delta`` (a
+base with explicit ``angles`` or ``offsets`` of another length is an error).
+
+Runs and seeds
+--------------
+Runs are numbered ``run = point * count + sample``: grid points in order, and for each the
+``count`` random draws. Draw ``sample`` uses the generator
+``default_rng(SeedSequence(seed, spawn_key=(sample,)))`` (= ``SeedSequence(seed).spawn(count)
+[sample]``), the same at every grid point (common random numbers: every controller setting
+meets the same initial states), and independent of chunking, scheduling and resumption.
+:meth:`Sweep.run_spec` rebuilds any one run alone.
+
+Store (``--out DIR``)
+---------------------
+``manifest.json`` (the sweep's resolved definition and its hash), ``chunks/*.parquet`` (one
+small file per finished chunk: run ids, metrics and integrator counts), ``results/run-*.nc``
+(if ``save_results``), and at the end ``summary.parquet`` and ``summary.csv``: one row per run
+with its id, grid point, sample, seed, parameters, every metric (see
+:data:`encircle.metrics.METRIC_DOCS`) and the integrator's step counts, in run order.
+
+Every file is written to a temporary name and moved into place with ``os.replace`` (atomic
+on POSIX), and a chunk file is written only after its runs' result files, so a crash or
+``kill -9`` leaves only whole files. Re-running the same command skips the runs found in
+``chunks/`` and computes the rest; because runs do not depend on how they were chunked
+(the batched engine is bit-identical to single runs), the final table is identical to an
+uninterrupted run's. The manifest's hash covers the whole resolved definition (base
+scenario, overrides, grid, random spec, inlined recorded tracks, encircle's version): a
+store written by a different definition is refused, never mixed (``--overwrite`` discards
+it). A lock file keeps two processes from writing one store.
+
+Execution
+---------
+Locally (default) the chunks run one after another in this process, each through
+:func:`encircle.simulate_many` with ``parallel=True`` (numba ``prange`` over the chunk's
+runs on every core). With a Dask scheduler address, each chunk is one task submitted with
+``retries``; a worker that dies mid-task has its task rerun elsewhere by the scheduler.
+Inside Dask tasks the engine runs with ``parallel=False``: numba's default (workqueue)
+threading layer aborts the process if two threads enter a parallel kernel at once, which
+multi-threaded workers would do; parallelism then comes from the workers, and one worker
+process per core with one thread each (``dask worker ADDRESS --nworkers N --nthreads 1``)
+uses the machine fully (the serial kernel holds the GIL, so extra threads per worker add
+nothing). Serial and parallel kernels do identical arithmetic, so local and Dask results
+are identical bit for bit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
+                     _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
+                     draw_initial, is_sweep_data, parse_overrides, read_toml,
+                     resolve_scenario_dict, scenario_from_dict)
+
+__all__ = ["Sweep", "SweepError", "load_sweep", "run_sweep", "compute_chunk", "STAT_COLUMNS",
+           "FORMAT"]
+
+#: store format version (part of the definition hash)
+FORMAT = 1
+
+#: integrator counts kept per run, after the metrics
+STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited")
+
+_SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_threshold")
+_GRID_SECOND = {
+    "formation": ("delta", "angles", "offsets"),
+    "target": tuple(sorted({"kind", *itertools.chain(*_TARGET_KEYS.values())})),
+    "graph": ("R", "sigma"),
+    "controller": ("tau", "k1", "k2", "neighbour_accel", "sample_period"),
+    "uav": ("v_min", "v_max", "max_accel", "max_turn_rate"),
+    "observer": ("kind", "tau_o", "l1", "l2", "name", "initial_speed"),
+    "noise": ("position_std", "heading_std", "period", "seed"),
+    "integrator": _INTEGRATOR_KEYS,
+    "initial": _INITIAL_KEYS,
+}
+
+
+class SweepError(Exception):
+    """A sweep that cannot proceed (store conflict, lock, scheduler): one-line message."""
+
+
+# ---------------------------------------------------------------------------- definition
+def _set_path(d: dict, path: tuple, value):
+    for p in path[:-1]:
+        nxt = d.get(p)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            d[p] = nxt
+        d = nxt
+    d[path[-1]] = value
+
+
+def _grid_path(key: str) -> tuple:
+    return ("initial", "n") if key == "n" else tuple(key.split("."))
+
+
+def _point_dict(base: dict, grid, values) -> dict:
+    d = json.loads(json.dumps(base))  # cheap deep copy of a JSON-able dict
+    for (key, _), v in zip(grid, values):
+        path = _grid_path(key)
+        if path[0] in ("target", "observer") and len(path) == 1 and isinstance(v, dict) \
+                and isinstance(d.get(path[0]), dict):
+            d[path[0]] = deep_merge(d[path[0]], v)
+        else:
+            _set_path(d, path, json.loads(json.dumps(v)))
+    return d
+
+
+class _Plan:
+    """Builds any run of a definition; cached per process (Dask workers build it once)."""
+
+    def __init__(self, definition: dict):
+        self.d = definition
+        self.grid = [tuple(kv) for kv in definition["grid"]]
+        self.count = int(definition["count"])
+        self.shape = tuple(len(v) for _, v in self.grid)
+        self.n_points = int(np.prod(self.shape)) if self.grid else 1
+        self.n_runs = self.n_points * self.count
+        self._specs: dict[int, RunSpec] = {}
+        self._targets: dict[str, object] = {}
+
+    def point_values(self, p: int) -> tuple:
+        idx = np.unravel_index(p, self.shape) if self.grid else ()
+        return tuple(vals[i] for (_, vals), i in zip(self.grid, idx))
+
+    def point_spec(self, p: int, file="<sweep>") -> RunSpec:
+        spec = self._specs.get(p)
+        if spec is None:
+            data = _point_dict(self.d["scenario"], self.grid, self.point_values(p))
+            spec = scenario_from_dict(data, file=file, base_dir=".")
+            key = canonical_json(data.get("target", {}))
+            tgt = self._targets.setdefault(key, spec.scenario.target)
+            if tgt is not spec.scenario.target:  # share one target table across points
+                spec = dataclasses.replace(spec, scenario=spec.scenario.replace(target=tgt))
+            if len(self._specs) > 4096:
+                self._specs.clear()
+            self._specs[p] = spec
+        return spec
+
+    def sample_of(self, run: int) -> int:
+        s = run % self.count
+        spec0 = self.d["scenario"].get("initial")
+        if not self.d.get("random") and isinstance(spec0, dict):
+            s += int(spec0.get("sample", 0))  # a base with one fixed random draw
+        return s
+
+    def run_spec(self, run: int) -> RunSpec:
+        if not 0 <= run < self.n_runs:
+            raise IndexError(f"run {run} out of range 0..{self.n_runs - 1}")
+        p = run // self.count
+        spec = self.point_spec(p)
+        scen = spec.scenario
+        name = f"{self.d['name']} run {run}"
+        if spec.initial_spec is not None:
+            p0 = scen.target.sample(np.zeros(1))[0][0]
+            init = draw_initial(spec.initial_spec, p0, scen.uav, self.sample_of(run))
+            scen = scen.replace(initial=init, name=name)
+        else:
+            scen = scen.replace(name=name)
+        return dataclasses.replace(spec, scenario=scen, initial_spec=spec.initial_spec)
+
+
+_PLANS: dict[str, _Plan] = {}
+
+
+def _plan_for(definition: dict, key: str | None = None) -> _Plan:
+    key = key or _definition_hash(definition)
+    plan = _PLANS.get(key)
+    if plan is None:
+        if len(_PLANS) > 8:
+            _PLANS.clear()
+        plan = _PLANS[key] = _Plan(definition)
+    return plan
+
+
+def _definition_hash(definition: dict) -> str:
+    return hashlib.sha256(canonical_json(definition).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file.
+
+    Attributes
+    ----------
+    file : str
+    name : str
+    definition : dict
+        Everything that determines the runs' results, self-contained (JSON-able; recorded
+        tracks inlined): ``scenario`` (the base with the file's overrides and the random
+        table folded into ``initial``), ``grid`` (``[key, values]`` pairs in file order),
+        ``count``, ``random``, ``threshold``, ``name``, encircle's version, store format.
+    hash : str
+        SHA-256 of the canonical JSON of ``definition``: the store's identity.
+    chunk_size : int
+    save_results : bool
+    """
+
+    file: str
+    name: str
+    definition: dict
+    hash: str
+    chunk_size: int = 50
+    save_results: bool = False
+
+    @property
+    def _plan(self) -> _Plan:
+        return _plan_for(self.definition, self.hash)
+
+    @property
+    def n_runs(self) -> int:
+        return self._plan.n_runs
+
+    @property
+    def n_points(self) -> int:
+        return self._plan.n_points
+
+    @property
+    def count(self) -> int:
+        """Random draws per grid point (1 without random initial states)."""
+        return self._plan.count
+
+    @property
+    def grid_keys(self) -> list[str]:
+        return [k for k, _ in self._plan.grid]
+
+    def run_spec(self, run: int) -> RunSpec:
+        """Rebuild run ``run`` alone: its scenario and how to simulate it."""
+        return self._plan.run_spec(run)
+
+    def parameters(self):
+        """A DataFrame, one row per run in run order: ``run, point, [sample, seed], <grid
+        keys>, [n]`` (columns derived from the definition alone)."""
+        import pandas as pd
+
+        plan = self._plan
+        N, C = plan.n_runs, plan.count
+        runs = np.arange(N, dtype=np.int64)
+        cols = {"run": runs, "point": runs // C}
+        init = self.definition["scenario"].get("initial")
+        if isinstance(init, dict):
+            cols["sample"] = np.array([plan.sample_of(int(r)) for r in range(C)] * plan.n_points,
+                                      dtype=np.int64)
+            cols["seed"] = np.full(N, int(init.get("seed", 0)), dtype=np.int64)
+        for j, (key, vals) in enumerate(plan.grid):
+            col = _column(vals)
+            reps = int(np.prod(plan.shape[j + 1:])) * C
+            tiles = int(np.prod(plan.shape[:j]))
+            cols[key] = np.tile(np.repeat(col, reps), tiles)
+        if "n" not in cols and "initial.n" not in cols:
+            cols["n"] = np.array([plan.point_spec(p).scenario.n for p in range(plan.n_points)
+                                  for _ in range(C)], dtype=np.int64)
+        return pd.DataFrame(cols)
+
+    def describe(self) -> str:
+        grid = " x ".join(f"{len(v)} {k}" for k, v in self._plan.grid) or "1 point"
+        return (f"sweep {self.name!r}: {self.n_runs} runs = {grid} x {self.count} draw(s), "
+                f"chunks of {self.chunk_size}, hash {self.hash[:12]}")
+
+    def run(self, out, **kwargs) -> Path:
+        """:func:`run_sweep` on this sweep."""
+        return run_sweep(self, out, **kwargs)
+
+
+def _column(vals):
+    if all(isinstance(v, bool) for v in vals):
+        return np.array(vals, dtype=bool)
+    if all(_is_num(v) for v in vals):
+        if all(isinstance(v, int) for v in vals):
+            return np.array(vals, dtype=np.int64)
+        return np.array(vals, dtype=np.float64)
+    if all(isinstance(v, str) for v in vals):
+        return np.array(vals, dtype=object)
+    return np.array([canonical_json(v) for v in vals], dtype=object)
+
+
+def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
+    """Read and validate a sweep file (every grid point is built, so every value is checked).
+
+    ``overrides`` are ``KEY=VALUE`` strings applied to the file (``--set``); ``chunk_size``
+    and ``save_results`` override the ``[sweep]`` table.
+    """
+    path = Path(path)
+    file = str(path)
+    data = read_toml(path)
+    data = deep_merge(data, parse_overrides(overrides))
+    ctx = _Ctx(file)
+    if not is_sweep_data(data):
+        raise ConfigError(file, "is a scenario file, not a sweep (a sweep has a [sweep], [grid] "
+                          "or [random] table): use encircle run")
+    for k in data:
+        if k not in ("sweep", "scenario", "grid", "random"):
+            hint = " (scenario keys go under [scenario])" if k in SCENARIO_KEYS else ""
+            ctx.fail(k, f"unknown key {k}: allowed here: grid, random, scenario, sweep{hint}")
+    sw = data.get("sweep", {})
+    _keys(ctx, sw, _SWEEP_KEYS, "sweep")
+    name = _str(ctx, "sweep.name", sw.get("name", path.stem))
+    cs = chunk_size if chunk_size is not None else _int(ctx, "sweep.chunk_size", sw.get("chunk_size", 50))
+    if isinstance(cs, bool) or not isinstance(cs, int) or cs < 1:
+        ctx.range_error("sweep.chunk_size", cs, "an integer >= 1")
+    save = save_results if save_results is not None else sw.get("save_results", False)
+    if not isinstance(save, bool):
+        ctx.type_error("sweep.save_results", save, "true or false")
+    thr = _num(ctx, "sweep.convergence_threshold", sw.get("convergence_threshold", 1.0))
+    if not (thr > 0 and math.isfinite(thr)):
+        ctx.range_error("sweep.convergence_threshold", thr, "a finite number > 0")
+
+    # the base scenario: a file (validated on its own, errors name it), then [scenario] on top
+    base: dict = {}
+    if "base" in sw:
+        bname = _str(ctx, "sweep.base", sw["base"])
+        bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
+        if not bpath.is_file():
+            ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
+        bdata = read_toml(bpath)
+        if is_sweep_data(bdata):
+            ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
+        scenario_from_dict(bdata, file=str(bpath), base_dir=bpath.parent)
+        base = resolve_scenario_dict(bdata, str(bpath), bpath.parent)
+    over = data.get("scenario", {})
+    if not isinstance(over, dict):
+        ctx.type_error("scenario", over, "a table")
+    over = resolve_scenario_dict(over, file, path.parent, prefix="scenario.")
+    merged = deep_merge(base, over)
+    merged.setdefault("name", name)
+
+    count = 1
+    rnd = data.get("random")
+    if rnd is not None:
+        if not isinstance(rnd, dict):
+            ctx.type_error("random", rnd, "a table")
+        _keys(ctx, rnd, ("count",) + tuple(k for k in _INITIAL_KEYS if k != "sample"), "random")
+        if "count" not in rnd:
+            ctx.fail("random.count", "random.count is missing: how many random draws per grid point")
+        count = _int(ctx, "random.count", rnd["count"])
+        if count < 1:
+            ctx.range_error("random.count", count, "an integer >= 1")
+        init = {k: v for k, v in rnd.items() if k != "count"}
+        if "n" not in init:
+            old = merged.get("initial")
+            if isinstance(old, list):
+                init["n"] = len(old)
+            elif isinstance(old, dict) and "n" in old:
+                init["n"] = old["n"]
+            else:
+                ctx.fail("random.n", "random.n is missing (the base scenario gives no number of UAVs)")
+        merged["initial"] = init
+    # the whole base must build (errors name this file and the [scenario]/[random] keys)
+    if "initial" not in merged:
+        ctx.fail("scenario.initial", "scenario.initial is missing: give sweep.base, "
+                 "[scenario] initial states, or a [random] table")
+    _build(ctx, merged, "scenario.", rnd is not None)
+
+    grid_t = data.get("grid", {})
+    if not isinstance(grid_t, dict):
+        ctx.type_error("grid", grid_t, "a table of key = [values]")
+    grid = []
+    for key, vals in grid_t.items():
+        gkey = f'grid."{key}"' if "." in key else f"grid.{key}"
+        _check_grid_key(ctx, gkey, key, merged)
+        if isinstance(vals, dict) and set(vals) == {"linspace"}:
+            vals = _linspace(ctx, gkey, vals["linspace"])
+        if not isinstance(vals, list):
+            ctx.type_error(gkey, vals, "a list of values (or {linspace = [start, stop, num]})")
+        if len(vals) == 0:
+            ctx.fail(gkey, f"{gkey} = [] has no values: a grid key needs at least one")
+        for i, v in enumerate(vals):
+            try:
+                scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=file, base_dir=".")
+            except ConfigError as e:
+                raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {e.message}", gkey) from None
+        grid.append([key, vals])
+
+    definition = {"format": FORMAT, "encircle": __version__, "name": name, "scenario": merged,
+                  "grid": grid, "count": count, "random": rnd is not None, "threshold": thr}
+    definition = json.loads(canonical_json(definition))  # plain JSON types, fixed forever
+    sweep = Sweep(file=file, name=name, definition=definition, hash=_definition_hash(definition),
+                  chunk_size=cs, save_results=save)
+    plan = sweep._plan
+    for p in range(plan.n_points):  # every combination (interactions such as v_min < v_max)
+        try:
+            plan.point_spec(p, file=file)
+        except ConfigError as e:
+            vals = ", ".join(f"{k} = {_short(v)}" for (k, _), v in zip(plan.grid, plan.point_values(p)))
+            raise ConfigError(file, f"grid point {p} ({vals}): {e.message}") from None
+    return sweep
+
+
+def _short(v) -> str:
+    s = canonical_json(v) if isinstance(v, (dict, list)) else repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _linspace(ctx, key, a):
+    if not (isinstance(a, list) and len(a) == 3 and _is_num(a[0]) and _is_num(a[1])
+            and isinstance(a[2], int) and not isinstance(a[2], bool)):
+        ctx.type_error(key + ".linspace", a, "[start, stop, num] with an integer num")
+    if a[2] < 1:
+        ctx.fail(key, f"{key}.linspace = {a!r} has no points: num must be >= 1")
+    return [float(x) for x in np.linspace(a[0], a[1], a[2])]
+
+
+def _check_grid_key(ctx, gkey, key, merged):
+    path = _grid_path(key)
+    top = path[0]
+    if top not in SCENARIO_KEYS or len(path) > 2 or (len(path) == 2 and top not in _GRID_SECOND) \
+            or (len(path) == 2 and path[1] not in _GRID_SECOND[top]):
+        ctx.fail(gkey, f"unknown key {gkey}: a grid key is a scenario key path such as "
+                       "controller.tau, graph.R, uav.v_max, formation.delta, t_end, n")
+    if top == "initial" and len(path) == 2 and not isinstance(merged.get("initial"), dict):
+        ctx.fail(gkey, f"{gkey} needs random initial states (a [random] table, or an [initial] "
+                       "table in the base scenario): a list of initial rows has a fixed length")
+
+
+def _build(ctx, merged, prefix, from_random):
+    try:
+        scenario_from_dict(merged, file=ctx.file, base_dir=".", prefix=prefix)
+    except ConfigError as e:
+        msg = e.message
+        if from_random and e.key and e.key.startswith(prefix + "initial"):
+            # report [random] keys as the file spells them
+            msg = msg.replace(prefix + "initial.", "random.")
+        raise ConfigError(ctx.file, msg, e.key) from None
+
+
+# ---------------------------------------------------------------------------- execution
+def compute_chunk(definition: dict, runs, parallel: bool = False, keep_results: bool = False,
+                  key: str | None = None) -> dict:
+    """Simulate ``runs`` (ids) of a sweep definition in one batched engine call.
+
+    Returns ``{"run": int64 (k,), <metric>: float64 (k,) ..., "steps": ..., "results":
+    list of Result (scenario dropped) or None}``, rows in the order of ``runs``. Pure: the
+    values depend only on the definition and the run ids. This is the Dask task.
+    """
+    from .simulation import simulate_many
+
+    plan = _plan_for(definition, key)
+    runs = [int(r) for r in runs]
+    specs = [plan.run_spec(r) for r in runs]
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(specs):
+        groups.setdefault(canonical_json(s.simulate_kwargs()), []).append(i)
+    results = [None] * len(runs)
+    for idx in groups.values():
+        kw = specs[idx[0]].simulate_kwargs()
+        for i, r in zip(idx, simulate_many([specs[i].scenario for i in idx], parallel=parallel, **kw)):
+            results[i] = r
+    thr = float(definition["threshold"])
+    rows = [r.metrics(threshold=thr) for r in results]
+    out = {"run": np.array(runs, dtype=np.int64)}
+    for m in rows[0]:
+        out[m] = np.array([row[m] for row in rows], dtype=np.float64)
+    for s in STAT_COLUMNS:
+        dtype = bool if s == "limited" else np.int64
+        out[s] = np.array([r.integrator.get(s, 0) for r in results], dtype=dtype)
+    out["results"] = [dataclasses.replace(r, scenario=None) for r in results] if keep_results else None
+    return out
+
+
+def _fsync_replace(tmp: Path, final: Path):
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, final)
+
+
+def _atomic_write(final: Path, write):
+    """``write(tmp_path)`` then move into place: readers see the old file or the whole new one."""
+    tmp = final.with_name(f".tmp-{os.getpid()}-{final.name}")
+    try:
+        write(tmp)
+        _fsync_replace(tmp, final)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+class _Store:
+    def __init__(self, out: Path, sweep: Sweep):
+        self.out, self.sweep = out, sweep
+        self.chunks = out / "chunks"
+        self.results = out / "results"
+
+    def result_path(self, run: int) -> Path:
+        return self.results / f"run-{run:07d}.nc"
+
+    def open(self, overwrite: bool):
+        self.out.mkdir(parents=True, exist_ok=True)
+        man = self.out / "manifest.json"
+        if man.exists():
+            try:
+                old = json.loads(man.read_text()).get("hash")
+            except (OSError, ValueError):
+                old = None
+            if old != self.sweep.hash:
+                if not overwrite:
+                    raise SweepError(
+                        f"{self.out}: holds results of a different sweep definition (store "
+                        f"{str(old)[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
+                        "use another --out, or --overwrite to discard them")
+                self.clear()
+        elif overwrite:
+            self.clear()
+        self.chunks.mkdir(exist_ok=True)
+        if self.sweep.save_results:
+            self.results.mkdir(exist_ok=True)
+        for d in (self.out, self.chunks, self.results):
+            for t in d.glob(".tmp-*") if d.exists() else ():
+                t.unlink(missing_ok=True)  # leftovers of a killed writer
+        if not man.exists():
+            text = json.dumps({"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
+                               "file": self.sweep.file, "runs": self.sweep.n_runs,
+                               "definition": self.sweep.definition}, indent=1)
+            _atomic_write(man, lambda p: p.write_text(text))
+
+    def clear(self):
+        for d in (self.chunks, self.results):
+            shutil.rmtree(d, ignore_errors=True)
+        for f in ("manifest.json", "summary.parquet", "summary.csv"):
+            (self.out / f).unlink(missing_ok=True)
+
+    def done_runs(self) -> set[int]:
+        import pyarrow.parquet as pq
+
+        done: set[int] = set()
+        for f in sorted(self.chunks.glob("chunk-*.parquet")):
+            try:
+                done.update(pq.read_table(f, columns=["run"]).column("run").to_pylist())
+            except Exception:  # not ours or damaged by something else: redo its runs
+                f.unlink(missing_ok=True)
+        if self.sweep.save_results:
+            done = {r for r in done if self.result_path(r).exists()}
+        return done
+
+    def write_chunk(self, out: dict):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        runs = out["run"]
+        if out.get("results") is not None:
+            for r, res in zip(runs, out["results"]):
+                _atomic_write(self.result_path(int(r)), res.save)
+        table = pa.table({k: v for k, v in out.items() if k != "results"})
+        name = f"chunk-{int(runs[0]):07d}-{int(runs[-1]):07d}.parquet"
+        _atomic_write(self.chunks / name, lambda p: pq.write_table(table, p))
+
+    def summary(self):
+        import pandas as pd
+        import pyarrow.parquet as pq
+
+        frames = [pq.read_table(f).to_pandas() for f in sorted(self.chunks.glob("chunk-*.parquet"))]
+        df = pd.concat(frames, ignore_index=True) if frames else None
+        N = self.sweep.n_runs
+        if df is None or len(df) == 0:
+            raise SweepError(f"{self.out}: no finished runs")
+        df = df.drop_duplicates("run", keep="first").sort_values("run", kind="stable")
+        df = df.reset_index(drop=True)
+        if len(df) != N or not np.array_equal(df["run"].to_numpy(), np.arange(N)):
+            raise SweepError(f"{self.out}: {N - len(df)} of {N} runs are missing")
+        params = self.sweep.parameters()
+        table = pd.concat([params, df.drop(columns="run")], axis=1)
+        pq_path, csv_path = self.out / "summary.parquet", self.out / "summary.csv"
+        _atomic_write(pq_path, lambda p: table.to_parquet(p, engine="pyarrow", index=False))
+        _atomic_write(csv_path, lambda p: table.to_csv(p, index=False))
+        return table
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SweepError(f"{out}: another encircle sweep is writing to this store") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+class _Progress:
+    """Runs done, rate and ETA on stderr (rich); silent when disabled or not a TTY."""
+
+    def __init__(self, total: int, done: int, enabled: bool, label: str):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.bar = None
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                                       TimeElapsedColumn, TimeRemainingColumn)
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                                MofNCompleteColumn(), TextColumn("runs"),
+                                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                                TextColumn("ETA"), TimeRemainingColumn(),
+                                console=Console(stderr=True), transient=False)
+            self.task = self.bar.add_task(label, total=total, completed=done, rate="")
+            self.t0, self.n0, self.done = time.perf_counter(), done, done
+
+    def __enter__(self):
+        if self.bar:
+            self.bar.__enter__()
+        return self
+
+    def advance(self, k: int):
+        if self.bar:
+            self.done += k
+            rate = (self.done - self.n0) / max(time.perf_counter() - self.t0, 1e-9)
+            self.bar.update(self.task, advance=k, rate=f"{rate:,.0f} runs/s")
+
+    def __exit__(self, *exc):
+        if self.bar:
+            self.bar.__exit__(*exc)
+
+
+def run_sweep(sweep: Sweep, out, *, scheduler: str | None = None, client=None,
+              progress: bool = True, overwrite: bool = False, retries: int = 3,
+              on_chunk=None):
+    """Run (or resume) ``sweep`` into the store ``out``; returns the summary DataFrame.
+
+    Parameters
+    ----------
+    sweep : Sweep
+    out : path
+        Store directory (created). Runs already in it are skipped.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:8786``); default: in-process.
+    client : dask.distributed.Client, optional
+        An existing client instead of ``scheduler`` (not closed here).
+    progress : bool
+        Show a progress bar on stderr (only when stderr is a terminal).
+    overwrite : bool
+        Discard a store written by another definition (or this one) first.
+    retries : int
+        Dask retries of a failed chunk task.
+    on_chunk : callable, optional
+        ``on_chunk(n_done, n_total)`` after each chunk is stored (for tests and hooks).
+    """
+    out = Path(out)
+    with _locked(out):
+        store = _Store(out, sweep)
+        store.open(overwrite)
+        done = store.done_runs()
+        todo = [r for r in range(sweep.n_runs) if r not in done]
+        chunks = [todo[i:i + sweep.chunk_size] for i in range(0, len(todo), sweep.chunk_size)]
+        with _Progress(sweep.n_runs, len(done), progress, sweep.name) as bar:
+            n_done = len(done)
+
+            def stored(res):
+                nonlocal n_done
+                store.write_chunk(res)
+                n_done += len(res["run"])
+                bar.advance(len(res["run"]))
+                if on_chunk is not None:
+                    on_chunk(n_done, sweep.n_runs)
+
+            if chunks and (scheduler is not None or client is not None):
+                _run_dask(sweep, chunks, stored, scheduler, client, retries)
+            else:
+                for ids in chunks:
+                    stored(compute_chunk(sweep.definition, ids, parallel=True,
+                                         keep_results=sweep.save_results, key=sweep.hash))
+        return store.summary()
+
+
+def _run_dask(sweep, chunks, stored, scheduler, client, retries):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise SweepError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
+    own = client is None
+    if own:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: "
+                             f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    try:
+        defn = sweep.definition
+        futures = [client.submit(compute_chunk, defn, ids, False, sweep.save_results, sweep.hash,
+                                 key=f"encircle-{sweep.hash[:10]}-{ids[0]}-{ids[-1]}",
+                                 retries=retries, pure=False)
+                   for ids in chunks]
+        for fut in as_completed(futures):
+            stored(fut.result())
+            fut.release()
+    finally:
+        if own:
+            client.close()

@@ -1,0 +1,79 @@
+"""Result: shapes, the target as a named agent, NetCDF round trip, metrics by hand."""
+
+import numpy as np
+import pytest
+
+import encircle
+from encircle import Result, simulate
+from encircle.metrics import METRIC_DOCS, convergence_time
+
+
+@pytest.fixture(scope="module")
+def res():
+    return simulate(encircle.paper_scenario("B", -0.1), t_end=60.0, observer="fractional")
+
+
+def test_shapes_and_names(res):
+    T = res.t.size
+    assert res.positions.shape == (T, 5, 2) and res.speeds.shape == (T, 5) and res.headings.shape == (T, 5)
+    assert res.inputs.shape == (T, 4, 2) and res.lambda2.shape == (T,) and res.formation_error.shape == (T, 4)
+    assert res.speed_estimates.shape == (T, 4)
+    assert res.agent_names[-1] == "target" and res.agent_names[0] == "uav1"
+    np.testing.assert_allclose(res.t[:3], [0.0, 0.1, 0.2])
+    p_t = encircle.targets.PaperManeuver().sample(res.t)[0]
+    np.testing.assert_allclose(res.target_position, p_t)
+    err = np.linalg.norm(res.positions[:, :4] - res.positions[:, 4:] - res.offsets, axis=-1)
+    np.testing.assert_allclose(res.formation_error, err)
+
+
+def test_records_integrator_and_version(res):
+    info = res.integrator
+    assert info["method"] == "adaptive" and info["rtol"] == 1e-9 and info["version"] == encircle.__version__
+    assert info["steps"] > 0 and info["rhs_evaluations"] > info["steps"]
+
+
+def test_netcdf_round_trip(res, tmp_path):
+    path = tmp_path / "run.nc"
+    res.save(path)
+    back = Result.load(path)
+    for name in ("t", "positions", "speeds", "headings", "inputs", "lambda2", "formation_error",
+                 "speed_estimates", "offsets"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+    assert back.integrator == res.integrator and back.params == res.params
+    assert back.metrics() == res.metrics()
+    ds = res.to_xarray()
+    assert ds["position"].dims == ("time", "agent", "xy") and list(ds["agent"].values)[-1] == "target"
+
+
+def test_dataframe(res):
+    df = res.to_dataframe()
+    assert len(df) == res.t.size * 5
+    row = df[(df.agent == "uav2") & (df.time == res.t[7])].iloc[0]
+    assert row.x == res.positions[7, 1, 0] and row.dv == res.inputs[7, 1, 0]
+
+
+def test_metrics_by_hand(res):
+    m = res.metrics()
+    assert set(m) == set(METRIC_DOCS)
+    assert m["peak_dv"] == np.abs(res.inputs[..., 0]).max()
+    assert m["lambda2_min"] == res.lambda2.min()
+    acc = res.accelerations
+    assert m["effort"] == pytest.approx(np.trapezoid(np.linalg.norm(acc, axis=-1).sum(1), res.t))
+    e = res.formation_error.max(axis=1)
+    tc = m["convergence_time"]
+    assert np.all(e[res.t >= tc] < 1.0) and e[res.t < tc][-1] >= 1.0
+
+
+def test_accelerations_are_M_u():
+    r = simulate(encircle.paper_scenario("A", 0.0), t_end=5.0, t_sample=0.01)
+    # p'' by differencing the sampled velocity
+    vel = r.speeds[:, :4, None] * np.stack([np.cos(r.headings[:, :4]), np.sin(r.headings[:, :4])], -1)
+    fd = (vel[2:] - vel[:-2]) / 0.02
+    np.testing.assert_allclose(fd[50:-50], r.accelerations[1:-1][50:-50], atol=0.2)
+
+
+def test_convergence_time_rules():
+    t = np.arange(6.0)
+    assert convergence_time(t, np.array([5, 3, 0.5, 2, 0.1, 0.1])[:, None]) == 4.0
+    assert convergence_time(t, np.array([0.5] * 6)[:, None]) == 0.0
+    assert np.isnan(convergence_time(t, np.array([5, 3, 0.5, 2, 0.1, 1.5])[:, None]))
