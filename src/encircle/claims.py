@@ -38,6 +38,8 @@ __all__ = [
     "Claim",
     "CLAIMS",
     "RULE",
+    "rule_text",
+    "metric_doc",
     "MetricComparison",
     "Verdict",
     "run_label",
@@ -96,13 +98,19 @@ CLAIMS = (
           "of tau > 0", ("convergence_time",), "higher", ("time_on_bound",)),
 )
 
-#: the decision rule, in words (printed in claims.md and the report)
-RULE = ("Per initial set, compare the mean of each deciding metric over tau in {-0.2, -0.1} "
-        "(tau < 0) with its mean over tau in {0.1, 0.2} (tau > 0). The claim holds in a set "
-        "when the tau < 0 mean is better than the tau > 0 mean in the claimed direction by "
-        "at least {margin:.0%} of the tau > 0 mean, for every deciding metric; it holds when "
-        "it holds in both sets. tau = 0 is shown but does not decide. 'all pairs' says "
-        "whether every tau < 0 run beats every tau > 0 run (a stricter reading, not deciding).")
+def rule_text(margin=0.05) -> str:
+    """The decision rule of :func:`evaluate`, in words (printed in claims.md and the report)."""
+    return ("Per initial set, compare the mean of each deciding metric over tau in "
+            "{-0.2, -0.1} (tau < 0) with its mean over tau in {0.1, 0.2} (tau > 0). The claim "
+            "holds in a set when the tau < 0 mean is better than the tau > 0 mean, in the "
+            f"claimed direction, by at least {margin:.0%} of the tau > 0 mean, for every "
+            "deciding metric; the claim holds when it holds in both sets. tau = 0 is shown "
+            "but does not decide. 'All pairs' says whether every tau < 0 run beats every "
+            "tau > 0 run (a stricter reading, shown, not deciding).")
+
+
+#: the decision rule with the default margin
+RULE = rule_text()
 
 
 @dataclass(frozen=True)

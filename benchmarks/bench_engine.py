@@ -1,0 +1,96 @@
+"""W1: the paper's ten runs (sets A and B x five tau, 150 s, sampled every 0.1 s), three ways,
+measured in one run on this machine, with each way's accuracy against a tight reference.
+
+    python benchmarks/bench_engine.py [--quick]
+
+Prints a table of wall times, ratios and worst position errors, then the time of a fresh
+process's first ``simulate``. ``--quick`` times the numpy RK4 baseline over 15 s (scaled).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import encircle
+from encircle.engine.methods import Adaptive
+from encircle.reference import ReferenceModel
+
+T_END = 150.0
+
+
+def best_of(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def fresh_process_first_simulate() -> tuple[float, float]:
+    code = ("import time; t0 = time.perf_counter(); import encircle; t1 = time.perf_counter(); "
+            "encircle.simulate(encircle.paper_scenario('A', -0.1)); t2 = time.perf_counter(); "
+            "print(t1 - t0, t2 - t1)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    imp, first = map(float, out.stdout.split())
+    return imp, first
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="time the numpy RK4 loop over 15 s only")
+    args = ap.parse_args(argv)
+    scen = encircle.paper_scenarios()
+    ts = np.round(np.arange(0.0, T_END + 1e-9, 0.1), 10)
+
+    print("W1: 10 paper runs x 150 s, output every 0.1 s")
+    ref = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(rtol=1e-12, atol=1e-12, h_min=1e-9,
+                                                                     max_steps=5_000_000))
+    ref_pos = np.stack([r.positions[:, :4] for r in ref])
+
+    encircle.simulate_many(scen, t_end=T_END)  # load the compiled kernels
+    t_enc, res = best_of(lambda: encircle.simulate_many(scen, t_end=T_END), 5)
+    err_enc = np.abs(np.stack([r.positions[:, :4] for r in res]) - ref_pos).max()
+    t_ser, _ = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, parallel=False), 3)
+
+    # numpy per-agent loop, fixed RK4 dt = 0.01: one run (set A, tau = -0.1), scaled by ten
+    m = ReferenceModel(encircle.paper_scenario("A", -0.1))
+    horizon = 15.0 if args.quick else T_END
+    t0 = time.perf_counter()
+    Y = m.rk4(horizon, dt=0.01, t_sample=ts[ts <= horizon + 1e-9])
+    t_np = (time.perf_counter() - t0) * (T_END / horizon) * 10
+    err_np = np.abs(Y[:, :, :2] - ref_pos[1, : Y.shape[0]]).max()
+
+    # scipy solve_ivp RK45 rtol = atol = 1e-6 on the numpy right-hand side, all ten runs
+    t0 = time.perf_counter()
+    err_sp = 0.0
+    for k, s in enumerate(scen):
+        Ys = ReferenceModel(s).solve_ivp(T_END, rtol=1e-6, atol=1e-6, t_sample=ts)
+        err_sp = max(err_sp, np.abs(Ys[:, :, :2] - ref_pos[k]).max())
+    t_sp = time.perf_counter() - t0
+
+    info = res[0].integrator
+    rows = [
+        (f"encircle ({info['method']}, rtol=atol={info['rtol']:g}), 2 cores", t_enc, err_enc),
+        ("encircle, same, one core", t_ser, err_enc),
+        (f"numpy per-agent loop, RK4 dt=0.01 ({'15 s' if args.quick else '1 run'} scaled)", t_np, err_np),
+        ("scipy solve_ivp RK45 rtol=atol=1e-6, numpy rhs", t_sp, err_sp),
+    ]
+    print(f"{'way':62s} {'seconds':>9s} {'x encircle':>11s} {'max |dp| (m)':>13s}")
+    for name, t, e in rows:
+        print(f"{name:62s} {t:9.3f} {t / t_enc:11.1f} {e:13.2e}")
+    print(f"targets: encircle <= 0.25 s warm ({'met' if t_enc <= 0.25 else 'MISSED'}); "
+          f">= 20x faster than solve_ivp ({t_sp / t_enc:.0f}x: {'met' if t_sp / t_enc >= 20 else 'MISSED'}); "
+          f"positions within 1e-4 m of the reference ({'met' if err_enc <= 1e-4 else 'MISSED'})")
+    imp, first = fresh_process_first_simulate()
+    print(f"fresh process: import encircle {imp:.2f} s, first simulate {first:.2f} s "
+          f"(target < 2 s: {'met' if imp + first < 2 else 'MISSED'})")
+
+
+if __name__ == "__main__":
+    main()
