@@ -39,6 +39,16 @@ _P = np.array([
 
 
 @njit(cache=True)
+def _work(n):
+    """Work arrays of one run: inputs, accelerations, control memory (previous
+    accelerations, held inputs), connectivity flags, weights, the solve's matrix, consensus
+    terms and kinematics cache, the target's state."""
+    return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
+            np.zeros(n + 1, dtype=np.int64), np.ones(n, dtype=np.int64), np.zeros((n + 1, n + 1)),
+            np.zeros((n, n)), np.zeros((n, 6)), np.zeros(6))
+
+
+@njit(cache=True)
 def _f(t, y, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted, W, G, c, tgt, dy):
     """Right-hand side at ``(t, y)``; leaves the applied inputs in ``u`` and, under
     continuous control, the connectivity flags in ``rooted``."""
@@ -127,16 +137,7 @@ def run_rk4(y0, par, offsets, ttab, noise, dt, t_end, t_sample, out_y, out_u, ev
     yp = np.empty_like(y)
     fp = np.empty_like(y)
     ys = np.empty_like(y)
-    u = np.zeros((n, 2))
-    acc = np.zeros((n, 2))
-    acc_mem = np.zeros((n, 2))
-    u_hold = np.zeros((n, 2))
-    rooted = np.zeros(n + 1, dtype=np.int64)
-    prev_rooted = np.ones(n, dtype=np.int64)
-    W = np.zeros((n + 1, n + 1))
-    G = np.zeros((n, n))
-    c = np.zeros((n, 6))
-    tgt = np.zeros(6)
+    u, acc, acc_mem, u_hold, rooted, prev_rooted, W, G, c, tgt = _work(n)
     T = t_sample.shape[0]
     n_steps = int(np.ceil(t_end / dt - 1e-9))
     next_sample = 0.0
@@ -301,16 +302,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
     ynew = np.empty_like(y)
     err = np.empty_like(y)
     ys = np.empty_like(y)
-    u = np.zeros((n, 2))
-    acc = np.zeros((n, 2))
-    acc_mem = np.zeros((n, 2))
-    u_hold = np.zeros((n, 2))
-    rooted = np.zeros(n + 1, dtype=np.int64)
-    prev_rooted = np.ones(n, dtype=np.int64)
-    W = np.zeros((n + 1, n + 1))
-    G = np.zeros((n, n))
-    c = np.zeros((n, 6))
-    tgt = np.zeros(6)
+    u, acc, acc_mem, u_hold, rooted, prev_rooted, W, G, c, tgt = _work(n)
     T = t_sample.shape[0]
     Ts = par[TS]
     t = 0.0

@@ -8,25 +8,13 @@ All arrays are one run's: ``y: (n, NSTATE)``; ``par: (NPAR,)``; ``offsets: (n, 2
 import numpy as np
 from numba import njit
 
+from ..analysis import sig_scalar as sig  # sign(x)|x|^a: a plain power of x < 0 is NaN
 from ..dynamics import saturate_input
 from ..graph import edge_weight
 from ..observers import observer_correction
 from .layout import (A1, A2, K1, K2, L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT,
                      MODE_PREVIOUS, NOISE_PERIOD, OBS, OTAU, PHI, RANGE, SIGMA, TAB_H,
                      V, VH, VMAX, VMIN, X, Y, ZH)
-
-
-@njit(cache=True, inline="always")
-def sig(x, a):
-    """Signed power ``sign(x)|x|^a`` (``eqn:controllerCJ``); a plain power of a negative
-    number would be NaN."""
-    if a == 1.0:
-        return x
-    if x > 0.0:
-        return x ** a
-    if x < 0.0:
-        return -((-x) ** a)
-    return 0.0
 
 
 @njit(cache=True)
