@@ -14,7 +14,8 @@ from numba import njit, prange
 from .layout import (MAX_EVENTS, MODE, MODE_PREVIOUS, NSTAT, OBS, PHI, ST_FORCED,
                      ST_LIMITED, ST_REJECTED, ST_RHS, ST_STEPS, TS, V, VH, VMAX, VMIN, X, Y,
                      ZH)
-from .rhs import control_law, derivatives, held_input, kinematics, observer_rhs
+from .rhs import (control_law, derivatives, held_input, hermite_basis, kinematics,
+                  observer_rhs)
 
 # Dormand-Prince 5(4) tableau (Dormand & Prince 1980; the same as scipy's RK45)
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
@@ -161,13 +162,7 @@ def run_rk4(y0, par, offsets, ttab, noise, dt, t_end, t_sample, out_y, out_u, ev
                 ys[:, :] = y
             else:
                 h = t - t_prev
-                th = (ts - t_prev) / h
-                th2 = th * th
-                th3 = th2 * th
-                h00 = 2 * th3 - 3 * th2 + 1
-                h10 = th3 - 2 * th2 + th
-                h01 = -2 * th3 + 3 * th2
-                h11 = th3 - th2
+                h00, h10, h01, h11 = hermite_basis((ts - t_prev) / h)
                 for i in range(n):
                     for q in range(S):
                         ys[i, q] = (h00 * yp[i, q] + h10 * h * fp[i, q]

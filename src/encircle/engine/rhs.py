@@ -17,6 +17,14 @@ from .layout import (A1, A2, K1, K2, L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT,
                      V, VH, VMAX, VMIN, X, Y, ZH)
 
 
+@njit(cache=True, inline="always")
+def hermite_basis(th):
+    """Cubic Hermite basis ``(h00, h10, h01, h11)`` at ``th`` in [0, 1]."""
+    th2 = th * th
+    th3 = th2 * th
+    return 2.0 * th3 - 3.0 * th2 + 1.0, th3 - 2.0 * th2 + th, -2.0 * th3 + 3.0 * th2, th3 - th2
+
+
 @njit(cache=True)
 def target_at(t, ttab, h, out):
     """Target ``[px, py, vx, vy, ax, ay]`` at time ``t`` into ``out (6,)``: cubic Hermite for
@@ -29,12 +37,7 @@ def target_at(t, ttab, h, out):
     elif k > K - 2:
         k = K - 2
     th = s - k
-    th2 = th * th
-    th3 = th2 * th
-    h00 = 2.0 * th3 - 3.0 * th2 + 1.0
-    h10 = th3 - 2.0 * th2 + th
-    h01 = -2.0 * th3 + 3.0 * th2
-    h11 = th3 - th2
+    h00, h10, h01, h11 = hermite_basis(th)
     for d in range(2):
         out[d] = (h00 * ttab[k, d] + h10 * h * ttab[k, 2 + d]
                   + h01 * ttab[k + 1, d] + h11 * h * ttab[k + 1, 2 + d])
