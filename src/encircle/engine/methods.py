@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
+
 from ..errors import ValidationError, check_int, check_real
 from . import integrators as _it
 
@@ -38,7 +40,8 @@ class RK4:
 
     def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ev, nev, st):
         f = _it.batch_rk4_parallel if parallel else _it.batch_rk4_serial
-        f(y0, par, off, ttab, tidx, noise, nidx, self.dt, t_end, ts, oy, ou, ev, nev, st)
+        with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
+            f(y0, par, off, ttab, tidx, noise, nidx, self.dt, t_end, ts, oy, ou, ev, nev, st)
 
 
 @dataclass(frozen=True)
@@ -78,8 +81,9 @@ class Adaptive:
 
     def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ev, nev, st):
         f = _it.batch_dopri_parallel if parallel else _it.batch_dopri_serial
-        f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol, self.h0, self.h_min,
-          self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ev, nev, st)
+        with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
+            f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol, self.h0, self.h_min,
+              self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ev, nev, st)
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}
