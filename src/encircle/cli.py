@@ -52,8 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                               formatter_class=_FMT)
 
     sets = dict(action="append", default=[], metavar="KEY=VALUE",
-                help="override a key of FILE (TOML key and value), e.g. --set t_end=20 "
-                     "or --set controller.tau=-0.2; repeatable")
+                help="override a key of FILE (a TOML key and value), e.g. --set t_end=20 "
+                     "in a scenario file, --set scenario.t_end=20 or --set random.count=10 in "
+                     "a sweep file; repeatable")
 
     r = add("run", "Simulate one scenario file: write result.nc (NetCDF), metrics.json and the "
                    "standard plots.",
@@ -72,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("file", metavar="FILE", help="sweep file (TOML)")
     s.add_argument("--out", metavar="DIR", help="store directory (default: out/<FILE stem>)")
     s.add_argument("--scheduler", metavar="ADDRESS",
-                   help="Dask distributed scheduler address (default: run in this process)")
+                   help="Dask distributed scheduler address (default: this machine's cores)")
+    s.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core; 1: this process)")
     s.add_argument("--chunk-size", type=int, metavar="K", help="runs per chunk (overrides the file)")
     s.add_argument("--save-results", action="store_true", default=None,
                    help="also write every run's full result to DIR/results/")
@@ -201,7 +204,10 @@ def cmd_sweep(args) -> int:
     sw = load_sweep(args.file, args.overrides, chunk_size=args.chunk_size,
                     save_results=args.save_results)
     out = Path(args.out) if args.out else _default_out(args.file)
-    table = run_sweep(sw, out, scheduler=args.scheduler, progress=not args.quiet,
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"encircle sweep: --workers {args.workers} must be >= 1")
+    table = run_sweep(sw, out, scheduler=args.scheduler, workers=args.workers,
+                      progress=not args.quiet,
                       overwrite=args.overwrite)
     if not args.quiet:
         print(f"{sw.name}: {len(table)} runs -> {out / 'summary.parquet'}, {out / 'summary.csv'}")
@@ -209,20 +215,25 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .config import is_sweep_data, load_scenario, read_toml
+    from .config import ConfigError, is_sweep_data, load_scenario, read_toml
     from .sweep import load_sweep
 
-    for f in args.files:
-        if is_sweep_data(read_toml(f)):
-            sw = load_sweep(f, args.overrides)
-            print(f"{f}: ok ({sw.describe()})")
-        else:
-            spec = load_scenario(f, args.overrides)
-            s = spec.scenario
-            print(f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
-                  f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
-                  f"{spec.method} integrator)")
-    return 0
+    bad = 0
+    for f in args.files:  # every file is checked; each problem is one line on stderr
+        try:
+            if is_sweep_data(read_toml(f)):
+                sw = load_sweep(f, args.overrides)
+                print(f"{f}: ok ({sw.describe()})")
+            else:
+                spec = load_scenario(f, args.overrides)
+                s = spec.scenario
+                print(f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
+                      f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
+                      f"{spec.method} integrator)")
+        except ConfigError as e:
+            print(_one_line(e), file=sys.stderr)
+            bad += 1
+    return 2 if bad else 0
 
 
 def cmd_reproduce(args) -> int:

@@ -245,6 +245,12 @@ class _Ctx:
 
 
 def _show_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"  # as TOML spells it
+    if isinstance(v, np.ndarray) and v.size <= 6:
+        v = v.tolist()
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_show_value(x)}" for k, x in v.items()) + "}"
     if isinstance(v, (list, tuple)) and len(v) > 6:
         return f"[... {len(v)} items]"
     if isinstance(v, float) and v.is_integer() and abs(v) < 1e16:
@@ -373,9 +379,12 @@ def _dist(ctx, key, v, allow_normal=True):
     if not isinstance(v, dict) or len(v) != 1:
         ctx.type_error(key, v, "a number, [lo, hi], {uniform = [lo, hi]} or {normal = [mean, std]}")
     (kind, args), = v.items()
-    if kind not in ("uniform", "normal") or (kind == "normal" and not allow_normal):
-        ctx.unknown(f"{key}.{kind}", ["uniform", "normal"] if allow_normal else ["uniform"])
-    a = _vec(ctx, f"{key}.{kind}" if isinstance(v, dict) and kind == "normal" else key, args, 2)
+    if kind not in ("uniform", "normal"):
+        ctx.unknown(f"{key}.{kind}", ["normal", "uniform"])
+    if kind == "normal" and not allow_normal:
+        ctx.range_error(key, v, "a number or a uniform range [lo, hi] (speeds stay within "
+                                "[uav.v_min, uav.v_max])")
+    a = _vec(ctx, key if kind == "uniform" else f"{key}.normal", args, 2)
     if not np.all(np.isfinite(a)):
         ctx.range_error(key, list(args), "finite")
     if kind == "uniform" and not a[0] <= a[1]:
@@ -449,6 +458,8 @@ def _target(ctx, d, base_dir):
             if "points" not in d:
                 ctx.fail("target.points", "target.points is missing: waypoints need points = [[x, y], ...]")
             pts = _mat(ctx, "target.points", d["points"], 2)
+            if pts.shape[0] < 2:
+                ctx.range_error("target.points", d["points"], "at least 2 waypoints [[x, y], ...]")
             if "times" in d:
                 if "speed" in d:
                     ctx.range_error("target.speed", d["speed"], "omitted when target.times is given")

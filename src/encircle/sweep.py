@@ -21,6 +21,7 @@ Sweep file
     [grid]                          # dotted scenario key path -> list of values
     "controller.tau" = [-0.2, -0.1, 0.0, 0.1, 0.2]
     "graph.R" = [250.0, 300.0]      # every combination runs (last key varies fastest)
+    # "graph.sigma" = {linspace = [5.0, 15.0, 3]}   # = [5.0, 10.0, 15.0]
 
     [random]                        # random initial states: count draws per grid point
     count = 100
@@ -30,7 +31,8 @@ Sweep file
     v = [5.0, 10.0]                 # UAVs
     # phi defaults to uniform on [-pi, pi)
 
-Grid keys are the key paths of a scenario file: ``controller.tau``, ``controller.k2``,
+Grid keys (quoted or not: ``controller.tau = [...]`` and ``"controller.tau" = [...]`` are
+the same) are the key paths of a scenario file: ``controller.tau``, ``controller.k2``,
 ``graph.R``, ``graph.sigma``, ``uav.v_max``, ``formation.delta``, ``target.speed``,
 ``observer``, ``t_end``, ``integrator.rtol``, ``initial.v``, ... A value may be a table
 (e.g. ``"target" = [{kind = "paper"}, {kind = "circle", radius = 200.0}]``).
@@ -68,17 +70,24 @@ it). A lock file keeps two processes from writing one store.
 
 Execution
 ---------
-Locally (default) the chunks run one after another in this process, each through
-:func:`encircle.simulate_many` with ``parallel=True`` (numba ``prange`` over the chunk's
-runs on every core). With a Dask scheduler address, each chunk is one task submitted with
-``retries``; a worker that dies mid-task has its task rerun elsewhere by the scheduler.
-Inside Dask tasks the engine runs with ``parallel=False``: numba's default (workqueue)
-threading layer aborts the process if two threads enter a parallel kernel at once, which
-multi-threaded workers would do; parallelism then comes from the workers, and one worker
-process per core with one thread each (``dask worker ADDRESS --nworkers N --nthreads 1``)
-uses the machine fully (the serial kernel holds the GIL, so extra threads per worker add
-nothing). Serial and parallel kernels do identical arithmetic, so local and Dask results
-are identical bit for bit.
+Locally (default), with several chunks, a pool of worker processes (one per available core,
+``--workers N``; started by ``fork`` on Linux) runs whole chunks, each through
+:func:`encircle.simulate_many` with ``parallel=False``. Processes rather than numba's
+``prange`` threads, because a run's post-processing after the compiled loop (outputs,
+``lambda_2``, metrics: numpy and Python, single-threaded) costs about as much as the loop
+itself, and processes put every core on both. With one worker or one chunk the chunks run
+in this process with ``parallel=True`` (numba ``prange`` over the chunk's runs).
+
+With a Dask scheduler address, each chunk is one task submitted with ``retries``; a worker
+that dies mid-task has its task rerun elsewhere by the scheduler. Inside Dask tasks the
+engine runs with ``parallel=False``: numba's default (workqueue) threading layer aborts the
+process if two threads enter a parallel kernel at once, which multi-threaded workers would
+do; parallelism comes from the workers instead. Use one worker process per core with one
+thread each (``dask worker ADDRESS --nworkers N --nthreads 1``): the serial kernel holds the
+GIL, so extra threads per worker add nothing.
+
+Serial and parallel kernels do identical arithmetic and runs are independent, so results
+are identical bit for bit whichever way they ran: in-process, local pool or Dask.
 """
 
 from __future__ import annotations
@@ -289,19 +298,18 @@ class Sweep:
         N, C = plan.n_runs, plan.count
         runs = np.arange(N, dtype=np.int64)
         cols = {"run": runs, "point": runs // C}
-        init = self.definition["scenario"].get("initial")
-        if isinstance(init, dict):
+        specs = [plan.point_spec(p) for p in range(plan.n_points)]
+        if specs[0].initial_spec is not None:  # random initial states (at every point)
             cols["sample"] = np.array([plan.sample_of(int(r)) for r in range(C)] * plan.n_points,
                                       dtype=np.int64)
-            cols["seed"] = np.full(N, int(init.get("seed", 0)), dtype=np.int64)
+            cols["seed"] = np.repeat([s.initial_spec.seed for s in specs], C).astype(np.int64)
         for j, (key, vals) in enumerate(plan.grid):
             col = _column(vals)
             reps = int(np.prod(plan.shape[j + 1:])) * C
             tiles = int(np.prod(plan.shape[:j]))
             cols[key] = np.tile(np.repeat(col, reps), tiles)
         if "n" not in cols and "initial.n" not in cols:
-            cols["n"] = np.array([plan.point_spec(p).scenario.n for p in range(plan.n_points)
-                                  for _ in range(C)], dtype=np.int64)
+            cols["n"] = np.repeat([s.scenario.n for s in specs], C).astype(np.int64)
         return pd.DataFrame(cols)
 
     def describe(self) -> str:
@@ -309,8 +317,8 @@ class Sweep:
         return (f"sweep {self.name!r}: {self.n_runs} runs = {grid} x {self.count} draw(s), "
                 f"chunks of {self.chunk_size}, hash {self.hash[:12]}")
 
-    def run(self, out, **kwargs) -> Path:
-        """:func:`run_sweep` on this sweep."""
+    def run(self, out, **kwargs):
+        """:func:`run_sweep` on this sweep; returns the summary DataFrame."""
         return run_sweep(self, out, **kwargs)
 
 
@@ -407,7 +415,7 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     if not isinstance(grid_t, dict):
         ctx.type_error("grid", grid_t, "a table of key = [values]")
     grid = []
-    for key, vals in grid_t.items():
+    for key, vals in _flatten_grid(grid_t):
         gkey = f'grid."{key}"' if "." in key else f"grid.{key}"
         _check_grid_key(ctx, gkey, key, merged)
         if isinstance(vals, dict) and set(vals) == {"linspace"}:
@@ -420,7 +428,8 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
             try:
                 scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=file, base_dir=".")
             except ConfigError as e:
-                raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {e.message}", gkey) from None
+                msg = _as_written(e, "", rnd is not None)
+                raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
         grid.append([key, vals])
 
     definition = {"format": FORMAT, "encircle": __version__, "name": name, "scenario": merged,
@@ -434,8 +443,19 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
             plan.point_spec(p, file=file)
         except ConfigError as e:
             vals = ", ".join(f"{k} = {_short(v)}" for (k, _), v in zip(plan.grid, plan.point_values(p)))
-            raise ConfigError(file, f"grid point {p} ({vals}): {e.message}") from None
+            raise ConfigError(file, f"grid point {p} ({vals}): {_as_written(e, '', rnd is not None)}") from None
     return sweep
+
+
+def _flatten_grid(table: dict, prefix: str = ""):
+    """``controller.tau = [...]`` written unquoted is a nested TOML table: flatten it back to
+    dotted keys, in file order (a grid value is a list, never a table, except linspace)."""
+    for k, v in table.items():
+        key = prefix + k
+        if isinstance(v, dict) and set(v) != {"linspace"}:
+            yield from _flatten_grid(v, key + ".")
+        else:
+            yield key, v
 
 
 def _short(v) -> str:
@@ -464,15 +484,19 @@ def _check_grid_key(ctx, gkey, key, merged):
                        "table in the base scenario): a list of initial rows has a fixed length")
 
 
+def _as_written(e: ConfigError, prefix: str, from_random: bool) -> str:
+    """The message of ``e`` with [random] keys spelled as in the sweep file."""
+    msg = e.message
+    if from_random and e.key and e.key.startswith(prefix + "initial."):
+        msg = msg.replace(prefix + "initial.", "random.")
+    return msg
+
+
 def _build(ctx, merged, prefix, from_random):
     try:
         scenario_from_dict(merged, file=ctx.file, base_dir=".", prefix=prefix)
     except ConfigError as e:
-        msg = e.message
-        if from_random and e.key and e.key.startswith(prefix + "initial"):
-            # report [random] keys as the file spells them
-            msg = msg.replace(prefix + "initial.", "random.")
-        raise ConfigError(ctx.file, msg, e.key) from None
+        raise ConfigError(ctx.file, _as_written(e, prefix, from_random), e.key) from None
 
 
 # ---------------------------------------------------------------------------- execution
@@ -538,20 +562,18 @@ class _Store:
     def open(self, overwrite: bool):
         self.out.mkdir(parents=True, exist_ok=True)
         man = self.out / "manifest.json"
-        if man.exists():
+        if overwrite:
+            self.clear()
+        elif man.exists():
             try:
                 old = json.loads(man.read_text()).get("hash")
             except (OSError, ValueError):
                 old = None
             if old != self.sweep.hash:
-                if not overwrite:
-                    raise SweepError(
-                        f"{self.out}: holds results of a different sweep definition (store "
-                        f"{str(old)[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
-                        "use another --out, or --overwrite to discard them")
-                self.clear()
-        elif overwrite:
-            self.clear()
+                raise SweepError(
+                    f"{self.out}: holds results of a different sweep definition (store "
+                    f"{str(old)[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
+                    "use another --out, or --overwrite to discard them")
         self.chunks.mkdir(exist_ok=True)
         if self.sweep.save_results:
             self.results.mkdir(exist_ok=True)
@@ -668,8 +690,8 @@ class _Progress:
 
 
 def run_sweep(sweep: Sweep, out, *, scheduler: str | None = None, client=None,
-              progress: bool = True, overwrite: bool = False, retries: int = 3,
-              on_chunk=None):
+              workers: int | None = None, progress: bool = True, overwrite: bool = False,
+              retries: int = 3, connect_timeout: float = 10.0, on_chunk=None):
     """Run (or resume) ``sweep`` into the store ``out``; returns the summary DataFrame.
 
     Parameters
@@ -678,46 +700,106 @@ def run_sweep(sweep: Sweep, out, *, scheduler: str | None = None, client=None,
     out : path
         Store directory (created). Runs already in it are skipped.
     scheduler : str, optional
-        Address of a Dask distributed scheduler (``tcp://host:8786``); default: in-process.
+        Address of a Dask distributed scheduler (``tcp://host:8786``); default: this machine.
     client : dask.distributed.Client, optional
         An existing client instead of ``scheduler`` (not closed here).
+    workers : int, optional
+        Local execution only: worker processes (default: one per available core). ``1``
+        runs in this process with the parallel kernel (numba ``prange`` over a chunk's runs).
     progress : bool
         Show a progress bar on stderr (only when stderr is a terminal).
     overwrite : bool
-        Discard a store written by another definition (or this one) first.
+        Discard what the store holds (also a store of another definition) first.
     retries : int
         Dask retries of a failed chunk task.
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
     on_chunk : callable, optional
         ``on_chunk(n_done, n_total)`` after each chunk is stored (for tests and hooks).
     """
     out = Path(out)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise SweepError(f"workers = {workers!r} is out of range: must be an integer >= 1")
     with _locked(out):
         store = _Store(out, sweep)
         store.open(overwrite)
         done = store.done_runs()
         todo = [r for r in range(sweep.n_runs) if r not in done]
         chunks = [todo[i:i + sweep.chunk_size] for i in range(0, len(todo), sweep.chunk_size)]
-        with _Progress(sweep.n_runs, len(done), progress, sweep.name) as bar:
-            n_done = len(done)
+        n_done = len(done)
 
-            def stored(res):
-                nonlocal n_done
-                store.write_chunk(res)
-                n_done += len(res["run"])
-                bar.advance(len(res["run"]))
-                if on_chunk is not None:
-                    on_chunk(n_done, sweep.n_runs)
+        def stored(res, bar):
+            nonlocal n_done
+            store.write_chunk(res)
+            n_done += len(res["run"])
+            bar.advance(len(res["run"]))
+            if on_chunk is not None:
+                on_chunk(n_done, sweep.n_runs)
 
-            if chunks and (scheduler is not None or client is not None):
-                _run_dask(sweep, chunks, stored, scheduler, client, retries)
-            else:
-                for ids in chunks:
-                    stored(compute_chunk(sweep.definition, ids, parallel=True,
-                                         keep_results=sweep.save_results, key=sweep.hash))
+        if chunks and (scheduler is not None or client is not None):
+            _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_done,
+                      connect_timeout)
+        elif chunks:
+            _run_local(sweep, chunks, stored, workers, progress, n_done)
         return store.summary()
 
 
-def _run_dask(sweep, chunks, stored, scheduler, client, retries):
+def _available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _worker_init():
+    """Local worker processes: die with the parent (a killed sweep leaves no orphans) and
+    leave Ctrl-C to the parent."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(Exception):
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+
+
+def _run_local(sweep, chunks, stored, workers, progress, n_done):
+    """Chunks on this machine. Several chunks and cores: a pool of worker processes, each
+    running whole chunks with the serial kernel, so the per-run post-processing (outputs,
+    lambda_2, metrics: Python and numpy) runs on every core too. One worker (or one
+    chunk): this process, with the parallel kernel."""
+    nw = workers if workers is not None else _available_cores()
+    nw = min(nw, len(chunks))
+    args = (sweep.definition,)
+    if nw <= 1:
+        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+            for ids in chunks:
+                stored(compute_chunk(*args, ids, True, sweep.save_results, sweep.hash), bar)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    # fork: the workers inherit the loaded modules and the built plan (no re-import); they
+    # run only the serial kernel, so numba's threading layer is never used in a child.
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    pool = ProcessPoolExecutor(max_workers=nw, mp_context=ctx, initializer=_worker_init)
+    try:
+        # submit (and so fork) before the progress bar starts its refresh thread
+        futs = [pool.submit(compute_chunk, *args, ids, False, sweep.save_results, sweep.hash)
+                for ids in chunks]
+        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+            for fut in as_completed(futs):
+                stored(fut.result(), bar)
+    except BrokenProcessPool:
+        raise SweepError("a local worker process died (out of memory?); finished chunks are "
+                         "kept: rerun the same command to resume") from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_done, timeout):
     try:
         from dask.distributed import Client, as_completed
     except ImportError:  # pragma: no cover - a declared dependency
@@ -725,7 +807,7 @@ def _run_dask(sweep, chunks, stored, scheduler, client, retries):
     own = client is None
     if own:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout=f"{float(timeout)}s")
         except (OSError, TimeoutError, ValueError) as e:
             raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: "
                              f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
@@ -735,9 +817,10 @@ def _run_dask(sweep, chunks, stored, scheduler, client, retries):
                                  key=f"encircle-{sweep.hash[:10]}-{ids[0]}-{ids[-1]}",
                                  retries=retries, pure=False)
                    for ids in chunks]
-        for fut in as_completed(futures):
-            stored(fut.result())
-            fut.release()
+        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+            for fut in as_completed(futures):
+                stored(fut.result(), bar)
+                fut.release()
     finally:
         if own:
             client.close()
