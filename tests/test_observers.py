@@ -71,7 +71,7 @@ def test_kernel_matches_numpy(obs):
 def test_observer_validation(kwargs, field):
     with pytest.raises(ValidationError, match=field) as info:
         Observer(**kwargs)
-    assert info.value.field == field
+    assert info.value.field == "observer." + field
 
 
 @pytest.mark.parametrize("spec", ["quadratic", "Linear", 3, 0.0, ("linear",)])

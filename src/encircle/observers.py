@@ -75,9 +75,9 @@ class Observer:
     name: str = field(default="")
 
     def __post_init__(self):
-        tau_o = check_real("tau_o", self.tau_o, gt=-0.5, le=0.0)
-        l1 = check_real("l1", self.l1, gt=0.0)
-        l2 = check_real("l2", self.l2, gt=0.0)
+        tau_o = check_real("observer.tau_o", self.tau_o, gt=-0.5, le=0.0)
+        l1 = check_real("observer.l1", self.l1, gt=0.0)
+        l2 = check_real("observer.l2", self.l2, gt=0.0)
         if not isinstance(self.name, str):
             raise ValidationError("name", self.name, "a string")
         name = self.name

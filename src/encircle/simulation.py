@@ -53,7 +53,7 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt
         Horizon in seconds, ``> 0``.
     method : {"adaptive", "rk4"} or an integrator object
         ``"adaptive"``: Dormand-Prince 5(4) with dense output (default, ``rtol = atol =
-        1e-7``); ``"rk4"``: fixed step ``dt`` (default 0.01 s).
+        1e-9``); ``"rk4"``: fixed step ``dt`` (default 0.01 s).
     dt, rtol, atol : float, optional
         Step (rk4) or tolerances (adaptive).
     t_sample : float or array, optional
