@@ -108,6 +108,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .engine import fingerprint
 from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
@@ -432,7 +433,8 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
                 raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
         grid.append([key, vals])
 
-    definition = {"format": FORMAT, "encircle": __version__, "name": name, "scenario": merged,
+    definition = {"format": FORMAT, "encircle": __version__, "engine": fingerprint(),
+                  "name": name, "scenario": merged,
                   "grid": grid, "count": count, "random": rnd is not None, "threshold": thr}
     definition = json.loads(canonical_json(definition))  # plain JSON types, fixed forever
     sweep = Sweep(file=file, name=name, definition=definition, hash=_definition_hash(definition),

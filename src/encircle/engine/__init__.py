@@ -5,7 +5,27 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["evaluate_rhs"]
+__all__ = ["evaluate_rhs", "fingerprint"]
+
+# the modules whose code decides a run's numbers
+_NUMERIC_MODULES = ("engine/layout.py", "engine/rhs.py", "engine/integrators.py",
+                    "engine/methods.py", "simulation.py", "analysis.py", "dynamics.py",
+                    "graph.py", "observers.py", "control.py", "targets.py", "sensing.py",
+                    "result.py", "metrics.py")
+
+
+def fingerprint() -> str:
+    """A hash of the code that computes results, so stored results can be matched to it
+    (a resumed sweep refuses a store written by other code)."""
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for name in _NUMERIC_MODULES:
+        h.update(name.encode())
+        h.update((root / name).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def evaluate_rhs(scenario, t: float, states, tab_h: float = 0.01):
