@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .engine import fingerprint
 from .engine import layout as L
 from .engine.methods import make_method
 from .errors import ValidationError, check_array, check_real
@@ -164,7 +165,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
     meth.run(bool(parallel) and R > 1, y0, par, off, ttab, tidx, noise, nidx, t_end, ts,
              out_y, out_u, events, n_events, stats)
-    settings = meth.settings()
+    settings = dict(meth.settings(), engine=fingerprint())
     out = []
     for r, s in enumerate(group):
         info = dict(settings)

@@ -3,6 +3,8 @@ points are :func:`encircle.simulate` and :func:`encircle.simulate_many`."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["evaluate_rhs", "fingerprint"]
@@ -14,6 +16,7 @@ _NUMERIC_MODULES = ("engine/layout.py", "engine/rhs.py", "engine/integrators.py"
                     "result.py", "metrics.py")
 
 
+@functools.lru_cache(maxsize=1)
 def fingerprint() -> str:
     """A hash of the code that computes results, so stored results can be matched to it
     (a resumed sweep refuses a store written by other code)."""
