@@ -88,14 +88,15 @@ CLAIMS = (
           "dynamics", ("smoothness",), "lower"),
     Claim(2, "less control effort",
           "tau < 0 requires low control effort to accomplish the formation task",
-          ("effort",), "lower", ("peak_dv", "peak_dphi", "effort_dv", "effort_dphi")),
+          ("effort",), "lower", ("peak_dv", "peak_dphi", "effort_dv", "effort_dphi",
+                                 "time_on_bound")),
     Claim(3, "less stiff lambda_2(t)",
           "tau < 0 reduces the stiffness of the rises and valleys in the time-varying "
           "connectivity profile", ("lambda2_tv", "lambda2_max_rate"), "lower",
           ("lambda2_min",)),
     Claim(4, "slower convergence",
           "the only disadvantage of tau < 0 is a comparatively slower convergence than that "
-          "of tau > 0", ("convergence_time",), "higher", ("time_on_bound",)),
+          "of tau > 0", ("convergence_time",), "higher"),
 )
 
 def rule_text(margin=0.05) -> str:
@@ -391,8 +392,9 @@ def _md_table(header, rows) -> str:
 
 
 def table_markdown(table, digits=4) -> str:
-    """The metrics table as a Markdown table."""
-    cols = list(table.columns)
+    """The metrics table as a Markdown table (columns that are NaN for every run, such as
+    the observer metrics of runs without an observer, are left out)."""
+    cols = [c for c in table.columns if not (table[c].dtype.kind == "f" and table[c].isna().all())]
     rows = []
     for _, r in table.iterrows():
         rows.append([_fmt(r[c], digits) if isinstance(r[c], (float, np.floating)) else r[c]
@@ -405,8 +407,9 @@ def verdicts_markdown(verdicts, digits=4) -> str:
     rows = []
     for v in verdicts:
         for c in v.deciding:
-            rows.append([f"{v.number}. {v.claim.short}", f"**{v.text}**" if c is v.deciding[0]
-                         else "", c.set, f"{c.metric} ({'lower' if c.direction == 'lower' else 'higher'})",
+            first = c is v.deciding[0]
+            rows.append([f"{v.number}. {v.claim.short}" if first else "",
+                         f"**{v.text}**" if first else "", c.set, f"{c.metric} ({'lower' if c.direction == 'lower' else 'higher'})",
                          _fmt(c.neg_mean, digits), _fmt(c.pos_mean, digits),
                          _pct(c.relative_difference), "yes" if c.holds else "no",
                          "yes" if c.all_pairs else "no"])
@@ -434,16 +437,17 @@ def residual_markdown(rows, digits=3) -> str:
     for s, tau, d in rows:
         body.append([s, f"{tau:+g}", _fmt(d["ratio_median"], digits), _fmt(d["ratio_p95"], digits),
                      _fmt(d["ratio_max"], digits), _fmt(d["t_ratio_max"], 3),
-                     _pct(d["frac_above"]) if np.isfinite(d["frac_above"]) else "n/a",
+                     f"{d['frac_above']:.0%}" if np.isfinite(d["frac_above"]) else "n/a",
                      _fmt(d["inv_norm_min"], digits), _fmt(d["inv_norm_max"], digits),
                      "yes" if d["paper_bound_holds"] else "no"])
     return _md_table(head, body)
 
 
 def claims_csv_frame(table, verdicts):
-    """``claims.csv``: the metrics rows (``kind = "run"``) then one row per claim
-    (``kind = "verdict"``) with ``claim``, ``verdict``, the deciding means per set and the
-    evidence in words."""
+    """``claims.csv``: the metrics rows (``kind = "run"``: ``set``, ``tau`` and every metric of
+    :meth:`Result.metrics`), then one row per claim (``kind = "verdict"``): ``claim``,
+    ``verdict`` ("holds" / "does not hold"), ``deciding_metrics``, ``direction_for_tau_lt_0``,
+    ``margin``, ``holds_in_<set>`` and ``evidence`` (the deciding means in words)."""
     import pandas as pd
 
     runs = table.copy()
@@ -452,11 +456,10 @@ def claims_csv_frame(table, verdicts):
     for v in verdicts:
         row = {"kind": "verdict", "claim": f"{v.number}: {v.claim.short}", "verdict": v.text,
                "deciding_metrics": " & ".join(v.claim.deciding),
-               "direction_for_tau_lt_0": v.claim.direction, "margin": v.margin,
-               "evidence": v.evidence()}
-        for c in v.deciding:
-            row[f"{c.set}:{c.metric}:mean_tau_lt_0"] = c.neg_mean
-            row[f"{c.set}:{c.metric}:mean_tau_gt_0"] = c.pos_mean
+               "direction_for_tau_lt_0": v.claim.direction, "margin": v.margin}
+        for s in dict.fromkeys(c.set for c in v.deciding):
+            row[f"holds_in_{s}"] = v.holds_in(s)
+        row["evidence"] = v.evidence()
         rows.append(row)
     ver = pd.DataFrame(rows)
     return pd.concat([runs, ver], ignore_index=True, sort=False)

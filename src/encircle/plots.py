@@ -27,6 +27,9 @@ Figure kinds (numbering of the paper, NOTES.md):
 :func:`fig_claims`         the claims' metrics against ``tau``
 =========================  ===========================================================
 
+Every figure function also takes ``label=None``, a prefix for its title (the report passes
+``"Figure 4"`` and so on, so that a PNG names its figure when seen on its own).
+
 :func:`plot_run` writes the standard per-run plots of one Result (used by ``encircle run``).
 """
 
@@ -119,7 +122,7 @@ STYLE = {
     "legend.frameon": False,
     "figure.dpi": 100,
     "pdf.fonttype": 42,
-    "axes.formatter.use_mathtext": True,
+    "axes.formatter.use_mathtext": False,
 }
 
 
@@ -140,7 +143,7 @@ def tau_color(tau: float) -> str:
 
 def tau_label(tau: float) -> str:
     """``'τ = -0.2'`` with a true minus sign."""
-    return r"$\tau$ = " + f"{tau:+g}".replace("+0", "0").replace("-", "\u2212").lstrip("+")
+    return "τ = " + f"{tau:+g}".replace("+0", "0").replace("-", "\u2212").lstrip("+")
 
 
 def _styled(fn):
@@ -151,12 +154,69 @@ def _styled(fn):
     return wrapper
 
 
+_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+_SUBSCRIPT = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _pow10_label(x, pos=None) -> str:
+    """Tick label ``10ⁿ`` (or ``−10ⁿ``, ``0``) in plain text: powers of ten only.
+
+    Plain unicode instead of the default mathtext labels: parsing mathtext for every tick
+    of every log axis was a third of the time spent saving the report's figures."""
+    if x == 0:
+        return "0"
+    e = math.log10(abs(x))
+    if abs(e - round(e)) > 1e-9:
+        return ""
+    sign = "\u2212" if x < 0 else ""
+    return f"{sign}10{str(int(round(e))).translate(_SUPERSCRIPT)}"
+
+
+def _plain_label(x, pos=None) -> str:
+    """Tick label ``300``, ``2000`` ... for log axes spanning about a decade."""
+    if x <= 0:
+        return ""
+    lead = x / 10 ** math.floor(math.log10(x) + 1e-12)
+    return f"{x:g}" if any(abs(lead - d) < 1e-6 for d in (1, 2, 3, 5)) else ""
+
+
+def _log_ticks(ax, which="y", plain=False):
+    """Plain-text tick labels on the log or symlog ``which`` axis of ``ax``: powers of ten
+    (``plain=False``) or plain numbers at 1, 2, 3, 5 x 10^k (``plain=True``, for short
+    ranges)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    axis = ax.yaxis if which == "y" else ax.xaxis
+    if plain:
+        axis.set_major_formatter(FuncFormatter(_plain_label))
+        axis.set_minor_formatter(FuncFormatter(_plain_label))
+    else:
+        axis.set_major_formatter(FuncFormatter(_pow10_label))
+        axis.set_minor_formatter(NullFormatter())
+
+
 def _figure(figsize, layout="constrained") -> Figure:
     return Figure(figsize=figsize, layout=layout)
 
 
+def _suptitle(fig, label, text, **kw):
+    """Figure title, prefixed with ``label`` (e.g. ``"Figure 4"``) when given."""
+    fig.suptitle(f"{label}: {text}" if label else text, **kw)
+
+
 def _panel_title(ax, letter, text):
     ax.set_title(f"({letter}) {text}", loc="left")
+
+
+def _run_name(result) -> str:
+    """``'set A, τ = −0.1'`` for the paper's run names (``'A tau=-0.1'``), else the name."""
+    import re
+
+    name = str(result.params.get("name", ""))
+    m = re.match(r"^\s*([A-Za-z0-9_]+)\s+tau\s*=", name)
+    if m and "tau" in result.params:
+        return f"set {m.group(1)}, " + tau_label(result.params["tau"])
+    return name
 
 
 def _velocities(result):
@@ -217,15 +277,16 @@ def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None):
     for i in range(result.n):
         ax_dv.plot(t, result.inputs[:, i, 0], color=uav_color(i), lw=1.0, label=f"UAV {i + 1}")
         ax_dphi.plot(t, result.inputs[:, i, 1], color=uav_color(i), lw=1.0)
-    ax_dv.set_ylabel(r"$\dot v$ (m/s$^2$)")
-    ax_dphi.set_ylabel(r"$\dot\phi$ (rad/s)")
+    ax_dv.set_ylabel("v′ (m/s²)")
+    ax_dphi.set_ylabel("φ′ (rad/s)")
     ax_dphi.set_xlabel("t (s)")
     t_hi = t[-1] if t_max is None else t_max
     units = ("m/s²", "rad/s")
-    names = (r"$|\dot v|$", r"$|\dot\phi|$")
+    names = ("|v′|", "|φ′|")
     for k, ax in enumerate((ax_dv, ax_dphi)):
         if symlog:
             ax.set_yscale("symlog", linthresh=1.0 if k == 0 else 0.1, linscale=0.6)
+            _log_ticks(ax)
         if ylims is not None:
             ax.set_ylim(*ylims[k])
         # peaks often sit at t = 0 (the initial error); start the axis a little before
@@ -234,7 +295,7 @@ def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None):
         j, i = np.unravel_index(np.argmax(np.abs(u)), u.shape)
         ax.plot(t[j], u[j, i], "v" if u[j, i] > 0 else "^", color=uav_color(i), ms=5,
                 zorder=6, clip_on=False)
-        ax.annotate(f"peak {names[k]} = {abs(u[j, i]):.3g} {units[k]} (UAV {i + 1}, "
+        ax.annotate(f"peak {names[k]} = {abs(u[j, i]):.4g} {units[k]} (UAV {i + 1}, "
                     f"t = {t[j]:.1f} s)", xy=(0.99, 0.04 if u[j, i] > 0 else 0.96),
                     xycoords="axes fraction", ha="right", va="bottom" if u[j, i] > 0 else "top",
                     fontsize=7.2, color="0.25")
@@ -259,14 +320,14 @@ def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None):
         h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))
         ax_phi.plot(t, h, color=uav_color(i), lw=1.0)
     if vmin is not None and vmax is not None:
-        pad = 0.06 * (vmax - vmin)
+        pad = 0.1 * (vmax - vmin)
         ax_v.set_ylim(vmin - pad, vmax + pad)
-        ax_v.text(1.0, vmax, r"$v_{max}$ ", transform=ax_v.get_yaxis_transform(),
+        ax_v.text(1.0, vmax, "vₘₐₓ ", transform=ax_v.get_yaxis_transform(),
                   ha="right", va="bottom", fontsize=7, color="0.35")
-        ax_v.text(1.0, vmin, r"$v_{min}$ ", transform=ax_v.get_yaxis_transform(),
+        ax_v.text(1.0, vmin, "vₘᵢₙ ", transform=ax_v.get_yaxis_transform(),
                   ha="right", va="top", fontsize=7, color="0.35")
     ax_v.set_ylabel("v (m/s)")
-    ax_phi.set_ylabel(r"$\phi$ (rad, mod $2\pi$)")
+    ax_phi.set_ylabel("φ (rad, mod 2π)")
     ax_phi.set_xlabel("t (s)")
     for ax in (ax_v, ax_phi):
         ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
@@ -283,10 +344,12 @@ def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
     for i in range(result.n):
         e = np.where(err[:, i] >= floor, err[:, i], np.nan) if log else err[:, i]
         ax.plot(t, e, color=uav_color(i), lw=1.1, label=f"UAV {i + 1}")
-    if log and np.any(err < floor):
-        ax.text(0.99, 0.015, f"a line ends where the error is below {floor:g} m "
-                "(finite-time convergence reaches 0)", transform=ax.transAxes, ha="right",
-                va="bottom", fontsize=7, color="0.35")
+    if log and np.all(err[-1] < floor):
+        note = f"lines end where the error falls below {floor:g} m"
+        if result.params.get("tau", 0.0) < 0:
+            note += " (finite-time convergence: it reaches 0)"
+        ax.text(0.99, 0.015, note, transform=ax.transAxes, ha="right", va="bottom",
+                fontsize=7, color="0.35")
     ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
     from .metrics import convergence_time  # noqa: PLC0415
 
@@ -297,10 +360,11 @@ def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
                     xytext=(6, 8), textcoords="offset points", fontsize=7.5, color="0.25")
     if log:
         ax.set_yscale("log")
+        _log_ticks(ax)
         ax.set_ylim(floor * 0.5, max(float(err.max()) * 2.0, 10 * threshold))
     ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$|p_i - p_t - P_i|$ (m)")
+    ax.set_ylabel("|pᵢ − pₜ − Pᵢ| (m)")
 
 
 def plot_lambda2(ax, results, *, labels=None, colors=None, reference=None, t_max=None,
@@ -316,11 +380,11 @@ def plot_lambda2(ax, results, *, labels=None, colors=None, reference=None, t_max
         ax.plot(r.t, r.lambda2, color=c, label=lab, **{"lw": 1.4, **kw})
     if reference is not None:
         ax.axhline(reference, color=TARGET_COLOR, lw=0.9, ls=(0, (5, 3)),
-                   label=rf"final square, $\lambda_2$ = {reference:.4f}")
+                   label=f"final square, λ₂ = {reference:.4f}")
     if results:
         ax.set_xlim(results[0].t[0], results[0].t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$\lambda_2$ (algebraic connectivity)")
+    ax.set_ylabel("λ₂ (algebraic connectivity)")
     ax.set_ylim(bottom=0)
 
 
@@ -334,7 +398,7 @@ def plot_speed_estimates(ax, result, *, t_max=None):
         ax.plot(t, result.speed_estimates[:, i], color=uav_color(i), lw=1.2, ls=(0, (3, 2)))
     ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"v, $\hat v$ (m/s)")
+    ax.set_ylabel("v, v̂ (m/s)")
 
 
 # --------------------------------------------------------------------------------------
@@ -356,7 +420,8 @@ def _links(ax, pos, R, sigma, zorder=1):
 
 
 @_styled
-def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None) -> Figure:
+def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None,
+                 label=None) -> Figure:
     """Fig. 1: the UAVs, the target and the communication links at a few instants.
 
     Each panel is centred on the target: trails since the start, headings as arrows,
@@ -411,18 +476,18 @@ def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None
         lam = result.lambda2[j]
         nlinks = int((W > 0).sum() // 2)
         _panel_title(ax, "abcdefgh"[k], f"t = {result.t[j]:.0f} s: {nlinks} links, "
-                                        rf"$\lambda_2$ = {lam:.3f}")
+                                        f"λ₂ = {lam:.3f}")
     handles = [Line2D([], [], ls="", marker="o", color=uav_color(i), ms=7) for i in range(n)]
     handles += [Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=10),
                 Line2D([], [], ls="", marker="s", mfc="none", mec="0.45", ms=8),
                 Line2D([], [], color="#5E81AC", lw=2.0),
                 Line2D([], [], color="0.55", lw=0.8, ls=(0, (4, 3)))]
     labels = [f"UAV {i + 1}" for i in range(n)] + [
-        "target", r"desired slot $p_t + P_i$", r"link (width $\propto a_{ij}$)",
-        rf"radius $\delta$ = {delta:g} m"]
+        "target", "desired slot pₜ + Pᵢ", "link (width ∝ aᵢⱼ)",
+        f"radius δ = {delta:g} m"]
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 8))
-    fig.suptitle(title or f"Target-centric formation ({result.params.get('name', '')}, "
-                          f"R = {R:g} m, $\\sigma$ = {sigma:g})")
+    _suptitle(fig, label, title or f"Target-centric formation ({_run_name(result)}, "
+                          f"R = {R:g} m, σ = {sigma:g})")
     return fig
 
 
@@ -449,49 +514,48 @@ def _geometry_panel(ax, angles, delta, title, warn=None):
         stack = seen.get(key, 0)
         seen[key] = stack + 1
         u = off[i] / delta
-        pos = off[i] + u * 0.24 * delta + np.array([0.0, -0.13 * delta * stack])
-        ha = "left" if u[0] > 0.3 else "right" if u[0] < -0.3 else "center"
-        ax.text(*pos, rf"UAV {i + 1}: $\psi_{i + 1}$ = {np.degrees(angles[i]):.0f}°",
-                fontsize=8, color=col, ha=ha, va="center", zorder=6,
+        pos = off[i] + u * (0.34 + 0.3 * stack) * delta    # a shared slot: stack outwards
+        ax.text(*pos, f"UAV {i + 1}\n" + f"ψ{str(i + 1).translate(_SUBSCRIPT)} = {np.degrees(angles[i]):.0f}°",
+                fontsize=8, color=col, ha="center", va="center", zorder=6, linespacing=1.15,
                 bbox=dict(fc="white", ec="none", alpha=0.8, pad=0.5))
     # psi_1 from the x axis and the spacing between neighbours 1 and 2
     r1, r2 = 0.28 * delta, 0.46 * delta
     a1 = np.degrees(angles[0]) % 360
     ax.add_patch(Arc((0, 0), 2 * r1, 2 * r1, theta1=0.0, theta2=a1, color=uav_color(0), lw=1.0))
     m1 = np.radians(a1 / 2)
-    ax.text(1.12 * r1 * np.cos(m1), 1.12 * r1 * np.sin(m1), r"$\psi_1$", fontsize=8.5,
+    ax.text(1.12 * r1 * np.cos(m1), 1.12 * r1 * np.sin(m1), "ψ₁", fontsize=8.5,
             color=uav_color(0), ha="left", va="bottom")
     if n > 1:
         a2 = np.degrees(angles[1]) % 360
         lo, hi = (a1, a2) if a2 >= a1 else (a1, a2 + 360)
         ax.add_patch(Arc((0, 0), 2 * r2, 2 * r2, theta1=lo, theta2=hi, color="0.35", lw=0.9))
         m2 = np.radians(0.5 * (lo + hi))
-        ax.text(1.1 * r2 * np.cos(m2), 1.1 * r2 * np.sin(m2),
-                rf"$\psi_2 - \psi_1$ = {hi - lo:.0f}°", fontsize=8, color="0.25",
+        ax.text(1.2 * r2 * np.cos(m2), 1.2 * r2 * np.sin(m2),
+                f"ψ₂ − ψ₁ = {hi - lo:.0f}°", fontsize=8, color="0.25",
                 ha="right" if np.cos(m2) < 0 else "left", va="bottom")
     ax.plot(0, 0, "*", color=TARGET_COLOR, ms=15, zorder=6, mec="white", mew=0.6)
-    ax.text(0.06 * delta, -0.1 * delta, "target $p_t$", fontsize=8, va="top")
+    ax.text(-0.07 * delta, -0.07 * delta, "target pₜ", fontsize=8, ha="right", va="top")
     # delta along an empty direction (half a spacing below the x axis)
     ad = -np.pi / n
     tip = delta * np.array([np.cos(ad), np.sin(ad)])
     ax.annotate("", xy=tip, xytext=(0, 0),
                 arrowprops=dict(arrowstyle="<->", color="0.3", lw=0.8, shrinkA=0, shrinkB=0))
-    ax.text(*(0.55 * tip), rf"  $\delta$ = {delta:g} m", fontsize=8, color="0.2",
+    ax.text(*(0.55 * tip), f"  δ = {delta:g} m", fontsize=8, color="0.2",
             ha="left", va="top")
     if warn:
         ax.text(0.5, 0.015, warn, transform=ax.transAxes, ha="center", va="bottom",
                 fontsize=8, color="#C0262D")
-    lim = 1.6 * delta
+    lim = 1.8 * delta
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
-    ax.set_xlabel(r"$x - x_t$ (m)")
-    ax.set_ylabel(r"$y - y_t$ (m)")
+    ax.set_xlabel("x − xₜ (m)")
+    ax.set_ylabel("y − yₜ (m)")
     ax.set_title(title, loc="left")
 
 
 @_styled
-def fig_formation(n=4, delta=100.0, *, angles=None, printed=True) -> Figure:
+def fig_formation(n=4, delta=100.0, *, angles=None, printed=True, label=None) -> Figure:
     """Fig. 2: desired target-centric formation, ``P_i = delta [cos psi_i, sin psi_i]``.
 
     Panel (a) is the project's reading ``psi_i = 2 pi i / n`` (NOTES decision 1) or the
@@ -508,7 +572,7 @@ def fig_formation(n=4, delta=100.0, *, angles=None, printed=True) -> Figure:
         _geometry_panel(axes[1], pa, delta,
                         r"(b) as printed: $\psi_i = 2\pi i/3$ (alternative, not used)",
                         warn="UAV 4 gets UAV 1's slot (480° = 120°): no valid formation")
-    fig.suptitle(f"Desired formation of {n} UAVs around the target (eqn:obj): "
+    _suptitle(fig, label, f"Desired formation of {n} UAVs around the target (eqn:obj): "
                  r"$P_i = \delta\,[\cos\psi_i, \sin\psi_i]$")
     return fig
 
@@ -518,7 +582,7 @@ def fig_formation(n=4, delta=100.0, *, angles=None, printed=True) -> Figure:
 # --------------------------------------------------------------------------------------
 
 @_styled
-def fig_1d_convergence(ds) -> Figure:
+def fig_1d_convergence(ds, *, label=None) -> Figure:
     """Fig. 3: states of ``eqn:SysDyn1D`` from ``(1, -1)`` for ``tau in [-0.4, 0.4] \\ {0}``.
 
     Parameters
@@ -546,7 +610,7 @@ def fig_1d_convergence(ds) -> Figure:
     axes[0].legend(ncols=2, fontsize=7.2, loc="upper right")
     _panel_title(axes[0], "a", rf"$x_1$; $k_1$ = {k1:g}, $k_2 = k_1 + 1 + \tau$")
     _panel_title(axes[1], "b", r"$x_2 = \dot x_1$")
-    for ax, lab in zip(axes[:2], (r"$x_1$", r"$x_2$")):
+    for ax, lab in zip(axes[:2], ("x₁", "x₂")):
         ax.set_xlabel("t (s)")
         ax.set_ylabel(lab)
         ax.set_xlim(t[0], t[-1])
@@ -560,14 +624,14 @@ def fig_1d_convergence(ds) -> Figure:
             label=r"closed form $(1 - 0.4t)^{5/2}$")
     ts = float(ds.attrs.get("ex_settling_time", 2.5))
     ax.axvline(ts, color="0.5", lw=0.7, ls="--")
-    ax.annotate(f"closed form reaches 0\nat t = {ts:g} s", xy=(ts, 0.55), xytext=(5, 0),
+    ax.annotate(f"closed form reaches 0\nat t = {ts:g} s", xy=(ts, 0.3), xytext=(5, 0),
                 textcoords="offset points", fontsize=7.5, color="0.3")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$x_1$")
+    ax.set_ylabel("x₁")
     ax.set_xlim(te[0], te[-1])
-    ax.legend(fontsize=7.2, loc="lower left")
-    _panel_title(ax, "c", r"worked example, $\tau$ = −0.4: both gain readings")
-    fig.suptitle(r"Influence of $\tau$ on the convergence of the 1-D system (eqn:SysDyn1D) "
+    ax.legend(fontsize=7.2, loc="upper right")
+    _panel_title(ax, "c", "example τ = −0.4: two gain readings")
+    _suptitle(fig, label, r"Influence of $\tau$ on the convergence of the 1-D system (eqn:SysDyn1D) "
                  r"from $(x_1, x_2) = (1, -1)$; RK4, dt = " + f"{ds.attrs.get('dt', 1e-3):g} s")
     return fig
 
@@ -577,7 +641,7 @@ def fig_1d_convergence(ds) -> Figure:
 # --------------------------------------------------------------------------------------
 
 @_styled
-def fig_observer_example(examples, threshold=1e-3) -> Figure:
+def fig_observer_example(examples, threshold=1e-3, *, label=None) -> Figure:
     """Fig. 4: linear vs fractional observer on the two-state example (``eqn:exmpDynm``).
 
     Parameters
@@ -607,6 +671,7 @@ def fig_observer_example(examples, threshold=1e-3) -> Figure:
             axes[2].axvline(tt, color=col, lw=0.8, ls="--")
     axes[2].axhline(threshold, color="0.4", lw=0.8, ls=":")
     axes[2].set_yscale("log")
+    _log_ticks(axes[2])
     axes[2].set_ylim(1e-9, 10)
     for k, ax in enumerate(axes):
         ax.set_xlabel("t (s)")
@@ -619,13 +684,13 @@ def fig_observer_example(examples, threshold=1e-3) -> Figure:
     _panel_title(axes[0], "a", "output $y_1$")
     _panel_title(axes[1], "b", "unmeasured state $y_2$")
     _panel_title(axes[2], "c", "estimation error")
-    fig.suptitle("Linear (eqn:linObsv) and fractional-power (eqn:nonlinObsv, powers 3/5, 1/5) "
+    _suptitle(fig, label, "Linear (eqn:linObsv) and fractional-power (eqn:nonlinObsv, powers 3/5, 1/5) "
                  "observers; states from [1, −1], estimates from [−1, 1]")
     return fig
 
 
 @_styled
-def fig_observer_run(results, threshold=1e-3, t_max=30.0) -> Figure:
+def fig_observer_run(results, threshold=1e-3, t_max=30.0, *, label=None) -> Figure:
     """Fig. 5: speed observers of every UAV during a formation run.
 
     Parameters
@@ -644,15 +709,15 @@ def fig_observer_run(results, threshold=1e-3, t_max=30.0) -> Figure:
     for k, kind in enumerate(kinds):
         r = results[kind]
         plot_speed_estimates(axes[k], r, t_max=t_max)
-        _panel_title(axes[k], "abc"[k], f"{kind} observer: v (solid), $\\hat v$ (dashed)")
+        _panel_title(axes[k], "abc"[k], f"{kind} observer: v (solid), v̂ (dashed)")
     axes[0].legend(fontsize=7.2, loc="upper right")
     ax = axes[-1]
     for kind in kinds:
         r = results[kind]
+        from .metrics import convergence_time
+
         e = np.abs(r.speeds[:, :r.n] - r.speed_estimates).max(axis=1)
-        above = np.flatnonzero(e >= threshold)
-        tt = (r.t[above[-1] + 1] if above.size and above[-1] + 1 < len(r.t)
-              else (r.t[0] if not above.size else math.nan))
+        tt = convergence_time(r.t, e, threshold)   # = Result.metrics()["speed_est_time"]
         col = OBSERVER_COLORS.get(kind, "0.3")
         ax.plot(r.t, np.maximum(e, 1e-12), color=col, lw=1.3,
                 label=f"{kind}: < {threshold:g} m/s from t = {tt:.1f} s")
@@ -660,13 +725,14 @@ def fig_observer_run(results, threshold=1e-3, t_max=30.0) -> Figure:
             ax.axvline(tt, color=col, lw=0.8, ls="--")
     ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
     ax.set_yscale("log")
+    _log_ticks(ax)
     ax.set_ylim(1e-8, 30)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel(r"$\max_i |v_i - \hat v_i|$ (m/s)")
+    ax.set_ylabel("maxᵢ |vᵢ − v̂ᵢ| (m/s)")
     ax.legend(fontsize=7.2, loc="upper right")
     _panel_title(ax, "abcd"[len(kinds)], "speed estimation error")
     r0 = results[kinds[0]]
-    fig.suptitle(f"Speed observers during the formation run ({r0.params.get('name', '')}); "
+    _suptitle(fig, label, f"Speed observers during the formation run ({_run_name(r0)}); "
                  "estimates start at (v_min + v_max)/2")
     return fig
 
@@ -686,7 +752,8 @@ def run_input_limits(results, margin=1.5):
 
 
 @_styled
-def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0) -> Figure:
+def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0,
+            label=None) -> Figure:
     """Figs. 6-10: (a) trajectories, (b) inputs, (c) speed and heading, (d) errors.
 
     Parameters
@@ -712,7 +779,7 @@ def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0)
     ax_dv, ax_dphi = sb.subplots(2, 1, sharex=True)
     plot_inputs(ax_dv, ax_dphi, result, ylims=input_limits, t_max=t_max)
     ax_dv.label_outer()
-    _panel_title(ax_dv, "b", r"control inputs $u = [\dot v, \dot\phi]$ (symlog axes)")
+    _panel_title(ax_dv, "b", "control inputs u = [v′, φ′] (symlog axes)")
     ax_v, ax_phi = sc.subplots(2, 1, sharex=True)
     plot_speed_heading(ax_v, ax_phi, result, t_max=t_max)
     ax_v.label_outer()
@@ -720,19 +787,19 @@ def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0)
     ax_d = sd.subplots()
     plot_errors(ax_d, result, threshold=threshold, t_max=t_max)
     h, lab = ax_a.get_legend_handles_labels()
-    ax_d.legend(h[:result.n + 1], lab[:result.n + 1], ncols=1, fontsize=7.5, loc="upper right")
+    ax_d.legend(h[1:result.n + 1], lab[1:result.n + 1], ncols=1, fontsize=7.5, loc="upper right")
     _panel_title(ax_d, "d", "position errors to the desired slots")
     p = result.params
     if title is None:
-        title = (f"{p.get('name', '')}: $\\alpha_1$ = {p.get('alpha1', float('nan')):.3g}, "
-                 f"$\\alpha_2$ = {p.get('alpha2', float('nan')):.3g}")
-    fig.suptitle(title)
+        title = (f"{_run_name(result)}: α₁ = {p.get('alpha1', float('nan')):.3g}, "
+                 f"α₂ = {p.get('alpha2', float('nan')):.3g}")
+    _suptitle(fig, label, title)
     return fig
 
 
 @_styled
 def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
-                colors=None) -> Figure:
+                colors=None, label=None) -> Figure:
     """Figs. 11-12: ``lambda_2(t)`` for several runs (default colour: by ``tau``).
 
     Parameters
@@ -759,8 +826,8 @@ def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
         ins.set_title("whole run", fontsize=7)
         ins.tick_params(labelsize=6.5)
         ins.grid(alpha=0.3)
-    if title:
-        ax.set_title(title, loc="left")
+    if title or label:
+        ax.set_title(f"{label}: {title}" if label and title else (title or label), loc="left")
     return fig
 
 
@@ -769,7 +836,7 @@ def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
 # --------------------------------------------------------------------------------------
 
 @_styled
-def fig_lemma1(ds) -> Figure:
+def fig_lemma1(ds, *, label=None) -> Figure:
     """Lemma 1 (``eqn:funcResidue``, ``ineq:err3``): ``f_bar(r)`` and its bound.
 
     Parameters
@@ -798,6 +865,7 @@ def fig_lemma1(ds) -> Figure:
                     fontsize=7, color=col)
     ax.axvline(1.0, color="0.6", lw=0.6)
     ax.set_xscale("log")
+    _log_ticks(ax, "x")
     ax.set_xlim(r[0], r[-1])
     ax.set_ylim(bottom=0)
     ax.set_xlabel(r"$r = |p_j - p_t| / |p_i - p_t|$")
@@ -821,13 +889,13 @@ def fig_lemma1(ds) -> Figure:
     bx.set_xlim(0, eps[-1])
     bx.legend(fontsize=7.5, loc="upper right")
     _panel_title(bx, "b", r"power needed for a bound $\epsilon$; the paper's powers")
-    fig.suptitle("Lemma 1: the residual function of eqn:funcResidue for the paper's fractional "
+    _suptitle(fig, label, "Lemma 1: the residual function of eqn:funcResidue for the paper's fractional "
                  r"powers ($\tau$ < 0)")
     return fig
 
 
 @_styled
-def fig_proof_terms(ds, *, t_max=40.0) -> Figure:
+def fig_proof_terms(ds, *, t_max=40.0, label=None) -> Figure:
     """The residual ``r_s`` against the homogeneous part ``F`` (``eqn:NLerrSP``) along the
     runs, and ``||(L_n+B_n)^-1||`` against the paper's bound 1 (``eqn:normMat``).
 
@@ -856,20 +924,26 @@ def fig_proof_terms(ds, *, t_max=40.0) -> Figure:
                 axes[1, c].plot(t, sel["ratio"].values, color=col, lw=1.2, label=tau_label(tau))
             axes[2, c].plot(t, sel["inv_norm"].values, color=col, lw=1.2, label=tau_label(tau))
         axes[0, c].set_yscale("log")
+        _log_ticks(axes[0, c])
         axes[0, c].set_ylim(1e-6, None)
         axes[0, c].set_ylabel(r"$\|F\|$ (solid), $\|r_s\|$ (dashed) (m/s$^2$)")
         _panel_title(axes[0, c], "abcdef"[c], f"set {s}: homogeneous part and residual")
         axes[1, c].set_yscale("log")
+        _log_ticks(axes[1, c])
         axes[1, c].axhline(0.1, color="0.4", lw=0.8, ls=":")
         axes[1, c].axhline(1.0, color="#C0262D", lw=0.8, ls=":")
+        axes[1, c].text(1.0, 0.1, "0.1  ", transform=axes[1, c].get_yaxis_transform(),
+                        ha="right", va="bottom", fontsize=7, color="0.3")
+        axes[1, c].text(1.0, 1.0, r"1: $\|r_s\| = \|F\|$  ",
+                        transform=axes[1, c].get_yaxis_transform(), ha="right", va="bottom",
+                        fontsize=7, color="#C0262D")
         axes[1, c].set_ylim(1e-3, 2.0)
         axes[1, c].set_ylabel(r"$\|r_s\| / \|F\|$")
         _panel_title(axes[1, c], "abcdef"[len(sets) + c],
                      rf"set {s}: ratio where $\|F\|$ > {ds.attrs.get('f_floor', 1e-3):g} max")
         axes[2, c].axhline(ds.attrs.get("paper_bound", 1.0), color="k", lw=1.2, ls="--",
                            label="paper's bound (eqn:normMat)")
-        axes[2, c].set_yscale("log")
-        axes[2, c].set_ylim(0.5, None)
+        axes[2, c].set_ylim(0, 1.1 * float(np.nanmax(ds["inv_norm"].values)))
         axes[2, c].set_ylabel(r"$\|(L_n + B_n)^{-1}\|_2$")
         axes[2, c].set_xlabel("t (s)")
         _panel_title(axes[2, c], "abcdef"[2 * len(sets) + c],
@@ -877,8 +951,8 @@ def fig_proof_terms(ds, *, t_max=40.0) -> Figure:
         for ax in axes[:, c]:
             ax.set_xlim(t[0], min(t[-1], t_max) if t_max else t[-1])
     axes[0, 0].legend(fontsize=7.2, ncols=2, loc="upper right")
-    axes[2, 0].legend(fontsize=7.2, ncols=2, loc="lower right")
-    fig.suptitle(r"The proof's key step measured: $\dot Z = F(Z) + R(Z)$ (eqn:NLerrSP1), "
+    axes[2, 0].legend(fontsize=7.2, ncols=2, loc="center right")
+    _suptitle(fig, label, r"The proof's key step measured: $\dot Z = F(Z) + R(Z)$ (eqn:NLerrSP1), "
                  r"$r_s = -[(L_n+B_n)\otimes I_2]^{-1}(k_1\xi_1 + k_2\xi_2)$")
     return fig
 
@@ -887,9 +961,25 @@ def fig_proof_terms(ds, *, t_max=40.0) -> Figure:
 # The claims against tau
 # --------------------------------------------------------------------------------------
 
+#: axis labels of the claims figure
+_CLAIM_AXES = {
+    "smoothness": r"smoothness: total variation of $p''$ (m/s$^2$)",
+    "effort": r"effort: $\int \sum_i |p''_i|\,dt$ (m/s)",
+    "peak_dv": "peak |v′| (m/s²)",
+    "peak_dphi": "peak |φ′| (rad/s)",
+    "lambda2_tv": "total variation of λ₂(t)",
+    "lambda2_max_rate": "max |dλ₂/dt| (1/s)",
+    "convergence_time": "convergence time (s)",
+    "time_on_bound": "time on a speed bound (s)",
+}
+
+
 @_styled
-def fig_claims(table, verdicts=None, *, panels=None) -> Figure:
+def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
     """The metrics that decide the paper's four claims, against ``tau``, per set.
+
+    Short horizontal bars mark the means over ``tau < 0`` and ``tau > 0`` that the rule of
+    :func:`encircle.claims.evaluate` compares.
 
     Parameters
     ----------
@@ -902,18 +992,20 @@ def fig_claims(table, verdicts=None, *, panels=None) -> Figure:
         Default: smoothness (1), effort (2), peak_dv (2), lambda2_tv (3),
         lambda2_max_rate (3), convergence_time (4).
     """
-    from .metrics import METRIC_DOCS
-
     panels = panels or (("smoothness", 1), ("effort", 2), ("peak_dv", 2), ("lambda2_tv", 3),
                         ("lambda2_max_rate", 3), ("convergence_time", 4))
     vmap = {v.number: v for v in (verdicts or [])}
-    fig = _figure((11.0, 6.4))
+    fig = _figure((11.0, 6.6))
     axes = fig.subplots(2, 3).ravel()
-    units = {"smoothness": "m/s²", "effort": "m/s", "peak_dv": "m/s²", "lambda2_tv": "–",
-             "lambda2_max_rate": "1/s", "convergence_time": "s", "peak_dphi": "rad/s"}
     for ax, (metric, num) in zip(axes, panels):
-        ax.axvspan(-0.25, -0.0, color=tau_color(-0.1), alpha=0.08, lw=0)
+        ax.axvspan(-0.25, 0.0, color=tau_color(-0.1), alpha=0.08, lw=0)
         ax.axvspan(0.0, 0.25, color=tau_color(0.1), alpha=0.10, lw=0)
+        v = vmap.get(num)
+        comps = {}
+        if v is not None:
+            for c in tuple(v.deciding) + tuple(v.supporting):
+                if c.metric == metric:
+                    comps[c.set] = c
         for s, sty in SET_STYLES.items():
             sub = table[table["set"] == s].sort_values("tau")
             if sub.empty:
@@ -922,25 +1014,35 @@ def fig_claims(table, verdicts=None, *, panels=None) -> Figure:
             for tau, val in zip(sub["tau"], sub[metric]):
                 ax.plot(tau, val, sty["marker"], color=tau_color(tau), ms=6.5, zorder=3,
                         mec="white" if s == "A" else "k", mew=0.6)
+            c = comps.get(s)
+            if c is not None:
+                for lo, hi, m in ((-0.22, -0.08, c.neg_mean), (0.08, 0.22, c.pos_mean)):
+                    if np.isfinite(m):
+                        ax.plot([lo, hi], [m, m], color="k", lw=2.2, ls=sty["ls"], zorder=4,
+                                solid_capstyle="butt", alpha=0.75)
         if metric.startswith("peak") or metric == "smoothness":
             ax.set_yscale("log")
+            _log_ticks(ax, plain=True)
         ax.set_xlim(-0.25, 0.25)
         ax.set_xticks([-0.2, -0.1, 0.0, 0.1, 0.2])
-        ax.set_xlabel(r"$\tau$")
-        ax.set_ylabel(f"{metric} ({units.get(metric, '')})")
-        v = vmap.get(num)
+        ax.set_xlabel("τ")
+        ax.set_ylabel(_CLAIM_AXES.get(metric, metric))
         head = f"claim {num}"
+        deciding = v is not None and metric in v.claim.deciding
         if v is not None:
-            head += ": " + ("holds" if v.holds else "does not hold")
-        ax.set_title(head, loc="left", color=("#1B7837" if v is not None and v.holds else
-                                               "#B2182B" if v is not None else "k"))
-        ax.text(0.02, 0.02, METRIC_DOCS.get(metric, "").split(",")[0][:60],
-                transform=ax.transAxes, fontsize=6.5, color="0.35", va="bottom")
+            head += " (" + v.claim.short.replace("lambda_2", "λ₂") + ")"
+            head += (": " + v.text) if deciding else ", supporting metric"
+        color = "k"
+        if deciding:
+            color = "#1B7837" if v.holds else "#B2182B"
+        ax.set_title(head, loc="left", color=color, fontsize=9)
     handles = [Line2D([], [], color="0.35", ls=SET_STYLES[s]["ls"], marker=SET_STYLES[s]["marker"],
                       mfc="0.6", mec="white" if s == "A" else "k") for s in SET_STYLES]
-    fig.legend(handles, [f"set {s}" for s in SET_STYLES], loc="outside lower center", ncols=2)
-    fig.suptitle(r"The paper's claims for $\tau$ < 0 vs $\tau$ > 0, measured "
-                 "(blue: proper powers, red: improper)")
+    handles.append(Line2D([], [], color="k", lw=2.2, alpha=0.75))
+    fig.legend(handles, [f"set {s}" for s in SET_STYLES] +
+               ["mean over τ < 0 and over τ > 0 (the rule compares these)"],
+               loc="outside lower center", ncols=3)
+    _suptitle(fig, label, "The paper's claims for τ < 0 (blue) against τ > 0 (red), measured")
     return fig
 
 
@@ -953,9 +1055,12 @@ def save_figure(fig: Figure, stem, formats=("png", "pdf"), dpi=150) -> list[Path
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     out = []
-    for fmt in formats:
+    for k, fmt in enumerate(formats):
         p = stem.with_name(stem.name + "." + fmt)
         fig.savefig(p, dpi=dpi, format=fmt, metadata=_metadata(fmt))
+        if k == 0 and len(formats) > 1:
+            # the layout is solved at the first save; the other formats reuse it
+            fig.set_layout_engine("none")
         out.append(p)
     return out
 
@@ -980,7 +1085,7 @@ def _single(kind, result, t_max=None):
         a, b = fig.subplots(2, 1, sharex=True)
         plot_inputs(a, b, result, t_max=t_max)
         a.legend(ncols=4, fontsize=7.5, loc="upper right")
-        a.set_title(r"Control inputs $u = [\dot v, \dot\phi]$", loc="left")
+        a.set_title("Control inputs u = [v′, φ′]", loc="left")
     elif kind == "speed_heading":
         fig = _figure((7.5, 4.8))
         a, b = fig.subplots(2, 1, sharex=True)
@@ -999,16 +1104,16 @@ def _single(kind, result, t_max=None):
         plot_lambda2(ax, [result], labels=[result.params.get("name", "run")], colors=["k"],
                      t_max=t_max)
         ax.legend(fontsize=7.5, loc="upper right")
-        ax.set_title(r"Algebraic connectivity $\lambda_2(t)$", loc="left")
+        ax.set_title("Algebraic connectivity λ₂(t)", loc="left")
     elif kind == "speed_estimates":
         fig = _figure((7.5, 4.2))
         ax = fig.subplots()
         plot_speed_estimates(ax, result, t_max=t_max)
         ax.legend(fontsize=7.5, loc="upper right")
-        ax.set_title(r"Speeds $v$ (solid) and observer estimates $\hat v$ (dashed)", loc="left")
+        ax.set_title("Speeds v (solid) and observer estimates v̂ (dashed)", loc="left")
     else:
         raise ValueError(f"unknown plot kind {kind!r}")
-    name = result.params.get("name")
+    name = _run_name(result)
     if name:
         fig.suptitle(name, fontsize=9, x=0.99, ha="right")
     return fig

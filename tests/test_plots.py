@@ -1,0 +1,136 @@
+"""Figures (encircle.plots): palette, every figure kind, plot_run."""
+
+import io
+
+import numpy as np
+import pytest
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+
+import encircle
+from encircle import claims as C
+from encircle import plots as P
+from encircle import report as R
+from encircle.paper import PAPER_TAUS
+
+
+def _png_stats(fig):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=60)
+    from PIL import Image
+
+    im = np.asarray(Image.open(io.BytesIO(buf.getvalue())).convert("L"), dtype=float)
+    return im.shape, float(im.std()), float((im < 200).mean())
+
+
+def _check(fig, min_axes=1):
+    assert isinstance(fig, Figure)
+    axes = [ax for ax in fig.get_axes() if ax.get_visible()]
+    assert len(axes) >= min_axes
+    assert sum(len(ax.lines) + len(ax.collections) + len(ax.patches) for ax in axes) > 0
+    shape, std, ink = _png_stats(fig)
+    assert shape[0] > 150 and shape[1] > 150
+    assert std > 10 and 0.005 < ink < 0.6      # neither blank nor a solid block
+
+
+# ------------------------------------------------------------------ palette
+
+def test_tau_colours_diverge_and_are_distinct():
+    cols = [to_rgb(P.tau_color(t)) for t in PAPER_TAUS]
+    assert len(set(cols)) == 5
+    for t, (r, g, b) in zip(PAPER_TAUS, cols):
+        if t < 0:
+            assert b > r
+        elif t > 0:
+            assert r > b
+        else:
+            assert abs(r - b) < 0.05 and abs(r - g) < 0.05      # grey
+    assert P.tau_color(-0.2) == P.PAPER_TAU_COLORS[-0.2]
+    assert P.tau_color(0.3) not in P.PAPER_TAU_COLORS.values()   # interpolated
+
+
+def test_uav_colours_distinct_and_not_the_target():
+    cols = [P.uav_color(i) for i in range(4)]
+    assert len(set(cols)) == 4 and P.TARGET_COLOR not in cols
+    assert P.uav_color(len(P.UAV_COLORS)) == P.uav_color(0)
+
+
+def test_tau_label_uses_a_true_minus():
+    assert "\u2212" in P.tau_label(-0.1) and "-" not in P.tau_label(-0.1)
+    assert P.tau_label(0.0).endswith("= 0")
+
+
+# ------------------------------------------------------------------ figures
+
+@pytest.fixture(scope="module")
+def runs():
+    return encircle.simulate_many(encircle.paper_scenarios(), t_end=30.0)
+
+
+@pytest.fixture(scope="module")
+def obs_runs():
+    rs = encircle.simulate_many([encircle.paper_scenario("A", -0.1, observer=k)
+                                 for k in ("fractional", "linear")], t_end=30.0)
+    return dict(zip(("fractional", "linear"), rs))
+
+
+def test_fig_run_and_lambda2(runs):
+    lim = P.run_input_limits(runs[:5])
+    assert lim[0][0] < 0 < lim[0][1]
+    _check(P.fig_run(runs[0], input_limits=lim), min_axes=6)
+    _check(P.fig_lambda2(runs[:5], reference=0.056, t_max=20.0, title="set A"))
+
+
+def test_fig_scenario_and_formation(runs):
+    _check(P.fig_scenario(runs[1], times=(0.0, 25.0)), min_axes=2)
+    _check(P.fig_formation(4, 100.0), min_axes=2)
+    _check(P.fig_formation(3, 50.0, printed=False), min_axes=1)
+
+
+def test_fig_observers(obs_runs):
+    ex, _ = R.data_observer_example(t_end=10.0, dt=1e-2, every=1)
+    _check(P.fig_observer_example(ex), min_axes=3)
+    _check(P.fig_observer_run(obs_runs), min_axes=3)
+
+
+def test_fig_1d_lemma_proof_claims(runs):
+    ds = R.data_1d_convergence(taus=(-0.4, 0.2), t_end=4.0, dt=1e-2, t_end_example=4.0)
+    _check(P.fig_1d_convergence(ds), min_axes=3)
+    _check(P.fig_lemma1(R.data_lemma1(n_r=101)), min_axes=2)
+    sets = [C.run_label(r) for r in runs]
+    dsp, _ = R.data_proof_terms(runs, sets)
+    _check(P.fig_proof_terms(dsp), min_axes=6)
+    table = C.metrics_table(runs)
+    _check(P.fig_claims(table, C.evaluate(table)), min_axes=6)
+
+
+def test_figures_do_not_touch_pyplot(runs):
+    import matplotlib.pyplot as plt
+
+    before = plt.get_fignums()
+    P.fig_run(runs[0])
+    assert plt.get_fignums() == before
+
+
+def test_plot_run_writes_the_standard_plots(runs, obs_runs, tmp_path):
+    paths = P.plot_run(runs[0], tmp_path / "run")
+    names = sorted(p.stem for p in paths)
+    assert names == sorted(P.RUN_PLOTS)
+    for p in paths:
+        assert p.exists() and p.stat().st_size > 5000 and p.suffix == ".png"
+    paths = P.plot_run(obs_runs["fractional"], tmp_path / "obs", formats=("png", "pdf"))
+    assert {p.stem for p in paths} == set(P.RUN_PLOTS) | {"speed_estimates"}
+    assert sum(p.suffix == ".pdf" for p in paths) == len(P.RUN_PLOTS) + 1
+
+
+def test_plot_speed_estimates_needs_an_observer(runs):
+    fig = Figure()
+    with pytest.raises(ValueError, match="observer"):
+        P.plot_speed_estimates(fig.subplots(), runs[0])
+
+
+def test_save_figure_formats(runs, tmp_path):
+    fig = P.fig_lambda2(runs[:2])
+    paths = P.save_figure(fig, tmp_path / "x" / "lam", formats=("png", "pdf", "svg"), dpi=50)
+    assert [p.suffix for p in paths] == [".png", ".pdf", ".svg"]
+    assert paths[1].read_bytes().startswith(b"%PDF")

@@ -1,0 +1,191 @@
+"""``encircle reproduce``: every promised file, non-empty figures, a report that refers to
+every figure, and a claims table equal to Result.metrics() of freshly simulated runs."""
+
+import base64
+import math
+import re
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+from PIL import Image
+
+import encircle
+from encircle import claims as C
+from encircle.paper import PAPER_TAUS
+from encircle.report import reproduce
+
+PAPER_FIGURES = [f"fig{k:02d}" for k in range(1, 13)]
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    d = tmp_path_factory.mktemp("reproduce")
+    report = reproduce(d, progress=False)
+    assert report == d / "report.html"
+    return d
+
+
+@pytest.fixture(scope="module")
+def html(out):
+    return (out / "report.html").read_text(encoding="utf-8")
+
+
+def _stems(out):
+    return sorted(p.stem for p in (out / "figures").glob("*.png"))
+
+
+def test_every_promised_file(out):
+    for name in ("report.html", "claims.csv", "claims.md", "proof_checks.csv"):
+        assert (out / name).stat().st_size > 500, name
+    stems = _stems(out)
+    for prefix in PAPER_FIGURES:                    # Figures 1-12 of the paper
+        assert any(s.startswith(prefix + "_") for s in stems), prefix
+    for extra in ("figL1_", "figP1_", "figC1_", "figU1_", "figU2_"):
+        assert any(s.startswith(extra) for s in stems), extra
+    for s in stems:
+        assert (out / "figures" / f"{s}.pdf").exists(), s
+        assert (out / "data" / f"{s}.nc").exists(), s
+    assert len(stems) == 17
+
+
+def test_no_figure_is_empty(out):
+    for png in (out / "figures").glob("*.png"):
+        im = np.asarray(Image.open(png).convert("L"), dtype=float)
+        assert im.shape[0] > 400 and im.shape[1] > 600, png.name
+        assert im.std() > 20, png.name                      # not blank
+        ink = (im < 200).mean()
+        assert 0.01 < ink < 0.5, (png.name, ink)
+    for pdf in (out / "figures").glob("*.pdf"):
+        b = pdf.read_bytes()
+        assert b.startswith(b"%PDF") and len(b) > 10_000, pdf.name
+
+
+def test_figure_data_are_readable_netcdf(out):
+    for nc in (out / "data").glob("*.nc"):
+        with xr.open_dataset(nc, engine="h5netcdf") as ds:
+            assert len(ds.data_vars) >= 1, nc.name
+            assert all(ds[v].size > 0 for v in ds.data_vars), nc.name
+    with xr.open_dataset(out / "data" / "fig11_lambda2_A.nc", engine="h5netcdf") as ds:
+        assert list(ds["tau"].values) == list(PAPER_TAUS)
+        assert ds["lambda2"].dims == ("tau", "time")
+
+
+def test_per_run_data_reload_as_results(out):
+    r = encircle.Result.load(out / "data" / "fig07_run_A_tau-0.1.nc")
+    assert r.params["tau"] == -0.1 and r.n == 4
+
+
+def test_report_refers_to_and_embeds_every_figure(out, html):
+    for s in _stems(out):
+        assert f'id="{s}"' in html, s
+        assert f"figures/{s}.pdf" in html and f"data/{s}.nc" in html, s
+        b64 = base64.b64encode((out / "figures" / f"{s}.png").read_bytes()).decode()
+        assert b64 in html, s                              # the exact PNG, embedded
+    for k in range(1, 13):
+        assert f"Figure {k}." in html
+
+
+def test_report_is_self_contained(html):
+    assert not re.search(r"""(src|href)=["']https?://""", html)
+    assert "<script" not in html and "<link" not in html
+    assert html.count("data:image/png;base64,") == 17
+
+
+def test_report_has_verdicts_settings_and_decisions(html):
+    for k in range(1, 5):
+        assert f"Claim {k}:" in html
+    assert "rtol" in html and "adaptive" in html               # the integrator
+    assert "numpy" in html and "matplotlib" in html            # versions
+    assert "Reading decisions" in html and "Unicycle reading" in html
+    assert html.count("ALTERNATIVE READING") >= 3
+    assert "k1 = -0.3, k2 = 0.3" in html                     # the 1-D gains, both readings
+    assert "k1 = 0.3, k2 = 0.9" in html
+
+
+@pytest.fixture(scope="module")
+def fresh_runs():
+    return encircle.simulate_many(encircle.paper_scenarios(), t_end=150.0)
+
+
+def test_claims_table_equals_result_metrics(out, fresh_runs):
+    df = pd.read_csv(out / "claims.csv")
+    runs = df[df["kind"] == "run"].reset_index(drop=True)
+    assert list(runs["set"]) == ["A"] * 5 + ["B"] * 5
+    assert np.allclose(runs["tau"], list(PAPER_TAUS) * 2)
+    for k, r in enumerate(fresh_runs):
+        m = r.metrics()
+        for name, value in m.items():
+            got = runs.loc[k, name]
+            if math.isnan(value):
+                assert math.isnan(got), (k, name)
+            else:
+                assert got == pytest.approx(value, rel=1e-12, abs=1e-300), (k, name)
+
+
+def test_claims_verdicts_follow_the_rule(out, fresh_runs):
+    df = pd.read_csv(out / "claims.csv")
+    ver = df[df["kind"] == "verdict"].reset_index(drop=True)
+    expected = C.evaluate(C.metrics_table(fresh_runs))
+    assert len(ver) == 4
+    for row, v in zip(ver.itertuples(), expected):
+        assert row.verdict == v.text
+        assert row.claim.startswith(f"{v.number}:")
+    md = (out / "claims.md").read_text(encoding="utf-8")
+    for v in expected:
+        assert f"Claim {v.number} ({v.claim.short}): {v.text}" in md
+
+
+def test_proof_checks(out):
+    df = pd.read_csv(out / "proof_checks.csv")
+    assert len(df) == 10
+    # the paper's ||(L_n+B_n)^-1|| <= 1 (eqn:normMat) is false along every run
+    assert (df["inv_norm_min"] > 1.0).all() and not df["paper_bound_holds"].any()
+    lin = df[df["tau"] == 0.0]
+    assert (lin["ratio_max"] < 1e-12).all()          # no residual for the linear law
+
+
+def test_worker_processes_draw_and_report_errors(tmp_path):
+    from encircle import report as R
+
+    w = R._Workers(1)
+    try:
+        ok = (("fig_formation", (4, 100.0), {}), str(tmp_path / "f2"), ("png",), 50)
+        bad = (("no_such_figure", (), {}), str(tmp_path / "bad"), ("png",), 50)
+        done = []
+        pending = w.run([[ok, bad]])
+        with pytest.raises(RuntimeError, match="no_such_figure"):
+            w.collect(pending, done.append)
+        assert done == [str(tmp_path / "f2")] and (tmp_path / "f2.png").stat().st_size > 0
+    finally:
+        w.close()
+
+
+def test_balance_deals_the_slowest_first():
+    from encircle import report as R
+
+    specs = [R.FigureSpec(f"s{k}", "", "", "", (name, (), {}), lambda: None)
+             for k, name in enumerate(["fig_run"] * 3 + ["fig_lambda2"] * 4)]
+    a, b = R._balance(specs, 2)
+    cost = lambda batch: sum(R._COST.get(s.draw[0], 1) for s in batch)  # noqa: E731
+    assert abs(cost(a) - cost(b)) <= 4 and len(a) + len(b) == 7
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")
+def test_report_renders_in_headless_chromium(out, tmp_path):
+    shot = tmp_path / "report.png"
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+               "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+               f"--screenshot={shot}", "--window-size=1280,3000",
+               (out / "report.html").resolve().as_uri()]
+        subprocess.run(cmd, check=False, capture_output=True, timeout=120)
+    assert shot.exists(), "chromium wrote no screenshot"
+    im = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    assert im.shape[1] == 1280 and im.std() > 20
+    assert (im < 128).mean() > 0.005                # text and figures were drawn
