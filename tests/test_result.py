@@ -77,3 +77,12 @@ def test_convergence_time_rules():
     assert convergence_time(t, np.array([5, 3, 0.5, 2, 0.1, 0.1])[:, None]) == 4.0
     assert convergence_time(t, np.array([0.5] * 6)[:, None]) == 0.0
     assert np.isnan(convergence_time(t, np.array([5, 3, 0.5, 2, 0.1, 1.5])[:, None]))
+
+
+def test_lambda2_from_the_engine_equals_the_graph_module(res):
+    """The engine computes lambda_2 at each sample; numpy's batched eigvalsh on the sampled
+    positions is the independent path."""
+    from encircle.graph import Graph
+
+    want = Graph(300.0, 10.0).lambda2(res.positions)
+    np.testing.assert_allclose(res.lambda2, want, rtol=1e-12, atol=1e-14)

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import __version__
-from .graph import algebraic_connectivity, laplacian, weights
 
 __all__ = ["Result", "TARGET"]
 
@@ -82,21 +81,22 @@ class Result:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_engine(cls, scenario, t, states, inputs, events, info) -> "Result":
-        """Assemble from the engine's sampled states ``(T, n, 6)`` and inputs ``(T, n, 2)``."""
+    def from_engine(cls, scenario, t, states, inputs, lambda2, events, info) -> "Result":
+        """Assemble from the engine's sampled states ``(T, n, 6)``, inputs ``(T, n, 2)`` and
+        algebraic connectivity ``(T,)``."""
         p_t, v_t, _ = scenario.target.sample(t)
         pos = np.concatenate([states[:, :, :2], p_t[:, None, :]], axis=1)
         speeds = np.concatenate([states[:, :, 2], np.hypot(v_t[:, 0], v_t[:, 1])[:, None]], axis=1)
         heads = np.concatenate([states[:, :, 3], np.arctan2(v_t[:, 1], v_t[:, 0])[:, None]], axis=1)
         off = scenario.formation.offsets
         err = np.linalg.norm(states[:, :, :2] - p_t[:, None, :] - off[None], axis=-1)
-        lam = algebraic_connectivity(laplacian(weights(pos, scenario.graph.R, scenario.graph.sigma)))
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
         info = dict(info, version=__version__)
         return cls(t=np.asarray(t, float).copy(), positions=pos, speeds=speeds, headings=heads,
-                   inputs=np.asarray(inputs, float).copy(), lambda2=lam, formation_error=err,
+                   inputs=np.asarray(inputs, float).copy(), lambda2=np.asarray(lambda2, float).copy(),
+                   formation_error=err,
                    offsets=off.copy(), speed_estimates=est, events=evs, integrator=info,
                    params=_scenario_params(scenario), scenario=scenario)
 

@@ -134,9 +134,12 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     tab_h = meth.table_step()
     # shared tables: one per distinct target object / noise setting
     tables, tidx = [], np.zeros(R, dtype=np.int64)
-    seen: dict[int, int] = {}
+    seen: dict = {}
     for r, s in enumerate(group):
-        key = id(s.target)
+        try:  # equal targets (frozen dataclasses) share one table
+            key = hash(s.target), s.target
+        except TypeError:
+            key = id(s.target), None
         if key not in seen:
             seen[key] = len(tables)
             tables.append(tabulate(s.target, t_end, tab_h))
@@ -160,11 +163,12 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     T = ts.shape[0]
     out_y = np.zeros((R, T, n, L.NSTATE))
     out_u = np.zeros((R, T, n, 2))
+    out_lam = np.zeros((R, T))
     events = np.zeros((R, L.MAX_EVENTS, 3))
     n_events = np.zeros(R, dtype=np.int64)
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
     meth.run(bool(parallel) and R > 1, y0, par, off, ttab, tidx, noise, nidx, t_end, ts,
-             out_y, out_u, events, n_events, stats)
+             out_y, out_u, out_lam, events, n_events, stats)
     settings = dict(meth.settings(), engine=fingerprint())
     out = []
     for r, s in enumerate(group):
@@ -174,7 +178,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
                     limited=bool(stats[r, L.ST_LIMITED]))
         ne = int(min(n_events[r], L.MAX_EVENTS))
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
-        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], events[r, :ne], info))
+        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], events[r, :ne], info))
     return out
 
 

@@ -11,10 +11,10 @@ bounds, so speeds never leave ``[v_min, v_max]`` even inside a step.
 import numpy as np
 from numba import njit, prange
 
-from .layout import (MAX_EVENTS, MODE, MODE_PREVIOUS, NSTAT, OBS, PHI, ST_FORCED,
+from .layout import (MAX_EVENTS, MODE, MODE_PREVIOUS, NSTAT, OBS, PHI, RANGE, SIGMA, ST_FORCED,
                      ST_LIMITED, ST_REJECTED, ST_RHS, ST_STEPS, TS, V, VH, VMAX, VMIN, X, Y,
                      ZH)
-from .rhs import (control_law, derivatives, held_input, hermite_basis, kinematics,
+from .rhs import (control_law, derivatives, held_input, hermite_basis, kinematics, lambda2,
                   observer_rhs)
 
 # Dormand-Prince 5(4) tableau (Dormand & Prince 1980; the same as scipy's RK45)
@@ -115,17 +115,19 @@ def _project(y, par):
 
 @njit(cache=True)
 def _emit(k, ts, y, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted, W, G, c, tgt,
-          dy, out_y, out_u):
+          dy, out_y, out_u, out_lam):
     """Record the sample ``k`` at time ``ts``: the (interpolated) state, speed projected onto
-    its bounds as after every step, and the inputs applied there."""
+    its bounds as after every step, the inputs applied there and ``lambda_2``."""
     _project(y, par)
     out_y[k] = y
     _f(ts, y, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted, W, G, c, tgt, dy)
     out_u[k] = u
+    out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA])
 
 
 @njit(cache=True)
-def run_rk4(y0, par, offsets, ttab, noise, dt, t_end, t_sample, out_y, out_u, events, stats):
+def run_rk4(y0, par, offsets, ttab, noise, dt, t_end, t_sample, out_y, out_u, out_lam, events,
+            stats):
     """Fixed-step classical RK4 for one run. Samples by cubic Hermite interpolation between
     step ends (4th order, exact at step points). Returns the number of events."""
     n, S = y0.shape
@@ -168,7 +170,7 @@ def run_rk4(y0, par, offsets, ttab, noise, dt, t_end, t_sample, out_y, out_u, ev
                         ys[i, q] = (h00 * yp[i, q] + h10 * h * fp[i, q]
                                     + h01 * y[i, q] + h11 * h * k1[i, q])
             _emit(isamp, ts, ys, par, offsets, ttab, noise, acc_mem, u_hold, u, acc, rooted,
-                  W, G, c, tgt, yt, out_y, out_u)
+                  W, G, c, tgt, yt, out_y, out_u, out_lam)
             isamp += 1
         if s == n_steps:
             break
@@ -270,7 +272,7 @@ def _err_norm(y, ynew, err, n_err_cols, rtol, atol):
 
 @njit(cache=True)
 def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, max_steps,
-              dt_obs, t_end, t_sample, out_y, out_u, events, stats):
+              dt_obs, t_end, t_sample, out_y, out_u, out_lam, events, stats):
     """Adaptive Dormand-Prince 5(4) for one run, with dense output for the samples.
 
     The right-hand side is not Lipschitz at zero error for ``tau < 0`` (NOTES.md, numerical
@@ -327,7 +329,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
         if first:
             while isamp < T and t_sample[isamp] <= 1e-12:
                 _emit(isamp, t_sample[isamp], y, par, offsets, ttab, noise, acc_mem, u_hold, u,
-                      acc, rooted, W, G, c, tgt, yt, out_y, out_u)
+                      acc, rooted, W, G, c, tgt, yt, out_y, out_u, out_lam)
                 isamp += 1
             first = False
         if t >= t_end * (1.0 - 1e-14):
@@ -407,7 +409,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
                     ys[i, ZH] = obs[i, 0]
                     ys[i, VH] = obs[i, 1]
             _emit(isamp, t_sample[isamp], ys, par, offsets, ttab, noise, acc_mem, u_hold, u,
-                  acc, rooted, W, G, c, tgt, yt, out_y, out_u)
+                  acc, rooted, W, G, c, tgt, yt, out_y, out_u, out_lam)
             isamp += 1
         if has_obs:
             _observer_advance(t_obs, t_new, t, h, y, K, obs, par_full, noise, dt_obs, owork)
@@ -425,35 +427,35 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
 
 @njit(cache=True, parallel=True)
 def batch_rk4_parallel(y0, par, offsets, ttab, tidx, noise, nidx, dt, t_end, t_sample, out_y,
-                       out_u, events, n_events, stats):
+                       out_u, out_lam, events, n_events, stats):
     for r in prange(y0.shape[0]):
         n_events[r] = run_rk4(y0[r], par[r], offsets[r], ttab[tidx[r]], noise[nidx[r]], dt, t_end,
-                              t_sample, out_y[r], out_u[r], events[r], stats[r])
+                              t_sample, out_y[r], out_u[r], out_lam[r], events[r], stats[r])
 
 
 @njit(cache=True)
 def batch_rk4_serial(y0, par, offsets, ttab, tidx, noise, nidx, dt, t_end, t_sample, out_y,
-                     out_u, events, n_events, stats):
+                     out_u, out_lam, events, n_events, stats):
     for r in range(y0.shape[0]):
         n_events[r] = run_rk4(y0[r], par[r], offsets[r], ttab[tidx[r]], noise[nidx[r]], dt, t_end,
-                              t_sample, out_y[r], out_u[r], events[r], stats[r])
+                              t_sample, out_y[r], out_u[r], out_lam[r], events[r], stats[r])
 
 
 @njit(cache=True, parallel=True)
 def batch_dopri_parallel(y0, par, offsets, ttab, tidx, noise, nidx, rtol, atol, h0, h_min, h_max,
-                         max_steps, dt_obs, t_end, t_sample, out_y, out_u, events, n_events, stats):
+                         max_steps, dt_obs, t_end, t_sample, out_y, out_u, out_lam, events, n_events, stats):
     for r in prange(y0.shape[0]):
         n_events[r] = run_dopri(y0[r], par[r], offsets[r], ttab[tidx[r]], noise[nidx[r]], rtol, atol, h0,
-                                h_min, h_max, max_steps, dt_obs, t_end, t_sample, out_y[r], out_u[r],
+                                h_min, h_max, max_steps, dt_obs, t_end, t_sample, out_y[r], out_u[r], out_lam[r],
                                 events[r], stats[r])
 
 
 @njit(cache=True)
 def batch_dopri_serial(y0, par, offsets, ttab, tidx, noise, nidx, rtol, atol, h0, h_min, h_max,
-                       max_steps, dt_obs, t_end, t_sample, out_y, out_u, events, n_events, stats):
+                       max_steps, dt_obs, t_end, t_sample, out_y, out_u, out_lam, events, n_events, stats):
     for r in range(y0.shape[0]):
         n_events[r] = run_dopri(y0[r], par[r], offsets[r], ttab[tidx[r]], noise[nidx[r]], rtol, atol, h0,
-                                h_min, h_max, max_steps, dt_obs, t_end, t_sample, out_y[r], out_u[r],
+                                h_min, h_max, max_steps, dt_obs, t_end, t_sample, out_y[r], out_u[r], out_lam[r],
                                 events[r], stats[r])
 
 

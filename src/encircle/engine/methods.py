@@ -38,10 +38,10 @@ class RK4:
     def settings(self) -> dict:
         return {"method": self.name, "dt": self.dt}
 
-    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ev, nev, st):
+    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ol, ev, nev, st):
         f = _it.batch_rk4_parallel if parallel else _it.batch_rk4_serial
         with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
-            f(y0, par, off, ttab, tidx, noise, nidx, self.dt, t_end, ts, oy, ou, ev, nev, st)
+            f(y0, par, off, ttab, tidx, noise, nidx, self.dt, t_end, ts, oy, ou, ol, ev, nev, st)
 
 
 @dataclass(frozen=True)
@@ -79,11 +79,11 @@ class Adaptive:
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt}
 
-    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ev, nev, st):
+    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ol, ev, nev, st):
         f = _it.batch_dopri_parallel if parallel else _it.batch_dopri_serial
         with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
             f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol, self.h0, self.h_min,
-              self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ev, nev, st)
+              self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ol, ev, nev, st)
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}

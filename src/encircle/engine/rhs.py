@@ -193,6 +193,26 @@ def control_law(t, y, par, offsets, ttab, acc_mem, u, acc, rooted, W, G, c, tgt)
 
 
 @njit(cache=True)
+def lambda2(y, tgt, R, sigma):
+    """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
+    ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``."""
+    n = y.shape[0]
+    L = np.zeros((n + 1, n + 1))
+    for i in range(n):
+        for j in range(i + 1, n + 1):
+            if j < n:
+                dx, dy = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+            else:
+                dx, dy = y[i, X] - tgt[0], y[i, Y] - tgt[1]
+            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+            L[i, j] = -w
+            L[j, i] = -w
+            L[i, i] += w
+            L[j, j] += w
+    return np.linalg.eigvalsh(L)[1]
+
+
+@njit(cache=True)
 def held_input(y, par, u_hold, u):
     """Zero-order-held inputs ``u_hold`` with the speed bound applied at state ``y``."""
     for i in range(y.shape[0]):
