@@ -86,3 +86,9 @@ def test_lambda2_from_the_engine_equals_the_graph_module(res):
 
     want = Graph(300.0, 10.0).lambda2(res.positions)
     np.testing.assert_allclose(res.lambda2, want, rtol=1e-12, atol=1e-14)
+
+
+def test_plot_returns_a_drawn_figure(res):
+    fig = res.plot()
+    assert len(fig.axes) >= 4
+    assert any(len(ax.lines) >= 5 for ax in fig.axes)  # four UAVs and the target

@@ -125,6 +125,13 @@ class Result:
             t_from = 0.5 * float(self.t[-1])
         return estimation_stats(self.speeds[:, :-1], self.speed_estimates, self.t, t_from)
 
+    def plot(self, **kwargs):
+        """The four-panel figure of the run (trajectories, inputs, speed and heading,
+        errors), as :func:`encircle.plots.fig_run`; returns a matplotlib Figure."""
+        from .plots import fig_run
+
+        return fig_run(self, **kwargs)
+
     # ------------------------------------------------------------------ export
     def to_xarray(self):
         """An ``xarray.Dataset`` with dims ``time``, ``agent``, ``uav``, ``xy``, ``input``."""
