@@ -295,8 +295,8 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
     obs[:, 1] = y0[:, VH]
     owork = np.zeros((7, n, 4))
     K = np.empty((7, n, S))
-    yt = np.empty_like(y)
-    ynew = np.empty_like(y)
+    yt = y0.copy()  # observer columns stay defined: stages only touch the plant
+    ynew = y0.copy()
     err = np.empty_like(y)
     ys = np.empty_like(y)
     u, acc, acc_mem, u_hold, rooted, prev_rooted, W, G, c, tgt = _work(n)
@@ -352,7 +352,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
                 last = False
             for st in range(1, 7):
                 for i in range(n):
-                    for q in range(S):
+                    for q in range(ZH):  # the plant's states; the observer rides apart
                         acc_s = 0.0
                         if st < 6:
                             for r in range(st):
@@ -372,7 +372,7 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
                         rooted6[i] = rooted[i]
             stats[ST_RHS] += 6
             for i in range(n):
-                for q in range(S):
+                for q in range(ZH):
                     e = 0.0
                     for r in range(7):
                         e += _E[r] * K[r, i, q]
