@@ -242,9 +242,7 @@ def cmd_reproduce(args) -> int:
     except ImportError as e:
         raise CLIError("encircle reproduce: the report module is not available in this version "
                        f"of encircle ({e})") from None
-    path = reproduce(args.out, progress=not args.quiet)
-    if not args.quiet:
-        print(f"wrote {path}")
+    reproduce(args.out, progress=not args.quiet)  # ends with its own summary line
     return 0
 
 
