@@ -1,4 +1,6 @@
-"""Layout of the packed arrays the compiled engine receives (one row per run)."""
+"""Layout of the packed arrays the compiled engine receives (one row per run).
+
+Plain integer constants, imported by name (``from .layout import V, PHI``)."""
 
 # per-agent state: [x, y, v, phi, zh, vh]  (zh, vh: speed-observer states)
 X, Y, V, PHI, ZH, VH = range(6)

@@ -16,6 +16,9 @@ from .layout import (A1, A2, K1, K2, L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT,
                      MODE_PREVIOUS, NOISE_PERIOD, OBS, OTAU, PHI, RANGE, SIGMA, TAB_H,
                      V, VH, VMAX, VMIN, X, Y, ZH)
 
+__all__ = ["hermite_basis", "target_at", "kinematics", "control_law", "lambda2", "held_input",
+           "derivatives", "observer_rhs"]
+
 
 @njit(cache=True, inline="always")
 def hermite_basis(th):

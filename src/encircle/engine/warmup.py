@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import time
 
+__all__ = ["warmup"]
+
 
 def warmup() -> float:
     """Run each integrator, batched and single, with and without an observer. Returns seconds."""
