@@ -32,6 +32,7 @@ _FMT = argparse.RawDescriptionHelpFormatter
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of the ``encircle`` command and its subcommands."""
     p = _Parser(prog="encircle", formatter_class=_FMT,
                 description="Decentralized multi-UAV encirclement of a moving target: run "
                             "scenario files, parameter sweeps and Monte Carlo batches, and "

@@ -20,3 +20,8 @@ NSTAT = 5
 
 # disconnection event rows: [time, uav, connected (1) / lost (0)]
 MAX_EVENTS = 512
+
+__all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "A1", "A2", "K1", "K2", "RANGE", "SIGMA",
+           "VMIN", "VMAX", "MAXACC", "MAXTURN", "MODE", "TS", "OBS", "OTAU", "L1", "L2",
+           "NOISE_PERIOD", "TAB_H", "NPAR", "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET",
+           "ST_STEPS", "ST_REJECTED", "ST_FORCED", "ST_RHS", "ST_LIMITED", "NSTAT", "MAX_EVENTS"]
