@@ -269,3 +269,16 @@ def test_loss_of_link_events_are_recorded():
     regained = [e["time"] for e in r.events if e == {**e, "uav": 2, "event": "regained"}][0]
     assert regained == pytest.approx(40.0, abs=1e-6)  # 400 m at 10 m/s to reach range 300
     assert r.metrics()["disconnections"] == sum(k[1] == "lost" for k in kinds)
+
+
+def test_atol_per_state_kind_is_used_and_validated():
+    s = encircle.paper_scenario("A", -0.2)
+    tight = simulate(s, t_end=60.0, method=Adaptive(rtol=1e-9, atol=1e-9))
+    loose_v = simulate(s, t_end=60.0, method=Adaptive(rtol=1e-9, atol=(1e-9, 1e-6, 1e-6)))
+    assert loose_v.integrator["atol"] == (1e-9, 1e-6, 1e-6)
+    assert loose_v.integrator["steps"] < tight.integrator["steps"]
+    assert np.abs(loose_v.positions - tight.positions).max() < 1e-2
+    with pytest.raises(encircle.ValidationError, match="atol"):
+        Adaptive(atol=(1e-9, 0.0, 1e-6))
+    with pytest.raises(encircle.ValidationError, match="atol"):
+        Adaptive(atol=(1e-9, 1e-6))

@@ -264,7 +264,7 @@ def _err_norm(y, ynew, err, n_err_cols, rtol, atol):
     acc = 0.0
     for i in range(n):
         for q in range(n_err_cols):
-            sc = atol + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
+            sc = atol[q] + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
             e = err[i, q] / sc
             acc += e * e
     return np.sqrt(acc / (n * n_err_cols))

@@ -6,8 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numba
+import numpy as np
 
-from ..errors import ValidationError, check_int, check_real
+from ..errors import ValidationError, check_array, check_int, check_real
 from . import integrators as _it
 
 __all__ = ["RK4", "Adaptive", "make_method", "METHODS"]
@@ -47,8 +48,12 @@ class RK4:
 @dataclass(frozen=True)
 class Adaptive:
     """Dormand-Prince 5(4) with dense output, error control on ``rtol`` and ``atol``
-    (SI units: m, m/s, rad), with bounded work: steps never below ``h_min`` and at most
-    ``max_steps`` steps (see :func:`encircle.engine.integrators.run_dopri`)."""
+    (SI units), with bounded work: steps never below ``h_min`` and at most ``max_steps``
+    steps (see :func:`encircle.engine.integrators.run_dopri`).
+
+    ``atol`` is one number for every state, or a triple ``(position m, speed m/s,
+    heading rad)``.
+    """
 
     rtol: float = 1e-9
     atol: float = 1e-9
@@ -62,12 +67,24 @@ class Adaptive:
 
     def __post_init__(self):
         object.__setattr__(self, "rtol", check_real("rtol", self.rtol, gt=0, lt=1))
-        object.__setattr__(self, "atol", check_real("atol", self.atol, gt=0))
+        if np.ndim(self.atol) == 0:
+            object.__setattr__(self, "atol", check_real("atol", self.atol, gt=0))
+        else:
+            a = check_array("atol", self.atol, (3,))
+            if np.any(a <= 0):
+                raise ValidationError("atol", a, "> 0 (each of position, speed, heading)")
+            object.__setattr__(self, "atol", tuple(float(x) for x in a))
         object.__setattr__(self, "h0", check_real("h0", self.h0, gt=0))
         object.__setattr__(self, "h_min", check_real("h_min", self.h_min, gt=0))
         object.__setattr__(self, "h_max", check_real("h_max", self.h_max, gt=self.h_min))
         object.__setattr__(self, "max_steps", check_int("max_steps", self.max_steps, ge=10))
         object.__setattr__(self, "observer_dt", check_real("observer_dt", self.observer_dt, gt=0))
+
+    def atol_vector(self) -> np.ndarray:
+        """Absolute tolerance of each state column ``x, y, v, phi``."""
+        a = self.atol
+        p, v, h = (a, a, a) if np.ndim(a) == 0 else a
+        return np.array([p, p, v, h])
 
     def table_step(self) -> float:
         return 0.01
@@ -82,7 +99,7 @@ class Adaptive:
     def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ol, ev, nev, st):
         f = _it.batch_dopri_parallel if parallel else _it.batch_dopri_serial
         with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
-            f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol, self.h0, self.h_min,
+            f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol_vector(), self.h0, self.h_min,
               self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ol, ev, nev, st)
 
 
