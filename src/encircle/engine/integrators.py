@@ -278,8 +278,8 @@ def run_dopri(y0, par_full, offsets, ttab, noise, rtol, atol, h0, h_min, h_max, 
     The right-hand side is not Lipschitz at zero error for ``tau < 0`` (NOTES.md, numerical
     traps), where error control alone can shrink the step without end. Work is bounded:
     a step at ``h_min`` is accepted even if its error test fails (counted in
-    ``stats[ST_FORCED]``) and at most ``max_steps`` steps are taken, after which the rest of
-    the horizon is covered with steps of ``(t_end - t) / remaining`` (``stats[ST_LIMITED]``).
+    ``stats[ST_FORCED]``), and after ``max_steps`` steps the rest of the horizon is covered
+    in ``max_steps / 100`` equal steps without error control (``stats[ST_LIMITED]``).
 
     The speed observer, if any, is integrated alongside by :func:`_observer_advance` with
     RK4 sub-steps of at most ``dt_obs``, outside the error control.
