@@ -28,5 +28,7 @@ bench: setup
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
 
+# also drops numba's kernel caches (they do not notice a change in engine/layout.py alone)
 clean:
-	rm -rf $(OUT) .pytest_cache .hypothesis
+	rm -rf $(OUT) .pytest_cache .hypothesis $(VENV)/.ready
+	find src -name __pycache__ -type d -prune -exec rm -rf {} +
