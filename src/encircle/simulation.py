@@ -132,7 +132,7 @@ def _initial_state(s: Scenario) -> np.ndarray:
 def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel):
     R = len(group)
     tab_h = meth.table_step()
-    # shared tables: one per distinct target object / noise setting
+    # shared tables: one per distinct target (equal frozen targets count as one) and noise
     tables, tidx = [], np.zeros(R, dtype=np.int64)
     seen: dict = {}
     for r, s in enumerate(group):
