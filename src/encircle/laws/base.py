@@ -1,0 +1,106 @@
+"""The face every control law shows the engine.
+
+The engine implements the structure shared by the paper's controllers (``eqn:controlIP``,
+``eqn:controllerCJ``): for UAV ``i`` with neighbours ``N_i`` (UAVs and, within range, the
+target),
+
+    p''_i = [sum_j a_ij p''_j + c_i] / sum_j a_ij,   c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)
+
+then ``u_i = M_i^-1 p''_i`` (``eqn:model``) under the actuator limits and the speed bound.
+A law supplies only the *pair term* ``f``: a compiled function evaluated once per
+neighbour pair (so the engine can walk all pairs or a neighbour list alike),
+
+    pair(dpx, dpy, dvx, dvy, lp) -> (fx, fy)
+
+with ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``), ``dv = p'_i -
+p'_j`` and ``lp`` the law's kernel parameters (:meth:`ControlLaw.pack`). ``f`` must be odd,
+``f(-dp, -dv) = -f(dp, dv)``: the engine evaluates each unordered pair once and gives ``j``
+the opposite term. :meth:`ControlLaw.check_pair` verifies that on random arguments.
+
+The neighbours' accelerations ``p''_j`` form an algebraic loop (reading decision 3);
+``neighbour_accel`` picks how it is closed, for every law alike:
+
+``"exact"`` (default)
+    Solve ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c`` simultaneously: the
+    closed loop the proof analyses. UAVs in a group with no path to the target hold speed
+    and heading.
+``"previous"``
+    Neighbours' accelerations from the previous control sample (decentralised: one Jacobi
+    sweep per step).
+``"target"``
+    Only the target's acceleration is fed forward; UAV neighbours' count as zero.
+
+A UAV with no neighbour at all holds speed and heading (``u = 0``) in every mode.
+``sample_period=None`` is continuous control; a positive value samples the law with a
+zero-order hold at that period (the speed bound still acts continuously).
+
+Writing a law: subclass :class:`ControlLaw` as a frozen dataclass in a new module of
+:mod:`encircle.laws`, declare its parameters with :func:`encircle.schema.param`, give it a
+``law`` name, a compiled ``pair`` and a ``pack``, and add one line to ``LAWS`` in
+``encircle/laws/__init__.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from ..schema import Component, param
+
+__all__ = ["ControlLaw", "NEIGHBOUR_MODES"]
+
+#: how neighbours' accelerations enter; the engine's mode codes are the indices
+NEIGHBOUR_MODES = ("exact", "previous", "target")
+
+
+@dataclass(frozen=True)
+class ControlLaw(Component):
+    """Base of the control laws: the settings every law shares (keywords only)."""
+
+    section: ClassVar[str] = "controller"
+    law: ClassVar[str] = ""
+    #: the compiled pair term (a numba ``njit`` function), see the module docstring
+    pair: ClassVar[object] = None
+
+    neighbour_accel: str = param("exact", "choice", kw_only=True, choices=NEIGHBOUR_MODES,
+                                 engine="MODE",
+                                 doc="how neighbours' accelerations enter (reading decision 3)")
+    sample_period: float | None = param(None, kw_only=True, unit="s", gt=0, optional=True,
+                                        engine="TS",
+                                        doc="zero-order-hold period; omitted: continuous control")
+
+    def pack(self) -> np.ndarray:
+        """The law's kernel parameters ``lp`` (1-D float array) that ``pair`` receives."""
+        raise NotImplementedError
+
+    def derived(self) -> dict:
+        """Quantities derived from the parameters that results should carry (e.g. the
+        fractional law's powers); none by default."""
+        return {}
+
+    @property
+    def mode_code(self) -> int:
+        """Integer code of ``neighbour_accel`` used by the compiled engine."""
+        return NEIGHBOUR_MODES.index(self.neighbour_accel)
+
+    def pair_term(self, dp, dv) -> np.ndarray:
+        """The pair term for arrays ``dp, dv: (..., 2)`` (a Python loop over the compiled
+        ``pair``; for tests and plots)."""
+        dp, dv = np.broadcast_arrays(np.asarray(dp, float), np.asarray(dv, float))
+        lp = self.pack()
+        out = np.empty(dp.shape)
+        for idx in np.ndindex(dp.shape[:-1]):
+            out[idx] = type(self).pair(dp[idx][0], dp[idx][1], dv[idx][0], dv[idx][1], lp)
+        return out
+
+    def check_pair(self, samples: int = 64, seed: int = 0) -> None:
+        """Raise ``AssertionError`` unless the pair term is odd and finite on random
+        arguments (the engine relies on it)."""
+        rng = np.random.default_rng(seed)
+        dp = rng.normal(0, 100, (samples, 2))
+        dv = rng.normal(0, 10, (samples, 2))
+        f, g = self.pair_term(dp, dv), self.pair_term(-dp, -dv)
+        assert np.all(np.isfinite(f)), f"{self.law}: pair term not finite"
+        assert np.allclose(f, -g, rtol=1e-12, atol=1e-12), f"{self.law}: pair term not odd"

@@ -1,0 +1,70 @@
+"""The paper's family of consensus laws with fractional powers (``eqn:controllerCJ``;
+``tau = 0`` is the linear law ``eqn:controlIP``)::
+
+    f(dp, dv) = k1 sig(dp)^alpha1 + k2 sig(dv)^alpha2     (element-wise)
+
+with ``sig(x)^a = sign(x) |x|^a``, ``alpha1 = 2 tau + 1``, ``alpha2 = (2 tau + 1)/(tau + 1)``
+(``eqn:ConIPij_new``), ``tau > -1/2``. ``tau < 0`` gives finite-time convergence (the
+Bhat-Bernstein pair, ``alpha1 = alpha2 / (2 - alpha2)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numba import njit
+
+from ..engine.kernels import sig
+from ..schema import param
+from .base import ControlLaw
+
+__all__ = ["FractionalPower"]
+
+
+@njit(cache=True, inline="always")
+def _pair(dpx, dpy, dvx, dvy, lp):
+    # lp = [alpha1, alpha2, k1, k2]  (eqn:controllerCJ)
+    return (lp[2] * sig(dpx, lp[0]) + lp[3] * sig(dvx, lp[1]),
+            lp[2] * sig(dpy, lp[0]) + lp[3] * sig(dvy, lp[1]))
+
+
+@dataclass(frozen=True)
+class FractionalPower(ControlLaw):
+    """The paper's fractional-power consensus law (``eqn:controllerCJ``).
+
+    Parameters
+    ----------
+    tau : float
+        Power parameter, ``> -0.5`` (0: linear, ``eqn:controlIP``; ``< 0``: finite-time).
+    k1, k2 : float
+        Position and velocity gains, ``> 0``.
+    neighbour_accel : {"exact", "previous", "target"}, keyword only
+        How neighbours' accelerations enter (:mod:`encircle.laws.base`).
+    sample_period : float or None, keyword only
+        Zero-order-hold period in seconds; ``None``: continuous control.
+    """
+
+    law: ClassVar[str] = "fractional"
+    pair: ClassVar[object] = _pair
+
+    tau: float = param(0.0, gt=-0.5, doc="power parameter (0: linear law, < 0: finite time)")
+    k1: float = param(1.0, unit="s-2", gt=0, doc="gain on position differences")
+    k2: float = param(1.6, unit="s-1", gt=0, doc="gain on velocity differences")
+
+    @property
+    def alpha1(self) -> float:
+        """Power on the position differences, ``2 tau + 1``."""
+        return 2.0 * self.tau + 1.0
+
+    @property
+    def alpha2(self) -> float:
+        """Power on the velocity differences, ``(2 tau + 1)/(tau + 1)``."""
+        return (2.0 * self.tau + 1.0) / (self.tau + 1.0)
+
+    def derived(self) -> dict:
+        return {"alpha1": self.alpha1, "alpha2": self.alpha2}
+
+    def pack(self) -> np.ndarray:
+        return np.array([self.alpha1, self.alpha2, self.k1, self.k2])
