@@ -1,17 +1,25 @@
 """Layout of the packed arrays the compiled engine receives (one row per run).
 
-Plain integer constants, imported by name (``from .layout import V, PHI``)."""
+Plain integer constants, imported by name (``from .layout import V, PHI``). The parameter
+slots are not listed here: they are derived from the parameter declarations
+(:func:`encircle.schema.engine_slots`), so a new engine parameter is declared once, on its
+component. (The kernel cache is keyed by these sources too: :mod:`.cache`.)
+"""
+
+from ..schema import engine_slots
 
 # per-agent state: [x, y, v, phi, zh, vh]  (zh, vh: speed-observer states)
 X, Y, V, PHI, ZH, VH = range(6)
 NSTATE = 6
+#: columns of the plant (the observer rides apart under the adaptive method)
+NPLANT = 4
 
-# parameter vector of one run
-(A1, A2, K1, K2, RANGE, SIGMA, VMIN, VMAX, MAXACC, MAXTURN, MODE, TS,
- OBS, OTAU, L1, L2, NOISE_PERIOD, TAB_H) = range(18)
-NPAR = 18
+#: parameter vector of one run: slot name -> index
+SLOTS = engine_slots()
+NPAR = len(SLOTS)
+globals().update(SLOTS)  # RANGE, SIGMA, VMIN, VMAX, MAXACC, MAXTURN, MODE, TS, OTAU, ...
 
-# neighbour-acceleration modes (control.NEIGHBOUR_MODES order)
+# neighbour-acceleration modes (laws.NEIGHBOUR_MODES order)
 MODE_EXACT, MODE_PREVIOUS, MODE_TARGET = 0, 1, 2
 
 # integrator statistics
@@ -21,7 +29,6 @@ NSTAT = 5
 # disconnection event rows: [time, uav, connected (1) / lost (0)]
 MAX_EVENTS = 512
 
-__all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "A1", "A2", "K1", "K2", "RANGE", "SIGMA",
-           "VMIN", "VMAX", "MAXACC", "MAXTURN", "MODE", "TS", "OBS", "OTAU", "L1", "L2",
-           "NOISE_PERIOD", "TAB_H", "NPAR", "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET",
-           "ST_STEPS", "ST_REJECTED", "ST_FORCED", "ST_RHS", "ST_LIMITED", "NSTAT", "MAX_EVENTS"]
+__all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "NPLANT", "SLOTS", "NPAR",
+           "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "ST_STEPS", "ST_REJECTED",
+           "ST_FORCED", "ST_RHS", "ST_LIMITED", "NSTAT", "MAX_EVENTS", *SLOTS]

@@ -1,30 +1,29 @@
-"""Integrator choices as small classes: each knows its settings, the target-table spacing it
-needs, and which compiled batch loop runs it. Adding a method means adding a class here."""
+"""Integrator choices as small classes: each knows its settings (declared parameters, section
+``integrator``), the target-table spacing it needs, and which compiled batch loop runs it.
+Adding a method means adding a class here and a compiled loop beside the others."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
-import numba
 import numpy as np
 
-from ..errors import ValidationError, check_array, check_int, check_real
-from . import integrators as _it
+from ..errors import ValidationError
+from ..schema import Component, param
 
 __all__ = ["RK4", "Adaptive", "make_method", "METHODS"]
 
 
 @dataclass(frozen=True)
-class RK4:
+class RK4(Component):
     """Fixed-step classical Runge-Kutta, step ``dt`` seconds (robust on the non-Lipschitz
     right-hand side; residual chatter of order ``dt^(1/|tau|)``)."""
 
-    dt: float = 0.01
-    name = "rk4"
-    order = 4
-
-    def __post_init__(self):
-        object.__setattr__(self, "dt", check_real("dt", self.dt, gt=0))
+    section: ClassVar[str] = "integrator"
+    name: ClassVar[str] = "rk4"
+    order: ClassVar[int] = 4
+    dt: float = param(0.01, unit="s", gt=0, doc="rk4: the fixed step")
 
     def table_step(self) -> float:
         # RK4 stages sit at t, t + dt/2, t + dt: table nodes, so the target is exact there.
@@ -39,46 +38,40 @@ class RK4:
     def settings(self) -> dict:
         return {"method": self.name, "dt": self.dt}
 
-    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ol, ev, nev, st):
-        f = _it.batch_rk4_parallel if parallel else _it.batch_rk4_serial
-        with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
-            f(y0, par, off, ttab, tidx, noise, nidx, self.dt, t_end, ts, oy, ou, ol, ev, nev, st)
+    def run(self, parallel, y0, model, pair, t_end, ts, out):
+        from . import batch
+
+        batch.batch_rk4(parallel, y0, model, pair, self.dt, t_end, ts, out)
 
 
 @dataclass(frozen=True)
-class Adaptive:
+class Adaptive(Component):
     """Dormand-Prince 5(4) with dense output, error control on ``rtol`` and ``atol``
     (SI units), with bounded work: steps never below ``h_min`` and at most ``max_steps``
-    steps (see :func:`encircle.engine.integrators.run_dopri`).
+    steps (see :func:`encircle.engine.dopri.run_dopri`).
 
     ``atol`` is one number for every state, or a triple ``(position m, speed m/s,
     heading rad)``.
     """
 
-    rtol: float = 1e-9
-    atol: float = 1e-9
-    h0: float = 0.01
-    h_min: float = 1e-7
-    h_max: float = 1.0
-    max_steps: int = 200_000
-    observer_dt: float = 0.002
-    name = "adaptive"
-    order = 5
+    section: ClassVar[str] = "integrator"
+    name: ClassVar[str] = "adaptive"
+    order: ClassVar[int] = 5
+    rtol: float = param(1e-9, gt=0, lt=1, doc="adaptive: relative tolerance")
+    atol: float | tuple = param(1e-9, gt=0, length=3,
+                                doc="adaptive: absolute tolerance, or (position m, speed m/s, "
+                                    "heading rad)")
+    h0: float = param(0.01, unit="s", gt=0, doc="adaptive: first step")
+    h_min: float = param(1e-7, unit="s", gt=0, doc="adaptive: smallest step (then accepted)")
+    h_max: float = param(1.0, unit="s", gt=0, doc="adaptive: largest step")
+    max_steps: int = param(200_000, "int", ge=10,
+                           doc="adaptive: step budget; then fixed steps, flagged limited")
+    observer_dt: float = param(0.002, unit="s", gt=0,
+                               doc="adaptive: RK4 sub-step of the observer riding the plant")
 
-    def __post_init__(self):
-        object.__setattr__(self, "rtol", check_real("rtol", self.rtol, gt=0, lt=1))
-        if np.ndim(self.atol) == 0:
-            object.__setattr__(self, "atol", check_real("atol", self.atol, gt=0))
-        else:
-            a = check_array("atol", self.atol, (3,))
-            if np.any(a <= 0):
-                raise ValidationError("atol", a, "> 0 (each of position, speed, heading)")
-            object.__setattr__(self, "atol", tuple(float(x) for x in a))
-        object.__setattr__(self, "h0", check_real("h0", self.h0, gt=0))
-        object.__setattr__(self, "h_min", check_real("h_min", self.h_min, gt=0))
-        object.__setattr__(self, "h_max", check_real("h_max", self.h_max, gt=self.h_min))
-        object.__setattr__(self, "max_steps", check_int("max_steps", self.max_steps, ge=10))
-        object.__setattr__(self, "observer_dt", check_real("observer_dt", self.observer_dt, gt=0))
+    def _check(self):
+        if not self.h_max > self.h_min:
+            raise ValidationError("h_max", self.h_max, f"> h_min = {self.h_min:g}")
 
     def atol_vector(self) -> np.ndarray:
         """Absolute tolerance of each state column ``x, y, v, phi``."""
@@ -96,11 +89,12 @@ class Adaptive:
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt}
 
-    def run(self, parallel, y0, par, off, ttab, tidx, noise, nidx, t_end, ts, oy, ou, ol, ev, nev, st):
-        f = _it.batch_dopri_parallel if parallel else _it.batch_dopri_serial
-        with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one by one
-            f(y0, par, off, ttab, tidx, noise, nidx, self.rtol, self.atol_vector(), self.h0, self.h_min,
-              self.h_max, self.max_steps, self.observer_dt, t_end, ts, oy, ou, ol, ev, nev, st)
+    def run(self, parallel, y0, model, pair, t_end, ts, out):
+        from . import batch
+
+        opts = (self.rtol, self.atol_vector(), self.h0, self.h_min, self.h_max,
+                self.max_steps, self.observer_dt)
+        batch.batch_dopri(parallel, y0, model, pair, opts, t_end, ts, out)
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}

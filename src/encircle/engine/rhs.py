@@ -1,31 +1,38 @@
-"""The closed-loop right-hand side, compiled: controller (``eqn:controllerCJ``), the UAV
-model (``eqn:model``) and the speed observer (NOTES.md decision 5) for one run.
+"""The closed-loop right-hand side, compiled: the consensus structure of the paper's
+controllers (``eqn:controlIP``, ``eqn:controllerCJ``) around a law's pair term
+(:mod:`encircle.laws.base`), the UAV model (``eqn:model``) and the speed observer (reading
+decision 5) for one run.
 
-All arrays are one run's: ``y: (n, NSTATE)``; ``par: (NPAR,)``; ``offsets: (n, 2)``;
-``ttab: (K, 6)`` the tabulated target; ``noise: (Kn, n, 3)``.
+Arguments are bundled: ``model = (par, lp, offsets, ttab, noise)`` — the run's engine
+parameters ``(NPAR,)`` (:data:`.layout.SLOTS`), the law's kernel parameters, the desired
+offsets ``(n, 2)``, the tabulated target ``(K, 6)`` and the observer's noise ``(Kn, n, 3)`` —
+and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt)`` from :func:`work_arrays`.
+``pair`` is the law's compiled pair term. States are ``y: (n, NSTATE)``.
 """
 
 import numpy as np
 from numba import njit
 
-from ..analysis import sig_scalar as sig  # sign(x)|x|^a: a plain power of x < 0 is NaN
 from ..dynamics import saturate_input
 from ..graph import edge_weight
 from ..observers import observer_correction
-from .layout import (A1, A2, K1, K2, L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT,
-                     MODE_PREVIOUS, NOISE_PERIOD, OBS, OTAU, PHI, RANGE, SIGMA, TAB_H,
-                     V, VH, VMAX, VMIN, X, Y, ZH)
+from .kernels import hermite_basis
+from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, NOISE_PERIOD,
+                     OBS, OTAU, PHI, RANGE, SIGMA, TAB_H, TS, V, VH, VMAX, VMIN, X, Y, ZH)
 
-__all__ = ["hermite_basis", "target_at", "kinematics", "control_law", "lambda2", "held_input",
-           "derivatives", "observer_rhs"]
+__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "lambda2", "held_input",
+           "derivatives", "observer_rhs", "closed_loop"]
 
 
-@njit(cache=True, inline="always")
-def hermite_basis(th):
-    """Cubic Hermite basis ``(h00, h10, h01, h11)`` at ``th`` in [0, 1]."""
-    th2 = th * th
-    th3 = th2 * th
-    return 2.0 * th3 - 3.0 * th2 + 1.0, th3 - 2.0 * th2 + th, -2.0 * th3 + 3.0 * th2, th3 - th2
+@njit(cache=True)
+def work_arrays(n):
+    """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
+    (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
+    ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
+    terms and kinematics cache ``c (n, 6)``, the target's state ``tgt (6,)``."""
+    return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
+            np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
+            np.zeros((n, 6)), np.zeros(6))
 
 
 @njit(cache=True)
@@ -61,24 +68,23 @@ def kinematics(y, c):
 
 
 @njit(cache=True)
-def control_law(t, y, par, offsets, ttab, acc_mem, u, acc, rooted, W, G, c, tgt):
-    """Inputs of every UAV at state ``y`` (``eqn:controllerCJ``; ``tau = 0`` is
-    ``eqn:controlIP``), after actuator limits and the speed bound.
+def control_law(t, y, model, work, pair):
+    """Inputs of every UAV at state ``y``, after actuator limits and the speed bound.
 
     Writes ``u (n, 2)`` = applied ``[v', phi']``, ``acc (n, 2)`` = applied ``p''``,
     ``rooted (n+1,)`` = 1 where a UAV has a path to the target (the target itself is 1).
     ``acc_mem (n, 2)`` holds neighbours' accelerations for the ``"previous"`` mode.
-    Work arrays: ``W (n+1, n+1)``, ``G (n, n)``, ``c (n, 6)`` (columns 2-5 filled by
-    :func:`kinematics` beforehand), ``tgt (6,)``.
+    ``c[:, 2:6]`` must hold :func:`kinematics` of ``y``.
     """
+    par, lp, offsets, ttab, noise = model
+    u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work
     n = y.shape[0]
-    a1, a2, k1, k2 = par[A1], par[A2], par[K1], par[K2]
     R, sgm = par[RANGE], par[SIGMA]
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
 
-    # pairwise weights (eqn:adj) and consensus terms, each unordered pair once:
-    # c_i = -sum_j a_ij [k1 sig(ph_i - ph_j)^a1 + k2 sig(p'_i - p'_j)^a2]
+    # pairwise weights (eqn:adj) and consensus terms, each unordered pair once (the pair
+    # term is odd): c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)
     for i in range(n):
         c[i, 0] = 0.0
         c[i, 1] = 0.0
@@ -101,8 +107,9 @@ def control_law(t, y, par, offsets, ttab, acc_mem, u, acc, rooted, W, G, c, tgt)
             W[i, j] = w
             W[j, i] = w
             if w > 0.0:
-                fx = w * (k1 * sig(phx - qx, a1) + k2 * sig(vix - vjx, a2))
-                fy = w * (k1 * sig(phy - qy, a1) + k2 * sig(viy - vjy, a2))
+                gx, gy = pair(phx - qx, phy - qy, vix - vjx, viy - vjy, lp)
+                fx = w * gx
+                fy = w * gy
                 c[i, 0] -= fx
                 c[i, 1] -= fy
                 if j < n:
@@ -126,7 +133,7 @@ def control_law(t, y, par, offsets, ttab, acc_mem, u, acc, rooted, W, G, c, tgt)
 
     # desired accelerations p''_i: W_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
     if mode == MODE_EXACT:
-        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (NOTES.md decision 3)
+        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (reading decision 3)
         for i in range(n):
             for j in range(n):
                 G[i, j] = 0.0
@@ -196,11 +203,12 @@ def control_law(t, y, par, offsets, ttab, acc_mem, u, acc, rooted, W, G, c, tgt)
 
 
 @njit(cache=True)
-def lambda2(y, tgt, R, sigma):
+def lambda2(y, tgt, R, sigma, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
-    ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``."""
+    ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
+    (``L (n+1, n+1)`` is work space)."""
     n = y.shape[0]
-    L = np.zeros((n + 1, n + 1))
+    L[:, :] = 0.0
     for i in range(n):
         for j in range(i + 1, n + 1):
             if j < n:
@@ -225,15 +233,32 @@ def held_input(y, par, u_hold, u):
         u[i, 1] = dphi
 
 
-@njit(cache=True)
-def derivatives(t, y, u, par, noise, c, dy):
-    """``dy = f(y, u)``: unicycle with speed state (``eqn:model``) and the speed observer.
-
-    Observer (NOTES.md decision 5, the corrected ``eqn:stateTrnsfmEstm`` and
-    ``eqn:nonlnrObs``): from measured ``x, y, phi``,
+@njit(cache=True, inline="always")
+def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise):
+    """Speed observer of UAV ``i`` (reading decision 5; ``eqn:nonlnrObs`` corrected):
+    measured ``x, y, phi`` (plus seeded noise), known ``phi'`` and applied ``v'``.
     ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'`` so ``z' = v + w``;
     ``zh' = vh + w + l1 sig(z - zh)^(1 + tau_o)``, ``vh' = v' + l2 sig(z - zh)^(1 + 2 tau_o)``.
     """
+    kn = 0
+    if noise.shape[0] > 1:
+        kn = int(t / par[NOISE_PERIOD])
+        if kn > noise.shape[0] - 1:
+            kn = noise.shape[0] - 1
+    xm = x + noise[kn, i, 0]
+    ym = y + noise[kn, i, 1]
+    phm = phi + noise[kn, i, 2]
+    cm, sm = np.cos(phm), np.sin(phm)
+    z = xm * cm + ym * sm  # eqn:stateTrnsfmEstm (corrected): z' = v + w
+    w = (ym * cm - xm * sm) * dphi
+    c1, c2 = observer_correction(z - zh, par[OTAU], par[L1], par[L2])
+    return vh + w + c1, dv + c2
+
+
+@njit(cache=True)
+def derivatives(t, y, u, par, noise, c, dy):
+    """``dy = f(y, u)``: unicycle with speed state (``eqn:model``) and, if one runs, the
+    speed observer (:func:`observer_rhs`)."""
     n = y.shape[0]
     has_obs = par[OBS] > 0.0
     for i in range(n):
@@ -249,20 +274,15 @@ def derivatives(t, y, u, par, noise, c, dy):
             dy[i, VH] = 0.0
 
 
-@njit(cache=True, inline="always")
-def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise):
-    """Speed observer of UAV ``i`` (NOTES.md decision 5; ``eqn:nonlnrObs`` corrected):
-    measured ``x, y, phi`` (plus seeded noise), known ``phi'`` and applied ``v'``."""
-    kn = 0
-    if noise.shape[0] > 1:
-        kn = int(t / par[NOISE_PERIOD])
-        if kn > noise.shape[0] - 1:
-            kn = noise.shape[0] - 1
-    xm = x + noise[kn, i, 0]
-    ym = y + noise[kn, i, 1]
-    phm = phi + noise[kn, i, 2]
-    cm, sm = np.cos(phm), np.sin(phm)
-    z = xm * cm + ym * sm  # eqn:stateTrnsfmEstm (corrected): z' = v + w
-    w = (ym * cm - xm * sm) * dphi
-    c1, c2 = observer_correction(z - zh, par[OTAU], par[L1], par[L2])
-    return vh + w + c1, dv + c2
+@njit(cache=True)
+def closed_loop(t, y, model, work, pair, dy):
+    """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
+    ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
+    par, noise = model[0], model[4]
+    u, u_hold, c = work[0], work[3], work[7]
+    kinematics(y, c)
+    if par[TS] > 0.0:
+        held_input(y, par, u_hold, u)
+    else:
+        control_law(t, y, model, work, pair)
+    derivatives(t, y, u, par, noise, c, dy)

@@ -1,0 +1,82 @@
+"""Batches of runs, in parallel over runs.
+
+Each compiled loop runs a list of runs of the batch, releasing the GIL (``nogil``); a pool
+of threads, one per core, hands the runs out in small chunks, first come first served, since
+runs differ in cost. ``parallel=False`` runs the whole list in the calling thread (no thread
+at all, as the sweep's worker processes need). Runs are independent, so a batch equals its
+runs done one at a time, bit for bit, either way. Threads rather than numba's ``prange``:
+the same machine code serves both cases, so each law is compiled once.
+
+Batched arguments: ``y0 (R, n, NSTATE)``; ``model = (par (R, NPAR), lp (R, P), offsets
+(R, n, 2), ttab (Kt, K, 6), tidx (R,), noise (Kn, K', n, 3), nidx (R,))`` — target tables
+and noise tables are shared, each run picks its own by index; ``out = (out_y (R, T, n,
+NSTATE), out_u (R, T, n, 2), out_lam (R, T), events (R, MAX_EVENTS, 3), n_events (R,),
+stats (R, NSTAT))``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import os
+
+import numpy as np
+from numba import njit
+
+from .dopri import run_dopri
+from .rk4 import run_rk4
+
+__all__ = ["batch_rk4", "batch_dopri", "threads"]
+
+
+@njit(cache=True, nogil=True)
+def _rk4_runs(runs, y0, model, pair, dt, t_end, t_sample, out):
+    par, lp, off, ttab, tidx, noise, nidx = model
+    oy, ou, ol, ev, nev, st = out
+    for r in runs:
+        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
+        nev[r] = run_rk4(y0[r], m, pair, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
+
+
+@njit(cache=True, nogil=True)
+def _dopri_runs(runs, y0, model, pair, opts, t_end, t_sample, out):
+    par, lp, off, ttab, tidx, noise, nidx = model
+    oy, ou, ol, ev, nev, st = out
+    for r in runs:
+        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
+        nev[r] = run_dopri(y0[r], m, pair, opts, t_end, t_sample,
+                           (oy[r], ou[r], ol[r], ev[r], st[r]))
+
+
+def threads() -> int:
+    """Worker threads for a parallel batch: ``$ENCIRCLE_THREADS``, else the usable cores."""
+    env = os.environ.get("ENCIRCLE_THREADS")
+    if env:
+        return max(1, int(env))
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _spread(kernel, parallel, R, *args):
+    runs = np.arange(R, dtype=np.int64)
+    k = threads() if parallel else 1
+    if k == 1 or R == 1:
+        kernel(runs, *args)
+        return
+    # small chunks, handed out in order as threads free up (runs differ in cost)
+    size = max(1, R // (8 * k))
+    chunks = [runs[i:i + size] for i in range(0, R, size)]
+    with cf.ThreadPoolExecutor(max_workers=min(k, len(chunks))) as pool:
+        for f in [pool.submit(kernel, c, *args) for c in chunks]:
+            f.result()
+
+
+def batch_rk4(parallel, y0, model, pair, dt, t_end, t_sample, out):
+    """Fixed-step RK4 over a batch (:func:`.rk4.run_rk4` for each run)."""
+    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, pair, dt, t_end, t_sample, out)
+
+
+def batch_dopri(parallel, y0, model, pair, opts, t_end, t_sample, out):
+    """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run)."""
+    _spread(_dopri_runs, parallel, y0.shape[0], y0, model, pair, opts, t_end, t_sample, out)

@@ -1,0 +1,198 @@
+"""Adaptive Dormand-Prince 5(4) with dense output for one run (``method="adaptive"``).
+
+The right-hand side is not Lipschitz at zero error for ``tau < 0`` (the numerical traps of
+the paper's reading notes), where error control alone can shrink the step without end. Work
+is bounded: a step at ``h_min`` is accepted even if its error test fails (counted in
+``stats[ST_FORCED]``), and after ``max_steps`` steps the rest of the horizon is covered in
+``max_steps / 100`` equal steps without error control (``stats[ST_LIMITED]``).
+
+The speed observer, if any, rides apart (:mod:`.observer_ride`).
+"""
+
+import numpy as np
+from numba import njit
+
+from .kernels import DP_A, DP_B, DP_C, DP_E, dense_weights
+from .layout import (NPLANT, OBS, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS, ST_STEPS, TS,
+                     VH, ZH)
+from .observer_ride import observer_advance, observer_work
+from .output import emit
+from .rhs import closed_loop, work_arrays
+from .stepping import project, refresh_memory, track_events
+
+__all__ = ["run_dopri"]
+
+
+@njit(cache=True)
+def _stages(t, h, y, K, yt, ynew, model, work, pair):
+    """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
+    the plant's columns; ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
+    (first same as last)."""
+    n = y.shape[0]
+    for st in range(1, 7):
+        for i in range(n):
+            for q in range(NPLANT):
+                acc_s = 0.0
+                if st < 6:
+                    for r in range(st):
+                        acc_s += DP_A[st, r] * K[r, i, q]
+                else:
+                    for r in range(6):
+                        acc_s += DP_B[r] * K[r, i, q]
+                yt[i, q] = y[i, q] + h * acc_s
+        if st < 6:
+            closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
+        else:
+            ynew[:, :] = yt
+            closed_loop(t + h, ynew, model, work, pair, K[6])
+
+
+@njit(cache=True)
+def _error_norm(h, y, ynew, K, rtol, atol):
+    """RMS of the embedded error estimate over the plant's states, scaled by
+    ``atol[q] + rtol max(|y|, |ynew|)``."""
+    n = y.shape[0]
+    acc = 0.0
+    for i in range(n):
+        for q in range(NPLANT):
+            e = 0.0
+            for r in range(7):
+                e += DP_E[r] * K[r, i, q]
+            sc = atol[q] + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
+            e = h * e / sc
+            acc += e * e
+    return np.sqrt(acc / (n * NPLANT))
+
+
+@njit(cache=True)
+def _dense_state(th, h, y, K, w, dw, out):
+    """The state at ``t + th h`` from the step's dense output (every column)."""
+    dense_weights(th, w, dw)
+    for i in range(y.shape[0]):
+        for q in range(y.shape[1]):
+            s = 0.0
+            for r in range(7):
+                s += K[r, i, q] * w[r]
+            out[i, q] = y[i, q] + h * s
+
+
+@njit(cache=True)
+def run_dopri(y0, model, pair, opts, t_end, t_sample, out):
+    """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
+    Returns the number of connectivity events."""
+    rtol, atol, h0, h_min, h_max, max_steps, dt_obs = opts
+    n, S = y0.shape
+    events, stats = out[3], out[4]
+    par_full = model[0]
+    has_obs = par_full[OBS] > 0.0
+    par = par_full.copy()
+    par[OBS] = 0.0  # the plant's stages skip the observer
+    pmodel = (par, model[1], model[2], model[3], model[4])
+    y = y0.copy()
+    obs = np.empty((n, 2))
+    obs[:, 0] = y0[:, ZH]
+    obs[:, 1] = y0[:, VH]
+    owork = observer_work(n)
+    K = np.empty((7, n, S))
+    K[:, :, NPLANT:] = 0.0
+    yt = y0.copy()  # observer columns stay defined: stages only touch the plant
+    ynew = y0.copy()
+    ys = np.empty_like(y)
+    wts = np.empty(7)
+    dwts = np.empty(7)
+    L = np.zeros((n + 1, n + 1))
+    work = work_arrays(n)
+    rooted = work[4]
+    prev_rooted = np.ones(n, dtype=np.int64)
+    rooted6 = np.zeros(n + 1, dtype=np.int64)
+    T = t_sample.shape[0]
+    Ts = par[TS]
+    t = 0.0
+    h = h0
+    next_sample = 0.0
+    n_events = 0
+    isamp = 0
+    first = True
+    moved = False
+    steps = 0
+    h_lim = h0
+    fac = 1.0
+    while True:
+        next_sample, refreshed = refresh_memory(t, y, pmodel, work, pair, next_sample)
+        if first or refreshed or moved:
+            closed_loop(t, y, pmodel, work, pair, K[0])
+            stats[ST_RHS] += 1
+        else:  # first same as last: K[6] of the accepted step is f(t, y)
+            K[0] = K[6]
+            for i in range(n + 1):
+                rooted[i] = rooted6[i]
+        if first:
+            for i in range(n):
+                prev_rooted[i] = rooted[i]
+        n_events = track_events(t, rooted, prev_rooted, events, n_events)
+        if first:
+            while isamp < T and t_sample[isamp] <= 1e-12:
+                emit(isamp, t_sample[isamp], y, pmodel, work, pair, yt, L, out)
+                isamp += 1
+            first = False
+        if t >= t_end * (1.0 - 1e-14):
+            break
+        # one accepted step from t, cut at the horizon and the next control sample
+        while True:
+            limited = steps >= max_steps
+            if limited:
+                if stats[ST_LIMITED] == 0:
+                    stats[ST_LIMITED] = 1
+                    h_lim = (t_end - t) / max(1.0, 0.01 * max_steps)
+                h = max(h, h_lim)
+            h = min(h, h_max)
+            last = False
+            if t + h >= t_end - 1e-12 * max(1.0, t_end):
+                h = t_end - t
+                last = True
+            if Ts > 0.0 and t + h > next_sample - 1e-9 * Ts and next_sample < t_end:
+                h = next_sample - t
+                last = False
+            _stages(t, h, y, K, yt, ynew, pmodel, work, pair)
+            for i in range(n + 1):
+                rooted6[i] = rooted[i]
+            stats[ST_RHS] += 6
+            en = _error_norm(h, y, ynew, K, rtol, atol)
+            if en <= 1.0 or h <= h_min or limited:
+                if en > 1.0 and not limited:
+                    stats[ST_FORCED] += 1
+                fac = 5.0 if en == 0.0 else min(5.0, max(0.2, 0.9 * en ** -0.2))
+                break
+            stats[ST_REJECTED] += 1
+            h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
+        # dense output for the samples in (t, t + h]; the observer rides along
+        t_new = t_end if last else t + h
+        t_obs = t
+        while isamp < T and t_sample[isamp] <= t_new + 1e-12 * max(1.0, t_end):
+            if has_obs:
+                observer_advance(t_obs, min(t_sample[isamp], t_new), t, h, y, K, obs, par_full,
+                                 model[4], dt_obs, owork)
+                t_obs = min(t_sample[isamp], t_new)
+            th = (t_sample[isamp] - t) / h
+            if th >= 1.0:
+                ys[:, :] = ynew
+            else:
+                _dense_state(th, h, y, K, wts, dwts, ys)
+            if has_obs:
+                for i in range(n):
+                    ys[i, ZH] = obs[i, 0]
+                    ys[i, VH] = obs[i, 1]
+            emit(isamp, t_sample[isamp], ys, pmodel, work, pair, yt, L, out)
+            isamp += 1
+        if has_obs:
+            observer_advance(t_obs, t_new, t, h, y, K, obs, par_full, model[4], dt_obs, owork)
+            for i in range(n):
+                ynew[i, ZH] = obs[i, 0]
+                ynew[i, VH] = obs[i, 1]
+        y[:, :] = ynew
+        moved = project(y, par)
+        t = t_new
+        steps += 1
+        stats[ST_STEPS] += 1
+        h = max(h_min, h * fac) if not last else h
+    return n_events

@@ -1,0 +1,78 @@
+"""The speed observer riding on the plant's dense output (adaptive method).
+
+The observer does not act on the plant, so under the adaptive method it is integrated apart
+from the plant's error control, with classical RK4 sub-steps on the Dormand-Prince dense
+output of each plant step: its non-Lipschitz powers (1/5) never shrink the plant's step.
+"""
+
+import numpy as np
+from numba import njit
+
+from .kernels import dense_weights
+from .layout import PHI, V, X, Y
+from .rhs import observer_rhs
+
+__all__ = ["observer_advance"]
+
+
+@njit(cache=True)
+def _plant_at(th, h, y, K, w, dw, out, dout):
+    """Plant states ``x, y, v, phi`` and their time derivatives at ``t + th h``."""
+    dense_weights(th, w, dw)
+    for i in range(y.shape[0]):
+        for q in range(4):
+            s = 0.0
+            d = 0.0
+            for r in range(7):
+                s += K[r, i, q] * w[r]
+                d += K[r, i, q] * dw[r]
+            out[i, q] = y[i, q] + h * s
+            dout[i, q] = d
+
+
+@njit(cache=True)
+def _obs_f(tau, t, h, y, K, obs, par, noise, wk, dobs):
+    pl, dpl = wk[0], wk[1]
+    w, dw = wk[7, 0], wk[7, 1]
+    _plant_at((tau - t) / h, h, y, K, w, dw, pl, dpl)
+    for i in range(y.shape[0]):
+        dobs[i, 0], dobs[i, 1] = observer_rhs(tau, i, pl[i, X], pl[i, Y], pl[i, PHI], dpl[i, V],
+                                              dpl[i, PHI], obs[i, 0], obs[i, 1], par, noise)
+
+
+@njit(cache=True)
+def observer_work(n):
+    """Work space of :func:`observer_advance` for n UAVs."""
+    return np.zeros((8, max(n, 2), 7))
+
+
+@njit(cache=True)
+def observer_advance(a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
+    """Advance the observer states ``obs (n, 2)`` from ``a`` to ``b`` inside the plant step
+    ``[t, t + h]`` (stages ``K``) with RK4 sub-steps of at most ``dt_obs``."""
+    if b <= a:
+        return
+    m = int(np.ceil((b - a) / dt_obs - 1e-9))
+    if m < 1:
+        m = 1
+    hs = (b - a) / m
+    n = obs.shape[0]
+    k1, k2, k3, k4, ot = wk[2, :n, :2], wk[3, :n, :2], wk[4, :n, :2], wk[5, :n, :2], wk[6, :n, :2]
+    for s in range(m):
+        tau = a + s * hs
+        _obs_f(tau, t, h, y, K, obs, par, noise, wk, k1)
+        for i in range(n):
+            for q in range(2):
+                ot[i, q] = obs[i, q] + 0.5 * hs * k1[i, q]
+        _obs_f(tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k2)
+        for i in range(n):
+            for q in range(2):
+                ot[i, q] = obs[i, q] + 0.5 * hs * k2[i, q]
+        _obs_f(tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k3)
+        for i in range(n):
+            for q in range(2):
+                ot[i, q] = obs[i, q] + hs * k3[i, q]
+        _obs_f(tau + hs, t, h, y, K, ot, par, noise, wk, k4)
+        for i in range(n):
+            for q in range(2):
+                obs[i, q] += hs / 6.0 * (k1[i, q] + 2.0 * k2[i, q] + 2.0 * k3[i, q] + k4[i, q])

@@ -1,0 +1,87 @@
+"""Fixed-step classical RK4 for one run (``method="rk4"``)."""
+
+import numpy as np
+from numba import njit
+
+from .kernels import hermite_basis, rk4_combine
+from .output import emit
+from .rhs import closed_loop, work_arrays
+from .stepping import project, refresh_memory, track_events
+from .layout import ST_RHS, ST_STEPS
+
+__all__ = ["run_rk4"]
+
+
+@njit(cache=True)
+def _axpy(y, a, k, out):
+    for i in range(y.shape[0]):
+        for q in range(y.shape[1]):
+            out[i, q] = y[i, q] + a * k[i, q]
+
+
+@njit(cache=True)
+def run_rk4(y0, model, pair, dt, t_end, t_sample, out):
+    """Integrate one run with steps ``dt`` (the last one cut at ``t_end``). Samples come
+    from the cubic Hermite interpolant between step ends (4th order, exact at step points).
+    Returns the number of connectivity events."""
+    n, S = y0.shape
+    events, stats = out[3], out[4]
+    y = y0.copy()
+    k1 = np.empty_like(y)
+    k2 = np.empty_like(y)
+    k3 = np.empty_like(y)
+    k4 = np.empty_like(y)
+    yt = np.empty_like(y)
+    yp = np.empty_like(y)
+    fp = np.empty_like(y)
+    ys = np.empty_like(y)
+    L = np.zeros((n + 1, n + 1))
+    work = work_arrays(n)
+    rooted = work[4]
+    prev_rooted = np.ones(n, dtype=np.int64)
+    T = t_sample.shape[0]
+    n_steps = int(np.ceil(t_end / dt - 1e-9))
+    next_sample = 0.0
+    n_events = 0
+    isamp = 0
+    t_prev = 0.0
+    for s in range(n_steps + 1):
+        t = min(s * dt, t_end)
+        next_sample, _ = refresh_memory(t, y, model, work, pair, next_sample)
+        closed_loop(t, y, model, work, pair, k1)
+        stats[ST_RHS] += 1
+        if s == 0:
+            for i in range(n):
+                prev_rooted[i] = rooted[i]
+        n_events = track_events(t, rooted, prev_rooted, events, n_events)
+        # samples in (t_prev, t] from the Hermite cubic on [t_prev, t]
+        while isamp < T and t_sample[isamp] <= t + 1e-9 * dt:
+            ts = t_sample[isamp]
+            if s == 0 or abs(ts - t) <= 1e-9 * dt:
+                ys[:, :] = y
+            else:
+                h = t - t_prev
+                h00, h10, h01, h11 = hermite_basis((ts - t_prev) / h)
+                for i in range(n):
+                    for q in range(S):
+                        ys[i, q] = (h00 * yp[i, q] + h10 * h * fp[i, q]
+                                    + h01 * y[i, q] + h11 * h * k1[i, q])
+            emit(isamp, ts, ys, model, work, pair, yt, L, out)
+            isamp += 1
+        if s == n_steps:
+            break
+        h = min(dt, t_end - t)
+        _axpy(y, 0.5 * h, k1, yt)
+        closed_loop(t + 0.5 * h, yt, model, work, pair, k2)
+        _axpy(y, 0.5 * h, k2, yt)
+        closed_loop(t + 0.5 * h, yt, model, work, pair, k3)
+        _axpy(y, h, k3, yt)
+        closed_loop(t + h, yt, model, work, pair, k4)
+        stats[ST_RHS] += 3
+        yp[:, :] = y
+        fp[:, :] = k1
+        rk4_combine(yp, h, k1, k2, k3, k4, S, y)
+        project(y, model[0])
+        t_prev = t
+        stats[ST_STEPS] += 1
+    return n_events

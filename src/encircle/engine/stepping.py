@@ -1,0 +1,65 @@
+"""What happens between steps, the same for every integrator: control memory (zero-order
+hold, previous neighbour accelerations) refreshed at step starts, connectivity events, and the
+speed bound projected after every accepted step."""
+
+from numba import njit
+
+from .layout import MODE, MODE_PREVIOUS, TS, V, VMAX, VMIN
+from .rhs import control_law, kinematics
+
+__all__ = ["refresh_memory", "track_events", "project"]
+
+
+@njit(cache=True)
+def refresh_memory(t, y, model, work, pair, next_sample):
+    """At a step start: sample the law into the hold and/or the previous-acceleration
+    memory when due. Returns the next control sample instant and whether memory changed."""
+    par = model[0]
+    u, acc, acc_mem, u_hold, c = work[0], work[1], work[2], work[3], work[7]
+    Ts = par[TS]
+    previous = int(par[MODE]) == MODE_PREVIOUS
+    if Ts > 0.0:
+        if t >= next_sample - 1e-9 * Ts:
+            kinematics(y, c)
+            control_law(t, y, model, work, pair)
+            u_hold[:, :] = u
+            if previous:
+                acc_mem[:, :] = acc
+            return next_sample + Ts, True
+        return next_sample, False
+    if previous:
+        kinematics(y, c)
+        control_law(t, y, model, work, pair)
+        acc_mem[:, :] = acc
+        return next_sample, True
+    return next_sample, False
+
+
+@njit(cache=True)
+def track_events(t, rooted, prev_rooted, events, n_events):
+    """Record each UAV whose path to the target appeared or vanished since the last call:
+    rows ``[t, uav, rooted]`` of ``events``; returns the new count (it may exceed the rows)."""
+    n = prev_rooted.shape[0]
+    for i in range(n):
+        if rooted[i] != prev_rooted[i]:
+            if n_events < events.shape[0]:
+                events[n_events, 0] = t
+                events[n_events, 1] = i
+                events[n_events, 2] = rooted[i]
+            n_events += 1
+            prev_rooted[i] = rooted[i]
+    return n_events
+
+
+@njit(cache=True)
+def project(y, par):
+    """Keep speeds on ``[v_min, v_max]``; returns True if anything moved."""
+    moved = False
+    for i in range(y.shape[0]):
+        if y[i, V] > par[VMAX]:
+            y[i, V] = par[VMAX]
+            moved = True
+        elif y[i, V] < par[VMIN]:
+            y[i, V] = par[VMIN]
+            moved = True
+    return moved
