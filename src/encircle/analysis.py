@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from encircle.engine.kernels import sig as sig_scalar  # the one compiled signed power
 from encircle.errors import ValidationError, check_array, check_real
 
 __all__ = [
@@ -70,31 +71,6 @@ def sig(x, a):
     if a == 1.0:
         return x.copy()
     return np.sign(x) * np.abs(x) ** a
-
-
-@njit(cache=True)
-def sig_scalar(x, a):
-    """Scalar signed power ``sign(x) |x|^a`` for compiled loops (no validation).
-
-    Parameters
-    ----------
-    x : float
-        Argument.
-    a : float
-        Power (``>= 0``; not checked).
-
-    Returns
-    -------
-    float
-        ``x`` when ``a == 1`` (fast path), 0 when ``x == 0``, else ``sign(x) |x|^a``.
-    """
-    if a == 1.0:
-        return x
-    if x > 0.0:
-        return x ** a
-    if x < 0.0:
-        return -((-x) ** a)
-    return 0.0 * x
 
 
 def powers(tau):

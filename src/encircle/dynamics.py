@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import ValidationError, check_real
+from .errors import ValidationError
+from .schema import Component, param
 
 __all__ = ["UAVModel", "accel_matrix", "saturate_input"]
 
@@ -24,7 +25,7 @@ X, Y, V, PHI = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
-class UAVModel:
+class UAVModel(Component):
     """Speed bounds and optional actuator limits shared by every UAV of a scenario.
 
     Parameters
@@ -37,27 +38,17 @@ class UAVModel:
         Limit on ``|phi'|`` in rad/s, ``> 0`` (``inf``: none).
     """
 
-    v_min: float = 5.0
-    v_max: float = 25.0
-    max_accel: float = math.inf
-    max_turn_rate: float = math.inf
+    section = "uav"
+    v_min: float = param(5.0, unit="m/s", gt=0, engine="VMIN", doc="lowest speed")
+    v_max: float = param(25.0, unit="m/s", gt=0, engine="VMAX", doc="highest speed")
+    max_accel: float = param(math.inf, unit="m/s^2", gt=0, inf_ok=True, engine="MAXACC",
+                             doc="limit on |v'|")
+    max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, inf_ok=True, engine="MAXTURN",
+                                 doc="limit on |phi'|")
 
-    def __post_init__(self):
-        vmin = check_real("uav.v_min", self.v_min, gt=0)
-        vmax = check_real("uav.v_max", self.v_max, gt=0)
-        if not vmin < vmax:
-            raise ValidationError("uav.v_min", vmin, f"< uav.v_max = {vmax:g}")
-        for name in ("max_accel", "max_turn_rate"):
-            val = getattr(self, name)
-            try:
-                val = float(val)
-            except (TypeError, ValueError):
-                raise ValidationError(f"uav.{name}", val, "a number > 0 (inf: no limit)") from None
-            if not val > 0 or math.isnan(val):
-                raise ValidationError(f"uav.{name}", val, "> 0 (inf: no limit)")
-            object.__setattr__(self, name, val)
-        object.__setattr__(self, "v_min", vmin)
-        object.__setattr__(self, "v_max", vmax)
+    def _check(self):
+        if not self.v_min < self.v_max:
+            raise ValidationError("uav.v_min", self.v_min, f"< uav.v_max = {self.v_max:g}")
 
 
 def accel_matrix(v, phi) -> np.ndarray:

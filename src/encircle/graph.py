@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import check_real
+from .schema import Component, param
 
 __all__ = [
     "Graph",
@@ -34,7 +34,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class Graph:
+class Graph(Component):
     """Communication model parameters (``eqn:adj``).
 
     Parameters
@@ -45,12 +45,10 @@ class Graph:
         Decay rate of link quality over distance, ``>= 0`` (0: unit weights in range).
     """
 
-    R: float = 300.0
-    sigma: float = 10.0
-
-    def __post_init__(self):
-        object.__setattr__(self, "R", check_real("graph.R", self.R, gt=0))
-        object.__setattr__(self, "sigma", check_real("graph.sigma", self.sigma, ge=0))
+    section = "graph"
+    R: float = param(300.0, unit="m", gt=0, engine="RANGE", doc="communication range")
+    sigma: float = param(10.0, ge=0, engine="SIGMA",
+                         doc="decay of link quality with distance (0: unit weights in range)")
 
     def weights(self, positions) -> np.ndarray:
         """Adjacency weights ``(..., m, m)`` of agent positions ``(..., m, 2)``."""

@@ -28,8 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from encircle.analysis import sig_scalar
+from encircle.engine.kernels import sig as sig_scalar
 from encircle.errors import ValidationError, check_array, check_choice, check_real
+from encircle.schema import Component, param
 
 __all__ = [
     "Observer",
@@ -51,7 +52,7 @@ OBSERVER_KINDS = ("linear", "fractional")
 
 
 @dataclass(frozen=True)
-class Observer:
+class Observer(Component):
     """A signed-power observer for a double integrator with measured first state.
 
     ``xh1' = xh2 + known1 + l1 sig(e)^(1+tau_o)``, ``xh2' = known2 + l2 sig(e)^(1+2 tau_o)``,
@@ -69,29 +70,22 @@ class Observer:
         ``tau_o = -0.4``, else ``"tau_o=<value>"``.
     """
 
-    tau_o: float
-    l1: float = 1.0
-    l2: float = 1.0
-    name: str = field(default="")
+    section = "observer"
+    tau_o: float = param(gt=-0.5, le=0.0, engine="OTAU",
+                         doc="homogeneity degree (0: linear, -0.4: the paper's)")
+    l1: float = param(1.0, gt=0.0, engine="L1", doc="injection gain on the output error")
+    l2: float = param(1.0, gt=0.0, engine="L2", doc="injection gain of the speed estimate")
+    name: str = param("", "str", sweep=False, doc="label")
 
-    def __post_init__(self):
-        tau_o = check_real("observer.tau_o", self.tau_o, gt=-0.5, le=0.0)
-        l1 = check_real("observer.l1", self.l1, gt=0.0)
-        l2 = check_real("observer.l2", self.l2, gt=0.0)
-        if not isinstance(self.name, str):
-            raise ValidationError("name", self.name, "a string")
-        name = self.name
-        if not name:
-            if tau_o == 0.0:
+    def _check(self):
+        if not self.name:
+            if self.tau_o == 0.0:
                 name = "linear"
-            elif tau_o == FRACTIONAL_TAU_O:
+            elif self.tau_o == FRACTIONAL_TAU_O:
                 name = "fractional"
             else:
-                name = f"tau_o={tau_o:g}"
-        object.__setattr__(self, "tau_o", tau_o)
-        object.__setattr__(self, "l1", l1)
-        object.__setattr__(self, "l2", l2)
-        object.__setattr__(self, "name", name)
+                name = f"tau_o={self.tau_o:g}"
+            object.__setattr__(self, "name", name)
 
     @classmethod
     def linear(cls, l1=1.0, l2=1.0, name="linear"):

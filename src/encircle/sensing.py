@@ -11,13 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import check_int, check_real
+from .schema import Component, param
 
 __all__ = ["MeasurementNoise"]
 
 
 @dataclass(frozen=True)
-class MeasurementNoise:
+class MeasurementNoise(Component):
     """Measurement noise on each UAV's position and heading.
 
     Parameters
@@ -32,16 +32,11 @@ class MeasurementNoise:
         Seed of the generator, ``>= 0``.
     """
 
-    position_std: float = 0.0
-    heading_std: float = 0.0
-    period: float = 0.01
-    seed: int = 0
-
-    def __post_init__(self):
-        object.__setattr__(self, "position_std", check_real("noise.position_std", self.position_std, ge=0))
-        object.__setattr__(self, "heading_std", check_real("noise.heading_std", self.heading_std, ge=0))
-        object.__setattr__(self, "period", check_real("noise.period", self.period, gt=0))
-        object.__setattr__(self, "seed", check_int("noise.seed", self.seed, ge=0))
+    section = "noise"
+    position_std: float = param(0.0, unit="m", ge=0, doc="noise on measured x and y")
+    heading_std: float = param(0.0, unit="rad", ge=0, doc="noise on measured phi")
+    period: float = param(0.01, unit="s", gt=0, engine="NOISE_PERIOD", doc="sensor period")
+    seed: int = param(0, "int", ge=0, doc="seed of the noise generator")
 
     @property
     def active(self) -> bool:
