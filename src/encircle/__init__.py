@@ -6,7 +6,10 @@ and State Observer for Multiple Unmanned Systems" (see ``docs`` and NOTES on the
 
 __version__ = "0.1.0"
 
-from .control import Controller  # noqa: E402
+from . import engine  # noqa: E402,F401  (first: installs the fingerprint-keyed kernel cache)
+
+from .laws import BoundedConsensus, ControlLaw, FractionalPower  # noqa: E402
+from .laws import FractionalPower as Controller  # noqa: E402  (the paper's law; the 0.1 name)
 from .dynamics import UAVModel  # noqa: E402
 from .errors import ValidationError  # noqa: E402
 from .formation import Formation  # noqa: E402
@@ -20,7 +23,7 @@ from .simulation import simulate, simulate_many  # noqa: E402
 from . import targets  # noqa: E402
 
 __all__ = [
-    "Controller", "Formation", "Graph", "MeasurementNoise", "Observer", "PAPER_TAUS", "Result",
+    "BoundedConsensus", "ControlLaw", "Controller", "FractionalPower", "Formation", "Graph", "MeasurementNoise", "Observer", "PAPER_TAUS", "Result",
     "Scenario", "UAVModel", "ValidationError", "observer_example", "paper_scenario",
     "paper_scenarios", "simulate", "simulate_many", "targets", "__version__",
 ]

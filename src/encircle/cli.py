@@ -229,7 +229,7 @@ def cmd_validate(args) -> int:
                 spec = load_scenario(f, args.overrides)
                 s = spec.scenario
                 print(f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
-                      f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
+                      f"{s.controller.law} law, {type(s.target).__name__} target, "
                       f"{spec.method} integrator)")
         except ConfigError as e:
             print(_one_line(e), file=sys.stderr)

@@ -114,7 +114,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .control import Controller
+from .engine.methods import METHODS
+from .laws import LAWS
+from .schema import params_of
 from .dynamics import UAVModel
 from .errors import ValidationError, _show
 from .formation import Formation
@@ -321,7 +323,8 @@ _TARGET_KEYS = {
     "recorded": ("file", "times", "positions"),
 }
 _INITIAL_KEYS = ("n", "seed", "sample", "relative_to", "x", "y", "v", "phi")
-_INTEGRATOR_KEYS = ("method", "dt", "rtol", "atol", "t_sample")
+_INTEGRATOR_KEYS = ("method", "t_sample", *dict.fromkeys(
+    k for cls in METHODS.values() for k, _ in params_of(cls)))
 
 
 @dataclass(frozen=True)
@@ -538,17 +541,56 @@ def _observer(ctx, d):
                                 "name": "observer.name"})
 
 
-def _simple(ctx, d, cls, name, spec):
-    """A flat table of numbers (and choices) straight into ``cls``."""
-    _keys(ctx, d, tuple(spec), name)
-    kw = {}
-    for k, kind in spec.items():
-        if k in d:
-            kw[k] = {"num": _num, "int": _int, "str": _str}[kind](ctx, f"{name}.{k}", d[k])
+def _read_param(ctx, key, p, v):
+    """A file value of declared parameter ``p`` (type checks; ranges are the class's)."""
+    if p.kind == "int":
+        return _int(ctx, key, v)
+    if p.kind in ("choice", "str"):
+        return _str(ctx, key, v)
+    if p.length is not None and isinstance(v, list):
+        return tuple(_vec(ctx, key, v, p.length))
+    return _num(ctx, key, v)
+
+
+def _component(ctx, d, cls, name, extra=()):
+    """A flat table straight into the component ``cls``: its keys are its declared
+    parameters (:mod:`encircle.schema`) plus ``extra`` (handled by the caller)."""
+    decl = dict(params_of(cls))
+    _keys(ctx, d, tuple(decl) + tuple(extra), name)
+    kw = {k: _read_param(ctx, f"{name}.{k}", p, d[k]) for k, p in decl.items() if k in d}
     try:
         return cls(**kw)
     except ValidationError as e:
         ctx.from_validation(e)
+
+
+def _controller(ctx, d):
+    if not isinstance(d, dict):
+        ctx.type_error("controller", d, "a table")
+    law = _str(ctx, "controller.law", d.get("law", "fractional"))
+    if law not in LAWS:
+        ctx.range_error("controller.law", law, "one of " + ", ".join(repr(k) for k in LAWS))
+    return _component(ctx, {k: v for k, v in d.items() if k != "law"}, LAWS[law], "controller",
+                      extra=("law",))
+
+
+def _integrator(ctx, integ):
+    """``[integrator]``: ``method``, ``t_sample`` and the chosen method's parameters."""
+    _keys(ctx, integ, _INTEGRATOR_KEYS, "integrator")
+    method = _str(ctx, "integrator.method", integ.get("method", "adaptive"))
+    if method not in METHODS:
+        ctx.range_error("integrator.method", method, "one of " + ", ".join(repr(m) for m in METHODS))
+    cls = METHODS[method]
+    mine = dict(params_of(cls))
+    for k in integ:
+        if k not in mine and k not in ("method", "t_sample"):
+            hint = " (fixed step: set dt)" if method == "rk4" else " (set rtol, atol)"
+            ctx.range_error(f"integrator.{k}", integ[k], f"omitted with method={method!r}{hint}")
+    kw = {k: _read_param(ctx, f"integrator.{k}", p, integ[k]) for k, p in mine.items() if k in integ}
+    try:
+        return method, cls(**kw), kw
+    except ValidationError as e:
+        ctx.from_validation(e, {k: f"integrator.{k}" for k in mine})
 
 
 @dataclass(frozen=True)
@@ -561,16 +603,39 @@ class RunSpec:
     scenario: Scenario
     t_end: float = 150.0
     method: str = "adaptive"
-    dt: float | None = None
-    rtol: float | None = None
-    atol: float | None = None
     t_sample: object = None
     initial_spec: InitialSpec | None = None
     data: dict = field(default_factory=dict, repr=False)
+    #: the method's parameters given in the file (``integrator.rtol``, ...)
+    options: dict = field(default_factory=dict)
+
+    @property
+    def dt(self):
+        """``integrator.dt`` as given (None: the method's default)."""
+        return self.options.get("dt")
+
+    @property
+    def rtol(self):
+        """``integrator.rtol`` as given (None: the method's default)."""
+        return self.options.get("rtol")
+
+    @property
+    def atol(self):
+        """``integrator.atol`` as given (None: the method's default)."""
+        return self.options.get("atol")
+
+    @property
+    def integrator(self):
+        """The integrator object (:mod:`encircle.engine.methods`)."""
+        return METHODS[self.method](**self.options)
+
+    def group_key(self) -> str:
+        """Runs with equal keys can share one batched ``simulate_many`` call."""
+        return canonical_json({"t_end": self.t_end, "method": self.method,
+                               "options": self.options, "t_sample": self.t_sample})
 
     def simulate_kwargs(self) -> dict:
-        return dict(t_end=self.t_end, method=self.method, dt=self.dt, rtol=self.rtol,
-                    atol=self.atol, t_sample=self.t_sample)
+        return dict(t_end=self.t_end, method=self.integrator, t_sample=self.t_sample)
 
     def simulate(self, parallel=True):
         """Run it: :func:`encircle.simulate` with this file's horizon and integrator."""
@@ -584,8 +649,7 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
     ctx = _Ctx(file, prefix)
     _keys(ctx, data, SCENARIO_KEYS)
     name = _str(ctx, "name", data.get("name", Path(str(file)).stem))
-    uav = _simple(ctx, data.get("uav", {}), UAVModel, "uav",
-                  {"v_min": "num", "v_max": "num", "max_accel": "num", "max_turn_rate": "num"})
+    uav = _component(ctx, data.get("uav", {}), UAVModel, "uav")
     target = _target(ctx, data.get("target", {}), base_dir)
     if "initial" not in data:
         ctx.fail("initial", (prefix + "initial") + " is missing: give initial = [[x, y, v, phi], ...] "
@@ -618,12 +682,9 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
         formation = Formation(n=n, **fkw)
     except ValidationError as e:
         ctx.from_validation(e)
-    graph = _simple(ctx, data.get("graph", {}), Graph, "graph", {"R": "num", "sigma": "num"})
-    controller = _simple(ctx, data.get("controller", {}), Controller, "controller",
-                         {"tau": "num", "k1": "num", "k2": "num", "neighbour_accel": "str",
-                          "sample_period": "num"})
-    noise = _simple(ctx, data.get("noise", {}), MeasurementNoise, "noise",
-                    {"position_std": "num", "heading_std": "num", "period": "num", "seed": "int"})
+    graph = _component(ctx, data.get("graph", {}), Graph, "graph")
+    controller = _controller(ctx, data.get("controller", {}))
+    noise = _component(ctx, data.get("noise", {}), MeasurementNoise, "noise")
     observer, speeds = _observer(ctx, data["observer"]) if "observer" in data else (None, None)
     try:
         scen = Scenario(initial=initial, formation=formation, target=target, graph=graph,
@@ -635,27 +696,21 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
     if not (t_end > 0 and math.isfinite(t_end)):
         ctx.range_error("t_end", t_end, "a finite number > 0")
     integ = data.get("integrator", {})
-    _keys(ctx, integ, _INTEGRATOR_KEYS, "integrator")
-    method = _str(ctx, "integrator.method", integ.get("method", "adaptive"))
-    kw = {k: _num(ctx, f"integrator.{k}", integ[k]) for k in ("dt", "rtol", "atol") if k in integ}
+    method, meth, kw = _integrator(ctx, integ)
     t_sample = None
     if "t_sample" in integ:
         ts = integ["t_sample"]
         t_sample = _num(ctx, "integrator.t_sample", ts) if not isinstance(ts, list) else \
             _vec(ctx, "integrator.t_sample", ts)
-    from .engine.methods import make_method
     from .simulation import sample_times
 
-    imap = {"method": "integrator.method", "dt": "integrator.dt", "rtol": "integrator.rtol",
-            "atol": "integrator.atol", "t_sample": "integrator.t_sample"}
     try:
-        meth = make_method(method, kw.get("dt"), kw.get("rtol"), kw.get("atol"))
         meth.check_sample_period(controller.sample_period)
         sample_times(t_end, t_sample)
     except ValidationError as e:
-        ctx.from_validation(e, imap)
-    return RunSpec(scenario=scen, t_end=t_end, method=method, dt=kw.get("dt"), rtol=kw.get("rtol"),
-                   atol=kw.get("atol"), t_sample=t_sample, initial_spec=spec, data=data)
+        ctx.from_validation(e, {"dt": "integrator.dt", "t_sample": "integrator.t_sample"})
+    return RunSpec(scenario=scen, t_end=t_end, method=method, t_sample=t_sample,
+                   initial_spec=spec, data=data, options=kw)
 
 
 def resolve_scenario_dict(data: dict, file, base_dir, prefix="") -> dict:

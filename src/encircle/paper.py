@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .control import Controller
+from .laws import FractionalPower as Controller
 from .dynamics import UAVModel
 from .errors import check_choice
 from .formation import Formation

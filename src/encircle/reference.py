@@ -21,13 +21,21 @@ class ReferenceModel:
     """The closed loop of one scenario as ``f(t, s)`` on a flat state ``s = (n * 4,)``.
 
     Only the paper's setting: continuous control, ``neighbour_accel = "exact"``, no observer.
+    ``term(dp, dv) -> (2,)`` is the law's pair term written in numpy; default the paper's
+    ``k1 sig(dp)^alpha1 + k2 sig(dv)^alpha2`` (``eqn:controllerCJ``) from the scenario's
+    fractional-power controller.
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, term=None):
         self.s = scenario
         self.n = scenario.n
-        c = scenario.controller
-        self.a1, self.a2, self.k1, self.k2 = c.alpha1, c.alpha2, c.k1, c.k2
+        if term is None:
+            c = scenario.controller
+            a1, a2, k1, k2 = c.alpha1, c.alpha2, c.k1, c.k2
+
+            def term(dp, dv):
+                return k1 * _sig(dp, a1) + k2 * _sig(dv, a2)
+        self.term = term
         self.R, self.sigma = scenario.graph.R, scenario.graph.sigma
         self.P = scenario.formation.offsets
         self.vmin, self.vmax = scenario.uav.v_min, scenario.uav.v_max
@@ -62,8 +70,7 @@ class ReferenceModel:
             for j in range(n + 1):
                 if a[i, j] == 0:
                     continue
-                term = self.k1 * _sig(ph[i] - ph[j], self.a1) + self.k2 * _sig(vel[i] - vel[j], self.a2)
-                rhs[i] -= a[i, j] * term
+                rhs[i] -= a[i, j] * self.term(ph[i] - ph[j], vel[i] - vel[j])
                 if j < n:
                     G[i, j] = -a[i, j]
             rhs[i] += a[i, n] * at

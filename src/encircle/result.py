@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import __version__
+from .schema import scenario_params
 
 __all__ = ["Result", "TARGET"]
 
@@ -98,7 +99,7 @@ class Result:
                    inputs=np.asarray(inputs, float).copy(), lambda2=np.asarray(lambda2, float).copy(),
                    formation_error=err,
                    offsets=off.copy(), speed_estimates=est, events=evs, integrator=info,
-                   params=_scenario_params(scenario), scenario=scenario)
+                   params=scenario_params(scenario), scenario=scenario)
 
     # ------------------------------------------------------------------ analysis
     def metrics(self, threshold: float = 1.0) -> dict:
@@ -206,22 +207,3 @@ class Result:
                    speed_estimates=est, events=json.loads(ds.attrs.get("events", "[]")),
                    integrator=json.loads(ds.attrs.get("integrator", "{}")),
                    params=json.loads(ds.attrs.get("params", "{}")))
-
-
-def _scenario_params(s) -> dict:
-    c, g, u = s.controller, s.graph, s.uav
-    obs = s.observer
-    return {
-        "name": s.name, "n": s.n, "tau": c.tau, "k1": c.k1, "k2": c.k2,
-        "alpha1": c.alpha1, "alpha2": c.alpha2,
-        "neighbour_accel": c.neighbour_accel,
-        "sample_period": c.sample_period if c.sample_period is not None else 0.0,
-        "R": g.R, "sigma": g.sigma, "delta": s.formation.delta,
-        "v_min": u.v_min, "v_max": u.v_max,
-        "max_accel": u.max_accel if np.isfinite(u.max_accel) else None,
-        "max_turn_rate": u.max_turn_rate if np.isfinite(u.max_turn_rate) else None,
-        "target": type(s.target).__name__ + (f"({s.target.reading})" if hasattr(s.target, "reading") else ""),
-        "observer": None if obs is None else {"tau_o": obs.tau_o, "l1": obs.l1, "l2": obs.l2},
-        "noise": {"position_std": s.noise.position_std, "heading_std": s.noise.heading_std,
-                  "period": s.noise.period, "seed": s.noise.seed},
-    }

@@ -10,7 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import Controller
+from .laws import ControlLaw, FractionalPower
+from .schema import params_of
 from .dynamics import UAVModel
 from .errors import ValidationError, check_array
 from .formation import Formation
@@ -35,8 +36,10 @@ class Scenario:
         The target's (non-reactive) trajectory.
     graph : Graph
         Communication model ``R``, ``sigma`` (``eqn:adj``).
-    controller : Controller
-        ``tau``, gains, neighbour-acceleration mode, control timing.
+    controller : ControlLaw
+        The control law (:mod:`encircle.laws`; default the paper's
+        :class:`~encircle.laws.FractionalPower`) with its gains, neighbour-acceleration mode
+        and control timing.
     uav : UAVModel
         Speed bounds and actuator limits.
     observer : Observer or None
@@ -55,7 +58,7 @@ class Scenario:
     formation: Formation | None = None
     target: TargetMotion = field(default_factory=PaperManeuver)
     graph: Graph = field(default_factory=Graph)
-    controller: Controller = field(default_factory=Controller)
+    controller: ControlLaw = field(default_factory=FractionalPower)
     uav: UAVModel = field(default_factory=UAVModel)
     observer: object | None = None
     observer_initial_speed: np.ndarray | None = None
@@ -68,7 +71,7 @@ class Scenario:
         if n < 1:
             raise ValidationError("initial", "no UAV", "at least one row [x, y, v, phi]")
         object.__setattr__(self, "initial", init)
-        for fname, cls in (("graph", Graph), ("controller", Controller), ("uav", UAVModel),
+        for fname, cls in (("graph", Graph), ("controller", ControlLaw), ("uav", UAVModel),
                            ("noise", MeasurementNoise)):
             if not isinstance(getattr(self, fname), cls):
                 raise ValidationError(fname, getattr(self, fname), f"a {cls.__name__}")
@@ -106,23 +109,67 @@ class Scenario:
         return np.full(self.n, 0.5 * (self.uav.v_min + self.uav.v_max))
 
     def replace(self, **changes) -> "Scenario":
-        """A copy with some fields changed (validated again). Keys ``tau``, ``k1``, ``k2``,
-        ``R``, ``sigma``, ``delta``, ``v_min``, ``v_max`` reach into the sub-objects."""
-        sub = {"controller": ("tau", "k1", "k2", "neighbour_accel", "sample_period"),
-               "graph": ("R", "sigma"),
-               "uav": ("v_min", "v_max", "max_accel", "max_turn_rate")}
+        """A copy with some fields changed (validated again).
+
+        Keys are Scenario fields, declared parameters by name where the name is unique
+        (``tau``, ``k1``, ``R``, ``sigma``, ``v_min``, ``l1``, ...: :mod:`encircle.schema`),
+        or dotted ``section_name`` keys as in files, passed as ``**{"graph.R": 250.0}``;
+        ``law`` switches the control law (shared parameters carry over); ``delta`` rebuilds
+        the polygon.
+        """
+        from .laws import LAWS
+
+        subs = {sec: getattr(self, sec) for sec in _SECTIONS}
+        edits: dict = {sec: {} for sec in _SECTIONS}
+        law = changes.pop("law", changes.pop("controller.law", None))
+        if law is not None:
+            from .errors import check_choice
+
+            check_choice("controller.law", law, tuple(LAWS))
+        for key in list(changes):
+            if "." in key:
+                sec, name = key.split(".", 1)
+            else:
+                owners = [sec for sec, comp in subs.items()
+                          if comp is not None and key in comp.values()]
+                if law is not None and key in {n for n, _ in params_of(LAWS[law])}:
+                    owners = ["controller"]
+                if len(owners) != 1:
+                    continue
+                sec, name = owners[0], key
+            if sec not in _SECTIONS:
+                continue
+            edits[sec][name] = changes.pop(key)
         out = {}
-        for obj, keys in sub.items():
-            mine = {k: changes.pop(k) for k in keys if k in changes}
-            if mine:
-                out[obj] = dataclasses.replace(changes.pop(obj, getattr(self, obj)), **mine)
+        for sec, kw in edits.items():
+            given = sec in changes
+            comp = changes.pop(sec) if given else subs[sec]
+            if given:
+                out[sec] = comp
+            if sec == "controller" and law is not None and law != comp.law:
+                keep = {k: v for k, v in comp.values().items()
+                        if k in {n for n, _ in params_of(LAWS[law])}}
+                out[sec] = LAWS[law](**{**keep, **kw})
+            elif kw:
+                if comp is None:
+                    raise ValidationError(f"{sec}.{next(iter(kw))}", kw[next(iter(kw))],
+                                          f"omitted: this scenario has no {sec}")
+                bad = sorted(set(kw) - set(comp.values()))
+                if bad:
+                    raise ValidationError(f"{sec}.{bad[0]}", kw[bad[0]],
+                                          "one of " + ", ".join(comp.values()))
+                out[sec] = dataclasses.replace(comp, **kw)
         if "delta" in changes:
             out["formation"] = Formation(n=self.n, delta=changes.pop("delta"),
                                          angles=self.formation.angles)
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             k = sorted(unknown)[0]
-            raise ValidationError(k, changes[k], "a Scenario field or one of tau, k1, k2, R, sigma, "
-                                  "delta, v_min, v_max, max_accel, max_turn_rate")
+            raise ValidationError(k, changes[k], "a Scenario field, a parameter name (tau, k1, "
+                                  "R, v_min, ...), section.name, law or delta")
         out.update(changes)
         return dataclasses.replace(self, **out)
+
+
+#: sections whose parameters ``Scenario.replace`` reaches into
+_SECTIONS = ("graph", "uav", "controller", "observer", "noise")

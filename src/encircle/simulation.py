@@ -18,9 +18,10 @@ from .engine.methods import make_method
 from .errors import ValidationError, check_array, check_real
 from .result import Result
 from .scenario import Scenario
+from .schema import pack_engine_params
 from .targets import tabulate
 
-__all__ = ["simulate", "simulate_many", "DEFAULT_METHOD", "sample_times"]
+__all__ = ["simulate", "simulate_many", "DEFAULT_METHOD", "sample_times", "evaluate_rhs"]
 
 #: the default integrator (the faster of the two at the accuracy of the paper's runs)
 DEFAULT_METHOD = "adaptive"
@@ -90,10 +91,10 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
     for s in scenarios:
         meth.check_sample_period(s.controller.sample_period)
     results: list[Result | None] = [None] * len(scenarios)
-    by_n: dict[int, list[int]] = {}
+    by_n: dict[tuple, list[int]] = {}  # one compiled pass per (n, law)
     for k, s in enumerate(scenarios):
-        by_n.setdefault(s.n, []).append(k)
-    for n, idx in by_n.items():
+        by_n.setdefault((s.n, type(s.controller)), []).append(k)
+    for (n, _), idx in by_n.items():
         group = [scenarios[k] for k in idx]
         for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel)):
             results[k] = res
@@ -101,20 +102,8 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
 
 
 def _pack_params(s: Scenario, tab_h: float) -> np.ndarray:
-    c, u, g = s.controller, s.uav, s.graph
-    par = np.zeros(L.NPAR)
-    par[L.A1], par[L.A2], par[L.K1], par[L.K2] = c.alpha1, c.alpha2, c.k1, c.k2
-    par[L.RANGE], par[L.SIGMA] = g.R, g.sigma
-    par[L.VMIN], par[L.VMAX] = u.v_min, u.v_max
-    par[L.MAXACC], par[L.MAXTURN] = u.max_accel, u.max_turn_rate
-    par[L.MODE] = c.mode_code
-    par[L.TS] = c.sample_period or 0.0
-    if s.observer is not None:
-        par[L.OBS] = 1.0
-        par[L.OTAU], par[L.L1], par[L.L2] = s.observer.tau_o, s.observer.l1, s.observer.l2
-    par[L.NOISE_PERIOD] = s.noise.period
-    par[L.TAB_H] = tab_h
-    return par
+    """The engine's parameter vector of one run (slots from the parameter schema)."""
+    return pack_engine_params(s, L.SLOTS, tab_h)
 
 
 def _initial_state(s: Scenario) -> np.ndarray:
@@ -159,6 +148,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         noise[k, :a.shape[0]] = a
     y0 = np.stack([_initial_state(s) for s in group])
     par = np.stack([_pack_params(s, tab_h) for s in group])
+    lp = np.stack([s.controller.pack() for s in group])
     off = np.stack([s.formation.offsets for s in group])
     T = ts.shape[0]
     out_y = np.zeros((R, T, n, L.NSTATE))
@@ -167,8 +157,9 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     events = np.zeros((R, L.MAX_EVENTS, 3))
     n_events = np.zeros(R, dtype=np.int64)
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
-    meth.run(bool(parallel) and R > 1, y0, par, off, ttab, tidx, noise, nidx, t_end, ts,
-             out_y, out_u, out_lam, events, n_events, stats)
+    model = (par, lp, off, ttab, tidx, noise, nidx)
+    out = (out_y, out_u, out_lam, events, n_events, stats)
+    meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end, ts, out)
     settings = dict(meth.settings(), engine=fingerprint())
     out = []
     for r, s in enumerate(group):
@@ -182,3 +173,37 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     return out
 
 
+
+
+def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
+    """Evaluate the compiled closed-loop right-hand side once, for checking it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    t : float
+        Time in seconds (the target's state is taken at ``t``).
+    states : array (n, 4) or (n, 6)
+        ``[x, y, v, phi]`` (and observer states ``zh, vh``) of each UAV.
+    tab_h : float
+        Spacing of the target's table.
+
+    Returns
+    -------
+    derivatives : array (n, 6)
+    inputs : array (n, 2)
+        Applied ``[v', phi']``.
+    """
+    from .engine.rhs import closed_loop, work_arrays
+
+    n = scenario.n
+    y = np.zeros((n, L.NSTATE))
+    st = np.asarray(states, dtype=float)
+    y[:, : st.shape[1]] = st
+    model = (_pack_params(scenario, tab_h), scenario.controller.pack(),
+             np.ascontiguousarray(scenario.formation.offsets),
+             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)))
+    work = work_arrays(n)
+    dy = np.zeros_like(y)
+    closed_loop(t, y, model, work, type(scenario.controller).pair, dy)
+    return dy, work[0].copy()

@@ -109,6 +109,7 @@ import numpy as np
 
 from . import __version__
 from .engine import fingerprint
+from .schema import sweep_keys
 from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
@@ -127,11 +128,11 @@ _SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_thresh
 _GRID_SECOND = {
     "formation": ("delta", "angles", "offsets"),
     "target": tuple(sorted({"kind", *itertools.chain(*_TARGET_KEYS.values())})),
-    "graph": ("R", "sigma"),
-    "controller": ("tau", "k1", "k2", "neighbour_accel", "sample_period"),
-    "uav": ("v_min", "v_max", "max_accel", "max_turn_rate"),
-    "observer": ("kind", "tau_o", "l1", "l2", "name", "initial_speed"),
-    "noise": ("position_std", "heading_std", "period", "seed"),
+    "graph": sweep_keys("graph"),
+    "controller": ("law", *sweep_keys("controller")),
+    "uav": sweep_keys("uav"),
+    "observer": ("kind", *sweep_keys("observer"), "name", "initial_speed"),
+    "noise": sweep_keys("noise"),
     "integrator": _INTEGRATOR_KEYS,
     "initial": _INITIAL_KEYS,
 }
@@ -517,7 +518,7 @@ def compute_chunk(definition: dict, runs, parallel: bool = False, keep_results: 
     specs = [plan.run_spec(r) for r in runs]
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(specs):
-        groups.setdefault(canonical_json(s.simulate_kwargs()), []).append(i)
+        groups.setdefault(s.group_key(), []).append(i)
     results = [None] * len(runs)
     for idx in groups.values():
         kw = specs[idx[0]].simulate_kwargs()
