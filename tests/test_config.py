@@ -135,7 +135,7 @@ t_sample = [0.0, 1.0, 12.5]
     np.testing.assert_array_equal(spec.t_sample, [0.0, 1.0, 12.5])
     np.testing.assert_allclose(s.formation.offsets, 60.0 * np.column_stack([np.cos([0, 2, 4]), np.sin([0, 2, 4])]))
     assert s.graph == encircle.Graph(250.0, 0.0)
-    assert s.controller == encircle.Controller(0.1, 2.0, 3.5, "previous", 0.05)
+    assert s.controller == encircle.Controller(0.1, 2.0, 3.5, neighbour_accel="previous", sample_period=0.05)
     assert s.uav == UAVModel(4.0, 30.0, 20.0, np.inf)
     assert s.noise == encircle.MeasurementNoise(0.5, 0.01, 0.02, 3)
     assert (s.observer.tau_o, s.observer.l1, s.observer.l2) == (0.0, 2.0, 3.0)
@@ -149,7 +149,7 @@ def test_errors_name_file_key_value_and_range(tmp_path):
     cases = {
         "[controller]\ntau = -0.7\n": "controller.tau = -0.7 is out of range: must be a finite number > -0.5",
         "[controller]\ntau = \"fast\"\n": "controller.tau = 'fast' has the wrong type: must be a number",
-        "[controller]\ntua = 1.0\n": "unknown key controller.tua: allowed here: k1, k2, neighbour_accel, "
+        "[controller]\ntua = 1.0\n": "unknown key controller.tua: allowed here: k1, k2, law, neighbour_accel, "
                                      "sample_period, tau",
         "[observer]\ntau_o = 0.3\n": "observer.tau_o = 0.3 is out of range: must be a finite number > -0.5 and <= 0",
         "[integrator]\nmethod = \"rk4\"\nrtol = 1e-6\n": "integrator.rtol = 1e-06 is out of range: must be omitted "

@@ -9,7 +9,7 @@ import encircle
 from encircle import (Controller, Formation, Graph, Scenario, UAVModel, simulate,
                       simulate_many)
 from encircle.analysis import special_solution_1d
-from encircle.engine import evaluate_rhs
+from encircle.simulation import evaluate_rhs
 from encircle.engine.methods import RK4, Adaptive
 from encircle.reference import ReferenceModel
 from encircle.targets import Circle, ConstantVelocity
