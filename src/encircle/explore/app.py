@@ -1,0 +1,91 @@
+"""The Dash application and its local server.
+
+:func:`make_app` builds the app for a scenario table (a file's, or the paper's);
+:func:`serve` runs it on ``127.0.0.1`` only (the page runs simulations on request: it is a
+local tool, not a service) with a threaded WSGI server that a caller can stop.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from . import settings as S
+from .runner import Runner
+
+__all__ = ["make_app", "Server", "serve", "HOST"]
+
+#: the only address the server binds
+HOST = "127.0.0.1"
+
+
+def make_app(file=None, base: dict | None = None):
+    """The Dash app exploring scenario ``file`` (or the table ``base``; default the paper's
+    set A, tau = -0.1, 60 s).
+
+    A bad file raises :class:`encircle.config.ConfigError` (the CLI prints its one line).
+    The app's ``encircle`` attribute holds ``base``, the knob defaults and the runner.
+    """
+    import dash
+
+    from .callbacks import register
+    from .layout import index_string, layout
+
+    has_file = file is not None
+    if has_file:
+        base = S.base_from_file(file)
+    elif base is None:
+        base = S.PAPER_BASE
+    values = S.knob_defaults(base, has_file=has_file)
+    app = dash.Dash(__name__, title="encircle explore", update_title=None,
+                    serve_locally=True)
+    app.index_string = index_string
+    app.layout = layout(values, has_file=has_file,
+                        file_name=str(Path(file).name) if has_file else "")
+    runner = Runner()
+    register(app, base, runner)
+    app.encircle = {"base": base, "values": values, "runner": runner, "has_file": has_file}
+    return app
+
+
+class Server:
+    """A running server: ``url``, ``port``; :meth:`stop` shuts it down.
+
+    Parameters
+    ----------
+    app : dash.Dash
+    port : int
+        TCP port on 127.0.0.1 (0: any free port).
+    """
+
+    def __init__(self, app, port: int = 8050):
+        from werkzeug.serving import make_server
+
+        self.app = app
+        self._srv = make_server(HOST, int(port), app.server, threaded=True)
+        self.port = self._srv.server_port
+        self.url = f"http://{HOST}:{self.port}/"
+        self._thread: threading.Thread | None = None
+
+    def serve_forever(self) -> None:
+        """Serve in this thread until :meth:`stop` (or Ctrl-C)."""
+        self._srv.serve_forever()
+
+    def start(self) -> "Server":
+        """Serve in a background thread; returns self."""
+        self._thread = threading.Thread(target=self._srv.serve_forever, daemon=True,
+                                        name="encircle-explore")
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and close the socket."""
+        self._srv.shutdown()
+        self._srv.server_close()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+
+
+def serve(app, port: int = 8050) -> Server:
+    """A :class:`Server` for ``app`` on ``127.0.0.1:port``, not yet serving."""
+    return Server(app, port)
