@@ -1,4 +1,4 @@
-"""The ``encircle`` command: run, sweep, validate, reproduce, animate.
+"""The ``encircle`` command: run, sweep, validate, reproduce, animate, explore.
 
 Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
 store that belongs to another sweep, an unreachable scheduler) is printed as one line on
@@ -104,6 +104,14 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--frames", type=int, default=150,
                    help="at most this many frames, evenly subsampled (default 150)")
     a.add_argument("--dpi", type=int, default=80, help="resolution (default 80)")
+
+    e = add("explore", "Explore a scenario live in the browser: sliders for tau, the gains, R, "
+                       "sigma, ...; trajectories with live links, inputs, errors, lambda_2(t), "
+                       "metrics, a compare mode, exports. Serves on 127.0.0.1 only.",
+            "  encircle explore\n  encircle explore examples/circle-6uav.toml --port 8051")
+    e.add_argument("file", nargs="?", metavar="FILE",
+                   help="scenario file to start from (default: the paper's set A, 60 s)")
+    e.add_argument("--port", type=int, default=8050, help="TCP port (default 8050; 0: any free port)")
     return p
 
 
@@ -264,8 +272,27 @@ def cmd_animate(args) -> int:
     return 0
 
 
+def cmd_explore(args) -> int:
+    if not 0 <= args.port <= 65535:
+        raise CLIError(f"encircle explore: --port {args.port} must be within [0, 65535]")
+    from .explore import make_app, serve
+
+    app = make_app(args.file)
+    try:
+        server = serve(app, args.port)
+    except OSError as e:
+        raise CLIError(f"encircle explore: cannot listen on 127.0.0.1:{args.port}: "
+                       f"{e.strerror or e}") from None
+    print(f"encircle explore: serving on {server.url} (Ctrl-C stops)", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
 _COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "validate": cmd_validate,
-             "reproduce": cmd_reproduce, "animate": cmd_animate}
+             "reproduce": cmd_reproduce, "animate": cmd_animate, "explore": cmd_explore}
 
 
 # ---------------------------------------------------------------------------- plots
