@@ -14,7 +14,7 @@ setup: $(VENV)/.ready
 $(VENV)/.ready: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test]"
+	$(PY) -m pip install -q -e ".[test,explore]"
 	$(PY) -m encircle.engine.warmup
 	touch $@
 
@@ -27,6 +27,7 @@ test: setup
 bench: setup
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
+	$(PY) benchmarks/bench_explore.py
 
 # also drops numba's kernel caches (they do not notice a change in engine/layout.py alone)
 clean:
