@@ -275,9 +275,15 @@ def cmd_animate(args) -> int:
 def cmd_explore(args) -> int:
     if not 0 <= args.port <= 65535:
         raise CLIError(f"encircle explore: --port {args.port} must be within [0, 65535]")
+    try:
+        import dash  # noqa: F401
+        import plotly  # noqa: F401
+    except ImportError as e:
+        raise CLIError(f"encircle explore needs dash and plotly ({e}): "
+                       "pip install 'encircle[explore]'") from None
     from .explore import make_app, serve
 
-    app = make_app(args.file)
+    app = make_app(args.file, warm=True)
     try:
         server = serve(app, args.port)
     except OSError as e:

@@ -19,16 +19,18 @@ __all__ = ["make_app", "Server", "serve", "HOST"]
 HOST = "127.0.0.1"
 
 
-def make_app(file=None, base: dict | None = None):
+def make_app(file=None, base: dict | None = None, warm: bool = False):
     """The Dash app exploring scenario ``file`` (or the table ``base``; default the paper's
     set A, tau = -0.1, 60 s).
 
     A bad file raises :class:`encircle.config.ConfigError` (the CLI prints its one line).
     The app's ``encircle`` attribute holds ``base``, the knob defaults and the runner.
+    ``warm``: run the starting settings once now (loads the compiled engine and fills the
+    cache), so that the first page load is quick.
     """
     import dash
 
-    from .callbacks import register
+    from .callbacks import compute, register
     from .layout import index_string, layout
 
     has_file = file is not None
@@ -45,6 +47,8 @@ def make_app(file=None, base: dict | None = None):
     runner = Runner()
     register(app, base, runner)
     app.encircle = {"base": base, "values": values, "runner": runner, "has_file": has_file}
+    if warm:
+        compute(values, False, base, runner)
     return app
 
 

@@ -19,7 +19,8 @@ from ..metrics import METRIC_DOCS
 from . import settings as S
 from .figures import FIGURE_KEYS, figures, scrub_data
 
-__all__ = ["Page", "compute", "metric_rows", "register", "CURSOR_JS", "SYNC_JS", "fmt"]
+__all__ = ["Page", "compute", "metric_rows", "register", "update_request", "json_id", "CURSOR_JS",
+           "SYNC_JS", "fmt"]
 
 _OBSERVER_METRICS = ("speed_est_time", "speed_est_rms", "speed_est_max")
 
@@ -288,3 +289,43 @@ def register(app, base: dict, runner) -> None:
                      Input(f"export-{kind}", "n_clicks"), State("export-which", "value"),
                      State("compare", "value"), State(knob, "value"),
                      prevent_initial_call=True)(cb)
+
+
+def _ids(app, kind: str) -> list:
+    return [c.id for c in app.layout._traverse()
+            if isinstance(getattr(c, "id", None), dict) and c.id.get("type") == kind]
+
+
+def update_request(app, values: dict, compare: bool = False, changed=("tau",)) -> dict:
+    """The JSON body a browser POSTs to ``/_dash-update-component`` for the main callback
+    when the knobs hold ``values`` (the tests and the benchmark send it as the page does).
+
+    Parameters
+    ----------
+    app : dash.Dash
+        From :func:`encircle.explore.make_app`.
+    values : dict
+        ``{knob id: value}``; every knob of the page must be given.
+    compare : bool
+    changed : sequence of str
+        The knobs the request reports as changed.
+    """
+    output = next(k for k in app.callback_map if k.startswith("..figs.data..."))
+    msgs = [{"id": i, "property": "children"} for i in _ids(app, "msg")]
+    knobs = [{"id": i, "property": "value", "value": values[i["knob"]]} for i in _ids(app, "knob")]
+    outs = [{"id": "figs", "property": "data"}, {"id": "scrub", "property": "data"},
+            {"id": "metrics", "property": "children"}, msgs,
+            {"id": "status", "property": "children"}, {"id": "status", "property": "className"},
+            {"id": "time", "property": "max"}, {"id": "time", "property": "marks"}]
+    changed_ids = [json_id({"type": "knob", "knob": c}) + ".value" for c in changed]
+    return {"output": output, "outputs": outs,
+            "inputs": [knobs, {"id": "compare", "property": "value",
+                               "value": ["on"] if compare else []}],
+            "changedPropIds": changed_ids, "state": []}
+
+
+def json_id(i: dict) -> str:
+    """A pattern id as Dash writes it in ``prop_id`` (sorted keys, no spaces)."""
+    import json
+
+    return json.dumps(i, sort_keys=True, separators=(",", ":"))

@@ -330,6 +330,8 @@ def _knob_for_key(key: str | None, knobs) -> str | None:
         if key == kk or key.startswith(kk + ".") or key.startswith(kk + "["):
             if len(kk) > blen:
                 best, blen = k.id, len(kk)
+    if best is None:  # a message about a table that holds a knob's key (``unknown key comms``)
+        best = next((k.id for k in knobs if k.key.startswith(key + ".")), None)
     if best is None:
         head = key.split(".")[0].split("[")[0]
         alias = {"initial": "initial", "target": "target", "observer": "observer",
@@ -347,11 +349,13 @@ class Checked:
     errors: dict = field(default_factory=dict)
 
 
-def validate(data: dict, knobs=KNOBS + REAL_CONDITIONS_KNOBS) -> Checked:
+def validate(data: dict, knobs=None) -> Checked:
     """Check a scenario table as ``encircle run`` would: a :class:`Checked` holding the
     :class:`~encircle.config.RunSpec`, or the one-line message (``ConfigError.message``, the
     CLI's line without its file name) under the id of the knob that sets the bad key
-    (``"_"`` when no knob does)."""
+    (``"_"`` when no knob does); ``knobs`` default: setting A's and the real-conditions
+    knobs."""
+    knobs = KNOBS + REAL_CONDITIONS_KNOBS if knobs is None else knobs
     try:
         spec = scenario_from_dict(data, file=PAGE_FILE)
     except ConfigError as e:
