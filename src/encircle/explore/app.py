@@ -60,11 +60,17 @@ class Server:
     app : dash.Dash
     port : int
         TCP port on 127.0.0.1 (0: any free port).
+    quiet : bool
+        Do not log every request (werkzeug's access log).
     """
 
-    def __init__(self, app, port: int = 8050):
+    def __init__(self, app, port: int = 8050, quiet: bool = True):
+        import logging
+
         from werkzeug.serving import make_server
 
+        if quiet:
+            logging.getLogger("werkzeug").setLevel(logging.WARNING)
         self.app = app
         self._srv = make_server(HOST, int(port), app.server, threaded=True)
         self.port = self._srv.server_port
