@@ -1,0 +1,191 @@
+"""``encircle explore`` in a real browser: headless Chromium (Debian's package) driven by
+Playwright against ``encircle explore --port 0`` started as a subprocess.
+
+Moves the tau slider and checks that the plots and the metrics change, scrubs the time
+cursor and checks the live links against the graph model (``eqn:adj``, numpy), types a bad
+value and checks the CLI's message appears beside the field, and exports the scenario file
+and checks that it reproduces the metrics the page shows, to the last bit.
+
+Skips, saying why, where Playwright or Chromium is not installed.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dash")
+sync_api = pytest.importorskip("playwright.sync_api", reason="the python playwright package is not installed")
+
+CHROMIUM = os.environ.get("ENCIRCLE_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+if not Path(CHROMIUM).is_file():
+    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set ENCIRCLE_CHROMIUM)",
+                allow_module_level=True)
+
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+@pytest.fixture(scope="module")
+def page():
+    env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-m", "encircle.cli", "explore", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        with sync_api.sync_playwright() as p:  # the browser starts while the server does
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            line = proc.stdout.readline()
+            m = re.search(r"serving on (http://127\.0\.0\.1:\d+/)", line)
+            if not m:
+                proc.kill()
+                raise AssertionError(f"encircle explore did not start: {line!r} "
+                                     f"{proc.stderr.read()[-2000:]}")
+            yield _open(browser, m.group(1))
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def _open(browser, url):
+    """A page on ``url`` once the first run is drawn; ``page.errors`` collects JS errors."""
+    pg = browser.new_page(viewport={"width": 1500, "height": 1100}, accept_downloads=True)
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(url)
+    pg.wait_for_selector("td[data-metric]", timeout=60_000)
+    _wait_plot(pg, "fig-lambda2")
+    pg.errors = errors
+    return pg
+
+
+def _wait_plot(pg, fig):
+    pg.wait_for_function(f"() => {{ const g = document.querySelector('#{fig} .js-plotly-plot');"
+                         " return g && g._fullData && g._fullData.length > 0; }", timeout=30_000)
+
+
+def _trace(pg, fig, i=0, axis="y"):
+    return np.array(pg.evaluate(
+        f"() => Array.from(document.querySelector('#{fig} .js-plotly-plot')._fullData[{i}].{axis})"))
+
+
+def _metrics(pg, run="A"):
+    """The metrics table's exact values (read in one go: the table may be re-rendering)."""
+    cells = pg.evaluate(f"() => Array.from(document.querySelectorAll(\"td[data-run='{run}']\"))"
+                        ".map(c => [c.dataset.metric, c.dataset.value])")
+    return {k: float(v) for k, v in cells}
+
+
+def _wait_metrics_change(pg, before, timeout=30.0):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        now = _metrics(pg)
+        if now and now != before and set(now) == set(before):
+            return now
+        pg.wait_for_timeout(100)
+    raise AssertionError("the metrics did not change")
+
+
+def _click_slider(pg, sel, frac):
+    box = pg.locator(sel).bounding_box()
+    pg.mouse.click(box["x"] + frac * box["width"], box["y"] + box["height"] / 2)
+
+
+def _tau_field(pg):
+    return pg.locator("#knob-tau input[type=number]")
+
+
+def test_slider_move_changes_plots_and_metrics(page):
+    m0, lam0, x0 = _metrics(page), _trace(page, "fig-lambda2"), _trace(page, "fig-traj", 0, "x")
+    assert float(_tau_field(page).input_value()) == -0.1
+    _click_slider(page, "#knob-tau .dash-slider-root", 0.85)
+    m1 = _wait_metrics_change(page, m0)
+    tau = float(_tau_field(page).input_value())
+    assert 0.3 < tau < 0.45  # the number field follows the slider
+    page.wait_for_function("() => document.querySelector('#status').textContent.includes('steps')")
+    lam1, x1 = _trace(page, "fig-lambda2"), _trace(page, "fig-traj", 0, "x")
+    assert lam1.shape != lam0.shape or not np.allclose(lam1, lam0)
+    assert not np.allclose(x1, x0)
+    assert m1["peak_dv"] != m0["peak_dv"] and m1["effort"] != m0["effort"]
+    assert not page.errors, page.errors
+
+
+def test_time_cursor_draws_the_live_links_of_the_graph_model(page, tmp_path):
+    from encircle.config import load_scenario
+    from encircle.graph import weights
+
+    before = page.inner_text("#cursor")
+    _click_slider(page, "#time", 0.02)
+    page.wait_for_function(f"() => document.querySelector('#cursor').textContent !== {before!r}")
+    text = page.inner_text("#cursor")
+    t, links = re.match(r"t = ([\d.]+) s · (\d+) links", text).groups()
+    f = _export(page, "toml", tmp_path)
+    res = load_scenario(f).simulate()
+    k = int(np.argmin(np.abs(res.t - float(t))))
+    A = weights(res.positions[k], res.params["R"], res.params["sigma"])
+    assert int(links) == int(np.count_nonzero(np.triu(A, 1)))
+    assert float(t) < 5.0  # near the start: the drawn links are not the final formation's
+    vline = page.evaluate("() => document.querySelector('#fig-errors .js-plotly-plot').layout.shapes[0].x0")
+    assert vline == pytest.approx(float(t), abs=0.06)
+
+
+def _export(page, kind, tmp_path):
+    with page.expect_download(timeout=30_000) as dl:
+        page.click(f"#export-{kind}")
+    path = tmp_path / dl.value.suggested_filename
+    dl.value.save_as(path)
+    return path
+
+
+def test_exported_scenario_reproduces_the_shown_metrics(page, tmp_path):
+    from encircle.config import load_scenario
+
+    shown = _metrics(page)
+    f = _export(page, "toml", tmp_path)
+    assert f.name == "explore-A.toml"
+    spec = load_scenario(f)
+    assert spec.scenario.controller.tau == float(_tau_field(page).input_value())
+    ran = spec.simulate().metrics()
+    for k, v in shown.items():  # data-value is repr(float): exact
+        assert v == ran[k] or (np.isnan(v) and np.isnan(ran[k])), k
+    png = _export(page, "png", tmp_path)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_input_shows_the_cli_message_and_the_page_recovers(page):
+    m0 = _metrics(page)
+    field = _tau_field(page)
+    field.fill("-0.7")
+    field.press("Enter")
+    msg = page.locator("#knob-tau .msg")
+    msg.wait_for(state="visible", timeout=30_000)
+    assert msg.inner_text() == "controller.tau = -0.7 is out of range: must be a finite number > -0.5"
+    assert "not run" in page.inner_text("#status")
+    assert _metrics(page) == m0  # the last good run stays on screen
+    field.fill("0.05")
+    field.press("Enter")
+    _wait_metrics_change(page, m0)
+    assert msg.inner_text() == ""
+    out = Path(__file__).resolve().parents[1] / "out"
+    if out.is_dir():  # for a human to look at (never committed: out/ is ignored)
+        page.screenshot(path=str(out / "explore-browser.png"), full_page=True)
+    assert not page.errors, page.errors
+
+
+def test_compare_mode_overlays_b(page):
+    m0 = _metrics(page)
+    page.click("#compare input[type=checkbox]")
+    page.wait_for_selector("td[data-run='B']", timeout=30_000)
+    b = _metrics(page, "B")
+    assert b and b != m0
+    n_dashed = page.evaluate("() => document.querySelector('#fig-traj .js-plotly-plot')._fullData"
+                             ".filter(t => t.line && t.line.dash === 'dash' && t.mode === 'lines').length")
+    assert n_dashed >= 4
+    assert "A:" in page.inner_text("#cursor") and "B:" in page.inner_text("#cursor")
