@@ -8,7 +8,8 @@ by keeping each bucket's minimum and maximum, so peaks (``peak_dv``, ``peak_dphi
 paths are sampled on a uniform grid of at most :data:`MAX_POINTS` times, the same grid the
 time cursor scrubs (:func:`scrub_data`).
 
-Views (``Figures`` keys): ``traj`` (paths in the plane; the cursor adds the agents, the live
+The UAVs' colours are those of the trajectories' legend in every view (the time views list
+only their special traces). Views (``figures`` keys): ``traj`` (paths in the plane; the cursor adds the agents, the live
 links ``eqn:adj`` and the desired slots at the scrubbed time), ``inputs`` (``[v', phi']``),
 ``speeds`` (speed and heading, observer estimates dashed), ``errors`` (``|p_i - p_t - P_i|``,
 log axis), ``lambda2`` (algebraic connectivity).
@@ -101,6 +102,19 @@ def _two_rows(title, top, bottom, t_end) -> dict:
         yaxis2=_axis(bottom, domain=[0.0, 0.46]))
 
 
+def _robust_range(values, q=0.5, pad=0.3):
+    """``(range, clipped)``: the axis range that leaves out the top and bottom ``q`` percent
+    of ``values`` (the brief initial peaks of finite-time laws would squash everything else)
+    when they reach beyond it, padded by ``pad``; ``(None, False)`` when nothing would be cut."""
+    v = np.concatenate([np.ravel(x) for x in values])
+    lo, hi = np.percentile(v, [q, 100 - q])
+    span = max(hi - lo, 1e-9)
+    lo, hi = lo - pad * span, hi + pad * span
+    if v.min() >= lo and v.max() <= hi:
+        return None, False
+    return [float(lo), float(hi)], True
+
+
 def _name(k: int, run: int, compare: bool) -> str:
     return f"uav{k + 1}" + (f" {RUN_STYLES[run]['label']}" if compare else "")
 
@@ -135,18 +149,20 @@ def figures(results, labels=None) -> dict:
             traj.append(dict(type="scatter", mode="lines", name=nm, line=line(k),
                              x=encode(res.positions[idx, k, 0]), y=encode(res.positions[idx, k, 1]),
                              hoverinfo="name", **grp))
-            inputs.append(_series(t, res.inputs[:, k, 0], name=nm, line=line(k), **grp))
+            inputs.append(_series(t, res.inputs[:, k, 0], name=nm, line=line(k), showlegend=False,
+                                  **grp))
             inputs.append(_series(t, res.inputs[:, k, 1], name=nm, line=line(k), xaxis="x2",
                                   yaxis="y2", showlegend=False, **grp))
-            speeds.append(_series(t, res.speeds[:, k], name=nm, line=line(k), **grp))
-            speeds.append(_series(t, np.unwrap(res.headings[:, k]), name=nm, line=line(k),
+            speeds.append(_series(t, res.speeds[:, k], name=nm, line=line(k), showlegend=False,
+                                  **grp))
+            speeds.append(_series(t, res.headings[:, k], name=nm, line=line(k),
                                   xaxis="x2", yaxis="y2", showlegend=False, **grp))
             if res.speed_estimates is not None:
                 speeds.append(_series(t, res.speed_estimates[:, k], name=f"{nm} v̂",
                                       line=dict(color=uav_color(k), dash="dot", width=1.0),
                                       opacity=0.8, showlegend=(k == 0), **grp))
             errors.append(_series(t, np.maximum(res.formation_error[:, k], _ERROR_FLOOR),
-                                  name=nm, line=line(k), **grp))
+                                  name=nm, line=line(k), showlegend=False, **grp))
         lam.append(_series(t, res.lambda2, name=f"λ₂ {labels[r]}" if compare else "λ₂",
                            line=dict(color="#222" if r == 0 else "#d62728", dash=st["dash"],
                                      width=1.6)))
@@ -158,20 +174,31 @@ def figures(results, labels=None) -> dict:
                      x=encode(res.target_position[idx, 0]), y=encode(res.target_position[idx, 1]),
                      hoverinfo="name"))
     speeds.append(_series(res.t, res.speeds[:, -1], name="target", line=tgt))
+    # the UAVs' headings are continuous states; the target's comes from atan2: unwrap it
     speeds.append(_series(res.t, np.unwrap(res.headings[:, -1]), name="target", line=tgt,
                           xaxis="x2", yaxis="y2", showlegend=False))
     errors.append(dict(type="scatter", mode="lines", name="1 m threshold", x=[0, t_end], y=[1, 1],
                        line=dict(color="#888", dash="dash", width=1), hoverinfo="skip"))
+    inputs_layout = _two_rows("Control inputs u = [v′, φ′]", "v′ (m/s²)", "φ′ (rad/s)", t_end)
+    clipped = False
+    for j, ax in enumerate(("yaxis", "yaxis2")):
+        rng, cut = _robust_range([r.inputs[..., j] for r in results])
+        if cut:
+            inputs_layout[ax]["range"] = rng
+            clipped = True
+    if clipped:
+        inputs_layout["title"]["text"] += " · peaks beyond the axes (see peak_dv, peak_dphi; " \
+                                          "double-click: all)"
+    inputs_layout["showlegend"] = False
     return {
         "traj": dict(data=traj, layout=_layout(
             "Trajectories (links and agents at the cursor time)",
             xaxis=_axis("x (m)"), yaxis=_axis("y (m)", scaleanchor="x", scaleratio=1))),
-        "inputs": dict(data=inputs, layout=_two_rows("Control inputs u = [v′, φ′]", "v′ (m/s²)",
-                                                     "φ′ (rad/s)", t_end)),
+        "inputs": dict(data=inputs, layout=inputs_layout),
         "speeds": dict(data=speeds, layout=_two_rows(
             "Speed and heading" + (" (observer estimates dotted)" if any(
                 r.speed_estimates is not None for r in results) else ""),
-            "v (m/s)", "φ (rad, unwrapped)", t_end)),
+            "v (m/s)", "φ (rad, continuous)", t_end)),
         "errors": dict(data=errors, layout=_layout(
             "Position errors |pᵢ − pₜ − Pᵢ| (log axis)",
             xaxis=_axis("t (s)", range=[0, t_end]), yaxis=_axis("error (m)", type="log"))),
