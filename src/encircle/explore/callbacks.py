@@ -116,7 +116,8 @@ def compute(values: dict, compare: bool, base: dict, runner) -> Page:
     tol = f"rtol {info['rtol']:g}" if "rtol" in info else f"dt {info.get('dt', '?')}"
     status = (f"{spec.scenario.n} UAVs, {spec.t_end:g} s, {info.get('method')} ({tol}, "
               f"{info.get('steps')} steps)" + (" · compare A (solid) vs B (dashed)" if compare else "")
-              + f" · simulated in {1e3 * runner.last_seconds:.0f} ms")
+              + (f" · simulated in {1e3 * runner.last_seconds:.0f} ms" if runner.last_seconds
+                 else " · from the cache"))
     warn = [f"{'AB'[i]}: the integrator hit its step limit" for i, r in enumerate(results)
             if r.integrator.get("limited")]
     if warn:
@@ -233,6 +234,13 @@ def register(app, base: dict, runner) -> None:
         State({"type": "slider", "knob": MATCH}, "min"),
         State({"type": "slider", "knob": MATCH}, "max"),
         prevent_initial_call=True)
+
+    # seed and n apply to random initial states only
+    app.clientside_callback(
+        "function(init) { const off = init !== 'random'; return [off, off]; }",
+        Output({"type": "knob", "knob": "seed"}, "disabled"),
+        Output({"type": "knob", "knob": "n"}, "disabled"),
+        Input({"type": "knob", "knob": "initial"}, "value"))
 
     def _values():
         knobs = next(s for s in ctx.states_list if isinstance(s, list))

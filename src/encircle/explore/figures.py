@@ -143,6 +143,7 @@ def figures(results, labels=None) -> dict:
         t = res.t
         line = lambda k, **kw: dict(color=uav_color(k), dash=st["dash"], width=st["width"], **kw)  # noqa: E731
         idx = uniform_indices(len(t))
+        heads_t = np.unwrap(res.headings[:, -1])  # the target's heading comes from atan2
         for k in range(res.n):
             nm = _name(k, r, compare)
             grp = dict(legendgroup=nm)
@@ -155,10 +156,14 @@ def figures(results, labels=None) -> dict:
                                   yaxis="y2", showlegend=False, **grp))
             speeds.append(_series(t, res.speeds[:, k], name=nm, line=line(k), showlegend=False,
                                   **grp))
-            speeds.append(_series(t, res.headings[:, k], name=nm, line=line(k),
+            # continuous headings, shifted by whole turns to end next to the target's (as
+            # encircle.plots does): a UAV that turned once more is not drawn 2 pi away
+            h = res.headings[:, k]
+            h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))
+            speeds.append(_series(t, h, name=nm, line=line(k),
                                   xaxis="x2", yaxis="y2", showlegend=False, **grp))
             if res.speed_estimates is not None:
-                speeds.append(_series(t, res.speed_estimates[:, k], name=f"{nm} v̂",
+                speeds.append(_series(t, res.speed_estimates[:, k], name="v̂ (observer)",
                                       line=dict(color=uav_color(k), dash="dot", width=1.0),
                                       opacity=0.8, showlegend=(k == 0), **grp))
             errors.append(_series(t, np.maximum(res.formation_error[:, k], _ERROR_FLOOR),
@@ -198,7 +203,7 @@ def figures(results, labels=None) -> dict:
         "speeds": dict(data=speeds, layout=_two_rows(
             "Speed and heading" + (" (observer estimates dotted)" if any(
                 r.speed_estimates is not None for r in results) else ""),
-            "v (m/s)", "φ (rad, continuous)", t_end)),
+            "v (m/s)", "φ (rad, mod 2π)", t_end)),
         "errors": dict(data=errors, layout=_layout(
             "Position errors |pᵢ − pₜ − Pᵢ| (log axis)",
             xaxis=_axis("t (s)", range=[0, t_end]), yaxis=_axis("error (m)", type="log"))),

@@ -243,6 +243,8 @@ def _value(knob: Knob, v):
         return ""
     if knob.integer and isinstance(v, float) and v.is_integer():
         return int(v)
+    if not knob.integer and knob.kind != "choice" and isinstance(v, int) and not isinstance(v, bool):
+        return float(v)  # the browser sends 1.0 as 1: the same run, the same cache entry
     return v
 
 
