@@ -222,6 +222,13 @@ def test_every_bad_control_gets_its_message(values, runner):
                                     "number > -0.5"}
 
 
+def test_a_run_too_long_to_draw_is_refused_not_attempted(values, runner):
+    n = runner.simulations
+    page = compute(dict(values, t_end=1e6), False, S.PAPER_BASE, runner)
+    assert page.errors["t_end"].startswith("t_end = 1e+06 gives 10000001 output samples")
+    assert runner.simulations == n
+
+
 def test_http_round_trip_and_the_server_survives_bad_input(app, values):
     client = app.server.test_client()
     bad = client.post("/_dash-update-component", json=update_request(app, dict(values, tau=-0.7)))

@@ -19,7 +19,7 @@ from ..metrics import METRIC_DOCS
 from . import settings as S
 from .figures import FIGURE_KEYS, figures, scrub_data
 
-__all__ = ["Page", "compute", "metric_rows", "register", "update_request", "json_id", "CURSOR_JS",
+__all__ = ["Page", "MAX_SAMPLES", "compute", "metric_rows", "register", "update_request", "json_id", "CURSOR_JS",
            "SYNC_JS", "fmt"]
 
 _OBSERVER_METRICS = ("speed_est_time", "speed_est_rms", "speed_est_max")
@@ -84,6 +84,20 @@ def _check_all(values: dict, base: dict, compare: bool) -> tuple[list, dict]:
     return checked, errors
 
 
+#: most output samples per run the page simulates and draws (a longer run: ``encircle run``)
+MAX_SAMPLES = 50_000
+
+
+def _check_size(spec) -> dict:
+    from ..simulation import sample_times
+
+    T = sample_times(spec.t_end, spec.t_sample).size
+    if T > MAX_SAMPLES:
+        return {"t_end": f"t_end = {spec.t_end:g} gives {T} output samples: the page draws at most "
+                         f"{MAX_SAMPLES} (shorten it, or run the file with encircle run)"}
+    return {}
+
+
 def compute(values: dict, compare: bool, base: dict, runner) -> Page:
     """Controls -> runs -> figures, cursor data and metrics (the main callback).
 
@@ -98,6 +112,8 @@ def compute(values: dict, compare: bool, base: dict, runner) -> Page:
     runner : Runner
     """
     checked, errors = _check_all(values, base, compare)
+    if not errors:
+        errors = _check_size(checked[0].spec)
     if errors:
         return Page(errors=errors, status="not run: " + "; ".join(
             f"{msg}" for msg in dict.fromkeys(errors.values())))
