@@ -102,14 +102,26 @@ def _tau_field(pg):
     return pg.locator("#knob-tau input[type=number]")
 
 
+VIEWS = ("fig-traj", "fig-inputs", "fig-speeds", "fig-errors", "fig-lambda2")
+
+
 def test_slider_move_changes_plots_and_metrics(page):
     m0, lam0, x0 = _metrics(page), _trace(page, "fig-lambda2"), _trace(page, "fig-traj", 0, "x")
+    views0 = {v: _trace(page, v) for v in VIEWS}
     assert float(_tau_field(page).input_value()) == -0.1
     _click_slider(page, "#knob-tau .dash-slider-root", 0.85)
     m1 = _wait_metrics_change(page, m0)
     tau = float(_tau_field(page).input_value())
     assert 0.3 < tau < 0.45  # the number field follows the slider
     page.wait_for_function("() => document.querySelector('#status').textContent.includes('steps')")
+    def changed(v):
+        y1 = _trace(page, v)
+        return y1.shape != views0[v].shape or not np.allclose(y1, views0[v])
+
+    t0 = time.time()  # the views redraw just after the table (a client-side step)
+    while not all(changed(v) for v in VIEWS) and time.time() - t0 < 10:
+        page.wait_for_timeout(100)
+    assert all(changed(v) for v in VIEWS), [v for v in VIEWS if not changed(v)]
     lam1, x1 = _trace(page, "fig-lambda2"), _trace(page, "fig-traj", 0, "x")
     assert lam1.shape != lam0.shape or not np.allclose(lam1, lam0)
     assert not np.allclose(x1, x0)

@@ -83,7 +83,7 @@ def _knob(k: S.Knob, value, extra_options=()):
     from dash import dcc, html
 
     kid = {"type": "knob", "knob": k.id}
-    label = html.Label(k.label, title=k.help or k.key, htmlFor=None)
+    label = html.Label(k.label, title=k.help or k.key)
     if k.kind == "choice":
         opts = [{"label": lab, "value": v} for v, lab in tuple(extra_options) + tuple(k.options)]
         ctrl = dcc.Dropdown(id=kid, options=opts, value=value, clearable=False, searchable=False)

@@ -62,6 +62,8 @@ class Knob:
         The value is an integer (seed, n).
     marks : tuple of float
         Slider marks.
+    help : str
+        Tooltip of the label (default: the key).
     """
 
     id: str
@@ -322,8 +324,8 @@ def _knob(kid: str) -> Knob:
     return next(k for k in all_knobs() if k.id == kid)
 
 
-#: which knob shows a message about a key (longest matching prefix wins)
 def _knob_for_key(key: str | None, knobs) -> str | None:
+    """The knob that shows a message about ``key`` (the longest matching key wins)."""
     if not key:
         return None
     best, blen = None, -1
