@@ -177,21 +177,26 @@ def layout(values: dict, has_file: bool = False, file_name: str = ""):
     return html.Div([controls, main], className="wrap")
 
 
-def metrics_table(rows, compare: bool):
-    """The metrics as an HTML table (hover a name for its meaning)."""
-    from dash import html
+def _el(tag: str, children, **props) -> dict:
+    """An html component as the JSON Dash sends (``html.Td(...)`` objects validate every
+    property in Python, which costs more than the table is worth on every slider move)."""
+    return {"type": tag, "namespace": "dash_html_components",
+            "props": {"children": children, **props}}
 
+
+def metrics_table(rows, compare: bool) -> dict:
+    """The metrics as an HTML table (hover a name for its meaning), as component JSON."""
     runs = ["A", "B"] if compare else ["A"]
-    head = html.Tr([html.Th("metric")] + [html.Th(r) for r in runs]
-                   + ([html.Th("B − A")] if compare else []))
+    head = _el("Tr", [_el("Th", "metric")] + [_el("Th", r) for r in runs]
+               + ([_el("Th", "B − A")] if compare else []))
     body = []
     for row in rows:
-        cells = [html.Td(row["name"], className="name", title=METRIC_DOCS.get(row["name"], ""))]
+        cells = [_el("Td", row["name"], className="name", title=METRIC_DOCS.get(row["name"], ""))]
         for r, v in zip(runs, row["values"]):
-            cells.append(html.Td(fmt(v), **{"data-metric": row["name"], "data-run": r,
-                                           "data-value": repr(v)}))
+            cells.append(_el("Td", fmt(v), **{"data-metric": row["name"], "data-run": r,
+                                              "data-value": repr(v)}))
         if compare:
             a, b = row["values"][:2]
-            cells.append(html.Td(fmt(b - a)))
-        body.append(html.Tr(cells))
-    return html.Table([html.Thead(head), html.Tbody(body)])
+            cells.append(_el("Td", fmt(b - a)))
+        body.append(_el("Tr", cells))
+    return _el("Table", [_el("Thead", head), _el("Tbody", body)])
