@@ -290,6 +290,8 @@ def scenario_dict(values: dict, base: dict = PAPER_BASE) -> dict:
         d["observer"] = copy.deepcopy(base["observer"])  # keep the file's gains
         if new_n != old_n:
             d["observer"].pop("initial_speed", None)
+    if base is PAPER_BASE:
+        d["name"] = _page_name(d, values)
     tol = values.get("tolerance", "default")
     integ = d.setdefault("integrator", {})
     if integ.get("method", "adaptive") == "adaptive":
@@ -307,8 +309,16 @@ def compare_dict(values: dict, base: dict = PAPER_BASE) -> dict:
     for k in COMPARE_KNOBS:
         if k.id in values:
             _set(d, k.key, _value(k, values[k.id]))
-    d["name"] = f"{d.get('name', 'explore')} (B)"
+    d["name"] = (_page_name(d, values) if base is PAPER_BASE else d.get("name", "explore")) + " (B)"
     return d
+
+
+def _page_name(d: dict, values: dict) -> str:
+    """A name that says what ran (it titles the exported figure)."""
+    tau, choice = _get(d, "controller.tau"), values.get("initial", "A")
+    what = f"set {choice}" if choice in INITIAL_SETS else \
+        f"random n = {values.get('n')}, seed {values.get('seed')}"
+    return f"explore: {what}" + (f", tau = {tau:g}" if isinstance(tau, float) else "")
 
 
 def _count(d: dict):
