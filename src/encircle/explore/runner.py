@@ -43,8 +43,8 @@ class Runner:
             t0 = time.perf_counter()
             groups: dict = {}
             for i in todo:
-                kw = checked[i].spec.simulate_kwargs()
-                groups.setdefault(canonical_json(kw), (kw, []))[1].append(i)
+                spec = checked[i].spec
+                groups.setdefault(spec.group_key(), (spec.simulate_kwargs(), []))[1].append(i)
             for kw, idx in groups.values():
                 res = simulate_many([checked[i].spec.scenario for i in idx], **kw)
                 self.simulations += len(idx)

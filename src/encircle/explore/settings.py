@@ -20,7 +20,8 @@ import copy
 from dataclasses import dataclass, field
 
 from ..config import ConfigError, resolve_scenario_dict, scenario_from_dict
-from ..control import NEIGHBOUR_MODES, Controller
+from ..laws import NEIGHBOUR_MODES
+from ..laws import FractionalPower as Controller
 from ..dynamics import UAVModel
 from ..graph import Graph
 from ..paper import INITIAL_SETS
