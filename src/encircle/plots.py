@@ -41,10 +41,14 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import rc_context
-from matplotlib.colors import LinearSegmentedColormap, to_hex
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Arc, Circle, Polygon
+
+from .paper import eq
+from .style import (LINK_COLOR, OBSERVER_COLORS, PAPER_TAU_COLORS, RC, SET_STYLES,
+                    TARGET_COLOR, TARGET_NAME, TAU_CMAP, UAV_COLORS, tau_color, tau_label,
+                    uav_color, uav_name)
 
 __all__ = [
     "UAV_COLORS",
@@ -74,6 +78,8 @@ __all__ = [
     "fig_proof_terms",
     "fig_claims",
     "run_input_limits",
+    "transient_end",
+    "split_time_axis",
     "save_figure",
     "plot_run",
     "RUN_PLOTS",
@@ -83,67 +89,8 @@ __all__ = [
 # Palette and style
 # --------------------------------------------------------------------------------------
 
-#: UAV i (0-based) has colour ``UAV_COLORS[i % len]``; chosen away from the tau map's
-#: blue-grey-red so a UAV is never mistaken for a tau.
-UAV_COLORS = ("#E69F00", "#009E73", "#8E44AD", "#0099C6", "#A6761D", "#66A61E",
-              "#E7298A", "#5C5C5C")
-#: the target, in every figure
-TARGET_COLOR = "#000000"
-
-# anchors of the tau map: the paper's five values are exact anchors, +-0.3, +-0.4 (the
-# 1-D figure) interpolate towards darker ends.
-_TAU_ANCHORS = ((-0.4, "#08214F"), (-0.2, "#1F5FAD"), (-0.1, "#6BAED6"), (0.0, "#7F7F7F"),
-                (0.1, "#F4A261"), (0.2, "#C0262D"), (0.4, "#5A0010"))
-_TAU_LO, _TAU_HI = -0.4, 0.4
-#: diverging colour map over tau in [-0.4, 0.4]
-TAU_CMAP = LinearSegmentedColormap.from_list(
-    "encircle_tau", [((t - _TAU_LO) / (_TAU_HI - _TAU_LO), c) for t, c in _TAU_ANCHORS])
-#: the colours of the paper's five taus
-PAPER_TAU_COLORS = {t: c for t, c in _TAU_ANCHORS if -0.25 < t < 0.25}
-#: speed observers (Figs. 4 and 5)
-OBSERVER_COLORS = {"linear": "#B15928", "fractional": "#E7298A"}
-#: initial sets A and B, where both appear in one axes
-SET_STYLES = {"A": {"ls": "-", "marker": "o"}, "B": {"ls": "--", "marker": "s"}}
-
-#: rc settings applied inside every figure function
-STYLE = {
-    "font.size": 9.0,
-    "axes.titlesize": 9.5,
-    "axes.labelsize": 9.0,
-    "legend.fontsize": 8.0,
-    "xtick.labelsize": 8.0,
-    "ytick.labelsize": 8.0,
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "grid.linewidth": 0.5,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "lines.linewidth": 1.3,
-    "legend.frameon": False,
-    "figure.dpi": 100,
-    "pdf.fonttype": 42,
-    "axes.formatter.use_mathtext": False,
-}
-
-
-def uav_color(i: int) -> str:
-    """Colour of UAV ``i`` (0-based)."""
-    return UAV_COLORS[int(i) % len(UAV_COLORS)]
-
-
-def tau_color(tau: float) -> str:
-    """Colour of ``tau`` on the diverging map (values outside [-0.4, 0.4] are clipped)."""
-    tau = float(tau)
-    for t, c in _TAU_ANCHORS:
-        if abs(tau - t) < 1e-12:
-            return c
-    x = (min(max(tau, _TAU_LO), _TAU_HI) - _TAU_LO) / (_TAU_HI - _TAU_LO)
-    return to_hex(TAU_CMAP(x))
-
-
-def tau_label(tau: float) -> str:
-    """``'τ = -0.2'`` with a true minus sign."""
-    return "τ = " + f"{tau:+g}".replace("+0", "0").replace("-", "\u2212").lstrip("+")
+#: rc settings applied inside every figure function (:data:`encircle.style.RC`)
+STYLE = RC
 
 
 def _styled(fn):
@@ -219,9 +166,115 @@ def _run_name(result) -> str:
     return name
 
 
+def _nice_ceil(x: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 x 10^k that is ``>= x`` (``x > 0``)."""
+    k = math.floor(math.log10(x))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if m * 10.0 ** k >= x * (1 - 1e-12):
+            return m * 10.0 ** k
+    return 10.0 ** (k + 1)  # pragma: no cover
+
+
+def transient_end(results, threshold: float = 1.0, factor: float = 1.5):
+    """End of the transient of one or several runs, s: where a split time axis changes scale.
+
+    ``factor`` times the latest convergence time (every UAV's formation error below
+    ``threshold`` for good, :func:`encircle.metrics.convergence_time`), rounded up to a
+    round number, kept within 5 % and 50 % of the run. ``None`` when no run converges or the
+    run is too short to be worth splitting.
+    """
+    from .metrics import convergence_time  # noqa: PLC0415
+
+    if not isinstance(results, (list, tuple)):
+        results = [results]
+    tcs = [convergence_time(r.t, r.formation_error, threshold) for r in results]
+    tcs = [tc for tc in tcs if np.isfinite(tc)]
+    if not tcs:
+        return None
+    t0, t1 = float(results[0].t[0]), float(results[0].t[-1])
+    span = t1 - t0
+    ts = _nice_ceil(max(factor * (max(tcs) - t0), 0.05 * span)) + t0
+    if ts >= t0 + 0.5 * span:
+        return None
+    return float(ts)
+
+
+def split_time_axis(ax, t0: float, t_split: float, t_end: float, *, share: float = 0.6,
+                    note: bool = True) -> None:
+    """A time axis in two linear pieces: ``[t0, t_split]`` gets ``share`` of the width.
+
+    The transient, where everything happens, is drawn wide and the steady state compressed;
+    a grey line marks where the scale changes and (``note``) says by how much. Shared axes
+    get the same scale.
+    """
+    from matplotlib.ticker import FixedLocator, MaxNLocator, NullLocator
+
+    a, b = share / (t_split - t0), (1.0 - share) / (t_end - t_split)
+
+    def fwd(t):
+        t = np.asarray(t, float)
+        return np.where(t <= t_split, (t - t0) * a, share + (t - t_split) * b)
+
+    def inv(x):
+        x = np.asarray(x, float)
+        return np.where(x <= share, t0 + x / a, t_split + (x - share) / b)
+
+    ax.set_xscale("function", functions=(fwd, inv))
+    ax.set_xlim(t0, t_end)
+    lo = MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]).tick_values(t0, t_split)
+    hi = MaxNLocator(3, steps=[1, 2, 2.5, 5, 10]).tick_values(t_split, t_end)
+    gap = 0.12 * (t_end - t_split)
+    ticks = [x for x in lo if t0 - 1e-9 <= x <= t_split + 1e-9]
+    ticks += [x for x in hi if t_split + gap < x <= t_end + 1e-9]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.axvline(t_split, color="0.6", lw=0.9, ls="-", zorder=0.5)
+    if note:
+        ax.set_xlabel(f"t (s): linear to {t_split:g} s, then compressed ×{a / b:.0f}")
+
+
+def _time_axis(ax, t, t_max=None, t_split=None, note=True):
+    """Linear time axis up to ``t_max``, or split at ``t_split`` (see :func:`split_time_axis`)."""
+    t_hi = float(t[-1]) if t_max is None else float(t_max)
+    if t_split is not None and t_max is None and t[0] < t_split < t_hi:
+        split_time_axis(ax, float(t[0]), float(t_split), t_hi, note=note)
+    else:
+        ax.set_xlim(t[0], t_hi)
+
+
 def _velocities(result):
     v, h = result.speeds, result.headings
     return v[..., None] * np.stack([np.cos(h), np.sin(h)], axis=-1)
+
+
+#: above this many UAVs, no per-UAV legend and no start/end markers
+MAX_LEGEND_UAVS = 12
+
+
+def _line_width(n, base=1.0):
+    """Line width of one UAV's curve: thinner as the UAVs get many."""
+    return base if n <= MAX_LEGEND_UAVS else max(0.25, base * (MAX_LEGEND_UAVS / n) ** 0.5)
+
+
+def _pi_ticks(ax):
+    """y ticks at multiples of pi/2 (or of pi when the range is large), labelled with π."""
+    from matplotlib.ticker import FuncFormatter, MultipleLocator
+
+    lo, hi = ax.get_ylim()
+    step = np.pi / 2 if hi - lo <= 4 * np.pi else np.pi * max(1, round((hi - lo) / (8 * np.pi)))
+
+    def fmt(x, pos=None):
+        k = round(2 * x / np.pi)
+        if k == 0:
+            return "0"
+        sign = "\u2212" if k < 0 else ""
+        k = abs(k)
+        if k % 2 == 0:
+            return f"{sign}{k // 2 if k != 2 else ''}π"
+        return f"{sign}{k if k != 1 else ''}π/2"
+
+    ax.yaxis.set_major_locator(MultipleLocator(step))
+    ax.yaxis.set_major_formatter(FuncFormatter(fmt))
 
 
 # --------------------------------------------------------------------------------------
@@ -244,11 +297,14 @@ def plot_trajectories(ax, result, *, formation=True, legend=True, t_max=None):
     k = len(t) if t_max is None else int(np.searchsorted(t, t_max, side="right"))
     P = result.positions[:k]
     n = result.n
-    ax.plot(P[:, n, 0], P[:, n, 1], color=TARGET_COLOR, lw=1.6, label="target")
+    ax.plot(P[:, n, 0], P[:, n, 1], color=TARGET_COLOR, lw=1.6, label=TARGET_NAME)
+    many = n > MAX_LEGEND_UAVS
     for i in range(n):
-        ax.plot(P[:, i, 0], P[:, i, 1], color=uav_color(i), lw=1.1, label=f"UAV {i + 1}")
-        ax.plot(*P[0, i], "o", mfc="white", mec=uav_color(i), ms=5, mew=1.2, zorder=5)
-        ax.plot(*P[-1, i], "o", color=uav_color(i), ms=4.5, zorder=5)
+        ax.plot(P[:, i, 0], P[:, i, 1], color=uav_color(i), lw=0.5 if many else 1.1,
+                label=None if many else uav_name(i))
+        if not many:
+            ax.plot(*P[0, i], "o", mfc="white", mec=uav_color(i), ms=5, mew=1.2, zorder=5)
+            ax.plot(*P[-1, i], "o", color=uav_color(i), ms=4.5, zorder=5)
     ax.plot(*P[0, n], "*", color=TARGET_COLOR, mfc="white", ms=9, zorder=6)
     ax.plot(*P[-1, n], "*", color=TARGET_COLOR, ms=9, zorder=6)
     if formation:
@@ -260,25 +316,29 @@ def plot_trajectories(ax, result, *, formation=True, legend=True, t_max=None):
     ax.set_aspect("equal", adjustable="datalim")
     if legend:
         handles, labels = ax.get_legend_handles_labels()
-        handles += [Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", ms=5),
-                    Line2D([], [], ls="", marker="o", color="0.3", ms=4.5)]
-        labels += ["start", "end"]
+        if not many:
+            handles += [Line2D([], [], ls="", marker="o", mfc="white", mec="0.3", ms=5),
+                        Line2D([], [], ls="", marker="o", color="0.3", ms=4.5)]
+            labels += ["start", "end"]
         ax.legend(handles, labels, loc="best", ncols=2, fontsize=7.5)
 
 
-def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None):
+def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None, t_split=None):
     """Applied inputs ``v'`` (m/s^2) and ``phi'`` (rad/s) of every UAV against time.
 
     ``symlog`` uses a symmetric log axis (linear within +-1) so that peaks of order
     1000 m/s^2 and the steady tracking inputs of order 0.1 are both readable; ``ylims``
-    ``((lo, hi), (lo, hi))`` fixes the limits (to compare runs).
+    ``((lo, hi), (lo, hi))`` fixes the limits (to compare runs); ``t_split`` splits the
+    time axis at the end of the transient (:func:`split_time_axis`).
     """
     t = result.t
+    lw = _line_width(result.n)
     for i in range(result.n):
-        ax_dv.plot(t, result.inputs[:, i, 0], color=uav_color(i), lw=1.0, label=f"UAV {i + 1}")
-        ax_dphi.plot(t, result.inputs[:, i, 1], color=uav_color(i), lw=1.0)
+        ax_dv.plot(t, result.inputs[:, i, 0], color=uav_color(i), lw=lw, label=uav_name(i))
+        ax_dphi.plot(t, result.inputs[:, i, 1], color=uav_color(i), lw=lw)
     ax_dv.set_ylabel("v′ (m/s²)")
     ax_dphi.set_ylabel("φ′ (rad/s)")
+    ax_dv.set_xlabel("t (s)")
     ax_dphi.set_xlabel("t (s)")
     t_hi = t[-1] if t_max is None else t_max
     units = ("m/s²", "rad/s")
@@ -289,36 +349,43 @@ def plot_inputs(ax_dv, ax_dphi, result, *, symlog=True, ylims=None, t_max=None):
             _log_ticks(ax)
         if ylims is not None:
             ax.set_ylim(*ylims[k])
-        # peaks often sit at t = 0 (the initial error); start the axis a little before
-        ax.set_xlim(t[0] - 0.02 * (t_hi - t[0]), t_hi)
+        if t_split is not None and t_max is None:
+            _time_axis(ax, t, t_split=t_split)
+        else:
+            # peaks often sit at t = 0 (the initial error); start the axis a little before
+            ax.set_xlim(t[0] - 0.02 * (t_hi - t[0]), t_hi)
         u = result.inputs[..., k]
         j, i = np.unravel_index(np.argmax(np.abs(u)), u.shape)
         ax.plot(t[j], u[j, i], "v" if u[j, i] > 0 else "^", color=uav_color(i), ms=5,
                 zorder=6, clip_on=False)
-        ax.annotate(f"peak {names[k]} = {abs(u[j, i]):.4g} {units[k]} (UAV {i + 1}, "
+        ax.annotate(f"peak {names[k]} = {abs(u[j, i]):.4g} {units[k]} ({uav_name(i)}, "
                     f"t = {t[j]:.1f} s)", xy=(0.99, 0.04 if u[j, i] > 0 else 0.96),
                     xycoords="axes fraction", ha="right", va="bottom" if u[j, i] > 0 else "top",
                     fontsize=7.2, color="0.25")
 
 
-def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None):
-    """Speeds (with the bounds ``v_min``, ``v_max``) and headings of UAVs and target."""
+def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None, t_split=None):
+    """Speeds (with the bounds ``v_min``, ``v_max``) and headings of UAVs and target.
+
+    Headings are drawn unwrapped (continuous, in multiples of pi/2), each UAV's shifted by
+    whole turns so that it ends next to the target's."""
     t = result.t
     n = result.n
     vmin, vmax = result.params.get("v_min"), result.params.get("v_max")
     for b in (vmin, vmax):
         if b is not None and np.isfinite(b):
             ax_v.axhline(b, color="0.5", lw=0.8, ls=(0, (4, 3)))
-    ax_v.plot(t, result.speeds[:, n], color=TARGET_COLOR, lw=1.4, label="target")
+    ax_v.plot(t, result.speeds[:, n], color=TARGET_COLOR, lw=1.4, label=TARGET_NAME)
     heads_t = np.unwrap(result.headings[:, n])
     ax_phi.plot(t, heads_t, color=TARGET_COLOR, lw=1.4)
     for i in range(n):
-        ax_v.plot(t, result.speeds[:, i], color=uav_color(i), lw=1.0, label=f"UAV {i + 1}")
+        ax_v.plot(t, result.speeds[:, i], color=uav_color(i), lw=_line_width(n),
+                  label=uav_name(i))
         # headings are continuous (unwrapped); shift each by whole turns so that it ends
         # next to the target's: a UAV that turned once more is not drawn 2 pi away
         h = result.headings[:, i]
         h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))
-        ax_phi.plot(t, h, color=uav_color(i), lw=1.0)
+        ax_phi.plot(t, h, color=uav_color(i), lw=_line_width(n))
     if vmin is not None and vmax is not None:
         pad = 0.1 * (vmax - vmin)
         ax_v.set_ylim(vmin - pad, vmax + pad)
@@ -327,13 +394,14 @@ def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None):
         ax_v.text(1.0, vmin, "vₘᵢₙ ", transform=ax_v.get_yaxis_transform(),
                   ha="right", va="top", fontsize=7, color="0.35")
     ax_v.set_ylabel("v (m/s)")
-    ax_phi.set_ylabel("φ (rad, mod 2π)")
-    ax_phi.set_xlabel("t (s)")
+    ax_phi.set_ylabel("φ (rad, unwrapped)")
+    _pi_ticks(ax_phi)
     for ax in (ax_v, ax_phi):
-        ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
+        ax.set_xlabel("t (s)")
+        _time_axis(ax, t, t_max, t_split)
 
 
-def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
+def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None, t_split=None):
     """Formation errors ``|p_i - p_t - P_i|`` (m) with the convergence threshold and time.
 
     On the log axis, values below ``floor`` (exact finite-time convergence gives 0) are
@@ -343,7 +411,7 @@ def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
     err = result.formation_error
     for i in range(result.n):
         e = np.where(err[:, i] >= floor, err[:, i], np.nan) if log else err[:, i]
-        ax.plot(t, e, color=uav_color(i), lw=1.1, label=f"UAV {i + 1}")
+        ax.plot(t, e, color=uav_color(i), lw=_line_width(result.n, 1.1), label=uav_name(i))
     if log and np.all(err[-1] < floor):
         note = f"lines end where the error falls below {floor:g} m"
         if result.params.get("tau", 0.0) < 0:
@@ -362,13 +430,13 @@ def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None):
         ax.set_yscale("log")
         _log_ticks(ax)
         ax.set_ylim(floor * 0.5, max(float(err.max()) * 2.0, 10 * threshold))
-    ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
+    _time_axis(ax, t, t_max, t_split)
     ax.set_ylabel("|pᵢ − pₜ − Pᵢ| (m)")
 
 
 def plot_lambda2(ax, results, *, labels=None, colors=None, reference=None, t_max=None,
-                 styles=None):
+                 styles=None, t_split=None):
     """``lambda_2(t)`` of several runs, with an optional reference level (e.g. the final
     square's ``lambda_2``)."""
     results = list(results)
@@ -381,23 +449,23 @@ def plot_lambda2(ax, results, *, labels=None, colors=None, reference=None, t_max
     if reference is not None:
         ax.axhline(reference, color=TARGET_COLOR, lw=0.9, ls=(0, (5, 3)),
                    label=f"final square, λ₂ = {reference:.4f}")
-    if results:
-        ax.set_xlim(results[0].t[0], results[0].t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
+    if results:
+        _time_axis(ax, results[0].t, t_max, t_split)
     ax.set_ylabel("λ₂ (algebraic connectivity)")
     ax.set_ylim(bottom=0)
 
 
-def plot_speed_estimates(ax, result, *, t_max=None):
+def plot_speed_estimates(ax, result, *, t_max=None, t_split=None):
     """True speeds (solid) and the observer's estimates (dashed) of every UAV."""
     if result.speed_estimates is None:
         raise ValueError("result has no speed estimates (run with an observer)")
     t = result.t
     for i in range(result.n):
-        ax.plot(t, result.speeds[:, i], color=uav_color(i), lw=1.2, label=f"UAV {i + 1}")
+        ax.plot(t, result.speeds[:, i], color=uav_color(i), lw=1.2, label=uav_name(i))
         ax.plot(t, result.speed_estimates[:, i], color=uav_color(i), lw=1.2, ls=(0, (3, 2)))
-    ax.set_xlim(t[0], t[-1] if t_max is None else t_max)
     ax.set_xlabel("t (s)")
+    _time_axis(ax, t, t_max, t_split)
     ax.set_ylabel("v, v̂ (m/s)")
 
 
@@ -482,7 +550,7 @@ def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None
                 Line2D([], [], ls="", marker="s", mfc="none", mec="0.45", ms=8),
                 Line2D([], [], color="#5E81AC", lw=2.0),
                 Line2D([], [], color="0.55", lw=0.8, ls=(0, (4, 3)))]
-    labels = [f"UAV {i + 1}" for i in range(n)] + [
+    labels = [uav_name(i) for i in range(n)] + [
         "target", "desired slot pₜ + Pᵢ", "link (width ∝ aᵢⱼ)",
         f"radius δ = {delta:g} m"]
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 8))
@@ -515,7 +583,7 @@ def _geometry_panel(ax, angles, delta, title, warn=None):
         seen[key] = stack + 1
         u = off[i] / delta
         pos = off[i] + u * (0.34 + 0.3 * stack) * delta    # a shared slot: stack outwards
-        ax.text(*pos, f"UAV {i + 1}\n" + f"ψ{str(i + 1).translate(_SUBSCRIPT)} = {np.degrees(angles[i]):.0f}°",
+        ax.text(*pos, f"{uav_name(i)}\n" + f"ψ{str(i + 1).translate(_SUBSCRIPT)} = {np.degrees(angles[i]):.0f}°",
                 fontsize=8, color=col, ha="center", va="center", zorder=6, linespacing=1.15,
                 bbox=dict(fc="white", ec="none", alpha=0.8, pad=0.5))
     # psi_1 from the x axis and the spacing between neighbours 1 and 2
@@ -571,8 +639,8 @@ def fig_formation(n=4, delta=100.0, *, angles=None, printed=True, label=None) ->
         pa = 2 * np.pi * np.arange(1, n + 1) / 3
         _geometry_panel(axes[1], pa, delta,
                         r"(b) as printed: $\psi_i = 2\pi i/3$ (alternative, not used)",
-                        warn="UAV 4 gets UAV 1's slot (480° = 120°): no valid formation")
-    _suptitle(fig, label, f"Desired formation of {n} UAVs around the target (eqn:obj): "
+                        warn="uav4 gets uav1's slot (480° = 120°): no valid formation")
+    _suptitle(fig, label, f"Desired formation of {n} UAVs around the target ({eq('eqn:obj')}): "
                  r"$P_i = \delta\,[\cos\psi_i, \sin\psi_i]$")
     return fig
 
@@ -606,7 +674,7 @@ def fig_1d_convergence(ds, *, label=None) -> Figure:
         axes[0].plot(t, sel["x1_exact"].values, color="k", lw=0.7, ls=(0, (1, 1.5)))
         axes[1].plot(t, sel["x2_exact"].values, color="k", lw=0.7, ls=(0, (1, 1.5)))
     k1 = ds.attrs.get("k1", 0.3)
-    axes[0].plot([], [], color="k", lw=0.7, ls=(0, (1, 1.5)), label="closed form (eqn:soln1D)")
+    axes[0].plot([], [], color="k", lw=0.7, ls=(0, (1, 1.5)), label=f"closed form ({eq('eqn:soln1D')})")
     axes[0].legend(ncols=2, fontsize=7.2, loc="upper right")
     _panel_title(axes[0], "a", rf"$x_1$; $k_1$ = {k1:g}, $k_2 = k_1 + 1 + \tau$")
     _panel_title(axes[1], "b", r"$x_2 = \dot x_1$")
@@ -631,7 +699,7 @@ def fig_1d_convergence(ds, *, label=None) -> Figure:
     ax.set_xlim(te[0], te[-1])
     ax.legend(fontsize=7.2, loc="upper right")
     _panel_title(ax, "c", "example τ = −0.4: two gain readings")
-    _suptitle(fig, label, r"Influence of $\tau$ on the convergence of the 1-D system (eqn:SysDyn1D) "
+    _suptitle(fig, label, rf"Influence of $\tau$ on the convergence of the 1-D system ({eq('eqn:SysDyn1D')}) "
                  r"from $(x_1, x_2) = (1, -1)$; RK4, dt = " + f"{ds.attrs.get('dt', 1e-3):g} s")
     return fig
 
@@ -684,7 +752,7 @@ def fig_observer_example(examples, threshold=1e-3, *, label=None) -> Figure:
     _panel_title(axes[0], "a", "output $y_1$")
     _panel_title(axes[1], "b", "unmeasured state $y_2$")
     _panel_title(axes[2], "c", "estimation error")
-    _suptitle(fig, label, "Linear (eqn:linObsv) and fractional-power (eqn:nonlinObsv, powers 3/5, 1/5) "
+    _suptitle(fig, label, f"Linear ({eq('eqn:linObsv')}) and fractional-power ({eq('eqn:nonlinObsv')}, powers 3/5, 1/5) "
                  "observers; states from [1, −1], estimates from [−1, 1]")
     return fig
 
@@ -753,7 +821,7 @@ def run_input_limits(results, margin=1.5):
 
 @_styled
 def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0,
-            label=None) -> Figure:
+            t_split="auto", label=None) -> Figure:
     """Figs. 6-10: (a) trajectories, (b) inputs, (c) speed and heading, (d) errors.
 
     Parameters
@@ -765,10 +833,16 @@ def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0,
         Fixed limits of the two input axes (see :func:`run_input_limits`), so that runs
         with different ``tau`` can be compared by eye.
     t_max : float, optional
-        Time range of panels (b)-(d).
+        Time range of panels (b)-(d) (linear axis).
     threshold : float
         Convergence threshold (m) marked in (d).
+    t_split : float, "auto" or None
+        Without ``t_max``: the time axes of (b)-(d) change scale here, so that the transient
+        gets most of the width (:func:`split_time_axis`); ``"auto"``:
+        :func:`transient_end` of the run; None: one linear axis.
     """
+    if t_split == "auto":
+        t_split = transient_end(result, threshold)
     fig = _figure((11.5, 7.6))
     top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 1.0])
     sa, sb = top.subfigures(1, 2, width_ratios=[1.15, 1.0])
@@ -777,17 +851,18 @@ def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0,
     plot_trajectories(ax_a, result)
     _panel_title(ax_a, "a", "trajectories in Cartesian coordinates")
     ax_dv, ax_dphi = sb.subplots(2, 1, sharex=True)
-    plot_inputs(ax_dv, ax_dphi, result, ylims=input_limits, t_max=t_max)
+    plot_inputs(ax_dv, ax_dphi, result, ylims=input_limits, t_max=t_max, t_split=t_split)
     ax_dv.label_outer()
     _panel_title(ax_dv, "b", "control inputs u = [v′, φ′] (symlog axes)")
     ax_v, ax_phi = sc.subplots(2, 1, sharex=True)
-    plot_speed_heading(ax_v, ax_phi, result, t_max=t_max)
+    plot_speed_heading(ax_v, ax_phi, result, t_max=t_max, t_split=t_split)
     ax_v.label_outer()
     _panel_title(ax_v, "c", "speed and heading")
     ax_d = sd.subplots()
-    plot_errors(ax_d, result, threshold=threshold, t_max=t_max)
-    h, lab = ax_a.get_legend_handles_labels()
-    ax_d.legend(h[1:result.n + 1], lab[1:result.n + 1], ncols=1, fontsize=7.5, loc="upper right")
+    plot_errors(ax_d, result, threshold=threshold, t_max=t_max, t_split=t_split)
+    if result.n <= MAX_LEGEND_UAVS:
+        h, lab = ax_d.get_legend_handles_labels()
+        ax_d.legend(h, lab, ncols=1, fontsize=7.5, loc="upper right")
     _panel_title(ax_d, "d", "position errors to the desired slots")
     p = result.params
     if title is None:
@@ -799,7 +874,7 @@ def fig_run(result, *, title=None, input_limits=None, t_max=None, threshold=1.0,
 
 @_styled
 def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
-                colors=None, label=None) -> Figure:
+                colors=None, t_split="auto", label=None) -> Figure:
     """Figs. 11-12: ``lambda_2(t)`` for several runs (default colour: by ``tau``).
 
     Parameters
@@ -808,24 +883,22 @@ def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
     reference : float, optional
         Level drawn as a dashed line (the final square's ``lambda_2``).
     t_max : float, optional
-        Time range (s); an inset shows the whole run when it is shorter.
+        Time range (s), one linear axis.
+    t_split : float, "auto" or None
+        Without ``t_max``: the whole run on a split time axis whose first part, up to
+        ``t_split``, is the transient (:func:`split_time_axis`); ``"auto"``:
+        :func:`transient_end` of the runs.
     """
     results = list(results)
+    if t_split == "auto":
+        t_split = transient_end(results) if results else None
     fig = _figure((7.4, 4.4))
     ax = fig.subplots()
-    plot_lambda2(ax, results, labels=labels, colors=colors, reference=reference, t_max=t_max)
-    ax.legend(loc="upper right", fontsize=7.8)
-    if t_max is not None and results and results[0].t[-1] > t_max:
-        ins = ax.inset_axes([0.50, 0.30, 0.30, 0.30])
-        for k, r in enumerate(results):
-            c = colors[k] if colors is not None else tau_color(r.params.get("tau", 0.0))
-            ins.plot(r.t, r.lambda2, color=c, lw=0.9)
-        if reference is not None:
-            ins.axhline(reference, color=TARGET_COLOR, lw=0.7, ls=(0, (5, 3)))
-        ins.set_xlim(results[0].t[0], results[0].t[-1])
-        ins.set_title("whole run", fontsize=7)
-        ins.tick_params(labelsize=6.5)
-        ins.grid(alpha=0.3)
+    plot_lambda2(ax, results, labels=labels, colors=colors, reference=reference, t_max=t_max,
+                 t_split=t_split)
+    # the legend below the axes: the curves converge to the reference at the upper right
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center",
+               ncols=min(6, len(results) + (reference is not None)), fontsize=7.8)
     if title or label:
         ax.set_title(f"{label}: {title}" if label and title else (title or label), loc="left")
     return fig
@@ -889,7 +962,7 @@ def fig_lemma1(ds, *, label=None) -> Figure:
     bx.set_xlim(0, eps[-1])
     bx.legend(fontsize=7.5, loc="upper right")
     _panel_title(bx, "b", r"power needed for a bound $\epsilon$; the paper's powers")
-    _suptitle(fig, label, "Lemma 1: the residual function of eqn:funcResidue for the paper's fractional "
+    _suptitle(fig, label, f"Lemma 1: the residual function of {eq('eqn:funcResidue')} for the paper's fractional "
                  r"powers ($\tau$ < 0)")
     return fig
 
@@ -942,7 +1015,7 @@ def fig_proof_terms(ds, *, t_max=40.0, label=None) -> Figure:
         _panel_title(axes[1, c], "abcdef"[len(sets) + c],
                      rf"set {s}: ratio where $\|F\|$ > {ds.attrs.get('f_floor', 1e-3):g} max")
         axes[2, c].axhline(ds.attrs.get("paper_bound", 1.0), color="k", lw=1.2, ls="--",
-                           label="paper's bound (eqn:normMat)")
+                           label=f"paper's bound ({eq('eqn:normMat')})")
         axes[2, c].set_ylim(0, 1.1 * float(np.nanmax(ds["inv_norm"].values)))
         axes[2, c].set_ylabel(r"$\|(L_n + B_n)^{-1}\|_2$")
         axes[2, c].set_xlabel("t (s)")
@@ -952,7 +1025,7 @@ def fig_proof_terms(ds, *, t_max=40.0, label=None) -> Figure:
             ax.set_xlim(t[0], min(t[-1], t_max) if t_max else t[-1])
     axes[0, 0].legend(fontsize=7.2, ncols=2, loc="upper right")
     axes[2, 0].legend(fontsize=7.2, ncols=2, loc="center right")
-    _suptitle(fig, label, r"The proof's key step measured: $\dot Z = F(Z) + R(Z)$ (eqn:NLerrSP1), "
+    _suptitle(fig, label, rf"The proof's key step measured: $\dot Z = F(Z) + R(Z)$ ({eq('eqn:NLerrSP1')}), "
                  r"$r_s = -[(L_n+B_n)\otimes I_2]^{-1}(k_1\xi_1 + k_2\xi_2)$")
     return fig
 
@@ -1075,44 +1148,50 @@ def _metadata(fmt):
 
 @_styled
 def _single(kind, result, t_max=None):
+    # the transient gets most of each time axis unless a range is asked for
+    ts = transient_end(result) if t_max is None else None
     if kind == "trajectories":
         fig = _figure((7.5, 4.6))
         ax = fig.subplots()
         plot_trajectories(ax, result)
         ax.set_title("Trajectories", loc="left")
-    elif kind == "inputs":
-        fig = _figure((7.5, 4.8))
+        return _named(fig, result)
+    if kind == "inputs":
+        fig = _figure((7.8, 4.8))
         a, b = fig.subplots(2, 1, sharex=True)
-        plot_inputs(a, b, result, t_max=t_max)
-        a.legend(ncols=4, fontsize=7.5, loc="upper right")
+        plot_inputs(a, b, result, t_max=t_max, t_split=ts)
+        a.label_outer()
         a.set_title("Control inputs u = [v′, φ′]", loc="left")
     elif kind == "speed_heading":
-        fig = _figure((7.5, 4.8))
+        fig = _figure((7.8, 4.8))
         a, b = fig.subplots(2, 1, sharex=True)
-        plot_speed_heading(a, b, result, t_max=t_max)
-        a.legend(ncols=5, fontsize=7.5, loc="upper right")
+        plot_speed_heading(a, b, result, t_max=t_max, t_split=ts)
+        a.label_outer()
         a.set_title("Speed and heading", loc="left")
     elif kind == "errors":
-        fig = _figure((7.5, 4.2))
-        ax = fig.subplots()
-        plot_errors(ax, result, t_max=t_max)
-        ax.legend(fontsize=7.5, loc="upper right")
-        ax.set_title("Position errors", loc="left")
+        fig = _figure((7.8, 4.2))
+        a = fig.subplots()
+        plot_errors(a, result, t_max=t_max, t_split=ts)
+        a.set_title("Position errors", loc="left")
     elif kind == "lambda2":
-        fig = _figure((7.5, 4.2))
-        ax = fig.subplots()
-        plot_lambda2(ax, [result], labels=[result.params.get("name", "run")], colors=["k"],
-                     t_max=t_max)
-        ax.legend(fontsize=7.5, loc="upper right")
-        ax.set_title("Algebraic connectivity λ₂(t)", loc="left")
+        fig = _figure((7.8, 4.2))
+        a = fig.subplots()
+        plot_lambda2(a, [result], labels=["λ₂(t)"], colors=["k"], t_max=t_max, t_split=ts)
+        a.set_title("Algebraic connectivity λ₂(t)", loc="left")
     elif kind == "speed_estimates":
-        fig = _figure((7.5, 4.2))
-        ax = fig.subplots()
-        plot_speed_estimates(ax, result, t_max=t_max)
-        ax.legend(fontsize=7.5, loc="upper right")
-        ax.set_title("Speeds v (solid) and observer estimates v̂ (dashed)", loc="left")
+        fig = _figure((7.8, 4.2))
+        a = fig.subplots()
+        plot_speed_estimates(a, result, t_max=t_max, t_split=ts)
+        a.set_title("Speeds v (solid) and observer estimates v̂ (dashed)", loc="left")
     else:
         raise ValueError(f"unknown plot kind {kind!r}")
+    # legends outside the axes, to the right: nothing inside to collide with the notes
+    if result.n <= MAX_LEGEND_UAVS or kind == "lambda2":
+        fig.legend(*a.get_legend_handles_labels(), loc="outside right center", fontsize=7.5)
+    return _named(fig, result)
+
+
+def _named(fig, result):
     name = _run_name(result)
     if name:
         fig.suptitle(name, fontsize=9, x=0.99, ha="right")
