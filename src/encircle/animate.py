@@ -1,9 +1,22 @@
 """Animation of one run: the UAVs and the target moving, the communication graph's live
-edges shaded by their weight ``a_ij`` (``eqn:adj``), and ``lambda_2(t)`` beside it.
+edges shaded by their weight ``a_ij`` (``eqn:adj``, Eq. (3)), and ``lambda_2(t)`` beside it.
+
+The animation speaks the static figures' language (:mod:`encircle.style`): each UAV keeps
+its colour and its name (``uav1``, ..., ``target``) for the whole animation, the GIF's
+palette is fixed before the first frame and holds those colours exactly.
+
+- **Camera** (``view``): ``"fit"`` (default) follows the formation, framing every agent at
+  each instant (smoothed, so that it does not jitter); ``"target"`` keeps the target at the
+  centre; ``"world"`` shows the whole path on a fixed frame.
+- **Time** (``warp``): ``"change"`` (default) spends the frames where things change: frames
+  are placed at equal steps of a measure that grows with the change of the log formation
+  error and of ``lambda_2`` (plus a uniform part, so the steady state still moves);
+  ``"linear"`` samples time evenly.
+- **Many UAVs**: above :data:`MAX_LEGEND_UAVS` no per-UAV legend and thinner, smaller marks;
+  above :data:`MAX_LINK_UAVS` UAVs the links are not drawn (counted in the caption).
 
 GIF through Pillow (always available); MP4 through ffmpeg, only where an ``ffmpeg`` binary
-exists. Frames are an even subsample of the result's output times (at most ``frames``), so
-an animation of a 150 s run takes seconds, not minutes.
+exists.
 """
 
 from __future__ import annotations
@@ -12,130 +25,316 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import ValidationError, check_choice, check_int, check_real
 from .graph import weights
+from .style import LINK_CMAP, RC, TARGET_COLOR, UAV_COLORS, agent_colors, agent_names
 
-__all__ = ["animate", "animation", "AnimationError", "frame_indices"]
+__all__ = ["animate", "animation", "AnimationError", "frame_indices", "change_measure",
+           "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS"]
+
+#: camera modes of :func:`animate`
+VIEWS = ("fit", "target", "world")
+#: frame placements of :func:`animate`
+WARPS = ("change", "linear")
+#: above this many UAVs: no per-UAV legend, smaller markers
+MAX_LEGEND_UAVS = 12
+#: above this many UAVs the links are not drawn (their number grows like n^2)
+MAX_LINK_UAVS = 64
+#: share of the frames spread evenly in time when ``warp="change"``
+_UNIFORM_SHARE = 0.25
+#: the cursor on the lambda_2 panel
+_CURSOR_COLOR = "#C0262D"
 
 
 class AnimationError(ValueError):
-    """The animation cannot be written (unknown format, no ffmpeg, bad option)."""
+    """The animation cannot be written (unknown format, no ffmpeg)."""
 
 
-def frame_indices(T: int, frames: int) -> np.ndarray:
-    """At most ``frames`` indices into ``T`` output times, evenly spread, first and last kept."""
+def frame_indices(T: int, frames: int, measure=None) -> np.ndarray:
+    """At most ``frames`` indices into ``T`` output times, first and last kept.
+
+    Parameters
+    ----------
+    T : int
+        Number of output times.
+    frames : int
+        Largest number of frames.
+    measure : array_like, shape (T,), optional
+        A non-decreasing measure of progress (e.g. :func:`change_measure`); frames are
+        placed at equal steps of it. Default: evenly in the index (time).
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (<= frames,)
+        Increasing indices.
+    """
     if T <= frames:
         return np.arange(T)
-    return np.unique(np.round(np.linspace(0, T - 1, frames)).astype(int))
+    if measure is None:
+        return np.unique(np.round(np.linspace(0, T - 1, frames)).astype(int))
+    s = np.asarray(measure, float)
+    if s.shape != (T,) or not np.all(np.isfinite(s)) or np.any(np.diff(s) < 0):
+        raise ValidationError("measure", s, f"a finite non-decreasing array of shape ({T},)")
+    if s[-1] <= s[0]:
+        return frame_indices(T, frames)
+    levels = np.linspace(s[0], s[-1], frames)
+    idx = np.searchsorted(s, levels, side="left").clip(0, T - 1)
+    idx[0], idx[-1] = 0, T - 1
+    return np.unique(idx)
+
+
+def change_measure(result, floor: float = 1e-2) -> np.ndarray:
+    """Cumulative change of a run, shape ``(T,)``, from 0 to 1.
+
+    The sum of three parts of equal total weight after normalising: the change of
+    ``log10(max_i |p_i - p_t - P_i| + floor)`` (the formation converging), the change of
+    ``lambda_2`` (the graph reshaping), and time itself with the share
+    ``_UNIFORM_SHARE`` (so that the steady state still gets frames).
+    """
+    err = np.log10(result.formation_error.max(axis=1) + floor)
+    parts = []
+    for y in (err, np.nan_to_num(np.asarray(result.lambda2, float))):
+        d = np.abs(np.diff(y))
+        parts.append(d / d.sum() if d.sum() > 0 else np.zeros_like(d))
+    t = np.asarray(result.t, float)
+    dt = np.diff(t) / (t[-1] - t[0])
+    d = (1.0 - _UNIFORM_SHARE) * 0.5 * (parts[0] + parts[1]) + _UNIFORM_SHARE * dt
+    return np.concatenate(([0.0], np.cumsum(d))) / d.sum()
+
+
+def _smooth(x, w):
+    """Centred moving average along axis 0 over ``2w + 1`` samples (edges: shorter)."""
+    if w <= 0 or len(x) < 3:
+        return x
+    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), x]), axis=0)
+    n = len(x)
+    lo = np.clip(np.arange(n) - w, 0, n)
+    hi = np.clip(np.arange(n) + w + 1, 0, n)
+    return (c[hi] - c[lo]) / (hi - lo).reshape((-1,) + (1,) * (x.ndim - 1))
+
+
+def camera(positions, view: str = "fit", margin: float = 0.15, min_half: float = 20.0):
+    """Centre and half-width (m) of a square view per frame.
+
+    Parameters
+    ----------
+    positions : numpy.ndarray, shape (F, n + 1, 2)
+        Agents' positions at the frames (the target last).
+    view : {"fit", "target", "world"}
+        Follow the formation, centre on the target, or one frame for the whole path.
+    margin : float
+        Relative margin around the agents.
+    min_half : float
+        Smallest half-width (m).
+
+    Returns
+    -------
+    centre : numpy.ndarray, shape (F, 2)
+    half : numpy.ndarray, shape (F,)
+    """
+    check_choice("view", view, VIEWS)
+    P = np.asarray(positions, float)
+    F = P.shape[0]
+    if view == "world":
+        lo, hi = P.reshape(-1, 2).min(axis=0), P.reshape(-1, 2).max(axis=0)
+        half = max(0.5 * float(np.max(hi - lo)) * (1 + margin), min_half)
+        return np.tile(0.5 * (lo + hi), (F, 1)), np.full(F, half)
+    if view == "target":
+        centre = P[:, -1]
+        half = np.abs(P - centre[:, None]).max(axis=(1, 2))
+    else:
+        lo, hi = P.min(axis=1), P.max(axis=1)
+        centre = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo).max(axis=1)
+    w = max(1, F // 50)
+    # the frame may only shrink slowly: running max then average, so nothing leaves it
+    padded = np.concatenate([np.full(w, half[0]), half, np.full(w, half[-1])])
+    runmax = np.array([padded[k:k + 2 * w + 1].max() for k in range(F)])
+    half = np.maximum(_smooth(runmax, w) * (1 + margin), min_half)
+    if view == "fit":
+        centre = _smooth(centre, w)
+    # whatever the smoothing did, every agent stays inside its frame
+    half = np.maximum(half, np.abs(P - centre[:, None]).max(axis=(1, 2)) * (1 + 0.5 * margin))
+    return centre, half
 
 
 class _Scene:
-    """The figure and its animated artists; ``draw(f)`` updates them to frame ``f``."""
+    """The figure and its artists; ``draw(f)`` updates them to frame ``f``."""
 
-    def __init__(self, result, frames: int, dpi: int, trail: float):
+    def __init__(self, result, frames: int, dpi: int, trail: float, view: str = "fit",
+                 warp: str = "change"):
+        from matplotlib import rc_context
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.collections import LineCollection
-        from matplotlib.colors import LogNorm, Normalize
+        from matplotlib.colors import LogNorm, Normalize, to_rgba
         from matplotlib.figure import Figure
+        from matplotlib.lines import Line2D
+
+        from .plots import split_time_axis, transient_end
 
         try:
             R, sigma = float(result.params["R"]), float(result.params["sigma"])
         except (KeyError, TypeError, ValueError):
             raise AnimationError("result has no graph parameters (params R and sigma)") from None
-        t, pos, lam = result.t, result.positions, result.lambda2
+        t, pos, lam = result.t, result.positions, np.asarray(result.lambda2, float)
+        if not np.all(np.isfinite(pos)):
+            raise ValidationError("result.positions", pos, "finite (the run diverged or "
+                                  "failed: nothing to animate)")
         n = result.n
         self.t, self.pos, self.lam, self.n = t, pos, lam, n
-        self.idx = frame_indices(len(t), frames)
-        self.iu, self.ju = np.triu_indices(n + 1, 1)
-        # the live edges of each frame: weights of every pair (eqn:adj), 0 out of range
-        self.W = weights(pos[self.idx], R, sigma)[:, self.iu, self.ju]
+        measure = change_measure(result) if warp == "change" else None
+        self.idx = frame_indices(len(t), frames, measure)
+        self.centre, self.half = camera(pos[self.idx], view)
+        self.links = n <= MAX_LINK_UAVS
+        if self.links:
+            self.iu, self.ju = np.triu_indices(n + 1, 1)
+            # the live edges of each frame: weights of every pair (eqn:adj), 0 out of range
+            self.W = weights(pos[self.idx], R, sigma)[:, self.iu, self.ju]
+        many = n > MAX_LEGEND_UAVS
+        colors = agent_colors(n)
+        self.rgba = np.array([to_rgba(c) for c in colors])
 
-        fig = Figure(figsize=(10, 4.6), dpi=dpi)
-        FigureCanvasAgg(fig)
-        gs = fig.add_gridspec(1, 2, width_ratios=(1.35, 1))
-        ax, axl = fig.add_subplot(gs[0]), fig.add_subplot(gs[1])
-        colors = [f"C{i % 10}" for i in range(n)] + ["k"]
-        for i in range(n + 1):
-            ax.plot(pos[:, i, 0], pos[:, i, 1], color=colors[i], lw=0.5, alpha=0.25)
-        lo = pos.reshape(-1, 2).min(axis=0)
-        hi = pos.reshape(-1, 2).max(axis=0)
-        pad = 0.05 * max(float(np.max(hi - lo)), 1.0)
-        ax.set(xlim=(lo[0] - pad, hi[0] + pad), ylim=(lo[1] - pad, hi[1] + pad), aspect="equal",
-               xlabel="x (m)", ylabel="y (m)")
-        # weights lie in [exp(-sigma), 1]: a log scale shows the weak links near the range
-        norm = LogNorm(vmin=np.exp(-sigma), vmax=1.0) if sigma > 0 else Normalize(0.0, 1.0)
-        self.edges = LineCollection([], cmap="viridis", norm=norm, linewidths=1.6, zorder=1,
-                                    animated=True)
-        ax.add_collection(self.edges)
-        cb = fig.colorbar(self.edges, ax=ax, fraction=0.04, pad=0.02)
-        cb.set_label("edge weight a_ij")
-        self.trails = [ax.plot([], [], color=colors[i], lw=1.2, animated=True)[0]
-                       for i in range(n + 1)]
-        self.dots = ax.scatter(pos[0, :, 0], pos[0, :, 1], c=colors, s=[28] * n + [60], zorder=3,
-                               edgecolors="white", linewidths=0.5, animated=True)
-        from matplotlib.lines import Line2D
-
-        handles = [Line2D([], [], color=c, lw=1.2) for c in colors]
-        ax.legend(handles, result.agent_names, fontsize=7, loc="upper left")
-        self.label = ax.text(0.5, 1.02, "", transform=ax.transAxes, ha="center", va="bottom",
-                             fontsize=9, animated=True)
-        axl.plot(t, lam, color="C0", lw=1)
-        axl.set(xlabel="t (s)", ylabel="lambda_2", title="algebraic connectivity",
-                xlim=(t[0], t[-1]))
-        self.cursor = axl.axvline(t[0], color="k", lw=0.8, animated=True)
-        self.mark, = axl.plot([t[0]], [lam[0]], "o", color="C3", ms=5, animated=True)
-        fig.tight_layout()
+        with rc_context(RC):
+            fig = Figure(figsize=(10, 4.6), dpi=dpi, layout="constrained")
+            FigureCanvasAgg(fig)
+            ax, axl = fig.subplots(1, 2, width_ratios=(1.25, 1))
+            # the whole path, faint (only the target's when the UAVs are many)
+            paths = [pos[:, n]] if many else [pos[:, i] for i in range(n + 1)]
+            ax.add_collection(LineCollection(paths, colors=[TARGET_COLOR] if many else colors,
+                                             linewidths=0.5, alpha=0.25, zorder=0))
+            ax.set_aspect("equal", adjustable="box")
+            ax.set(xlabel="x (m)", ylabel="y (m)")
+            if self.links:
+                # weights lie in [exp(-sigma), 1]: a log scale shows the weak links near R
+                norm = LogNorm(vmin=np.exp(-sigma), vmax=1.0) if sigma > 0 else Normalize(0, 1)
+                self.edges = LineCollection([], cmap=LINK_CMAP, norm=norm, zorder=1,
+                                            linewidths=1.6 if n <= MAX_LEGEND_UAVS else 0.4)
+                ax.add_collection(self.edges)
+                cb = fig.colorbar(self.edges, ax=ax, fraction=0.04, pad=0.02)
+                cb.set_label("link weight aᵢⱼ (Eq. 3)")
+            else:
+                self.edges = None
+            dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+            # many UAVs: short, thin, faint trails (else they hide the formation)
+            trail = trail if not many else trail * (MAX_LEGEND_UAVS / n) ** 0.5
+            self.k_trail = max(1, int(round(trail / dt)))
+            self.trail_step = max(1, self.k_trail // 40)
+            self.trails = LineCollection([], colors=colors, linewidths=0.3 if many else 1.2,
+                                         alpha=0.5 if many else 1.0, zorder=2)
+            ax.add_collection(self.trails)
+            size = 28.0 if not many else max(2.0, 28.0 * (MAX_LEGEND_UAVS / n))
+            self.dots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1], c=colors[:n], s=size, zorder=3,
+                                   marker="o", edgecolors="white",
+                                   linewidths=0.5 if not many else 0.0)
+            self.star = ax.scatter([pos[0, n, 0]], [pos[0, n, 1]], c=[TARGET_COLOR], s=120,
+                                   marker="*", zorder=4, edgecolors="white", linewidths=0.6)
+            names = agent_names(n)
+            if not many:
+                handles = [Line2D([], [], ls="", marker="o", color=c, ms=6) for c in colors[:n]]
+                handles.append(Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=9))
+                ax.legend(handles, names, fontsize=7, loc="upper left", ncols=2,
+                          framealpha=0.8, frameon=True)
+            self.ax = ax
+            self.label = ax.set_title("", loc="left", fontsize=9)
+            axl.plot(t, lam, color=TARGET_COLOR, lw=1.0)
+            axl.set(ylabel="λ₂ (algebraic connectivity)", title="algebraic connectivity λ₂(t)")
+            axl.set_xlabel("t (s)")
+            ts = transient_end(result)
+            if ts is not None:
+                split_time_axis(axl, float(t[0]), ts, float(t[-1]))
+            else:
+                axl.set_xlim(t[0], t[-1])
+            axl.set_ylim(bottom=0)
+            self.cursor = axl.axvline(t[0], color=_CURSOR_COLOR, lw=0.8)
+            self.mark, = axl.plot([t[0]], [lam[0]], "o", color=_CURSOR_COLOR, ms=5)
+            view_text = {"fit": "camera follows the formation", "target": "centred on the target",
+                         "world": "whole path"}[view]
+            warp_text = ("frames dense where things change" if warp == "change"
+                         else "frames even in time")
+            fig.suptitle(f"{result.params.get('name', '') or 'run'}: {n} UAVs; {view_text}; "
+                         f"{warp_text}", fontsize=9)
         self.fig = fig
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-        self.k_trail = max(1, int(round(trail / dt)))
-
-    @property
-    def artists(self):
-        return [self.edges, *self.trails, self.dots, self.label, self.cursor, self.mark]
 
     def draw(self, f):
         k = self.idx[f]
         p, t, pos = self.pos[k], self.t, self.pos
-        live = self.W[f] > 0
-        self.edges.set_segments(np.stack([p[self.iu[live]], p[self.ju[live]]], axis=1))
-        self.edges.set_array(self.W[f][live])
-        for i, tr in enumerate(self.trails):
-            seg = pos[max(0, k - self.k_trail):k + 1, i]
-            tr.set_data(seg[:, 0], seg[:, 1])
-        self.dots.set_offsets(p)
+        c, h = self.centre[f], self.half[f]
+        self.ax.set_xlim(c[0] - h, c[0] + h)
+        self.ax.set_ylim(c[1] - h, c[1] + h)
+        nlive = 0
+        if self.links:
+            live = self.W[f] > 0
+            nlive = int(live.sum())
+            self.edges.set_segments(np.stack([p[self.iu[live]], p[self.ju[live]]], axis=1))
+            self.edges.set_array(self.W[f][live])
+        lo = max(0, k - self.k_trail)
+        seg = pos[lo:k + 1:self.trail_step]
+        if len(seg) < 2 or not np.array_equal(seg[-1], p):
+            seg = np.concatenate([seg, p[None]])
+        self.trails.set_segments(list(np.swapaxes(seg, 0, 1)))
+        self.dots.set_offsets(p[:self.n])
+        self.star.set_offsets(p[self.n:self.n + 1])
         self.cursor.set_xdata([t[k], t[k]])
         self.mark.set_data([t[k]], [self.lam[k]])
-        self.label.set_text(f"t = {t[k]:6.1f} s   live edges: {int(live.sum())}   "
-                            f"lambda_2 = {self.lam[k]:.3g}")
-        return self.artists
+        links = f"live links: {nlive}" if self.links else f"links not drawn (> {MAX_LINK_UAVS} UAVs)"
+        self.label.set_text(f"t = {t[k]:6.1f} s   {links}   λ₂ = {self.lam[k]:.3g}   "
+                            f"view ±{h:.0f} m")
+        artists = [self.trails, self.dots, self.star, self.label, self.cursor, self.mark]
+        return artists + ([self.edges] if self.links else [])
 
 
-def animation(result, frames: int = 150, interval: float = 66.0, dpi: int = 80, trail: float = 20.0):
-    """A blitting :class:`matplotlib.animation.FuncAnimation` of ``result`` (for notebooks;
-    :func:`animate` writes files)."""
+def _check_options(fps, frames, dpi, trail, view, warp):
+    check_int("fps", fps, ge=1, le=100)
+    check_int("frames", frames, ge=2, le=10000)
+    check_int("dpi", dpi, ge=20, le=600)
+    check_real("trail", trail, ge=0.0)
+    check_choice("view", view, VIEWS)
+    check_choice("warp", warp, WARPS)
+
+
+def animation(result, frames: int = 150, interval: float = 66.0, dpi: int = 80,
+              trail: float = 20.0, view: str = "fit", warp: str = "change"):
+    """A :class:`matplotlib.animation.FuncAnimation` of ``result`` (for notebooks;
+    :func:`animate` writes files). Options as in :func:`animate`."""
     import matplotlib.animation as manim
 
-    sc = _Scene(result, frames, dpi, trail)
+    _check_options(15, frames, dpi, trail, view, warp)
+    check_real("interval", interval, gt=0.0)
+    sc = _Scene(result, frames, dpi, trail, view, warp)
     return manim.FuncAnimation(sc.fig, sc.draw, frames=len(sc.idx), interval=interval,
-                               blit=True, init_func=lambda: sc.artists)
+                               blit=False)
 
 
-def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail: float = 20.0) -> Path:
+def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail: float = 20.0,
+            view: str = "fit", warp: str = "change") -> Path:
     """Write an animation of ``result`` to ``out`` (``.gif`` or ``.mp4``); returns the path.
 
     Parameters
     ----------
     result : Result
-        A simulated or loaded run (needs ``params["R"]`` and ``params["sigma"]``).
+        A simulated or loaded run (needs ``params["R"]`` and ``params["sigma"]``, finite
+        positions).
     out : path
         ``*.gif`` (Pillow) or ``*.mp4`` (ffmpeg, which must be installed).
     fps : int
-        Frames per second, ``>= 1``.
+        Frames per second, 1 to 100.
     frames : int
-        At most this many frames, ``>= 2``, evenly subsampled from the output times.
+        At most this many frames, 2 to 10000.
     dpi : int
-        Resolution of the frames.
+        Resolution of the frames, 20 to 600 (the frame is 10 x 4.6 inches).
     trail : float
-        Seconds of path drawn behind each agent (the whole path is shown faintly).
+        Seconds of path drawn behind each agent, ``>= 0`` (the whole path is faint).
+    view : {"fit", "target", "world"}
+        Camera: follow the formation, centre on the target, or the whole path.
+    warp : {"change", "linear"}
+        Frames dense where things change (:func:`change_measure`) or even in time.
+
+    Raises
+    ------
+    ValidationError
+        A bad option, or a result with non-finite positions.
+    AnimationError
+        An unknown format, or ``.mp4`` without ffmpeg.
     """
     import matplotlib.animation as manim
 
@@ -143,10 +342,7 @@ def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail:
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):
         raise AnimationError(f"{out}: unknown animation format {suffix or '(none)'!r}: must be .gif or .mp4")
-    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
-        raise AnimationError(f"fps = {fps!r} is out of range: must be an integer >= 1")
-    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 2:
-        raise AnimationError(f"frames = {frames!r} is out of range: must be an integer >= 2")
+    _check_options(fps, frames, dpi, trail, view, warp)
     if suffix == ".mp4":
         if not manim.writers.is_available("ffmpeg"):
             raise AnimationError(f"{out}: writing .mp4 needs ffmpeg, which is not installed here; "
@@ -154,36 +350,58 @@ def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail:
         writer = _ffmpeg_writer(fps)
     else:
         writer = _pillow_writer(fps)
-    sc = _Scene(result, frames, dpi, trail)
+    sc = _Scene(result, frames, dpi, trail, view, warp)
     fig, canvas = sc.fig, sc.fig.canvas
     out.parent.mkdir(parents=True, exist_ok=True)
-    # Blitting: the static figure is drawn once; each frame restores it, draws only the
-    # moving artists and hands the canvas buffer to the writer (no redraw per frame).
+    # the layout is solved once, on the first frame; the camera moves, so every frame is
+    # drawn whole (no blitting)
+    sc.draw(0)
     canvas.draw()
-    background = canvas.copy_from_bbox(fig.bbox)
+    fig.set_layout_engine("none")
     with writer.saving(fig, str(out), dpi):
         for f in range(len(sc.idx)):
-            canvas.restore_region(background)
-            for a in sc.draw(f):
-                fig.draw_artist(a)
+            sc.draw(f)
+            canvas.draw()
             writer.grab_buffer(canvas)
     return out
 
 
+def gif_palette() -> list[int]:
+    """The GIF's fixed palette, 256 RGB triples flattened: the UAV and target colours
+    exactly, their blends with white (anti-aliasing, faint paths), greys, the link map and
+    the cursor colour. Fixed before the first frame, so no colour is merged with another."""
+    from matplotlib import colormaps
+    from matplotlib.colors import to_rgb
+
+    base = [to_rgb(c) for c in UAV_COLORS] + [to_rgb(TARGET_COLOR), to_rgb(_CURSOR_COLOR)]
+    cols = list(base)
+    for c in base:
+        for w in (0.15, 0.3, 0.45, 0.6, 0.75, 0.88):
+            cols.append(tuple(w + (1 - w) * x for x in c))
+    cols += [(g, g, g) for g in np.linspace(0.0, 1.0, 40)]
+    cmap = colormaps[LINK_CMAP]
+    cols += [cmap(x)[:3] for x in np.linspace(0.0, 1.0, 64)]
+    cols = cols[:256] + [(1.0, 1.0, 1.0)] * (256 - len(cols))
+    flat = []
+    for c in cols:
+        flat += [int(round(255 * v)) for v in c]
+    return flat
+
+
 def _pillow_writer(fps):
-    """matplotlib's PillowWriter, fed from the drawn canvas instead of a savefig per frame."""
+    """matplotlib's PillowWriter, fed from the drawn canvas, quantised to the fixed
+    :func:`gif_palette`."""
     from matplotlib.animation import PillowWriter
     from PIL import Image
+
+    pal = Image.new("P", (1, 1))
+    pal.putpalette(gif_palette())
 
     class Writer(PillowWriter):
         def grab_buffer(self, canvas):
             w, h = canvas.get_width_height()
             im = Image.frombuffer("RGBA", (w, h), bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1)
-            # one shared adaptive palette: quick, and a small GIF
-            rgb = im.convert("RGB")
-            if not self._frames:
-                self._palette = rgb.quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-            self._frames.append(rgb.quantize(palette=self._palette, dither=Image.Dither.NONE))
+            self._frames.append(im.convert("RGB").quantize(palette=pal, dither=Image.Dither.NONE))
 
     return Writer(fps=fps)
 
@@ -197,3 +415,4 @@ def _ffmpeg_writer(fps):
             self._proc.stdin.write(bytes(canvas.buffer_rgba()))
 
     return Writer(fps=fps)
+
