@@ -102,8 +102,15 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
     a.add_argument("--fps", type=int, default=15, help="frames per second (default 15)")
     a.add_argument("--frames", type=int, default=150,
-                   help="at most this many frames, evenly subsampled (default 150)")
+                   help="at most this many frames (default 150)")
     a.add_argument("--dpi", type=int, default=80, help="resolution (default 80)")
+    a.add_argument("--view", choices=("fit", "target", "world"), default="fit",
+                   help="camera: follow the formation (fit, default), centre on the target, "
+                        "or the whole path (world)")
+    a.add_argument("--warp", choices=("change", "linear"), default="change",
+                   help="frames dense where things change (default) or even in time")
+    a.add_argument("--trail", type=float, default=20.0,
+                   help="seconds of path drawn behind each agent (default 20)")
     return p
 
 
@@ -259,7 +266,8 @@ def cmd_animate(args) -> int:
     except Exception as e:  # noqa: BLE001 - h5py/xarray raise many types
         raise CLIError(f"{src}: not a result file written by encircle run ({type(e).__name__})") from None
     out = Path(args.out) if args.out else src.with_suffix(".gif")
-    path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi)
+    path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi, trail=args.trail,
+                   view=args.view, warp=args.warp)
     print(f"wrote {path}")
     return 0
 
