@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from encircle.errors import ValidationError, check_array, check_real
+from encircle.fixed_step import rk4
 
 __all__ = [
     "sig",
@@ -232,35 +233,10 @@ def gains_1d(tau, k1):
 
 
 @njit(cache=True)
-def _rhs_1d(x1, x2, k1, k2, a1, a2):
-    # eqn:SysDyn1D with signed powers
-    return x2, -k1 * sig_scalar(x1, a1) - k2 * sig_scalar(x2, a2)
-
-
-@njit(cache=True)
-def _rk4_1d(x0, times, dt_max, k1, k2, a1, a2):
-    n_out = times.shape[0]
-    out = np.empty((n_out, 2))
-    x1 = x0[0]
-    x2 = x0[1]
-    out[0, 0] = x1
-    out[0, 1] = x2
-    for k in range(n_out - 1):
-        span = times[k + 1] - times[k]
-        m = int(math.ceil(span / dt_max - 1e-9))
-        if m < 1:
-            m = 1
-        h = span / m
-        for _ in range(m):
-            d1a, d1b = _rhs_1d(x1, x2, k1, k2, a1, a2)
-            d2a, d2b = _rhs_1d(x1 + 0.5 * h * d1a, x2 + 0.5 * h * d1b, k1, k2, a1, a2)
-            d3a, d3b = _rhs_1d(x1 + 0.5 * h * d2a, x2 + 0.5 * h * d2b, k1, k2, a1, a2)
-            d4a, d4b = _rhs_1d(x1 + h * d3a, x2 + h * d3b, k1, k2, a1, a2)
-            x1 = x1 + h / 6.0 * (d1a + 2.0 * d2a + 2.0 * d3a + d4a)
-            x2 = x2 + h / 6.0 * (d1b + 2.0 * d2b + 2.0 * d3b + d4b)
-        out[k + 1, 0] = x1
-        out[k + 1, 1] = x2
-    return out
+def _rhs_1d(x, p, out):
+    # eqn:SysDyn1D (Eq. 49) with signed powers; p = (k1, k2, alpha1, alpha2)
+    out[0] = x[1]
+    out[1] = -p[0] * sig_scalar(x[0], p[2]) - p[1] * sig_scalar(x[1], p[3])
 
 
 def simulate_1d(tau, k1, k2, x0=(1.0, -1.0), t_end=10.0, dt=1e-3, t_eval=None):
@@ -311,7 +287,7 @@ def simulate_1d(tau, k1, k2, x0=(1.0, -1.0), t_end=10.0, dt=1e-3, t_eval=None):
             raise ValidationError("t_eval", t, "a non-empty, non-decreasing array of "
                                                "times >= 0")
         times = t if t[0] == 0.0 else np.concatenate(([0.0], t))
-    x = _rk4_1d(x0, np.ascontiguousarray(times), dt, k1, k2, a1, a2)
+    x = rk4(_rhs_1d, x0, np.ascontiguousarray(times), dt, np.array([k1, k2, a1, a2]))
     if times is not t:
         x = x[1:]
     return t.copy(), x
@@ -392,12 +368,6 @@ def alpha_for_eps(eps):
 # --------------------------------------------------------------------------------------
 # Proof terms (eqn:dynmEnhanced ... eqn:normMat)
 # --------------------------------------------------------------------------------------
-
-def _sig_arr(x, a):
-    if a == 1.0:
-        return x
-    return np.sign(x) * np.abs(x) ** a
-
 
 def _check_weights(field, w, shape):
     w = check_array(field, w, shape)
@@ -491,10 +461,10 @@ def proof_terms_series(ph_f, ph_t, v_f, v_t, A_n, b_n, k1, k2, tau, rcond=1e-12)
 
     e = ph_f - ph_t[:, None, :]               # e_p (T, n, 2)
     ev = v_f - v_t[:, None, :]                # e_p'
-    s1 = _sig_arr(e, a1)
-    s2 = _sig_arr(ev, a2)
-    d1 = _sig_arr(e[:, :, None, :] - e[:, None, :, :], a1)    # sig(e_i - e_j)^a1 (T,n,n,2)
-    d2 = _sig_arr(ev[:, :, None, :] - ev[:, None, :, :], a2)
+    s1 = sig(e, a1)
+    s2 = sig(ev, a2)
+    d1 = sig(e[:, :, None, :] - e[:, None, :, :], a1)    # sig(e_i - e_j)^a1 (T,n,n,2)
+    d2 = sig(ev[:, :, None, :] - ev[:, None, :, :], a2)
 
     # residuals of eqn:errDynmPre (NOTES decision 7: weights a_ij, alpha2 in xi2)
     xi1 = np.einsum("tij,tijk->tik", A, d1 - s1[:, :, None, :] + s1[:, None, :, :])

@@ -30,6 +30,7 @@ from numba import njit
 
 from encircle.analysis import sig_scalar
 from encircle.errors import ValidationError, check_array, check_choice, check_real
+from encircle.fixed_step import rk4
 
 __all__ = [
     "Observer",
@@ -211,42 +212,16 @@ def observer_coordinates(x, y, phi, phidot):
 # --------------------------------------------------------------------------------------
 
 @njit(cache=True)
-def _example_rhs(s, tau_o, l1, l2, out):
-    # plant eqn:exmpDynm: y1' = y2, y2' = -y1 - y2, output y1
+def _example_rhs(s, p, out):
+    # plant eqn:exmpDynm (Eq. 60): y1' = y2, y2' = -y1 - y2, output y1
     out[0] = s[1]
     out[1] = -s[0] - s[1]
     # observer with the model's own terms as known inputs, as the paper writes them:
-    # known1 = 0, known2 = -yh1 - yh2 (eqn:linObsv / eqn:nonlinObsv)
-    c1, c2 = observer_correction(s[0] - s[2], tau_o, l1, l2)
+    # known1 = 0, known2 = -yh1 - yh2 (eqn:linObsv / eqn:nonlinObsv, Eqs. (61), (62));
+    # p = (tau_o, l1, l2)
+    c1, c2 = observer_correction(s[0] - s[2], p[0], p[1], p[2])
     out[2] = s[3] + c1
     out[3] = -s[2] - s[3] + c2
-
-
-@njit(cache=True)
-def _example_rk4(s0, n_steps, h, tau_o, l1, l2):
-    traj = np.empty((n_steps + 1, 4))
-    s = s0.copy()
-    traj[0] = s
-    d1 = np.empty(4)
-    d2 = np.empty(4)
-    d3 = np.empty(4)
-    d4 = np.empty(4)
-    tmp = np.empty(4)
-    for k in range(n_steps):
-        _example_rhs(s, tau_o, l1, l2, d1)
-        for i in range(4):
-            tmp[i] = s[i] + 0.5 * h * d1[i]
-        _example_rhs(tmp, tau_o, l1, l2, d2)
-        for i in range(4):
-            tmp[i] = s[i] + 0.5 * h * d2[i]
-        _example_rhs(tmp, tau_o, l1, l2, d3)
-        for i in range(4):
-            tmp[i] = s[i] + h * d3[i]
-        _example_rhs(tmp, tau_o, l1, l2, d4)
-        for i in range(4):
-            s[i] = s[i] + h / 6.0 * (d1[i] + 2.0 * d2[i] + 2.0 * d3[i] + d4[i])
-        traj[k + 1] = s
-    return traj
 
 
 @dataclass(frozen=True)
@@ -343,8 +318,8 @@ def observer_example(kind, t_end=20.0, dt=1e-3):
     n = max(1, int(math.ceil(t_end / dt - 1e-9)))
     h = t_end / n
     s0 = np.array([1.0, -1.0, -1.0, 1.0])
-    traj = _example_rk4(s0, n, h, obs.tau_o, obs.l1, obs.l2)
     t = np.linspace(0.0, t_end, n + 1)
+    traj = rk4(_example_rhs, s0, t, h, np.array([obs.tau_o, obs.l1, obs.l2]))
     return ObserverExample(t=t, states=traj[:, :2].copy(), estimates=traj[:, 2:].copy(),
                            kind=obs.name, observer=obs, dt=h)
 
