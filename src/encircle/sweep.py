@@ -101,7 +101,6 @@ import math
 import os
 import shutil
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -109,6 +108,7 @@ import numpy as np
 
 from . import __version__
 from .engine import fingerprint
+from .progress import Progress
 from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
@@ -656,41 +656,6 @@ def _locked(out: Path):
         os.close(fd)
 
 
-class _Progress:
-    """Runs done, rate and ETA on stderr (rich); silent when disabled or not a TTY."""
-
-    def __init__(self, total: int, done: int, enabled: bool, label: str):
-        self.enabled = enabled and sys.stderr.isatty()
-        self.bar = None
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                       TimeElapsedColumn, TimeRemainingColumn)
-
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
-                                MofNCompleteColumn(), TextColumn("runs"),
-                                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-                                TextColumn("ETA"), TimeRemainingColumn(),
-                                console=Console(stderr=True), transient=False)
-            self.task = self.bar.add_task(label, total=total, completed=done, rate="")
-            self.t0, self.n0, self.done = time.perf_counter(), done, done
-
-    def __enter__(self):
-        if self.bar:
-            self.bar.__enter__()
-        return self
-
-    def advance(self, k: int):
-        if self.bar:
-            self.done += k
-            rate = (self.done - self.n0) / max(time.perf_counter() - self.t0, 1e-9)
-            self.bar.update(self.task, advance=k, rate=f"{rate:,.0f} runs/s")
-
-    def __exit__(self, *exc):
-        if self.bar:
-            self.bar.__exit__(*exc)
-
-
 def run_sweep(sweep: Sweep, out, *, scheduler: str | None = None, client=None,
               workers: int | None = None, progress: bool = True, overwrite: bool = False,
               retries: int = 3, connect_timeout: float = 10.0, on_chunk=None):
@@ -775,7 +740,8 @@ def _run_local(sweep, chunks, stored, workers, progress, n_done):
     nw = min(nw, len(chunks))
     args = (sweep.definition,)
     if nw <= 1:
-        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+        with Progress(sweep.n_runs, label=sweep.name, done=n_done, enabled=progress,
+                      unit="runs", tty_only=True) as bar:
             for ids in chunks:
                 stored(compute_chunk(*args, ids, True, sweep.save_results, sweep.hash), bar)
         return
@@ -791,7 +757,8 @@ def _run_local(sweep, chunks, stored, workers, progress, n_done):
         # submit (and so fork) before the progress bar starts its refresh thread
         futs = [pool.submit(compute_chunk, *args, ids, False, sweep.save_results, sweep.hash)
                 for ids in chunks]
-        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+        with Progress(sweep.n_runs, label=sweep.name, done=n_done, enabled=progress,
+                      unit="runs", tty_only=True) as bar:
             for fut in as_completed(futs):
                 stored(fut.result(), bar)
     except BrokenProcessPool:
@@ -819,7 +786,8 @@ def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_don
                                  key=f"encircle-{sweep.hash[:10]}-{ids[0]}-{ids[-1]}",
                                  retries=retries, pure=False)
                    for ids in chunks]
-        with _Progress(sweep.n_runs, n_done, progress, sweep.name) as bar:
+        with Progress(sweep.n_runs, label=sweep.name, done=n_done, enabled=progress,
+                      unit="runs", tty_only=True) as bar:
             for fut in as_completed(futures):
                 stored(fut.result(), bar)
                 fut.release()
