@@ -149,30 +149,49 @@ def test_proof_checks(out):
     assert (lin["ratio_max"] < 1e-12).all()          # no residual for the linear law
 
 
-def test_worker_processes_draw_and_report_errors(tmp_path):
-    from encircle import report as R
+def test_pool_draws_and_reports_errors(tmp_path):
+    from encircle.progress import Progress
+    from encircle.report import FigureSpec
+    from encircle.report.drawing import draw_all, start_pool
 
-    w = R._Workers(1)
+    pool = start_pool(1)
+    ok = FigureSpec("f2", "F", "t", "c", ("fig_formation", (4, 100.0), {}),
+                    lambda: xr.Dataset({"x": ("i", [1.0])}))
+    bad = FigureSpec("bad", "B", "t", "c", ("no_such_figure", (), {}),
+                     lambda: xr.Dataset({"x": ("i", [1.0])}))
     try:
-        ok = (("fig_formation", (4, 100.0), {}), str(tmp_path / "f2"), ("png",), 50)
-        bad = (("no_such_figure", (), {}), str(tmp_path / "bad"), ("png",), 50)
-        done = []
-        pending = w.run([[ok, bad]])
-        with pytest.raises(RuntimeError, match="no_such_figure"):
-            w.collect(pending, done.append)
-        assert done == [str(tmp_path / "f2")] and (tmp_path / "f2.png").stat().st_size > 0
+        with Progress(2, enabled=False) as prog:
+            written = draw_all([ok], pool, tmp_path, tmp_path, ("png",), 50, prog)
+            assert (tmp_path / "f2.png").stat().st_size > 0 and (tmp_path / "f2.nc").exists()
+            assert written["f2"]["figures"] == [tmp_path / "f2.png"]
+            with pytest.raises(RuntimeError, match="drawing bad failed.*no_such_figure"):
+                draw_all([bad], pool, tmp_path, tmp_path, ("png",), 50, prog)
     finally:
-        w.close()
+        pool.shutdown()
 
 
-def test_balance_deals_the_slowest_first():
-    from encircle import report as R
+def test_report_opens_with_the_errata_and_cites_the_paper(html):
+    from encircle.paper import CITATION
 
-    specs = [R.FigureSpec(f"s{k}", "", "", "", (name, (), {}), lambda: None)
-             for k, name in enumerate(["fig_run"] * 3 + ["fig_lambda2"] * 4)]
-    a, b = R._balance(specs, 2)
-    cost = lambda batch: sum(R._COST.get(s.draw[0], 1) for s in batch)  # noqa: E731
-    assert abs(cost(a) - cost(b)) <= 4 and len(a) + len(b) == 7
+    body = html[html.index("<body>"):]
+    assert body.index('id="errata"') < body.index('id="claims"') < body.index('id="figures"')
+    assert "NOTES" not in html
+    for author in CITATION["authors"]:
+        assert author in html
+    assert CITATION["title"] in html
+    m = re.search(r"commit <code>([0-9a-f]{40}(\+dirty)?|unknown)</code>", html)
+    assert m, "no code commit in the report"
+
+
+def test_captions_carry_the_papers_equation_numbers_and_measured_numbers(out, html):
+    assert "Eq. (3) eqn:adj" in html and "Eq. (35) eqn:normMat" in html
+    assert not re.search(r"(?<!\) )eqn:[A-Za-z]+\)", html.replace("Eq. (", "Eq.("))
+    r = encircle.Result.load(out / "data" / "fig07_run_A_tau-0.1.nc")
+    from encircle.report.specs import num
+
+    assert f"λ₂ starts at {num(r.lambda2[0])}" in html        # Figure 1, from the run
+    md = (out / "claims.md").read_text(encoding="utf-8")
+    assert "NOTES" not in md and "Eq. (35) eqn:normMat" in md
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed")

@@ -1,0 +1,153 @@
+"""``encircle reproduce``: simulate the paper's runs, measure, draw, write the report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..progress import Progress
+from .data import (data_1d_convergence, data_lemma1, data_observer_example, data_proof_terms,
+                   ideal_lambda2)
+from .drawing import draw_all, start_pool
+from .page import code_version, page_context, render_claims_md, render_html
+
+__all__ = ["reproduce"]
+
+#: progress steps besides the figures: four simulation/analysis stages, tables, the page
+_STAGES = 6
+
+
+def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), dpi=150,
+              threshold=1.0, margin=0.05, workers=None) -> Path:
+    """Regenerate every figure of the paper, the data behind it and the claims table.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output directory (created; existing files of the same names are replaced).
+    progress : bool
+        Show a progress bar on stderr and print a summary line at the end.
+    t_end : float
+        Horizon of the formation runs (s); the paper's figures use 150 s.
+    formats : sequence of str
+        Figure formats; ``"png"`` is required (it is embedded in the report).
+    dpi : int
+        PNG resolution.
+    threshold : float
+        Convergence threshold (m) of the metrics.
+    margin : float
+        Relative margin of the claims' rule (:func:`encircle.claims.evaluate`).
+    workers : int, optional
+        Processes drawing the figures in parallel (default ``min(2, cpu count)``; 0 draws
+        them in this process). A script calling this with workers needs the
+        ``if __name__ == "__main__":`` guard (see :mod:`encircle.report.drawing`).
+
+    Returns
+    -------
+    Path
+        ``out/report.html``.
+    """
+    from .. import claims as C
+    from .. import plots as P
+    from ..metrics import METRIC_DOCS
+    from ..paper import CITATION, PAPER_TAUS, paper_scenario, paper_scenarios
+    from ..simulation import simulate_many
+    from ..targets import PaperManeuver
+    from .specs import figure_specs
+
+    formats = tuple(formats)
+    if "png" not in formats:
+        formats = ("png",) + formats
+    t_start = time.perf_counter()
+    out = Path(out)
+    fig_dir, data_dir = out / "figures", out / "data"
+    for d in (out, fig_dir, data_dir):
+        d.mkdir(parents=True, exist_ok=True)
+
+    timings = {}
+    pool = start_pool(workers)     # first: the workers' imports overlap the simulations
+    prog = Progress(_STAGES + 17, label="encircle reproduce", enabled=progress)
+    try:
+        prog.describe("simulating the ten paper runs (sets A, B x five tau)")
+        t0 = time.perf_counter()
+        sets = ("A", "B")
+        run_sets = [s for s in sets for _ in PAPER_TAUS]
+        run_taus = [t for _ in sets for t in PAPER_TAUS]
+        runs = simulate_many(paper_scenarios(sets=sets, taus=PAPER_TAUS), t_end=t_end)
+        by = dict(zip(zip(run_sets, run_taus), runs))
+        timings["paper runs"] = time.perf_counter() - t0
+        prog.advance(1, "simulating the alternative (unicycle) target manoeuvre")
+        t0 = time.perf_counter()
+        alt_runs = simulate_many(paper_scenarios(sets=sets, taus=PAPER_TAUS,
+                                                 target=PaperManeuver("unicycle")), t_end=t_end)
+        alt_by = dict(zip(zip(run_sets, run_taus), alt_runs))
+        timings["alternative runs"] = time.perf_counter() - t0
+        prog.advance(1, "simulating the speed observers (set A, tau = -0.1)")
+        t0 = time.perf_counter()
+        obs_kinds = ("fractional", "linear")
+        obs_runs = dict(zip(obs_kinds, simulate_many(
+            [paper_scenario("A", -0.1, observer=k) for k in obs_kinds], t_end=t_end)))
+        timings["observer runs"] = time.perf_counter() - t0
+        prog.advance(1, "1-D system, observer example, Lemma 1, proof terms, claims")
+        t0 = time.perf_counter()
+        ds_1d = data_1d_convergence()
+        examples, ds_obs_ex = data_observer_example()
+        ds_lemma = data_lemma1()
+        ds_proof, terms = data_proof_terms(runs, run_sets)
+        table = C.metrics_table(runs, sets=run_sets, threshold=threshold)
+        verdicts = C.evaluate(table, margin=margin)
+        alt_table = C.metrics_table(alt_runs, sets=run_sets, threshold=threshold)
+        alt_verdicts = C.evaluate(alt_table, margin=margin)
+        resid = [(s, float(r.params["tau"]), C.residual_summary(r, d))
+                 for s, r, d in zip(run_sets, runs, terms)]
+        r0 = runs[0]
+        lam_sq = ideal_lambda2(r0.offsets, r0.params["R"], r0.params["sigma"])
+        timings["analysis"] = time.perf_counter() - t0
+        prog.advance(1, "drawing figures")
+
+        specs = figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma,
+                             ds_proof, table, verdicts, lam_sq, PAPER_TAUS, t_end, C.F_FLOOR,
+                             threshold)
+        prog.set_total(_STAGES + len(specs))
+        t0 = time.perf_counter()
+        written = draw_all(specs, pool, fig_dir, data_dir, formats, dpi, prog)
+        timings["figures and data"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        prog.describe("writing claims.csv, claims.md, proof_checks.csv")
+        C.claims_csv_frame(table, verdicts).to_csv(out / "claims.csv", index=False)
+        _proof_frame(resid).to_csv(out / "proof_checks.csv", index=False)
+        timings["tables"] = time.perf_counter() - t0
+        timings["total (before the page)"] = time.perf_counter() - t_start
+        ctx = page_context(C, specs, written, out, runs, alt_runs, alt_table, alt_verdicts,
+                           obs_runs, table, verdicts, resid, ds_1d, ds_obs_ex, lam_sq, margin,
+                           threshold, timings, t_end)
+        md = render_claims_md({
+            **ctx, "sets": sets, "taus": PAPER_TAUS, "t_end": t_end, "citation": CITATION,
+            "code": code_version(), "verdict_objects": verdicts,
+            "alt_verdict_objects": alt_verdicts, "verdicts_md": C.verdicts_markdown(verdicts),
+            "table_md": C.table_markdown(table), "glossary": METRIC_DOCS,
+            "residual_md": C.residual_markdown(resid),
+            "alt_table_md": C.table_markdown(alt_table)})
+        (out / "claims.md").write_text(md, encoding="utf-8")
+        prog.advance(1, "writing report.html")
+        report = out / "report.html"
+        report.write_text(render_html(ctx), encoding="utf-8")
+        prog.advance(1, "report written")
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        prog.close()
+    if progress:
+        held = sum(v.holds for v in verdicts)
+        wall = time.perf_counter() - t_start
+        print(f"encircle reproduce: {len(specs)} figures, {held}/{len(verdicts)} claims hold "
+              f"({', '.join(f'{v.number} {v.text}' for v in verdicts)}); "
+              f"report: {report.resolve()} ({wall:.1f} s)")
+    return report
+
+
+def _proof_frame(resid):
+    import pandas as pd
+
+    return pd.DataFrame([{"set": s, "tau": tau, **d} for s, tau, d in resid])
