@@ -60,6 +60,9 @@ __all__ = [
 class Claim:
     """One of the paper's claims and the metrics that decide it.
 
+    Its verdict comes from the deciding metrics alone; the supporting ones are reported
+    beside it.
+
     Attributes
     ----------
     number : int

@@ -655,7 +655,7 @@ def fig_1d_convergence(ds, *, label=None) -> Figure:
 
     Parameters
     ----------
-    ds : xarray.Dataset
+    ds : xarray.Dataset, dims (tau, time) and (time_ex,)
         As built by :func:`encircle.report.data_1d_convergence`: ``x1``, ``x2``
         (``tau``, ``time``) simulated with the project's gains ``k1``,
         ``k2 = k1 + 1 + tau`` (attrs ``k1``); ``x1_exact``, ``x2_exact`` the closed form
@@ -904,17 +904,18 @@ def fig_lambda2(results, *, reference=None, title=None, t_max=None, labels=None,
     return fig
 
 
-# --------------------------------------------------------------------------------------
-# The proof's key step
-# --------------------------------------------------------------------------------------
+# ---- The proof's key step: Lemma 1 and the residual against F -----------------------
 
 @_styled
 def fig_lemma1(ds, *, label=None) -> Figure:
     """Lemma 1 (``eqn:funcResidue``, ``ineq:err3``): ``f_bar(r)`` and its bound.
 
+    Panel (a) draws the function and the bound per power, panel (b) the power a bound
+    needs (``alpha = 1 - log2(1 + eps)``) with the paper's powers on it.
+
     Parameters
     ----------
-    ds : xarray.Dataset
+    ds : xarray.Dataset, dims (power, r) and (eps,)
         As built by :func:`encircle.report.data_lemma1`: ``f`` (``power``, ``r``) for the
         paper's fractional powers (coords ``alpha``, ``tau``, ``which``), ``bound``
         (``power``) = ``2^(1-alpha) - 1``, ``f_max`` (``power``) the largest value on the
@@ -974,7 +975,7 @@ def fig_proof_terms(ds, *, t_max=40.0, label=None) -> Figure:
 
     Parameters
     ----------
-    ds : xarray.Dataset
+    ds : xarray.Dataset, dims (run, time)
         As built by :func:`encircle.report.data_proof_terms`: ``F_norm``, ``r_s_norm``,
         ``ratio`` (NaN where ``F`` is negligible), ``inv_norm`` over (``run``, ``time``),
         with coords ``set`` and ``tau`` on ``run``; attr ``paper_bound``.
@@ -1147,6 +1148,21 @@ def _metadata(fmt):
 
 
 @_styled
+def _lambda2_alone(ax, result, **kw):
+    plot_lambda2(ax, [result], labels=["λ₂(t)"], colors=["k"], **kw)
+
+
+#: the per-run plots against time: kind -> (axes, figure height, drawing function, title)
+_TIME_PLOTS = {
+    "inputs": (2, 4.8, plot_inputs, "Control inputs u = [v′, φ′]"),
+    "speed_heading": (2, 4.8, plot_speed_heading, "Speed and heading"),
+    "errors": (1, 4.2, plot_errors, "Position errors"),
+    "lambda2": (1, 4.2, _lambda2_alone, "Algebraic connectivity λ₂(t)"),
+    "speed_estimates": (1, 4.2, plot_speed_estimates,
+                        "Speeds v (solid) and observer estimates v̂ (dashed)"),
+}
+
+
 def _single(kind, result, t_max=None):
     # the transient gets most of each time axis unless a range is asked for
     ts = transient_end(result) if t_max is None else None
@@ -1156,35 +1172,16 @@ def _single(kind, result, t_max=None):
         plot_trajectories(ax, result)
         ax.set_title("Trajectories", loc="left")
         return _named(fig, result)
-    if kind == "inputs":
-        fig = _figure((7.8, 4.8))
-        a, b = fig.subplots(2, 1, sharex=True)
-        plot_inputs(a, b, result, t_max=t_max, t_split=ts)
-        a.label_outer()
-        a.set_title("Control inputs u = [v′, φ′]", loc="left")
-    elif kind == "speed_heading":
-        fig = _figure((7.8, 4.8))
-        a, b = fig.subplots(2, 1, sharex=True)
-        plot_speed_heading(a, b, result, t_max=t_max, t_split=ts)
-        a.label_outer()
-        a.set_title("Speed and heading", loc="left")
-    elif kind == "errors":
-        fig = _figure((7.8, 4.2))
-        a = fig.subplots()
-        plot_errors(a, result, t_max=t_max, t_split=ts)
-        a.set_title("Position errors", loc="left")
-    elif kind == "lambda2":
-        fig = _figure((7.8, 4.2))
-        a = fig.subplots()
-        plot_lambda2(a, [result], labels=["λ₂(t)"], colors=["k"], t_max=t_max, t_split=ts)
-        a.set_title("Algebraic connectivity λ₂(t)", loc="left")
-    elif kind == "speed_estimates":
-        fig = _figure((7.8, 4.2))
-        a = fig.subplots()
-        plot_speed_estimates(a, result, t_max=t_max, t_split=ts)
-        a.set_title("Speeds v (solid) and observer estimates v̂ (dashed)", loc="left")
-    else:
+    if kind not in _TIME_PLOTS:
         raise ValueError(f"unknown plot kind {kind!r}")
+    rows, height, draw, title = _TIME_PLOTS[kind]
+    fig = _figure((7.8, height))
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    draw(*axes, result, t_max=t_max, t_split=ts)
+    a = axes[0]
+    if rows > 1:
+        a.label_outer()
+    a.set_title(title, loc="left")
     # legends outside the axes, to the right: nothing inside to collide with the notes
     if result.n <= MAX_LEGEND_UAVS or kind == "lambda2":
         fig.legend(*a.get_legend_handles_labels(), loc="outside right center", fontsize=7.5)
