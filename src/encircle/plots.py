@@ -11,7 +11,7 @@ One palette is used by every figure (module constants below): a colour per UAV
 (:func:`tau_color`: negative blue, 0 grey, positive red) whose five paper values
 ``-0.2, -0.1, 0, 0.1, 0.2`` are fixed anchors.
 
-Figure kinds (numbering of the paper, NOTES.md):
+Figure kinds (numbering of the paper):
 
 =========================  ===========================================================
 :func:`fig_scenario`       Fig. 1, snapshots of a run with the communication links
@@ -626,7 +626,7 @@ def _geometry_panel(ax, angles, delta, title, warn=None):
 def fig_formation(n=4, delta=100.0, *, angles=None, printed=True, label=None) -> Figure:
     """Fig. 2: desired target-centric formation, ``P_i = delta [cos psi_i, sin psi_i]``.
 
-    Panel (a) is the project's reading ``psi_i = 2 pi i / n`` (NOTES decision 1) or the
+    Panel (a) is the project's reading ``psi_i = 2 pi i / n`` (reading decision 1) or the
     given ``angles``; with ``printed=True`` panel (b) shows the paper's printed
     ``psi_i = 2 pi i / 3``, which puts UAV 4 on UAV 1's slot (not used).
     """
