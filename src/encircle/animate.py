@@ -27,7 +27,8 @@ import numpy as np
 
 from .errors import ValidationError, check_choice, check_int, check_real
 from .graph import weights
-from .style import LINK_CMAP, RC, TARGET_COLOR, UAV_COLORS, agent_colors, agent_names
+from .style import (LINK_CMAP, RC, TARGET_COLOR, UAV_COLORS, WARNING_COLOR, agent_colors,
+                    agent_names)
 
 __all__ = ["animate", "animation", "AnimationError", "frame_indices", "change_measure",
            "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS"]
@@ -43,7 +44,7 @@ MAX_LINK_UAVS = 64
 #: share of the frames spread evenly in time when ``warp="change"``
 _UNIFORM_SHARE = 0.25
 #: the cursor on the lambda_2 panel
-_CURSOR_COLOR = "#C0262D"
+_CURSOR_COLOR = WARNING_COLOR
 
 
 class AnimationError(ValueError):

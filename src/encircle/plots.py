@@ -46,8 +46,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Arc, Circle, Polygon
 
 from .paper import eq
-from .style import (LINK_COLOR, OBSERVER_COLORS, PAPER_TAU_COLORS, RC, SET_STYLES,
-                    TARGET_COLOR, TARGET_NAME, TAU_CMAP, UAV_COLORS, tau_color, tau_label,
+from .style import (ALTERNATIVE_COLOR, FAILS_COLOR, FORMATION_FILL, HOLDS_COLOR, LINK_COLOR,
+                    OBSERVER_COLORS, PAPER_TAU_COLORS, RC, SET_STYLES, TARGET_COLOR,
+                    TARGET_NAME, TAU_CMAP, UAV_COLORS, WARNING_COLOR, tau_color, tau_label,
                     uav_color, uav_name)
 
 __all__ = [
@@ -482,7 +483,7 @@ def _links(ax, pos, R, sigma, zorder=1):
     for i in range(m):
         for j in range(i + 1, m):
             if W[i, j] > 0:
-                ax.plot(pos[[i, j], 0], pos[[i, j], 1], color="#5E81AC", alpha=0.75,
+                ax.plot(pos[[i, j], 0], pos[[i, j], 1], color=LINK_COLOR, alpha=0.75,
                         lw=0.4 + 2.6 * W[i, j] / wmax, zorder=zorder, solid_capstyle="round")
     return W
 
@@ -548,7 +549,7 @@ def fig_scenario(result, times=(0.0, 4.0, 60.0), *, half_width=230.0, title=None
     handles = [Line2D([], [], ls="", marker="o", color=uav_color(i), ms=7) for i in range(n)]
     handles += [Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=10),
                 Line2D([], [], ls="", marker="s", mfc="none", mec="0.45", ms=8),
-                Line2D([], [], color="#5E81AC", lw=2.0),
+                Line2D([], [], color=LINK_COLOR, lw=2.0),
                 Line2D([], [], color="0.55", lw=0.8, ls=(0, (4, 3)))]
     labels = [uav_name(i) for i in range(n)] + [
         "target", "desired slot pₜ + Pᵢ", "link (width ∝ aᵢⱼ)",
@@ -569,7 +570,7 @@ def _geometry_panel(ax, angles, delta, title, warn=None):
     ax.add_patch(Circle((0, 0), delta, fill=False, ec="0.6", lw=0.8, ls=(0, (4, 3))))
     ax.axhline(0, color="0.75", lw=0.6, zorder=0)
     ax.axvline(0, color="0.75", lw=0.6, zorder=0)
-    ax.add_patch(Polygon(off, closed=True, fill=True, fc="#EEF3FA", ec="#5E81AC", lw=1.0,
+    ax.add_patch(Polygon(off, closed=True, fill=True, fc=FORMATION_FILL, ec=LINK_COLOR, lw=1.0,
                          zorder=1))
     seen = {}
     for i in range(n):
@@ -612,7 +613,7 @@ def _geometry_panel(ax, angles, delta, title, warn=None):
             ha="left", va="top")
     if warn:
         ax.text(0.5, 0.015, warn, transform=ax.transAxes, ha="center", va="bottom",
-                fontsize=8, color="#C0262D")
+                fontsize=8, color=WARNING_COLOR)
     lim = 1.8 * delta
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
@@ -686,7 +687,7 @@ def fig_1d_convergence(ds, *, label=None) -> Figure:
     ax = axes[2]
     ax.plot(te, ds["ex_x1_project"].values, color=tau_color(-0.4), lw=1.6,
             label=r"project gains $k_1$ = 0.3, $k_2$ = 0.9 (stable)")
-    ax.plot(te, ds["ex_x1_paper"].values, color="#D95F02", lw=1.6,
+    ax.plot(te, ds["ex_x1_paper"].values, color=ALTERNATIVE_COLOR, lw=1.6,
             label=r"paper's gains $k_1$ = −0.3, $k_2$ = 0.3 (unstable)")
     ax.plot(te, ds["ex_x1_exact"].values, color="k", lw=1.0, ls=(0, (1, 1.5)),
             label=r"closed form $(1 - 0.4t)^{5/2}$")
@@ -1005,12 +1006,12 @@ def fig_proof_terms(ds, *, t_max=40.0, label=None) -> Figure:
         axes[1, c].set_yscale("log")
         _log_ticks(axes[1, c])
         axes[1, c].axhline(0.1, color="0.4", lw=0.8, ls=":")
-        axes[1, c].axhline(1.0, color="#C0262D", lw=0.8, ls=":")
+        axes[1, c].axhline(1.0, color=WARNING_COLOR, lw=0.8, ls=":")
         axes[1, c].text(1.0, 0.1, "0.1  ", transform=axes[1, c].get_yaxis_transform(),
                         ha="right", va="bottom", fontsize=7, color="0.3")
         axes[1, c].text(1.0, 1.0, r"1: $\|r_s\| = \|F\|$  ",
                         transform=axes[1, c].get_yaxis_transform(), ha="right", va="bottom",
-                        fontsize=7, color="#C0262D")
+                        fontsize=7, color=WARNING_COLOR)
         axes[1, c].set_ylim(1e-3, 2.0)
         axes[1, c].set_ylabel(r"$\|r_s\| / \|F\|$")
         _panel_title(axes[1, c], "abcdef"[len(sets) + c],
@@ -1108,7 +1109,7 @@ def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
             head += (": " + v.text) if deciding else ", supporting metric"
         color = "k"
         if deciding:
-            color = "#1B7837" if v.holds else "#B2182B"
+            color = HOLDS_COLOR if v.holds else FAILS_COLOR
         ax.set_title(head, loc="left", color=color, fontsize=9)
     handles = [Line2D([], [], color="0.35", ls=SET_STYLES[s]["ls"], marker=SET_STYLES[s]["marker"],
                       mfc="0.6", mec="white" if s == "A" else "k") for s in SET_STYLES]

@@ -20,6 +20,11 @@ __all__ = [
     "TARGET_NAME",
     "LINK_COLOR",
     "LINK_CMAP",
+    "FORMATION_FILL",
+    "WARNING_COLOR",
+    "ALTERNATIVE_COLOR",
+    "HOLDS_COLOR",
+    "FAILS_COLOR",
     "TAU_CMAP",
     "PAPER_TAU_COLORS",
     "OBSERVER_COLORS",
@@ -45,6 +50,14 @@ TARGET_NAME = "target"
 LINK_COLOR = "#5E81AC"
 #: links coloured by their weight ``a_ij`` (the animation)
 LINK_CMAP = "viridis"
+#: light fill of the formation polygon
+FORMATION_FILL = "#EEF3FA"
+#: warnings, violated bounds and the animation's time cursor
+WARNING_COLOR = "#C0262D"
+#: an alternative reading drawn beside the one used
+ALTERNATIVE_COLOR = "#D95F02"
+#: a claim that holds / does not hold (figure titles; the report's badges match)
+HOLDS_COLOR, FAILS_COLOR = "#1B7837", "#B2182B"
 
 # anchors of the tau map: the paper's five values are exact anchors, +-0.3, +-0.4 (the
 # 1-D figure) interpolate towards darker ends.
