@@ -266,8 +266,13 @@ def cmd_animate(args) -> int:
     except Exception as e:  # noqa: BLE001 - h5py/xarray raise many types
         raise CLIError(f"{src}: not a result file written by encircle run ({type(e).__name__})") from None
     out = Path(args.out) if args.out else src.with_suffix(".gif")
-    path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi, trail=args.trail,
-                   view=args.view, warp=args.warp)
+    from .errors import ValidationError
+
+    try:
+        path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi,
+                       trail=args.trail, view=args.view, warp=args.warp)
+    except ValidationError as e:     # a bad option, or a result with NaN positions
+        raise CLIError(f"encircle animate: {e}") from None
     print(f"wrote {path}")
     return 0
 
