@@ -134,3 +134,62 @@ def test_save_figure_formats(runs, tmp_path):
     paths = P.save_figure(fig, tmp_path / "x" / "lam", formats=("png", "pdf", "svg"), dpi=50)
     assert [p.suffix for p in paths] == [".png", ".pdf", ".svg"]
     assert paths[1].read_bytes().startswith(b"%PDF")
+
+
+# ------------------------------------------------------------------ time axes, legends
+
+def test_split_time_axis_gives_the_transient_its_share(runs):
+    fig = Figure()
+    ax = fig.subplots()
+    ax.plot([0, 30], [0, 1])
+    P.split_time_axis(ax, 0.0, 10.0, 30.0, share=0.6)
+    to_axes = lambda t: ax.transAxes.inverted().transform(ax.transData.transform((t, 0)))[0]  # noqa: E731
+    assert to_axes(0.0) == pytest.approx(0.0)
+    assert to_axes(10.0) == pytest.approx(0.6)
+    assert to_axes(20.0) == pytest.approx(0.8)            # linear in each piece
+    assert to_axes(30.0) == pytest.approx(1.0)
+    assert "compressed ×3" in ax.get_xlabel()
+
+
+def test_transient_end_from_the_convergence_time(runs):
+    from encircle.metrics import convergence_time
+
+    tc = max(convergence_time(r.t, r.formation_error) for r in runs)
+    # these 30 s runs are mostly transient: no split
+    assert 1.5 * tc > 0.5 * runs[0].t[-1] and P.transient_end(runs) is None
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 150.0, 1501)
+    err = np.maximum(100.0 * (1 - t / 12.0), 0.0)[:, None] * np.ones((1, 3))  # < 1 m from 11.88 s
+    fake = SimpleNamespace(t=t, formation_error=err)
+    assert P.transient_end(fake) == 20.0                 # 1.5 x 11.9 s, rounded up
+    assert P.transient_end(fake, factor=3.0) == 50.0
+    assert P.transient_end(SimpleNamespace(t=t, formation_error=err + 2.0)) is None  # never
+    assert P._nice_ceil(18.3) == 20 and P._nice_ceil(21.9) == 25 and P._nice_ceil(0.7) == 1
+
+
+def test_heading_axis_says_unwrapped(runs):
+    fig = Figure()
+    a, b = fig.subplots(2, 1)
+    P.plot_speed_heading(a, b, runs[0])
+    assert "unwrapped" in b.get_ylabel() and "mod" not in b.get_ylabel()
+    assert any("π" in t.get_text() for t in b.get_yticklabels())
+
+
+@pytest.mark.parametrize("kind", ["inputs", "speed_heading", "errors"])
+def test_legends_do_not_collide_with_the_notes(runs, kind):
+    fig = P._single(kind, runs[1])
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert legends
+    notes = [t for ax in fig.axes for t in ax.texts if t.get_text().strip()]
+    for leg in legends:
+        box = leg.get_window_extent(renderer)
+        for t in notes:
+            assert not box.overlaps(t.get_window_extent(renderer)), (kind, t.get_text())
+        for ax in fig.axes:                       # outside every axes
+            assert not box.overlaps(ax.get_window_extent(renderer)), kind

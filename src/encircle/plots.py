@@ -6,10 +6,17 @@ objects or the ``xarray.Dataset`` built by :mod:`encircle.report` (whose schema 
 function states), and never simulate. They use :class:`matplotlib.figure.Figure` directly,
 not ``pyplot``: no global state, no GUI backend, safe in a batch run.
 
-One palette is used by every figure (module constants below): a colour per UAV
-(:data:`UAV_COLORS`), black for the target, and a diverging map over ``tau``
+One palette and one naming are used by every figure, the report and the animation
+(:mod:`encircle.style`, re-exported here): a colour per UAV (:data:`UAV_COLORS`) and its
+name ``uav1, uav2, ...``, black for the ``target``, and a diverging map over ``tau``
 (:func:`tau_color`: negative blue, 0 grey, positive red) whose five paper values
 ``-0.2, -0.1, 0, 0.1, 0.2`` are fixed anchors.
+
+Time axes give the transient most of their width: :func:`transient_end` finds where it
+ends (from the convergence time of the runs) and :func:`split_time_axis` draws the axis in
+two linear pieces, the steady state compressed, the change of scale marked and stated in
+the axis label. Headings are drawn unwrapped, in multiples of pi/2. Above
+:data:`MAX_LEGEND_UAVS` UAVs there is no per-UAV legend and the lines get thinner.
 
 Figure kinds (numbering of the paper):
 
@@ -79,6 +86,7 @@ __all__ = [
     "fig_proof_terms",
     "fig_claims",
     "run_input_limits",
+    "MAX_LEGEND_UAVS",
     "transient_end",
     "split_time_axis",
     "save_figure",
