@@ -148,7 +148,7 @@ def test_split_time_axis_gives_the_transient_its_share(runs):
     assert to_axes(10.0) == pytest.approx(0.6)
     assert to_axes(20.0) == pytest.approx(0.8)            # linear in each piece
     assert to_axes(30.0) == pytest.approx(1.0)
-    assert "compressed ×3" in ax.get_xlabel()
+    assert "compressed ×3" in ax.get_xlabel() and P.split_factor(0.0, 10.0, 30.0) == pytest.approx(3.0)
 
 
 def test_transient_end_from_the_convergence_time(runs):

@@ -88,6 +88,8 @@ __all__ = [
     "run_input_limits",
     "MAX_LEGEND_UAVS",
     "transient_end",
+    "SPLIT_SHARE",
+    "split_factor",
     "split_time_axis",
     "save_figure",
     "plot_run",
@@ -208,7 +210,16 @@ def transient_end(results, threshold: float = 1.0, factor: float = 1.5):
     return float(ts)
 
 
-def split_time_axis(ax, t0: float, t_split: float, t_end: float, *, share: float = 0.6,
+#: share of a split time axis given to the transient
+SPLIT_SHARE = 0.6
+
+
+def split_factor(t0: float, t_split: float, t_end: float, share: float = SPLIT_SHARE) -> float:
+    """How many times denser the steady state is drawn than the transient on a split axis."""
+    return (share / (t_split - t0)) / ((1.0 - share) / (t_end - t_split))
+
+
+def split_time_axis(ax, t0: float, t_split: float, t_end: float, *, share: float = SPLIT_SHARE,
                     note: bool = True) -> None:
     """A time axis in two linear pieces: ``[t0, t_split]`` gets ``share`` of the width.
 
@@ -239,7 +250,8 @@ def split_time_axis(ax, t0: float, t_split: float, t_end: float, *, share: float
     ax.xaxis.set_minor_locator(NullLocator())
     ax.axvline(t_split, color="0.6", lw=0.9, ls="-", zorder=0.5)
     if note:
-        ax.set_xlabel(f"t (s): linear to {t_split:g} s, then compressed ×{a / b:.0f}")
+        k = split_factor(t0, t_split, t_end, share)
+        ax.set_xlabel(f"t (s): linear to {t_split:g} s, then compressed ×{k:.0f}")
 
 
 def _time_axis(ax, t, t_max=None, t_split=None, note=True):

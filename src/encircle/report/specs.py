@@ -83,11 +83,13 @@ def _metric_line(m):
 
 
 def _split_note(t_split, t_end):
+    from ..plots import SPLIT_SHARE, split_factor
+
     if t_split is None:
         return ""
-    k = 0.6 / 0.4 * (t_end - t_split) / t_split
-    return (f" Time axes: linear over the transient (to {num(t_split)} s, 60 % of the width), "
-            f"then compressed ×{k:.0f}.")
+    k = split_factor(0.0, t_split, t_end)
+    return (f" Time axes: linear over the transient (to {num(t_split)} s, "
+            f"{SPLIT_SHARE:.0%} of the width), then compressed ×{k:.0f}.")
 
 
 def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, ds_proof,
