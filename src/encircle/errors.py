@@ -8,11 +8,13 @@ the field, the bad value and the allowed range, e.g.
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
 __all__ = [
     "ValidationError",
+    "FileFormatError",
     "check_real",
     "check_array",
     "check_choice",
@@ -28,6 +30,16 @@ class ValidationError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field} = {_show(value)} is out of range: must be {allowed}")
+
+
+class FileFormatError(ValueError):
+    """A file encircle cannot use (not written by encircle, damaged, of another format):
+    ``str(err)`` is one line, ``file: what is wrong``."""
+
+    def __init__(self, file, message: str):
+        self.file = str(file)
+        self.message = " ".join(str(message).split())
+        super().__init__(f"{self.file}: {self.message}")
 
 
 def _show(value) -> str:
@@ -50,8 +62,10 @@ def check_real(field: str, value, *, gt=None, ge=None, lt=None, le=None) -> floa
     if le is not None:
         parts.append(f"<= {le:g}")
     allowed = "a finite number" + (" " + " and ".join(parts) if parts else "")
-    if isinstance(value, bool):
-        raise ValidationError(field, value, allowed)
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        value = value.item()
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValidationError(field, value, allowed)  # "1e-6" is text, not a number
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -85,7 +99,10 @@ def check_array(field: str, value, shape: tuple) -> np.ndarray:
     """Return ``value`` as a finite float array of ``shape`` (``None`` = any length)."""
     want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
     try:
-        a = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":  # text, booleans, objects: not numbers
+            raise TypeError
+        a = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
         raise ValidationError(field, value, f"a numeric array of shape {want}") from None
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
