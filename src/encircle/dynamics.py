@@ -50,6 +50,8 @@ class UAVModel:
         for name in ("max_accel", "max_turn_rate"):
             val = getattr(self, name)
             try:
+                if isinstance(val, (str, bytes, bool)):
+                    raise TypeError  # text is not a number
                 val = float(val)
             except (TypeError, ValueError):
                 raise ValidationError(f"uav.{name}", val, "a number > 0 (inf: no limit)") from None
