@@ -16,6 +16,7 @@ from .engine import fingerprint
 from .engine import layout as L
 from .engine.methods import make_method
 from .errors import ValidationError, check_array, check_real
+from .limits import MAX_OUTPUT_SAMPLES, check_batch_bytes, check_count, check_run
 from .result import Result
 from .scenario import Scenario
 from .targets import tabulate
@@ -32,12 +33,16 @@ def sample_times(t_end: float, t_sample=None) -> np.ndarray:
         t_sample = 0.1
     if np.ndim(t_sample) == 0:
         h = check_real("t_sample", t_sample, gt=0)
+        check_count("t_sample", h, t_end / h + 1, MAX_OUTPUT_SAMPLES,
+                    "output times (t_end / t_sample + 1)", "raise t_sample or shorten t_end")
         k = int(math.floor(t_end / h + 1e-9))
         ts = np.arange(k + 1) * h
         if t_end - ts[-1] > 1e-9 * max(1.0, t_end):
             ts = np.append(ts, t_end)
         return ts
     ts = check_array("t_sample", t_sample, (None,))
+    check_count("t_sample", f"{ts.size} times", ts.size, MAX_OUTPUT_SAMPLES, "output times",
+                "fewer times")
     if ts.size == 0 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
         raise ValidationError("t_sample", ts, f"increasing times within [0, t_end = {t_end:g}]")
     return ts
@@ -87,8 +92,10 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
     ts = sample_times(t_end, t_sample)
     if observer is not None:
         scenarios = [s.replace(observer=observer) for s in scenarios]
+    checked: set = set()
     for s in scenarios:
         meth.check_sample_period(s.controller.sample_period)
+        check_run(s, t_end, meth, ts, checked)
     results: list[Result | None] = [None] * len(scenarios)
     by_n: dict[int, list[int]] = {}
     for k, s in enumerate(scenarios):
@@ -161,6 +168,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     par = np.stack([_pack_params(s, tab_h) for s in group])
     off = np.stack([s.formation.offsets for s in group])
     T = ts.shape[0]
+    check_batch_bytes(R, T, n)
     out_y = np.zeros((R, T, n, L.NSTATE))
     out_u = np.zeros((R, T, n, 2))
     out_lam = np.zeros((R, T))
@@ -173,12 +181,48 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     out = []
     for r, s in enumerate(group):
         info = dict(settings)
+        diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, s.uav.v_max)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
-                    limited=bool(stats[r, L.ST_LIMITED]))
+                    limited=bool(stats[r, L.ST_LIMITED]) or jump is not None,
+                    diverged=diverged_at is not None)
+        if diverged_at is not None:
+            info["diverged_at"] = diverged_at
+        if jump is not None:
+            info["impossible_motion_at"] = jump
         ne = int(min(n_events[r], L.MAX_EVENTS))
+        ev = events[r, :ne]
+        ev = ev[ev[:, 0] <= t_end * (1 + 1e-12)]  # none after the horizon
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
-        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], events[r, :ne], info))
+        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
     return out
+
+
+#: relative slack of the speed-bound check on the sampled motion (dense-output and
+#: interpolation error), plus an absolute slack relative to the position scale
+_MOTION_RTOL, _MOTION_ATOL = 1e-2, 1e-6
+
+
+def _check_outputs(y, u, lam, ts, v_max):
+    """Honesty checks of one run's sampled outputs, after the compiled loop.
+
+    Returns ``(diverged_at, jump_at)``: the first output time with a non-finite state,
+    input or ``lambda_2`` (None: all finite), and the first output interval over which a
+    UAV moved farther than ``v_max`` allows (``eqn:model``: ``|p'| = v <= v_max``), beyond a
+    small slack (None: none).
+    """
+    finite = (np.isfinite(y).all(axis=(1, 2)) & np.isfinite(u).all(axis=(1, 2))
+              & np.isfinite(lam))
+    if not finite.all():
+        return float(ts[int(np.argmin(finite))]), None
+    if ts.shape[0] < 2:
+        return None, None
+    p = y[:, :, :2]
+    with np.errstate(over="ignore", invalid="ignore"):  # huge finite positions: inf steps
+        step = np.hypot(*np.moveaxis(np.diff(p, axis=0), -1, 0))  # (T-1, n)
+        scale = 1.0 + np.abs(p).max()
+        allowed = v_max * np.diff(ts) * (1.0 + _MOTION_RTOL) + _MOTION_ATOL * scale
+        bad = np.flatnonzero(~(step <= allowed[:, None]).all(axis=1))
+    return None, (float(ts[bad[0]]) if bad.size else None)
 
 
