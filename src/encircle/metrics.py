@@ -1,13 +1,16 @@
 """Scalar figures of merit of a run: what turns the paper's pictures into numbers.
 
 All integrals are trapezoidal over the output grid ``Result.t``.
+
+A run whose states became non-finite (``Result.integrator["diverged"]``) has no figures of
+merit: every metric is NaN, and it is never "converged".
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["metrics", "convergence_time", "METRIC_DOCS"]
+__all__ = ["metrics", "convergence_time", "is_finite_run", "METRIC_DOCS"]
 
 #: what each metric means (also the column glossary of tables and the report)
 METRIC_DOCS = {
@@ -36,9 +39,12 @@ METRIC_DOCS = {
 
 
 def convergence_time(t, error, threshold=1.0) -> float:
-    """First time after which ``max_i error[:, i] < threshold`` for the rest of the run."""
-    e = np.max(np.atleast_2d(np.asarray(error).T).T, axis=-1) if np.ndim(error) > 1 else np.asarray(error)
-    above = np.flatnonzero(e >= threshold)
+    """First time after which ``max_i error[:, i] < threshold`` for the rest of the run
+    (NaN: never). A non-finite error counts as above the threshold."""
+    e = np.asarray(error, dtype=float)
+    if e.ndim > 1:
+        e = np.max(e, axis=-1)  # NaN propagates
+    above = np.flatnonzero(~(e < threshold))
     if above.size == 0:
         return float(t[0])
     k = above[-1] + 1
@@ -50,7 +56,10 @@ def _trapz(y, t):
 
 
 def metrics(result, threshold: float = 1.0) -> dict:
-    """Figures of merit of ``result`` (see :data:`METRIC_DOCS`) as a flat dict of floats."""
+    """Figures of merit of ``result`` (see :data:`METRIC_DOCS`) as a flat dict of floats;
+    all NaN for a run that diverged (a non-finite state, input or ``lambda_2``)."""
+    if not is_finite_run(result):
+        return {k: float("nan") for k in METRIC_DOCS}
     t = result.t
     u = result.inputs
     acc = result.accelerations
@@ -79,6 +88,17 @@ def metrics(result, threshold: float = 1.0) -> dict:
         "disconnections": float(sum(1 for e in result.events if e["event"] == "lost")),
         **_observer_metrics(result),
     }
+
+
+def is_finite_run(result) -> bool:
+    """Whether ``result`` did not diverge: its flag says so and every output is finite."""
+    if result.integrator.get("diverged"):
+        return False
+    arrays = [result.positions, result.speeds, result.headings, result.inputs, result.lambda2,
+              result.formation_error]
+    if result.speed_estimates is not None:
+        arrays.append(result.speed_estimates)
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
 def _observer_metrics(result) -> dict:
