@@ -141,12 +141,16 @@ __all__ = [
 
 
 class ConfigError(Exception):
-    """A bad scenario or sweep file: ``str(err)`` is one line, ``file: key = value ...``."""
+    """A bad scenario or sweep file: ``str(err)`` is one line, ``file: key = value ...``.
+
+    ``errors`` lists every problem found in the file (this one first), each a ConfigError.
+    """
 
     def __init__(self, file, message: str, key: str | None = None):
         self.file = str(file)
         self.key = key
         self.message = message
+        self.errors = [self]
         super().__init__(f"{self.file}: {message}")
 
 
@@ -580,30 +584,112 @@ class RunSpec:
 
 
 def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -> RunSpec:
-    """Validate a parsed scenario table and build it (see the module docstring for keys)."""
+    """Validate a parsed scenario table and build it (see the module docstring for keys).
+
+    Every section is checked even after one fails (a section that needs a failed one is
+    skipped); the :class:`ConfigError` raised is the first problem, and its ``errors``
+    lists them all, one line each (``encircle validate`` prints them all).
+    """
     ctx = _Ctx(file, prefix)
-    _keys(ctx, data, SCENARIO_KEYS)
-    name = _str(ctx, "name", data.get("name", Path(str(file)).stem))
-    uav = _simple(ctx, data.get("uav", {}), UAVModel, "uav",
-                  {"v_min": "num", "v_max": "num", "max_accel": "num", "max_turn_rate": "num"})
-    target = _target(ctx, data.get("target", {}), base_dir)
+    errors: list[ConfigError] = []
+
+    def part(fn, *args):
+        try:
+            return fn(*args)
+        except ConfigError as e:
+            errors.extend(e.errors)
+            return _BAD
+
+    if not isinstance(data, dict):
+        ctx.type_error("", data, "a table")
+    for k in data:
+        if k not in SCENARIO_KEYS:
+            part(ctx.unknown, k, sorted(SCENARIO_KEYS))
+    name = part(lambda: _str(ctx, "name", data.get("name", Path(str(file)).stem)))
+    uav = part(_simple, ctx, data.get("uav", {}), UAVModel, "uav",
+               {"v_min": "num", "v_max": "num", "max_accel": "num", "max_turn_rate": "num"})
+    target = part(_target, ctx, data.get("target", {}), base_dir)
+    initial = part(_initial, ctx, data, uav, target, prefix)
+    spec = None
+    if initial is not _BAD and initial is not None:
+        initial, spec = initial
+    formation = _BAD if initial is _BAD else part(_formation, ctx, data.get("formation", {}),
+                                                  initial.shape[0])
+    graph = part(_simple, ctx, data.get("graph", {}), Graph, "graph", {"R": "num", "sigma": "num"})
+    controller = part(_simple, ctx, data.get("controller", {}), Controller, "controller",
+                      {"tau": "num", "k1": "num", "k2": "num", "neighbour_accel": "str",
+                       "sample_period": "num"})
+    noise = part(_simple, ctx, data.get("noise", {}), MeasurementNoise, "noise",
+                 {"position_std": "num", "heading_std": "num", "period": "num", "seed": "int"})
+    obs = part(_observer, ctx, data["observer"]) if "observer" in data else (None, None)
+    parts = (name, uav, target, initial, formation, graph, controller, noise, obs)
+    scen = _BAD
+    if not any(x is _BAD for x in parts):
+        observer, speeds = obs
+
+        def build():
+            try:
+                return Scenario(initial=initial, formation=formation, target=target, graph=graph,
+                                controller=controller, uav=uav, observer=observer,
+                                observer_initial_speed=speeds, noise=noise, name=name)
+            except ValidationError as e:
+                ctx.from_validation(e, {"observer_initial_speed": "observer.initial_speed"})
+        scen = part(build)
+    t_end = part(_t_end, ctx, data)
+    integ = part(_integrator, ctx, data.get("integrator", {}),
+                 None if t_end is _BAD else t_end,
+                 None if controller is _BAD else controller)
+    if not errors:
+        meth, kw, t_sample, ts = integ
+        from .limits import check_run
+
+        try:
+            check_run(scen, t_end, meth, ts)
+        except ValidationError as e:
+            part(ctx.from_validation, e, _IMAP)
+    if errors:
+        first = errors[0]
+        first.errors = errors
+        raise first
+    return RunSpec(scenario=scen, t_end=t_end, method=meth.name, dt=kw.get("dt"),
+                   rtol=kw.get("rtol"), atol=kw.get("atol"), t_sample=t_sample,
+                   initial_spec=spec, data=data)
+
+
+#: a section that failed validation
+_BAD = object()
+
+_IMAP = {"method": "integrator.method", "dt": "integrator.dt", "rtol": "integrator.rtol",
+         "atol": "integrator.atol", "t_sample": "integrator.t_sample"}
+
+
+def _initial(ctx, data, uav, target, prefix):
+    """-> (initial states (n, 4), InitialSpec or None)."""
     if "initial" not in data:
         ctx.fail("initial", (prefix + "initial") + " is missing: give initial = [[x, y, v, phi], ...] "
                  "or an [initial] table of random states")
-    spec = None
+    from .limits import MAX_UAVS
+
     if isinstance(data["initial"], dict):
         spec = _initial_spec(ctx, data["initial"])
+        if spec.n > MAX_UAVS:
+            ctx.range_error("initial.n", spec.n, f"an integer >= 1 and <= {MAX_UAVS}")
+        if uav is _BAD or target is _BAD:  # cannot draw (their errors are reported)
+            return _BAD
         _check_speed_range(ctx, spec, uav)
         p0 = target.sample(np.zeros(1))[0][0]
-        initial = draw_initial(spec, p0, uav)
-    elif isinstance(data["initial"], list):
+        return draw_initial(spec, p0, uav), spec
+    if isinstance(data["initial"], list):
         initial = _mat(ctx, "initial", data["initial"], 4)
         if initial.shape[0] == 0:
             ctx.range_error("initial", [], "at least one row [x, y, v, phi]")
-    else:
-        ctx.type_error("initial", data["initial"], "a list of rows [x, y, v, phi] or a table")
-    n = initial.shape[0]
-    fd = data.get("formation", {})
+        if initial.shape[0] > MAX_UAVS:
+            ctx.range_error("initial", f"{initial.shape[0]} rows", f"at most {MAX_UAVS} rows (UAVs)")
+        return initial, None
+    ctx.type_error("initial", data["initial"], "a list of rows [x, y, v, phi] or a table")
+
+
+def _formation(ctx, fd, n):
     _keys(ctx, fd, ("delta", "angles", "offsets"), "formation")
     fkw = {}
     if "delta" in fd:
@@ -615,29 +701,31 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
             ctx.range_error("formation.delta", fd["delta"], "omitted when formation.offsets is given")
         fkw["offsets"] = _mat(ctx, "formation.offsets", fd["offsets"], 2)
     try:
-        formation = Formation(n=n, **fkw)
+        return Formation(n=n, **fkw)
     except ValidationError as e:
         ctx.from_validation(e)
-    graph = _simple(ctx, data.get("graph", {}), Graph, "graph", {"R": "num", "sigma": "num"})
-    controller = _simple(ctx, data.get("controller", {}), Controller, "controller",
-                         {"tau": "num", "k1": "num", "k2": "num", "neighbour_accel": "str",
-                          "sample_period": "num"})
-    noise = _simple(ctx, data.get("noise", {}), MeasurementNoise, "noise",
-                    {"position_std": "num", "heading_std": "num", "period": "num", "seed": "int"})
-    observer, speeds = _observer(ctx, data["observer"]) if "observer" in data else (None, None)
-    try:
-        scen = Scenario(initial=initial, formation=formation, target=target, graph=graph,
-                        controller=controller, uav=uav, observer=observer,
-                        observer_initial_speed=speeds, noise=noise, name=name)
-    except ValidationError as e:
-        ctx.from_validation(e, {"observer_initial_speed": "observer.initial_speed"})
+
+
+def _t_end(ctx, data):
+    from .limits import MAX_T_END
+
     t_end = _num(ctx, "t_end", data.get("t_end", 150.0))
     if not (t_end > 0 and math.isfinite(t_end)):
         ctx.range_error("t_end", t_end, "a finite number > 0")
-    integ = data.get("integrator", {})
+    if not t_end <= MAX_T_END:
+        ctx.range_error("t_end", t_end, f"a finite number > 0 and <= {MAX_T_END:g} s")
+    return t_end
+
+
+def _integrator(ctx, integ, t_end, controller):
+    """-> (method object, {dt, rtol, atol} as given, t_sample as given, output times)."""
     _keys(ctx, integ, _INTEGRATOR_KEYS, "integrator")
     method = _str(ctx, "integrator.method", integ.get("method", "adaptive"))
-    kw = {k: _num(ctx, f"integrator.{k}", integ[k]) for k in ("dt", "rtol", "atol") if k in integ}
+    kw = {k: _num(ctx, f"integrator.{k}", integ[k]) for k in ("dt", "rtol") if k in integ}
+    if "atol" in integ:  # one number, or [position, speed, heading]
+        a = integ["atol"]
+        kw["atol"] = _vec(ctx, "integrator.atol", a, 3).tolist() if isinstance(a, list) else \
+            _num(ctx, "integrator.atol", a)
     t_sample = None
     if "t_sample" in integ:
         ts = integ["t_sample"]
@@ -646,16 +734,14 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
     from .engine.methods import make_method
     from .simulation import sample_times
 
-    imap = {"method": "integrator.method", "dt": "integrator.dt", "rtol": "integrator.rtol",
-            "atol": "integrator.atol", "t_sample": "integrator.t_sample"}
     try:
         meth = make_method(method, kw.get("dt"), kw.get("rtol"), kw.get("atol"))
-        meth.check_sample_period(controller.sample_period)
-        sample_times(t_end, t_sample)
+        if controller is not None:
+            meth.check_sample_period(controller.sample_period)
+        ts = sample_times(t_end, t_sample) if t_end is not None else None
     except ValidationError as e:
-        ctx.from_validation(e, imap)
-    return RunSpec(scenario=scen, t_end=t_end, method=method, dt=kw.get("dt"), rtol=kw.get("rtol"),
-                   atol=kw.get("atol"), t_sample=t_sample, initial_spec=spec, data=data)
+        ctx.from_validation(e, _IMAP)
+    return meth, kw, t_sample, ts
 
 
 def resolve_scenario_dict(data: dict, file, base_dir, prefix="") -> dict:
