@@ -109,6 +109,7 @@ import numpy as np
 
 from . import __version__
 from .engine import fingerprint
+from .limits import MAX_GRID_POINTS, MAX_RUNS
 from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
@@ -162,7 +163,9 @@ def _point_dict(base: dict, grid, values) -> dict:
         path = _grid_path(key)
         if path[0] in ("target", "observer") and len(path) == 1 and isinstance(v, dict) \
                 and isinstance(d.get(path[0]), dict):
-            d[path[0]] = deep_merge(d[path[0]], v)
+            # a table of the base's kind merges into it; another kind replaces it (its keys,
+            # e.g. a paper target's reading, mean nothing to a circle)
+            d = deep_merge(d, {path[0]: v})
         else:
             _set_path(d, path, json.loads(json.dumps(v)))
     return d
@@ -339,7 +342,9 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     """Read and validate a sweep file (every grid point is built, so every value is checked).
 
     ``overrides`` are ``KEY=VALUE`` strings applied to the file (``--set``); ``chunk_size``
-    and ``save_results`` override the ``[sweep]`` table.
+    and ``save_results`` override the ``[sweep]`` table. Every section is checked even
+    after one fails; the :class:`~encircle.config.ConfigError` raised is the first problem
+    and its ``errors`` lists them all.
     """
     path = Path(path)
     file = str(path)
@@ -349,89 +354,56 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     if not is_sweep_data(data):
         raise ConfigError(file, "is a scenario file, not a sweep (a sweep has a [sweep], [grid] "
                           "or [random] table): use encircle run")
+    errors: list[ConfigError] = []
+
+    def part(fn, *args):
+        try:
+            return fn(*args)
+        except ConfigError as e:
+            errors.extend(e.errors)
+            return _BAD
+
     for k in data:
         if k not in ("sweep", "scenario", "grid", "random"):
             hint = " (scenario keys go under [scenario])" if k in SCENARIO_KEYS else ""
-            ctx.fail(k, f"unknown key {k}: allowed here: grid, random, scenario, sweep{hint}")
-    sw = data.get("sweep", {})
-    _keys(ctx, sw, _SWEEP_KEYS, "sweep")
-    name = _str(ctx, "sweep.name", sw.get("name", path.stem))
-    cs = chunk_size if chunk_size is not None else _int(ctx, "sweep.chunk_size", sw.get("chunk_size", 50))
-    if isinstance(cs, bool) or not isinstance(cs, int) or cs < 1:
-        ctx.range_error("sweep.chunk_size", cs, "an integer >= 1")
-    save = save_results if save_results is not None else sw.get("save_results", False)
-    if not isinstance(save, bool):
-        ctx.type_error("sweep.save_results", save, "true or false")
-    thr = _num(ctx, "sweep.convergence_threshold", sw.get("convergence_threshold", 1.0))
-    if not (thr > 0 and math.isfinite(thr)):
-        ctx.range_error("sweep.convergence_threshold", thr, "a finite number > 0")
-
-    # the base scenario: a file (validated on its own, errors name it), then [scenario] on top
-    base: dict = {}
-    if "base" in sw:
-        bname = _str(ctx, "sweep.base", sw["base"])
-        bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
-        if not bpath.is_file():
-            ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
-        bdata = read_toml(bpath)
-        if is_sweep_data(bdata):
-            ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
-        scenario_from_dict(bdata, file=str(bpath), base_dir=bpath.parent)
-        base = resolve_scenario_dict(bdata, str(bpath), bpath.parent)
-    over = data.get("scenario", {})
-    if not isinstance(over, dict):
-        ctx.type_error("scenario", over, "a table")
-    over = resolve_scenario_dict(over, file, path.parent, prefix="scenario.")
-    merged = deep_merge(base, over)
-    merged.setdefault("name", name)
-
-    count = 1
-    rnd = data.get("random")
-    if rnd is not None:
-        if not isinstance(rnd, dict):
-            ctx.type_error("random", rnd, "a table")
-        _keys(ctx, rnd, ("count",) + tuple(k for k in _INITIAL_KEYS if k != "sample"), "random")
-        if "count" not in rnd:
-            ctx.fail("random.count", "random.count is missing: how many random draws per grid point")
-        count = _int(ctx, "random.count", rnd["count"])
-        if count < 1:
-            ctx.range_error("random.count", count, "an integer >= 1")
-        init = {k: v for k, v in rnd.items() if k != "count"}
-        if "n" not in init:
-            old = merged.get("initial")
-            if isinstance(old, list):
-                init["n"] = len(old)
-            elif isinstance(old, dict) and "n" in old:
-                init["n"] = old["n"]
-            else:
-                ctx.fail("random.n", "random.n is missing (the base scenario gives no number of UAVs)")
-        merged["initial"] = init
-    # the whole base must build (errors name this file and the [scenario]/[random] keys)
-    if "initial" not in merged:
-        ctx.fail("scenario.initial", "scenario.initial is missing: give sweep.base, "
-                 "[scenario] initial states, or a [random] table")
-    _build(ctx, merged, "scenario.", rnd is not None)
+            part(ctx.fail, k, f"unknown key {k}: allowed here: grid, random, scenario, sweep{hint}")
+    head = part(_sweep_table, ctx, data.get("sweep", {}), path, chunk_size, save_results)
+    name = head[0] if head is not _BAD else path.stem
+    base = part(_base, ctx, data.get("sweep", {}), path) if isinstance(data.get("sweep", {}), dict) \
+        else _BAD
+    merged, rnd, count = _BAD, data.get("random"), 1
+    if base is not _BAD:
+        merged = part(_merged, ctx, data, base, path, name)
+    if merged is not _BAD:
+        rc = part(_random, ctx, rnd, merged)
+        if rc is not _BAD:
+            count = rc
+            part(_build, ctx, merged, "scenario.", rnd is not None)
+        else:
+            merged = _BAD
+    if errors:  # the base must build before grid values can be checked on it
+        merged = _BAD
 
     grid_t = data.get("grid", {})
-    if not isinstance(grid_t, dict):
-        ctx.type_error("grid", grid_t, "a table of key = [values]")
     grid = []
+    if not isinstance(grid_t, dict):
+        part(ctx.type_error, "grid", grid_t, "a table of key = [values]")
+        grid_t = {}
+    seen: dict[tuple, str] = {}
+    n_points = 1
     for key, vals in _flatten_grid(grid_t):
         gkey = f'grid."{key}"' if "." in key else f"grid.{key}"
-        _check_grid_key(ctx, gkey, key, merged)
-        if isinstance(vals, dict) and set(vals) == {"linspace"}:
-            vals = _linspace(ctx, gkey, vals["linspace"])
-        if not isinstance(vals, list):
-            ctx.type_error(gkey, vals, "a list of values (or {linspace = [start, stop, num]})")
-        if len(vals) == 0:
-            ctx.fail(gkey, f"{gkey} = [] has no values: a grid key needs at least one")
-        for i, v in enumerate(vals):
-            try:
-                scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=file, base_dir=".")
-            except ConfigError as e:
-                msg = _as_written(e, "", rnd is not None)
-                raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
-        grid.append([key, vals])
+        g = part(_grid_values, ctx, gkey, key, vals, merged, seen, rnd is not None)
+        if g is not _BAD:
+            grid.append([key, g])
+            n_points *= len(g)
+    if not errors:
+        part(_check_sizes, ctx, n_points, count)
+    if errors:
+        first = errors[0]
+        first.errors = errors
+        raise first
+    cs, save, thr = head[1:]
 
     definition = {"format": FORMAT, "encircle": __version__, "engine": fingerprint(),
                   "name": name, "scenario": merged,
@@ -447,6 +419,124 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
             vals = ", ".join(f"{k} = {_short(v)}" for (k, _), v in zip(plan.grid, plan.point_values(p)))
             raise ConfigError(file, f"grid point {p} ({vals}): {_as_written(e, '', rnd is not None)}") from None
     return sweep
+
+
+#: a section that failed validation
+_BAD = object()
+
+
+def _sweep_table(ctx, sw, path, chunk_size, save_results):
+    """The [sweep] table -> (name, chunk_size, save_results, convergence_threshold)."""
+    _keys(ctx, sw, _SWEEP_KEYS, "sweep")
+    name = _str(ctx, "sweep.name", sw.get("name", path.stem))
+    cs = chunk_size if chunk_size is not None else _int(ctx, "sweep.chunk_size", sw.get("chunk_size", 50))
+    if isinstance(cs, bool) or not isinstance(cs, int) or cs < 1:
+        ctx.range_error("sweep.chunk_size", cs, "an integer >= 1")
+    if cs > MAX_RUNS:
+        ctx.range_error("sweep.chunk_size", cs, f"an integer >= 1 and <= {MAX_RUNS}")
+    save = save_results if save_results is not None else sw.get("save_results", False)
+    if not isinstance(save, bool):
+        ctx.type_error("sweep.save_results", save, "true or false")
+    thr = _num(ctx, "sweep.convergence_threshold", sw.get("convergence_threshold", 1.0))
+    if not (thr > 0 and math.isfinite(thr)):
+        ctx.range_error("sweep.convergence_threshold", thr, "a finite number > 0")
+    return name, cs, save, thr
+
+
+def _base(ctx, sw, path):
+    """The base scenario file, validated on its own (its errors name it), as a dict."""
+    if "base" not in sw:
+        return {}
+    bname = _str(ctx, "sweep.base", sw["base"])
+    bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
+    if not bpath.is_file():
+        ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
+    bdata = read_toml(bpath)
+    if is_sweep_data(bdata):
+        ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
+    scenario_from_dict(bdata, file=str(bpath), base_dir=bpath.parent)
+    return resolve_scenario_dict(bdata, str(bpath), bpath.parent)
+
+
+def _merged(ctx, data, base, path, name):
+    """[scenario] on top of the base."""
+    over = data.get("scenario", {})
+    if not isinstance(over, dict):
+        ctx.type_error("scenario", over, "a table")
+    over = resolve_scenario_dict(over, ctx.file, path.parent, prefix="scenario.")
+    merged = deep_merge(base, over)
+    merged.setdefault("name", name)
+    return merged
+
+
+def _random(ctx, rnd, merged):
+    """Fold the [random] table into ``merged["initial"]``; returns the draws per point."""
+    count = 1
+    if rnd is not None:
+        if not isinstance(rnd, dict):
+            ctx.type_error("random", rnd, "a table")
+        _keys(ctx, rnd, ("count",) + tuple(k for k in _INITIAL_KEYS if k != "sample"), "random")
+        if "count" not in rnd:
+            ctx.fail("random.count", "random.count is missing: how many random draws per grid point")
+        count = _int(ctx, "random.count", rnd["count"])
+        if count < 1:
+            ctx.range_error("random.count", count, "an integer >= 1")
+        if count > MAX_RUNS:
+            ctx.range_error("random.count", count, f"an integer >= 1 and <= {MAX_RUNS} "
+                                                   "(runs of one sweep)")
+        init = {k: v for k, v in rnd.items() if k != "count"}
+        if "n" not in init:
+            old = merged.get("initial")
+            if isinstance(old, list):
+                init["n"] = len(old)
+            elif isinstance(old, dict) and "n" in old:
+                init["n"] = old["n"]
+            else:
+                ctx.fail("random.n", "random.n is missing (the base scenario gives no number of UAVs)")
+        merged["initial"] = init
+    # the whole base must build (errors name this file and the [scenario]/[random] keys)
+    if "initial" not in merged:
+        ctx.fail("scenario.initial", "scenario.initial is missing: give sweep.base, "
+                 "[scenario] initial states, or a [random] table")
+    return count
+
+
+def _grid_values(ctx, gkey, key, vals, merged, seen, from_random):
+    """One grid key: its spelling, its values (each checked on the base when it built)."""
+    _check_grid_key(ctx, gkey, key, merged if merged is not _BAD else None)
+    path = _grid_path(key)
+    if path in seen:
+        ctx.fail(gkey, f"{gkey} repeats {seen[path]} (the same key spelled twice): give each "
+                       "grid key once")
+    seen[path] = gkey
+    if isinstance(vals, dict) and set(vals) == {"linspace"}:
+        vals = _linspace(ctx, gkey, vals["linspace"])
+    if not isinstance(vals, list):
+        ctx.type_error(gkey, vals, "a list of values (or {linspace = [start, stop, num]})")
+    if len(vals) == 0:
+        ctx.fail(gkey, f"{gkey} = [] has no values: a grid key needs at least one")
+    if len(vals) > MAX_GRID_POINTS:
+        ctx.fail(gkey, f"{gkey} has {len(vals)} values: at most {MAX_GRID_POINTS} per key")
+    if merged is _BAD:
+        return vals
+    for i, v in enumerate(vals):
+        try:
+            scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=ctx.file, base_dir=".")
+        except ConfigError as e:
+            msg = _as_written(e, "", from_random)
+            raise ConfigError(ctx.file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
+    return vals
+
+
+def _check_sizes(ctx, n_points, count):
+    """Grid points and runs against the limits, before anything is built or allocated."""
+    if n_points > MAX_GRID_POINTS:
+        ctx.fail("grid", f"grid has {n_points} points (the product of the value counts): at most "
+                         f"{MAX_GRID_POINTS}; use fewer values per key, or several sweeps")
+    if n_points * count > MAX_RUNS:
+        ctx.fail("random.count", f"random.count = {count} gives {n_points} x {count} = "
+                                 f"{n_points * count} runs: at most {MAX_RUNS} per sweep; lower "
+                                 "random.count or use fewer grid values")
 
 
 def _flatten_grid(table: dict, prefix: str = ""):
@@ -471,6 +561,8 @@ def _linspace(ctx, key, a):
         ctx.type_error(key + ".linspace", a, "[start, stop, num] with an integer num")
     if a[2] < 1:
         ctx.fail(key, f"{key}.linspace = {a!r} has no points: num must be >= 1")
+    if a[2] > MAX_GRID_POINTS:
+        ctx.fail(key, f"{key}.linspace = {a!r} has too many points: num must be <= {MAX_GRID_POINTS}")
     return [float(x) for x in np.linspace(a[0], a[1], a[2])]
 
 
@@ -481,7 +573,8 @@ def _check_grid_key(ctx, gkey, key, merged):
             or (len(path) == 2 and path[1] not in _GRID_SECOND[top]):
         ctx.fail(gkey, f"unknown key {gkey}: a grid key is a scenario key path such as "
                        "controller.tau, graph.R, uav.v_max, formation.delta, t_end, n")
-    if top == "initial" and len(path) == 2 and not isinstance(merged.get("initial"), dict):
+    if top == "initial" and len(path) == 2 and merged is not None \
+            and not isinstance(merged.get("initial"), dict):
         ctx.fail(gkey, f"{gkey} needs random initial states (a [random] table, or an [initial] "
                        "table in the base scenario): a list of initial rows has a fixed length")
 
@@ -498,7 +591,9 @@ def _build(ctx, merged, prefix, from_random):
     try:
         scenario_from_dict(merged, file=ctx.file, base_dir=".", prefix=prefix)
     except ConfigError as e:
-        raise ConfigError(ctx.file, _as_written(e, prefix, from_random), e.key) from None
+        errs = [ConfigError(ctx.file, _as_written(x, prefix, from_random), x.key) for x in e.errors]
+        errs[0].errors = errs
+        raise errs[0] from None
 
 
 # ---------------------------------------------------------------------------- execution
