@@ -52,11 +52,14 @@ meets the same initial states), and independent of chunking, scheduling and resu
 
 Store (``--out DIR``)
 ---------------------
-``manifest.json`` (the sweep's resolved definition and its hash), ``chunks/*.parquet`` (one
-small file per finished chunk: run ids, metrics and integrator counts), ``results/run-*.nc``
-(if ``save_results``), and at the end ``summary.parquet`` and ``summary.csv``: one row per run
-with its id, grid point, sample, seed, parameters, every metric (see
-:data:`encircle.metrics.METRIC_DOCS`) and the integrator's step counts, in run order.
+``manifest.json`` (the sweep's resolved definition, its hash, and the SHA-256 of every
+finished chunk), ``chunks/*.parquet`` (one small file per finished chunk: run ids, metrics
+and integrator counts), ``results/run-*.nc`` (if ``save_results``), and at the end
+``summary.parquet`` and ``summary.csv``: one row per run with its id, grid point, sample,
+seed, parameters, every metric (see :data:`encircle.metrics.METRIC_DOCS`) and the
+integrator's counts, in run order: ``steps``, ``rejected``, ``rhs_evaluations``, ``limited``
+(the step limit was reached, or the sampled motion was faster than ``uav.v_max`` allows)
+and ``diverged`` (a state became non-finite: every metric of the run is NaN).
 
 Every file is written to a temporary name and moved into place with ``os.replace`` (atomic
 on POSIX), and a chunk file is written only after its runs' result files, so a crash or
@@ -66,6 +69,10 @@ on POSIX), and a chunk file is written only after its runs' result files, so a c
 uninterrupted run's. The manifest's hash covers the whole resolved definition (base
 scenario, overrides, grid, random spec, inlined recorded tracks, encircle's version): a
 store written by a different definition is refused, never mixed (``--overwrite`` discards
+it). A chunk is entered in the manifest with its checksum before it is moved into place,
+and checked on every resume: a damaged chunk is deleted and recomputed, with a one-line
+warning naming it; chunk files the manifest does not vouch for (a removed manifest, files
+copied in from elsewhere) are never adopted: the store is refused (``--overwrite`` discards
 it). A lock file keeps two processes from writing one store.
 
 Execution
@@ -119,10 +126,10 @@ __all__ = ["Sweep", "SweepError", "load_sweep", "run_sweep", "compute_chunk", "S
            "FORMAT"]
 
 #: store format version (part of the definition hash)
-FORMAT = 1
+FORMAT = 2
 
 #: integrator counts kept per run, after the metrics
-STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited")
+STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited", "diverged")
 
 _SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_threshold")
 _GRID_SECOND = {
@@ -391,9 +398,9 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
         grid_t = {}
     seen: dict[tuple, str] = {}
     n_points = 1
-    for key, vals in _flatten_grid(grid_t):
+    for key, vals, spelled in _flatten_grid(grid_t):
         gkey = f'grid."{key}"' if "." in key else f"grid.{key}"
-        g = part(_grid_values, ctx, gkey, key, vals, merged, seen, rnd is not None)
+        g = part(_grid_values, ctx, gkey, key, vals, merged, seen, rnd is not None, spelled)
         if g is not _BAD:
             grid.append([key, g])
             n_points *= len(g)
@@ -501,14 +508,14 @@ def _random(ctx, rnd, merged):
     return count
 
 
-def _grid_values(ctx, gkey, key, vals, merged, seen, from_random):
+def _grid_values(ctx, gkey, key, vals, merged, seen, from_random, spelled):
     """One grid key: its spelling, its values (each checked on the base when it built)."""
     _check_grid_key(ctx, gkey, key, merged if merged is not _BAD else None)
     path = _grid_path(key)
     if path in seen:
-        ctx.fail(gkey, f"{gkey} repeats {seen[path]} (the same key spelled twice): give each "
-                       "grid key once")
-    seen[path] = gkey
+        ctx.fail(gkey, f"{spelled} repeats {seen[path]} (one key written twice): give each grid "
+                       "key once")
+    seen[path] = spelled
     if isinstance(vals, dict) and set(vals) == {"linspace"}:
         vals = _linspace(ctx, gkey, vals["linspace"])
     if not isinstance(vals, list):
@@ -539,15 +546,19 @@ def _check_sizes(ctx, n_points, count):
                                  "random.count or use fewer grid values")
 
 
-def _flatten_grid(table: dict, prefix: str = ""):
+def _flatten_grid(table: dict, prefix: str = "", spelled: str = "grid."):
     """``controller.tau = [...]`` written unquoted is a nested TOML table: flatten it back to
     dotted keys, in file order (a grid value is a list, never a table, except linspace)."""
     for k, v in table.items():
         key = prefix + k
         if isinstance(v, dict) and set(v) != {"linspace"}:
-            yield from _flatten_grid(v, key + ".")
+            yield from _flatten_grid(v, key + ".", spelled + _spell(k) + ".")
         else:
-            yield key, v
+            yield key, v, spelled + _spell(k)
+
+
+def _spell(k: str) -> str:
+    return f'"{k}"' if "." in k or not k.replace("_", "").isalnum() else k
 
 
 def _short(v) -> str:
@@ -624,7 +635,7 @@ def compute_chunk(definition: dict, runs, parallel: bool = False, keep_results: 
     for m in rows[0]:
         out[m] = np.array([row[m] for row in rows], dtype=np.float64)
     for s in STAT_COLUMNS:
-        dtype = bool if s == "limited" else np.int64
+        dtype = bool if s in ("limited", "diverged") else np.int64
         out[s] = np.array([r.integrator.get(s, 0) for r in results], dtype=dtype)
     out["results"] = [dataclasses.replace(r, scenario=None) for r in results] if keep_results else None
     return out
@@ -647,57 +658,126 @@ def _atomic_write(final: Path, write):
             tmp.unlink()
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _warn(message: str):
+    """One line on stderr (a damaged file being recomputed, and the like)."""
+    print(f"encircle: warning: {' '.join(message.split())}", file=sys.stderr, flush=True)
+
+
 class _Store:
+    """The store's files. ``manifest.json`` vouches for each chunk with its SHA-256: a chunk
+    is written under a temporary name, entered in the manifest, then moved into place, so
+    every chunk file in place is vouched for; one that is not (the manifest was removed, or
+    files were copied in) is never adopted."""
+
     def __init__(self, out: Path, sweep: Sweep):
         self.out, self.sweep = out, sweep
         self.chunks = out / "chunks"
         self.results = out / "results"
+        self.manifest_path = out / "manifest.json"
+        self.manifest: dict = {}
 
     def result_path(self, run: int) -> Path:
         return self.results / f"run-{run:07d}.nc"
 
+    def _chunk_files(self) -> list[Path]:
+        return sorted(self.chunks.glob("chunk-*.parquet")) if self.chunks.is_dir() else []
+
     def open(self, overwrite: bool):
         self.out.mkdir(parents=True, exist_ok=True)
-        man = self.out / "manifest.json"
+        man = self.manifest_path
         if overwrite:
             self.clear()
         elif man.exists():
             try:
-                old = json.loads(man.read_text()).get("hash")
-            except (OSError, ValueError):
-                old = None
-            if old != self.sweep.hash:
+                old = json.loads(man.read_text())
+                if not isinstance(old, dict) or not isinstance(old.get("chunks", {}), dict):
+                    raise ValueError
+            except (OSError, ValueError, UnicodeDecodeError):
+                raise SweepError(f"{man}: not a manifest written by encircle sweep (damaged or "
+                                 "foreign): use another --out, or --overwrite to discard the "
+                                 "store") from None
+            if old.get("hash") != self.sweep.hash:
                 raise SweepError(
                     f"{self.out}: holds results of a different sweep definition (store "
-                    f"{str(old)[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
+                    f"{str(old.get('hash'))[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
                     "use another --out, or --overwrite to discard them")
+            self.manifest = old
+        else:
+            stray = self._chunk_files() + (sorted(self.results.glob("run-*.nc"))
+                                           if self.results.is_dir() else [])
+            if stray:
+                raise SweepError(
+                    f"{self.out}: holds {len(stray)} chunk or result files (e.g. {stray[0].name}) "
+                    f"but no {man.name} vouches for them: use another --out, or --overwrite to "
+                    "discard them")
         self.chunks.mkdir(exist_ok=True)
         if self.sweep.save_results:
             self.results.mkdir(exist_ok=True)
         for d in (self.out, self.chunks, self.results):
             for t in d.glob(".tmp-*") if d.exists() else ():
                 t.unlink(missing_ok=True)  # leftovers of a killed writer
-        if not man.exists():
-            text = json.dumps({"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
-                               "file": self.sweep.file, "runs": self.sweep.n_runs,
-                               "definition": self.sweep.definition}, indent=1)
-            _atomic_write(man, lambda p: p.write_text(text))
+        if not self.manifest:
+            self.manifest = {"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
+                             "file": self.sweep.file, "runs": self.sweep.n_runs,
+                             "definition": self.sweep.definition, "chunks": {}}
+            self._save_manifest()
+        self.manifest.setdefault("chunks", {})
+
+    def _save_manifest(self):
+        text = json.dumps(self.manifest, indent=1)
+        _atomic_write(self.manifest_path, lambda p: p.write_text(text))
 
     def clear(self):
         for d in (self.chunks, self.results):
             shutil.rmtree(d, ignore_errors=True)
         for f in ("manifest.json", "summary.parquet", "summary.csv"):
             (self.out / f).unlink(missing_ok=True)
+        self.manifest = {}
 
     def done_runs(self) -> set[int]:
+        """Runs of the chunks the manifest vouches for whose checksum matches; a damaged
+        chunk is deleted (its runs are recomputed) with a one-line warning naming it."""
         import pyarrow.parquet as pq
 
+        entries = self.manifest["chunks"]
+        on_disk = {f.name: f for f in self._chunk_files()}
+        stray = sorted(set(on_disk) - set(entries))
+        if stray:
+            raise SweepError(f"{self.chunks}: {len(stray)} chunk files that {self.manifest_path.name} "
+                             f"does not vouch for (e.g. {stray[0]}): use another --out, or "
+                             "--overwrite to discard the store")
         done: set[int] = set()
-        for f in sorted(self.chunks.glob("chunk-*.parquet")):
-            try:
-                done.update(pq.read_table(f, columns=["run"]).column("run").to_pylist())
-            except Exception:  # not ours or damaged by something else: redo its runs
+        changed = False
+        for name in sorted(entries):
+            f = self.chunks / name
+            if name not in on_disk:  # killed between the manifest and the move: recompute
+                del entries[name]
+                changed = True
+                continue
+            runs = None
+            if _sha256(f) == entries[name].get("sha256"):
+                try:
+                    runs = pq.read_table(f, columns=["run"]).column("run").to_pylist()
+                except Exception:  # noqa: BLE001 - cannot happen for a file we wrote
+                    runs = None
+            if runs is None:
+                _warn(f"{f}: damaged (its checksum differs from {self.manifest_path.name}): "
+                      "recomputing its runs")
                 f.unlink(missing_ok=True)
+                del entries[name]
+                changed = True
+                continue
+            done.update(runs)
+        if changed:
+            self._save_manifest()
         if self.sweep.save_results:
             done = {r for r in done if self.result_path(r).exists()}
         return done
@@ -712,13 +792,31 @@ class _Store:
                 _atomic_write(self.result_path(int(r)), res.save)
         table = pa.table({k: v for k, v in out.items() if k != "results"})
         name = f"chunk-{int(runs[0]):07d}-{int(runs[-1]):07d}.parquet"
-        _atomic_write(self.chunks / name, lambda p: pq.write_table(table, p))
+        final = self.chunks / name
+        tmp = final.with_name(f".tmp-{os.getpid()}-{name}")
+        try:
+            pq.write_table(table, tmp)
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+            self.manifest["chunks"][name] = {"sha256": _sha256(tmp), "runs": len(runs)}
+            self._save_manifest()  # vouch first, then move into place
+            os.replace(tmp, final)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
 
     def summary(self):
         import pandas as pd
         import pyarrow.parquet as pq
 
-        frames = [pq.read_table(f).to_pandas() for f in sorted(self.chunks.glob("chunk-*.parquet"))]
+        frames = []
+        for name in sorted(self.manifest["chunks"]):
+            f = self.chunks / name
+            try:
+                frames.append(pq.read_table(f).to_pandas())
+            except Exception as e:  # noqa: BLE001 - pyarrow raises many types
+                raise SweepError(f"{f}: cannot be read ({type(e).__name__}): rerun the same "
+                                 "command to recompute it") from None
         df = pd.concat(frames, ignore_index=True) if frames else None
         N = self.sweep.n_runs
         if df is None or len(df) == 0:
