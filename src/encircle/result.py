@@ -38,7 +38,11 @@ class Result:
     offsets : (n, 2) desired offsets ``P_i``
     events : list of dict ``{"time", "uav", "event": "lost" | "regained"}``: a UAV losing or
         regaining a path to the target (while lost, its group holds speed and heading)
-    integrator : dict: method, step or tolerances, step counts, ``limited``, version
+    integrator : dict: method, step or tolerances, step counts, version, and the honesty
+        flags: ``limited`` (the step limit was reached, or the sampled motion was faster than
+        ``v_max`` allows: ``impossible_motion_at`` is the first such output time),
+        ``diverged`` (a state, input or ``lambda_2`` became non-finite, first at
+        ``diverged_at``; every metric is then NaN)
     params : dict: the scenario's scalar parameters
     scenario : the Scenario, when the result was simulated in this process (None if loaded)
     """
@@ -189,16 +193,41 @@ class Result:
 
     @classmethod
     def load(cls, path) -> "Result":
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`.
+
+        Raises :class:`~encircle.errors.FileFormatError` (one line naming the file) for a
+        missing, foreign or damaged file.
+        """
         import xarray as xr
 
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            ds = ds.load()
-        return cls.from_xarray(ds)
+        from .errors import FileFormatError
+
+        try:
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                ds = ds.load()
+        except FileNotFoundError:
+            raise FileFormatError(path, "file not found") from None
+        except Exception as e:  # noqa: BLE001 - h5py/h5netcdf/xarray raise many types
+            raise FileFormatError(path, f"not a NetCDF result file written by encircle "
+                                        f"({type(e).__name__})") from None
+        try:
+            return cls.from_xarray(ds)
+        except (KeyError, ValueError, TypeError, IndexError) as e:
+            what = f"no variable {e.args[0]!r}" if isinstance(e, KeyError) and e.args else type(e).__name__
+            raise FileFormatError(path, f"not a result file written by encircle ({what})") from None
 
     @classmethod
     def from_xarray(cls, ds) -> "Result":
+        """The inverse of :meth:`to_xarray` (``KeyError``/``ValueError`` if ``ds`` is not
+        one of encircle's results)."""
         est = ds["speed_estimate"].values if "speed_estimate" in ds else None
+        for k in ("integrator", "params", "events"):
+            if not isinstance(json.loads(ds.attrs.get(k, "{}" if k != "events" else "[]")),
+                              list if k == "events" else dict):
+                raise ValueError(f"attribute {k!r} is not encircle's")
+        n = ds["inputs"].shape[1] if ds["inputs"].ndim == 3 else -1
+        if ds["position"].ndim != 3 or ds["position"].shape[1] != n + 1:
+            raise ValueError("inconsistent shapes")
         return cls(t=ds["time"].values, positions=ds["position"].values,
                    speeds=ds["speed"].values, headings=ds["heading"].values,
                    inputs=ds["inputs"].values, lambda2=ds["lambda2"].values,
