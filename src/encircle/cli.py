@@ -61,10 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "standard plots.",
             "  encircle run examples/paper-A.toml --out out/paper-A --set t_end=60")
     r.add_argument("file", metavar="FILE", help="scenario file (TOML)")
-    r.add_argument("--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    r.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
     r.add_argument("--set", dest="overrides", **sets)
     r.add_argument("--no-plots", action="store_true", help="skip the plots")
-    r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    r.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors and warnings")
 
     s = add("sweep", "Run a sweep file (grid and/or random initial states) into a resumable "
                      "store: summary.parquet and summary.csv, one row per run.",
@@ -72,10 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
             "  encircle sweep examples/monte-carlo-1000.toml --scheduler tcp://10.0.0.5:8786\n"
             "rerunning the same command after a crash resumes where it stopped")
     s.add_argument("file", metavar="FILE", help="sweep file (TOML)")
-    s.add_argument("--out", metavar="DIR", help="store directory (default: out/<FILE stem>)")
+    s.add_argument("-o", "--out", metavar="DIR", help="store directory (default: out/<FILE stem>)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask distributed scheduler address (default: this machine's cores)")
-    s.add_argument("--workers", type=int, metavar="N",
+    s.add_argument("-j", "--jobs", "--workers", dest="workers", type=int, metavar="N",
                    help="local worker processes (default: one per core; 1: this process)")
     s.add_argument("--chunk-size", type=int, metavar="K", help="runs per chunk (overrides the file)")
     s.add_argument("--save-results", action="store_true", default=None,
@@ -83,27 +83,32 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true",
                    help="discard what DIR holds (also a store of a different sweep) first")
     s.add_argument("--set", dest="overrides", **sets)
-    s.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary line")
 
     v = add("validate", "Check scenario or sweep files without running them.",
             "  encircle validate examples/*.toml")
     v.add_argument("files", nargs="+", metavar="FILE", help="scenario or sweep files (TOML)")
     v.add_argument("--set", dest="overrides", **sets)
+    v.add_argument("-q", "--quiet", action="store_true",
+                   help="print only the errors (one line each, every error of every file)")
 
     rp = add("reproduce", "Regenerate the paper's figures and the report of measured claims.",
              "  encircle reproduce --out out")
-    rp.add_argument("--out", metavar="DIR", default="out", help="output directory (default: out)")
-    rp.add_argument("--quiet", action="store_true", help="no progress output")
+    rp.add_argument("-o", "--out", metavar="DIR", default="out", help="output directory (default: out)")
+    rp.add_argument("-j", "--jobs", dest="workers", type=int, metavar="N",
+                    help="worker processes for the sweeps behind the figures (default: one per core)")
+    rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
                        "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists).",
             "  encircle animate out/paper-A/result.nc --out paper-A.gif --frames 100 --fps 15")
     a.add_argument("result", metavar="RESULT", help="a result file written by encircle run (NetCDF)")
-    a.add_argument("--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
+    a.add_argument("-o", "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
     a.add_argument("--fps", type=int, default=15, help="frames per second (default 15)")
     a.add_argument("--frames", type=int, default=150,
                    help="at most this many frames, evenly subsampled (default 150)")
     a.add_argument("--dpi", type=int, default=80, help="resolution (default 80)")
+    a.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     return p
 
 
@@ -133,19 +138,22 @@ def main(argv=None) -> int:
 def _is_user_error(e) -> bool:
     from .animate import AnimationError
     from .config import ConfigError
-    from .errors import ValidationError
+    from .errors import FileFormatError, ValidationError
     from .sweep import SweepError
 
     return isinstance(e, (CLIError, ConfigError, SweepError, ValidationError, AnimationError,
-                          OSError))
+                          FileFormatError, OSError))
 
 
 def _one_line(e) -> str:
     from .animate import AnimationError
     from .config import ConfigError
+    from .errors import FileFormatError
     from .sweep import SweepError
 
-    if isinstance(e, (CLIError, ConfigError, SweepError)):
+    if isinstance(e, ConfigError) and len(e.errors) > 1:
+        msg = f"{e} (and {len(e.errors) - 1} more: encircle validate {e.file} lists them all)"
+    elif isinstance(e, (CLIError, ConfigError, SweepError, FileFormatError)):
         msg = str(e)
     elif isinstance(e, AnimationError):
         msg = f"encircle animate: {e}"
@@ -165,6 +173,7 @@ def _default_out(file) -> Path:
 # ---------------------------------------------------------------------------- commands
 def cmd_run(args) -> int:
     from .config import load_scenario
+    from .metrics import METRIC_DOCS
 
     spec = load_scenario(args.file, args.overrides)
     out = Path(args.out) if args.out else _default_out(args.file)
@@ -172,16 +181,28 @@ def cmd_run(args) -> int:
     res = spec.simulate()
     res.save(out / "result.nc")
     m = res.metrics()
-    from .metrics import METRIC_DOCS
-
+    info = res.integrator
     (out / "metrics.json").write_text(json.dumps(
         {"scenario": spec.scenario.name, "file": str(args.file), "t_end": spec.t_end,
-         "integrator": res.integrator, "metrics": m,
+         "integrator": info, "metrics": {k: _json_metric(v) for k, v in m.items()},
          "units": {k: METRIC_DOCS.get(k, "") for k in m}}, indent=2, default=_json_num))
+    if info.get("diverged"):  # nothing here is a result: say so, in one line
+        raise CLIError(f"{args.file}: the run diverged (a non-finite state at t = "
+                       f"{info.get('diverged_at', float('nan')):g} s), so it has no metrics; "
+                       f"{out / 'result.nc'} is kept for inspection: lower the gains, or "
+                       "tighten integrator.rtol and integrator.atol")
+    if info.get("limited"):
+        at = info.get("impossible_motion_at")
+        why = (f"a UAV moved faster than uav.v_max allows after t = {at:g} s (integration "
+               "error: tighten integrator.rtol and integrator.atol, or use rk4 with a smaller dt)"
+               if at is not None else "the adaptive integrator hit its step limit and finished "
+               "without error control")
+        print(f"encircle: warning: {args.file}: {why}; the result is flagged limited",
+              file=sys.stderr)
     plots = [] if args.no_plots else standard_plots(res, out)
     if not args.quiet:
         print(f"{spec.scenario.name}: {spec.scenario.n} UAVs, {spec.t_end:g} s, "
-              f"{res.integrator.get('method')} ({res.integrator.get('steps')} steps)")
+              f"{info.get('method')} ({info.get('steps')} steps)")
         w = max(len(k) for k in m)
         for k, val in m.items():
             print(f"  {k:<{w}}  {val:.6g}")
@@ -190,11 +211,17 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _json_metric(v):
+    """A metric for JSON: NaN (never converged, no observer) is null."""
+    return None if isinstance(v, float) and v != v else v
+
+
 def _json_num(o):
     try:
-        return float(o)
+        x = float(o)
     except (TypeError, ValueError):
         return str(o)
+    return x if x == x and abs(x) != float("inf") else None
 
 
 def cmd_sweep(args) -> int:
@@ -202,14 +229,19 @@ def cmd_sweep(args) -> int:
 
     if args.chunk_size is not None and args.chunk_size < 1:
         raise CLIError(f"encircle sweep: --chunk-size {args.chunk_size} must be >= 1")
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"encircle sweep: --workers {args.workers} must be >= 1")
     sw = load_sweep(args.file, args.overrides, chunk_size=args.chunk_size,
                     save_results=args.save_results)
     out = Path(args.out) if args.out else _default_out(args.file)
-    if args.workers is not None and args.workers < 1:
-        raise CLIError(f"encircle sweep: --workers {args.workers} must be >= 1")
     table = run_sweep(sw, out, scheduler=args.scheduler, workers=args.workers,
                       progress=not args.quiet,
                       overwrite=args.overwrite)
+    bad = {k: int(table[k].sum()) for k in ("diverged", "limited") if k in table}
+    if any(bad.values()):
+        print(f"encircle: warning: {sw.name}: {bad.get('diverged', 0)} runs diverged (their "
+              f"metrics are NaN), {bad.get('limited', 0)} are flagged limited: see the "
+              "'diverged' and 'limited' columns", file=sys.stderr)
     if not args.quiet:
         print(f"{sw.name}: {len(table)} runs -> {out / 'summary.parquet'}, {out / 'summary.csv'}")
     return 0
@@ -220,19 +252,22 @@ def cmd_validate(args) -> int:
     from .sweep import load_sweep
 
     bad = 0
-    for f in args.files:  # every file is checked; each problem is one line on stderr
+    for f in args.files:  # every file, every problem in it: one line each on stderr
         try:
             if is_sweep_data(read_toml(f)):
                 sw = load_sweep(f, args.overrides)
-                print(f"{f}: ok ({sw.describe()})")
+                line = f"{f}: ok ({sw.describe()})"
             else:
                 spec = load_scenario(f, args.overrides)
                 s = spec.scenario
-                print(f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
-                      f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
-                      f"{spec.method} integrator)")
+                line = (f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
+                        f"tau {s.controller.tau:g}, {type(s.target).__name__} target, "
+                        f"{spec.method} integrator)")
+            if not args.quiet:
+                print(line)
         except ConfigError as e:
-            print(_one_line(e), file=sys.stderr)
+            for err in e.errors:
+                print(" ".join(str(err).split()), file=sys.stderr)
             bad += 1
     return 2 if bad else 0
 
@@ -243,24 +278,31 @@ def cmd_reproduce(args) -> int:
     except ImportError as e:
         raise CLIError("encircle reproduce: the report module is not available in this version "
                        f"of encircle ({e})") from None
-    reproduce(args.out, progress=not args.quiet)  # ends with its own summary line
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"encircle reproduce: --jobs {args.workers} must be >= 1")
+    kw = {} if args.workers is None else {"workers": args.workers}
+    reproduce(args.out, progress=not args.quiet, **kw)  # ends with its own summary line
     return 0
 
 
 def cmd_animate(args) -> int:
     from .animate import animate
+    from .metrics import is_finite_run
     from .result import Result
 
+    for name, low in (("fps", 1), ("frames", 1), ("dpi", 10)):
+        if getattr(args, name) < low:
+            raise CLIError(f"encircle animate: --{name} {getattr(args, name)} must be >= {low}")
     src = Path(args.result)
     if not src.is_file():
         raise CLIError(f"{src}: file not found")
-    try:
-        res = Result.load(src)
-    except Exception as e:  # noqa: BLE001 - h5py/xarray raise many types
-        raise CLIError(f"{src}: not a result file written by encircle run ({type(e).__name__})") from None
+    res = Result.load(src)  # a foreign or damaged file: one FileFormatError naming it
+    if not is_finite_run(res):
+        raise CLIError(f"{src}: the run diverged (non-finite states): nothing to animate")
     out = Path(args.out) if args.out else src.with_suffix(".gif")
     path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi)
-    print(f"wrote {path}")
+    if not args.quiet:
+        print(f"wrote {path}")
     return 0
 
 
