@@ -17,7 +17,9 @@ m/s, rad. ::
     t_end = 150.0                   # horizon, s, > 0
     initial = [                     # one row per UAV: [x, y, v, phi]  (eqn:model)
       [18.2249, 71.4778, 8.0, 0.0],
-      ...
+      [-11.6509, 97.6854, 8.5, 0.7854],
+      [-1.4301, 133.4849, 9.0, 1.5708],
+      [3.8123, 103.1, 9.5, 2.3562],
     ]
     # ... or random initial states (see "Random initial states" below):
     # [initial]
@@ -58,11 +60,11 @@ m/s, rad. ::
     max_accel = inf                 # |v'| limit, m/s^2 (inf: none)
     max_turn_rate = inf             # |phi'| limit, rad/s (inf: none)
 
-    observer = "fractional"         # linear | fractional | none, or a table:
-    # [observer]
-    # kind = "fractional"           # or tau_o = -0.4 (in (-0.5, 0])
-    # l1 = 1.0
-    # l2 = 1.0
+    [observer]                      # speed observer; or, before any table,
+                                    #   observer = "linear" | "fractional" | "none"
+    kind = "fractional"             # or tau_o = -0.4 (in (-0.5, 0])
+    l1 = 1.0
+    l2 = 1.0
     # initial_speed = [15.0, ...]   # m/s, one per UAV (default (v_min + v_max) / 2)
 
     [noise]                         # on the observer's measurements
@@ -74,9 +76,14 @@ m/s, rad. ::
     [integrator]
     method = "adaptive"             # adaptive (Dormand-Prince 5(4)) | rk4
     rtol = 1e-6                     # adaptive only (default: the engine's)
-    atol = 1e-6
-    # dt = 0.01                     # rk4 only
+    atol = 1e-6                     # or per kind: [position m, speed m/s, heading rad]
+    # dt = 0.01                     # rk4 only; must divide t_end
     t_sample = 0.1                  # output spacing, s, or a list of times
+
+Sizes and magnitudes are bounded (far beyond any realistic mission; the table is in
+:mod:`encircle.limits`): for example at most 1e6 output times (``t_end / t_sample``),
+``t_end <= 1e5`` s, gains within [1e-6, 1e6], positions and radii within 1e7 m, speeds
+up to 1e4 m/s. A value beyond a bound is an error naming the key and what to change.
 
 Random initial states
 ---------------------

@@ -140,10 +140,10 @@ def check_run(scenario, t_end: float, method, ts: np.ndarray, checked: set | Non
     _bound("initial.x", s.initial[:, 0], hi=POSITION_MAX, what=" m")
     _bound("initial.y", s.initial[:, 1], hi=POSITION_MAX, what=" m")
     _bound("initial.phi", s.initial[:, 3], hi=ANGLE_MAX, what=" rad")
-    _bound("formation.offsets", s.formation.offsets, hi=POSITION_MAX, what=" m")
+    _bound("formation.delta", s.formation.delta, hi=DISTANCE_MAX, what=" m")
     if s.formation.angles is not None:
         _bound("formation.angles", s.formation.angles, hi=ANGLE_MAX, what=" rad")
-    _bound("formation.delta", s.formation.delta, hi=DISTANCE_MAX, what=" m")
+    _bound("formation.offsets", s.formation.offsets, hi=POSITION_MAX, what=" m")
     _bound("graph.R", s.graph.R, hi=DISTANCE_MAX, what=" m")
     _bound("graph.sigma", s.graph.sigma, hi=SIGMA_MAX)
     c = s.controller
@@ -233,15 +233,15 @@ def _check_target(tgt, t_end: float) -> None:
     if not all(math.isfinite(b) for b in bounds):
         raise ValidationError("target", "non-finite trajectory", "a motion with finite position, "
                               "velocity and acceleration on [0, t_end]")
-    if not pmax <= TARGET_EXTENT_MAX:
-        raise ValidationError("target", f"|position| up to {_fmt(pmax)} m", f"a motion within "
-                              f"{_fmt(TARGET_EXTENT_MAX)} m of the origin on [0, t_end]")
     if not vmax <= SPEED_MAX:
         raise ValidationError("target", f"speed up to {_fmt(vmax)} m/s",
                               f"a motion with speed <= {_fmt(SPEED_MAX)} m/s on [0, t_end]")
     if not amax <= ACCEL_MAX:
         raise ValidationError("target", f"acceleration up to {_fmt(amax)} m/s^2",
                               f"a motion with acceleration <= {_fmt(ACCEL_MAX)} m/s^2 on [0, t_end]")
+    if not pmax <= TARGET_EXTENT_MAX:
+        raise ValidationError("target", f"|position| up to {_fmt(pmax)} m", f"a motion within "
+                              f"{_fmt(TARGET_EXTENT_MAX)} m of the origin on [0, t_end]")
 
 
 def _closed_form_bounds(tgt, t_end):

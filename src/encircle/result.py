@@ -210,11 +210,16 @@ class Result:
         except Exception as e:  # noqa: BLE001 - h5py/h5netcdf/xarray raise many types
             raise FileFormatError(path, f"not a NetCDF result file written by encircle "
                                         f"({type(e).__name__})") from None
+        for var in ("position", "speed", "heading", "inputs", "lambda2", "formation_error",
+                    "offset", "time"):
+            if var not in ds.variables:
+                raise FileFormatError(path, f"not a result file written by encircle (no "
+                                            f"variable {var!r})")
         try:
             return cls.from_xarray(ds)
         except (KeyError, ValueError, TypeError, IndexError) as e:
-            what = f"no variable {e.args[0]!r}" if isinstance(e, KeyError) and e.args else type(e).__name__
-            raise FileFormatError(path, f"not a result file written by encircle ({what})") from None
+            raise FileFormatError(path, f"not a result file written by encircle "
+                                        f"({type(e).__name__})") from None
 
     @classmethod
     def from_xarray(cls, ds) -> "Result":
