@@ -63,7 +63,7 @@ BAD_SIZES = [
     ("huge tau", B + "[controller]\ntau = 10.0\n", "controller.tau = 10.0 is out of range: must be > -0.5 and <= 5"),
     ("huge radius", B + "[formation]\ndelta = 1e300\n", "formation.delta = 1e+300 is out of range: must be at most 1e+07 m in magnitude"),
     ("huge range", B + "[graph]\nR = 1e300\n", "graph.R = 1e+300 is out of range: must be at most 1e+07 m in magnitude"),
-    ("huge sigma", B + "[graph]\nsigma = 1e300\n", "graph.sigma = 1e+300 is out of range: must be at most 1e+03 in magnitude"),
+    ("huge sigma", B + "[graph]\nsigma = 1e300\n", "graph.sigma = 1e+300 is out of range: must be at most 100 in magnitude"),
     ("huge position", "initial = [[1e300, 0.0, 8.0, 0.0]]\n", "initial.x = [1e+300] is out of range: must be at most 1e+07 m in magnitude"),
     ("huge heading", "initial = [[0.0, 0.0, 8.0, 1e300]]\n", "initial.phi = [1e+300] is out of range: must be at most 1e+04 rad in magnitude"),
     ("huge v_max", B + "[uav]\nv_max = 1e300\n", "uav.v_max = 1e+300 is out of range: must be at most 1e+04 m/s in magnitude"),
@@ -228,6 +228,31 @@ def test_non_finite_run_is_flagged_and_has_no_metrics():
     # even without the flag (a result loaded from elsewhere), NaN states are never "converged"
     bad.integrator["diverged"] = False
     assert np.isnan(bad.metrics()["convergence_time"])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Raising(methods.RK4):
+    """Fault injection: the compiled loop stops with ZeroDivisionError (as numba does on a
+    singular solve) whenever the batch holds a run with k1 = 7."""
+
+    def run(self, parallel, y0, par, *rest):
+        from encircle.engine import layout as L
+
+        if np.any(par[:, L.K1] == 7.0):
+            raise ZeroDivisionError("division by zero")
+        super().run(parallel, y0, par, *rest)
+
+
+def test_engine_error_in_a_batch_flags_only_its_run():
+    s = encircle.paper_scenario("A", 0.0)
+    group = [s, s.replace(k1=7.0), s.replace(k1=2.0)]
+    rs = encircle.simulate_many(group, t_end=1.0, method=_Raising(dt=0.01))
+    assert [r.integrator["diverged"] for r in rs] == [False, True, False]
+    assert rs[1].integrator["engine_error"] == "ZeroDivisionError"
+    assert all(np.isnan(v) for v in rs[1].metrics().values())
+    for k in (0, 2):  # the others as if computed alone
+        alone = encircle.simulate(group[k], t_end=1.0, method="rk4", dt=0.01)
+        np.testing.assert_array_equal(rs[k].positions, alone.positions)
 
 
 def test_convergence_time_counts_nan_as_not_converged():

@@ -41,7 +41,9 @@ ANGLE_MAX            1e4 rad                 initial headings, ``target.heading`
                                              ``target.phase``, formation angles
 GAIN_MIN, GAIN_MAX   1e-6, 1e6               ``controller.k1, k2``, ``observer.l1, l2``
 TAU_MAX              5                       ``controller.tau`` (lower bound: ``> -1/2``)
-SIGMA_MAX            1e3                     ``graph.sigma``
+SIGMA_MAX            100                     ``graph.sigma`` (link quality at the range edge
+                                             ``exp(-sigma)``; beyond, the consensus solve
+                                             loses all precision)
 NOISE_POSITION_MAX   1e4 m                   ``noise.position_std``
 NOISE_HEADING_MAX    1e2 rad                 ``noise.heading_std``
 TOL_MIN              1e-13                   ``rtol``, ``atol`` (each of a per-kind triple)
@@ -87,7 +89,7 @@ TURN_RATE_MAX = 1e4
 ANGLE_MAX = 1e4
 GAIN_MIN, GAIN_MAX = 1e-6, 1e6
 TAU_MAX = 5.0
-SIGMA_MAX = 1e3
+SIGMA_MAX = 100.0
 NOISE_POSITION_MAX = 1e4
 NOISE_HEADING_MAX = 1e2
 TOL_MIN = 1e-13

@@ -7,6 +7,7 @@ a time, bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Sequence
 
@@ -175,8 +176,17 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     events = np.zeros((R, L.MAX_EVENTS, 3))
     n_events = np.zeros(R, dtype=np.int64)
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
-    meth.run(bool(parallel) and R > 1, y0, par, off, ttab, tidx, noise, nidx, t_end, ts,
-             out_y, out_u, out_lam, events, n_events, stats)
+    failed = None
+    try:
+        meth.run(bool(parallel) and R > 1, y0, par, off, ttab, tidx, noise, nidx, t_end, ts,
+                 out_y, out_u, out_lam, events, n_events, stats)
+    except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
+        if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
+            return [res for s in group for res in _run_group([s], n, t_end, meth, ts, parallel)]
+        failed = type(e).__name__
+        for a in (out_y, out_u, out_lam):
+            a[:] = np.nan
+        n_events[:] = 0
     settings = dict(meth.settings(), engine=fingerprint())
     out = []
     for r, s in enumerate(group):
@@ -188,13 +198,17 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
                     diverged=diverged_at is not None)
         if diverged_at is not None:
             info["diverged_at"] = diverged_at
+        if failed is not None:
+            info["engine_error"] = failed
         if jump is not None:
             info["impossible_motion_at"] = jump
         ne = int(min(n_events[r], L.MAX_EVENTS))
         ev = events[r, :ne]
         ev = ev[ev[:, 0] <= t_end * (1 + 1e-12)]  # none after the horizon
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
-        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
+        with np.errstate(all="ignore") if diverged_at is not None else contextlib.nullcontext():
+            # a diverged run's outputs hold NaN/inf: derived arrays are NaN too, silently
+            out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
     return out
 
 

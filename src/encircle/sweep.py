@@ -570,6 +570,8 @@ def _linspace(ctx, key, a):
     if not (isinstance(a, list) and len(a) == 3 and _is_num(a[0]) and _is_num(a[1])
             and isinstance(a[2], int) and not isinstance(a[2], bool)):
         ctx.type_error(key + ".linspace", a, "[start, stop, num] with an integer num")
+    if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+        ctx.range_error(key + ".linspace", a, "[start, stop, num] with finite start and stop")
     if a[2] < 1:
         ctx.fail(key, f"{key}.linspace = {a!r} has no points: num must be >= 1")
     if a[2] > MAX_GRID_POINTS:
