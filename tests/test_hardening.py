@@ -633,13 +633,13 @@ def test_result_load_of_a_bad_file_is_one_line(tmp_path, capsys, kind):
     f = tmp_path / "r.nc"
     if kind == "foreign":
         _foreign_netcdf(f)
-        why = "not a result file written by encircle (no variable 'position')"
+        why = "not a result file written by encircle run (no variable 'position')"
     elif kind in ("truncated", "bad attrs"):
         r = encircle.simulate(encircle.paper_scenario("A", 0.0), t_end=0.5)
         r.save(f)
         if kind == "truncated":
             f.write_bytes(f.read_bytes()[:2000])
-            why = "not a NetCDF result file written by encircle ("
+            why = "not a result file written by encircle run (not NetCDF-4: "
         else:
             import xarray as xr
 
@@ -647,13 +647,13 @@ def test_result_load_of_a_bad_file_is_one_line(tmp_path, capsys, kind):
             ds.attrs["integrator"] = "[1, 2]"
             f.unlink()
             ds.to_netcdf(f, engine="h5netcdf")
-            why = "not a result file written by encircle (ValueError)"
+            why = "not a result file written by encircle run (ValueError)"
     elif kind == "directory":
         f.mkdir()
-        why = "not a NetCDF result file written by encircle ("
+        why = "not a result file written by encircle run (not NetCDF-4: "
     else:
         f.write_bytes(b"" if kind == "empty" else b"\x89HDF\r\n garbage " * 10)
-        why = "not a NetCDF result file written by encircle ("
+        why = "not a result file written by encircle run (not NetCDF-4: "
     with pytest.raises(FileFormatError) as e:
         encircle.Result.load(f)
     assert str(e.value).startswith(f"{f}: {why}") and "\n" not in str(e.value)

@@ -208,17 +208,17 @@ class Result:
         except FileNotFoundError:
             raise FileFormatError(path, "file not found") from None
         except Exception as e:  # noqa: BLE001 - h5py/h5netcdf/xarray raise many types
-            raise FileFormatError(path, f"not a NetCDF result file written by encircle "
-                                        f"({type(e).__name__})") from None
+            raise FileFormatError(path, f"not a result file written by encircle run (not "
+                                        f"NetCDF-4: {type(e).__name__})") from None
         for var in ("position", "speed", "heading", "inputs", "lambda2", "formation_error",
                     "offset", "time"):
             if var not in ds.variables:
-                raise FileFormatError(path, f"not a result file written by encircle (no "
+                raise FileFormatError(path, f"not a result file written by encircle run (no "
                                             f"variable {var!r})")
         try:
             return cls.from_xarray(ds)
         except (KeyError, ValueError, TypeError, IndexError) as e:
-            raise FileFormatError(path, f"not a result file written by encircle "
+            raise FileFormatError(path, f"not a result file written by encircle run "
                                         f"({type(e).__name__})") from None
 
     @classmethod
