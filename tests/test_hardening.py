@@ -70,6 +70,9 @@ BAD_SIZES = [
     ("huge max_accel", B + "[uav]\nmax_accel = 1e300\n",
      "uav.max_accel = 1e+300 is out of range: must be at most 1e+06 m/s^2 (inf: no limit) in magnitude"),
     ("huge target speed", B + "[target]\nspeed = 1e300\n", "target.speed = 1e+300 is out of range: must be at most 1e+04 m/s in magnitude"),
+    ("unicycle periods", B + "[target]\nreading = \"unicycle\"\nperiod = 1e-6\n",
+     "target.period = 1e-06 is out of range: must be at most 1e+03 periods of the unicycle manoeuvre in t_end "
+     "(t_end / target.period) (it gives 1.5e+08: raise target.period or shorten t_end)"),
     ("huge circle", B + "[target]\nkind = \"circle\"\nradius = 1e300\n",
      "target.radius = 1e+300 is out of range: must be at most 1e+07 m in magnitude"),
     ("target far away", B + "t_end = 20000.0\n[target]\nkind = \"constant_velocity\"\nstart = [0.0, 0.0]\n"

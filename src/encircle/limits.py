@@ -27,6 +27,8 @@ MAX_UAVS             500                     UAVs per scenario (``initial`` rows
 MAX_RUNS             10 000 000              runs of a sweep (grid points x ``random.count``)
 MAX_GRID_POINTS      100 000                 grid points of a sweep (each is validated), and
                                              values of one grid key (``linspace`` num)
+MAX_TARGET_PERIODS   1 000                   periods of the paper manoeuvre's unicycle
+                                             reading in ``t_end`` (its path is integrated)
 POSITION_MAX         1e7 m                   initial x, y; target start, center, waypoints,
                                              recorded positions; formation offsets
 DISTANCE_MAX         1e7 m                   ``formation.delta``, ``graph.R``,
@@ -66,7 +68,7 @@ from .errors import ValidationError
 
 __all__ = [
     "MAX_T_END", "MAX_OUTPUT_SAMPLES", "MAX_OUTPUT_BYTES", "MAX_TABLE_ROWS", "MAX_STEPS",
-    "MAX_UAVS", "MAX_RUNS", "MAX_GRID_POINTS", "POSITION_MAX", "DISTANCE_MAX",
+    "MAX_UAVS", "MAX_RUNS", "MAX_GRID_POINTS", "MAX_TARGET_PERIODS", "POSITION_MAX", "DISTANCE_MAX",
     "TARGET_EXTENT_MAX", "SPEED_MAX", "ACCEL_MAX", "TURN_RATE_MAX", "ANGLE_MAX", "GAIN_MIN",
     "GAIN_MAX", "TAU_MAX", "SIGMA_MAX", "NOISE_POSITION_MAX", "NOISE_HEADING_MAX", "TOL_MIN",
     "ATOL_MAX", "check_count", "check_run", "check_batch_bytes",
@@ -80,6 +82,7 @@ MAX_STEPS = 10_000_000
 MAX_UAVS = 500
 MAX_RUNS = 10_000_000
 MAX_GRID_POINTS = 100_000
+MAX_TARGET_PERIODS = 1_000
 POSITION_MAX = 1e7
 DISTANCE_MAX = 1e7
 TARGET_EXTENT_MAX = 1e8
@@ -210,6 +213,10 @@ def _check_target(tgt, t_end: float) -> None:
     from . import targets as T
 
     if isinstance(tgt, T.PaperManeuver):
+        if tgt.reading == "unicycle":  # its position is integrated numerically, period by period
+            check_count("target.period", tgt.period, t_end / tgt.period, MAX_TARGET_PERIODS,
+                        "periods of the unicycle manoeuvre in t_end (t_end / target.period)",
+                        "raise target.period or shorten t_end")
         _bound("target.speed", tgt.speed, hi=SPEED_MAX, what=" m/s")
         _bound("target.amplitude", tgt.amplitude, hi=ACCEL_MAX, what=" m/s^2")
         _bound("target.heading", tgt.heading, hi=ANGLE_MAX, what=" rad")
