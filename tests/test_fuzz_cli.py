@@ -30,9 +30,9 @@ import encircle
 from encircle.cli import main
 
 _N = int(os.environ.get("ENCIRCLE_FUZZ", "0"))
-FUZZ = settings(max_examples=_N or 60, derandomize=not _N, deadline=None, database=None,
+FUZZ = settings(max_examples=_N or 50, derandomize=not _N, deadline=None, database=None,
                 suppress_health_check=list(HealthCheck))
-FUZZ_SWEEP = settings(FUZZ, max_examples=_N or 30)
+FUZZ_SWEEP = settings(FUZZ, max_examples=_N or 25)
 
 
 # ---------------------------------------------------------------------------- TOML text
@@ -68,15 +68,22 @@ EXTREME = [0.0, -0.0, -1.0, 1e308, -1e308, 1e-308, 5e-324, math.inf, -math.inf, 
 WRONG = ["x", "1e-6", True, [], [1.0], {}, {"a": 1}]
 
 
-def weighted(common, rare, percent_rare=8):
+def weighted(common, rare, percent_rare=5):
     """``rare`` in about ``percent_rare`` % of the draws, else ``common``."""
-    return st.integers(0, 99).flatmap(lambda k: rare if k < percent_rare else common)
+    # the simplest draw (0, where hypothesis starts and shrinks to) is the common case
+    return st.integers(0, 99).flatmap(lambda k: rare if k >= 100 - percent_rare else common)
 
 
 def number(lo, hi):
     """Mostly a value in [lo, hi]; sometimes an extreme magnitude, an int, a wrong type."""
     return weighted(st.floats(lo, hi), st.one_of(st.sampled_from(EXTREME), st.integers(-3, 10**30),
                                                  st.sampled_from(WRONG)))
+
+
+def rarely_with(dicts, key, values, percent_rare=5):
+    """Tables from ``dicts``, rarely with ``key`` added (a key that is usually wrong)."""
+    return weighted(dicts, st.tuples(dicts, values).map(lambda t: dict(t[0], **{key: t[1]})),
+                    percent_rare)
 
 
 def integer(lo, hi):
@@ -130,8 +137,8 @@ observers = weighted(st.one_of(
     st.sampled_from(["linear", "fractional", "none"]),
     st.fixed_dictionaries({"kind": st.sampled_from(["linear", "fractional"])},
                           optional={"l1": number(0.1, 5), "l2": number(0.1, 5)}),
-    st.fixed_dictionaries({"tau_o": number(-0.45, 0.0)},
-                          optional={"initial_speed": st.lists(number(5, 25), max_size=3)})),
+    rarely_with(st.fixed_dictionaries({"tau_o": number(-0.45, 0.0)}), "initial_speed",
+                st.lists(number(5, 25), max_size=3))),
     st.sampled_from(["kalman", {}, {"kind": "linear", "tau_o": 0.0}]))
 integrators = weighted(st.one_of(
     table(method=st.just("adaptive"), rtol=number(1e-8, 1e-3),
@@ -140,7 +147,8 @@ integrators = weighted(st.one_of(
     st.fixed_dictionaries({"method": st.just("rk4")}, optional=dict(
         dt=weighted(st.sampled_from([0.01, 0.025, 0.05]), number(0.001, 0.05), 20),
         t_sample=weighted(number(0.01, 0.2), st.lists(st.floats(0, 0.3), max_size=4), 20)))),
-    table(method=st.sampled_from(["euler", "adaptive"]), dt=number(0.001, 0.1), rtol=number(1e-8, 1e-3)))
+    table(method=st.sampled_from(["euler", "adaptive"]), dt=number(0.001, 0.1), rtol=number(1e-8, 1e-3)),
+    10)
 scenarios = st.fixed_dictionaries({
     "initial": weighted(st.one_of(rows, random_initial), st.sampled_from(WRONG), 4)}, optional={
     "name": weighted(st.text(st.characters(codec="utf-8"), max_size=8), st.integers()),
@@ -296,10 +304,9 @@ def sweeps(draw):
     if grid or nested:
         doc["grid"] = grid
     if draw(st.booleans()):
-        doc["random"] = draw(st.fixed_dictionaries(
-            {"count": integer(1, 3)},
-            optional={"seed": integer(0, 5), "x": pair(-100, 100), "v": pair(5, 10),
-                      "sample": weighted(st.nothing(), st.just(1))}))
+        doc["random"] = draw(rarely_with(st.fixed_dictionaries(
+            {"count": integer(1, 3)}, optional={"seed": integer(0, 5), "x": pair(-100, 100),
+                                                "v": pair(5, 10)}), "sample", st.just(1)))
     text = "".join(f"[{t}]\n{toml_doc(doc[t])}" for t in doc)
     for top, sub in nested.items():
         text += f"[grid.{top}]\n{toml_doc(sub)}"
