@@ -120,13 +120,16 @@ def check_count(field: str, value, size: float, limit: float, what: str, change:
 
 def _bound(field, value, lo=None, hi=None, what=""):
     """``value`` (a number or array) within ``[lo, hi]`` in absolute value terms below."""
-    a = np.abs(np.asarray(value, dtype=float))
-    if a.size == 0:
-        return
-    worst = float(a.max())
+    if isinstance(value, (int, float)):
+        worst = least = abs(value)
+    else:
+        a = np.abs(np.asarray(value, dtype=float))
+        if a.size == 0:
+            return
+        worst, least = float(a.max()), float(a.min())
     if hi is not None and not worst <= hi:
         raise ValidationError(field, value, f"at most {_fmt(hi)}{what} in magnitude")
-    if lo is not None and not float(a.min()) >= lo:
+    if lo is not None and not least >= lo:
         raise ValidationError(field, value, f"at least {_fmt(lo)}{what}")
 
 

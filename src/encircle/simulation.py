@@ -227,18 +227,21 @@ def _check_outputs(y, u, lam, ts, v_max):
     UAV moved farther than ``v_max`` allows (``eqn:model``: ``|p'| = v <= v_max``), beyond a
     small slack (None: none).
     """
-    finite = (np.isfinite(y).all(axis=(1, 2)) & np.isfinite(u).all(axis=(1, 2))
-              & np.isfinite(lam))
-    if not finite.all():
+    if not (np.isfinite(y).all() and np.isfinite(u).all() and np.isfinite(lam).all()):
+        finite = (np.isfinite(y).all(axis=(1, 2)) & np.isfinite(u).all(axis=(1, 2))
+                  & np.isfinite(lam))
         return float(ts[int(np.argmin(finite))]), None
     if ts.shape[0] < 2:
         return None, None
-    p = y[:, :, :2]
+    x, yy = y[:, :, 0], y[:, :, 1]
     with np.errstate(over="ignore", invalid="ignore"):  # huge finite positions: inf steps
-        step = np.hypot(*np.moveaxis(np.diff(p, axis=0), -1, 0))  # (T-1, n)
-        scale = 1.0 + np.abs(p).max()
+        dx, dy = np.diff(x, axis=0), np.diff(yy, axis=0)
+        step2 = dx * dx + dy * dy  # (T-1, n), squared distance between samples
+        scale = 1.0 + max(np.abs(x).max(), np.abs(yy).max())
         allowed = v_max * np.diff(ts) * (1.0 + _MOTION_RTOL) + _MOTION_ATOL * scale
-        bad = np.flatnonzero(~(step <= allowed[:, None]).all(axis=1))
-    return None, (float(ts[bad[0]]) if bad.size else None)
+        ok = step2 <= (allowed * allowed)[:, None]
+        if ok.all():
+            return None, None
+    return None, float(ts[int(np.argmin(ok.all(axis=1)))])
 
 
