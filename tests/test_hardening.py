@@ -105,7 +105,7 @@ def test_sizes_and_magnitudes_are_validation_errors(tmp_path, capsys, what, text
 
 BAD_SWEEPS = [
     ("random.count 1e9", "[random]\ncount = 1000000000\n",
-     "random.count = 1000000000 is out of range: must be an integer >= 1 and <= 10000000 (runs of one sweep)"),
+     "random.count = 1000000000 is out of range: must be an integer >= 1 and <= 1000000 (runs of one sweep)"),
     ("linspace 1e9", '[grid]\n"graph.R" = {linspace = [100.0, 300.0, 1000000000]}\n',
      'grid."graph.R".linspace = [100.0, 300.0, 1000000000] has too many points: num must be <= 100000'),
     ("grid points", "[grid]\n" + "".join(f'"{k}" = {{linspace = [1.0, 2.0, 400]}}\n'
@@ -113,7 +113,7 @@ BAD_SWEEPS = [
      "grid has 160000 points (the product of the value counts): at most 100000; use fewer values per key, "
      "or several sweeps"),
     ("runs", '[grid]\n"controller.k1" = {linspace = [1.0, 2.0, 1000]}\n[random]\ncount = 100000\n',
-     "random.count = 100000 gives 1000 x 100000 = 100000000 runs: at most 10000000 per sweep; lower "
+     "random.count = 100000 gives 1000 x 100000 = 100000000 runs: at most 1000000 per sweep; lower "
      "random.count or use fewer grid values"),
     ("duplicate key, two spellings", '[grid]\ncontroller.tau = [0.1]\n"controller.tau" = [0.2]\n',
      'grid."controller.tau" repeats grid.controller.tau (one key written twice): give each grid key once'),

@@ -24,7 +24,7 @@ MAX_TABLE_ROWS       5 000 000               target table ``t_end / h`` (h = 0.0
 MAX_STEPS            10 000 000              rk4 steps ``t_end / dt``; adaptive ``max_steps``;
                                              control samples ``t_end / sample_period``
 MAX_UAVS             500                     UAVs per scenario (``initial`` rows, ``n``)
-MAX_RUNS             10 000 000              runs of a sweep (grid points x ``random.count``)
+MAX_RUNS             1 000 000               runs of a sweep (grid points x ``random.count``)
 MAX_GRID_POINTS      100 000                 grid points of a sweep (each is validated), and
                                              values of one grid key (``linspace`` num)
 MAX_TARGET_PERIODS   1 000                   periods of the paper manoeuvre's unicycle
@@ -80,7 +80,7 @@ MAX_OUTPUT_BYTES = 512 * 2**20
 MAX_TABLE_ROWS = 5_000_000
 MAX_STEPS = 10_000_000
 MAX_UAVS = 500
-MAX_RUNS = 10_000_000
+MAX_RUNS = 1_000_000
 MAX_GRID_POINTS = 100_000
 MAX_TARGET_PERIODS = 1_000
 POSITION_MAX = 1e7
