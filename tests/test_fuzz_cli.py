@@ -225,6 +225,7 @@ def strict_json(text):
 
 
 COUNTS = {"scenario": [0, 0, 0], "sweep": [0, 0, 0]}  # examples, valid, simulated
+FAILED_AFTER_VALID: list[str] = []  # sweeps that validated but did not run (should be none)
 
 
 @FUZZ
@@ -331,6 +332,8 @@ def test_fuzz_sweep_files(tmp_path_factory, text):
         return
     code, out, err = cli("sweep", f, "-o", d / "o", "-q", "-j", "1", "--set", "scenario.t_end=0.2")
     check_failure_or_warnings(code, out, err)
+    if code == 2:
+        FAILED_AFTER_VALID.append(err.strip())
     if code == 0:
         COUNTS["sweep"][2] += 1
         t = pd.read_parquet(d / "o" / "summary.parquet")
@@ -343,4 +346,6 @@ def test_fuzz_counts_are_reported(capsys):
     with capsys.disabled():
         for k, (n, ok, sim) in COUNTS.items():
             print(f"\nfuzz {k} files: {n} examples, {ok} valid, {sim} simulated")
+        for line in FAILED_AFTER_VALID[:5]:
+            print("valid sweep failed to run:", line)
     assert COUNTS["scenario"][0] == 0 or COUNTS["scenario"][0] >= 10
