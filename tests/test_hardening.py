@@ -388,10 +388,28 @@ def test_damaged_chunk_is_recomputed_with_a_warning(stored, capsys, damage):
     again, seen, err = _rerun(sw, out, capsys)
     assert seen == [6]  # only the damaged chunk's 2 runs
     assert err == (f"encircle: warning: {f}: damaged (its checksum differs from manifest.json): "
-                   "recomputing its runs\n")
+                   f"recomputing the runs of {f.name}\n")
     pd.testing.assert_frame_equal(again, table)
     _, seen, err = _rerun(sw, out, capsys)
     assert seen == [] and err == ""
+
+
+def test_damaged_result_file_is_recomputed_with_a_warning(tmp_path, capsys):
+    sw = load_sweep(_sweep(tmp_path).file, save_results=True)
+    out = tmp_path / "store"
+    table = run_sweep(sw, out, workers=1, progress=False)
+    f = out / "results" / "run-0000003.nc"
+    b = bytearray(f.read_bytes())
+    b[len(b) // 2] ^= 0x40
+    f.write_bytes(bytes(b))
+    capsys.readouterr()
+    again, seen, err = _rerun(sw, out, capsys)
+    assert seen == [6]  # the chunk holding run 3 (runs 2 and 3) again
+    assert err == (f"encircle: warning: {f}: damaged (its checksum differs from manifest.json): "
+                   "recomputing the runs of chunk-0000002-0000003.parquet\n")
+    pd.testing.assert_frame_equal(again, table)
+    r = encircle.Result.load(f)
+    assert r.metrics()["final_error"] == table.loc[3, "final_error"]
 
 
 def test_missing_manifest_never_adopts_chunks(stored, tmp_path, capsys):

@@ -69,9 +69,9 @@ on POSIX), and a chunk file is written only after its runs' result files, so a c
 uninterrupted run's. The manifest's hash covers the whole resolved definition (base
 scenario, overrides, grid, random spec, inlined recorded tracks, encircle's version): a
 store written by a different definition is refused, never mixed (``--overwrite`` discards
-it). A chunk is entered in the manifest with its checksum before it is moved into place,
-and checked on every resume: a damaged chunk is deleted and recomputed, with a one-line
-warning naming it; chunk files the manifest does not vouch for (a removed manifest, files
+it). A chunk is entered in the manifest with its checksum (and those of its runs' result
+files) before it is moved into place, and checked on every resume: a damaged chunk or
+result file is deleted and its chunk recomputed, with a one-line warning naming it; chunk files the manifest does not vouch for (a removed manifest, files
 copied in from elsewhere) are never adopted: the store is refused (``--overwrite`` discards
 it). A lock file keeps two processes from writing one store.
 
@@ -770,9 +770,16 @@ class _Store:
                     runs = pq.read_table(f, columns=["run"]).column("run").to_pylist()
                 except Exception:  # noqa: BLE001 - cannot happen for a file we wrote
                     runs = None
-            if runs is None:
-                _warn(f"{f}: damaged (its checksum differs from {self.manifest_path.name}): "
-                      "recomputing its runs")
+            bad = f if runs is None else None
+            if bad is None and self.sweep.save_results:
+                for rname, sha in entries[name].get("results", {}).items():
+                    rp = self.results / rname
+                    if rp.exists() and _sha256(rp) != sha:
+                        bad = rp
+                        break
+            if bad is not None:
+                _warn(f"{bad}: damaged (its checksum differs from {self.manifest_path.name}): "
+                      f"recomputing the runs of {name}")
                 f.unlink(missing_ok=True)
                 del entries[name]
                 changed = True
@@ -789,9 +796,12 @@ class _Store:
         import pyarrow.parquet as pq
 
         runs = out["run"]
+        sums = {}
         if out.get("results") is not None:
             for r, res in zip(runs, out["results"]):
-                _atomic_write(self.result_path(int(r)), res.save)
+                path = self.result_path(int(r))
+                _atomic_write(path, res.save)
+                sums[path.name] = _sha256(path)
         table = pa.table({k: v for k, v in out.items() if k != "results"})
         name = f"chunk-{int(runs[0]):07d}-{int(runs[-1]):07d}.parquet"
         final = self.chunks / name
@@ -800,7 +810,10 @@ class _Store:
             pq.write_table(table, tmp)
             with open(tmp, "rb") as f:
                 os.fsync(f.fileno())
-            self.manifest["chunks"][name] = {"sha256": _sha256(tmp), "runs": len(runs)}
+            entry = {"sha256": _sha256(tmp), "runs": len(runs)}
+            if sums:
+                entry["results"] = sums  # the chunk's result files, vouched for with it
+            self.manifest["chunks"][name] = entry
             self._save_manifest()  # vouch first, then move into place
             os.replace(tmp, final)
         finally:
