@@ -83,7 +83,7 @@ class Param:
             if not isinstance(value, str):
                 raise ValidationError(key, value, "a string")
             return value
-        if isinstance(value, (str, bytes)):
+        if isinstance(value, (str, bytes, bool)):
             raise ValidationError(key, value, self.allowed())
         if self.kind == "int":
             return check_int(key, value, ge=self.ge, le=self.le)
@@ -91,7 +91,11 @@ class Param:
             one = dataclasses.replace(self, length=None)
             if np.ndim(value) != 1 or len(value) != self.length:
                 raise ValidationError(key, value, self.allowed())
-            return tuple(one.check(f"{key}[{i}]", v) for i, v in enumerate(value))
+            try:
+                return tuple(one.check(key, v) for v in value)
+            except ValidationError:
+                shown = [float(v) if isinstance(v, (int, float, np.floating)) else v for v in value]
+                raise ValidationError(key, shown, f"{one.allowed()} (each of the {self.length})") from None
         if self.inf_ok:
             try:
                 x = float(value)

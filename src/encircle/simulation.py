@@ -7,6 +7,7 @@ a time, bit for bit.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Sequence
 
@@ -16,6 +17,7 @@ from .engine import fingerprint
 from .engine import layout as L
 from .engine.methods import make_method
 from .errors import ValidationError, check_array, check_real
+from .limits import MAX_OUTPUT_SAMPLES, check_batch_bytes, check_count, check_run
 from .result import Result
 from .scenario import Scenario
 from .schema import pack_engine_params
@@ -33,12 +35,16 @@ def sample_times(t_end: float, t_sample=None) -> np.ndarray:
         t_sample = 0.1
     if np.ndim(t_sample) == 0:
         h = check_real("t_sample", t_sample, gt=0)
+        check_count("t_sample", h, t_end / h + 1, MAX_OUTPUT_SAMPLES,
+                    "output times (t_end / t_sample + 1)", "raise t_sample or shorten t_end")
         k = int(math.floor(t_end / h + 1e-9))
         ts = np.arange(k + 1) * h
         if t_end - ts[-1] > 1e-9 * max(1.0, t_end):
             ts = np.append(ts, t_end)
         return ts
     ts = check_array("t_sample", t_sample, (None,))
+    check_count("t_sample", f"{ts.size} times", ts.size, MAX_OUTPUT_SAMPLES, "output times",
+                "fewer times")
     if ts.size == 0 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
         raise ValidationError("t_sample", ts, f"increasing times within [0, t_end = {t_end:g}]")
     return ts
@@ -88,8 +94,10 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
     ts = sample_times(t_end, t_sample)
     if observer is not None:
         scenarios = [s.replace(observer=observer) for s in scenarios]
+    checked: set = set()
     for s in scenarios:
         meth.check_sample_period(s.controller.sample_period)
+        check_run(s, t_end, meth, ts, checked)
     results: list[Result | None] = [None] * len(scenarios)
     by_n: dict[tuple, list[int]] = {}  # one compiled pass per (n, law)
     for k, s in enumerate(scenarios):
@@ -151,6 +159,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     lp = np.stack([s.controller.pack() for s in group])
     off = np.stack([s.formation.offsets for s in group])
     T = ts.shape[0]
+    check_batch_bytes(R, T, n)
     out_y = np.zeros((R, T, n, L.NSTATE))
     out_u = np.zeros((R, T, n, 2))
     out_lam = np.zeros((R, T))
@@ -159,20 +168,73 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
     model = (par, lp, off, ttab, tidx, noise, nidx)
     out = (out_y, out_u, out_lam, events, n_events, stats)
-    meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end, ts, out)
+    failed = None
+    try:
+        meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end,
+                 ts, out)
+    except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
+        if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
+            return [res for s in group for res in _run_group([s], n, t_end, meth, ts, parallel)]
+        failed = type(e).__name__
+        for a in (out_y, out_u, out_lam):
+            a[:] = np.nan
+        n_events[:] = 0
     settings = dict(meth.settings(), engine=fingerprint())
     out = []
     for r, s in enumerate(group):
         info = dict(settings)
+        diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, s.uav.v_max)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
-                    limited=bool(stats[r, L.ST_LIMITED]))
+                    limited=bool(stats[r, L.ST_LIMITED]) or jump is not None,
+                    diverged=diverged_at is not None)
+        if diverged_at is not None:
+            info["diverged_at"] = diverged_at
+        if failed is not None:
+            info["engine_error"] = failed
+        if jump is not None:
+            info["impossible_motion_at"] = jump
         ne = int(min(n_events[r], L.MAX_EVENTS))
+        ev = events[r, :ne]
+        ev = ev[ev[:, 0] <= t_end * (1 + 1e-12)]  # none after the horizon
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
-        out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], events[r, :ne], info))
+        with np.errstate(all="ignore") if diverged_at is not None else contextlib.nullcontext():
+            # a diverged run's outputs hold NaN/inf: derived arrays are NaN too, silently
+            out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
     return out
 
 
+#: slack of the speed-bound check on the sampled motion: a UAV may cover up to 10 % more
+#: than ``v_max * dt`` between samples (integrators overshoot the bound inside a step: at
+#: the paper's settings the excess is below 0.1 %, with rk4 at dt = 0.05 s about 2-7 %),
+#: plus an absolute slack relative to the position scale (rounding)
+_MOTION_RTOL, _MOTION_ATOL = 0.1, 1e-6
+
+
+def _check_outputs(y, u, lam, ts, v_max):
+    """Honesty checks of one run's sampled outputs, after the compiled loop.
+
+    Returns ``(diverged_at, jump_at)``: the first output time with a non-finite state,
+    input or ``lambda_2`` (None: all finite), and the first output interval over which a
+    UAV moved farther than ``v_max`` allows (``eqn:model``: ``|p'| = v <= v_max``), beyond a
+    small slack (None: none).
+    """
+    if not (np.isfinite(y).all() and np.isfinite(u).all() and np.isfinite(lam).all()):
+        finite = (np.isfinite(y).all(axis=(1, 2)) & np.isfinite(u).all(axis=(1, 2))
+                  & np.isfinite(lam))
+        return float(ts[int(np.argmin(finite))]), None
+    if ts.shape[0] < 2:
+        return None, None
+    x, yy = y[:, :, 0], y[:, :, 1]
+    with np.errstate(over="ignore", invalid="ignore"):  # huge finite positions: inf steps
+        dx, dy = np.diff(x, axis=0), np.diff(yy, axis=0)
+        step2 = dx * dx + dy * dy  # (T-1, n), squared distance between samples
+        scale = 1.0 + max(np.abs(x).max(), np.abs(yy).max())
+        allowed = v_max * np.diff(ts) * (1.0 + _MOTION_RTOL) + _MOTION_ATOL * scale
+        ok = step2 <= (allowed * allowed)[:, None]
+        if ok.all():
+            return None, None
+    return None, float(ts[int(np.argmin(ok.all(axis=1)))])
 
 
 def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
@@ -207,3 +269,4 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
     dy = np.zeros_like(y)
     closed_loop(t, y, model, work, type(scenario.controller).pair, dy)
     return dy, work[0].copy()
+

@@ -52,11 +52,14 @@ meets the same initial states), and independent of chunking, scheduling and resu
 
 Store (``--out DIR``)
 ---------------------
-``manifest.json`` (the sweep's resolved definition and its hash), ``chunks/*.parquet`` (one
-small file per finished chunk: run ids, metrics and integrator counts), ``results/run-*.nc``
-(if ``save_results``), and at the end ``summary.parquet`` and ``summary.csv``: one row per run
-with its id, grid point, sample, seed, parameters, every metric (see
-:data:`encircle.metrics.METRIC_DOCS`) and the integrator's step counts, in run order.
+``manifest.json`` (the sweep's resolved definition, its hash, and the SHA-256 of every
+finished chunk), ``chunks/*.parquet`` (one small file per finished chunk: run ids, metrics
+and integrator counts), ``results/run-*.nc`` (if ``save_results``), and at the end
+``summary.parquet`` and ``summary.csv``: one row per run with its id, grid point, sample,
+seed, parameters, every metric (see :data:`encircle.metrics.METRIC_DOCS`) and the
+integrator's counts, in run order: ``steps``, ``rejected``, ``rhs_evaluations``, ``limited``
+(the step limit was reached, or the sampled motion was faster than ``uav.v_max`` allows)
+and ``diverged`` (a state became non-finite: every metric of the run is NaN).
 
 Every file is written to a temporary name and moved into place with ``os.replace`` (atomic
 on POSIX), and a chunk file is written only after its runs' result files, so a crash or
@@ -66,6 +69,10 @@ on POSIX), and a chunk file is written only after its runs' result files, so a c
 uninterrupted run's. The manifest's hash covers the whole resolved definition (base
 scenario, overrides, grid, random spec, inlined recorded tracks, encircle's version): a
 store written by a different definition is refused, never mixed (``--overwrite`` discards
+it). A chunk is entered in the manifest with its checksum (and those of its runs' result
+files) before it is moved into place, and checked on every resume: a damaged chunk or
+result file is deleted and its chunk recomputed, with a one-line warning naming it; chunk files the manifest does not vouch for (a removed manifest, files
+copied in from elsewhere) are never adopted: the store is refused (``--overwrite`` discards
 it). A lock file keeps two processes from writing one store.
 
 Execution
@@ -110,6 +117,7 @@ from . import __version__
 from .engine import fingerprint
 from .progress import Progress
 from .schema import sweep_keys
+from .limits import MAX_GRID_POINTS, MAX_RUNS
 from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
@@ -119,10 +127,10 @@ __all__ = ["Sweep", "SweepError", "load_sweep", "run_sweep", "compute_chunk", "S
            "FORMAT"]
 
 #: store format version (part of the definition hash)
-FORMAT = 1
+FORMAT = 2
 
 #: integrator counts kept per run, after the metrics
-STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited")
+STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited", "diverged")
 
 _SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_threshold")
 _GRID_SECOND = {
@@ -163,7 +171,9 @@ def _point_dict(base: dict, grid, values) -> dict:
         path = _grid_path(key)
         if path[0] in ("target", "observer") and len(path) == 1 and isinstance(v, dict) \
                 and isinstance(d.get(path[0]), dict):
-            d[path[0]] = deep_merge(d[path[0]], v)
+            # a table of the base's kind merges into it; another kind replaces it (its keys,
+            # e.g. a paper target's reading, mean nothing to a circle)
+            d = deep_merge(d, {path[0]: v})
         else:
             _set_path(d, path, json.loads(json.dumps(v)))
     return d
@@ -340,7 +350,9 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     """Read and validate a sweep file (every grid point is built, so every value is checked).
 
     ``overrides`` are ``KEY=VALUE`` strings applied to the file (``--set``); ``chunk_size``
-    and ``save_results`` override the ``[sweep]`` table.
+    and ``save_results`` override the ``[sweep]`` table. Every section is checked even
+    after one fails; the :class:`~encircle.config.ConfigError` raised is the first problem
+    and its ``errors`` lists them all.
     """
     path = Path(path)
     file = str(path)
@@ -350,89 +362,56 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     if not is_sweep_data(data):
         raise ConfigError(file, "is a scenario file, not a sweep (a sweep has a [sweep], [grid] "
                           "or [random] table): use encircle run")
+    errors: list[ConfigError] = []
+
+    def part(fn, *args):
+        try:
+            return fn(*args)
+        except ConfigError as e:
+            errors.extend(e.errors)
+            return _BAD
+
     for k in data:
         if k not in ("sweep", "scenario", "grid", "random"):
             hint = " (scenario keys go under [scenario])" if k in SCENARIO_KEYS else ""
-            ctx.fail(k, f"unknown key {k}: allowed here: grid, random, scenario, sweep{hint}")
-    sw = data.get("sweep", {})
-    _keys(ctx, sw, _SWEEP_KEYS, "sweep")
-    name = _str(ctx, "sweep.name", sw.get("name", path.stem))
-    cs = chunk_size if chunk_size is not None else _int(ctx, "sweep.chunk_size", sw.get("chunk_size", 50))
-    if isinstance(cs, bool) or not isinstance(cs, int) or cs < 1:
-        ctx.range_error("sweep.chunk_size", cs, "an integer >= 1")
-    save = save_results if save_results is not None else sw.get("save_results", False)
-    if not isinstance(save, bool):
-        ctx.type_error("sweep.save_results", save, "true or false")
-    thr = _num(ctx, "sweep.convergence_threshold", sw.get("convergence_threshold", 1.0))
-    if not (thr > 0 and math.isfinite(thr)):
-        ctx.range_error("sweep.convergence_threshold", thr, "a finite number > 0")
-
-    # the base scenario: a file (validated on its own, errors name it), then [scenario] on top
-    base: dict = {}
-    if "base" in sw:
-        bname = _str(ctx, "sweep.base", sw["base"])
-        bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
-        if not bpath.is_file():
-            ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
-        bdata = read_toml(bpath)
-        if is_sweep_data(bdata):
-            ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
-        scenario_from_dict(bdata, file=str(bpath), base_dir=bpath.parent)
-        base = resolve_scenario_dict(bdata, str(bpath), bpath.parent)
-    over = data.get("scenario", {})
-    if not isinstance(over, dict):
-        ctx.type_error("scenario", over, "a table")
-    over = resolve_scenario_dict(over, file, path.parent, prefix="scenario.")
-    merged = deep_merge(base, over)
-    merged.setdefault("name", name)
-
-    count = 1
-    rnd = data.get("random")
-    if rnd is not None:
-        if not isinstance(rnd, dict):
-            ctx.type_error("random", rnd, "a table")
-        _keys(ctx, rnd, ("count",) + tuple(k for k in _INITIAL_KEYS if k != "sample"), "random")
-        if "count" not in rnd:
-            ctx.fail("random.count", "random.count is missing: how many random draws per grid point")
-        count = _int(ctx, "random.count", rnd["count"])
-        if count < 1:
-            ctx.range_error("random.count", count, "an integer >= 1")
-        init = {k: v for k, v in rnd.items() if k != "count"}
-        if "n" not in init:
-            old = merged.get("initial")
-            if isinstance(old, list):
-                init["n"] = len(old)
-            elif isinstance(old, dict) and "n" in old:
-                init["n"] = old["n"]
-            else:
-                ctx.fail("random.n", "random.n is missing (the base scenario gives no number of UAVs)")
-        merged["initial"] = init
-    # the whole base must build (errors name this file and the [scenario]/[random] keys)
-    if "initial" not in merged:
-        ctx.fail("scenario.initial", "scenario.initial is missing: give sweep.base, "
-                 "[scenario] initial states, or a [random] table")
-    _build(ctx, merged, "scenario.", rnd is not None)
+            part(ctx.fail, k, f"unknown key {k}: allowed here: grid, random, scenario, sweep{hint}")
+    head = part(_sweep_table, ctx, data.get("sweep", {}), path, chunk_size, save_results)
+    name = head[0] if head is not _BAD else path.stem
+    base = part(_base, ctx, data.get("sweep", {}), path) if isinstance(data.get("sweep", {}), dict) \
+        else _BAD
+    merged, rnd, count = _BAD, data.get("random"), 1
+    if base is not _BAD:
+        merged = part(_merged, ctx, data, base, path, name)
+    if merged is not _BAD:
+        rc = part(_random, ctx, rnd, merged)
+        if rc is not _BAD:
+            count = rc
+            part(_build, ctx, merged, "scenario.", rnd is not None)
+        else:
+            merged = _BAD
+    if errors:  # the base must build before grid values can be checked on it
+        merged = _BAD
 
     grid_t = data.get("grid", {})
-    if not isinstance(grid_t, dict):
-        ctx.type_error("grid", grid_t, "a table of key = [values]")
     grid = []
-    for key, vals in _flatten_grid(grid_t):
+    if not isinstance(grid_t, dict):
+        part(ctx.type_error, "grid", grid_t, "a table of key = [values]")
+        grid_t = {}
+    seen: dict[tuple, str] = {}
+    n_points = 1
+    for key, vals, spelled in _flatten_grid(grid_t):
         gkey = f'grid."{key}"' if "." in key else f"grid.{key}"
-        _check_grid_key(ctx, gkey, key, merged)
-        if isinstance(vals, dict) and set(vals) == {"linspace"}:
-            vals = _linspace(ctx, gkey, vals["linspace"])
-        if not isinstance(vals, list):
-            ctx.type_error(gkey, vals, "a list of values (or {linspace = [start, stop, num]})")
-        if len(vals) == 0:
-            ctx.fail(gkey, f"{gkey} = [] has no values: a grid key needs at least one")
-        for i, v in enumerate(vals):
-            try:
-                scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=file, base_dir=".")
-            except ConfigError as e:
-                msg = _as_written(e, "", rnd is not None)
-                raise ConfigError(file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
-        grid.append([key, vals])
+        g = part(_grid_values, ctx, gkey, key, vals, merged, seen, rnd is not None, spelled)
+        if g is not _BAD:
+            grid.append([key, g])
+            n_points *= len(g)
+    if not errors:
+        part(_check_sizes, ctx, n_points, count)
+    if errors:
+        first = errors[0]
+        first.errors = errors
+        raise first
+    cs, save, thr = head[1:]
 
     definition = {"format": FORMAT, "encircle": __version__, "engine": fingerprint(),
                   "name": name, "scenario": merged,
@@ -450,15 +429,137 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     return sweep
 
 
-def _flatten_grid(table: dict, prefix: str = ""):
+#: a section that failed validation
+_BAD = object()
+
+
+def _sweep_table(ctx, sw, path, chunk_size, save_results):
+    """The [sweep] table -> (name, chunk_size, save_results, convergence_threshold)."""
+    _keys(ctx, sw, _SWEEP_KEYS, "sweep")
+    name = _str(ctx, "sweep.name", sw.get("name", path.stem))
+    cs = chunk_size if chunk_size is not None else _int(ctx, "sweep.chunk_size", sw.get("chunk_size", 50))
+    if isinstance(cs, bool) or not isinstance(cs, int) or cs < 1:
+        ctx.range_error("sweep.chunk_size", cs, "an integer >= 1")
+    if cs > MAX_RUNS:
+        ctx.range_error("sweep.chunk_size", cs, f"an integer >= 1 and <= {MAX_RUNS}")
+    save = save_results if save_results is not None else sw.get("save_results", False)
+    if not isinstance(save, bool):
+        ctx.type_error("sweep.save_results", save, "true or false")
+    thr = _num(ctx, "sweep.convergence_threshold", sw.get("convergence_threshold", 1.0))
+    if not (thr > 0 and math.isfinite(thr)):
+        ctx.range_error("sweep.convergence_threshold", thr, "a finite number > 0")
+    return name, cs, save, thr
+
+
+def _base(ctx, sw, path):
+    """The base scenario file, validated on its own (its errors name it), as a dict."""
+    if "base" not in sw:
+        return {}
+    bname = _str(ctx, "sweep.base", sw["base"])
+    bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
+    if not bpath.is_file():
+        ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
+    bdata = read_toml(bpath)
+    if is_sweep_data(bdata):
+        ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
+    scenario_from_dict(bdata, file=str(bpath), base_dir=bpath.parent)
+    return resolve_scenario_dict(bdata, str(bpath), bpath.parent)
+
+
+def _merged(ctx, data, base, path, name):
+    """[scenario] on top of the base."""
+    over = data.get("scenario", {})
+    if not isinstance(over, dict):
+        ctx.type_error("scenario", over, "a table")
+    over = resolve_scenario_dict(over, ctx.file, path.parent, prefix="scenario.")
+    merged = deep_merge(base, over)
+    merged.setdefault("name", name)
+    return merged
+
+
+def _random(ctx, rnd, merged):
+    """Fold the [random] table into ``merged["initial"]``; returns the draws per point."""
+    count = 1
+    if rnd is not None:
+        if not isinstance(rnd, dict):
+            ctx.type_error("random", rnd, "a table")
+        _keys(ctx, rnd, ("count",) + tuple(k for k in _INITIAL_KEYS if k != "sample"), "random")
+        if "count" not in rnd:
+            ctx.fail("random.count", "random.count is missing: how many random draws per grid point")
+        count = _int(ctx, "random.count", rnd["count"])
+        if count < 1:
+            ctx.range_error("random.count", count, "an integer >= 1")
+        if count > MAX_RUNS:
+            ctx.range_error("random.count", count, f"an integer >= 1 and <= {MAX_RUNS} "
+                                                   "(runs of one sweep)")
+        init = {k: v for k, v in rnd.items() if k != "count"}
+        if "n" not in init:
+            old = merged.get("initial")
+            if isinstance(old, list):
+                init["n"] = len(old)
+            elif isinstance(old, dict) and "n" in old:
+                init["n"] = old["n"]
+            else:
+                ctx.fail("random.n", "random.n is missing (the base scenario gives no number of UAVs)")
+        merged["initial"] = init
+    # the whole base must build (errors name this file and the [scenario]/[random] keys)
+    if "initial" not in merged:
+        ctx.fail("scenario.initial", "scenario.initial is missing: give sweep.base, "
+                 "[scenario] initial states, or a [random] table")
+    return count
+
+
+def _grid_values(ctx, gkey, key, vals, merged, seen, from_random, spelled):
+    """One grid key: its spelling, its values (each checked on the base when it built)."""
+    _check_grid_key(ctx, gkey, key, merged if merged is not _BAD else None)
+    path = _grid_path(key)
+    if path in seen:
+        ctx.fail(gkey, f"{spelled} repeats {seen[path]} (one key written twice): give each grid "
+                       "key once")
+    seen[path] = spelled
+    if isinstance(vals, dict) and set(vals) == {"linspace"}:
+        vals = _linspace(ctx, gkey, vals["linspace"])
+    if not isinstance(vals, list):
+        ctx.type_error(gkey, vals, "a list of values (or {linspace = [start, stop, num]})")
+    if len(vals) == 0:
+        ctx.fail(gkey, f"{gkey} = [] has no values: a grid key needs at least one")
+    if len(vals) > MAX_GRID_POINTS:
+        ctx.fail(gkey, f"{gkey} has {len(vals)} values: at most {MAX_GRID_POINTS} per key")
+    if merged is _BAD:
+        return vals
+    for i, v in enumerate(vals):
+        try:
+            scenario_from_dict(_point_dict(merged, [(key, vals)], (v,)), file=ctx.file, base_dir=".")
+        except ConfigError as e:
+            msg = _as_written(e, "", from_random)
+            raise ConfigError(ctx.file, f"{gkey}[{i}] = {_short(v)}: {msg}", gkey) from None
+    return vals
+
+
+def _check_sizes(ctx, n_points, count):
+    """Grid points and runs against the limits, before anything is built or allocated."""
+    if n_points > MAX_GRID_POINTS:
+        ctx.fail("grid", f"grid has {n_points} points (the product of the value counts): at most "
+                         f"{MAX_GRID_POINTS}; use fewer values per key, or several sweeps")
+    if n_points * count > MAX_RUNS:
+        ctx.fail("random.count", f"random.count = {count} gives {n_points} x {count} = "
+                                 f"{n_points * count} runs: at most {MAX_RUNS} per sweep; lower "
+                                 "random.count or use fewer grid values")
+
+
+def _flatten_grid(table: dict, prefix: str = "", spelled: str = "grid."):
     """``controller.tau = [...]`` written unquoted is a nested TOML table: flatten it back to
     dotted keys, in file order (a grid value is a list, never a table, except linspace)."""
     for k, v in table.items():
         key = prefix + k
         if isinstance(v, dict) and set(v) != {"linspace"}:
-            yield from _flatten_grid(v, key + ".")
+            yield from _flatten_grid(v, key + ".", spelled + _spell(k) + ".")
         else:
-            yield key, v
+            yield key, v, spelled + _spell(k)
+
+
+def _spell(k: str) -> str:
+    return f'"{k}"' if "." in k or not k.replace("_", "").isalnum() else k
 
 
 def _short(v) -> str:
@@ -470,8 +571,12 @@ def _linspace(ctx, key, a):
     if not (isinstance(a, list) and len(a) == 3 and _is_num(a[0]) and _is_num(a[1])
             and isinstance(a[2], int) and not isinstance(a[2], bool)):
         ctx.type_error(key + ".linspace", a, "[start, stop, num] with an integer num")
+    if not (math.isfinite(a[0]) and math.isfinite(a[1])):
+        ctx.range_error(key + ".linspace", a, "[start, stop, num] with finite start and stop")
     if a[2] < 1:
         ctx.fail(key, f"{key}.linspace = {a!r} has no points: num must be >= 1")
+    if a[2] > MAX_GRID_POINTS:
+        ctx.fail(key, f"{key}.linspace = {a!r} has too many points: num must be <= {MAX_GRID_POINTS}")
     return [float(x) for x in np.linspace(a[0], a[1], a[2])]
 
 
@@ -482,7 +587,8 @@ def _check_grid_key(ctx, gkey, key, merged):
             or (len(path) == 2 and path[1] not in _GRID_SECOND[top]):
         ctx.fail(gkey, f"unknown key {gkey}: a grid key is a scenario key path such as "
                        "controller.tau, graph.R, uav.v_max, formation.delta, t_end, n")
-    if top == "initial" and len(path) == 2 and not isinstance(merged.get("initial"), dict):
+    if top == "initial" and len(path) == 2 and merged is not None \
+            and not isinstance(merged.get("initial"), dict):
         ctx.fail(gkey, f"{gkey} needs random initial states (a [random] table, or an [initial] "
                        "table in the base scenario): a list of initial rows has a fixed length")
 
@@ -499,7 +605,9 @@ def _build(ctx, merged, prefix, from_random):
     try:
         scenario_from_dict(merged, file=ctx.file, base_dir=".", prefix=prefix)
     except ConfigError as e:
-        raise ConfigError(ctx.file, _as_written(e, prefix, from_random), e.key) from None
+        errs = [ConfigError(ctx.file, _as_written(x, prefix, from_random), x.key) for x in e.errors]
+        errs[0].errors = errs
+        raise errs[0] from None
 
 
 # ---------------------------------------------------------------------------- execution
@@ -530,7 +638,7 @@ def compute_chunk(definition: dict, runs, parallel: bool = False, keep_results: 
     for m in rows[0]:
         out[m] = np.array([row[m] for row in rows], dtype=np.float64)
     for s in STAT_COLUMNS:
-        dtype = bool if s == "limited" else np.int64
+        dtype = bool if s in ("limited", "diverged") else np.int64
         out[s] = np.array([r.integrator.get(s, 0) for r in results], dtype=dtype)
     out["results"] = [dataclasses.replace(r, scenario=None) for r in results] if keep_results else None
     return out
@@ -553,57 +661,133 @@ def _atomic_write(final: Path, write):
             tmp.unlink()
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _warn(message: str):
+    """One line on stderr (a damaged file being recomputed, and the like)."""
+    print(f"encircle: warning: {' '.join(message.split())}", file=sys.stderr, flush=True)
+
+
 class _Store:
+    """The store's files. ``manifest.json`` vouches for each chunk with its SHA-256: a chunk
+    is written under a temporary name, entered in the manifest, then moved into place, so
+    every chunk file in place is vouched for; one that is not (the manifest was removed, or
+    files were copied in) is never adopted."""
+
     def __init__(self, out: Path, sweep: Sweep):
         self.out, self.sweep = out, sweep
         self.chunks = out / "chunks"
         self.results = out / "results"
+        self.manifest_path = out / "manifest.json"
+        self.manifest: dict = {}
 
     def result_path(self, run: int) -> Path:
         return self.results / f"run-{run:07d}.nc"
 
+    def _chunk_files(self) -> list[Path]:
+        return sorted(self.chunks.glob("chunk-*.parquet")) if self.chunks.is_dir() else []
+
     def open(self, overwrite: bool):
         self.out.mkdir(parents=True, exist_ok=True)
-        man = self.out / "manifest.json"
+        man = self.manifest_path
         if overwrite:
             self.clear()
         elif man.exists():
             try:
-                old = json.loads(man.read_text()).get("hash")
-            except (OSError, ValueError):
-                old = None
-            if old != self.sweep.hash:
+                old = json.loads(man.read_text())
+                if not isinstance(old, dict) or not isinstance(old.get("chunks", {}), dict):
+                    raise ValueError
+            except (OSError, ValueError, UnicodeDecodeError):
+                raise SweepError(f"{man}: not a manifest written by encircle sweep (damaged or "
+                                 "foreign): use another --out, or --overwrite to discard the "
+                                 "store") from None
+            if old.get("hash") != self.sweep.hash:
                 raise SweepError(
                     f"{self.out}: holds results of a different sweep definition (store "
-                    f"{str(old)[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
+                    f"{str(old.get('hash'))[:12]}, {self.sweep.file} gives {self.sweep.hash[:12]}): "
                     "use another --out, or --overwrite to discard them")
+            self.manifest = old
+        else:
+            stray = self._chunk_files() + (sorted(self.results.glob("run-*.nc"))
+                                           if self.results.is_dir() else [])
+            if stray:
+                raise SweepError(
+                    f"{self.out}: holds {len(stray)} chunk or result files (e.g. {stray[0].name}) "
+                    f"but no {man.name} vouches for them: use another --out, or --overwrite to "
+                    "discard them")
         self.chunks.mkdir(exist_ok=True)
         if self.sweep.save_results:
             self.results.mkdir(exist_ok=True)
         for d in (self.out, self.chunks, self.results):
             for t in d.glob(".tmp-*") if d.exists() else ():
                 t.unlink(missing_ok=True)  # leftovers of a killed writer
-        if not man.exists():
-            text = json.dumps({"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
-                               "file": self.sweep.file, "runs": self.sweep.n_runs,
-                               "definition": self.sweep.definition}, indent=1)
-            _atomic_write(man, lambda p: p.write_text(text))
+        if not self.manifest:
+            self.manifest = {"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
+                             "file": self.sweep.file, "runs": self.sweep.n_runs,
+                             "definition": self.sweep.definition, "chunks": {}}
+            self._save_manifest()
+        self.manifest.setdefault("chunks", {})
+
+    def _save_manifest(self):
+        text = json.dumps(self.manifest, indent=1)
+        _atomic_write(self.manifest_path, lambda p: p.write_text(text))
 
     def clear(self):
         for d in (self.chunks, self.results):
             shutil.rmtree(d, ignore_errors=True)
         for f in ("manifest.json", "summary.parquet", "summary.csv"):
             (self.out / f).unlink(missing_ok=True)
+        self.manifest = {}
 
     def done_runs(self) -> set[int]:
+        """Runs of the chunks the manifest vouches for whose checksum matches; a damaged
+        chunk is deleted (its runs are recomputed) with a one-line warning naming it."""
         import pyarrow.parquet as pq
 
+        entries = self.manifest["chunks"]
+        on_disk = {f.name: f for f in self._chunk_files()}
+        stray = sorted(set(on_disk) - set(entries))
+        if stray:
+            raise SweepError(f"{self.chunks}: {len(stray)} chunk files that {self.manifest_path.name} "
+                             f"does not vouch for (e.g. {stray[0]}): use another --out, or "
+                             "--overwrite to discard the store")
         done: set[int] = set()
-        for f in sorted(self.chunks.glob("chunk-*.parquet")):
-            try:
-                done.update(pq.read_table(f, columns=["run"]).column("run").to_pylist())
-            except Exception:  # not ours or damaged by something else: redo its runs
+        changed = False
+        for name in sorted(entries):
+            f = self.chunks / name
+            if name not in on_disk:  # killed between the manifest and the move: recompute
+                del entries[name]
+                changed = True
+                continue
+            runs = None
+            if _sha256(f) == entries[name].get("sha256"):
+                try:
+                    runs = pq.read_table(f, columns=["run"]).column("run").to_pylist()
+                except Exception:  # noqa: BLE001 - cannot happen for a file we wrote
+                    runs = None
+            bad = f if runs is None else None
+            if bad is None and self.sweep.save_results:
+                for rname, sha in entries[name].get("results", {}).items():
+                    rp = self.results / rname
+                    if rp.exists() and _sha256(rp) != sha:
+                        bad = rp
+                        break
+            if bad is not None:
+                _warn(f"{bad}: damaged (its checksum differs from {self.manifest_path.name}): "
+                      f"recomputing the runs of {name}")
                 f.unlink(missing_ok=True)
+                del entries[name]
+                changed = True
+                continue
+            done.update(runs)
+        if changed:
+            self._save_manifest()
         if self.sweep.save_results:
             done = {r for r in done if self.result_path(r).exists()}
         return done
@@ -613,18 +797,42 @@ class _Store:
         import pyarrow.parquet as pq
 
         runs = out["run"]
+        sums = {}
         if out.get("results") is not None:
             for r, res in zip(runs, out["results"]):
-                _atomic_write(self.result_path(int(r)), res.save)
+                path = self.result_path(int(r))
+                _atomic_write(path, res.save)
+                sums[path.name] = _sha256(path)
         table = pa.table({k: v for k, v in out.items() if k != "results"})
         name = f"chunk-{int(runs[0]):07d}-{int(runs[-1]):07d}.parquet"
-        _atomic_write(self.chunks / name, lambda p: pq.write_table(table, p))
+        final = self.chunks / name
+        tmp = final.with_name(f".tmp-{os.getpid()}-{name}")
+        try:
+            pq.write_table(table, tmp)
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+            entry = {"sha256": _sha256(tmp), "runs": len(runs)}
+            if sums:
+                entry["results"] = sums  # the chunk's result files, vouched for with it
+            self.manifest["chunks"][name] = entry
+            self._save_manifest()  # vouch first, then move into place
+            os.replace(tmp, final)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
 
     def summary(self):
         import pandas as pd
         import pyarrow.parquet as pq
 
-        frames = [pq.read_table(f).to_pandas() for f in sorted(self.chunks.glob("chunk-*.parquet"))]
+        frames = []
+        for name in sorted(self.manifest["chunks"]):
+            f = self.chunks / name
+            try:
+                frames.append(pq.read_table(f).to_pandas())
+            except Exception as e:  # noqa: BLE001 - pyarrow raises many types
+                raise SweepError(f"{f}: cannot be read ({type(e).__name__}): rerun the same "
+                                 "command to recompute it") from None
         df = pd.concat(frames, ignore_index=True) if frames else None
         N = self.sweep.n_runs
         if df is None or len(df) == 0:

@@ -102,7 +102,7 @@ METHODS = {"rk4": RK4, "adaptive": Adaptive}
 
 def make_method(method, dt=None, rtol=None, atol=None):
     """Build the integrator from ``simulate``'s arguments."""
-    if isinstance(method, (RK4, Adaptive)):
+    if isinstance(method, Component) and method.section == "integrator":
         return method
     if method not in METHODS:
         raise ValidationError("method", method, "one of 'rk4', 'adaptive'")
