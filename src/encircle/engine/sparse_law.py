@@ -1,0 +1,411 @@
+"""The consensus control law on neighbour lists, for large swarms (``eqn:controllerCJ``;
+``tau = 0`` is ``eqn:controlIP``), with a sparse exact solve of the neighbour-acceleration
+loop and a decentralised m-round approximation of it.
+
+This computes exactly what the dense :func:`encircle.engine.rhs.control_law` writes
+(``u``, ``acc``, ``rooted``), in O(n d) work per evaluation instead of O(n^2) pairs and an
+O(n^3) elimination. The law's pair term is a plug-in (the engine's law interface)::
+
+    pair(dpx, dpy, dvx, dvy, lp) -> (fx, fy)
+
+an ``@njit(inline="always")`` function: the *unweighted* consensus term of UAV i from
+neighbour j, ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``),
+``dv = p'_i - p'_j``, odd in ``(dp, dv)``; ``lp`` its parameters. The law then is
+``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` over UAV neighbours and the target.
+:func:`paper_pair` is the paper's (``lp = [alpha1, alpha2, k1, k2]``).
+
+Neighbour-acceleration modes (NOTES.md decision 3; codes as :mod:`.layout` plus one):
+
+``MODE_EXACT``
+    ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c`` solved by Jacobi-preconditioned
+    conjugate gradients (:func:`cg_solve`) on the rooted UAVs, warm-started from ``guess``.
+    ``L_n + B_n`` restricted to a rooted group is a symmetric, irreducibly diagonally
+    dominant M-matrix, so symmetric positive definite. Unrooted UAVs hold (``u = 0``).
+``MODE_PREVIOUS``
+    ``p''_i = (a_it p''_t + c_i + sum_j a_ij p''_j(prev)) / d_i``: one Jacobi sweep per update.
+``MODE_TARGET``
+    Only the target's acceleration is fed forward.
+``MODE_ROUNDS``
+    ``m`` Jacobi sweeps (``m`` rounds of neighbour-to-neighbour messages) from the previous
+    accelerations: ``m = 1`` is ``MODE_PREVIOUS``, ``m -> inf`` converges to ``MODE_EXACT``
+    (``rho(D^-1 A) < 1`` on every rooted group). See :func:`jacobi_rounds`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..analysis import sig_scalar as sig
+from ..dynamics import saturate_input
+from ..graph import edge_weight
+from .layout import MAXACC, MAXTURN, MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, PHI, V, VMAX, VMIN, X, Y
+from .neighbours import rooted_bfs
+
+__all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
+           "paper_pair", "paper_pair_params", "consensus_terms", "laplacian_matvec", "cg_solve",
+           "jacobi_rounds", "sparse_control_law", "new_work", "use_sparse"]
+
+#: m rounds of Jacobi messages per update (this module's addition to the layout's modes)
+MODE_ROUNDS = 3
+
+#: largest n for which the dense :func:`~encircle.engine.rhs.control_law` is faster, exact
+#: mode, measured by ``benchmarks/bench_swarm.py`` on the 2-core development machine
+#: (per-evaluation time, W3 lattice: dense 0.15 ms vs sparse 0.21 ms at n = 32, 0.57 vs 0.35 ms
+#: at n = 64)
+DENSE_MAX_N = 48
+
+
+def use_sparse(n: int) -> bool:
+    """Dispatch rule: the neighbour-list law for ``n > DENSE_MAX_N`` UAVs, else dense."""
+    return n > DENSE_MAX_N
+
+
+@njit(cache=True, inline="always")
+def paper_pair(dpx, dpy, dvx, dvy, lp):
+    """Unweighted pair term of ``eqn:controllerCJ``:
+    ``f = k1 sig(dp)^alpha1 + k2 sig(dv)^alpha2`` element-wise, ``lp = [alpha1, alpha2, k1, k2]``."""
+    a1, a2, k1, k2 = lp[0], lp[1], lp[2], lp[3]
+    return (k1 * sig(dpx, a1) + k2 * sig(dvx, a2),
+            k1 * sig(dpy, a1) + k2 * sig(dvy, a2))
+
+
+def paper_pair_params(tau: float, k1: float, k2: float) -> np.ndarray:
+    """``lp = [alpha1, alpha2, k1, k2]`` of :func:`paper_pair` (``eqn:controllerCJ``:
+    ``alpha1 = 2 tau + 1``, ``alpha2 = (2 tau + 1) / (tau + 1)``)."""
+    return np.array([2.0 * tau + 1.0, (2.0 * tau + 1.0) / (tau + 1.0), k1, k2])
+
+
+def new_work(n: int) -> np.ndarray:
+    """Work array ``(8, n, 2)`` of :func:`sparse_control_law` (right-hand side, CG vectors,
+    velocities, heading cosines/sines)."""
+    return np.zeros((8, n, 2))
+
+
+@njit(cache=True, parallel=True)
+def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+                    vel):
+    """Weights (``eqn:adj``) and consensus terms ``c_i = -sum_j a_ij f(ph_i - ph_j,
+    p'_i - p'_j)`` over each UAV's list and the target, in parallel over UAVs.
+
+    Parameters
+    ----------
+    y : (n, >=4) states ``[x, y, v, phi, ...]``
+    offsets : (n, 2) formation offsets ``P_i`` (``eqn:obj``)
+    tgt : (>=4,) target ``[px, py, vx, vy, ...]``
+    nbr, cnt : the neighbour list (:mod:`.neighbours`)
+    R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
+    pair, lp : the law's pair term and its parameters
+    wgt : (n, cap) out, edge weights; ``tw (n,)`` out, target weights
+    wsum : (n,) out, ``d_i = a_it + sum_j a_ij`` (diagonal of ``L_n + B_n``)
+    c : (n, 2) out, consensus terms; ``vel (n, 2)`` out, ``p'_i = v [cos phi, sin phi]``
+    """
+    n = y.shape[0]
+    cap = nbr.shape[1]
+    for i in prange(n):
+        v = y[i, V]
+        vel[i, 0] = v * np.cos(y[i, PHI])
+        vel[i, 1] = v * np.sin(y[i, PHI])
+    for i in prange(n):
+        xi, yi = y[i, X], y[i, Y]
+        phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
+        vix, viy = vel[i, 0], vel[i, 1]
+        cx, cy = 0.0, 0.0
+        ws = 0.0
+        m = min(cnt[i], cap)
+        for k in range(m):
+            j = nbr[i, k]
+            dx, dy = xi - y[j, X], yi - y[j, Y]
+            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+            wgt[i, k] = w
+            if w > 0.0:
+                fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
+                              vix - vel[j, 0], viy - vel[j, 1], lp)
+                cx -= w * fx
+                cy -= w * fy
+                ws += w
+        for k in range(m, cap):
+            wgt[i, k] = 0.0
+        dx, dy = xi - tgt[0], yi - tgt[1]
+        w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+        if w == 0.0:
+            w = floor
+        tw[i] = w
+        if w > 0.0:  # the target: ph_t = p_t
+            fx, fy = pair(phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
+            cx -= w * fx
+            cy -= w * fy
+            ws += w
+        c[i, 0] = cx
+        c[i, 1] = cy
+        wsum[i] = ws
+
+
+@njit(cache=True, parallel=True)
+def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
+    """``q = [(L_n + B_n) kron I2] p`` on rooted rows, ``q_i = p_i`` on unrooted rows (their
+    identity block). Returns ``(p . q)`` per column ``(sx, sy)``."""
+    n = p.shape[0]
+    cap = nbr.shape[1]
+    sx, sy = 0.0, 0.0
+    for i in prange(n):
+        if rooted[i] == 1:
+            ax, ay = wsum[i] * p[i, 0], wsum[i] * p[i, 1]
+            for k in range(min(cnt[i], cap)):
+                w = wgt[i, k]
+                if w > 0.0:
+                    j = nbr[i, k]
+                    ax -= w * p[j, 0]
+                    ay -= w * p[j, 1]
+            q[i, 0] = ax
+            q[i, 1] = ay
+        else:
+            q[i, 0] = p[i, 0]
+            q[i, 1] = p[i, 1]
+        sx += p[i, 0] * q[i, 0]
+        sy += p[i, 1] * q[i, 1]
+    return sx, sy
+
+
+@njit(cache=True, parallel=True)
+def _cg_update(x, r, z, p, q, dinv, ax, ay, first):
+    """``x += alpha p``, ``r -= alpha q`` (skipped when ``first``), ``z = D^-1 r``; returns
+    ``r . z`` and ``r . r`` per column."""
+    n = x.shape[0]
+    rzx, rzy, rrx, rry = 0.0, 0.0, 0.0, 0.0
+    for i in prange(n):
+        if not first:
+            x[i, 0] += ax * p[i, 0]
+            x[i, 1] += ay * p[i, 1]
+            r[i, 0] -= ax * q[i, 0]
+            r[i, 1] -= ay * q[i, 1]
+        z[i, 0] = dinv[i] * r[i, 0]
+        z[i, 1] = dinv[i] * r[i, 1]
+        rzx += r[i, 0] * z[i, 0]
+        rzy += r[i, 1] * z[i, 1]
+        rrx += r[i, 0] * r[i, 0]
+        rry += r[i, 1] * r[i, 1]
+    return rzx, rzy, rrx, rry
+
+
+@njit(cache=True, parallel=True)
+def _cg_direction(p, z, bx, by):
+    n = p.shape[0]
+    for i in prange(n):
+        p[i, 0] = z[i, 0] + bx * p[i, 0]
+        p[i, 1] = z[i, 1] + by * p[i, 1]
+
+
+@njit(cache=True)
+def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
+    """Solve ``[(L_n + B_n) kron I2] x = b`` on the rooted UAVs by Jacobi-preconditioned
+    conjugate gradients, one independent CG per column (x and y).
+
+    Parameters
+    ----------
+    nbr, cnt, wgt : the neighbour list and its weights; ``wsum (n,)`` the diagonal ``d_i``
+    rooted : (n+1,) int64, rooted flags; unrooted rows get ``x_i = 0``
+    b : (n, 2) right-hand side (0 on unrooted rows)
+    x : (n, 2) in: initial guess (warm start), out: the solution
+    tol : float, relative residual tolerance ``||b - G x||_2 <= tol ||b||_2`` per column
+    maxiter : int, iteration limit (per call, both columns together)
+    work : (>=5, n, 2) work array (rows 1-4 used; row 0 may hold ``b``)
+
+    Returns
+    -------
+    iterations : int
+        Matrix-vector products done (excluding the residual checks).
+    relres : float
+        Largest relative *true* residual ``||b - G x|| / ||b||`` over the columns at exit
+        (recomputed, not the recursion's), 0 when ``b = 0``.
+    """
+    n = x.shape[0]
+    r, z, p, q = work[1], work[2], work[3], work[4]
+    dinv = np.empty(n)
+    bbx, bby = 0.0, 0.0
+    for i in range(n):
+        if rooted[i] == 1 and wsum[i] > 0.0:
+            dinv[i] = 1.0 / wsum[i]
+        else:
+            dinv[i] = 1.0
+            x[i, 0] = 0.0
+            x[i, 1] = 0.0
+        bbx += b[i, 0] * b[i, 0]
+        bby += b[i, 1] * b[i, 1]
+    tx2 = tol * tol * bbx
+    ty2 = tol * tol * bby
+    its = 0
+    for restart in range(4):
+        # true residual r = b - G x
+        laplacian_matvec(nbr, cnt, wgt, wsum, rooted, x, q)
+        for i in range(n):
+            r[i, 0] = b[i, 0] - q[i, 0]
+            r[i, 1] = b[i, 1] - q[i, 1]
+        rzx, rzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, 0.0, 0.0, True)
+        donex = rrx <= tx2
+        doney = rry <= ty2
+        if (donex and doney) or its >= maxiter:
+            break
+        for i in range(n):
+            p[i, 0] = z[i, 0]
+            p[i, 1] = z[i, 1]
+        while its < maxiter and not (donex and doney):
+            pqx, pqy = laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q)
+            its += 1
+            ax = 0.0 if donex or pqx <= 0.0 else rzx / pqx
+            ay = 0.0 if doney or pqy <= 0.0 else rzy / pqy
+            nrzx, nrzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, ax, ay, False)
+            donex = donex or rrx <= tx2
+            doney = doney or rry <= ty2
+            bx = 0.0 if donex or rzx == 0.0 else nrzx / rzx
+            by = 0.0 if doney or rzy == 0.0 else nrzy / rzy
+            rzx, rzy = nrzx, nrzy
+            _cg_direction(p, z, bx, by)
+    # the true residual at exit (r holds it unless the recursion ran last)
+    laplacian_matvec(nbr, cnt, wgt, wsum, rooted, x, q)
+    rrx, rry = 0.0, 0.0
+    for i in range(n):
+        ex = b[i, 0] - q[i, 0]
+        ey = b[i, 1] - q[i, 1]
+        rrx += ex * ex
+        rry += ey * ey
+    rel = 0.0
+    if bbx > 0.0:
+        rel = max(rel, np.sqrt(rrx / bbx))
+    if bby > 0.0:
+        rel = max(rel, np.sqrt(rry / bby))
+    return its, rel
+
+
+@njit(cache=True)
+def jacobi_rounds(nbr, cnt, wgt, wsum, b, x0, m, x, tmp):
+    """``m`` Jacobi sweeps ``x <- D^-1 (b + A x)`` from ``x0 (n, 2)``: ``m`` rounds of
+    neighbour-to-neighbour messages, each UAV sending its current estimate of ``p''_i``.
+
+    The fixed point is the exact solve's. The error contracts by the Jacobi iteration matrix
+    ``J = D^-1 A`` per round, with ``||J||_inf = max_i (1 - a_it / d_i) <= 1``, so the error's
+    max-norm never grows, and ``rho(J) < 1`` on every rooted group (irreducible, diagonally
+    dominant with a strict row): the rounds converge, slowly when ``rho(J)`` is near 1. UAVs
+    with no neighbour (``d_i = 0``) get 0. Writes ``x (n, 2)``; ``tmp (n, 2)`` is work.
+    """
+    n = x.shape[0]
+    cap = nbr.shape[1]
+    for i in range(n):
+        x[i, 0] = x0[i, 0]
+        x[i, 1] = x0[i, 1]
+    for _ in range(m):
+        _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, tmp, cap)
+        for i in range(n):
+            x[i, 0] = tmp[i, 0]
+            x[i, 1] = tmp[i, 1]
+
+
+@njit(cache=True, parallel=True)
+def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
+    for i in prange(x.shape[0]):
+        if wsum[i] > 0.0:
+            sx, sy = b[i, 0], b[i, 1]
+            for k in range(min(cnt[i], cap)):
+                w = wgt[i, k]
+                if w > 0.0:
+                    j = nbr[i, k]
+                    sx += w * x[j, 0]
+                    sy += w * x[j, 1]
+            out[i, 0] = sx / wsum[i]
+            out[i, 1] = sy / wsum[i]
+        else:
+            out[i, 0] = 0.0
+            out[i, 1] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def _apply_inputs(y, par, acc, vel, u, exact, rooted):
+    """``u_i = M_i^-1 p''_i`` (``eqn:model``), limits and the speed bound, then the applied
+    ``acc = M_i u_i`` (as the dense law)."""
+    for i in prange(y.shape[0]):
+        v = y[i, V]
+        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+        if (exact and rooted[i] == 0) or (acc[i, 0] == 0.0 and acc[i, 1] == 0.0):
+            dv, dphi = 0.0, 0.0
+        else:
+            dv = ci * acc[i, 0] + si * acc[i, 1]
+            dphi = (-si * acc[i, 0] + ci * acc[i, 1]) / v
+        dv, dphi = saturate_input(v, dv, dphi, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN])
+        u[i, 0] = dv
+        u[i, 1] = dphi
+        acc[i, 0] = ci * dv - v * si * dphi
+        acc[i, 1] = si * dv + v * ci * dphi
+
+
+@njit(cache=True)
+def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor, mode,
+                       acc_mem, guess, tol, maxiter, m_rounds, u, acc, rooted, wgt, tw, wsum,
+                       work):
+    """Inputs of every UAV at state ``y`` over neighbour lists: what the dense
+    :func:`~encircle.engine.rhs.control_law` writes, in O(n d).
+
+    Parameters
+    ----------
+    y : (n, >=4) states ``[x, y, v, phi, ...]`` (``eqn:model``)
+    par : (NPAR,) the run's packed parameters (:mod:`.layout`; speed bounds and limits used)
+    offsets : (n, 2) formation offsets (``eqn:obj``)
+    tgt : (6,) target ``[px, py, vx, vy, ax, ay]`` at this time
+    pair, lp : the law's pair term and its parameters (module docstring)
+    nbr, cnt : neighbour list with candidates within at least ``R`` (:mod:`.neighbours`)
+    R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
+        (0: the paper's; see :data:`.neighbours.TARGET_LINKS`)
+    mode : int, ``MODE_EXACT``, ``MODE_PREVIOUS``, ``MODE_TARGET`` or ``MODE_ROUNDS``
+    acc_mem : (n, 2) previous applied accelerations (``MODE_PREVIOUS``, ``MODE_ROUNDS``)
+    guess : (n, 2) in: warm start of the exact solve; out: its (unsaturated) solution
+    tol, maxiter : CG relative residual tolerance and iteration limit (``MODE_EXACT``)
+    m_rounds : int, message rounds (``MODE_ROUNDS``)
+    u : (n, 2) out, applied ``[v', phi']``
+    acc : (n, 2) out, applied ``p''``
+    rooted : (n+1,) int64 out, 1 where a UAV has a path to the target (target: 1)
+    wgt, tw, wsum : (n, cap), (n,), (n,) out: edge and target weights, degrees ``d_i``
+    work : (8, n, 2) work array (:func:`new_work`)
+
+    Returns
+    -------
+    iterations : int
+        CG matrix-vector products (0 outside ``MODE_EXACT``).
+    relres : float
+        CG's final relative true residual (0 outside ``MODE_EXACT``).
+    """
+    n = y.shape[0]
+    b = work[0]
+    vel = work[5]
+    tmp = work[6]
+    c = work[7]
+    consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c, vel)
+    rooted_bfs(nbr, cnt, wgt, tw, rooted)
+    its, rel = 0, 0.0
+    # desired accelerations p''_i: d_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
+    for i in range(n):
+        b[i, 0] = tw[i] * tgt[4] + c[i, 0]
+        b[i, 1] = tw[i] * tgt[5] + c[i, 1]
+    if mode == MODE_EXACT:
+        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (NOTES.md decision 3)
+        for i in range(n):
+            if rooted[i] == 0:  # no path to the target: the group holds speed and heading
+                b[i, 0] = 0.0
+                b[i, 1] = 0.0
+        its, rel = cg_solve(nbr, cnt, wgt, wsum, rooted, b, guess, tol, maxiter, work)
+        for i in range(n):
+            acc[i, 0] = guess[i, 0]
+            acc[i, 1] = guess[i, 1]
+    elif mode == MODE_ROUNDS:
+        jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, m_rounds, acc, tmp)
+    else:
+        if mode == MODE_PREVIOUS:
+            jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, 1, acc, tmp)
+        else:  # MODE_TARGET: neighbours' accelerations count as zero
+            for i in range(n):
+                if wsum[i] > 0.0:
+                    acc[i, 0] = b[i, 0] / wsum[i]
+                    acc[i, 1] = b[i, 1] / wsum[i]
+                else:
+                    acc[i, 0] = 0.0
+                    acc[i, 1] = 0.0
+    _apply_inputs(y, par, acc, vel, u, mode == MODE_EXACT, rooted)
+    return its, rel
