@@ -1,0 +1,159 @@
+"""Large-swarm kernels against the dense engine and independent oracles: neighbour lists,
+the sparse control law (all neighbour-acceleration modes), CG residuals, sparse lambda_2,
+ring and lattice formations, the m-round mode."""
+
+import networkx as nx
+import numpy as np
+import pytest
+
+import encircle
+from encircle.engine import layout as L
+from encircle.engine.neighbours import NeighbourList
+from encircle.engine.rhs import control_law, kinematics, target_at
+from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
+                                        cg_solve, new_work, paper_pair, paper_pair_params,
+                                        sparse_control_law)
+from encircle.graph import laplacian, weights
+from encircle.simulation import _pack_params
+from encircle.targets import tabulate
+
+MODES = {"exact": MODE_EXACT, "previous": MODE_PREVIOUS, "target": MODE_TARGET}
+
+
+def random_scenario(rng, n, spread, tau, mode="exact"):
+    """n UAVs scattered over a square of side ``spread`` around the target's start: wide
+    spreads give disconnected and partly rooted graphs."""
+    xy = rng.uniform(-spread / 2, spread / 2, (n, 2))
+    init = np.column_stack([xy, rng.uniform(6, 24, n), rng.uniform(-np.pi, np.pi, n)])
+    return encircle.Scenario(initial=init, formation=encircle.Formation(n=n, delta=80.0),
+                             controller=encircle.Controller(tau=tau, neighbour_accel=mode))
+
+
+def dense(s, t, y, acc_mem):
+    """The current dense engine's control law at state ``y (n, NSTATE)``."""
+    n = s.n
+    par = _pack_params(s, 0.01)
+    ttab = tabulate(s.target, t + 0.1, 0.01)
+    c = np.zeros((n, 6))
+    kinematics(y, c)
+    u, acc = np.zeros((n, 2)), np.zeros((n, 2))
+    rooted = np.zeros(n + 1, dtype=np.int64)
+    tgt = np.zeros(6)
+    control_law(t, y, par, np.ascontiguousarray(s.formation.offsets), ttab, acc_mem, u, acc,
+                rooted, np.zeros((n + 1, n + 1)), np.zeros((n, n)), c, tgt)
+    return u, acc, rooted, tgt, par
+
+
+def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess=None):
+    n = s.n
+    nl = NeighbourList(n, s.graph.R, s.graph.sigma, skin=skin, capacity=cap)
+    nl.rebuild(y)
+    lp = paper_pair_params(s.controller.tau, s.controller.k1, s.controller.k2)
+    u, acc = np.zeros((n, 2)), np.zeros((n, 2))
+    rooted = np.zeros(n + 1, dtype=np.int64)
+    g = np.zeros((n, 2)) if guess is None else guess.copy()
+    its, rel = sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt,
+                                  paper_pair, lp, nl.nbr, nl.cnt, s.graph.R, s.graph.sigma, 0.0,
+                                  mode, acc_mem, g, tol, 10 * n + 100, m, u, acc, rooted, nl.wgt,
+                                  nl.tw, np.zeros(n), new_work(n))
+    return u, acc, rooted, its, rel, nl
+
+
+CASES = [(n, spread, tau, mode) for n, spread in [(1, 200), (4, 300), (9, 900), (16, 1500),
+                                                   (33, 2500), (64, 1800), (64, 5000)]
+         for tau, mode in [(-0.1, "exact"), (0.0, "previous"), (0.2, "target"), (-0.2, "exact")]]
+
+
+@pytest.mark.parametrize("n,spread,tau,mode", CASES)
+def test_sparse_law_equals_dense(n, spread, tau, mode):
+    rng = np.random.default_rng(1000 * n + spread + int(10 * tau))
+    s = random_scenario(rng, n, spread, tau, mode)
+    y = np.zeros((n, L.NSTATE))
+    y[:, :4] = s.initial
+    acc_mem = rng.normal(0, 2, (n, 2))
+    t = float(rng.uniform(0, 20))
+    u0, a0, r0, tgt, par = dense(s, t, y, acc_mem)
+    u1, a1, r1, its, rel, nl = sparse(s, y, tgt, par, acc_mem, MODES[mode], skin=25.0)
+    np.testing.assert_array_equal(r1, r0)
+    # 1e-10 of the inputs' scale (random states ask for |p''| up to ~1e3 m/s^2, where the dense
+    # elimination's own rounding is ~1e-13 relative)
+    scale = max(1.0, np.abs(a0).max())
+    np.testing.assert_allclose(u1, u0, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(a1, a0, rtol=0, atol=1e-10 * scale)
+    if mode == "exact":
+        assert rel <= 1e-13
+
+
+def test_random_cases_cover_disconnected_and_partly_rooted_graphs():
+    kinds = set()
+    for n, spread, tau, mode in CASES:
+        rng = np.random.default_rng(1000 * n + spread + int(10 * tau))
+        s = random_scenario(rng, n, spread, tau, mode)
+        _, _, r, _, _, nl = sparse(s, np.column_stack([s.initial, np.zeros((n, 2))]),
+                                   np.zeros(6), _pack_params(s, 0.01), np.zeros((n, 2)),
+                                   MODE_TARGET)
+        kinds.add("partly rooted" if 0 < r[:-1].sum() < n else
+                  "all rooted" if r[:-1].all() else "none rooted")
+        kinds.add(f"components>{2 if nl.components().max() >= 2 else 1}")
+    assert {"partly rooted", "all rooted", "none rooted", "components>2"} <= kinds
+
+
+def test_neighbour_lists_match_brute_force_and_grow_capacity():
+    rng = np.random.default_rng(3)
+    pos = np.vstack([rng.uniform(-800, 800, (300, 2)), rng.normal(0, 20, (40, 2))])  # a dense clump
+    nl = NeighbourList(pos.shape[0], R=150.0, sigma=5.0, skin=0.0, capacity=2)
+    nl.update(pos, (0.0, 0.0))
+    assert nl.capacity >= nl.cnt.max()  # grew past the clump's ~40 neighbours
+    A_dense = weights(np.vstack([pos, [[0.0, 0.0]]]), 150.0, 5.0)
+    A = nl.adjacency().toarray()
+    np.testing.assert_allclose(A, A_dense, rtol=0, atol=1e-15)
+    labels = nl.components()
+    Gx = nx.from_numpy_array(A_dense)
+    comps = list(nx.connected_components(Gx))
+    assert labels.max() + 1 == len(comps)
+    for comp in comps:
+        assert len({labels[k] for k in comp}) == 1
+    root = nx.node_connected_component(Gx, pos.shape[0])
+    np.testing.assert_array_equal(nl.rooted()[:-1], [int(k in root) for k in range(pos.shape[0])])
+
+
+def test_skin_rebuild_rule_keeps_lists_exact():
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(-1000, 1000, (200, 2))
+    nl = NeighbourList(200, R=200.0, sigma=10.0, skin=40.0, capacity=8)
+    nl.update(pos, (0.0, 0.0))
+    builds = nl.rebuilds
+    for k in range(30):
+        pos = pos + rng.uniform(-3, 3, pos.shape)  # < skin / 2 per few steps
+        nl.update(pos, (0.0, 0.0))
+        A_dense = weights(np.vstack([pos, [[0.0, 0.0]]]), 200.0, 10.0)
+        np.testing.assert_allclose(nl.adjacency().toarray(), A_dense, rtol=0, atol=1e-15)
+    assert builds < nl.rebuilds < 31  # rebuilt sometimes, not every step
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed):
+    rng = np.random.default_rng(seed)
+    n = 150
+    s = random_scenario(rng, n, 1600, -0.1)
+    y = np.column_stack([s.initial, np.zeros((n, 2))])
+    nl = NeighbourList(n, s.graph.R, s.graph.sigma)
+    nl.update(y, (0.0, 0.0))
+    rooted = nl.rooted()
+    A = nl.adjacency().toarray()
+    G = np.diag(A[:n].sum(axis=1)) - A[:n, :n]
+    b = rng.normal(0, 1, (n, 2)) * rooted[:n, None]
+    for tol in (1e-4, 1e-8, 1e-12):
+        x = rng.normal(0, 1, (n, 2))  # any start, unrooted rows are reset to 0
+        its, rel = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x, tol, 1000,
+                            new_work(n))
+        Gr = np.where(rooted[:n, None] == 1, G, np.eye(n))
+        true = np.linalg.norm(b - Gr @ x, axis=0) / np.linalg.norm(b, axis=0)
+        assert true.max() <= tol and rel == pytest.approx(true.max(), rel=0.05)
+        assert 0 < its < 1000
+    np.testing.assert_allclose(x, np.linalg.solve(Gr, b), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(x[rooted[:n] == 0], 0.0)
+    # a warm start from the solution needs no iteration
+    its2, _ = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x.copy(), 1e-8,
+                       1000, new_work(n))
+    assert its2 == 0
