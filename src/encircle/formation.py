@@ -2,6 +2,11 @@
 
 ``P_i = delta [cos psi_i, sin psi_i]`` with ``psi_i = 2 pi i / n`` by default (NOTES.md,
 decision 1: the paper's ``2 pi i / 3`` is a typo), or explicit angles, or explicit offsets.
+For large swarms, :meth:`Formation.rings` (concentric rings) and :meth:`Formation.lattice`
+(a hexagonal-lattice disc) keep neighbours at a fixed spacing, so that the communication
+graph stays connected however many UAVs there are (a single polygon of n UAVs at spacing
+``s`` has radius ``n s / (2 pi)``: kilometres for hundreds of UAVs, beyond every UAV's range
+of the target).
 """
 
 from __future__ import annotations
@@ -65,6 +70,76 @@ class Formation:
     def regular(cls, n: int, delta: float = 100.0) -> "Formation":
         """Regular n-gon of radius ``delta`` with ``psi_i = 2 pi i / n``."""
         return cls(n=n, delta=delta)
+
+    @classmethod
+    def rings(cls, n: int, spacing: float, first_radius: float | None = None,
+              stagger: bool = True) -> "Formation":
+        """Concentric rings around the target, filled from the inside out.
+
+        Ring ``k = 0, 1, ...`` has radius ``r_k = first_radius + k spacing`` and holds
+        ``floor(2 pi r_k / spacing)`` slots evenly spaced at angles ``2 pi i / m_k`` (plus half
+        a slot on odd rings when ``stagger``), so neighbours on a ring are about ``spacing``
+        apart (at least ``2 r sin(spacing / 2r) > 0.95 spacing``) and rings are ``spacing``
+        apart. The outermost ring holds the
+        remaining UAVs, evenly spaced. The target flies at the centre.
+
+        Parameters
+        ----------
+        n : int
+            Number of UAVs, ``>= 1``.
+        spacing : float
+            Ring and slot spacing in metres, ``> 0``.
+        first_radius : float, optional
+            Radius of the innermost ring, ``>= spacing`` (default ``spacing``: 6 slots).
+        stagger : bool
+            Rotate odd rings by half a slot.
+        """
+        n = check_int("formation.n", n, ge=1)
+        spacing = check_real("formation.spacing", spacing, gt=0)
+        r0 = spacing if first_radius is None else check_real(
+            "formation.first_radius", first_radius, ge=spacing)
+        off, k = [], 0
+        while len(off) < n:
+            r = r0 + k * spacing
+            m = min(int(np.floor(2.0 * np.pi * r / spacing + 1e-9)), n - len(off))
+            ph = (np.pi / m if (stagger and k % 2 == 1) else 0.0)
+            a = ph + 2.0 * np.pi * np.arange(m) / m
+            off.extend(np.stack([r * np.cos(a), r * np.sin(a)], axis=-1))
+            k += 1
+        return cls(n=n, offsets=np.asarray(off))
+
+    @classmethod
+    def lattice(cls, n: int, spacing: float) -> "Formation":
+        """The ``n`` slots of a hexagonal (triangular) lattice of side ``spacing`` closest to
+        the target, excluding the centre slot, where the target itself flies.
+
+        Lattice points ``spacing (i + j / 2, j sqrt(3) / 2)``; slots are taken by distance from
+        the centre, ties (points of one distance shell) in order of angle from the ``+x`` axis,
+        counter-clockwise from ``0``. The disc is six-fold symmetric when ``n`` fills whole
+        shells (6, 12, 18, 30, 36, ...); otherwise the last shell is part-filled. Every slot's
+        nearest neighbours are exactly ``spacing`` away.
+
+        Parameters
+        ----------
+        n : int
+            Number of UAVs, ``>= 1``.
+        spacing : float
+            Lattice side in metres, ``> 0``.
+        """
+        n = check_int("formation.n", n, ge=1)
+        spacing = check_real("formation.spacing", spacing, gt=0)
+        K = int(np.ceil(np.sqrt(n / 3.0))) + 2  # hexagon rings 1..K hold 3K(K+1) > n slots
+        i, j = np.meshgrid(np.arange(-2 * K, 2 * K + 1), np.arange(-2 * K, 2 * K + 1))
+        i, j = i.ravel(), j.ravel()
+        x = i + 0.5 * j
+        y = (np.sqrt(3.0) / 2.0) * j
+        r2 = np.rint(i * i + i * j + j * j).astype(np.int64)  # exact squared distance / s^2
+        ang = np.mod(np.arctan2(y, x), 2.0 * np.pi)
+        ang = np.where(ang > 2.0 * np.pi - 1e-12, 0.0, ang)
+        keep = r2 > 0
+        order = np.lexsort((ang[keep], r2[keep]))[:n]
+        off = spacing * np.stack([x[keep][order], y[keep][order]], axis=-1)
+        return cls(n=n, offsets=off)
 
     def __eq__(self, other):
         return isinstance(other, Formation) and self.n == other.n and \
