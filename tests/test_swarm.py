@@ -157,3 +157,54 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed):
     its2, _ = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x.copy(), 1e-8,
                        1000, new_work(n))
     assert its2 == 0
+
+
+def _rotate(p, a):
+    c, s = np.cos(a), np.sin(a)
+    return p @ np.array([[c, s], [-s, c]])
+
+
+def _same_set(a, b, tol=1e-9):
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
+    return np.all(d.min(axis=1) < tol) and np.all(d.min(axis=0) < tol)
+
+
+@pytest.mark.parametrize("n", [6, 12, 18, 30, 36, 60])
+def test_lattice_full_shells_are_six_fold_symmetric(n):
+    off = encircle.Formation.lattice(n, 120.0).offsets
+    assert off.shape == (n, 2)
+    assert _same_set(_rotate(off, np.pi / 3), off)
+    assert _same_set(off * [1, -1], off)  # mirror in the x axis
+    np.testing.assert_allclose(off.sum(axis=0), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [1, 7, 50, 500])
+def test_lattice_geometry(n):
+    off = encircle.Formation.lattice(n, 120.0).offsets
+    assert off.shape == (n, 2) and len(np.unique(np.round(off, 6), axis=0)) == n
+    r = np.hypot(off[:, 0], off[:, 1])
+    assert r.min() == pytest.approx(120.0)  # the centre slot stays free for the target
+    if n > 1:
+        d = np.linalg.norm(off[:, None] - off[None], axis=-1) + 1e9 * np.eye(n)
+        np.testing.assert_allclose(d.min(axis=1), 120.0, rtol=1e-12)  # nearest = spacing
+    # the n slots closest to the centre: no lattice point skipped inside the disc
+    i, j = np.meshgrid(np.arange(-40, 41), np.arange(-40, 41))
+    allr = 120.0 * np.sqrt(i * i + i * j + j * j).ravel()
+    assert np.sum((allr > 0) & (allr < r.max() - 1e-6)) < n <= np.sum((allr > 0) & (allr <= r.max() + 1e-6))
+
+
+@pytest.mark.parametrize("n,spacing", [(6, 100.0), (40, 100.0), (200, 50.0)])
+def test_rings_geometry(n, spacing):
+    f = encircle.Formation.rings(n, spacing)
+    off = f.offsets
+    assert off.shape == (n, 2)
+    r = np.hypot(off[:, 0], off[:, 1])
+    k = np.rint(r / spacing)
+    np.testing.assert_allclose(r, k * spacing, rtol=1e-12)  # radii spacing, 2 spacing, ...
+    for ring in np.unique(k)[:-1]:  # full rings: floor(2 pi r / s) evenly spaced slots
+        on = off[k == ring]
+        assert len(on) == int(np.floor(2 * np.pi * ring + 1e-9))
+        assert _same_set(_rotate(on, 2 * np.pi / len(on)), on)
+    d = np.linalg.norm(off[:, None] - off[None], axis=-1) + 1e9 * np.eye(n)
+    assert d.min() >= 0.95 * spacing
+    assert np.diff(k).min() >= 0  # filled from the inside out
