@@ -11,7 +11,7 @@ checked against every UAV at every evaluation (O(n)).
 
 Layout (one run)::
 
-    nbr  : (n, cap) int64   neighbour indices, row i valid in [0, min(cnt[i], cap))
+    nbr  : (n, cap) int32   neighbour indices, row i valid in [0, min(cnt[i], cap))
     cnt  : (n,) int64       true number of candidates of UAV i (> cap means overflow)
     wgt  : (n, cap) float   edge weights a_ij = exp(-sigma r_ij / R) at the current
                             positions (eqn:adj), 0 for candidates now beyond R
@@ -44,7 +44,7 @@ How UAVs beyond ``R`` learn about the target (``target_link``):
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..errors import check_choice, check_int, check_real
 from ..graph import edge_weight
@@ -114,7 +114,7 @@ def cell_list(pos, side):
     return order, start, cell, nx, ny, x0, y0, h
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def build_lists(pos, cutoff, nbr, cnt):
     """Fill the full neighbour list of every UAV within ``cutoff`` (``R + skin``).
 
@@ -124,7 +124,7 @@ def build_lists(pos, cutoff, nbr, cnt):
         Positions (metres) in columns 0, 1.
     cutoff : float
         Candidate radius in metres.
-    nbr : (n, cap) int64, out
+    nbr : (n, cap) int32 (or int64), out
         Neighbour indices; row ``i`` ascending by cell, valid up to ``min(cnt[i], cap)``.
     cnt : (n,) int64, out
         True candidate count of each UAV (counted past ``cap``).
@@ -138,7 +138,7 @@ def build_lists(pos, cutoff, nbr, cnt):
     cap = nbr.shape[1]
     order, start, cell, nx, ny, x0, y0, h = cell_list(pos, cutoff)
     c2 = cutoff * cutoff
-    for i in prange(n):
+    for i in range(n):
         cx = cell[i] % nx
         cy = cell[i] // nx
         k = 0
@@ -161,13 +161,13 @@ def build_lists(pos, cutoff, nbr, cnt):
     return mx
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def edge_weights(pos, nbr, cnt, R, sigma, wgt):
     """Weights ``wgt (n, cap)`` of the listed pairs at positions ``pos (n, >=2)`` (``eqn:adj``;
     0 for candidates beyond ``R``, and for the unused tail of each row)."""
     n = pos.shape[0]
     cap = nbr.shape[1]
-    for i in prange(n):
+    for i in range(n):
         m = min(cnt[i], cap)
         for k in range(m):
             j = nbr[i, k]
@@ -319,7 +319,7 @@ class NeighbourList:
 
     Attributes
     ----------
-    nbr : (n, cap) int64
+    nbr : (n, cap) int32
     cnt : (n,) int64
     wgt : (n, cap) float
     tw : (n,) float
@@ -340,7 +340,7 @@ class NeighbourList:
             self.floor = check_real("target_floor", fl, gt=0)
         else:
             self.floor = 0.0
-        self.nbr = np.zeros((self.n, cap), dtype=np.int64)
+        self.nbr = np.zeros((self.n, cap), dtype=np.int32)
         self.cnt = np.zeros(self.n, dtype=np.int64)
         self.wgt = np.zeros((self.n, cap))
         self.tw = np.zeros(self.n)
@@ -362,7 +362,7 @@ class NeighbourList:
             if mx <= self.capacity:
                 break
             cap = int(1.5 * mx) + 1
-            self.nbr = np.zeros((self.n, cap), dtype=np.int64)
+            self.nbr = np.zeros((self.n, cap), dtype=np.int32)
             self.wgt = np.zeros((self.n, cap))
         self.ref[:] = pos
         self.rebuilds += 1

@@ -41,10 +41,11 @@ from ..dynamics import saturate_input
 from ..graph import edge_weight
 from .layout import MAXACC, MAXTURN, MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, PHI, V, VMAX, VMIN, X, Y
 from .neighbours import rooted_bfs
+from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
-           "paper_pair", "paper_pair_params", "consensus_terms", "laplacian_matvec", "cg_solve",
-           "jacobi_rounds", "sparse_control_law", "new_work", "use_sparse"]
+           "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel", "laplacian_matvec", "cg_solve",
+           "jacobi_rounds", "sparse_control_law", "WarmStart", "warm_guess", "warm_store", "new_work", "use_sparse"]
 
 #: m rounds of Jacobi messages per update (this module's addition to the layout's modes)
 MODE_ROUNDS = 3
@@ -82,11 +83,52 @@ def new_work(n: int) -> np.ndarray:
     return np.zeros((8, n, 2))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+                   vel):
+    """Weights and consensus term of UAV ``i`` (``vel`` of every UAV filled beforehand)."""
+    cap = nbr.shape[1]
+    xi, yi = y[i, X], y[i, Y]
+    phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
+    vix, viy = vel[i, 0], vel[i, 1]
+    cx, cy = 0.0, 0.0
+    ws = 0.0
+    m = min(cnt[i], cap)
+    for k in range(m):
+        j = nbr[i, k]
+        dx, dy = xi - y[j, X], yi - y[j, Y]
+        w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+        wgt[i, k] = w
+        if w > 0.0:
+            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
+                          vix - vel[j, 0], viy - vel[j, 1], lp)
+            cx -= w * fx
+            cy -= w * fy
+            ws += w
+    for k in range(m, cap):
+        wgt[i, k] = 0.0
+    dx, dy = xi - tgt[0], yi - tgt[1]
+    w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+    if w == 0.0:
+        w = floor
+    tw[i] = w
+    if w > 0.0:  # the target: ph_t = p_t
+        fx, fy = pair(phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
+        cx -= w * fx
+        cy -= w * fy
+        ws += w
+    c[i, 0] = cx
+    c[i, 1] = cy
+    wsum[i] = ws
+
+
+@njit(cache=True)
 def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
                     vel):
     """Weights (``eqn:adj``) and consensus terms ``c_i = -sum_j a_ij f(ph_i - ph_j,
-    p'_i - p'_j)`` over each UAV's list and the target, in parallel over UAVs.
+    p'_i - p'_j)`` over each UAV's list and the target (serial: each unordered pair's term
+    is evaluated once, from its lower-index end, and applied to both ends, ``c_i -= a_ij f``,
+    ``c_j += a_ij f``, as the dense law; see :func:`consensus_terms_parallel`).
 
     Parameters
     ----------
@@ -102,11 +144,12 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     """
     n = y.shape[0]
     cap = nbr.shape[1]
-    for i in prange(n):
-        v = y[i, V]
-        vel[i, 0] = v * np.cos(y[i, PHI])
-        vel[i, 1] = v * np.sin(y[i, PHI])
-    for i in prange(n):
+    for i in range(n):
+        vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
+        vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
+        c[i, 0] = 0.0
+        c[i, 1] = 0.0
+    for i in range(n):
         xi, yi = y[i, X], y[i, Y]
         phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
         vix, viy = vel[i, 0], vel[i, 1]
@@ -119,11 +162,15 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
             wgt[i, k] = w
             if w > 0.0:
-                fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
-                              vix - vel[j, 0], viy - vel[j, 1], lp)
-                cx -= w * fx
-                cy -= w * fy
                 ws += w
+                if j > i:
+                    fx, fy = pair(phx - (y[j, X] - offsets[j, 0]),
+                                  phy - (y[j, Y] - offsets[j, 1]),
+                                  vix - vel[j, 0], viy - vel[j, 1], lp)
+                    cx -= w * fx
+                    cy -= w * fy
+                    c[j, 0] += w * fx
+                    c[j, 1] += w * fy
         for k in range(m, cap):
             wgt[i, k] = 0.0
         dx, dy = xi - tgt[0], yi - tgt[1]
@@ -136,19 +183,76 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             cx -= w * fx
             cy -= w * fy
             ws += w
-        c[i, 0] = cx
-        c[i, 1] = cy
+        c[i, 0] += cx
+        c[i, 1] += cy
         wsum[i] = ws
 
 
+@njit(cache=True)
+def warm_guess(t, hist, th, out):
+    """Initial guess ``out (n, 2)`` for the exact solve at time ``t``: the linear extrapolation
+    in time of the last two solves at distinct times, ``hist (2, n, 2)`` at times ``th (2,)``
+    (``hist[1]`` the latest), or the latest when the times coincide. Across RK4 stages this
+    cuts the initial residual from O(h) to O(h^2), and with it a third or more of the CG
+    iterations."""
+    n = out.shape[0]
+    f = 0.0
+    if th[1] != th[0] and np.isfinite(th[0]):
+        f = (t - th[1]) / (th[1] - th[0])
+        f = min(max(f, 0.0), 2.0)  # never extrapolate further than two intervals
+    for i in range(n):
+        out[i, 0] = hist[1, i, 0] + f * (hist[1, i, 0] - hist[0, i, 0])
+        out[i, 1] = hist[1, i, 1] + f * (hist[1, i, 1] - hist[0, i, 1])
+
+
+@njit(cache=True)
+def warm_store(t, x, hist, th):
+    """Record the solve ``x (n, 2)`` at time ``t`` in ``hist (2, n, 2)``, ``th (2,)`` (a new
+    time shifts the history; the same time overwrites the latest)."""
+    if t != th[1]:
+        hist[0, :, :] = hist[1]
+        th[0] = th[1]
+    hist[1, :, :] = x
+    th[1] = t
+
+
+class WarmStart:
+    """History of exact solves for :func:`warm_guess` / :func:`warm_store`.
+
+    Attributes
+    ----------
+    hist : (2, n, 2) the last two solves at distinct times
+    th : (2,) their times (``-inf`` before the first)
+    """
+
+    def __init__(self, n: int):
+        self.hist = np.zeros((2, n, 2))
+        self.th = np.array([-np.inf, -np.inf])
+
+
 @njit(cache=True, parallel=True)
+def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw,
+                             wsum, c, vel):
+    """:func:`consensus_terms` in parallel over UAVs (``prange``; rows are independent, the
+    list being full, at the price of evaluating each pair's term from both ends). Worth it only for large n on idle cores: a parallel region costs tens of
+    microseconds, and milliseconds on an oversubscribed machine."""
+    n = y.shape[0]
+    for i in prange(n):
+        vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
+        vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
+    for i in prange(n):
+        _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
+                       c, vel)
+
+
+@njit(cache=True)
 def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
     """``q = [(L_n + B_n) kron I2] p`` on rooted rows, ``q_i = p_i`` on unrooted rows (their
     identity block). Returns ``(p . q)`` per column ``(sx, sy)``."""
     n = p.shape[0]
     cap = nbr.shape[1]
     sx, sy = 0.0, 0.0
-    for i in prange(n):
+    for i in range(n):
         if rooted[i] == 1:
             ax, ay = wsum[i] * p[i, 0], wsum[i] * p[i, 1]
             for k in range(min(cnt[i], cap)):
@@ -167,39 +271,41 @@ def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
     return sx, sy
 
 
-@njit(cache=True, parallel=True)
-def _cg_update(x, r, z, p, q, dinv, ax, ay, first):
-    """``x += alpha p``, ``r -= alpha q`` (skipped when ``first``), ``z = D^-1 r``; returns
+@njit(cache=True)
+def _cg_update(x, r, z, p, q, dinv, ax, ay, first, agg, Lc, bw, rc):
+    """``x += alpha p``, ``r -= alpha q`` (skipped when ``first``), ``z = M^-1 r``; returns
     ``r . z`` and ``r . r`` per column."""
     n = x.shape[0]
-    rzx, rzy, rrx, rry = 0.0, 0.0, 0.0, 0.0
-    for i in prange(n):
+    rrx, rry = 0.0, 0.0
+    for i in range(n):
         if not first:
             x[i, 0] += ax * p[i, 0]
             x[i, 1] += ay * p[i, 1]
             r[i, 0] -= ax * q[i, 0]
             r[i, 1] -= ay * q[i, 1]
-        z[i, 0] = dinv[i] * r[i, 0]
-        z[i, 1] = dinv[i] * r[i, 1]
-        rzx += r[i, 0] * z[i, 0]
-        rzy += r[i, 1] * z[i, 1]
         rrx += r[i, 0] * r[i, 0]
         rry += r[i, 1] * r[i, 1]
+    apply_two_level(r, dinv, agg, Lc, bw, z, rc)
+    rzx, rzy = 0.0, 0.0
+    for i in range(n):
+        rzx += r[i, 0] * z[i, 0]
+        rzy += r[i, 1] * z[i, 1]
     return rzx, rzy, rrx, rry
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _cg_direction(p, z, bx, by):
     n = p.shape[0]
-    for i in prange(n):
+    for i in range(n):
         p[i, 0] = z[i, 0] + bx * p[i, 0]
         p[i, 1] = z[i, 1] + by * p[i, 1]
 
 
 @njit(cache=True)
-def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
-    """Solve ``[(L_n + B_n) kron I2] x = b`` on the rooted UAVs by Jacobi-preconditioned
-    conjugate gradients, one independent CG per column (x and y).
+def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw):
+    """Solve ``[(L_n + B_n) kron I2] x = b`` on the rooted UAVs by preconditioned conjugate
+    gradients, one independent CG per column (x and y): Jacobi, or Jacobi plus a coarse
+    correction (:mod:`.preconditioner`).
 
     Parameters
     ----------
@@ -210,6 +316,9 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
     tol : float, relative residual tolerance ``||b - G x||_2 <= tol ||b||_2`` per column
     maxiter : int, iteration limit (per call, both columns together)
     work : (>=5, n, 2) work array (rows 1-4 used; row 0 may hold ``b``)
+    agg, Lc, bw : the two-level preconditioner from
+        :func:`~encircle.engine.preconditioner.build_two_level`; ``Lc`` of shape ``(0, 0)``
+        for Jacobi alone
 
     Returns
     -------
@@ -221,6 +330,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
     """
     n = x.shape[0]
     r, z, p, q = work[1], work[2], work[3], work[4]
+    rc = np.empty((Lc.shape[0], 2))
     dinv = np.empty(n)
     bbx, bby = 0.0, 0.0
     for i in range(n):
@@ -241,7 +351,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
         for i in range(n):
             r[i, 0] = b[i, 0] - q[i, 0]
             r[i, 1] = b[i, 1] - q[i, 1]
-        rzx, rzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, 0.0, 0.0, True)
+        rzx, rzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, 0.0, 0.0, True, agg, Lc, bw, rc)
         donex = rrx <= tx2
         doney = rry <= ty2
         if (donex and doney) or its >= maxiter:
@@ -254,7 +364,8 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work):
             its += 1
             ax = 0.0 if donex or pqx <= 0.0 else rzx / pqx
             ay = 0.0 if doney or pqy <= 0.0 else rzy / pqy
-            nrzx, nrzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, ax, ay, False)
+            nrzx, nrzy, rrx, rry = _cg_update(x, r, z, p, q, dinv, ax, ay, False, agg, Lc, bw,
+                                                rc)
             donex = donex or rrx <= tx2
             doney = doney or rry <= ty2
             bx = 0.0 if donex or rzx == 0.0 else nrzx / rzx
@@ -300,9 +411,9 @@ def jacobi_rounds(nbr, cnt, wgt, wsum, b, x0, m, x, tmp):
             x[i, 1] = tmp[i, 1]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         if wsum[i] > 0.0:
             sx, sy = b[i, 0], b[i, 1]
             for k in range(min(cnt[i], cap)):
@@ -318,11 +429,11 @@ def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
             out[i, 1] = 0.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _apply_inputs(y, par, acc, vel, u, exact, rooted):
     """``u_i = M_i^-1 p''_i`` (``eqn:model``), limits and the speed bound, then the applied
     ``acc = M_i u_i`` (as the dense law)."""
-    for i in prange(y.shape[0]):
+    for i in range(y.shape[0]):
         v = y[i, V]
         ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
         if (exact and rooted[i] == 0) or (acc[i, 0] == 0.0 and acc[i, 1] == 0.0):
@@ -340,7 +451,7 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
 @njit(cache=True)
 def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor, mode,
                        acc_mem, guess, tol, maxiter, m_rounds, u, acc, rooted, wgt, tw, wsum,
-                       work):
+                       work, agg, Lc, bw, parallel=False):
     """Inputs of every UAV at state ``y`` over neighbour lists: what the dense
     :func:`~encircle.engine.rhs.control_law` writes, in O(n d).
 
@@ -364,6 +475,10 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
     rooted : (n+1,) int64 out, 1 where a UAV has a path to the target (target: 1)
     wgt, tw, wsum : (n, cap), (n,), (n,) out: edge and target weights, degrees ``d_i``
     work : (8, n, 2) work array (:func:`new_work`)
+    agg, Lc, bw : the exact solve's preconditioner (:func:`cg_solve`)
+    parallel : bool
+        Consensus terms in parallel over UAVs (:func:`consensus_terms_parallel`); the
+        solve is serial (its per-iteration work is too small to share).
 
     Returns
     -------
@@ -377,7 +492,12 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
     vel = work[5]
     tmp = work[6]
     c = work[7]
-    consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c, vel)
+    if parallel:
+        consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw,
+                                 wsum, c, vel)
+    else:
+        consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+                        vel)
     rooted_bfs(nbr, cnt, wgt, tw, rooted)
     its, rel = 0, 0.0
     # desired accelerations p''_i: d_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
@@ -390,7 +510,8 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
             if rooted[i] == 0:  # no path to the target: the group holds speed and heading
                 b[i, 0] = 0.0
                 b[i, 1] = 0.0
-        its, rel = cg_solve(nbr, cnt, wgt, wsum, rooted, b, guess, tol, maxiter, work)
+        its, rel = cg_solve(nbr, cnt, wgt, wsum, rooted, b, guess, tol, maxiter, work, agg, Lc,
+                            bw)
         for i in range(n):
             acc[i, 0] = guess[i, 0]
             acc[i, 1] = guess[i, 1]
