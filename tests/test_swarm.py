@@ -9,6 +9,7 @@ import pytest
 import encircle
 from encircle.engine import layout as L
 from encircle.engine.neighbours import NeighbourList
+from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import control_law, kinematics, target_at
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
                                         cg_solve, new_work, paper_pair, paper_pair_params,
@@ -17,6 +18,8 @@ from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
 from encircle.targets import tabulate
 
+NOPRE = np.zeros((0, 0))  # Jacobi alone
+NOAGG = np.zeros(0, dtype=np.int64)
 MODES = {"exact": MODE_EXACT, "previous": MODE_PREVIOUS, "target": MODE_TARGET}
 
 
@@ -44,7 +47,8 @@ def dense(s, t, y, acc_mem):
     return u, acc, rooted, tgt, par
 
 
-def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess=None):
+def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess=None,
+           parallel=False):
     n = s.n
     nl = NeighbourList(n, s.graph.R, s.graph.sigma, skin=skin, capacity=cap)
     nl.rebuild(y)
@@ -55,7 +59,7 @@ def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess
     its, rel = sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt,
                                   paper_pair, lp, nl.nbr, nl.cnt, s.graph.R, s.graph.sigma, 0.0,
                                   mode, acc_mem, g, tol, 10 * n + 100, m, u, acc, rooted, nl.wgt,
-                                  nl.tw, np.zeros(n), new_work(n))
+                                  nl.tw, np.zeros(n), new_work(n), NOAGG, NOPRE, 0, parallel)
     return u, acc, rooted, its, rel, nl
 
 
@@ -64,8 +68,9 @@ CASES = [(n, spread, tau, mode) for n, spread in [(1, 200), (4, 300), (9, 900), 
          for tau, mode in [(-0.1, "exact"), (0.0, "previous"), (0.2, "target"), (-0.2, "exact")]]
 
 
+@pytest.mark.parametrize("parallel", [False, True])
 @pytest.mark.parametrize("n,spread,tau,mode", CASES)
-def test_sparse_law_equals_dense(n, spread, tau, mode):
+def test_sparse_law_equals_dense(n, spread, tau, mode, parallel):
     rng = np.random.default_rng(1000 * n + spread + int(10 * tau))
     s = random_scenario(rng, n, spread, tau, mode)
     y = np.zeros((n, L.NSTATE))
@@ -73,7 +78,8 @@ def test_sparse_law_equals_dense(n, spread, tau, mode):
     acc_mem = rng.normal(0, 2, (n, 2))
     t = float(rng.uniform(0, 20))
     u0, a0, r0, tgt, par = dense(s, t, y, acc_mem)
-    u1, a1, r1, its, rel, nl = sparse(s, y, tgt, par, acc_mem, MODES[mode], skin=25.0)
+    u1, a1, r1, its, rel, nl = sparse(s, y, tgt, par, acc_mem, MODES[mode], skin=25.0,
+                                      parallel=parallel)
     np.testing.assert_array_equal(r1, r0)
     # 1e-10 of the inputs' scale (random states ask for |p''| up to ~1e3 m/s^2, where the dense
     # elimination's own rounding is ~1e-13 relative)
@@ -131,8 +137,9 @@ def test_skin_rebuild_rule_keeps_lists_exact():
     assert builds < nl.rebuilds < 31  # rebuilt sometimes, not every step
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed):
+@pytest.mark.parametrize("two_level", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed, two_level):
     rng = np.random.default_rng(seed)
     n = 150
     s = random_scenario(rng, n, 1600, -0.1)
@@ -143,10 +150,18 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed):
     A = nl.adjacency().toarray()
     G = np.diag(A[:n].sum(axis=1)) - A[:n, :n]
     b = rng.normal(0, 1, (n, 2)) * rooted[:n, None]
+    agg, Lc, bw = NOAGG, NOPRE, 0
+    if two_level:
+        agg = np.zeros(n, dtype=np.int64)
+        Lc, bw = build_two_level(y, rooted, nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), 300.0, agg)
+        # the factor is the Cholesky factor of the aggregated matrix P^T G P
+        P = np.zeros((n, Lc.shape[0]))
+        P[agg >= 0, agg[agg >= 0]] = 1.0
+        np.testing.assert_allclose(np.tril(Lc) @ np.tril(Lc).T, P.T @ G @ P, atol=1e-12)
     for tol in (1e-4, 1e-8, 1e-12):
         x = rng.normal(0, 1, (n, 2))  # any start, unrooted rows are reset to 0
         its, rel = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x, tol, 1000,
-                            new_work(n))
+                            new_work(n), agg, Lc, bw)
         Gr = np.where(rooted[:n, None] == 1, G, np.eye(n))
         true = np.linalg.norm(b - Gr @ x, axis=0) / np.linalg.norm(b, axis=0)
         assert true.max() <= tol and rel == pytest.approx(true.max(), rel=0.05)
@@ -155,7 +170,7 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed):
     np.testing.assert_array_equal(x[rooted[:n] == 0], 0.0)
     # a warm start from the solution needs no iteration
     its2, _ = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x.copy(), 1e-8,
-                       1000, new_work(n))
+                       1000, new_work(n), agg, Lc, bw)
     assert its2 == 0
 
 
