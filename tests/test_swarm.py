@@ -223,3 +223,40 @@ def test_rings_geometry(n, spacing):
     d = np.linalg.norm(off[:, None] - off[None], axis=-1) + 1e9 * np.eye(n)
     assert d.min() >= 0.95 * spacing
     assert np.diff(k).min() >= 0  # filled from the inside out
+
+
+def _lattice_positions(n, jitter, seed, spacing=120.0):
+    rng = np.random.default_rng(seed)
+    off = encircle.Formation.lattice(n, spacing).offsets + rng.uniform(-jitter, jitter, (n, 2))
+    return np.vstack([off, [[0.0, 0.0]]])
+
+
+@pytest.mark.parametrize("n,jitter,R", [(3, 30, 300.0), (30, 30, 300.0), (200, 40, 300.0),
+                                        (120, 50, 150.0)])
+def test_sparse_lambda2_equals_dense_and_networkx(n, jitter, R):
+    from encircle.engine.connectivity import lambda2_fiedler, lambda2_positions
+
+    pos = _lattice_positions(n, jitter, n)
+    A = weights(pos, R, 10.0)
+    ev, vec = np.linalg.eigh(laplacian(A))
+    lam, f = lambda2_positions(pos, R, 10.0, method="sparse")
+    assert lam == pytest.approx(ev[1], rel=1e-9, abs=1e-14)
+    if ev[1] > 1e-12:  # connected: networkx agrees, and the Fiedler vector is dense's
+        Gx = nx.from_numpy_array(A)
+        lam_nx = nx.algebraic_connectivity(Gx, weight="weight", method="tracemin_lu", tol=1e-12)
+        assert lam == pytest.approx(lam_nx, rel=1e-6)
+        if ev[2] - ev[1] > 1e-6 * ev[1]:
+            np.testing.assert_allclose(abs(f @ vec[:, 1]), 1.0, atol=1e-8)
+    else:
+        assert lam == 0.0
+    lam_d, _ = lambda2_fiedler(weights(pos, R, 10.0), method="dense")
+    assert lam_d == pytest.approx(ev[1], rel=1e-9, abs=1e-14)
+
+
+def test_lambda2_series_matches_the_engines_dense_lambda2():
+    from encircle.engine.connectivity import lambda2_series
+
+    r = encircle.simulate(encircle.paper_scenario("B", -0.1), t_end=20.0, t_sample=0.5)
+    idx, lam = lambda2_series(r.positions, 300.0, 10.0, every=4, method="sparse")
+    np.testing.assert_array_equal(idx, np.arange(0, r.t.size, 4))
+    np.testing.assert_allclose(lam, r.lambda2[idx], rtol=1e-9, atol=1e-13)
