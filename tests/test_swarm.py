@@ -260,3 +260,25 @@ def test_lambda2_series_matches_the_engines_dense_lambda2():
     idx, lam = lambda2_series(r.positions, 300.0, 10.0, every=4, method="sparse")
     np.testing.assert_array_equal(idx, np.arange(0, r.t.size, 4))
     np.testing.assert_allclose(lam, r.lambda2[idx], rtol=1e-9, atol=1e-13)
+
+
+def test_m_rounds_approach_the_exact_solve_monotonically():
+    rng = np.random.default_rng(11)
+    n = 40
+    s = random_scenario(rng, n, 500, -0.1)
+    y = np.column_stack([s.initial, np.zeros((n, 2))])
+    par = _pack_params(s, 0.01)
+    tgt = np.array([0.0, 0.0, 10.0, 0.0, 0.3, -0.2])
+    mem = rng.normal(0, 3, (n, 2))
+    _, exact, r_ex, _, _, _ = sparse(s, y, tgt, par, mem, MODE_EXACT, tol=1e-14)
+    assert r_ex[:-1].all()  # a compact swarm: all rooted, so the fixed point is the exact one
+    errs = []
+    for m in (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 4096):
+        _, a, _, _, _, _ = sparse(s, y, tgt, par, mem, MODE_ROUNDS, m=m)
+        errs.append(np.abs(a - exact).max())
+    assert all(e1 < e0 for e0, e1 in zip(errs, errs[1:]))  # strictly decreasing
+    assert errs[-1] < 1e-9 * errs[0]  # converged to the exact solve (rho(J) < 1)
+    # one round from the memory is the "previous" mode
+    _, prev, _, _, _, _ = sparse(s, y, tgt, par, mem, MODE_PREVIOUS)
+    _, one, _, _, _, _ = sparse(s, y, tgt, par, mem, MODE_ROUNDS, m=1)
+    np.testing.assert_array_equal(one, prev)
