@@ -33,7 +33,7 @@ from encircle.engine import layout as L
 from encircle.engine.neighbours import NeighbourList, build_lists, max_displacement
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import target_at
-from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, new_work, paper_pair,
+from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, new_work, paper_pair,
                                         paper_pair_params, sparse_control_law, warm_guess,
                                         warm_store, WarmStart)
 from encircle.simulation import _pack_params
@@ -57,7 +57,7 @@ def w3_scenario(n: int, seed: int = 0) -> encircle.Scenario:
 @njit(cache=True)
 def _stage(t, y, par, offsets, ttab, pair, lp, nbr, cnt, ref, R, sigma, skin, tol, maxiter,
            u, acc, rooted, wgt, tw, wsum, work, guess, acc_mem, tgt, dy, stats, parallel, warm,
-           hist, th, agg, Lc, bw):
+           hist, th, agg, Lc, bw, mode, m_rounds):
     """One right-hand-side evaluation ``dy = f(t, y)``, rebuilding the lists when some UAV
     moved more than ``skin / 2``. Returns 0, 1 on list overflow (the caller grows it), 2
     after a rebuild (the caller refreshes the preconditioner)."""
@@ -76,7 +76,7 @@ def _stage(t, y, par, offsets, ttab, pair, lp, nbr, cnt, ref, R, sigma, skin, to
     if warm:
         warm_guess(t, hist, th, guess)
     its, rel = sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, 0.0,
-                                  MODE_EXACT, acc_mem, guess, tol, maxiter, 1, u, acc, rooted,
+                                  mode, acc_mem, guess, tol, maxiter, m_rounds, u, acc, rooted,
                                   wgt, tw, wsum, work, agg, Lc, bw, parallel)
     if warm:
         warm_store(t, guess, hist, th)
@@ -95,17 +95,19 @@ def _stage(t, y, par, offsets, ttab, pair, lp, nbr, cnt, ref, R, sigma, skin, to
 
 @njit(cache=True)
 def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, R, sigma, skin,
-               tol, maxiter, guess, stats, parallel, warm, hist, th, two_level, side):
+               tol, maxiter, guess, stats, parallel, warm, hist, th, two_level, side, mode,
+               m_rounds, acc_mem):
     """Classical RK4 over the sparse law from step ``s0`` to ``n_steps`` (state ``y (n, 4)``
     updated in place, speeds projected onto their bounds after every step, as the engine).
-    Returns the step at which the lists overflowed, or ``n_steps`` when done."""
+    In ``MODE_PREVIOUS`` / ``MODE_ROUNDS`` the accelerations ``acc_mem (n, 2)`` are sampled
+    at every step start, as the engine's continuous control does. Returns the step at which
+    the lists overflowed, or ``n_steps`` when done."""
     n = y.shape[0]
     u, acc = np.zeros((n, 2)), np.zeros((n, 2))
     rooted = np.zeros(n + 1, dtype=np.int64)
     wgt = np.zeros(nbr.shape)
     tw, wsum = np.zeros(n), np.zeros(n)
     work = np.zeros((8, n, 2))
-    acc_mem = np.zeros((n, 2))
     tgt = np.zeros(6)
     agg = np.full(n, -1, dtype=np.int64)
     Lc = np.zeros((0, 0))
@@ -116,6 +118,15 @@ def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, 
     cs = np.array([0.0, 0.5, 0.5, 1.0])
     for s in range(s0, n_steps):
         t = s * dt
+        if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:  # sample the memory, as the engine
+            yt[:, :] = y
+            code = _stage(t, yt, par, offsets, ttab, pair, lp, nbr, cnt, ref, R, sigma, skin,
+                          tol, maxiter, u, acc, rooted, wgt, tw, wsum, work, guess, acc_mem,
+                          tgt, K[0], stats, parallel, warm, hist, th, agg, Lc, bw, mode,
+                          m_rounds)
+            if code == 1:
+                return s
+            acc_mem[:, :] = acc
         for st in range(4):
             if st == 0:
                 yt[:, :] = y
@@ -123,7 +134,8 @@ def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, 
                 yt[:, :] = y + cs[st] * dt * K[st - 1]
             code = _stage(t + cs[st] * dt, yt, par, offsets, ttab, pair, lp, nbr, cnt, ref, R,
                           sigma, skin, tol, maxiter, u, acc, rooted, wgt, tw, wsum, work, guess,
-                          acc_mem, tgt, K[st], stats, parallel, warm, hist, th, agg, Lc, bw)
+                          acc_mem, tgt, K[st], stats, parallel, warm, hist, th, agg, Lc, bw,
+                          mode, m_rounds)
             if code == 1:
                 return s
             if two_level and (code == 2 or fresh):
@@ -138,8 +150,8 @@ def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, 
 
 
 def run_sparse(s: encircle.Scenario, tol: float, t_end: float = T_END, parallel=False,
-               warm=True, two_level=True):
-    """The W3 run on the sparse path. Returns final states ``(n, 4)``, stats
+               warm=True, two_level=True, mode=MODE_EXACT, m_rounds=1, dt=DT):
+    """A run of scenario ``s`` on the sparse path (exact mode by default). Returns final states ``(n, 4)``, stats
     ``[CG iterations, evaluations, rebuilds, worst CG residual]`` and working bytes."""
     n = s.n
     par = _pack_params(s, 0.01)
@@ -152,13 +164,14 @@ def run_sparse(s: encircle.Scenario, tol: float, t_end: float = T_END, parallel=
     guess = np.zeros((n, 2))
     ws = WarmStart(n)
     stats = np.zeros(4)
-    n_steps = int(round(t_end / DT))
+    n_steps = int(round(t_end / dt))
+    acc_mem = np.zeros((n, 2))
     step = 0
     while step < n_steps:
-        step = rk4_sparse(y, step, n_steps, DT, par, np.ascontiguousarray(s.formation.offsets),
+        step = rk4_sparse(y, step, n_steps, dt, par, np.ascontiguousarray(s.formation.offsets),
                           ttab, paper_pair, lp, nl.nbr, nl.cnt, ref, s.graph.R, s.graph.sigma,
                           SKIN, tol, 20 * n + 200, guess, stats, parallel, warm,
-                          ws.hist, ws.th, two_level, s.graph.R)
+                          ws.hist, ws.th, two_level, s.graph.R, mode, m_rounds, acc_mem)
         if step < n_steps:  # overflow: grow the capacity, rebuild at the step start
             nl.rebuild(y)
             ref[:] = nl.ref
