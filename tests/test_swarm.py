@@ -282,3 +282,51 @@ def test_m_rounds_approach_the_exact_solve_monotonically():
     _, prev, _, _, _, _ = sparse(s, y, tgt, par, mem, MODE_PREVIOUS)
     _, one, _, _, _, _ = sparse(s, y, tgt, par, mem, MODE_ROUNDS, m=1)
     np.testing.assert_array_equal(one, prev)
+
+
+def _numpy_exact_law(y, offsets, tgt, R, sigma, floor, tau, k1, k2):
+    """Plain numpy transcription of eqn:controllerCJ with the exact solve (NOTES.md decision
+    3), a target weight ``floor`` beyond R, no limits: the test oracle for "broadcast"."""
+    n = y.shape[0]
+    a1, a2 = 2 * tau + 1, (2 * tau + 1) / (tau + 1)
+    sig = lambda x, a: np.sign(x) * np.abs(x) ** a  # noqa: E731
+    p = y[:, :2]
+    v = y[:, 2:3] * np.column_stack([np.cos(y[:, 3]), np.sin(y[:, 3])])
+    ph = p - offsets
+    A = weights(p, R, sigma)
+    rt = np.hypot(*(p - tgt[:2]).T)
+    b = np.where(rt <= R, np.exp(-sigma * rt / R), floor)
+    c = -(A[:, :, None] * (k1 * sig(ph[:, None] - ph[None], a1)
+                           + k2 * sig(v[:, None] - v[None], a2))).sum(axis=1)
+    c -= b[:, None] * (k1 * sig(ph - tgt[:2], a1) + k2 * sig(v - tgt[2:4], a2))
+    G = np.diag(A.sum(axis=1) + b) - A
+    acc = np.linalg.solve(G, b[:, None] * tgt[4:6] + c)
+    cs, sn = np.cos(y[:, 3]), np.sin(y[:, 3])
+    return np.column_stack([cs * acc[:, 0] + sn * acc[:, 1],
+                            (-sn * acc[:, 0] + cs * acc[:, 1]) / y[:, 2]])
+
+
+def test_broadcast_target_link_roots_everyone_and_matches_a_numpy_oracle():
+    rng = np.random.default_rng(5)
+    n = 50
+    s = random_scenario(rng, n, 4000, -0.1)  # scattered: many UAVs far from the target
+    y = np.column_stack([s.initial, np.zeros((n, 2))])
+    par = _pack_params(s, 0.01)
+    par[L.VMIN], par[L.VMAX] = 0.0, np.inf  # no speed bound: the oracle has none
+    tgt = np.array([30.0, -20.0, 10.0, 1.0, 0.2, -0.4])
+    nl = NeighbourList(n, s.graph.R, s.graph.sigma, target_link="broadcast")
+    nl.rebuild(y)
+    assert nl.floor == pytest.approx(np.exp(-10.0))
+    off = np.ascontiguousarray(s.formation.offsets)
+    u, acc = np.zeros((n, 2)), np.zeros((n, 2))
+    rooted = np.zeros(n + 1, dtype=np.int64)
+    lp = paper_pair_params(-0.1, 1.0, 1.6)
+    its, rel = sparse_control_law(y, par, off, tgt, paper_pair, lp, nl.nbr, nl.cnt, 300.0, 10.0,
+                                  nl.floor, MODE_EXACT, np.zeros((n, 2)), np.zeros((n, 2)), 1e-13,
+                                  1000, 1, u, acc, rooted, nl.wgt, nl.tw, np.zeros(n),
+                                  new_work(n), NOAGG, NOPRE, 0)
+    assert rooted.all() and rel <= 1e-13
+    paper = sparse(s, y, tgt, _pack_params(s, 0.01), np.zeros((n, 2)), MODE_EXACT)[2]
+    assert not paper[:-1].all()  # under the paper's link, some are not rooted
+    want = _numpy_exact_law(y, off, tgt, 300.0, 10.0, nl.floor, -0.1, 1.0, 1.6)
+    np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-9)
