@@ -30,12 +30,14 @@ from numba import njit
 
 import encircle
 from encircle.engine import layout as L
+from encircle.engine.connectivity import lambda2_positions
 from encircle.engine.neighbours import NeighbourList, build_lists, max_displacement
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import target_at
 from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, new_work, paper_pair,
                                         paper_pair_params, sparse_control_law, warm_guess,
                                         warm_store, WarmStart)
+from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
 from encircle.targets import tabulate
 
@@ -154,8 +156,9 @@ def run_sparse(s: encircle.Scenario, tol: float, t_end: float = T_END, parallel=
     """A run of scenario ``s`` on the sparse path (exact mode by default). Returns final states ``(n, 4)``, stats
     ``[CG iterations, evaluations, rebuilds, worst CG residual]`` and working bytes."""
     n = s.n
-    par = _pack_params(s, 0.01)
-    ttab = tabulate(s.target, t_end + 0.1, 0.01)
+    tab_h = dt / 2.0  # RK4 stages on table nodes, as the engine's RK4
+    par = _pack_params(s, tab_h)
+    ttab = tabulate(s.target, t_end + 0.1, tab_h)
     lp = paper_pair_params(s.controller.tau, s.controller.k1, s.controller.k2)
     nl = NeighbourList(n, s.graph.R, s.graph.sigma, skin=SKIN, capacity=16)
     y = np.ascontiguousarray(s.initial.copy())
@@ -200,7 +203,7 @@ def main(argv=None):
     max_n = 1024 if args.quick else args.max_n
     dense_max = 128 if args.quick else args.dense_max_n
     ns = [4 ** k for k in range(1, 7) if 4 ** k <= max_n]
-    ns = sorted(set(ns) | {n for n in (32, 128, 512, 2048) if n <= max_n})
+    ns = sorted(set(ns) | {n for n in (32, 48, 128, 512, 2048) if n <= max_n})
     evals = 4 * int(round(T_END / DT))
 
     # compile and load both paths once, outside the timings
@@ -210,38 +213,53 @@ def main(argv=None):
     print(f"W3: hexagonal lattice, spacing 120 m, R = 300 m, RK4 dt = {DT}, {T_END:g} s "
           f"({evals} evaluations), exact mode, CG tol {args.tol:g}; "
           f"numba threads: {__import__('numba').get_num_threads()}")
-    head = (f"{'n':>5s} {'sparse s':>9s} {'ms/eval':>8s} {'CG it/eval':>10s} {'rebuilds':>8s}"
-            f" {'CG res':>8s} {'mem MB':>7s} {'RSS MB':>7s} {'dense s':>8s} {'ms/eval':>8s}"
-            f" {'x dense':>7s} {'max |dp| m':>10s}")
+    print("sparse/dense: wall seconds for the 2 s run; cpu: this process's CPU seconds (the "
+          "machine is shared: cpu is the steadier figure); ms/eval from cpu; lam2: one lambda_2 "
+          "(sparse Lanczos / dense eigvalsh), ms")
+    head = (f"{'n':>5s} {'sparse s':>9s} {'cpu s':>7s} {'ms/eval':>8s} {'CG it/ev':>8s}"
+            f" {'rebuild':>7s} {'CG res':>7s} {'mem MB':>7s} {'RSS MB':>6s} {'dense s':>8s}"
+            f" {'cpu s':>7s} {'ms/eval':>8s} {'x dense':>7s} {'max|dp| m':>9s}"
+            f" {'lam2 sp':>8s} {'lam2 de':>8s}")
     print(head)
     rows = []
     for n in ns:
         s = w3_scenario(n)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ys, st, nbytes = run_sparse(s, args.tol)
-        ts = time.perf_counter() - t0
-        td, dp = float("nan"), float("nan")
+        ts, cs = time.perf_counter() - t0, time.process_time() - c0
+        td, cd, dp = float("nan"), float("nan"), float("nan")
         if n <= dense_max:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             yd = run_dense(s)
-            td = time.perf_counter() - t0
+            td, cd = time.perf_counter() - t0, time.process_time() - c0
             dp = float(np.abs(ys[:, :2] - yd[:, :2]).max())
-        rows.append((n, ts))
-        print(f"{n:5d} {ts:9.3f} {1e3 * ts / evals:8.3f} {st[0] / st[1]:10.1f} {int(st[2]):8d}"
-              f" {st[3]:8.1e} {nbytes / 1e6:7.2f} {peak_rss_mb():7.0f} {td:8.3f}"
-              f" {1e3 * td / evals:8.3f} {td / ts:7.1f} {dp:10.1e}", flush=True)
+        pos = np.vstack([ys[:, :2], [[20.0, 0.0]]])
+        t0 = time.process_time()
+        lam_sp = lambda2_positions(pos, 300.0, 10.0, method="sparse")[0]
+        l_sp = time.process_time() - t0
+        l_de = float("nan")
+        if n <= 1024:
+            t0 = time.process_time()
+            lam_de = np.linalg.eigvalsh(laplacian(weights(pos, 300.0, 10.0)))[1]
+            l_de = time.process_time() - t0
+            assert abs(lam_de - lam_sp) <= 1e-9 * abs(lam_de) + 1e-14
+        rows.append((n, cs))
+        print(f"{n:5d} {ts:9.3f} {cs:7.3f} {1e3 * cs / evals:8.3f} {st[0] / st[1]:8.1f}"
+              f" {int(st[2]):7d} {st[3]:7.0e} {nbytes / 1e6:7.2f} {peak_rss_mb():6.0f} {td:8.3f}"
+              f" {cd:7.3f} {1e3 * cd / evals:8.3f} {cd / cs:7.1f} {dp:9.1e}"
+              f" {1e3 * l_sp:8.2f} {1e3 * l_de:8.2f}", flush=True)
     if len(rows) >= 2:
         (na, ta), (nb, tb) = rows[-2], rows[-1]
         big = {n: t for n, t in rows}
         if 1024 in big and 4096 in big:
             na, ta, nb, tb = 1024, big[1024], 4096, big[4096]
         expo = np.log(tb / ta) / np.log(nb / na)
-        print(f"cost growth between n = {na} and {nb}: n^{expo:.2f} (target <= n^1.2: "
+        print(f"cost (cpu) growth between n = {na} and {nb}: n^{expo:.2f} (target <= n^1.2: "
               f"{'met' if expo <= 1.2 else 'MISSED'})")
     big = {n: t for n, t in rows}
     for n, lim in ((1024, 4.0), (4096, 20.0)):
         if n in big:
-            print(f"n = {n}: {big[n]:.2f} s (target <= {lim:g} s: "
+            print(f"n = {n}: {big[n]:.2f} cpu s (target <= {lim:g} s: "
                   f"{'met' if big[n] <= lim else 'MISSED'})")
     print(f"dispatch: the engine's dense law below n = {DENSE_MAX_N + 1} "
           "(compare the two ms/eval columns)")
