@@ -1,0 +1,161 @@
+"""Why the "previous" neighbour-acceleration mode fails for large, well-connected swarms, and
+how m rounds of neighbour-to-neighbour messages converge to the exact mode.
+
+    python benchmarks/study_rounds.py [--quick]
+
+1. The Jacobi iteration matrix ``J = D^-1 A`` of the exact solve (``d_i p''_i - sum_j a_ij
+   p''_j = a_it p''_t + c_i``, NOTES.md decision 3) at the final formation: its spectral
+   radius against n. "previous" is one sweep of ``x <- J x + D^-1 b`` per memory refresh,
+   i.e. a first-order lag of time constant ``T = -h / ln rho(J)`` between the law and the
+   acceleration it applies (``h``: the refresh interval; under continuous control the
+   engine refreshes at every integrator step). On the common mode (``J 1 = (1 - beta) 1``,
+   ``beta = a_it / d_i``) the error obeys ``T e''' + e'' + k2 e' + k1 e = 0``, stable
+   (Routh-Hurwitz) only if ``T < k2 / k1``: the refresh step must be below
+   ``h* = -ln(rho) k2 / k1``. ``rho`` grows towards 1 with n when the range covers the swarm
+   (``d_i`` grows like n, ``a_it`` does not), so ``h*`` shrinks like 1/n.
+2. The current engine in "previous" mode, the paper's law (``tau = -0.1``), regular
+   n-gon of radius 100 m, 100 s: adaptive steps (the default) against RK4 at several ``dt``.
+3. The m-round mode (``MODE_ROUNDS``: ``m`` Jacobi sweeps per refresh from the previous
+   accelerations; ``rho`` becomes ``rho^m``): the static error against the exact solve, and
+   the closed loop's final formation error against n and m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import encircle
+from encircle.engine.neighbours import NeighbourList
+from encircle.engine.sparse_law import (MODE_EXACT, MODE_ROUNDS, new_work,
+                                        paper_pair, paper_pair_params, sparse_control_law)
+from encircle.engine.rhs import target_at
+from encircle.simulation import _pack_params
+from encircle.targets import tabulate
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_swarm import run_sparse  # noqa: E402
+
+NOPRE, NOAGG = np.zeros((0, 0)), np.zeros(0, dtype=np.int64)
+
+
+def polygon_scenario(n: int, mode: str = "exact", seed: int = 0, delta: float = 100.0):
+    """Regular n-gon of radius ``delta`` around the paper's target, W3-like starts."""
+    rng = np.random.default_rng(seed)
+    f = encircle.Formation.regular(n, delta)
+    xy = f.offsets + rng.uniform(-30.0, 30.0, (n, 2))
+    init = np.column_stack([xy, rng.uniform(8.0, 12.0, n), rng.uniform(-0.3, 0.3, n)])
+    return encircle.Scenario(initial=init, formation=f,
+                             controller=encircle.Controller(tau=-0.1, neighbour_accel=mode))
+
+
+def jacobi_radius(offsets, R=300.0, sigma=10.0):
+    """``rho(D^-1 A)`` and ``min beta_i = a_it / d_i`` at the formation (target at 0)."""
+    from encircle.graph import weights
+
+    P = np.vstack([offsets, [[0.0, 0.0]]])
+    A = weights(P, R, sigma)
+    n = offsets.shape[0]
+    d = A[:n].sum(axis=1)
+    J = A[:n, :n] / d[:, None]
+    return float(np.max(np.abs(np.linalg.eigvals(J)))), float(np.min(A[:n, n] / d))
+
+
+def final_error(r, s):
+    e = r.positions[-1, :-1] - r.positions[-1, -1] - s.formation.offsets
+    return float(np.hypot(e[:, 0], e[:, 1]).max())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    k1, k2 = 1.0, 1.6
+    ns = [4, 8, 16, 32, 64] if not args.quick else [4, 16, 32]
+
+    print("1. Jacobi iteration matrix J = D^-1 A of the exact solve at the formation "
+          "(R = 300 m, sigma = 10)")
+    print(f"{'formation':>22s} {'n':>5s} {'rho(J)':>9s} {'beta_min':>9s} {'h* (s)':>8s}"
+          f" {'m for h=0.05':>13s}")
+    for name, make in (("n-gon, radius 100 m", lambda n: encircle.Formation.regular(n, 100.0)),
+                       ("lattice, spacing 120 m", lambda n: encircle.Formation.lattice(n, 120.0))):
+        for n in ns + ([256, 1024] if "lattice" in name and not args.quick else []):
+            rho, beta = jacobi_radius(make(n).offsets)
+            hstar = -np.log(rho) * k2 / k1
+            m_needed = max(1, int(np.ceil(0.05 / hstar)))  # rho^m: h* grows m-fold
+            print(f"{name:>22s} {n:5d} {rho:9.5f} {beta:9.5f} {hstar:8.4f} {m_needed:13d}")
+
+    print("\n2. The current engine, 'previous' mode, n-gon radius 100 m, tau = -0.1, 100 s: "
+          "final formation error (m)")
+    dts = [0.01, 0.05, 0.1, 0.2]
+    print(f"{'n':>4s} {'adaptive':>10s} {'(mean h)':>9s} " + " ".join(f"{'rk4 ' + str(d):>10s}" for d in dts)
+          + f" {'exact':>10s}")
+    for n in ns:
+        s = polygon_scenario(n, "previous")
+        r = encircle.simulate(s, t_end=100.0)
+        row = [final_error(r, s), 100.0 / max(r.integrator["steps"], 1)]
+        for dt in dts:
+            row.append(final_error(encircle.simulate(s, t_end=100.0, method="rk4", dt=dt), s))
+        se = polygon_scenario(n, "exact")
+        row.append(final_error(encircle.simulate(se, t_end=100.0), se))
+        print(f"{n:4d} {row[0]:10.3g} {row[1]:9.3f} " + " ".join(f"{v:10.3g}" for v in row[2:]),
+              flush=True)
+
+    print("\n3a. m rounds against the exact solve at a fixed state (n-gon, n = 32, memory = 0):"
+          " max |p''_m - p''_exact| (m/s^2)")
+    n = 32
+    s = polygon_scenario(n, "exact", seed=3)
+    y = np.ascontiguousarray(s.initial)
+    par = _pack_params(s, 0.01)
+    tgt = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.2])
+    lp = paper_pair_params(-0.1, k1, k2)
+    nl = NeighbourList(n, 300.0, 10.0)
+    nl.rebuild(y)
+
+    def law(mode, m):
+        u, acc = np.zeros((n, 2)), np.zeros((n, 2))
+        sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt, paper_pair, lp,
+                           nl.nbr, nl.cnt, 300.0, 10.0, 0.0, mode, np.zeros((n, 2)),
+                           np.zeros((n, 2)), 1e-14, 10000, m, u, acc,
+                           np.zeros(n + 1, dtype=np.int64), nl.wgt, nl.tw, np.zeros(n),
+                           new_work(n), NOAGG, NOPRE, 0)
+        return acc
+
+    ex = law(MODE_EXACT, 1)
+    rho, _ = jacobi_radius(s.formation.offsets)
+    print(f"{'m':>6s} {'error':>10s} {'rho^m * error(0)':>17s}")
+    e0 = np.abs(ex).max()
+    for m in (1, 2, 4, 8, 16, 32, 64, 128, 256):
+        print(f"{m:6d} {np.abs(law(MODE_ROUNDS, m) - ex).max():10.3e} {rho ** m * e0:17.3e}")
+
+    print("\n3b. Closed loop (standalone RK4 over the sparse law, memory refreshed every step),"
+          " n-gon radius 100 m, tau = -0.1, 100 s: final formation error (m)")
+    ms = [1, 2, 4, 8, 16, 32]
+    for dt in (0.01, 0.05):
+        print(f"  dt = {dt}")
+        print(f"{'n':>6s} " + " ".join(f"{'m=' + str(m):>9s}" for m in ms) + f" {'exact':>9s}"
+              f" {'seconds':>8s}")
+        for n in ns:
+            s = polygon_scenario(n)
+            tgt_end = np.zeros(6)
+            target_at(100.0, tabulate(s.target, 100.1, 0.01), 0.01, tgt_end)
+            tgt_end = tgt_end[:2]
+            t0 = time.perf_counter()
+            errs = []
+            for m in ms + [0]:
+                mode = MODE_EXACT if m == 0 else MODE_ROUNDS
+                y, _, _ = run_sparse(s, 1e-10, t_end=100.0, mode=mode, m_rounds=max(m, 1),
+                                     dt=dt, two_level=False)
+                e = y[:, :2] - tgt_end - s.formation.offsets
+                err = float(np.hypot(e[:, 0], e[:, 1]).max())
+                errs.append(err if np.isfinite(err) else np.inf)
+            print(f"{n:6d} " + " ".join(f"{v:9.3g}" for v in errs)
+                  + f" {time.perf_counter() - t0:8.1f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
