@@ -23,6 +23,19 @@ Neighbour-acceleration modes (NOTES.md decision 3; codes as :mod:`.layout` plus 
     dominant M-matrix, so symmetric positive definite. Unrooted UAVs hold (``u = 0``).
 ``MODE_PREVIOUS``
     ``p''_i = (a_it p''_t + c_i + sum_j a_ij p''_j(prev)) / d_i``: one Jacobi sweep per update.
+    Why it fails for large, well-connected swarms (``benchmarks/study_rounds.py``): the sweep
+    ``x <- J x + D^-1 b``, ``J = D^-1 A``, is a first-order lag of time constant
+    ``T = -h / ln rho(J)`` between the law and the applied acceleration, ``h`` the memory
+    refresh interval (under continuous control the engine refreshes at every *integrator
+    step*, so the closed loop depends on the step size). On the common mode the formation
+    error ``e`` obeys ``T e^(3) + e^(2) + k2 e^(1) + k1 e = 0``, stable (Routh-Hurwitz) only
+    for ``T < k2 / k1``, i.e. ``h < h* = -ln(rho(J)) k2 / k1``. When the range covers the
+    swarm, ``d_i`` grows like n and ``a_it`` does not, so ``rho(J) = 1 - a_it / d_i -> 1``:
+    for the paper's n-gon of radius 100 m, ``h*`` = 1.68, 0.29, 0.071, 0.025, 0.011 s for
+    n = 4, 8, 16, 32, 64, while the adaptive integrator's mean step is 0.03-0.14 s: n >= 16
+    loses stability (final errors of metres), and RK4 with ``dt = 0.01 < h*`` converges
+    (slowly) up to n = 32. ``MODE_ROUNDS`` replaces ``rho`` by ``rho^m``, multiplying ``h*``
+    by ``m``.
 ``MODE_TARGET``
     Only the target's acceleration is fed forward.
 ``MODE_ROUNDS``
@@ -44,17 +57,18 @@ from .neighbours import rooted_bfs
 from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
-           "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel", "laplacian_matvec", "cg_solve",
-           "jacobi_rounds", "sparse_control_law", "WarmStart", "warm_guess", "warm_store", "new_work", "use_sparse"]
+           "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel",
+           "laplacian_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
+           "warm_guess", "warm_store", "new_work", "use_sparse"]
 
 #: m rounds of Jacobi messages per update (this module's addition to the layout's modes)
 MODE_ROUNDS = 3
 
-#: largest n for which the dense :func:`~encircle.engine.rhs.control_law` is faster, exact
-#: mode, measured by ``benchmarks/bench_swarm.py`` on the 2-core development machine
-#: (per-evaluation time, W3 lattice: dense 0.15 ms vs sparse 0.21 ms at n = 32, 0.57 vs 0.35 ms
-#: at n = 64)
-DENSE_MAX_N = 48
+#: largest n for which the dense :func:`~encircle.engine.rhs.control_law` is used: measured
+#: by ``benchmarks/bench_swarm.py`` (W3 lattice, exact mode, CPU time per evaluation of the
+#: whole RK4 run on the 2-core development machine): dense 0.067 ms vs sparse 0.087 ms at
+#: n = 48, dense 0.198 ms vs sparse 0.162 ms at n = 64; the crossover's midpoint
+DENSE_MAX_N = 56
 
 
 def use_sparse(n: int) -> bool:
