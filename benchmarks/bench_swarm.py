@@ -8,8 +8,10 @@ Scenario (issue 9, W3): ``Formation.lattice(n, 120 m)`` around the paper's targe
 accelerations; UAVs start at their slot + U(-30, 30) m, speed 10 +- 2 m/s, heading
 U(-0.3, 0.3) rad; classical RK4, ``dt = 0.01 s``, 2 s of flight (800 right-hand-side
 evaluations). The sparse path runs a minimal compiled RK4 loop over
-:func:`encircle.engine.sparse_law.sparse_control_law` (neighbour lists with a 20 m skin,
-CG warm-started from the previous stage, relative tolerance ``--tol``); the dense path is
+:func:`encircle.engine.sparse_law.sparse_control_law` (serial; neighbour lists with a
+20 m skin; CG with the two-level preconditioner of :mod:`encircle.engine.preconditioner`,
+refactored at list rebuilds, warm-started by extrapolating the last two solves, relative
+tolerance ``--tol``); the dense path is
 ``encircle.simulate(..., method="rk4")``, with output only at 0 and 2 s (so its per-sample
 dense ``lambda_2`` costs two eigendecompositions, not more).
 
@@ -199,15 +201,21 @@ def main(argv=None):
     ap.add_argument("--max-n", type=int, default=4096)
     ap.add_argument("--dense-max-n", type=int, default=512)
     ap.add_argument("--tol", type=float, default=1e-10, help="CG relative residual tolerance")
+    ap.add_argument("--only", type=int, nargs="*", help="run only these n")
+    ap.add_argument("--parallel", action="store_true",
+                    help="consensus terms in parallel over UAVs (prange) for n >= 1024")
     args = ap.parse_args(argv)
     max_n = 1024 if args.quick else args.max_n
     dense_max = 128 if args.quick else args.dense_max_n
     ns = [4 ** k for k in range(1, 7) if 4 ** k <= max_n]
     ns = sorted(set(ns) | {n for n in (32, 48, 128, 512, 2048) if n <= max_n})
+    if args.only:
+        ns = sorted(args.only)
     evals = 4 * int(round(T_END / DT))
 
     # compile and load both paths once, outside the timings
     run_sparse(w3_scenario(8), args.tol, t_end=0.02)
+    run_sparse(w3_scenario(8), args.tol, t_end=0.02, parallel=True)
     run_dense(w3_scenario(8), t_end=0.02)
 
     print(f"W3: hexagonal lattice, spacing 120 m, R = 300 m, RK4 dt = {DT}, {T_END:g} s "
@@ -225,7 +233,7 @@ def main(argv=None):
     for n in ns:
         s = w3_scenario(n)
         t0, c0 = time.perf_counter(), time.process_time()
-        ys, st, nbytes = run_sparse(s, args.tol)
+        ys, st, nbytes = run_sparse(s, args.tol, parallel=args.parallel and n >= 1024)
         ts, cs = time.perf_counter() - t0, time.process_time() - c0
         td, cd, dp = float("nan"), float("nan"), float("nan")
         if n <= dense_max:
@@ -261,7 +269,7 @@ def main(argv=None):
         if n in big:
             print(f"n = {n}: {big[n]:.2f} cpu s (target <= {lim:g} s: "
                   f"{'met' if big[n] <= lim else 'MISSED'})")
-    print(f"dispatch: the engine's dense law below n = {DENSE_MAX_N + 1} "
+    print(f"dispatch: the engine's dense law for n <= {DENSE_MAX_N} "
           "(compare the two ms/eval columns)")
 
 
