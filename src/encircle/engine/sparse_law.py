@@ -49,10 +49,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..analysis import sig_scalar as sig
+from .kernels import sig
 from ..dynamics import saturate_input
 from ..graph import edge_weight
-from .layout import MAXACC, MAXTURN, MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, PHI, V, VMAX, VMIN, X, Y
+from .layout import (MAXACC, MAXTURN, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V,
+                     VMAX, VMIN, X, Y)
 from .neighbours import rooted_bfs
 from .preconditioner import apply_two_level
 
@@ -61,8 +62,7 @@ __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_M
            "laplacian_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse"]
 
-#: m rounds of Jacobi messages per update (this module's addition to the layout's modes)
-MODE_ROUNDS = 3
+
 
 #: largest n for which the dense :func:`~encircle.engine.rhs.control_law` is used: measured
 #: by ``benchmarks/bench_swarm.py`` (W3 lattice, exact mode, CPU time per evaluation of the

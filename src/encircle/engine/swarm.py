@@ -1,0 +1,176 @@
+"""Large swarms: the engine's two ways of evaluating the control law, chosen per batch.
+
+Up to :data:`DENSE_MAX_N` UAVs the dense :func:`~.rhs.control_law` visits all pairs and
+solves the exact neighbour-acceleration system by elimination; beyond, the sparse law of
+:mod:`.sparse_law` walks cell-list neighbour lists (:mod:`.neighbours`, side ``R`` plus a
+skin of ``R / 10``, rebuilt when some UAV has moved more than half the skin) and solves
+``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c`` (reading decision 3) by
+conjugate gradients with a two-level preconditioner (Jacobi plus a coarse correction on cell
+aggregates, :mod:`.preconditioner`, refreshed at list rebuilds), warm-started from the
+previous solution, to the relative residual ``controller.solve_tol``. Both give the same numbers (to the solve's
+tolerance; ``tests/test_swarm.py``): the choice is speed only, O(n^2)-O(n^3) against
+O(n d) per evaluation for d neighbours.
+
+The choice is made by the *type* of a marker array the batch passes to the integrators
+(``kind``: 1-D for dense, 2-D ``(capacity, 1)`` for sparse, its first dimension the
+neighbour-list capacity), so each path is its own compiled specialisation and the dense one
+carries no trace of the other. A list that overflows its capacity is recorded
+(``stats[ST_OVERFLOW]`` = the capacity needed); the caller reruns that run with larger lists.
+Under the sparse path ``lambda_2`` is not computed in the loop (its output is NaN) but
+afterwards from the samples by a sparse eigensolver (:mod:`.connectivity`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numba.extending import overload
+from numba.typed import List
+
+from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
+from .neighbours import build_lists, max_displacement
+from .preconditioner import build_two_level
+from .layout import TS
+from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
+from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse
+
+__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "make_work", "control", "closed_loop", "lambda_space",
+           "finish",
+           "SKIN_FRACTION", "MAX_CG_ITERATIONS"]
+
+#: neighbour-list skin as a fraction of the range R
+SKIN_FRACTION = 0.1
+#: CG iteration limit per solve
+MAX_CG_ITERATIONS = 2000
+
+
+def kind_marker(n: int, capacity: int = 0, sparse: bool | None = None) -> np.ndarray:
+    """The marker that selects the path for ``n`` UAVs (``sparse``: default
+    :func:`use_sparse`; ``capacity``: neighbour slots per UAV of the sparse path)."""
+    if not (use_sparse(n) if sparse is None else sparse):
+        return np.zeros(1)
+    return np.zeros((max(8, int(capacity)), 1))
+
+
+@njit(cache=True)
+def _sparse_work(n, cap):
+    return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
+            np.zeros(n + 1, dtype=np.int64), np.zeros((n, cap), dtype=np.int32),
+            np.zeros(n, dtype=np.int64), np.zeros((n, 6)), np.zeros(6), np.zeros((n, cap)),
+            np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
+            np.zeros((n, 2)), np.full(n, -1, dtype=np.int64), _factor_slot(),
+            np.zeros(4, dtype=np.int64))
+
+
+@njit(cache=True)
+def _factor_slot():
+    """A one-element list holding the coarse factor (its size changes at list rebuilds)."""
+    slot = List()
+    slot.append(np.zeros((0, 0)))
+    return slot
+
+
+def make_work(n, kind):
+    """Work arrays of one run for the path ``kind`` selects (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover - replaced in compiled code
+
+
+@overload(make_work, jit_options={"cache": True})
+def _make_work(n, kind):
+    if kind.ndim == 1:
+        return lambda n, kind: work_arrays(n)
+    return lambda n, kind: _sparse_work(n, kind.shape[0])
+
+
+def control(t, y, model, work, pair):
+    """The control law on either path (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@njit(cache=True)
+def _sparse_control(t, y, model, work, pair):
+    par, lp, offsets, ttab, noise = model
+    (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
+     Lc, sstat) = work
+    R, sigma = par[RANGE], par[SIGMA]
+    skin = SKIN_FRACTION * R
+    rebuilt = False
+    if max_displacement(y, ref) > 0.5 * skin:
+        mx = build_lists(y, R + skin, nbr, cnt)
+        rebuilt = True
+        sstat[1] += 1
+        if mx > nbr.shape[1] and mx > sstat[2]:
+            sstat[2] = mx
+        for i in range(y.shape[0]):
+            ref[i, 0] = y[i, 0]
+            ref[i, 1] = y[i, 1]
+    target_at(t, ttab, par[TAB_H], tgt)
+    floor = np.exp(-sigma) if par[TLINK] > 0.0 else 0.0
+    its, rel = sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor,
+                                  int(par[MODE]), acc_mem, guess, par[SOLVE_TOL],
+                                  MAX_CG_ITERATIONS, int(par[ROUNDS]), u, acc, rooted, wgt, tw,
+                                  wsum, swork, agg, Lc[0], sstat[3], False)
+    sstat[0] += its
+    if rebuilt and int(par[MODE]) == 0:
+        # refresh the two-level preconditioner (Jacobi + cell aggregates of side R) with the
+        # new lists, for the solves until the next rebuild
+        Lc[0], sstat[3] = build_two_level(y, rooted, nbr, cnt, wgt, wsum, R, agg)
+
+
+@overload(control, jit_options={"cache": True})
+def _control(t, y, model, work, pair):
+    if len(work) == 9:
+        return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+    return lambda t, y, model, work, pair: _sparse_control(t, y, model, work, pair)
+
+
+def lambda_space(n, kind):
+    """Work space of the in-loop ``lambda_2`` (empty on the sparse path)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(lambda_space, jit_options={"cache": True})
+def _lambda_space(n, kind):
+    if kind.ndim == 1:
+        return lambda n, kind: np.zeros((n + 1, n + 1))
+    return lambda n, kind: np.zeros((0, 0))
+
+
+def finish(work, stats):
+    """Copy the sparse path's counters into the run's statistics (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(finish, jit_options={"cache": True})
+def _finish(work, stats):
+    if len(work) == 9:
+        def dense(work, stats):
+            return None
+        return dense
+
+    def sparse(work, stats):
+        sstat = work[17]
+        stats[ST_CG] += sstat[0]
+        stats[ST_REBUILDS] += sstat[1]
+        stats[ST_OVERFLOW] = sstat[2]
+    return sparse
+
+
+@njit(cache=True)
+def closed_loop(t, y, model, work, pair, dy):
+    """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
+    ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
+    par, noise = model[0], model[4]
+    u, u_hold, c = work[0], work[3], work[7]
+    kinematics(y, c)
+    if par[TS] > 0.0:
+        held_input(y, par, u_hold, u)
+    else:
+        control(t, y, model, work, pair)
+    derivatives(t, y, u, par, noise, c, dy)
+
+
+@njit(cache=True)
+def new_work(n, kind):
+    """:func:`make_work` callable from Python."""
+    return make_work(n, kind)
