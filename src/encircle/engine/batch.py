@@ -7,7 +7,8 @@ at all, as the sweep's worker processes need). Runs are independent, so a batch 
 runs done one at a time, bit for bit, either way. Threads rather than numba's ``prange``:
 the same machine code serves both cases, so each law is compiled once.
 
-Batched arguments: ``y0 (R, n, NSTATE)``; ``model = (par (R, NPAR), lp (R, P), offsets
+Batched arguments: ``y0 (R, n, NSTATE)``; ``kind`` selects the dense or the large-swarm
+path (:mod:`.swarm`); ``model = (par (R, NPAR), lp (R, P), offsets
 (R, n, 2), ttab (Kt, K, 6), tidx (R,), noise (Kn, K', n, 3), nidx (R,))`` — target tables
 and noise tables are shared, each run picks its own by index; ``out = (out_y (R, T, n,
 NSTATE), out_u (R, T, n, 2), out_lam (R, T), events (R, MAX_EVENTS, 3), n_events (R,),
@@ -29,21 +30,21 @@ __all__ = ["batch_rk4", "batch_dopri", "threads"]
 
 
 @njit(cache=True, nogil=True)
-def _rk4_runs(runs, y0, model, pair, dt, t_end, t_sample, out):
+def _rk4_runs(runs, y0, model, pair, kind, dt, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
         m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
-        nev[r] = run_rk4(y0[r], m, pair, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
+        nev[r] = run_rk4(y0[r], m, pair, kind, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
 @njit(cache=True, nogil=True)
-def _dopri_runs(runs, y0, model, pair, opts, t_end, t_sample, out):
+def _dopri_runs(runs, y0, model, pair, kind, opts, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
         m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
-        nev[r] = run_dopri(y0[r], m, pair, opts, t_end, t_sample,
+        nev[r] = run_dopri(y0[r], m, pair, kind, opts, t_end, t_sample,
                            (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
@@ -72,11 +73,12 @@ def _spread(kernel, parallel, R, *args):
             f.result()
 
 
-def batch_rk4(parallel, y0, model, pair, dt, t_end, t_sample, out):
+def batch_rk4(parallel, y0, model, pair, kind, dt, t_end, t_sample, out):
     """Fixed-step RK4 over a batch (:func:`.rk4.run_rk4` for each run)."""
-    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, pair, dt, t_end, t_sample, out)
+    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, pair, kind, dt, t_end, t_sample, out)
 
 
-def batch_dopri(parallel, y0, model, pair, opts, t_end, t_sample, out):
+def batch_dopri(parallel, y0, model, pair, kind, opts, t_end, t_sample, out):
     """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run)."""
-    _spread(_dopri_runs, parallel, y0.shape[0], y0, model, pair, opts, t_end, t_sample, out)
+    _spread(_dopri_runs, parallel, y0.shape[0], y0, model, pair, kind, opts, t_end, t_sample,
+            out)

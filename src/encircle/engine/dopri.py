@@ -17,7 +17,7 @@ from .layout import (NPLANT, OBS, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS, ST
                      VH, ZH)
 from .observer_ride import observer_advance, observer_work
 from .output import emit
-from .rhs import closed_loop, work_arrays
+from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri"]
@@ -77,7 +77,7 @@ def _dense_state(th, h, y, K, w, dw, out):
 
 
 @njit(cache=True)
-def run_dopri(y0, model, pair, opts, t_end, t_sample, out):
+def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
     Returns the number of connectivity events."""
     rtol, atol, h0, h_min, h_max, max_steps, dt_obs = opts
@@ -100,8 +100,8 @@ def run_dopri(y0, model, pair, opts, t_end, t_sample, out):
     ys = np.empty_like(y)
     wts = np.empty(7)
     dwts = np.empty(7)
-    L = np.zeros((n + 1, n + 1))
-    work = work_arrays(n)
+    L = lambda_space(n, kind)
+    work = make_work(n, kind)
     rooted = work[4]
     prev_rooted = np.ones(n, dtype=np.int64)
     rooted6 = np.zeros(n + 1, dtype=np.int64)
@@ -195,4 +195,5 @@ def run_dopri(y0, model, pair, opts, t_end, t_sample, out):
         steps += 1
         stats[ST_STEPS] += 1
         h = max(h_min, h * fac) if not last else h
+    finish(work, stats)
     return n_events

@@ -20,15 +20,17 @@ NPAR = len(SLOTS)
 globals().update(SLOTS)  # RANGE, SIGMA, VMIN, VMAX, MAXACC, MAXTURN, MODE, TS, OTAU, ...
 
 # neighbour-acceleration modes (laws.NEIGHBOUR_MODES order)
-MODE_EXACT, MODE_PREVIOUS, MODE_TARGET = 0, 1, 2
+MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, MODE_ROUNDS = 0, 1, 2, 3
 
-# integrator statistics
-ST_STEPS, ST_REJECTED, ST_FORCED, ST_RHS, ST_LIMITED = range(5)
-NSTAT = 5
+# integrator statistics (the last three: the large-swarm path's CG products, neighbour-list
+# rebuilds, and the capacity its lists needed beyond their own, 0 if none)
+
+ST_STEPS, ST_REJECTED, ST_FORCED, ST_RHS, ST_LIMITED, ST_CG, ST_REBUILDS, ST_OVERFLOW = range(8)
+NSTAT = 8
 
 # disconnection event rows: [time, uav, connected (1) / lost (0)]
 MAX_EVENTS = 512
 
 __all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "NPLANT", "SLOTS", "NPAR",
-           "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "ST_STEPS", "ST_REJECTED",
-           "ST_FORCED", "ST_RHS", "ST_LIMITED", "NSTAT", "MAX_EVENTS", *SLOTS]
+           "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "ST_STEPS", "ST_REJECTED",
+           "ST_FORCED", "ST_RHS", "ST_LIMITED", "ST_CG", "ST_REBUILDS", "ST_OVERFLOW", "NSTAT", "MAX_EVENTS", *SLOTS]

@@ -3,13 +3,16 @@ every step), the inputs applied there and ``lambda_2``. One place for every inte
 output is added here.
 
 ``out = (out_y (T, n, NSTATE), out_u (T, n, 2), out_lam (T,), events (MAX_EVENTS, 3),
-stats (NSTAT,))`` for one run.
+stats (NSTAT,))`` for one run. ``L`` is the in-loop ``lambda_2``'s work space, empty on the
+large-swarm path (:mod:`.swarm`).
 """
 
+import numpy as np
 from numba import njit
 
-from .layout import RANGE, SIGMA, TAB_H
-from .rhs import closed_loop, lambda2, target_at
+from .layout import RANGE, SIGMA, TAB_H, TLINK
+from .rhs import lambda2, target_at
+from .swarm import closed_loop
 from .stepping import project
 
 __all__ = ["emit"]
@@ -27,4 +30,8 @@ def emit(k, ts, y, model, work, pair, dy, L, out):
     out_u[k] = work[0]
     tgt = work[8]
     target_at(ts, model[3], par[TAB_H], tgt)  # also under a hold, where the law did not run
-    out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], L)
+    if L.shape[0] == y.shape[0] + 1:
+        floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
+        out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], floor, L)
+    else:  # the large-swarm path: computed afterwards by a sparse eigensolver
+        out_lam[k] = np.nan

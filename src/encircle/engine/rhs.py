@@ -7,6 +7,7 @@ Arguments are bundled: ``model = (par, lp, offsets, ttab, noise)`` — the run's
 parameters ``(NPAR,)`` (:data:`.layout.SLOTS`), the law's kernel parameters, the desired
 offsets ``(n, 2)``, the tabulated target ``(K, 6)`` and the observer's noise ``(Kn, n, 3)`` —
 and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt)`` from :func:`work_arrays`.
+The closed loop over either the dense or the large-swarm path is :func:`.swarm.closed_loop`.
 ``pair`` is the law's compiled pair term. States are ``y: (n, NSTATE)``.
 """
 
@@ -17,11 +18,12 @@ from ..dynamics import saturate_input
 from ..graph import edge_weight
 from ..observers import observer_correction
 from .kernels import hermite_basis
-from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, NOISE_PERIOD,
-                     OBS, OTAU, PHI, RANGE, SIGMA, TAB_H, TS, V, VH, VMAX, VMIN, X, Y, ZH)
+from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
+                     NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, TS, V, VH,
+                     VMAX, VMIN, X, Y, ZH)
 
 __all__ = ["work_arrays", "target_at", "kinematics", "control_law", "lambda2", "held_input",
-           "derivatives", "observer_rhs", "closed_loop"]
+           "derivatives", "observer_rhs"]
 
 
 @njit(cache=True)
@@ -80,6 +82,7 @@ def control_law(t, y, model, work, pair):
     u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
+    floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0  # target_link = "broadcast"
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
 
@@ -104,6 +107,8 @@ def control_law(t, y, model, work, pair):
                 qx, qy = px, py
             dx, dy = y[i, X] - px, y[i, Y] - py
             w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sgm)
+            if j == n and w < floor:
+                w = floor
             W[i, j] = w
             W[j, i] = w
             if w > 0.0:
@@ -169,22 +174,36 @@ def control_law(t, y, model, work, pair):
             acc[k, 0] = sx / G[k, k]
             acc[k, 1] = sy / G[k, k]
     else:
-        for i in range(n):
-            wsum = W[i, n]
-            ax = W[i, n] * tgt[4] + c[i, 0]
-            ay = W[i, n] * tgt[5] + c[i, 1]
-            for j in range(n):
-                if j != i:
-                    wsum += W[i, j]
-                    if mode == MODE_PREVIOUS:
-                        ax += W[i, j] * acc_mem[j, 0]
-                        ay += W[i, j] * acc_mem[j, 1]
-            if wsum > 0.0:
-                acc[i, 0] = ax / wsum
-                acc[i, 1] = ay / wsum
-            else:  # no neighbour at all: hold speed and heading
-                acc[i, 0] = 0.0
-                acc[i, 1] = 0.0
+        # "previous" (one Jacobi sweep from the last sample), "rounds" (several), "target"
+        # (none: neighbours' accelerations count as zero)
+        sweeps = 1 if mode != MODE_ROUNDS else int(par[ROUNDS])
+        if n == 1:
+            sweeps = 1  # no UAV neighbour: one sweep is exact
+        for sweep in range(sweeps):
+            for i in range(n):
+                wsum = W[i, n]
+                ax = W[i, n] * tgt[4] + c[i, 0]
+                ay = W[i, n] * tgt[5] + c[i, 1]
+                for j in range(n):
+                    if j != i:
+                        wsum += W[i, j]
+                        if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:
+                            if sweep == 0:
+                                ax += W[i, j] * acc_mem[j, 0]
+                                ay += W[i, j] * acc_mem[j, 1]
+                            else:  # the previous sweep's messages, kept in G[:, :2]
+                                ax += W[i, j] * G[j, 0]
+                                ay += W[i, j] * G[j, 1]
+                if wsum > 0.0:
+                    acc[i, 0] = ax / wsum
+                    acc[i, 1] = ay / wsum
+                else:  # no neighbour at all: hold speed and heading
+                    acc[i, 0] = 0.0
+                    acc[i, 1] = 0.0
+            if sweep < sweeps - 1:
+                for i in range(n):
+                    G[i, 0] = acc[i, 0]
+                    G[i, 1] = acc[i, 1]
 
     # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
     for i in range(n):
@@ -203,10 +222,10 @@ def control_law(t, y, model, work, pair):
 
 
 @njit(cache=True)
-def lambda2(y, tgt, R, sigma, L):
+def lambda2(y, tgt, R, sigma, floor, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
-    (``L (n+1, n+1)`` is work space)."""
+    (``L (n+1, n+1)`` is work space; ``floor``: the target's weight beyond ``R``)."""
     n = y.shape[0]
     L[:, :] = 0.0
     for i in range(n):
@@ -216,6 +235,8 @@ def lambda2(y, tgt, R, sigma, L):
             else:
                 dx, dy = y[i, X] - tgt[0], y[i, Y] - tgt[1]
             w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+            if j == n and w < floor:
+                w = floor
             L[i, j] = -w
             L[j, i] = -w
             L[i, i] += w
@@ -272,17 +293,3 @@ def derivatives(t, y, u, par, noise, c, dy):
         else:
             dy[i, ZH] = 0.0
             dy[i, VH] = 0.0
-
-
-@njit(cache=True)
-def closed_loop(t, y, model, work, pair, dy):
-    """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
-    ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
-    par, noise = model[0], model[4]
-    u, u_hold, c = work[0], work[3], work[7]
-    kinematics(y, c)
-    if par[TS] > 0.0:
-        held_input(y, par, u_hold, u)
-    else:
-        control_law(t, y, model, work, pair)
-    derivatives(t, y, u, par, noise, c, dy)

@@ -5,7 +5,7 @@ from numba import njit
 
 from .kernels import hermite_basis, rk4_combine
 from .output import emit
-from .rhs import closed_loop, work_arrays
+from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
 from .layout import ST_RHS, ST_STEPS
 
@@ -20,7 +20,7 @@ def _axpy(y, a, k, out):
 
 
 @njit(cache=True)
-def run_rk4(y0, model, pair, dt, t_end, t_sample, out):
+def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
     """Integrate one run with steps ``dt`` (the last one cut at ``t_end``). Samples come
     from the cubic Hermite interpolant between step ends (4th order, exact at step points).
     Returns the number of connectivity events."""
@@ -35,8 +35,8 @@ def run_rk4(y0, model, pair, dt, t_end, t_sample, out):
     yp = np.empty_like(y)
     fp = np.empty_like(y)
     ys = np.empty_like(y)
-    L = np.zeros((n + 1, n + 1))
-    work = work_arrays(n)
+    L = lambda_space(n, kind)
+    work = make_work(n, kind)
     rooted = work[4]
     prev_rooted = np.ones(n, dtype=np.int64)
     T = t_sample.shape[0]
@@ -84,4 +84,5 @@ def run_rk4(y0, model, pair, dt, t_end, t_sample, out):
         project(y, model[0])
         t_prev = t
         stats[ST_STEPS] += 1
+    finish(work, stats)
     return n_events

@@ -4,8 +4,9 @@ speed bound projected after every accepted step."""
 
 from numba import njit
 
-from .layout import MODE, MODE_PREVIOUS, TS, V, VMAX, VMIN
-from .rhs import control_law, kinematics
+from .layout import MODE, MODE_PREVIOUS, MODE_ROUNDS, TS, V, VMAX, VMIN
+from .rhs import kinematics
+from .swarm import control
 
 __all__ = ["refresh_memory", "track_events", "project"]
 
@@ -17,11 +18,11 @@ def refresh_memory(t, y, model, work, pair, next_sample):
     par = model[0]
     u, acc, acc_mem, u_hold, c = work[0], work[1], work[2], work[3], work[7]
     Ts = par[TS]
-    previous = int(par[MODE]) == MODE_PREVIOUS
+    previous = int(par[MODE]) == MODE_PREVIOUS or int(par[MODE]) == MODE_ROUNDS
     if Ts > 0.0:
         if t >= next_sample - 1e-9 * Ts:
             kinematics(y, c)
-            control_law(t, y, model, work, pair)
+            control(t, y, model, work, pair)
             u_hold[:, :] = u
             if previous:
                 acc_mem[:, :] = acc
@@ -29,7 +30,7 @@ def refresh_memory(t, y, model, work, pair, next_sample):
         return next_sample, False
     if previous:
         kinematics(y, c)
-        control_law(t, y, model, work, pair)
+        control(t, y, model, work, pair)
         acc_mem[:, :] = acc
         return next_sample, True
     return next_sample, False
