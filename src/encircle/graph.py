@@ -43,12 +43,23 @@ class Graph(Component):
         Communication range in metres, ``> 0``.
     sigma : float
         Decay rate of link quality over distance, ``>= 0`` (0: unit weights in range).
+    target_link : {"range", "broadcast"}
+        ``"range"`` (the paper's, reading decision 4): the target is a neighbour only within
+        ``R``, so a UAV beyond it must reach the target through a chain of UAV links:
+        Theorem 1's spanning-tree condition is a real condition, and a large formation
+        whose outer rings are beyond ``R`` of the target relies on the inner rings.
+        ``"broadcast"``: the target's state also reaches every UAV beyond ``R``, with the
+        weight ``exp(-sigma)`` (that of a link at ``r = R``): every UAV is rooted, so the
+        condition always holds, at the price of a link the range model does not have.
     """
 
     section = "graph"
     R: float = param(300.0, unit="m", gt=0, engine="RANGE", doc="communication range")
     sigma: float = param(10.0, ge=0, engine="SIGMA",
                          doc="decay of link quality with distance (0: unit weights in range)")
+    target_link: str = param("range", "choice", choices=("range", "broadcast"), engine="TLINK",
+                             doc="how UAVs learn about the target: within R only (the "
+                                 "paper's), or also beyond R with the weight exp(-sigma)")
 
     def weights(self, positions) -> np.ndarray:
         """Adjacency weights ``(..., m, m)`` of agent positions ``(..., m, 2)``."""

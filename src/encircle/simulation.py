@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from .engine import fingerprint
+from .engine import swarm
 from .engine import layout as L
 from .engine.methods import make_method
 from .errors import ValidationError, check_array, check_real
@@ -51,7 +52,8 @@ def sample_times(t_end: float, t_sample=None) -> np.ndarray:
 
 
 def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt=None,
-             rtol=None, atol=None, t_sample=None, observer=None, parallel=True) -> Result:
+             rtol=None, atol=None, t_sample=None, observer=None, parallel=True,
+             lambda2_every: int = 1) -> Result:
     """Simulate one scenario's closed loop.
 
     Parameters
@@ -68,18 +70,23 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt
         Output spacing in seconds or explicit output times; default every 0.1 s.
     observer : "fractional", "linear", Observer or None, optional
         Speed observer to run alongside, overriding ``scenario.observer``.
+    lambda2_every : int, optional
+        For large swarms (more than ``engine.swarm.DENSE_MAX_N`` UAVs), compute ``lambda_2``
+        at every this many samples (held in between; the last sample always); smaller
+        swarms compute it at every sample in the loop.
 
     Returns
     -------
     Result
     """
     return simulate_many([scenario], t_end=t_end, method=method, dt=dt, rtol=rtol, atol=atol,
-                         t_sample=t_sample, observer=observer, parallel=parallel)[0]
+                         t_sample=t_sample, observer=observer, parallel=parallel,
+                         lambda2_every=lambda2_every)[0]
 
 
 def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DEFAULT_METHOD,
                   dt=None, rtol=None, atol=None, t_sample=None, observer=None,
-                  parallel=True) -> list[Result]:
+                  parallel=True, lambda2_every: int = 1) -> list[Result]:
     """Simulate many scenarios in one batched, compiled pass (parallel over runs).
 
     Scenarios may differ in everything, including the number of UAVs (runs are grouped by
@@ -91,6 +98,9 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
             raise ValidationError(f"scenarios[{k}]", s, "a Scenario")
     t_end = check_real("t_end", t_end, gt=0)
     meth = make_method(method, dt, rtol, atol)
+    from .errors import check_int
+
+    every = check_int("lambda2_every", lambda2_every, ge=1)
     ts = sample_times(t_end, t_sample)
     if observer is not None:
         scenarios = [s.replace(observer=observer) for s in scenarios]
@@ -104,7 +114,7 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DE
         by_n.setdefault((s.n, type(s.controller)), []).append(k)
     for (n, _), idx in by_n.items():
         group = [scenarios[k] for k in idx]
-        for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel)):
+        for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel, every)):
             results[k] = res
     return results
 
@@ -126,7 +136,43 @@ def _initial_state(s: Scenario) -> np.ndarray:
     return y
 
 
-def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel):
+def _list_capacity(y0, par) -> int:
+    """Neighbour slots per UAV for the large-swarm path: 1.5x the most crowded UAV of any
+    run's start (lists that overflow later are grown and the batch rerun)."""
+    from .engine.neighbours import build_lists
+
+    most = 1
+    for r in range(y0.shape[0]):
+        R = par[r, L.RANGE]
+        cnt = np.zeros(y0.shape[1], dtype=np.int64)
+        most = max(most, int(build_lists(np.ascontiguousarray(y0[r, :, :2]),
+                                         R * (1 + swarm.SKIN_FRACTION),
+                                         np.zeros((y0.shape[1], 1), dtype=np.int32), cnt)))
+    return int(1.5 * most) + 8
+
+
+def _sparse_lambda2(group, ts, out_y, out_lam, every: int):
+    """``lambda_2`` of large-swarm runs from their samples by a sparse eigensolver, every
+    ``every`` samples (held in between; the first and last always)."""
+    from .engine.connectivity import lambda2_positions
+
+    T = ts.shape[0]
+    idx = sorted(set(range(0, T, max(1, every))) | {T - 1})
+    for r, s in enumerate(group):
+        p_t = s.target.sample(ts[idx])[0]
+        vals = []
+        for k, i in enumerate(idx):
+            pos = np.vstack([out_y[r, i, :, :2], p_t[k][None]])
+            if not np.all(np.isfinite(pos)):
+                vals.append(np.nan)
+                continue
+            vals.append(lambda2_positions(pos, s.graph.R, s.graph.sigma)[0])
+        held = np.searchsorted(np.asarray(idx), np.arange(T), side="right") - 1
+        out_lam[r] = np.asarray(vals)[held]
+
+
+def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel,
+               lambda2_every: int = 1):
     R = len(group)
     tab_h = meth.table_step()
     # shared tables: one per distinct target (equal frozen targets count as one) and noise
@@ -169,20 +215,38 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     model = (par, lp, off, ttab, tidx, noise, nidx)
     out = (out_y, out_u, out_lam, events, n_events, stats)
     failed = None
+    sparse = swarm.use_sparse(n)
+    kind = swarm.kind_marker(n, _list_capacity(y0, par) if sparse else 0, sparse)
     try:
-        meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end,
-                 ts, out)
+        while True:
+            meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end,
+                     ts, out, kind=kind)
+            need = int(stats[:, L.ST_OVERFLOW].max())
+            if need <= kind.shape[0]:
+                break
+            # a neighbour list overflowed: rerun the batch with room for 1.5x the crowd
+            kind = swarm.kind_marker(n, int(1.5 * need) + 1, sparse)
+            stats[:] = 0
+            n_events[:] = 0
     except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
         if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
-            return [res for s in group for res in _run_group([s], n, t_end, meth, ts, parallel)]
+            return [res for s in group
+                    for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every)]
         failed = type(e).__name__
         for a in (out_y, out_u, out_lam):
             a[:] = np.nan
         n_events[:] = 0
     settings = dict(meth.settings(), engine=fingerprint())
+    if sparse:
+        settings.update(path="sparse", neighbour_capacity=int(kind.shape[0]))
+        _sparse_lambda2(group, ts, out_y, out_lam, lambda2_every)
+        settings["lambda2_every"] = int(lambda2_every)
     out = []
     for r, s in enumerate(group):
         info = dict(settings)
+        if sparse:
+            info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
+                        list_rebuilds=int(stats[r, L.ST_REBUILDS]))
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, s.uav.v_max)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
@@ -237,7 +301,7 @@ def _check_outputs(y, u, lam, ts, v_max):
     return None, float(ts[int(np.argmin(ok.all(axis=1)))])
 
 
-def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
+def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path: str = "auto"):
     """Evaluate the compiled closed-loop right-hand side once, for checking it.
 
     Parameters
@@ -249,6 +313,9 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
         ``[x, y, v, phi]`` (and observer states ``zh, vh``) of each UAV.
     tab_h : float
         Spacing of the target's table.
+    path : {"auto", "dense", "sparse"}
+        The engine's dense all-pairs law or its large-swarm neighbour-list law
+        (:mod:`encircle.engine.swarm`); "auto" as a run would choose.
 
     Returns
     -------
@@ -256,17 +323,21 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01):
     inputs : array (n, 2)
         Applied ``[v', phi']``.
     """
-    from .engine.rhs import closed_loop, work_arrays
+    from .engine.swarm import closed_loop, new_work
+    from .errors import check_choice
 
+    check_choice("path", path, ("auto", "dense", "sparse"))
     n = scenario.n
     y = np.zeros((n, L.NSTATE))
     st = np.asarray(states, dtype=float)
     y[:, : st.shape[1]] = st
-    model = (_pack_params(scenario, tab_h), scenario.controller.pack(),
-             np.ascontiguousarray(scenario.formation.offsets),
+    par = _pack_params(scenario, tab_h)
+    model = (par, scenario.controller.pack(), np.ascontiguousarray(scenario.formation.offsets),
              tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)))
-    work = work_arrays(n)
+    if path == "auto":
+        path = "sparse" if swarm.use_sparse(n) else "dense"
+    kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
+    work = new_work(n, kind)
     dy = np.zeros_like(y)
     closed_loop(t, y, model, work, type(scenario.controller).pair, dy)
     return dy, work[0].copy()
-

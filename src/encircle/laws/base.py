@@ -29,6 +29,18 @@ The neighbours' accelerations ``p''_j`` form an algebraic loop (reading decision
     sweep per step).
 ``"target"``
     Only the target's acceleration is fed forward; UAV neighbours' count as zero.
+``"rounds"``
+    ``rounds`` Jacobi sweeps of neighbour-to-neighbour messages per control update, from
+    the previous sample's accelerations: decentralised, ``rounds = 1`` is ``"previous"`` and
+    it converges to ``"exact"`` as ``rounds`` grows. ``"previous"`` is one sweep per
+    integrator step, a lag of ``T = -h / ln rho(D^-1 A)``, stable only while
+    ``h < -ln(rho) k2 / k1``: ``rho`` tends to 1 as the range covers more of a growing swarm,
+    which is why ``"previous"`` fails from about 16 UAVs; ``m`` rounds multiply the bound by
+    ``m``.
+
+For more than ``DENSE_MAX_N`` UAVs the engine walks neighbour lists and solves the exact
+system by conjugate gradients to the relative residual ``solve_tol``
+(:mod:`encircle.engine.swarm`).
 
 A UAV with no neighbour at all holds speed and heading (``u = 0``) in every mode.
 ``sample_period=None`` is continuous control; a positive value samples the law with a
@@ -52,7 +64,7 @@ from ..schema import Component, param
 __all__ = ["ControlLaw", "NEIGHBOUR_MODES"]
 
 #: how neighbours' accelerations enter; the engine's mode codes are the indices
-NEIGHBOUR_MODES = ("exact", "previous", "target")
+NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds")
 
 
 @dataclass(frozen=True)
@@ -70,6 +82,10 @@ class ControlLaw(Component):
     sample_period: float | None = param(None, kw_only=True, unit="s", gt=0, optional=True,
                                         engine="TS",
                                         doc="zero-order-hold period; omitted: continuous control")
+    rounds: int = param(4, "int", kw_only=True, ge=1, le=100_000, engine="ROUNDS",
+                        doc="message rounds per update in the 'rounds' mode")
+    solve_tol: float = param(1e-10, kw_only=True, gt=0, lt=1, engine="SOLVE_TOL",
+                             doc="relative residual of the sparse exact solve (large swarms)")
 
     def pack(self) -> np.ndarray:
         """The law's kernel parameters ``lp`` (1-D float array) that ``pair`` receives."""
