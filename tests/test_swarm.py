@@ -10,7 +10,7 @@ import encircle
 from encircle.engine import layout as L
 from encircle.engine.neighbours import NeighbourList
 from encircle.engine.preconditioner import build_two_level
-from encircle.engine.rhs import control_law, kinematics, target_at
+from encircle.engine.rhs import control_law, kinematics, target_at, work_arrays
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
                                         cg_solve, new_work, paper_pair, paper_pair_params,
                                         sparse_control_law)
@@ -33,18 +33,16 @@ def random_scenario(rng, n, spread, tau, mode="exact"):
 
 
 def dense(s, t, y, acc_mem):
-    """The current dense engine's control law at state ``y (n, NSTATE)``."""
+    """The engine's dense control law at state ``y (n, NSTATE)``."""
     n = s.n
     par = _pack_params(s, 0.01)
-    ttab = tabulate(s.target, t + 0.1, 0.01)
-    c = np.zeros((n, 6))
-    kinematics(y, c)
-    u, acc = np.zeros((n, 2)), np.zeros((n, 2))
-    rooted = np.zeros(n + 1, dtype=np.int64)
-    tgt = np.zeros(6)
-    control_law(t, y, par, np.ascontiguousarray(s.formation.offsets), ttab, acc_mem, u, acc,
-                rooted, np.zeros((n + 1, n + 1)), np.zeros((n, n)), c, tgt)
-    return u, acc, rooted, tgt, par
+    model = (par, s.controller.pack(), np.ascontiguousarray(s.formation.offsets),
+             tabulate(s.target, t + 0.1, 0.01), np.zeros((1, n, 3)))
+    work = work_arrays(n)
+    work[2][:] = acc_mem
+    kinematics(y, work[7])
+    control_law(t, y, model, work, type(s.controller).pair)
+    return work[0], work[1], work[4], work[8], par
 
 
 def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess=None,
@@ -330,3 +328,61 @@ def test_broadcast_target_link_roots_everyone_and_matches_a_numpy_oracle():
     assert not paper[:-1].all()  # under the paper's link, some are not rooted
     want = _numpy_exact_law(y, off, tgt, 300.0, 10.0, nl.floor, -0.1, 1.0, 1.6)
     np.testing.assert_allclose(u, want, rtol=1e-9, atol=1e-9)
+
+
+# --------------------------------------------------------------------------- in the engine
+@pytest.mark.parametrize("seed", range(6))
+def test_engine_sparse_path_equals_dense_path(seed):
+    """The engine's two paths (:mod:`encircle.engine.swarm`) give the same right-hand side,
+    with disconnected and partly rooted graphs among the cases."""
+    from encircle.simulation import evaluate_rhs
+
+    rng = np.random.default_rng(500 + seed)
+    n = int(rng.integers(8, 65))
+    s = random_scenario(rng, n, float(rng.uniform(300, 1500)), float(rng.uniform(-0.3, 0.3)))
+    s = s.replace(solve_tol=1e-14)
+    d1, u1 = evaluate_rhs(s, 1.0, s.initial, path="dense")
+    d2, u2 = evaluate_rhs(s, 1.0, s.initial, path="sparse")
+    np.testing.assert_allclose(u2, u1, rtol=0, atol=1e-10 * max(1.0, np.abs(u1).max()))
+    np.testing.assert_array_equal(d1[:, :2], d2[:, :2])
+
+
+def test_engine_runs_a_large_lattice_and_records_the_solve():
+    n = 100
+    rng = np.random.default_rng(3)
+    form = encircle.Formation.lattice(n, 120.0)
+    init = np.column_stack([form.offsets + rng.uniform(-30, 30, (n, 2)), rng.uniform(8, 12, n),
+                            rng.uniform(-0.3, 0.3, n)])
+    s = encircle.Scenario(initial=init, formation=form,
+                          controller=encircle.Controller(tau=-0.1, solve_tol=1e-12))
+    r = encircle.simulate(s, t_end=1.0, method="rk4", dt=0.01, t_sample=0.5)
+    info = r.integrator
+    assert info["path"] == "sparse" and info["cg_products"] > 0 and info["solve_tol"] == 1e-12
+    assert np.all(np.isfinite(r.lambda2))
+    # lambda_2 from the sparse eigensolver equals a dense eigendecomposition of the samples
+    for k in range(len(r.t)):
+        L_ = laplacian(weights(r.positions[k], s.graph.R, s.graph.sigma))
+        assert r.lambda2[k] == pytest.approx(np.linalg.eigvalsh(L_)[1], rel=1e-8, abs=1e-12)
+    # the same run on the dense path
+    from encircle.engine import swarm
+
+    orig = swarm.use_sparse
+    try:
+        swarm.use_sparse = lambda n: False
+        dense_r = encircle.simulate(s, t_end=1.0, method="rk4", dt=0.01, t_sample=0.5)
+    finally:
+        swarm.use_sparse = orig
+    assert "path" not in dense_r.integrator
+    np.testing.assert_allclose(dense_r.positions, r.positions, atol=1e-8)
+
+
+def test_rounds_mode_approaches_exact_in_the_dense_engine():
+    s = encircle.paper_scenario("A", 0.0)
+    errs = []
+    for m in (1, 2, 8, 64):
+        sm = s.replace(neighbour_accel="rounds", rounds=m)
+        rs = encircle.simulate(sm, t_end=0.0 + 5.0, method="rk4", dt=0.01, t_sample=5.0)
+        ex = encircle.simulate(s, t_end=5.0, method="rk4", dt=0.01, t_sample=5.0)
+        errs.append(np.abs(rs.positions[-1] - ex.positions[-1]).max())
+    assert all(b < a for a, b in zip(errs, errs[1:])), errs
+    assert errs[-1] < 0.01 * errs[0], errs
