@@ -1,42 +1,111 @@
 """Scalar figures of merit of a run: what turns the paper's pictures into numbers.
 
-All integrals are trapezoidal over the output grid ``Result.t``.
+All integrals are trapezoidal over the output grid ``Result.t``. Each metric's unit and
+meaning are data, in :data:`METRICS`; files are written from it (``metrics.json`` through
+:func:`metrics_record`, NetCDF attributes through :meth:`encircle.Result.to_xarray`).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
-__all__ = ["metrics", "convergence_time", "METRIC_DOCS"]
+__all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record"]
 
-#: what each metric means (also the column glossary of tables and the report)
-METRIC_DOCS = {
-    "convergence_time": "first time after which every UAV's formation error stays below the "
-                        "threshold (1 m) to the end, s (NaN: never)",
-    "final_error": "largest formation error at the end, m",
-    "peak_dv": "peak |v'| over UAVs and time, m/s^2",
-    "peak_dphi": "peak |phi'| over UAVs and time, rad/s",
-    "effort": "integral of sum_i |p''_i| (applied acceleration magnitude), m/s",
-    "effort_dv": "integral of sum_i |v'_i|, m/s",
-    "effort_dphi": "integral of sum_i |phi'_i|, rad",
-    "smoothness": "total variation of the applied acceleration, sum_i sum_k |p''_i(t_k+1) - "
-                  "p''_i(t_k)|, m/s^2 (lower is smoother: fewer and smaller ripples)",
-    "lambda2_min": "minimum algebraic connectivity",
-    "lambda2_final": "algebraic connectivity at the end",
-    "lambda2_tv": "total variation of lambda_2(t) (lower: gentler rises and valleys)",
-    "lambda2_max_rate": "largest |d lambda_2 / dt|, 1/s (stiffness of the rises and valleys)",
-    "time_on_bound": "total time UAVs spent on a speed bound, summed over UAVs, s",
-    "max_time_on_bound": "longest total time one UAV spent on a speed bound, s",
-    "disconnections": "number of times a UAV lost its path to the target",
-    "speed_est_time": "first time after which every UAV's speed-estimate error stays below "
-                      "1e-3 m/s, s (NaN: never, or no observer)",
-    "speed_est_rms": "rms speed-estimate error over the second half of the run, m/s",
-    "speed_est_max": "largest speed-estimate error over the second half of the run, m/s",
+
+@dataclass(frozen=True)
+class Metric:
+    """A figure of merit's unit and meaning.
+
+    Attributes
+    ----------
+    unit : str
+        UDUNITS / CF unit string (``"s"``, ``"m s-2"``, ``"1"`` for a pure number).
+    description : str
+        What it measures, in one sentence.
+    undefined : str
+        When it is undefined (NaN in Python, ``null`` in JSON); empty if always defined.
+    """
+
+    unit: str
+    description: str
+    undefined: str = ""
+
+
+#: Every metric of :func:`metrics`: name -> :class:`Metric` (unit and meaning). metrics.json,
+#: NetCDF attributes and the report's glossary are written from this table.
+METRICS: dict[str, Metric] = {
+    "convergence_time": Metric(
+        "s", "first time after which every UAV's formation error stays below the threshold "
+             "(1 m) to the end of the run", "the errors never settle below the threshold"),
+    "final_error": Metric("m", "largest formation error at the end of the run"),
+    "peak_dv": Metric("m s-2", "peak |v'| (applied tangential acceleration) over UAVs and time"),
+    "peak_dphi": Metric("rad s-1", "peak |phi'| (applied turn rate) over UAVs and time"),
+    "effort": Metric("m s-1", "integral over time of sum_i |p''_i|, the applied acceleration "
+                              "magnitude"),
+    "effort_dv": Metric("m s-1", "integral over time of sum_i |v'_i|"),
+    "effort_dphi": Metric("rad", "integral over time of sum_i |phi'_i|"),
+    "smoothness": Metric("m s-2", "total variation of the applied acceleration, sum_i sum_k "
+                                  "|p''_i(t_k+1) - p''_i(t_k)| (lower is smoother: fewer and "
+                                  "smaller ripples)"),
+    "lambda2_min": Metric("1", "minimum algebraic connectivity lambda_2 of the graph"),
+    "lambda2_final": Metric("1", "algebraic connectivity lambda_2 at the end of the run"),
+    "lambda2_tv": Metric("1", "total variation of lambda_2(t) (lower: gentler rises and "
+                              "valleys)"),
+    "lambda2_max_rate": Metric("s-1", "largest |d lambda_2 / dt| (stiffness of the rises and "
+                                      "valleys)"),
+    "time_on_bound": Metric("s", "total time UAVs spent on a speed bound, summed over UAVs"),
+    "max_time_on_bound": Metric("s", "longest total time one UAV spent on a speed bound"),
+    "disconnections": Metric("1", "number of times a UAV lost its path to the target"),
+    "speed_est_time": Metric(
+        "s", "first time after which every UAV's speed-estimate error stays below 1e-3 m/s",
+        "no observer, or the estimates never settle"),
+    "speed_est_rms": Metric("m s-1", "rms speed-estimate error over the second half of the run",
+                            "no observer"),
+    "speed_est_max": Metric("m s-1", "largest speed-estimate error over the second half of "
+                                     "the run", "no observer"),
+}
+
+#: name -> one-line glossary entry (description, unit, when undefined), from :data:`METRICS`
+METRIC_DOCS: dict[str, str] = {
+    k: f"{m.description}, {m.unit}" + (f" (NaN: {m.undefined})" if m.undefined else "")
+    for k, m in METRICS.items()
 }
 
 
-def convergence_time(t, error, threshold=1.0) -> float:
-    """First time after which ``max_i error[:, i] < threshold`` for the rest of the run."""
+def metrics_record(values: dict) -> dict:
+    """Metrics as strict-JSON-ready records: ``{name: {"value", "unit", "description"}}``.
+
+    Non-finite values become ``None`` (JSON ``null``): a metric that is undefined for a run
+    (see :attr:`Metric.undefined`) is never written as ``NaN``.
+    """
+    out = {}
+    for k, v in values.items():
+        m = METRICS.get(k)
+        v = float(v)
+        out[k] = {"value": v if math.isfinite(v) else None,
+                  "unit": m.unit if m else "", "description": m.description if m else ""}
+    return out
+
+
+def convergence_time(t: np.ndarray, error: np.ndarray, threshold: float = 1.0) -> float:
+    """First time after which ``max_i error[:, i] < threshold`` for the rest of the run.
+
+    Parameters
+    ----------
+    t : array (T,)
+        Times in seconds.
+    error : array (T,) or (T, n)
+        Errors; with several columns the largest counts.
+    threshold : float
+
+    Returns
+    -------
+    float
+        ``t[0]`` if the error is always below the threshold, NaN if it never settles.
+    """
     e = np.max(np.atleast_2d(np.asarray(error).T).T, axis=-1) if np.ndim(error) > 1 else np.asarray(error)
     above = np.flatnonzero(e >= threshold)
     if above.size == 0:
@@ -50,7 +119,8 @@ def _trapz(y, t):
 
 
 def metrics(result, threshold: float = 1.0) -> dict:
-    """Figures of merit of ``result`` (see :data:`METRIC_DOCS`) as a flat dict of floats."""
+    """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
+    (which gives each one's unit and meaning); an undefined metric is NaN."""
     t = result.t
     u = result.inputs
     acc = result.accelerations
