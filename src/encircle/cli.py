@@ -8,7 +8,6 @@ stderr, with exit status 2 and no traceback. ``--traceback`` shows the traceback
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -172,12 +171,15 @@ def cmd_run(args) -> int:
     res = spec.simulate()
     res.save(out / "result.nc")
     m = res.metrics()
-    from .metrics import METRIC_DOCS
+    from . import jsonio
+    from .metrics import metrics_record
 
-    (out / "metrics.json").write_text(json.dumps(
+    rec = metrics_record(m)  # strict JSON: an undefined metric is null, units from METRICS
+    (out / "metrics.json").write_text(jsonio.dumps(
         {"scenario": spec.scenario.name, "file": str(args.file), "t_end": spec.t_end,
-         "integrator": res.integrator, "metrics": m,
-         "units": {k: METRIC_DOCS.get(k, "") for k in m}}, indent=2, default=_json_num))
+         "integrator": res.integrator, "metrics": {k: r["value"] for k, r in rec.items()},
+         "units": {k: r["unit"] for k, r in rec.items()},
+         "descriptions": {k: r["description"] for k, r in rec.items()}}, indent=2))
     plots = [] if args.no_plots else standard_plots(res, out)
     if not args.quiet:
         print(f"{spec.scenario.name}: {spec.scenario.n} UAVs, {spec.t_end:g} s, "
@@ -188,13 +190,6 @@ def cmd_run(args) -> int:
         print(f"wrote {out / 'result.nc'}, {out / 'metrics.json'}"
               + (f" and {len(plots)} plots" if plots else ""))
     return 0
-
-
-def _json_num(o):
-    try:
-        return float(o)
-    except (TypeError, ValueError):
-        return str(o)
 
 
 def cmd_sweep(args) -> int:

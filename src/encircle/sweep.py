@@ -583,9 +583,11 @@ class _Store:
             for t in d.glob(".tmp-*") if d.exists() else ():
                 t.unlink(missing_ok=True)  # leftovers of a killed writer
         if not man.exists():
-            text = json.dumps({"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
-                               "file": self.sweep.file, "runs": self.sweep.n_runs,
-                               "definition": self.sweep.definition}, indent=1)
+            from . import jsonio  # strict JSON: inf/NaN in the definition are written null
+
+            text = jsonio.dumps({"format": FORMAT, "hash": self.sweep.hash, "name": self.sweep.name,
+                                 "file": self.sweep.file, "runs": self.sweep.n_runs,
+                                 "definition": self.sweep.definition}, indent=1)
             _atomic_write(man, lambda p: p.write_text(text))
 
     def clear(self):
