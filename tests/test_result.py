@@ -92,3 +92,103 @@ def test_plot_returns_a_drawn_figure(res):
     fig = res.plot()
     assert len(fig.axes) >= 4
     assert any(len(ax.lines) >= 5 for ax in fig.axes)  # four UAVs and the target
+
+
+# ------------------------------------------------------------------ CF NetCDF, display, units
+def test_netcdf_follows_cf_one_unit_per_variable(res, tmp_path):
+    import xarray as xr
+
+    path = tmp_path / "cf.nc"
+    res.save(path)
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        assert ds.attrs["Conventions"] == "CF-1.10"
+        for name in list(ds.variables):
+            var = ds[name]
+            assert var.attrs.get("long_name"), f"{name} has no long_name"
+            if var.dtype.kind in "fiu":
+                units = var.attrs.get("units")
+                assert units is not None, f"{name} has no units"
+                assert "," not in units and "^" not in units and "/" not in units, (name, units)
+        assert ds["lambda2"].attrs["units"] == "1"
+        assert ds["accel"].attrs["units"] == "m s-2" and ds["turn_rate"].attrs["units"] == "rad s-1"
+        np.testing.assert_array_equal(ds["accel"].values, res.inputs[..., 0])
+        np.testing.assert_array_equal(ds["turn_rate"].values, res.inputs[..., 1])
+        assert "inputs" not in ds
+        from encircle.metrics import METRICS
+        m = res.metrics()
+        for k, meta in METRICS.items():
+            v = ds[f"metric_{k}"]
+            assert v.attrs["units"] == meta.unit and v.attrs["long_name"] == meta.description
+            np.testing.assert_equal(float(v.values), m[k])
+
+
+def test_load_reads_the_0_1_0_layout(res, tmp_path):
+    ds = res.to_xarray(metrics=False)
+    old = ds.drop_vars(["accel", "turn_rate"]).assign(
+        inputs=(("time", "uav", "input"), res.inputs, {"units": "m/s^2, rad/s"}))
+    old = old.assign_coords(input=["dv", "dphi"])
+    path = tmp_path / "old.nc"
+    old.to_netcdf(path, engine="h5netcdf")
+    back = Result.load(path)
+    np.testing.assert_array_equal(back.inputs, res.inputs)
+    np.testing.assert_array_equal(back.positions, res.positions)
+
+
+def test_repr_is_short_and_names_the_key_figures(res):
+    text = repr(res)
+    assert len(text) < 500 and "\n" not in text
+    assert "n=4" in text and "adaptive" in text and f"{res.t.size} samples" in text
+    assert f"convergence_time={res.metrics()['convergence_time']:.4g}" in text
+
+
+def test_html_repr_is_well_formed_with_table_and_plot(res):
+    from html.parser import HTMLParser
+
+    page = res._repr_html_()
+    stack, seen = [], []
+    void = {"polyline", "circle", "rect", "br"}
+
+    class P(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            seen.append((tag, dict(attrs)))
+            if tag not in void:
+                stack.append(tag)
+
+        def handle_startendtag(self, tag, attrs):
+            seen.append((tag, dict(attrs)))
+
+        def handle_endtag(self, tag):
+            if tag in void:
+                return
+            assert stack and stack.pop() == tag, f"unbalanced </{tag}>"
+
+    P().feed(page)
+    assert not stack
+    tags = [t for t, _ in seen]
+    assert "table" in tags and "svg" in tags and tags.count("polyline") == res.n + 1
+    assert "m/s^2" in page and "convergence_time" in page
+    # the last point of each polyline is the agent's final position, mapped back
+    lines = [a for t, a in seen if t == "polyline"]
+    svg = dict(seen)["svg"]
+    size = float(svg["width"])
+    pos = res.positions
+    stride = max(1, pos.shape[0] // 400)
+    pts = pos[::stride]
+    lo = pts.reshape(-1, 2).min(axis=0)
+    span = float(max(pts.reshape(-1, 2).max(axis=0) - lo))
+    scale = (size - 16.0) / span
+    for a, line in enumerate(lines):
+        u, v = map(float, line["points"].split()[-1].split(","))
+        np.testing.assert_allclose([8.0 + (pts[-1, a, 0] - lo[0]) * scale,
+                                    size - 8.0 - (pts[-1, a, 1] - lo[1]) * scale], [u, v], atol=0.06)
+
+
+def test_metric_table_covers_every_metric_with_a_unit(res):
+    from encircle.metrics import METRICS, metrics_record
+
+    assert list(res.metrics()) == list(METRICS)
+    for k, m in METRICS.items():
+        assert m.unit and m.description and k in METRIC_DOCS
+    rec = metrics_record({"convergence_time": float("nan"), "final_error": 2.0})
+    assert rec["convergence_time"]["value"] is None and rec["final_error"]["value"] == 2.0
+    assert rec["final_error"]["unit"] == "m"

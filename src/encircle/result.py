@@ -5,16 +5,29 @@ Shapes (``T`` output times, ``n`` UAVs; agent axis = the n UAVs, then ``"target"
 ``t (T,)``, ``positions (T, n+1, 2)``, ``speeds (T, n+1)``, ``headings (T, n+1)``,
 ``inputs (T, n, 2)`` = applied ``[v', phi']``, ``lambda2 (T,)``,
 ``formation_error (T, n)`` = ``|p_i - p_t - P_i|``, ``speed_estimates (T, n)`` or None.
+
+In a notebook a result shows itself as a short summary (``repr``) or an HTML card with its
+key parameters, metrics and a small trajectory plot. :meth:`Result.save` writes NetCDF-4
+following the CF conventions (see :meth:`Result.to_xarray`); :meth:`Result.load` reads it
+back.
 """
 
 from __future__ import annotations
 
+import html
 import json
+import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import __version__
+
+if TYPE_CHECKING:  # annotations only
+    import matplotlib.figure
+    import pandas
+    import xarray
 
 __all__ = ["Result", "TARGET"]
 
@@ -64,6 +77,7 @@ class Result:
 
     @property
     def agent_names(self) -> list[str]:
+        """``["uav1", ..., "uavn", "target"]``: names along the agent axis."""
         return [f"uav{i + 1}" for i in range(self.n)] + [TARGET]
 
     @property
@@ -125,44 +139,202 @@ class Result:
             t_from = 0.5 * float(self.t[-1])
         return estimation_stats(self.speeds[:, :-1], self.speed_estimates, self.t, t_from)
 
-    def plot(self, **kwargs):
+    def plot(self, **kwargs) -> "matplotlib.figure.Figure":
         """The four-panel figure of the run (trajectories, inputs, speed and heading,
         errors), as :func:`encircle.plots.fig_run`; returns a matplotlib Figure."""
         from .plots import fig_run
 
         return fig_run(self, **kwargs)
 
+    # ------------------------------------------------------------------ display
+    def _key_metrics(self) -> dict:
+        try:
+            m = self.metrics()
+        except Exception:  # noqa: BLE001 - a display must not fail
+            return {}
+        keys = ["convergence_time", "final_error", "peak_dv", "effort", "lambda2_min"]
+        if self.speed_estimates is not None:
+            keys.append("speed_est_rms")
+        return {k: m[k] for k in keys if k in m}
+
+    def __repr__(self) -> str:
+        integ = self.integrator or {}
+        method = integ.get("method", "?")
+        steps = integ.get("steps")
+        how = f"{method}" + (f", {steps} steps" if steps is not None else "")
+        name = self.params.get("name")
+        head = f"Result({name!r}, " if name else "Result("
+        met = ", ".join(f"{k}={_fmt(v)}" for k, v in self._key_metrics().items())
+        text = (f"{head}n={self.n}, t=[{_fmt(self.t[0])}, {_fmt(self.t[-1])}] s, "
+                f"{len(self.t)} samples, {how}" + (f"; {met}" if met else "") + ")")
+        return text if len(text) < 500 else text[:496] + "...)"
+
+    def _repr_html_(self) -> str:
+        """An HTML card for notebooks: key parameters, key metrics (with units) and a small
+        SVG plot of the trajectories."""
+        from .metrics import METRICS
+
+        esc = html.escape
+        p = self.params
+        rows = [("UAVs", self.n), ("horizon", f"{_fmt(self.t[-1])} s ({len(self.t)} samples)")]
+        for key, label, unit in (("tau", "tau", ""), ("k1", "k1", ""), ("k2", "k2", ""),
+                                 ("neighbour_accel", "neighbour accelerations", ""),
+                                 ("R", "range R", "m"), ("sigma", "sigma", ""),
+                                 ("delta", "radius delta", "m"), ("v_min", "v_min", "m/s"),
+                                 ("v_max", "v_max", "m/s"), ("target", "target", "")):
+            if key in p and p[key] is not None:
+                rows.append((label, f"{_fmt(p[key])} {unit}".strip()))
+        obs = p.get("observer")
+        if obs:
+            rows.append(("observer", f"tau_o = {_fmt(obs.get('tau_o'))}"))
+        integ = self.integrator or {}
+        if integ:
+            rows.append(("integrator", f"{integ.get('method', '?')}"
+                         + (f", {integ['steps']} steps" if "steps" in integ else "")))
+        par = "".join(f"<tr><th style='text-align:left'>{esc(str(k))}</th>"
+                      f"<td style='text-align:left'>{esc(str(v))}</td></tr>" for k, v in rows)
+        met = "".join(
+            f"<tr><th style='text-align:left' title='{esc(METRICS[k].description)}'>{esc(k)}</th>"
+            f"<td style='text-align:right'>{esc(_fmt(v))}</td>"
+            f"<td style='text-align:left'>{esc(_unit(METRICS[k].unit))}</td></tr>"
+            for k, v in self._key_metrics().items())
+        title = esc(str(p.get("name") or "encircle result"))
+        return (f"<div class='encircle-result'><strong>{title}</strong>"
+                "<div style='display:flex;gap:1.5em;align-items:flex-start;flex-wrap:wrap'>"
+                f"<table>{par}</table><table>{met}</table>{self._svg()}</div></div>")
+
+    def _svg(self, size: int = 220) -> str:
+        """Trajectories as a small inline SVG (UAVs coloured, the target dashed black)."""
+        pos = self.positions
+        ok = np.isfinite(pos).all(axis=(1, 2))
+        pos = pos[ok]
+        if pos.shape[0] < 2:
+            return ""
+        stride = max(1, pos.shape[0] // 400)
+        pts = pos[::stride]
+        lo, hi = pts.reshape(-1, 2).min(axis=0), pts.reshape(-1, 2).max(axis=0)
+        span = float(max(hi - lo)) or 1.0
+        pad = 8.0
+        scale = (size - 2 * pad) / span
+
+        def xy(q):
+            return (pad + (q[..., 0] - lo[0]) * scale, size - pad - (q[..., 1] - lo[1]) * scale)
+
+        parts = []
+        for a in range(pts.shape[1]):
+            x, y = xy(pts[:, a])
+            d = " ".join(f"{u:.1f},{v:.1f}" for u, v in zip(x, y))
+            target = a == pts.shape[1] - 1
+            colour = "#000000" if target else _PALETTE[a % len(_PALETTE)]
+            dash = " stroke-dasharray='4 3'" if target else ""
+            parts.append(f"<polyline points='{d}' fill='none' stroke='{colour}' "
+                         f"stroke-width='1.2'{dash}/>")
+            parts.append(f"<circle cx='{x[-1]:.1f}' cy='{y[-1]:.1f}' r='2.5' fill='{colour}'/>")
+        label = html.escape(f"trajectories, {span:.0f} m across")
+        return (f"<svg xmlns='http://www.w3.org/2000/svg' width='{size}' height='{size}' "
+                f"viewBox='0 0 {size} {size}' role='img' aria-label='{label}'>"
+                f"<title>{label}</title><rect width='100%' height='100%' fill='white' "
+                f"stroke='#cccccc'/>{''.join(parts)}</svg>")
+
     # ------------------------------------------------------------------ export
-    def to_xarray(self):
-        """An ``xarray.Dataset`` with dims ``time``, ``agent``, ``uav``, ``xy``, ``input``."""
+    def to_xarray(self, metrics: bool = True) -> "xarray.Dataset":
+        """An ``xarray.Dataset`` following the CF conventions (``Conventions = "CF-1.10"``).
+
+        Dimensions ``time``, ``agent`` (the n UAVs, then ``"target"``), ``uav`` and ``xy``.
+        Every variable and coordinate has a ``long_name``, and every numeric one a CF
+        ``units`` string, one unit per variable:
+
+        =================  ====================  =========  ===================================
+        variable           dims                  units      meaning
+        =================  ====================  =========  ===================================
+        ``time``           time                  s          time since the start of the run
+        ``position``       time, agent, xy       m          position
+        ``speed``          time, agent           m s-1      speed ``v``
+        ``heading``        time, agent           rad        heading ``phi`` (not wrapped)
+        ``accel``          time, uav             m s-2      applied ``v'``
+        ``turn_rate``      time, uav             rad s-1    applied ``phi'``
+        ``lambda2``        time                  1          algebraic connectivity
+        ``formation_error`` time, uav            m          ``|p_i - p_t - P_i|``
+        ``offset``         uav, xy               m          desired offset ``P_i``
+        ``speed_estimate`` time, uav             m s-1      observer's estimate (if any)
+        =================  ====================  =========  ===================================
+
+        With ``metrics=True`` each metric of :meth:`metrics` is also a scalar variable
+        ``metric_<name>`` whose ``units`` and ``long_name`` come from
+        :data:`encircle.metrics.METRICS` (NaN where undefined). The global attributes hold
+        the integrator, the parameters and the events as strict JSON strings.
+        """
         import xarray as xr
+
+        from . import jsonio
+        from .equations import paper_citation
 
         names = self.agent_names
         data = {
-            "position": (("time", "agent", "xy"), self.positions, {"units": "m"}),
-            "speed": (("time", "agent"), self.speeds, {"units": "m/s"}),
-            "heading": (("time", "agent"), self.headings, {"units": "rad"}),
-            "inputs": (("time", "uav", "input"), self.inputs,
-                      {"units": "m/s^2, rad/s", "long_name": "applied [v', phi']"}),
-            "lambda2": (("time",), self.lambda2, {"long_name": "algebraic connectivity"}),
-            "formation_error": (("time", "uav"), self.formation_error, {"units": "m"}),
-            "offset": (("uav", "xy"), self.offsets, {"units": "m"}),
+            "position": (("time", "agent", "xy"), self.positions, "m", "position"),
+            "speed": (("time", "agent"), self.speeds, "m s-1", "speed"),
+            "heading": (("time", "agent"), self.headings, "rad",
+                        "heading, counterclockwise from the x axis (not wrapped)"),
+            "accel": (("time", "uav"), self.inputs[..., 0], "m s-2",
+                      "applied tangential acceleration v' (rate of change of speed)"),
+            "turn_rate": (("time", "uav"), self.inputs[..., 1], "rad s-1",
+                          "applied turn rate phi'"),
+            "lambda2": (("time",), self.lambda2, "1",
+                        "algebraic connectivity of the communication graph (UAVs and target)"),
+            "formation_error": (("time", "uav"), self.formation_error, "m",
+                                "formation error |p_i - p_t - P_i|"),
+            "offset": (("uav", "xy"), self.offsets, "m", "desired offset P_i from the target"),
         }
         if self.speed_estimates is not None:
-            data["speed_estimate"] = (("time", "uav"), self.speed_estimates, {"units": "m/s"})
+            data["speed_estimate"] = (("time", "uav"), self.speed_estimates, "m s-1",
+                                      "observer's speed estimate")
+        if metrics:
+            from .metrics import METRICS
+
+            for k, v in self.metrics().items():
+                m = METRICS.get(k)
+                data[f"metric_{k}"] = ((), np.float64(v), m.unit if m else "1",
+                                       m.description if m else k)
+        coords = {
+            "time": ("time", self.t, {"units": "s", "long_name": "time since the start of the run",
+                                      "axis": "T"}),
+            "agent": ("agent", names, {"long_name": "agent name (the UAVs, then the target)"}),
+            "uav": ("uav", names[:-1], {"long_name": "UAV name"}),
+            "xy": ("xy", ["x", "y"], {"long_name": "Cartesian component"}),
+        }
         ds = xr.Dataset(
-            {k: xr.Variable(d, v, attrs=a) for k, (d, v, a) in data.items()},
-            coords={"time": ("time", self.t, {"units": "s"}), "agent": names,
-                    "uav": names[:-1], "xy": ["x", "y"], "input": ["dv", "dphi"]},
-            attrs={"encircle_version": str(self.integrator.get("version", __version__)),
-                   "integrator": json.dumps(self.integrator),
-                   "params": json.dumps(self.params),
-                   "events": json.dumps(self.events)},
+            {k: xr.Variable(d, v, attrs={"units": u, "long_name": ln})
+             for k, (d, v, u, ln) in data.items()},
+            coords={k: xr.Variable(*c) for k, c in coords.items()},
+            attrs={"Conventions": "CF-1.10",
+                   "title": f"encircle run: {self.params.get('name') or 'unnamed'}",
+                   "source": f"encircle {self.integrator.get('version', __version__)}",
+                   "references": paper_citation(),
+                   "encircle_version": str(self.integrator.get("version", __version__)),
+                   "integrator": jsonio.dumps(self.integrator),
+                   "params": jsonio.dumps(self.params),
+                   "events": jsonio.dumps(self.events)},
         )
         return ds
 
-    def to_dataframe(self):
-        """A long ``pandas.DataFrame``: one row per time and agent."""
+    def to_dataframe(self) -> "pandas.DataFrame":
+        """A long (tidy) ``pandas.DataFrame``: one row per output time and agent.
+
+        ``T (n + 1)`` rows, times in order and, within a time, ``uav1 .. uavn`` then
+        ``target``. Columns (units as in :meth:`to_xarray`):
+
+        ``time`` (s), ``agent`` (name), ``x``, ``y`` (m), ``speed`` (m/s), ``heading`` (rad),
+        ``dv`` (applied ``v'``, m/s^2), ``dphi`` (applied ``phi'``, rad/s),
+        ``formation_error`` (m), ``speed_estimate`` (m/s, only with an observer) and
+        ``lambda2`` (the graph's, repeated on every agent's row). The target has no inputs,
+        formation error or estimate: NaN in its rows.
+
+        Examples
+        --------
+        >>> df = result.to_dataframe()                                 # doctest: +SKIP
+        >>> df[df.agent == "uav1"].plot(x="time", y="formation_error")  # doctest: +SKIP
+        >>> df.groupby("agent").speed.max()                            # doctest: +SKIP
+        """
         import pandas as pd
 
         T, m = self.speeds.shape
@@ -183,13 +355,16 @@ class Result:
         df["lambda2"] = np.repeat(self.lambda2, m)
         return df
 
-    def save(self, path) -> None:
-        """Write as NetCDF-4 (h5netcdf)."""
+    def save(self, path: str | os.PathLike) -> None:
+        """Write as NetCDF-4 (h5netcdf), CF conventions: the dataset of :meth:`to_xarray`."""
         self.to_xarray().to_netcdf(path, engine="h5netcdf")
 
     @classmethod
-    def load(cls, path) -> "Result":
-        """Read a file written by :meth:`save`."""
+    def load(cls, path: str | os.PathLike) -> "Result":
+        """Read a file written by :meth:`save` (by this version or 0.1.0).
+
+        Arrays, parameters, integrator record and events come back as saved; ``scenario``
+        is None (the parameters are in ``params``)."""
         import xarray as xr
 
         with xr.open_dataset(path, engine="h5netcdf") as ds:
@@ -197,16 +372,21 @@ class Result:
         return cls.from_xarray(ds)
 
     @classmethod
-    def from_xarray(cls, ds) -> "Result":
+    def from_xarray(cls, ds: "xarray.Dataset") -> "Result":
+        """Rebuild a result from :meth:`to_xarray`'s dataset (also the layout of encircle
+        0.1.0, with one ``inputs`` variable ``(time, uav, input)``)."""
         est = ds["speed_estimate"].values if "speed_estimate" in ds else None
+        if "accel" in ds:
+            inputs = np.stack([ds["accel"].values, ds["turn_rate"].values], axis=-1)
+        else:
+            inputs = ds["inputs"].values
         return cls(t=ds["time"].values, positions=ds["position"].values,
                    speeds=ds["speed"].values, headings=ds["heading"].values,
-                   inputs=ds["inputs"].values, lambda2=ds["lambda2"].values,
+                   inputs=inputs, lambda2=ds["lambda2"].values,
                    formation_error=ds["formation_error"].values, offsets=ds["offset"].values,
                    speed_estimates=est, events=json.loads(ds.attrs.get("events", "[]")),
                    integrator=json.loads(ds.attrs.get("integrator", "{}")),
                    params=json.loads(ds.attrs.get("params", "{}")))
-
 
 def _scenario_params(s) -> dict:
     c, g, u = s.controller, s.graph, s.uav
@@ -225,3 +405,26 @@ def _scenario_params(s) -> dict:
         "noise": {"position_std": s.noise.position_std, "heading_std": s.noise.heading_std,
                   "period": s.noise.period, "seed": s.noise.seed},
     }
+
+
+#: colours of UAVs 1, 2, ... in the HTML view (matplotlib's default cycle); the target is black
+_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+            "#7f7f7f", "#bcbd22", "#17becf")
+
+
+def _fmt(v) -> str:
+    """A number in 4 significant digits (NaN and None shown as such); others as str."""
+    if v is None:
+        return "None"
+    if isinstance(v, (bool, str)):
+        return str(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    return f"{f:.4g}"
+
+
+def _unit(u: str) -> str:
+    """A CF unit string as a reader writes it: ``m s-2`` -> ``m/s^2``."""
+    return {"1": "", "m s-1": "m/s", "m s-2": "m/s^2", "rad s-1": "rad/s", "s-1": "1/s"}.get(u, u)
