@@ -1,4 +1,4 @@
-# encircle: `make reproduce` (the paper's figures and report) and `make test`.
+# encircle: `make reproduce` (the paper's figures and report), `make test`, `make docs`.
 # Each target does its own set-up: a virtual environment in .venv with the package, its
 # dependencies, and the compiled engine kernels cached on disk.
 
@@ -7,7 +7,7 @@ VENV   ?= .venv
 PY      = $(VENV)/bin/python
 OUT    ?= out
 
-.PHONY: setup reproduce test bench clean
+.PHONY: setup reproduce test bench docs clean
 
 setup: $(VENV)/.ready
 
@@ -24,11 +24,16 @@ reproduce: setup
 test: setup
 	$(VENV)/bin/pytest
 
+# the documentation site -> $(OUT)/docs/index.html; warnings are errors
+docs: setup
+	$(PY) -m pip install -q -e ".[docs]"
+	$(PY) -m sphinx -W --keep-going -q -b html docs $(OUT)/docs
+
 bench: setup
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
 
 # also drops numba's kernel caches (they do not notice a change in engine/layout.py alone)
 clean:
-	rm -rf $(OUT) .pytest_cache .hypothesis $(VENV)/.ready
+	rm -rf $(OUT) .pytest_cache .hypothesis $(VENV)/.ready docs/api
 	find src -name __pycache__ -type d -prune -exec rm -rf {} +
