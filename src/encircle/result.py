@@ -244,20 +244,20 @@ class Result:
         Every variable and coordinate has a ``long_name``, and every numeric one a CF
         ``units`` string, one unit per variable:
 
-        =================  ====================  =========  ===================================
-        variable           dims                  units      meaning
-        =================  ====================  =========  ===================================
-        ``time``           time                  s          time since the start of the run
-        ``position``       time, agent, xy       m          position
-        ``speed``          time, agent           m s-1      speed ``v``
-        ``heading``        time, agent           rad        heading ``phi`` (not wrapped)
-        ``accel``          time, uav             m s-2      applied ``v'``
-        ``turn_rate``      time, uav             rad s-1    applied ``phi'``
-        ``lambda2``        time                  1          algebraic connectivity
-        ``formation_error`` time, uav            m          ``|p_i - p_t - P_i|``
-        ``offset``         uav, xy               m          desired offset ``P_i``
-        ``speed_estimate`` time, uav             m s-1      observer's estimate (if any)
-        =================  ====================  =========  ===================================
+        ===================  ===============  =======  ========================================
+        variable             dims             units    meaning
+        ===================  ===============  =======  ========================================
+        ``time``             time             s        time since the start of the run
+        ``position``         time, agent, xy  m        position
+        ``speed``            time, agent      m s-1    speed ``v``
+        ``heading``          time, agent      rad      heading ``phi`` (not wrapped)
+        ``accel``            time, uav        m s-2    applied ``v'``
+        ``turn_rate``        time, uav        rad s-1  applied ``phi'``
+        ``lambda2``          time             1        algebraic connectivity
+        ``formation_error``  time, uav        m        ``|p_i - p_t - P_i|``
+        ``offset``           uav, xy          m        desired offset ``P_i``
+        ``speed_estimate``   time, uav        m s-1    observer's estimate (if any)
+        ===================  ===============  =======  ========================================
 
         With ``metrics=True`` each metric of :meth:`metrics` is also a scalar variable
         ``metric_<name>`` whose ``units`` and ``long_name`` come from
