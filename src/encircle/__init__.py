@@ -1,7 +1,9 @@
 """encircle: decentralized multi-UAV encirclement of a moving target.
 
 Implements, verifies and extends Dutta, Qian, Sun & Pack, "A Generic Formation Controller
-and State Observer for Multiple Unmanned Systems" (see ``docs`` and NOTES on the paper).
+and State Observer for Multiple Unmanned Systems". Where the paper is wrong or open, the
+reading taken and its alternatives are in :mod:`encircle.errata` (cited in the code as
+"decision N"); :mod:`encircle.equations` maps the paper's equation labels to its numbers.
 """
 
 __version__ = "0.1.0"
