@@ -1,0 +1,170 @@
+"""The documentation builds with warnings as errors, its pages hold what they promise, and
+the code on its pages runs. Skipped when Sphinx (the ``docs`` extra) is not installed."""
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("sphinx")
+pytest.importorskip("myst_parser")
+pytest.importorskip("numpydoc")
+pytest.importorskip("pydata_sphinx_theme")
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+sys.path.insert(0, str(DOCS / "_ext"))
+
+import encircle_docs  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    from sphinx.cmd.build import build_main
+
+    out = tmp_path_factory.mktemp("docs")
+    code = build_main(["-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)])
+    assert code == 0, "sphinx -W failed (see the warnings above)"
+    return out
+
+
+def _text(path):
+    import html
+
+    text = html.unescape(re.sub(r"<[^>]+>", " ", path.read_text(encoding="utf-8")))
+    return re.sub(r"\s+", " ", text.replace("\u2019", "'").replace("\u201c", '"').replace("\u201d", '"'))
+
+
+def test_pages_exist(site):
+    for page in ("index", "getting-started", "results", "files", "model", "errata", "equations",
+                 "citing", "changelog", "howto/index", "howto/control-law", "howto/target",
+                 "howto/dask", "howto/tuning", "api/index", "api/generated/encircle.result"):
+        assert (site / f"{page}.html").exists(), page
+
+
+def test_errata_page_has_every_decision_and_option(site):
+    from encircle.errata import DECISIONS
+
+    text = _text(site / "errata.html")
+    for d in DECISIONS:
+        assert f"{d.number}. {d.title}" in text
+        for o in d.options:
+            assert o.name in text
+    assert "NOTES" not in text
+
+
+def test_equation_numbers_are_shown_with_labels(site):
+    text = _text(site / "equations.html")
+    assert "(14)" in text and "eqn:controllerCJ" in text and "(5)-(7)" in text
+    model = (site / "model.html").read_text(encoding="utf-8")
+    for tag in ("\\tag{14}", "\\tag{5–7}", "\\tag{59}"):
+        assert tag in model
+    assert "eqn:controllerCJ" in model
+
+
+def test_metrics_and_schema_are_rendered_from_the_package(site):
+    from encircle.metrics import METRICS
+
+    text = _text(site / "results.html")
+    for k, m in METRICS.items():
+        assert k in text
+    files = _text(site / "files.html")
+    assert "neighbour_accel" in files and "chunk_size" in files
+
+
+#: modules whose text still cites a file outside the project; they are being rewritten by
+#: their owners (strict xfail: fixing one makes its entry here fail, so it gets removed)
+_STILL_CITING_OUTSIDE = ("encircle.control", "encircle.engine.rhs", "encircle.engine.integrators",
+                         "encircle.plots", "encircle.report")
+
+
+def _page_module(page):
+    """The module a page documents (API page or highlighted source), else None."""
+    parts = page.with_suffix("").parts
+    if "generated" in parts:
+        return parts[-1]
+    if "_modules" in parts:
+        return ".".join(parts[parts.index("_modules") + 1:])
+    return None
+
+
+def test_nothing_outside_the_project_is_referred_to(site):
+    offenders = set()
+    for page in site.rglob("*.html"):
+        text = page.read_text(encoding="utf-8")
+        if "NOTES.md" in text or "NOTES decision" in text or "/work/" in text:
+            offenders.add(_page_module(page) or str(page.relative_to(site)))
+    if offenders & set(_STILL_CITING_OUTSIDE):
+        offenders.discard("api/index.html")  # it repeats each module docstring's first line
+    assert offenders <= set(_STILL_CITING_OUTSIDE), sorted(offenders - set(_STILL_CITING_OUTSIDE))
+
+
+@pytest.mark.parametrize("module", _STILL_CITING_OUTSIDE)
+@pytest.mark.xfail(strict=True, reason="its owner has not yet replaced the outside citation")
+def test_module_no_longer_cites_outside(module):
+    import importlib
+    import inspect
+
+    src = inspect.getsource(importlib.import_module(module))
+    assert "NOTES" not in src
+
+
+# ---------------------------------------------------------------- the extension's pieces
+def _render(rst):
+    from docutils.core import publish_doctree
+    from docutils.parsers.rst import directives
+
+    directives.register_directive("encircle-schema", encircle_docs.SchemaDirective)
+    return publish_doctree(rst, settings_overrides={"report_level": 5})
+
+
+def test_schema_table_comes_from_parameter_table_when_it_exists(monkeypatch):
+    import types
+
+    fake = types.ModuleType("encircle.schema")
+    fake.parameter_table = lambda: [
+        {"key": "controller.tau", "type": "float", "unit": "", "default": -0.1,
+         "allowed": "> -0.5", "doc": "power parameter"},
+        {"key": "graph.R", "type": "float", "unit": "m", "default": 300.0, "allowed": "> 0",
+         "doc": "range"}]
+    monkeypatch.setitem(sys.modules, "encircle.schema", fake)
+    tree = _render(".. encircle-schema:: scenario\n")
+    text = tree.astext()
+    assert "controller.tau" in text and "power parameter" in text and "graph.R" in text
+    assert len(list(tree.findall(lambda n: n.tagname == "row"))) == 3  # header + 2 rows
+
+
+def test_schema_falls_back_to_the_config_docstring(monkeypatch):
+    monkeypatch.setitem(sys.modules, "encircle.schema", None)  # import fails
+    text = _render(".. encircle-schema:: scenario\n").astext()
+    assert "neighbour_accel" in text and "Random initial states" in text
+
+
+def test_widen_simple_tables_repairs_an_overflowing_first_column():
+    lines = ["=====  ====", "a      one", "toolong two", "       more", "=====  ====", ""]
+    assert encircle_docs.widen_simple_tables(lines)
+    assert lines[0] == "=======  ====" and lines[2] == "toolong  two"
+    assert lines[3] == "         more" and lines[1] == "a        one"
+    ok = ["===  ===", "a    b", "===  ===", ""]
+    assert not encircle_docs.widen_simple_tables(ok) and ok[1] == "a    b"
+
+
+# ---------------------------------------------------------------- the pages' code runs
+def _python_blocks(page):
+    text = (DOCS / page).read_text(encoding="utf-8")
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+@pytest.mark.parametrize("page,skip", [("getting-started.md", ("run.nc",)),
+                                       ("howto/target.md", ()),
+                                       ("howto/control-law.md", ())])
+def test_code_on_the_page_runs(page, skip, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    ns = {}
+    for block in _python_blocks(page):
+        block = block.replace("t_end=150.0", "t_end=10.0").replace("t_end=120.0", "t_end=10.0")
+        block = block.replace("t_end=100.0", "t_end=10.0")
+        exec(compile(block, page, "exec"), ns)
+    assert (tmp_path / "run.nc").exists() or not skip
