@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numba import njit
 
 from encircle.errors import ValidationError, check_array, check_real
@@ -50,7 +51,7 @@ PAPER_INVERSE_NORM_BOUND = 1.0
 # Signed power
 # --------------------------------------------------------------------------------------
 
-def sig(x, a):
+def sig(x: ArrayLike, a: float) -> np.ndarray:
     """Signed power ``sig(x)^a = sign(x) |x|^a``, element-wise.
 
     Parameters
@@ -73,7 +74,7 @@ def sig(x, a):
 
 
 @njit(cache=True)
-def sig_scalar(x, a):
+def sig_scalar(x: float, a: float) -> float:
     """Scalar signed power ``sign(x) |x|^a`` for compiled loops (no validation).
 
     Parameters
@@ -97,7 +98,7 @@ def sig_scalar(x, a):
     return 0.0 * x
 
 
-def powers(tau):
+def powers(tau: float) -> tuple[float, float]:
     """Fractional powers of the controller (``eqn:ConIPij_new``).
 
     Parameters
@@ -147,7 +148,7 @@ def _check_tau_nonzero(tau):
     return tau
 
 
-def special_solution_1d(t, tau, x10=1.0):
+def special_solution_1d(t: ArrayLike, tau: float, x10: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form special solution of ``eqn:SysDyn1D`` (``eqn:soln1D``).
 
     ``x1(t) = (x10^-tau + tau t)^(-1/tau)``, ``x2(t) = -(x10^-tau + tau t)^(-(1+tau)/tau)``.
@@ -180,7 +181,7 @@ def special_solution_1d(t, tau, x10=1.0):
     return x1, x2
 
 
-def settling_time_1d(tau, x10=1.0):
+def settling_time_1d(tau: float, x10: float = 1.0) -> float:
     """Time at which the special solution (``eqn:soln1D``) reaches the origin.
 
     The base ``x10^-tau + tau t`` vanishes at ``t = x10^-tau / (-tau)``, which is the
@@ -206,7 +207,7 @@ def settling_time_1d(tau, x10=1.0):
     return x10 ** (-tau) / (-tau)
 
 
-def gains_1d(tau, k1):
+def gains_1d(tau: float, k1: float) -> float:
     """Derivative gain that makes ``eqn:soln1D`` an exact solution.
 
     ``eqn:consRel1D`` reads ``1 + tau = -k1 - k2 (-1)^(-(1+2tau)/(1+tau))``; the factor
@@ -263,7 +264,9 @@ def _rk4_1d(x0, times, dt_max, k1, k2, a1, a2):
     return out
 
 
-def simulate_1d(tau, k1, k2, x0=(1.0, -1.0), t_end=10.0, dt=1e-3, t_eval=None):
+def simulate_1d(tau: float, k1: float, k2: float, x0: tuple[float, float] = (1.0, -1.0),
+                t_end: float = 10.0, dt: float = 1e-3,
+                t_eval: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Integrate the 1-D system ``eqn:SysDyn1D`` by fixed-step RK4 (compiled).
 
     ``x1' = x2``, ``x2' = -k1 sig(x1)^alpha1 - k2 sig(x2)^alpha2``. The right-hand side is
@@ -325,7 +328,7 @@ def _check_alpha(alpha):
     return check_real("alpha", alpha, gt=0.0, le=1.0)
 
 
-def residual_function(r, alpha):
+def residual_function(r: ArrayLike, alpha: float) -> np.ndarray:
     """The 1-D residual function ``f_bar(r)`` of ``eqn:funcResidue``.
 
     ``((1-r)^alpha - (1-r^alpha)) / (1+r^alpha)`` for ``r < 1``, 0 at ``r = 1``,
@@ -354,7 +357,7 @@ def residual_function(r, alpha):
     return np.where(r == 1.0, 0.0, out)
 
 
-def residual_bound(alpha):
+def residual_bound(alpha: float) -> float:
     """Lemma 1's bound ``f_bar(r) <= 2^(1-alpha) - 1`` (``ineq:err3``).
 
     Parameters
@@ -370,7 +373,7 @@ def residual_bound(alpha):
     return 2.0 ** (1.0 - alpha) - 1.0
 
 
-def alpha_for_eps(eps):
+def alpha_for_eps(eps: float) -> float:
     """Power that bounds the residual by ``eps``: ``alpha = 1 - log2(1 + eps)``.
 
     Inverse of :func:`residual_bound` (end of the proof of Lemma 1).
@@ -406,7 +409,9 @@ def _check_weights(field, w, shape):
     return w
 
 
-def proof_terms_series(ph_f, ph_t, v_f, v_t, A_n, b_n, k1, k2, tau, rcond=1e-12):
+def proof_terms_series(ph_f: ArrayLike, ph_t: ArrayLike, v_f: ArrayLike, v_t: ArrayLike,
+                       A_n: ArrayLike, b_n: ArrayLike, k1: float, k2: float, tau: float,
+                       rcond: float = 1e-12) -> dict:
     """Proof terms of Theorem 1 along a run, vectorised over time.
 
     The closed loop analysed by the proof is ``eqn:dynmEnhanced`` for every UAV i,
@@ -536,7 +541,9 @@ def proof_terms_series(ph_f, ph_t, v_f, v_t, A_n, b_n, k1, k2, tau, rcond=1e-12)
     }
 
 
-def proof_terms(ph_f, ph_t, v_f, v_t, A_n, b_n, k1, k2, tau, rcond=1e-12):
+def proof_terms(ph_f: ArrayLike, ph_t: ArrayLike, v_f: ArrayLike, v_t: ArrayLike,
+                A_n: ArrayLike, b_n: ArrayLike, k1: float, k2: float, tau: float,
+                rcond: float = 1e-12) -> dict:
     """Proof terms of Theorem 1 at one instant (``eqn:errDynmPre``, ``eqn:NLerrSP``).
 
     See :func:`proof_terms_series` for the definitions; this is its ``T = 1`` case.

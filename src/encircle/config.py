@@ -108,11 +108,15 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .control import Controller
 from .dynamics import UAVModel
@@ -123,6 +127,9 @@ from .observers import Observer
 from .scenario import Scenario
 from .sensing import MeasurementNoise
 from . import targets as T
+
+if TYPE_CHECKING:  # annotations only
+    from .result import Result
 
 __all__ = [
     "ConfigError",
@@ -143,7 +150,7 @@ __all__ = [
 class ConfigError(Exception):
     """A bad scenario or sweep file: ``str(err)`` is one line, ``file: key = value ...``."""
 
-    def __init__(self, file, message: str, key: str | None = None):
+    def __init__(self, file: str | os.PathLike, message: str, key: str | None = None):
         self.file = str(file)
         self.key = key
         self.message = message
@@ -151,7 +158,7 @@ class ConfigError(Exception):
 
 
 # ---------------------------------------------------------------------------- reading
-def read_toml(path) -> dict:
+def read_toml(path: str | os.PathLike) -> dict:
     """Parse a TOML file, turning every failure into a one-line :class:`ConfigError`."""
     p = Path(path)
     try:
@@ -170,7 +177,7 @@ def read_toml(path) -> dict:
         raise ConfigError(path, f"invalid TOML: {e}") from None
 
 
-def parse_overrides(items, file="--set") -> dict:
+def parse_overrides(items: Iterable[str], file: str = "--set") -> dict:
     """``["controller.tau=-0.2", 'grid."graph.R"=[250, 300]']`` -> a nested dict.
 
     Keys are TOML keys (dotted, quoted parts allowed); values are TOML values, and anything
@@ -347,7 +354,8 @@ class InitialSpec:
         return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(s,)))
 
 
-def draw_initial(spec: InitialSpec, target_p0, uav: UAVModel, sample: int | None = None):
+def draw_initial(spec: InitialSpec, target_p0: ArrayLike, uav: UAVModel,
+                 sample: int | None = None) -> np.ndarray:
     """Initial states ``(n, 4)`` of draw ``sample`` of ``spec``.
 
     ``target_p0 (2,)``: the target's position at t = 0 (used when ``relative_to="target"``).
@@ -572,14 +580,15 @@ class RunSpec:
         return dict(t_end=self.t_end, method=self.method, dt=self.dt, rtol=self.rtol,
                     atol=self.atol, t_sample=self.t_sample)
 
-    def simulate(self, parallel=True):
+    def simulate(self, parallel: bool = True) -> Result:
         """Run it: :func:`encircle.simulate` with this file's horizon and integrator."""
         from .simulation import simulate
 
         return simulate(self.scenario, parallel=parallel, **self.simulate_kwargs())
 
 
-def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -> RunSpec:
+def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
+                       base_dir: str | os.PathLike = ".", prefix: str = "") -> RunSpec:
     """Validate a parsed scenario table and build it (see the module docstring for keys)."""
     ctx = _Ctx(file, prefix)
     _keys(ctx, data, SCENARIO_KEYS)
@@ -658,7 +667,8 @@ def scenario_from_dict(data: dict, file="<scenario>", base_dir=".", prefix="") -
                    atol=kw.get("atol"), t_sample=t_sample, initial_spec=spec, data=data)
 
 
-def resolve_scenario_dict(data: dict, file, base_dir, prefix="") -> dict:
+def resolve_scenario_dict(data: dict, file: str | os.PathLike, base_dir: str | os.PathLike,
+                          prefix: str = "") -> dict:
     """A copy of a scenario table that no longer depends on its file's location: a recorded
     target's CSV file is read and inlined as ``times`` and ``positions``."""
     ctx = _Ctx(file, prefix)
@@ -673,7 +683,7 @@ def resolve_scenario_dict(data: dict, file, base_dir, prefix="") -> dict:
     return out
 
 
-def load_scenario(path, overrides=()) -> RunSpec:
+def load_scenario(path: str | os.PathLike, overrides: Iterable[str] = ()) -> RunSpec:
     """Read and validate a scenario file; ``overrides`` are ``KEY=VALUE`` strings (``--set``)."""
     data = read_toml(path)
     if is_sweep_data(data):
@@ -683,7 +693,7 @@ def load_scenario(path, overrides=()) -> RunSpec:
     return scenario_from_dict(data, file=path, base_dir=Path(path).parent)
 
 
-def canonical_json(obj) -> str:
+def canonical_json(obj: object) -> str:
     """A deterministic JSON text of a TOML-like value (used for hashing definitions)."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
 

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numba import njit
 
 from .errors import ValidationError, check_real
@@ -60,7 +61,7 @@ class UAVModel:
         object.__setattr__(self, "v_max", vmax)
 
 
-def accel_matrix(v, phi) -> np.ndarray:
+def accel_matrix(v: ArrayLike, phi: ArrayLike) -> np.ndarray:
     """``M_i`` of ``eqn:model`` for ``v, phi: (...)``; returns ``(..., 2, 2)``."""
     v, phi = np.asarray(v, float), np.asarray(phi, float)
     c, s = np.cos(phi), np.sin(phi)
@@ -68,7 +69,8 @@ def accel_matrix(v, phi) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def saturate_input(v, dv, dphi, v_min, v_max, max_accel, max_turn_rate):
+def saturate_input(v: float, dv: float, dphi: float, v_min: float, v_max: float,
+                   max_accel: float, max_turn_rate: float) -> tuple[float, float]:
     """Apply actuator limits, then the speed bound (``v' = 0`` at a bound when pushing out)."""
     if dv > max_accel:
         dv = max_accel

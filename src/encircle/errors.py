@@ -8,6 +8,7 @@ the field, the bad value and the allowed range, e.g.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -23,7 +24,7 @@ __all__ = [
 class ValidationError(ValueError):
     """Bad input to encircle: the message names the field and the allowed range."""
 
-    def __init__(self, field: str, value, allowed: str):
+    def __init__(self, field: str, value: object, allowed: str):
         self.field = field
         self.value = value
         self.allowed = allowed
@@ -38,7 +39,8 @@ def _show(value) -> str:
     return repr(value)
 
 
-def check_real(field: str, value, *, gt=None, ge=None, lt=None, le=None) -> float:
+def check_real(field: str, value: object, *, gt: float | None = None, ge: float | None = None,
+               lt: float | None = None, le: float | None = None) -> float:
     """Return ``value`` as a finite float, or raise naming ``field`` and the range."""
     parts = []
     if gt is not None:
@@ -64,7 +66,7 @@ def check_real(field: str, value, *, gt=None, ge=None, lt=None, le=None) -> floa
     return x
 
 
-def check_int(field: str, value, *, ge=None, le=None) -> int:
+def check_int(field: str, value: object, *, ge: int | None = None, le: int | None = None) -> int:
     """Return ``value`` as an int within ``[ge, le]``, or raise naming ``field``."""
     parts = []
     if ge is not None:
@@ -81,7 +83,7 @@ def check_int(field: str, value, *, ge=None, le=None) -> int:
     return x
 
 
-def check_array(field: str, value, shape: tuple) -> np.ndarray:
+def check_array(field: str, value: object, shape: tuple) -> np.ndarray:
     """Return ``value`` as a finite float array of ``shape`` (``None`` = any length)."""
     want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
     try:
@@ -96,7 +98,7 @@ def check_array(field: str, value, shape: tuple) -> np.ndarray:
     return a
 
 
-def check_choice(field: str, value, choices) -> str:
+def check_choice(field: str, value: object, choices: Sequence[str]) -> str:
     """Return ``value`` if it is one of ``choices``, else raise listing them."""
     if value not in choices:
         raise ValidationError(field, value, "one of " + ", ".join(repr(c) for c in choices))

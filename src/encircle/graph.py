@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numba import njit
 
 from .errors import check_real
@@ -52,28 +53,28 @@ class Graph:
         object.__setattr__(self, "R", check_real("graph.R", self.R, gt=0))
         object.__setattr__(self, "sigma", check_real("graph.sigma", self.sigma, ge=0))
 
-    def weights(self, positions) -> np.ndarray:
+    def weights(self, positions: ArrayLike) -> np.ndarray:
         """Adjacency weights ``(..., m, m)`` of agent positions ``(..., m, 2)``."""
         return weights(positions, self.R, self.sigma)
 
-    def laplacian(self, positions) -> np.ndarray:
+    def laplacian(self, positions: ArrayLike) -> np.ndarray:
         """Laplacian ``(..., m, m)`` of agent positions ``(..., m, 2)``."""
         return laplacian(self.weights(positions))
 
-    def lambda2(self, positions) -> np.ndarray:
+    def lambda2(self, positions: ArrayLike) -> np.ndarray:
         """Algebraic connectivity ``(...)`` of agent positions ``(..., m, 2)``."""
         return algebraic_connectivity(self.laplacian(positions))
 
 
 @njit(cache=True, inline="always")
-def edge_weight(r, R, sigma):
+def edge_weight(r: float, R: float, sigma: float) -> float:
     """Scalar edge weight of ``eqn:adj`` for a pair at distance ``r``."""
     if r <= R:
         return np.exp(-sigma * r / R)
     return 0.0
 
 
-def weights(positions, R: float, sigma: float) -> np.ndarray:
+def weights(positions: ArrayLike, R: float, sigma: float) -> np.ndarray:
     """Weighted adjacency matrix (``eqn:adj``).
 
     Parameters
@@ -94,7 +95,7 @@ def weights(positions, R: float, sigma: float) -> np.ndarray:
     return A
 
 
-def laplacian(A) -> np.ndarray:
+def laplacian(A: ArrayLike) -> np.ndarray:
     """``L = D - A`` (``eqn:DminusA``, ``eqn:lapc``) for ``A: (..., m, m)``."""
     A = np.asarray(A, dtype=float)
     L = -A.copy()
@@ -103,7 +104,7 @@ def laplacian(A) -> np.ndarray:
     return L
 
 
-def algebraic_connectivity(L) -> np.ndarray:
+def algebraic_connectivity(L: ArrayLike) -> np.ndarray:
     """Second-smallest Laplacian eigenvalue ``lambda_2`` for ``L: (..., m, m)``.
 
     Zero (to rounding) exactly when the graph is disconnected.
@@ -112,7 +113,7 @@ def algebraic_connectivity(L) -> np.ndarray:
     return ev[..., 1]
 
 
-def fiedler_vector(L) -> np.ndarray:
+def fiedler_vector(L: ArrayLike) -> np.ndarray:
     """Unit eigenvector ``(..., m)`` of ``lambda_2``, sign fixed so its first entry is >= 0."""
     _, vecs = np.linalg.eigh(np.asarray(L, dtype=float))
     f = vecs[..., :, 1]
@@ -120,7 +121,7 @@ def fiedler_vector(L) -> np.ndarray:
     return f * sign
 
 
-def connected_components(A) -> np.ndarray:
+def connected_components(A: ArrayLike) -> np.ndarray:
     """Component label ``(m,)`` of each node for one adjacency matrix ``A: (m, m)``.
 
     Labels are numbered in order of each component's first node.
@@ -131,7 +132,7 @@ def connected_components(A) -> np.ndarray:
     return labels
 
 
-def reaches_target(A) -> np.ndarray:
+def reaches_target(A: ArrayLike) -> np.ndarray:
     """Whether each UAV ``(n,)`` has a path to the target (the last node) in ``A: (n+1, n+1)``.
 
     Theorem 1's spanning-tree condition, and the condition for ``L_n + B_n`` to be invertible

@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # annotations only
+    from .result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record"]
 
@@ -118,7 +122,7 @@ def _trapz(y, t):
     return float(np.trapezoid(y, t)) if hasattr(np, "trapezoid") else float(np.trapz(y, t))
 
 
-def metrics(result, threshold: float = 1.0) -> dict:
+def metrics(result: Result, threshold: float = 1.0) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
     (which gives each one's unit and meaning); an undefined metric is NaN."""
     t = result.t

@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numba import njit
 
 from encircle.analysis import sig_scalar
@@ -94,26 +95,26 @@ class Observer:
         object.__setattr__(self, "name", name)
 
     @classmethod
-    def linear(cls, l1=1.0, l2=1.0, name="linear"):
+    def linear(cls, l1: float = 1.0, l2: float = 1.0, name: str = "linear") -> Observer:
         """Linear observer, powers (1, 1) (``eqn:linObsv``)."""
         return cls(0.0, l1, l2, name)
 
     @classmethod
-    def fractional(cls, l1=1.0, l2=1.0, name="fractional"):
+    def fractional(cls, l1: float = 1.0, l2: float = 1.0, name: str = "fractional") -> Observer:
         """Finite-time observer, ``tau_o = -2/5``, powers (3/5, 1/5) (``eqn:nonlinObsv``)."""
         return cls(FRACTIONAL_TAU_O, l1, l2, name)
 
     @property
-    def powers(self):
+    def powers(self) -> tuple[float, float]:
         """tuple of float: the injection powers ``(1 + tau_o, 1 + 2 tau_o)``."""
         return 1.0 + self.tau_o, 1.0 + 2.0 * self.tau_o
 
     @property
-    def is_finite_time(self):
+    def is_finite_time(self) -> bool:
         """bool: True for ``tau_o < 0`` (homogeneous of negative degree)."""
         return self.tau_o < 0.0
 
-    def correction(self, e):
+    def correction(self, e: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Injection terms for output errors ``e`` (numpy, element-wise).
 
         Parameters
@@ -133,7 +134,7 @@ class Observer:
         return self.l1 * s * a ** p1, self.l2 * s * a ** p2
 
 
-def make_observer(spec):
+def make_observer(spec: str | Observer | None) -> Observer | None:
     """Build an observer from a name, an :class:`Observer`, or ``None``.
 
     Parameters
@@ -161,7 +162,7 @@ def make_observer(spec):
 
 
 @njit(cache=True)
-def observer_correction(e, tau_o, l1, l2):
+def observer_correction(e: float, tau_o: float, l1: float, l2: float) -> tuple[float, float]:
     """Compiled injection terms of the observer (errata decision 5).
 
     Parameters
@@ -181,7 +182,8 @@ def observer_correction(e, tau_o, l1, l2):
             l2 * sig_scalar(e, 1.0 + 2.0 * tau_o))
 
 
-def observer_coordinates(x, y, phi, phidot):
+def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
+                         phidot: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Coordinates in which a UAV's speed is a double-integrator state.
 
     ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'``; along
@@ -280,16 +282,16 @@ class ObserverExample:
     dt: float = float("nan")
 
     @property
-    def error(self):
+    def error(self) -> np.ndarray:
         """numpy.ndarray, shape (T, 2): ``states - estimates``."""
         return self.states - self.estimates
 
     @property
-    def max_abs_error(self):
+    def max_abs_error(self) -> np.ndarray:
         """numpy.ndarray, shape (T,): ``max(|y1 - yh1|, |y2 - yh2|)``."""
         return np.max(np.abs(self.error), axis=1)
 
-    def time_to(self, threshold):
+    def time_to(self, threshold: float) -> float:
         """First time after which the max-abs error stays below ``threshold``.
 
         Parameters
@@ -311,7 +313,7 @@ class ObserverExample:
         return float(self.t[0] if above.size == 0 else self.t[above[-1] + 1])
 
 
-def observer_example(kind, t_end=20.0, dt=1e-3):
+def observer_example(kind: str, t_end: float = 20.0, dt: float = 1e-3) -> ObserverExample:
     """Run the paper's observer example (``eqn:exmpDynm`` with ``eqn:linObsv`` or
     ``eqn:nonlinObsv``) by fixed-step RK4 (compiled).
 
@@ -349,7 +351,7 @@ def observer_example(kind, t_end=20.0, dt=1e-3):
                            kind=obs.name, observer=obs, dt=h)
 
 
-def estimation_stats(true, est, t, t_from=0.0):
+def estimation_stats(true: ArrayLike, est: ArrayLike, t: ArrayLike, t_from: float = 0.0) -> dict:
     """Statistics of the estimation error ``true - est`` for ``t >= t_from``.
 
     Parameters

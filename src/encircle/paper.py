@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .control import Controller
@@ -51,6 +53,7 @@ def paper_scenario(set: str = "A", tau: float = -0.1, **overrides) -> Scenario:
     return scen.replace(**overrides) if overrides else scen
 
 
-def paper_scenarios(sets=("A", "B"), taus=PAPER_TAUS, **overrides) -> list[Scenario]:
+def paper_scenarios(sets: Sequence[str] = ("A", "B"), taus: Sequence[float] = PAPER_TAUS,
+                    **overrides) -> list[Scenario]:
     """The paper's ten runs (sets A and B, five ``tau``) in that order."""
     return [paper_scenario(s, t, **overrides) for s in sets for t in taus]

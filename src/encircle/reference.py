@@ -8,7 +8,13 @@ agent by agent, the way a first implementation would be.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:  # annotations only
+    from .scenario import Scenario
 
 __all__ = ["ReferenceModel"]
 
@@ -23,7 +29,7 @@ class ReferenceModel:
     Only the paper's setting: continuous control, ``neighbour_accel = "exact"``, no observer.
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario: Scenario):
         self.s = scenario
         self.n = scenario.n
         c = scenario.controller
@@ -33,7 +39,7 @@ class ReferenceModel:
         self.vmin, self.vmax = scenario.uav.v_min, scenario.uav.v_max
         self.evaluations = 0
 
-    def inputs(self, t, s):
+    def inputs(self, t: float, s: ArrayLike) -> np.ndarray:
         """Applied ``u (n, 2)`` at time ``t`` and flat state ``s``."""
         n = self.n
         st = np.asarray(s, float).reshape(n, 4)
@@ -90,7 +96,7 @@ class ReferenceModel:
         ds[:, 2:] = u
         return ds.ravel()
 
-    def rk4(self, t_end, dt=0.01, t_sample=None):
+    def rk4(self, t_end: float, dt: float = 0.01, t_sample: ArrayLike | None = None) -> np.ndarray:
         """Fixed-step RK4 with the same speed projection as the engine; returns states at
         ``t_sample`` (which must be multiples of ``dt``) as ``(T, n, 4)``."""
         steps = int(round(t_end / dt))
@@ -113,7 +119,8 @@ class ReferenceModel:
             np.clip(v, self.vmin, self.vmax, out=v)
         return np.stack(out)
 
-    def solve_ivp(self, t_end, rtol=1e-6, atol=1e-6, t_sample=None):
+    def solve_ivp(self, t_end: float, rtol: float = 1e-6, atol: float = 1e-6,
+                  t_sample: ArrayLike | None = None) -> np.ndarray:
         """scipy ``solve_ivp(RK45)``; returns states ``(T, n, 4)`` at ``t_sample``."""
         from scipy.integrate import solve_ivp
 

@@ -26,6 +26,7 @@ from . import __version__
 
 if TYPE_CHECKING:  # annotations only
     import matplotlib.figure
+    from .scenario import Scenario
     import pandas
     import xarray
 
@@ -95,7 +96,8 @@ class Result:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_engine(cls, scenario, t, states, inputs, lambda2, events, info) -> "Result":
+    def from_engine(cls, scenario: Scenario, t: np.ndarray, states: np.ndarray, inputs: np.ndarray,
+                    lambda2: np.ndarray, events: np.ndarray, info: dict) -> "Result":
         """Assemble from the engine's sampled states ``(T, n, 6)``, inputs ``(T, n, 2)`` and
         algebraic connectivity ``(T,)``."""
         p_t, v_t, _ = scenario.target.sample(t)

@@ -102,8 +102,10 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -113,6 +115,10 @@ from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
+
+if TYPE_CHECKING:  # annotations only
+    import dask.distributed
+    import pandas
 
 __all__ = ["Sweep", "SweepError", "load_sweep", "run_sweep", "compute_chunk", "STAT_COLUMNS",
            "FORMAT"]
@@ -290,7 +296,7 @@ class Sweep:
         """Rebuild run ``run`` alone: its scenario and how to simulate it."""
         return self._plan.run_spec(run)
 
-    def parameters(self):
+    def parameters(self) -> "pandas.DataFrame":
         """A DataFrame, one row per run in run order: ``run, point, [sample, seed], <grid
         keys>, [n]`` (columns derived from the definition alone)."""
         import pandas as pd
@@ -318,7 +324,7 @@ class Sweep:
         return (f"sweep {self.name!r}: {self.n_runs} runs = {grid} x {self.count} draw(s), "
                 f"chunks of {self.chunk_size}, hash {self.hash[:12]}")
 
-    def run(self, out, **kwargs):
+    def run(self, out: str | os.PathLike, **kwargs) -> "pandas.DataFrame":
         """:func:`run_sweep` on this sweep; returns the summary DataFrame."""
         return run_sweep(self, out, **kwargs)
 
@@ -335,7 +341,8 @@ def _column(vals):
     return np.array([canonical_json(v) for v in vals], dtype=object)
 
 
-def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
+def load_sweep(path: str | os.PathLike, overrides: Iterable[str] = (), chunk_size: int | None = None,
+               save_results: bool | None = None) -> Sweep:
     """Read and validate a sweep file (every grid point is built, so every value is checked).
 
     ``overrides`` are ``KEY=VALUE`` strings applied to the file (``--set``); ``chunk_size``
@@ -502,7 +509,7 @@ def _build(ctx, merged, prefix, from_random):
 
 
 # ---------------------------------------------------------------------------- execution
-def compute_chunk(definition: dict, runs, parallel: bool = False, keep_results: bool = False,
+def compute_chunk(definition: dict, runs: Sequence[int], parallel: bool = False, keep_results: bool = False,
                   key: str | None = None) -> dict:
     """Simulate ``runs`` (ids) of a sweep definition in one batched engine call.
 
@@ -693,9 +700,11 @@ class _Progress:
             self.bar.__exit__(*exc)
 
 
-def run_sweep(sweep: Sweep, out, *, scheduler: str | None = None, client=None,
+def run_sweep(sweep: Sweep, out: str | os.PathLike, *, scheduler: str | None = None,
+              client: "dask.distributed.Client | None" = None,
               workers: int | None = None, progress: bool = True, overwrite: bool = False,
-              retries: int = 3, connect_timeout: float = 10.0, on_chunk=None):
+              retries: int = 3, connect_timeout: float = 10.0,
+              on_chunk: Callable[[int, int], None] | None = None) -> "pandas.DataFrame":
     """Run (or resume) ``sweep`` into the store ``out``; returns the summary DataFrame.
 
     Parameters

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import ValidationError, check_array, check_choice, check_real
 
@@ -32,7 +33,7 @@ __all__ = [
 class TargetMotion:
     """Base class: a target trajectory known in advance."""
 
-    def sample(self, t: np.ndarray):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return position, velocity, acceleration ``(K, 2)`` each at times ``t: (K,)``."""
         raise NotImplementedError
 
@@ -61,7 +62,7 @@ class PaperManeuver(TargetMotion):
         check_real("target.amplitude", self.amplitude)
         check_real("target.period", self.period, gt=0)
 
-    def sample(self, t):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
         w = 2.0 * np.pi / self.period
         A = self.amplitude
@@ -121,7 +122,7 @@ class ConstantVelocity(TargetMotion):
         check_array("target.velocity", self.velocity, (2,))
         check_array("target.start", self.start, (2,))
 
-    def sample(self, t):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)[:, None]
         v0 = np.asarray(self.velocity, float)
         p = np.asarray(self.start, float) + v0 * t
@@ -144,7 +145,7 @@ class Circle(TargetMotion):
         check_real("target.speed", self.speed)
         check_real("target.phase", self.phase)
 
-    def sample(self, t):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
         w = self.speed / self.radius
         th = self.phase + w * t
@@ -166,7 +167,7 @@ class _Spline(TargetMotion):
                                   "strictly increasing, with at least 2 samples")
         self._spl = CubicSpline(times, points, axis=0, bc_type="natural", extrapolate=True)
 
-    def sample(self, t):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
         s = self._spl
         return s(t), s(t, 1), s(t, 2)
@@ -176,7 +177,7 @@ class Waypoints(_Spline):
     """Pass through ``points (K, 2)`` at constant mean ``speed`` (or at given ``times (K,)``),
     along a C2 cubic spline so the acceleration is continuous."""
 
-    def __init__(self, points, speed: float | None = 10.0, times=None):
+    def __init__(self, points: ArrayLike, speed: float | None = 10.0, times: ArrayLike | None = None):
         pts = check_array("target.points", points, (None, 2))
         if times is None:
             speed = check_real("target.speed", speed, gt=0)
@@ -194,7 +195,7 @@ class Recorded(_Spline):
     """A recorded trajectory: samples ``positions (K, 2)`` at ``times (K,)``, interpolated by a
     C2 cubic spline (velocity and acceleration are its derivatives)."""
 
-    def __init__(self, times, positions):
+    def __init__(self, times: ArrayLike, positions: ArrayLike):
         pos = check_array("target.positions", positions, (None, 2))
         times = check_array("target.times", times, (pos.shape[0],))
         self.times, self.positions = times, pos
@@ -212,7 +213,7 @@ class FromCallable(TargetMotion):
         self.fn, self.derivatives = fn, bool(derivatives)
         self.h = check_real("target.h", h, gt=0)
 
-    def sample(self, t):
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
         if self.derivatives:
             out = self.fn(t)
