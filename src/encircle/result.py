@@ -206,7 +206,8 @@ class Result:
                 f"<table>{par}</table><table>{met}</table>{self._svg()}</div></div>")
 
     def _svg(self, size: int = 220) -> str:
-        """Trajectories as a small inline SVG (UAVs coloured, the target dashed black)."""
+        """Trajectories as a small inline SVG (UAVs in the figures' colours, the target dashed
+        black, a dot at each end position)."""
         pos = self.positions
         ok = np.isfinite(pos).all(axis=(1, 2))
         pos = pos[ok]
@@ -223,11 +224,12 @@ class Result:
             return (pad + (q[..., 0] - lo[0]) * scale, size - pad - (q[..., 1] - lo[1]) * scale)
 
         parts = []
+        palette = _palette()
         for a in range(pts.shape[1]):
             x, y = xy(pts[:, a])
             d = " ".join(f"{u:.1f},{v:.1f}" for u, v in zip(x, y))
             target = a == pts.shape[1] - 1
-            colour = "#000000" if target else _PALETTE[a % len(_PALETTE)]
+            colour = "#000000" if target else palette[a % len(palette)]
             dash = " stroke-dasharray='4 3'" if target else ""
             parts.append(f"<polyline points='{d}' fill='none' stroke='{colour}' "
                          f"stroke-width='1.2'{dash}/>")
@@ -409,9 +411,13 @@ def _scenario_params(s) -> dict:
     }
 
 
-#: colours of UAVs 1, 2, ... in the HTML view (matplotlib's default cycle); the target is black
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-            "#7f7f7f", "#bcbd22", "#17becf")
+def _palette() -> tuple:
+    """The UAV colours of the figures, so that the HTML view matches them."""
+    try:
+        from .style import UAV_COLORS  # the one palette of figures, report and animation
+    except ImportError:
+        from .plots import UAV_COLORS
+    return tuple(UAV_COLORS)
 
 
 def _fmt(v) -> str:
