@@ -205,10 +205,10 @@ class MetricsDirective(Directive):
     def run(self):
         from encircle.metrics import METRICS
 
-        rows = [[f"`{k}`", f"`{m.unit}`", m.description, m.undefined or "-"]
+        rows = [[f"`{k}`", m.unit.replace(" ", "\u00a0"), m.description, m.undefined or "-"]
                 for k, m in METRICS.items()]
         return [_table(["metric", "unit", "meaning", "undefined (null) when"], rows,
-                       [18, 8, 50, 24])]
+                       [18, 10, 48, 24])]
 
 
 # ---------------------------------------------------------------------------- docstrings
