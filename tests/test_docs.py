@@ -168,3 +168,8 @@ def test_code_on_the_page_runs(page, skip, tmp_path, monkeypatch):
         block = block.replace("t_end=100.0", "t_end=10.0")
         exec(compile(block, page, "exec"), ns)
     assert (tmp_path / "run.nc").exists() or not skip
+
+
+def test_api_pages_give_the_paper_number_after_each_label(site):
+    text = _text(site / "api" / "generated" / "encircle.graph.html")
+    assert "eqn:adj (3)" in text

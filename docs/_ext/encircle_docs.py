@@ -15,6 +15,9 @@ Directives
 ``.. encircle-metrics::``
     The metrics with their units (``encircle.metrics.METRICS``).
 
+On the API pages, every ``eqn:...`` label in a docstring is followed by the paper's
+equation number, so a reader of the printed paper can find it.
+
 :func:`write_api_index` writes the API reference's index page (``api/index.rst``) from the
 package's modules as they are, so a module added or removed needs no edit here.
 """
@@ -332,11 +335,25 @@ def write_api_index(folder: Path) -> Path:
     return path
 
 
+def _number_equation_labels(app, doctree):
+    """On API pages, follow each ``eqn:...`` label with the paper's equation number."""
+    if not app.env.docname.startswith("api/"):
+        return
+    from encircle.equations import EQUATIONS
+
+    for lit in list(doctree.findall(nodes.literal)):
+        eq = EQUATIONS.get(lit.astext())
+        if eq is not None and isinstance(lit.parent, nodes.Element):
+            lit.parent.insert(lit.parent.index(lit) + 1,
+                              nodes.inline("", f" {eq.numbers}", classes=["encircle-eqnum"]))
+
+
 def setup(app):
     app.add_directive("encircle-schema", SchemaDirective)
     app.add_directive("encircle-errata", ErrataDirective)
     app.add_directive("encircle-equations", EquationsDirective)
     app.add_directive("encircle-metrics", MetricsDirective)
     app.connect("autodoc-process-docstring", _repair_docstring)
+    app.connect("doctree-read", _number_equation_labels)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
 
