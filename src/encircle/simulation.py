@@ -8,9 +8,10 @@ a time, bit for bit.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .engine import fingerprint
 from .engine import layout as L
@@ -20,13 +21,16 @@ from .result import Result
 from .scenario import Scenario
 from .targets import tabulate
 
+if TYPE_CHECKING:  # annotations only
+    from .observers import Observer
+
 __all__ = ["simulate", "simulate_many", "DEFAULT_METHOD", "sample_times"]
 
 #: the default integrator (the faster of the two at the accuracy of the paper's runs)
 DEFAULT_METHOD = "adaptive"
 
 
-def sample_times(t_end: float, t_sample=None) -> np.ndarray:
+def sample_times(t_end: float, t_sample: float | ArrayLike | None = None) -> np.ndarray:
     """The output grid: ``t_sample`` as a spacing (float) or explicit times, default 0.1 s."""
     if t_sample is None:
         t_sample = 0.1
@@ -43,8 +47,11 @@ def sample_times(t_end: float, t_sample=None) -> np.ndarray:
     return ts
 
 
-def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt=None,
-             rtol=None, atol=None, t_sample=None, observer=None, parallel=True) -> Result:
+def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DEFAULT_METHOD,
+             dt: float | None = None, rtol: float | None = None,
+             atol: float | tuple[float, float, float] | None = None,
+             t_sample: float | ArrayLike | None = None, observer: str | Observer | None = None,
+             parallel: bool = True) -> Result:
     """Simulate one scenario's closed loop.
 
     Parameters
@@ -70,9 +77,12 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt
                          t_sample=t_sample, observer=observer, parallel=parallel)[0]
 
 
-def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DEFAULT_METHOD,
-                  dt=None, rtol=None, atol=None, t_sample=None, observer=None,
-                  parallel=True) -> list[Result]:
+def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
+                  method: str | object = DEFAULT_METHOD, dt: float | None = None,
+                  rtol: float | None = None,
+                  atol: float | tuple[float, float, float] | None = None,
+                  t_sample: float | ArrayLike | None = None,
+                  observer: str | Observer | None = None, parallel: bool = True) -> list[Result]:
     """Simulate many scenarios in one batched, compiled pass (parallel over runs).
 
     Scenarios may differ in everything, including the number of UAVs (runs are grouped by
