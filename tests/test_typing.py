@@ -1,7 +1,7 @@
 """Every public function and method of these modules has type hints (parameters and return).
 
-Modules being rewritten elsewhere (the engine, scenario, control law, simulation, command
-line, figures and report) are not listed yet.
+Modules being rewritten elsewhere (the engine internals, command line, figures and report) are
+not listed yet.
 """
 
 import importlib
@@ -9,9 +9,9 @@ import inspect
 
 import pytest
 
-MODULES = ["analysis", "config", "dynamics", "equations", "errata", "errors", "formation",
-           "graph", "jsonio", "metrics", "observers", "paper", "reference", "result",
-           "sensing", "sweep", "targets"]
+MODULES = ["analysis", "config", "control", "dynamics", "equations", "errata", "errors",
+           "formation", "graph", "jsonio", "metrics", "observers", "paper", "reference", "result",
+           "scenario", "sensing", "simulation", "sweep", "targets"]
 
 
 def _functions(mod):
