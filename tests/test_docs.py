@@ -24,7 +24,14 @@ def site(tmp_path_factory):
     from sphinx.cmd.build import build_main
 
     out = tmp_path_factory.mktemp("docs")
-    code = build_main(["-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)])
+    # the configuration of `make docs` without the highlighted-source pages (a third of the
+    # build time; `make docs` in CI builds those too)
+    import runpy
+
+    conf = runpy.run_path(str(DOCS / "conf.py"))
+    ext = ",".join(e for e in conf["extensions"] if e != "sphinx.ext.viewcode")
+    code = build_main(["-W", "--keep-going", "-q", "-b", "html", "-D", f"extensions={ext}",
+                       str(DOCS), str(out)])
     assert code == 0, "sphinx -W failed (see the warnings above)"
     return out
 
@@ -97,6 +104,12 @@ def test_nothing_outside_the_project_is_referred_to(site):
             offenders.add(_page_module(page) or str(page.relative_to(site)))
     if offenders & set(_STILL_CITING_OUTSIDE):
         offenders.discard("api/index.html")  # it repeats each module docstring's first line
+    import encircle  # the sources themselves (comments included), as the source pages show them
+
+    pkg = Path(encircle.__file__).parent
+    for f in pkg.rglob("*.py"):
+        if "NOTES" in f.read_text(encoding="utf-8"):
+            offenders.add(".".join(("encircle",) + f.relative_to(pkg).with_suffix("").parts))
     assert offenders <= set(_STILL_CITING_OUTSIDE), sorted(offenders - set(_STILL_CITING_OUTSIDE))
 
 
