@@ -272,11 +272,12 @@ _GROUPS = [
                                   "dynamics", "control", "laws", "targets", "observers",
                                   "sensing"]),
     ("Results", ["result", "metrics", "jsonio"]),
-    ("Files, sweeps and the command line", ["config", "schema", "sweep", "cli", "errors"]),
+    ("Files, sweeps and the command line", ["config", "schema", "sweep", "tune", "cli",
+                                            "errors", "progress"]),
     ("The paper: equations, errata, analysis", ["equations", "errata", "analysis", "reference",
                                                 "claims"]),
-    ("Figures and reports", ["plots", "animate", "report"]),
-    ("Engine", ["engine"]),
+    ("Figures and reports", ["style", "plots", "animate", "report"]),
+    ("Engine", ["engine", "fixed_step"]),
 ]
 
 
