@@ -106,7 +106,7 @@ def test_settling_chatter_shrinks_with_dt():
 
 
 def test_paper_gains_leave_special_solution():
-    # errata decision 6: k1 = -0.3, k2 = 0.3 satisfy k2 - k1 = 1 + tau, so (1-0.4t)^(5/2) is
+    # reading decision 6: k1 = -0.3, k2 = 0.3 satisfy k2 - k1 = 1 + tau, so (1-0.4t)^(5/2) is
     # an exact solution, but the origin is unstable and the simulation leaves it.
     g = GAIN_READINGS_1D["paper"]
     assert g["k2"] - g["k1"] == pytest.approx(1.0 + g["tau"])
@@ -308,7 +308,7 @@ def test_proof_terms_identity_exact(seed, n, tau):
 
 
 def test_xi_definition_per_agent():
-    # xi1_i = sum_j a_ij [sig(e_i - e_j) - sig(e_i) + sig(e_j)], alpha2 in xi2 (errata decision 7)
+    # xi1_i = sum_j a_ij [sig(e_i - e_j) - sig(e_i) + sig(e_j)], alpha2 in xi2 (reading decision 7)
     rng = np.random.default_rng(3)
     ph_f, ph_t, v_f, v_t, _, A, b = _random_state(rng, 5)
     tau = -0.3

@@ -54,5 +54,5 @@ def test_set_a_starts_better_connected_than_the_square_and_set_b_worse(runs):
 
 
 def test_peak_input_is_of_order_100_at_tau_minus_01(runs):
-    """errata decision 8: the law asks large inputs (peak |v'| ~ 100 m/s^2)."""
+    """reading decision 8: the law asks large inputs (peak |v'| ~ 100 m/s^2)."""
     assert 50.0 < runs[("A", -0.1)].metrics()["peak_dv"] < 200.0

@@ -1,4 +1,4 @@
-"""The UAV speed observer inside the engine (errata decision 5)."""
+"""The UAV speed observer inside the engine (reading decision 5)."""
 
 import numpy as np
 import pytest

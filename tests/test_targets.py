@@ -28,7 +28,7 @@ def test_derivatives_are_consistent(motion):
 
 
 def test_paper_cartesian_closed_form():
-    """errata decision 2: x = 10 t, y = 3.98 t - 31.7 sin(2 pi t / 50)."""
+    """reading decision 2: x = 10 t, y = 3.98 t - 31.7 sin(2 pi t / 50)."""
     t = np.linspace(0, 150, 301)
     p, v, a = PaperManeuver("cartesian").sample(t)
     np.testing.assert_allclose(p[:, 0], 10 * t)

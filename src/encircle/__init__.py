@@ -3,7 +3,8 @@
 Implements, verifies and extends Dutta, Qian, Sun & Pack, "A Generic Formation Controller
 and State Observer for Multiple Unmanned Systems". Where the paper is wrong or open, the
 reading taken and its alternatives are in :mod:`encircle.errata` (cited in the code as
-"decision N"); :mod:`encircle.equations` maps the paper's equation labels to its numbers.
+"reading decision N"); :mod:`encircle.equations` maps the paper's equation labels to their
+numbers.
 """
 
 __version__ = "0.1.0"

@@ -6,7 +6,7 @@
 * :func:`powers` - ``alpha1 = 2 tau + 1``, ``alpha2 = (2 tau + 1) / (tau + 1)``
   (``eqn:ConIPij_new``).
 * The 1-D special solution of ``eqn:SysDyn1D``: :func:`special_solution_1d` (``eqn:soln1D``),
-  :func:`settling_time_1d`, :func:`gains_1d` (``eqn:consRel1D``, errata decision 6) and the
+  :func:`settling_time_1d`, :func:`gains_1d` (``eqn:consRel1D``, reading decision 6) and the
   fixed-step RK4 reference integrator :func:`simulate_1d`.
 * Lemma 1: :func:`residual_function` (``eqn:funcResidue``), :func:`residual_bound`
   (``ineq:err3``) and :func:`alpha_for_eps`.
@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 #: The paper's claim ``||[(L_n+B_n) kron I2]^-1|| <= 1`` (``eqn:normMat``). It is false in
-#: general (errata decision 7): the true norm is ``1 / lambda_min(L_n + B_n)``.
+#: general (reading decision 7): the true norm is ``1 / lambda_min(L_n + B_n)``.
 PAPER_INVERSE_NORM_BOUND = 1.0
 
 
@@ -122,7 +122,7 @@ def powers(tau: float) -> tuple[float, float]:
 
 #: The two gain choices for the paper's worked example (``eqn:solnExmp1D``, tau = -0.4,
 #: start (1, -1)). Both satisfy ``k2 - k1 = 1 + tau`` (``eqn:consRel1D`` read with signed
-#: powers, errata decision 6), so both have ``x1 = (1 - 0.4 t)^(5/2)`` as an exact solution;
+#: powers, reading decision 6), so both have ``x1 = (1 - 0.4 t)^(5/2)`` as an exact solution;
 #: only the project's one is stable.
 GAIN_READINGS_1D = {
     "paper": {
@@ -133,7 +133,7 @@ GAIN_READINGS_1D = {
     },
     "project": {
         "tau": -0.4, "k1": 0.3, "k2": 0.9, "stable": True,
-        "note": "the project's choice (errata decision 6): positive gains, same relation "
+        "note": "the project's choice (reading decision 6): positive gains, same relation "
                 "k2 - k1 = 1 + tau, reproduces x1 = (1 - 0.4 t)^(5/2) and is "
                 "finite-time stable",
     },
@@ -212,7 +212,7 @@ def gains_1d(tau: float, k1: float) -> float:
 
     ``eqn:consRel1D`` reads ``1 + tau = -k1 - k2 (-1)^(-(1+2tau)/(1+tau))``; the factor
     ``(-1)^(...)`` is ill-defined for most tau. With signed powers (``sig(-y)^a = -y^a``)
-    it is ``-1`` and the relation is ``k2 - k1 = 1 + tau`` for every tau (errata
+    it is ``-1`` and the relation is ``k2 - k1 = 1 + tau`` for every tau (reading
     decision 6). See :data:`GAIN_READINGS_1D` for the paper's and the project's gains.
 
     Parameters
@@ -271,7 +271,7 @@ def simulate_1d(tau: float, k1: float, k2: float, x0: tuple[float, float] = (1.0
 
     ``x1' = x2``, ``x2' = -k1 sig(x1)^alpha1 - k2 sig(x2)^alpha2``. The right-hand side is
     not Lipschitz at the origin for ``tau < 0``; adaptive solvers stall there, fixed-step
-    RK4 does not (errata, numerical notes). After settling its states chatter at a level
+    RK4 does not. After settling its states chatter at a level
     that shrinks like a power of ``dt`` (about ``(k2 dt)^(1.5)`` in ``x2`` at tau = -0.4).
 
     Parameters
@@ -432,7 +432,7 @@ def proof_terms_series(ph_f: ArrayLike, ph_t: ArrayLike, v_f: ArrayLike, v_t: Ar
         xi2_i = sum_{j UAV} a_ij [sig(e'_i - e'_j)^a2 - sig(e'_i)^a2 + sig(e'_j)^a2]
 
     This is the paper's ``xi_1|_i`` with the weights ``a_ij`` written in, and ``xi_2``
-    with ``alpha2`` where the paper prints ``alpha1`` (errata decision 7). Then
+    with ``alpha2`` where the paper prints ``alpha1`` (reading decision 7). Then
     ``r_s = -[(L_n+B_n) kron I2]^-1 (k1 xi1 + k2 xi2)`` (``eqn:errDynmFin``,
     ``eqn:NLerrSP``) and ``||[(L_n+B_n) kron I2]^-1||_2 = ||(L_n+B_n)^-1||_2``
     (``eqn:normRs``), which the paper bounds by 1 (``eqn:normMat``).
@@ -501,7 +501,7 @@ def proof_terms_series(ph_f: ArrayLike, ph_t: ArrayLike, v_f: ArrayLike, v_t: Ar
     d1 = _sig_arr(e[:, :, None, :] - e[:, None, :, :], a1)    # sig(e_i - e_j)^a1 (T,n,n,2)
     d2 = _sig_arr(ev[:, :, None, :] - ev[:, None, :, :], a2)
 
-    # residuals of eqn:errDynmPre (errata decision 7: weights a_ij, alpha2 in xi2)
+    # residuals of eqn:errDynmPre (reading decision 7: weights a_ij, alpha2 in xi2)
     xi1 = np.einsum("tij,tijk->tik", A, d1 - s1[:, :, None, :] + s1[:, None, :, :])
     xi2 = np.einsum("tij,tijk->tik", A, d2 - s2[:, :, None, :] + s2[:, None, :, :])
     H = k1 * s1 + k2 * s2

@@ -49,7 +49,7 @@ m/s, rad. ::
     tau = -0.1                      # > -0.5 (0: linear, eqn:controlIP)
     k1 = 1.0                        # > 0
     k2 = 1.6                        # > 0
-    neighbour_accel = "exact"       # exact | previous | target (errata decision 3)
+    neighbour_accel = "exact"       # exact | previous | target (reading decision 3)
     # sample_period = 0.05          # zero-order hold, s (omit: continuous)
 
     [uav]

@@ -3,7 +3,7 @@
 ``s_i = [x, y, v, phi]``, ``x' = v cos phi``, ``y' = v sin phi``, ``v' = u[0]``,
 ``phi' = u[1]``, so ``p''_i = M_i u_i`` with ``M_i = [[cos phi, -v sin phi],
 [sin phi, v cos phi]]``. The speed stays in ``[v_min, v_max]``: at a bound, a ``v'`` that
-pushes out is set to 0 (errata decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
+pushes out is set to 0 (reading decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
 Optional actuator limits clip ``|v'|`` and ``|phi'|``.
 """
 

@@ -4,7 +4,7 @@ Where the paper is wrong, garbled or silent, encircle picks a reading and says s
 :class:`Decision` states what the paper prints, why it cannot be taken literally (or what it
 leaves open), the reading used by default, and every alternative with the Python call and
 the scenario-file key that selects it. The documentation's errata page and the report are
-rendered from :data:`DECISIONS`; code comments cite them as "decision N".
+rendered from :data:`DECISIONS`; code comments cite them as "reading decision N".
 
 Text fields are short Markdown: inline code in backticks, no other markup.
 """
@@ -51,7 +51,7 @@ class Decision:
     Attributes
     ----------
     number : int
-        Stable number, cited in the code as "decision N".
+        Stable number, cited in the code as "reading decision N".
     key : str
         Stable short name (also the documentation anchor ``decision-<key>``).
     title : str

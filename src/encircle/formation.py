@@ -1,6 +1,6 @@
 """The desired formation: offsets ``P_i`` of each UAV from the target (``eqn:obj``).
 
-``P_i = delta [cos psi_i, sin psi_i]`` with ``psi_i = 2 pi i / n`` by default (errata
+``P_i = delta [cos psi_i, sin psi_i]`` with ``psi_i = 2 pi i / n`` by default (reading
 decision 1: the paper's ``2 pi i / 3`` is a typo), or explicit angles, or explicit offsets.
 """
 

@@ -136,7 +136,7 @@ def reaches_target(A: ArrayLike) -> np.ndarray:
     """Whether each UAV ``(n,)`` has a path to the target (the last node) in ``A: (n+1, n+1)``.
 
     Theorem 1's spanning-tree condition, and the condition for ``L_n + B_n`` to be invertible
-    (errata decision 3).
+    (reading decision 3).
     """
     labels = connected_components(A)
     return labels[:-1] == labels[-1]

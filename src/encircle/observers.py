@@ -1,7 +1,7 @@
 """State observers with signed-power output injection (section "Nonlinear State Observer").
 
 Every observer here estimates a double integrator with a measured first state ``y`` and
-known inputs (errata decision 5)::
+known inputs (reading decision 5)::
 
     xh1' = xh2 + known1 + l1 sig(y - xh1)^(1 + tau_o)
     xh2' =       known2 + l2 sig(y - xh1)^(1 + 2 tau_o)
@@ -56,7 +56,7 @@ class Observer:
     """A signed-power observer for a double integrator with measured first state.
 
     ``xh1' = xh2 + known1 + l1 sig(e)^(1+tau_o)``, ``xh2' = known2 + l2 sig(e)^(1+2 tau_o)``,
-    ``e = y - xh1`` (errata decision 5; ``eqn:linObsv`` at ``tau_o = 0``, ``eqn:nonlinObsv``
+    ``e = y - xh1`` (reading decision 5; ``eqn:linObsv`` at ``tau_o = 0``, ``eqn:nonlinObsv``
     and ``eqn:nonlnrObs`` at ``tau_o = -2/5``).
 
     Parameters
@@ -163,7 +163,7 @@ def make_observer(spec: str | Observer | None) -> Observer | None:
 
 @njit(cache=True)
 def observer_correction(e: float, tau_o: float, l1: float, l2: float) -> tuple[float, float]:
-    """Compiled injection terms of the observer (errata decision 5).
+    """Compiled injection terms of the observer (reading decision 5).
 
     Parameters
     ----------
@@ -190,7 +190,7 @@ def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
     ``x' = v cos phi``, ``y' = v sin phi`` (``eqn:model``) this gives exactly
     ``z' = v + w`` and ``v' = u[1]``. This is the corrected form of
     ``eqn:stateTrnsfmEstm``, which prints ``y cos phi`` for ``y sin phi`` in ``z`` and
-    multiplies only the second term of ``w`` by ``phi'`` (errata decision 5).
+    multiplies only the second term of ``w`` by ``phi'`` (reading decision 5).
 
     Parameters
     ----------

@@ -36,7 +36,7 @@ def paper_scenario(set: str = "A", tau: float = -0.1, **overrides) -> Scenario:
     """The paper's scenario for initial set ``"A"`` or ``"B"`` and power parameter ``tau``.
 
     ``delta = 100 m``, ``v in [5, 25] m/s``, ``R = 300 m``, ``sigma = 10``, ``k1 = 1``,
-    ``k2 = 1.6``, ``psi_i = 2 pi i / 4`` (errata decision 1), the target's Cartesian
+    ``k2 = 1.6``, ``psi_i = 2 pi i / 4`` (reading decision 1), the target's Cartesian
     manoeuvre (decision 2). ``overrides`` go to :meth:`Scenario.replace` (e.g. ``k2=2.0``,
     ``target=PaperManeuver("unicycle")``, ``observer="fractional"``).
     """

@@ -2,7 +2,7 @@
 compiled engine and as the baseline of the benchmarks. Not used by the engine.
 
 It shares no code with :mod:`encircle.engine`: the control law is written from the paper's
-equations (``eqn:adj``, ``eqn:controllerCJ``, ``eqn:model``; errata decisions 3 and 8),
+equations (``eqn:adj``, ``eqn:controllerCJ``, ``eqn:model``; reading decisions 3 and 8),
 agent by agent, the way a first implementation would be.
 """
 

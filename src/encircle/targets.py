@@ -43,7 +43,7 @@ class PaperManeuver(TargetMotion):
     """The paper's manoeuvre: start at the origin, speed 10 m/s, heading 0, input
     ``[0, 0.5 sin(2 pi t / 50)]`` (Simulation Results).
 
-    ``reading="cartesian"`` (default, errata decision 2) takes the input as a Cartesian
+    ``reading="cartesian"`` (default, reading decision 2) takes the input as a Cartesian
     acceleration ``[a_x, a_y]``: ``x = 10 t``, ``y = 3.98 t - 31.7 sin(2 pi t / 50)``, a wavy
     path. ``reading="unicycle"`` takes it as the unicycle input ``[v', phi']``: the heading
     swings through 456 degrees and the path loops twice every 50 s.
