@@ -66,7 +66,7 @@ def test_errata_refer_to_nothing_outside_the_project():
 
 
 def test_options_name_real_choices():
-    from encircle.control import NEIGHBOUR_MODES
+    from encircle.laws import NEIGHBOUR_MODES
     opts = {o.name for o in errata.decision("neighbour-accel").options}
     assert opts == set(NEIGHBOUR_MODES)
     readings = {o.name for o in errata.decision("manoeuvre").options} - {"other motions"}

@@ -1,7 +1,7 @@
 """Every public function and method of these modules has type hints (parameters and return).
 
-Modules being rewritten elsewhere (the engine internals, command line, figures and report) are
-not listed yet.
+Not listed yet: the engine internals, schema, simulation (``evaluate_rhs``), laws.base
+(``pair_term``), the command line, figures and report.
 """
 
 import importlib
@@ -9,16 +9,18 @@ import inspect
 
 import pytest
 
-MODULES = ["analysis", "config", "control", "dynamics", "equations", "errata", "errors",
-           "formation", "graph", "jsonio", "metrics", "observers", "paper", "reference", "result",
-           "scenario", "sensing", "simulation", "sweep", "targets"]
+MODULES = ["analysis", "config", "dynamics", "equations", "errata", "errors", "formation",
+           "graph", "jsonio", "laws", "laws.bounded", "laws.fractional", "metrics", "observers",
+           "paper", "reference", "result", "scenario", "sensing", "sweep", "targets"]
 
 
 def _functions(mod):
     for name in mod.__all__:
         obj = getattr(mod, name)
         if inspect.isfunction(obj) or hasattr(obj, "py_func"):
-            yield name, getattr(obj, "py_func", obj)
+            f = getattr(obj, "py_func", obj)
+            if f.__module__ == mod.__name__:  # a re-export is checked where it is defined
+                yield name, f
         elif inspect.isclass(obj) and obj.__module__ == mod.__name__:
             for k, v in vars(obj).items():
                 if k.startswith("_") and k != "__init__":

@@ -131,12 +131,17 @@ class SchemaDirective(Directive):
                 note = _para("The keys of a scenario file, as documented in "
                              "`encircle.config`:")
                 return [note] + _parse_rst(self, text)
-            rows = [[f"`{r['key']}`", r.get("type", ""), r.get("unit", "") or "",
-                     f"`{r['default']}`" if r.get("default") not in (None, "") else "",
-                     r.get("allowed", "") or "", r.get("doc", "") or ""]
-                    for r in table()]
-            return [_table(["key", "type", "unit", "default", "allowed", "meaning"], rows,
-                           [18, 8, 6, 10, 14, 34])]
+            rows = table()
+            with_class = any(r.get("class") for r in rows)
+            cells = [[f"`{r['key']}`"] + ([r.get("class") or ""] if with_class else [])
+                     + [r.get("type", ""), (r.get("unit", "") or "").replace(" ", "\u00a0"),
+                        f"`{r['default']}`" if r.get("default") not in (None, "") else "",
+                        r.get("allowed", "") or "", r.get("doc", "") or ""]
+                     for r in rows]
+            header = ["key"] + (["class"] if with_class else []) + \
+                ["type", "unit", "default", "allowed", "meaning"]
+            widths = [18] + ([10] if with_class else []) + [8, 6, 10, 14, 34]
+            return [_table(header, cells, widths)]
         if kind == "sweep":
             import encircle.sweep as sweep
 
@@ -281,16 +286,23 @@ _GROUPS = [
 ]
 
 
-def _modules() -> list[str]:
+def _modules() -> tuple[list[str], dict[str, str]]:
+    """Public module names, and those that fail to import (name -> error; the test suite's
+    meta-test reports those, the reference lists them instead of failing the build)."""
     import encircle
 
-    names = []
-    for m in pkgutil.walk_packages(encircle.__path__, "encircle."):
+    names, broken = [], {}
+    for m in pkgutil.walk_packages(encircle.__path__, "encircle.", onerror=lambda name: None):
         parts = m.name.split(".")
         if any(p.startswith("_") for p in parts[1:]):
             continue
+        try:
+            importlib.import_module(m.name)
+        except Exception as e:  # noqa: BLE001 - reported on the page
+            broken[m.name] = f"{type(e).__name__}: {e}"
+            continue
         names.append(m.name)
-    return sorted(names)
+    return sorted(names), broken
 
 
 def write_api_index(folder: Path) -> Path:
@@ -299,6 +311,9 @@ def write_api_index(folder: Path) -> Path:
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    import shutil
+
+    shutil.rmtree(folder / "generated", ignore_errors=True)  # stubs of modules since removed
     lines = [
         ".. This page is written by docs/_ext/encircle_docs.py at each build; do not edit.",
         "",
@@ -316,7 +331,7 @@ def write_api_index(folder: Path) -> Path:
         if inspect.ismodule(obj) or not (inspect.isclass(obj) or callable(obj)):
             continue
         lines.append(f"   {obj.__module__}.{obj.__qualname__}")
-    mods = _modules()
+    mods, broken = _modules()
     used: set[str] = set()
     for title, keys in _GROUPS + [("Other modules", None)]:
         if keys is None:
@@ -329,6 +344,9 @@ def write_api_index(folder: Path) -> Path:
         lines += ["", title, "-" * len(title), "", ".. autosummary::", "   :toctree: generated",
                   ""]
         lines += [f"   {m}" for m in chosen]
+    if broken:
+        lines += ["", "Not importable in this build", "----------------------------", ""]
+        lines += [f"- ``{m}``: ``{err.splitlines()[0] if err else ''}``" for m, err in sorted(broken.items())]
     path = folder / "index.rst"
     text = "\n".join(lines) + "\n"
     if not path.exists() or path.read_text() != text:

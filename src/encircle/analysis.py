@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
+from encircle.engine.kernels import sig as sig_scalar  # the one compiled signed power
 from encircle.errors import ValidationError, check_array, check_real
 
 __all__ = [
@@ -71,31 +72,6 @@ def sig(x: ArrayLike, a: float) -> np.ndarray:
     if a == 1.0:
         return x.copy()
     return np.sign(x) * np.abs(x) ** a
-
-
-@njit(cache=True)
-def sig_scalar(x: float, a: float) -> float:
-    """Scalar signed power ``sign(x) |x|^a`` for compiled loops (no validation).
-
-    Parameters
-    ----------
-    x : float
-        Argument.
-    a : float
-        Power (``>= 0``; not checked).
-
-    Returns
-    -------
-    float
-        ``x`` when ``a == 1`` (fast path), 0 when ``x == 0``, else ``sign(x) |x|^a``.
-    """
-    if a == 1.0:
-        return x
-    if x > 0.0:
-        return x ** a
-    if x < 0.0:
-        return -((-x) ** a)
-    return 0.0 * x
 
 
 def powers(tau: float) -> tuple[float, float]:

@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .control import Controller
+from .laws import FractionalPower as Controller
 from .dynamics import UAVModel
 from .errors import check_choice
 from .formation import Formation
