@@ -131,17 +131,19 @@ class SchemaDirective(Directive):
                 note = _para("The keys of a scenario file, as documented in "
                              "`encircle.config`:")
                 return [note] + _parse_rst(self, text)
-            rows = table()
-            with_class = any(r.get("class") for r in rows)
-            cells = [[f"`{r['key']}`"] + ([r.get("class") or ""] if with_class else [])
-                     + [r.get("type", ""), (r.get("unit", "") or "").replace(" ", "\u00a0"),
-                        f"`{r['default']}`" if r.get("default") not in (None, "") else "",
-                        r.get("allowed", "") or "", r.get("doc", "") or ""]
-                     for r in rows]
-            header = ["key"] + (["class"] if with_class else []) + \
-                ["type", "unit", "default", "allowed", "meaning"]
-            widths = [18] + ([10] if with_class else []) + [8, 6, 10, 14, 34]
-            return [_table(header, cells, widths)]
+            cells = []
+            for r in table():
+                key = [nodes.paragraph("", "", nodes.literal(r["key"], r["key"]))]
+                if r.get("class"):
+                    key.append(nodes.paragraph("", r["class"], classes=["sd-text-muted"]))
+                kind = ", ".join(x for x in (r.get("type") or "",
+                                             (r.get("unit") or "").replace(" ", "\u00a0")) if x)
+                default = r.get("default")
+                kind_cell = [_para(kind)] + ([_para(f"default `{default}`")]
+                                             if default not in (None, "") else [])
+                cells.append([key, kind_cell, r.get("allowed", "") or "", r.get("doc", "") or ""])
+            return [_table(["key", "type, unit, default", "allowed", "meaning"], cells,
+                           [26, 16, 22, 36])]
         if kind == "sweep":
             import encircle.sweep as sweep
 
