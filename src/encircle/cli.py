@@ -8,7 +8,6 @@ stderr, with exit status 2 and no traceback. ``--traceback`` shows the traceback
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -188,7 +187,6 @@ def _default_out(file) -> Path:
 # ---------------------------------------------------------------------------- commands
 def cmd_run(args) -> int:
     from .config import load_scenario
-    from .metrics import METRIC_DOCS
 
     spec = load_scenario(args.file, args.overrides)
     out = Path(args.out) if args.out else _default_out(args.file)
@@ -197,10 +195,15 @@ def cmd_run(args) -> int:
     res.save(out / "result.nc")
     m = res.metrics()
     info = res.integrator
-    (out / "metrics.json").write_text(json.dumps(
+    from . import jsonio
+    from .metrics import metrics_record
+
+    rec = metrics_record(m)  # strict JSON: an undefined metric is null, units from METRICS
+    (out / "metrics.json").write_text(jsonio.dumps(
         {"scenario": spec.scenario.name, "file": str(args.file), "t_end": spec.t_end,
-         "integrator": info, "metrics": {k: _json_metric(v) for k, v in m.items()},
-         "units": {k: METRIC_DOCS.get(k, "") for k in m}}, indent=2, default=_json_num))
+         "integrator": info, "metrics": {k: r["value"] for k, r in rec.items()},
+         "units": {k: r["unit"] for k, r in rec.items()},
+         "descriptions": {k: r["description"] for k, r in rec.items()}}, indent=2))
     if info.get("diverged"):  # nothing here is a result: say so, in one line
         raise CLIError(f"{args.file}: the run diverged (a non-finite state at t = "
                        f"{info.get('diverged_at', float('nan')):g} s), so it has no metrics; "
@@ -224,19 +227,6 @@ def cmd_run(args) -> int:
         print(f"wrote {out / 'result.nc'}, {out / 'metrics.json'}"
               + (f" and {len(plots)} plots" if plots else ""))
     return 0
-
-
-def _json_metric(v):
-    """A metric for JSON: NaN (never converged, no observer) is null."""
-    return None if isinstance(v, float) and v != v else v
-
-
-def _json_num(o):
-    try:
-        x = float(o)
-    except (TypeError, ValueError):
-        return str(o)
-    return x if x == x and abs(x) != float("inf") else None
 
 
 def cmd_sweep(args) -> int:

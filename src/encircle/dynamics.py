@@ -3,7 +3,7 @@
 ``s_i = [x, y, v, phi]``, ``x' = v cos phi``, ``y' = v sin phi``, ``v' = u[0]``,
 ``phi' = u[1]``, so ``p''_i = M_i u_i`` with ``M_i = [[cos phi, -v sin phi],
 [sin phi, v cos phi]]``. The speed stays in ``[v_min, v_max]``: at a bound, a ``v'`` that
-pushes out is set to 0 (NOTES.md, decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
+pushes out is set to 0 (reading decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
 Optional actuator limits clip ``|v'|`` and ``|phi'|``.
 """
 
@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from numba import njit
 
 from .errors import ValidationError
@@ -51,7 +52,7 @@ class UAVModel(Component):
             raise ValidationError("uav.v_min", self.v_min, f"< uav.v_max = {self.v_max:g}")
 
 
-def accel_matrix(v, phi) -> np.ndarray:
+def accel_matrix(v: ArrayLike, phi: ArrayLike) -> np.ndarray:
     """``M_i`` of ``eqn:model`` for ``v, phi: (...)``; returns ``(..., 2, 2)``."""
     v, phi = np.asarray(v, float), np.asarray(phi, float)
     c, s = np.cos(phi), np.sin(phi)
@@ -59,7 +60,8 @@ def accel_matrix(v, phi) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def saturate_input(v, dv, dphi, v_min, v_max, max_accel, max_turn_rate):
+def saturate_input(v: float, dv: float, dphi: float, v_min: float, v_max: float,
+                   max_accel: float, max_turn_rate: float) -> tuple[float, float]:
     """Apply actuator limits, then the speed bound (``v' = 0`` at a bound when pushing out)."""
     if dv > max_accel:
         dv = max_accel

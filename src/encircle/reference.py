@@ -2,13 +2,20 @@
 compiled engine and as the baseline of the benchmarks. Not used by the engine.
 
 It shares no code with :mod:`encircle.engine`: the control law is written from the paper's
-equations (``eqn:adj``, ``eqn:controllerCJ``, ``eqn:model``; NOTES.md decisions 3 and 8),
+equations (``eqn:adj``, ``eqn:controllerCJ``, ``eqn:model``; reading decisions 3 and 8),
 agent by agent, the way a first implementation would be.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:  # annotations only
+    from .scenario import Scenario
 
 __all__ = ["ReferenceModel"]
 
@@ -26,7 +33,8 @@ class ReferenceModel:
     fractional-power controller.
     """
 
-    def __init__(self, scenario, term=None):
+    def __init__(self, scenario: Scenario,
+                 term: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
         self.s = scenario
         self.n = scenario.n
         if term is None:
@@ -41,7 +49,7 @@ class ReferenceModel:
         self.vmin, self.vmax = scenario.uav.v_min, scenario.uav.v_max
         self.evaluations = 0
 
-    def inputs(self, t, s):
+    def inputs(self, t: float, s: ArrayLike) -> np.ndarray:
         """Applied ``u (n, 2)`` at time ``t`` and flat state ``s``."""
         n = self.n
         st = np.asarray(s, float).reshape(n, 4)
@@ -97,7 +105,7 @@ class ReferenceModel:
         ds[:, 2:] = u
         return ds.ravel()
 
-    def rk4(self, t_end, dt=0.01, t_sample=None):
+    def rk4(self, t_end: float, dt: float = 0.01, t_sample: ArrayLike | None = None) -> np.ndarray:
         """Fixed-step RK4 with the same speed projection as the engine; returns states at
         ``t_sample`` (which must be multiples of ``dt``) as ``(T, n, 4)``."""
         steps = int(round(t_end / dt))
@@ -120,7 +128,8 @@ class ReferenceModel:
             np.clip(v, self.vmin, self.vmax, out=v)
         return np.stack(out)
 
-    def solve_ivp(self, t_end, rtol=1e-6, atol=1e-6, t_sample=None):
+    def solve_ivp(self, t_end: float, rtol: float = 1e-6, atol: float = 1e-6,
+                  t_sample: ArrayLike | None = None) -> np.ndarray:
         """scipy ``solve_ivp(RK45)``; returns states ``(T, n, 4)`` at ``t_sample``."""
         from scipy.integrate import solve_ivp
 

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .engine import fingerprint
 from .engine import swarm
@@ -24,13 +25,16 @@ from .scenario import Scenario
 from .schema import pack_engine_params
 from .targets import tabulate
 
+if TYPE_CHECKING:  # annotations only
+    from .observers import Observer
+
 __all__ = ["simulate", "simulate_many", "DEFAULT_METHOD", "sample_times", "evaluate_rhs"]
 
 #: the default integrator (the faster of the two at the accuracy of the paper's runs)
 DEFAULT_METHOD = "adaptive"
 
 
-def sample_times(t_end: float, t_sample=None) -> np.ndarray:
+def sample_times(t_end: float, t_sample: float | ArrayLike | None = None) -> np.ndarray:
     """The output grid: ``t_sample`` as a spacing (float) or explicit times, default 0.1 s."""
     if t_sample is None:
         t_sample = 0.1
@@ -51,9 +55,11 @@ def sample_times(t_end: float, t_sample=None) -> np.ndarray:
     return ts
 
 
-def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt=None,
-             rtol=None, atol=None, t_sample=None, observer=None, parallel=True,
-             lambda2_every: int = 1) -> Result:
+def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DEFAULT_METHOD,
+             dt: float | None = None, rtol: float | None = None,
+             atol: float | tuple[float, float, float] | None = None,
+             t_sample: float | ArrayLike | None = None, observer: str | Observer | None = None,
+             parallel: bool = True, lambda2_every: int = 1) -> Result:
     """Simulate one scenario's closed loop.
 
     Parameters
@@ -84,9 +90,13 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method=DEFAULT_METHOD, dt
                          lambda2_every=lambda2_every)[0]
 
 
-def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0, method=DEFAULT_METHOD,
-                  dt=None, rtol=None, atol=None, t_sample=None, observer=None,
-                  parallel=True, lambda2_every: int = 1) -> list[Result]:
+def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
+                  method: str | object = DEFAULT_METHOD, dt: float | None = None,
+                  rtol: float | None = None,
+                  atol: float | tuple[float, float, float] | None = None,
+                  t_sample: float | ArrayLike | None = None,
+                  observer: str | Observer | None = None, parallel: bool = True,
+                  lambda2_every: int = 1) -> list[Result]:
     """Simulate many scenarios in one batched, compiled pass (parallel over runs).
 
     Scenarios may differ in everything, including the number of UAVs (runs are grouped by
