@@ -114,8 +114,8 @@ from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
 
-__all__ = ["Sweep", "SweepError", "load_sweep", "run_sweep", "compute_chunk", "STAT_COLUMNS",
-           "FORMAT"]
+__all__ = ["Sweep", "SweepError", "load_sweep", "sweep_from_dict", "run_sweep", "compute_chunk",
+           "STAT_COLUMNS", "FORMAT"]
 
 #: store format version (part of the definition hash)
 FORMAT = 1
@@ -342,9 +342,16 @@ def load_sweep(path, overrides=(), chunk_size=None, save_results=None) -> Sweep:
     and ``save_results`` override the ``[sweep]`` table.
     """
     path = Path(path)
+    data = deep_merge(read_toml(path), parse_overrides(overrides))
+    return sweep_from_dict(data, path, chunk_size=chunk_size, save_results=save_results)
+
+
+def sweep_from_dict(data: dict, path, chunk_size=None, save_results=None) -> Sweep:
+    """Validate a parsed sweep file as if read from ``path`` (relative file names resolve
+    against its directory, errors name it, the default name is its stem); see
+    :func:`load_sweep`."""
+    path = Path(path)
     file = str(path)
-    data = read_toml(path)
-    data = deep_merge(data, parse_overrides(overrides))
     ctx = _Ctx(file)
     if not is_sweep_data(data):
         raise ConfigError(file, "is a scenario file, not a sweep (a sweep has a [sweep], [grid] "
