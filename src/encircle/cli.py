@@ -1,4 +1,4 @@
-"""The ``encircle`` command: run, sweep, validate, reproduce, animate.
+"""The ``encircle`` command: run, sweep, tune, validate, reproduce, animate.
 
 Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
 store that belongs to another sweep, an unreachable scheduler) is printed as one line on
@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "  encircle validate examples/paper-A.toml\n"
                        "  encircle run examples/paper-A.toml --out out/paper-A\n"
                        "  encircle sweep examples/tau-sweep.toml --out out/tau-sweep\n"
+                       "  encircle tune examples/tune-smooth.toml --out out/tune-smooth\n"
                        "  encircle animate out/paper-A/result.nc --out paper-A.gif\n"
                        "  encircle reproduce --out out\n"
                        "run 'encircle COMMAND --help' for a command's options")
@@ -84,6 +85,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="discard what DIR holds (also a store of a different sweep) first")
     s.add_argument("--set", dest="overrides", **sets)
     s.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+
+    t = add("tune", "Choose tau and the gains (any scenario keys) for a mission's requirements: "
+                    "objectives and constraints over random starts (resumable).",
+            "  encircle tune examples/tune-smooth.toml --out out/tune-smooth\n"
+            "rerunning the same command after a crash resumes the study")
+    t.add_argument("file", metavar="FILE", help="tune file (TOML)")
+    t.add_argument("--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    t.add_argument("--trials", type=int, metavar="N", help="total trials (overrides the file)")
+    t.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address")
+    t.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core; 1: this process)")
+    t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
+    t.add_argument("--set", dest="overrides", **sets)
+    t.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
     v = add("validate", "Check scenario or sweep files without running them.",
             "  encircle validate examples/*.toml")
@@ -215,6 +230,12 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    from .tune import cli_tune
+
+    return cli_tune(args)
+
+
 def cmd_validate(args) -> int:
     from .config import ConfigError, is_sweep_data, load_scenario, read_toml
     from .sweep import load_sweep
@@ -264,7 +285,7 @@ def cmd_animate(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "validate": cmd_validate,
+_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "validate": cmd_validate,
              "reproduce": cmd_reproduce, "animate": cmd_animate}
 
 
