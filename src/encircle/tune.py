@@ -312,8 +312,7 @@ def load_tune(source, overrides=()) -> TuneProblem:
     t = data.get("tune", {})
     _keys(ctx, t, _TUNE_KEYS, "tune")
     name = _str(ctx, "tune.name", t.get("name", path.stem))
-    base = _base(ctx, data["base"], path if file != "<tune>" else Path(name + ".toml"), base_dir,
-                 name)
+    base = _base(ctx, data["base"], Path(file), base_dir, name)
     merged = base.definition["scenario"]
     space = _space(ctx, data.get("space"), merged, set(base.grid_keys))
     observer = _has_observer(merged)
@@ -394,7 +393,7 @@ def _rekey(e: ConfigError, file: str) -> ConfigError:
     if e.file != file:
         return e
     msg = _PREFIXES.sub(lambda m: f"base.{m.group(1)}.", e.message)
-    msg = msg.replace("sweep.base", "base.file").replace("base.sweep.base", "base.file")
+    msg = msg.replace("base.sweep.base", "base.file")
     return ConfigError(file, msg, _PREFIXES.sub(lambda m: f"base.{m.group(1)}.", e.key or "") or None)
 
 
@@ -447,7 +446,7 @@ def _base(ctx, b, path: Path, base_dir: Path, name: str):
 
 
 def _is_leaf(v) -> bool:
-    return not isinstance(v, dict) or (bool(v) and set(v) <= {"range", "log", "choices"})
+    return not isinstance(v, dict) or bool(set(v) & {"range", "log", "choices"})
 
 
 def _flatten(table: dict, prefix: str = ""):
@@ -821,7 +820,6 @@ def _run_trial(study, trial, problem, ex, i):
 
 
 def _optimise(study, problem: TuneProblem, ex: _Executor, n_trials: int, bar, on_trial):
-    import optuna
     from optuna.trial import Trial, TrialState
 
     trials = study.get_trials(deepcopy=False)
@@ -847,11 +845,10 @@ def _optimise(study, problem: TuneProblem, ex: _Executor, n_trials: int, bar, on
         bar.advance(res)
         if on_trial is not None:
             on_trial(i, n_trials)
-    del optuna
 
 
 # ---------------------------------------------------------------------------- tables
-def _trials_table(study, problem: TuneProblem):
+def _trials_table(study, problem: TuneProblem, n_trials: int):
     import pandas as pd
     from optuna.trial import TrialState
 
@@ -859,7 +856,8 @@ def _trials_table(study, problem: TuneProblem):
     for t in study.get_trials(deepcopy=False):
         if t.user_attrs.get("encircle:abandoned") or "encircle:index" not in t.user_attrs:
             continue
-        if t.state not in (TrialState.COMPLETE, TrialState.FAIL):
+        if t.state not in (TrialState.COMPLETE, TrialState.FAIL) or \
+                t.user_attrs["encircle:index"] >= n_trials:
             continue
         row = {"trial": int(t.user_attrs["encircle:index"])}
         row.update({p.key: t.params.get(p.key) for p in problem.space})
@@ -1052,7 +1050,7 @@ def _tau_of(problem: TuneProblem, table):
 
 def _xy(df, col):
     """Plot coordinates of a column: "never" (+inf) shown at the horizon (censored)."""
-    if col == "controller.tau" and col not in df:
+    if col == "controller.tau" and col not in df and "tau" in df:
         return df["tau"].to_numpy(float)
     v = df[col].to_numpy(float) if col in df else np.full(len(df), np.nan)
     if col + ".censored" in df:
@@ -1071,8 +1069,8 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
         xcol, ycol = objs[0].column, objs[1].column
     elif problem.constraints:
         xcol, ycol = objs[0].column, problem.constraints[0].column
-    else:
-        xcol, ycol = objs[0].column, "controller.tau"
+    else:  # one objective against the first tuned key
+        xcol, ycol = problem.keys[0], objs[0].column
     fig = Figure(figsize=(7.5, 5.8))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -1133,7 +1131,7 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
             ax.axvline(c.bound, color="k", ls="--", lw=0.8)
     yv = np.concatenate(ys) if ys else np.zeros(0)
     yv = yv[np.isfinite(yv) & (yv > 0)]
-    if ycol != "controller.tau" and yv.size and yv.max() / yv.min() > 30:
+    if ycol not in problem.keys and yv.size and yv.max() / yv.min() > 30:
         ax.set_yscale("log")
     ax.set_xlabel(_axis_label(xcol))
     ax.set_ylabel(_axis_label(ycol))
@@ -1158,6 +1156,8 @@ def _cmap_color(cmap, x):
 def _axis_label(col: str) -> str:
     if col == "controller.tau":
         return "tau"
+    if col.rpartition(".")[2] not in STATISTICS:
+        return col
     m, _, s = col.rpartition(".")
     doc = METRIC_DOCS.get(m, "")
     unit = doc.rsplit(", ", 1)[-1] if ", " in doc else ""
@@ -1183,9 +1183,9 @@ text-align:right}th{background:#f3f3f3}code{background:#f3f3f3;padding:0 3px}</s
 {% if answer %}<p><b>Answer:</b> {{ answer }}</p>{% else %}<p><b>No feasible point was found.</b></p>{% endif %}
 <img src="data:image/png;base64,{{ png }}" alt="objective space" style="max-width:100%">
 <h2>Pareto points</h2>
-{{ pareto_html }}
+{{ pareto_html|safe }}
 <p>Row <i>k</i> is the complete scenario file <code>best/k.toml</code>.</p>
-{% if refs_html %}<h2>The paper's five tau at the base values</h2>{{ refs_html }}{% endif %}
+{% if refs_html %}<h2>The paper's five tau at the base values</h2>{{ refs_html|safe }}{% endif %}
 <p>Every trial: <code>trials.csv</code>; optuna's storage: <code>study.journal</code>.</p>
 </body></html>
 """
@@ -1213,7 +1213,7 @@ def _summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
             "".join(f"; {c.column} = {b[c.column]:.4g}" for c in problem.constraints) + \
             " (best/1.toml)"
     png = base64.b64encode((out / "pareto.png").read_bytes()).decode()
-    html = jinja2.Template(_HTML, autoescape=False).render(
+    html = jinja2.Environment(autoescape=True).from_string(_HTML).render(
         p=problem, runs=runs, n_trials=len(table), sampler=_SAMPLER_NAMES[problem.sampler],
         n_feasible=int(table["feasible"].sum()) if len(table) else 0,
         n_failed=int((table["state"] == "failed").sum()) if len(table) else 0,
@@ -1394,7 +1394,7 @@ def tune(source, out=None, *, overrides=(), trials: int | None = None,
         finally:
             ex.close()
             optuna.logging.set_verbosity(level)
-        table = _trials_table(study, problem)
+        table = _trials_table(study, problem, n_trials)
         if len(table) and (table["state"] == "failed").all():
             raise TuneError(f"{problem.file}: every trial failed, e.g. {table['error'].iloc[0]}")
         pareto = _pareto(table, problem)
