@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -49,21 +50,29 @@ def main(argv=None):
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start")
     with tempfile.TemporaryDirectory() as tmp:
         tune(problem, Path(tmp) / "warm", trials=1, progress=False, workers=args.workers)
+        cpu0 = _cpu()
         t0 = time.perf_counter()
         tune(problem, Path(tmp) / "tune", trials=args.trials, progress=False, workers=args.workers)
         t_tune = time.perf_counter() - t0
+        cpu_tune = _cpu() - cpu0
         trials = pd.read_csv(Path(tmp) / "tune" / "trials.csv")
     ok = trials[trials["state"] == "complete"]
     pick = ok.iloc[np.linspace(0, len(ok) - 1, min(args.sample, len(ok))).round().astype(int)]
 
     # baseline: one run at a time; and the same trials batched, split into engine / metrics
-    t_single = t_engine = t_post = 0.0
+    t_single = t_engine = t_post = t_plan = t_coarse = 0.0
     steps = []
     for _, row in pick.iterrows():
         values = {k: row[k] for k in problem.keys}
+        t0 = time.perf_counter()
         plan = _plan_for(problem.definition(values))
         specs = [plan.run_spec(r) for r in range(n)]
+        t_plan += time.perf_counter() - t0
         kw = specs[0].simulate_kwargs()
+        t0 = time.perf_counter()  # the same runs with 5x fewer output samples
+        simulate_many([s.scenario for s in specs], parallel=False,
+                      **dict(kw, t_sample=5 * (kw["t_sample"] or 0.1)))
+        t_coarse += time.perf_counter() - t0
         t0 = time.perf_counter()
         single = [simulate(s.scenario, parallel=False, **kw).metrics() for s in specs]
         t_single += time.perf_counter() - t0
@@ -80,7 +89,8 @@ def main(argv=None):
     k = len(pick)
     scale = args.trials / k
     print(f"\ntune, {args.trials} trials x {n} runs = {args.trials * n} runs: {t_tune:.1f} s "
-          f"({t_tune / args.trials * 1e3:.0f} ms per trial, {args.trials * n / t_tune:,.0f} runs/s)"
+          f"({t_tune / args.trials * 1e3:.0f} ms per trial, {args.trials * n / t_tune:,.0f} runs/s;"
+          f" {cpu_tune:.1f} s CPU in this process and its workers)"
           f"   target <= {TARGET_S:g} s: {'met' if t_tune <= TARGET_S else 'NOT met'}")
     print(f"baseline, the same trials one run at a time (serial, {k} sampled trials scaled): "
           f"{t_single * scale:.1f} s ({t_single * scale / t_tune:.1f}x the tune)")
@@ -89,16 +99,27 @@ def main(argv=None):
     print(f"  compiled engine (batched simulate_many): {t_engine * scale:7.1f} s CPU "
           f"({t_engine / (k * n) * 1e3:.1f} ms per run; steps per run: median "
           f"{np.median(steps):.0f}, p90 {np.percentile(steps, 90):.0f}, max {max(steps)})")
+    print(f"    of which output sampling at t_sample = {kw['t_sample']}: "
+          f"{(t_engine - t_coarse) / 0.8 * scale:.1f} s CPU (from the same runs at 5x the "
+          f"spacing: {t_coarse * scale:.1f} s)")
     print(f"  per-run metrics                        : {t_post * scale:7.1f} s CPU "
           f"({t_post / (k * n) * 1e3:.2f} ms per run)")
+    print(f"  building the runs (plan, initial draws): {t_plan * scale:7.1f} s CPU "
+          f"(in each worker, per trial)")
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    ideal = (t_engine + t_post) * scale / max(1, min(cores, args.workers or cores))
-    print(f"  = {(t_engine + t_post) * scale:.1f} s CPU, {ideal:.1f} s on {cores} free cores; "
+    ideal = (t_engine + t_post + t_plan) * scale / max(1, min(cores, args.workers or cores))
+    print(f"  = {(t_engine + t_post + t_plan) * scale:.1f} s CPU, {ideal:.1f} s on {cores} free cores; "
           f"the tune took {t_tune:.1f} s (the rest: optuna, pool transfers, outputs, other "
           f"users of the cores; load average now {os.getloadavg()[0]:.2f})")
     by_tau = ok.assign(tb=pd.cut(ok["controller.tau"], [-0.5, -0.3, -0.15, 0.0, 0.15, 0.3, 0.5]))
     print(f"  trials by tau: " + ", ".join(f"{iv}: {c}" for iv, c in
                                            by_tau.groupby("tb", observed=False).size().items()))
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (the pool workers)."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 if __name__ == "__main__":

@@ -17,10 +17,11 @@ from .result import Result  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 from .sensing import MeasurementNoise  # noqa: E402
 from .simulation import simulate, simulate_many  # noqa: E402
+from .tune import tune  # noqa: E402  (the function; the module stays encircle.tune)
 from . import targets  # noqa: E402
 
 __all__ = [
     "Controller", "Formation", "Graph", "MeasurementNoise", "Observer", "PAPER_TAUS", "Result",
     "Scenario", "UAVModel", "ValidationError", "observer_example", "paper_scenario",
-    "paper_scenarios", "simulate", "simulate_many", "targets", "__version__",
+    "paper_scenarios", "simulate", "simulate_many", "targets", "tune", "__version__",
 ]

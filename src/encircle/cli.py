@@ -100,9 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", dest="overrides", **sets)
     t.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
-    v = add("validate", "Check scenario or sweep files without running them.",
+    v = add("validate", "Check scenario, sweep or tune files without running them.",
             "  encircle validate examples/*.toml")
-    v.add_argument("files", nargs="+", metavar="FILE", help="scenario or sweep files (TOML)")
+    v.add_argument("files", nargs="+", metavar="FILE", help="scenario, sweep or tune files (TOML)")
     v.add_argument("--set", dest="overrides", **sets)
 
     rp = add("reproduce", "Regenerate the paper's figures and the report of measured claims.",
@@ -243,7 +243,12 @@ def cmd_validate(args) -> int:
     bad = 0
     for f in args.files:  # every file is checked; each problem is one line on stderr
         try:
-            if is_sweep_data(read_toml(f)):
+            data = read_toml(f)
+            if "space" in data and "base" in data:  # a tune file
+                from .tune import load_tune
+
+                print(f"{f}: ok ({load_tune(f, args.overrides).describe()})")
+            elif is_sweep_data(data):
                 sw = load_sweep(f, args.overrides)
                 print(f"{f}: ok ({sw.describe()})")
             else:

@@ -61,7 +61,8 @@ constrained domination (``Trial.set_constraint``: feasible points dominate infea
 and among infeasible ones the smaller total violation wins), its TPE sampler
 (``sampler = "tpe"``) the model-based alternative, better per trial on small budgets, with
 the same constraint handling. Both keep all their state in optuna's storage; here a
-``JournalStorage`` in the output directory (an append-only, fsync'ed log). CMA-ES (``cma``)
+``JournalStorage`` in the output directory (an append-only log of JSON lines; a line cut by
+a kill is dropped on the next start, and the log is fsync'ed at most once a second). CMA-ES (``cma``)
 would handle one objective without constraints only; scipy's optimisers are local and
 neither keep nor resume a study.
 
@@ -782,17 +783,45 @@ def _repair_journal(path: Path):
             f.truncate(data.rfind(b"\n") + 1)
 
 
+def _journal_backend(path: Path, lock: _FlockLock):
+    from optuna.storages.journal import JournalFileBackend
+
+    class _Journal(JournalFileBackend):
+        """optuna's journal file, appended without an fsync per operation (a trial is ~15
+        of them, and an fsync costs milliseconds): a killed process loses nothing the kernel
+        already holds, and :meth:`sync` is called at most once a second between trials."""
+
+        def append_logs(self, logs):
+            text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+            lock.acquire()
+            try:
+                with open(path, "ab") as f:
+                    f.write(text.encode("utf-8"))
+            finally:
+                lock.release()
+
+        def sync(self):
+            fd = os.open(path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+    return _Journal(str(path), lock_obj=lock)
+
+
 def _open_study(out: Path, problem: TuneProblem):
+    """-> (optuna study in ``out/study.journal``, its journal backend)."""
     import optuna
     from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
 
     journal = out / "study.journal"
     _repair_journal(journal)
-    storage = JournalStorage(JournalFileBackend(str(journal), lock_obj=_FlockLock(out / ".journal.lock")))
-    return optuna.create_study(study_name=problem.name, storage=storage,
-                               directions=[o.direction for o in problem.objectives],
-                               sampler=_sampler(problem, 0), load_if_exists=True)
+    backend = _journal_backend(journal, _FlockLock(out / ".journal.lock"))
+    study = optuna.create_study(study_name=problem.name, storage=JournalStorage(backend),
+                                directions=[o.direction for o in problem.objectives],
+                                sampler=_sampler(problem, 0), load_if_exists=True)
+    return study, backend
 
 
 def _run_trial(study, trial, problem, ex, i):
@@ -819,7 +848,8 @@ def _run_trial(study, trial, problem, ex, i):
     return res
 
 
-def _optimise(study, problem: TuneProblem, ex: _Executor, n_trials: int, bar, on_trial):
+def _optimise(study, problem: TuneProblem, ex: _Executor, n_trials: int, bar, on_trial,
+              sync=None):
     from optuna.trial import Trial, TrialState
 
     trials = study.get_trials(deepcopy=False)
@@ -836,12 +866,16 @@ def _optimise(study, problem: TuneProblem, ex: _Executor, n_trials: int, bar, on
         _run_trial(study, Trial(study, t._trial_id), problem, ex, i)
     i = sum(1 for t in study.get_trials(deepcopy=False) if not t.user_attrs.get("encircle:abandoned"))
     bar.start(min(i, n_trials))
+    synced = time.monotonic()
     while i < n_trials:
         study.sampler = _sampler(problem, i)
         trial = study.ask()
         trial.set_user_attr("encircle:index", i)
         res = _run_trial(study, trial, problem, ex, i)
         i += 1
+        if sync is not None and (time.monotonic() - synced > 1.0 or i == n_trials):
+            sync()  # to the disk at most once a second (a killed process loses nothing)
+            synced = time.monotonic()
         bar.advance(res)
         if on_trial is not None:
             on_trial(i, n_trials)
@@ -1106,7 +1140,6 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
         if len(objs) >= 2:
             ax.plot(_xy(pp, xcol), _xy(pp, ycol), color="k", lw=0.7, drawstyle="steps-post",
                     zorder=2)
-        b = pareto.iloc[0]
         ax.annotate("best/1.toml", (_xy(pareto, xcol)[0], _xy(pareto, ycol)[0]), xytext=(8, -12),
                     textcoords="offset points", fontsize=8)
     if refs is not None and len(refs):
@@ -1191,6 +1224,15 @@ text-align:right}th{background:#f3f3f3}code{background:#f3f3f3;padding:0 3px}</s
 """
 
 
+def _answer(problem: TuneProblem, pareto) -> str:
+    """Row 1 of the Pareto table (best by the first objective) in words."""
+    b = pareto.iloc[0]
+    cols = [o.column for o in problem.objectives]
+    cols += [c.column for c in problem.constraints if c.column not in cols]
+    return (", ".join(f"{k} = {_fmt(_py(b[k]))}" for k in problem.keys) + " -> " +
+            ", ".join(f"{c} = {b[c]:.4g}" for c in cols))
+
+
 def _summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
     import base64
 
@@ -1207,11 +1249,7 @@ def _summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
         if refs is not None and len(refs) else ""
     answer = ""
     if len(pareto):
-        b = pareto.iloc[0]
-        answer = ", ".join(f"{k} = {_fmt(_py(b[k]))}" for k in problem.keys) + ": " + ", ".join(
-            f"{o.column} = {b[o.column]:.4g}" for o in problem.objectives) + \
-            "".join(f"; {c.column} = {b[c.column]:.4g}" for c in problem.constraints) + \
-            " (best/1.toml)"
+        answer = _answer(problem, pareto) + " (best/1.toml)"
     png = base64.b64encode((out / "pareto.png").read_bytes()).decode()
     html = jinja2.Environment(autoescape=True).from_string(_HTML).render(
         p=problem, runs=runs, n_trials=len(table), sampler=_SAMPLER_NAMES[problem.sampler],
@@ -1384,9 +1422,9 @@ def tune(source, out=None, *, overrides=(), trials: int | None = None,
         ex = _Executor(problem, scheduler, client, workers, retries, connect_timeout)
         bar = _Bar(problem, n_trials, progress)
         try:
-            study = _open_study(out, problem)
+            study, backend = _open_study(out, problem)
             try:
-                _optimise(study, problem, ex, n_trials, bar, on_trial)
+                _optimise(study, problem, ex, n_trials, bar, on_trial, backend.sync)
             finally:
                 bar.stop()
             refs = _references(out, problem, ex) if problem.reference and \
@@ -1421,10 +1459,7 @@ def cli_tune(args) -> int:
         n = args.trials or problem.trials
         msg = f"{problem.name}: {n} trials x {problem.n_runs} runs in {time.perf_counter() - t0:.1f} s, "
         if len(pareto):
-            b = pareto.iloc[0]
-            msg += (f"{len(pareto)} Pareto point(s); best: " +
-                    ", ".join(f"{k} = {_fmt(_py(b[k]))}" for k in problem.keys) + " -> " +
-                    ", ".join(f"{o.column} = {b[o.column]:.4g}" for o in problem.objectives))
+            msg += f"{len(pareto)} Pareto point(s); best: " + _answer(problem, pareto)
         else:
             msg += "no feasible point"
         print(msg)
