@@ -345,4 +345,4 @@ def test_cli_tune_runs_and_prints_the_answer(tmp_path, capsys):
     assert main(["tune", str(f), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     assert (tmp_path / "o" / "pareto.csv").is_file() and not capsys.readouterr().out
     assert main(["tune", str(f), "--out", str(tmp_path / "o")]) == 0  # resumes: nothing to do
-    assert "6 trials x 4 runs" in capsys.readouterr().out
+    assert "6 trials x 4 runs (0 trials computed now" in capsys.readouterr().out

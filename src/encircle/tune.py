@@ -1140,8 +1140,9 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
         if len(objs) >= 2:
             ax.plot(_xy(pp, xcol), _xy(pp, ycol), color="k", lw=0.7, drawstyle="steps-post",
                     zorder=2)
-        ax.annotate("best/1.toml", (_xy(pareto, xcol)[0], _xy(pareto, ycol)[0]), xytext=(8, -12),
-                    textcoords="offset points", fontsize=8)
+        ax.annotate("best/1.toml", (_xy(pareto, xcol)[0], _xy(pareto, ycol)[0]), xytext=(20, -35),
+                    textcoords="offset points", fontsize=8,
+                    arrowprops=dict(arrowstyle="->", lw=0.8, color="k"))
     if refs is not None and len(refs):
         rx, ry = _xy(refs, xcol), _xy(refs, ycol)
         ys.append(ry)
@@ -1158,8 +1159,8 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
     for c in problem.constraints:
         if c.column == ycol:
             ax.axhline(c.bound, color="k", ls="--", lw=0.8)
-            ax.annotate(f"{c.op} {c.bound:g}", (1.0, c.bound), xycoords=("axes fraction", "data"),
-                        xytext=(-4, 3), textcoords="offset points", ha="right", fontsize=7)
+            ax.annotate(f"constraint {c.label}", (0.0, c.bound), xycoords=("axes fraction", "data"),
+                        xytext=(4, 3), textcoords="offset points", ha="left", fontsize=7)
         if c.column == xcol:
             ax.axvline(c.bound, color="k", ls="--", lw=0.8)
     yv = np.concatenate(ys) if ys else np.zeros(0)
@@ -1453,11 +1454,14 @@ def cli_tune(args) -> int:
     problem = load_tune(args.file, args.overrides)
     out = Path(args.out) if args.out else Path("out") / Path(args.file).stem
     t0 = time.perf_counter()
+    done = []
     pareto = tune(problem, out, trials=args.trials, scheduler=args.scheduler,
-                  workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
+                  workers=args.workers, progress=not args.quiet, overwrite=args.overwrite,
+                  on_trial=lambda i, n: done.append(i))
     if not args.quiet:
         n = args.trials or problem.trials
-        msg = f"{problem.name}: {n} trials x {problem.n_runs} runs in {time.perf_counter() - t0:.1f} s, "
+        msg = (f"{problem.name}: {n} trials x {problem.n_runs} runs ({len(done)} trials computed "
+               f"now, in {time.perf_counter() - t0:.1f} s), ")
         if len(pareto):
             msg += f"{len(pareto)} Pareto point(s); best: " + _answer(problem, pareto)
         else:
