@@ -7,7 +7,8 @@ against the same trials evaluated one run at a time, measured in the same benchm
    local worker pool, the outputs), after a warm-up of one trial that loads the kernels.
 2. Baseline: ``--sample`` of its trials (spread over the study), each run simulated alone
    with ``encircle.simulate`` and its metrics taken, one after another in this process,
-   scaled to all trials. The baseline's metrics must equal the tune's statistics exactly
+   scaled to all trials, in CPU seconds (on a shared machine wall time measures the other
+   users too; the tune's wall and CPU times are both printed). The baseline's metrics must equal the tune's statistics exactly
    (the batched engine is bit-identical to single runs).
 3. Where the time goes, on the same sample: the compiled engine (one batched
    ``simulate_many`` per trial, serial kernel), the per-run post-processing (metrics), the
@@ -34,7 +35,7 @@ TARGET_S = 60.0
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=200)
-    ap.add_argument("--sample", type=int, default=8, help="trials of the baseline (default 8)")
+    ap.add_argument("--sample", type=int, default=12, help="trials of the baseline (default 12)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the tune file (e.g. base.scenario.t_end=100)")
     ap.add_argument("--workers", type=int, default=None)
@@ -64,23 +65,23 @@ def main(argv=None):
     steps = []
     for _, row in pick.iterrows():
         values = {k: row[k] for k in problem.keys}
-        t0 = time.perf_counter()
+        t0 = _clock()
         plan = _plan_for(problem.definition(values))
         specs = [plan.run_spec(r) for r in range(n)]
-        t_plan += time.perf_counter() - t0
+        t_plan += _clock() - t0
         kw = specs[0].simulate_kwargs()
-        t0 = time.perf_counter()  # the same runs with 5x fewer output samples
+        t0 = _clock()  # the same runs with 5x fewer output samples
         simulate_many([s.scenario for s in specs], parallel=False,
                       **dict(kw, t_sample=5 * (kw["t_sample"] or 0.1)))
-        t_coarse += time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t_coarse += _clock() - t0
+        t0 = _clock()
         single = [simulate(s.scenario, parallel=False, **kw).metrics() for s in specs]
-        t_single += time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t_single += _clock() - t0
+        t0 = _clock()
         res = simulate_many([s.scenario for s in specs], parallel=False, **kw)
-        t1 = time.perf_counter()
+        t1 = _clock()
         batched = [r.metrics() for r in res]
-        t2 = time.perf_counter()
+        t2 = _clock()
         t_engine, t_post = t_engine + (t1 - t0), t_post + (t2 - t1)
         steps += [r.integrator["steps"] for r in res]
         for m in ("peak_dv", "disconnections"):
@@ -93,7 +94,8 @@ def main(argv=None):
           f" {cpu_tune:.1f} s CPU in this process and its workers)"
           f"   target <= {TARGET_S:g} s: {'met' if t_tune <= TARGET_S else 'NOT met'}")
     print(f"baseline, the same trials one run at a time (serial, {k} sampled trials scaled): "
-          f"{t_single * scale:.1f} s ({t_single * scale / t_tune:.1f}x the tune)")
+          f"{t_single * scale:.1f} s CPU = {t_single * scale / t_tune:.1f}x the tune's wall time, "
+          f"{t_single * scale / cpu_tune:.2f}x its CPU time")
     print(f"\nwhere the time goes (the {k} sampled trials, one process, serial kernel; "
           f"scaled to {args.trials} trials):")
     print(f"  compiled engine (batched simulate_many): {t_engine * scale:7.1f} s CPU "
@@ -114,6 +116,12 @@ def main(argv=None):
     by_tau = ok.assign(tb=pd.cut(ok["controller.tau"], [-0.5, -0.3, -0.15, 0.0, 0.15, 0.3, 0.5]))
     print(f"  trials by tau: " + ", ".join(f"{iv}: {c}" for iv, c in
                                            by_tau.groupby("tb", observed=False).size().items()))
+
+
+def _clock() -> float:
+    """CPU seconds of this process: the baseline and the breakdown run here, serially, and
+    CPU time does not count the time other users of a shared machine take."""
+    return time.process_time()
 
 
 def _cpu() -> float:

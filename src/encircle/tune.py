@@ -60,11 +60,12 @@ NSGA-II sampler (default) is a well-kept multi-objective genetic algorithm with 
 constrained domination (``Trial.set_constraint``: feasible points dominate infeasible ones,
 and among infeasible ones the smaller total violation wins), its TPE sampler
 (``sampler = "tpe"``) the model-based alternative, better per trial on small budgets, with
-the same constraint handling. Both keep all their state in optuna's storage; here a
-``JournalStorage`` in the output directory (an append-only log of JSON lines; a line cut by
-a kill is dropped on the next start, and the log is fsync'ed at most once a second). CMA-ES (``cma``)
-would handle one objective without constraints only; scipy's optimisers are local and
-neither keep nor resume a study.
+the same constraint handling (optuna >= 5 takes constraints from ``set_constraint``; its
+older ``constraints_func`` argument is deprecated). Both keep all their state in optuna's
+storage; here a ``JournalStorage`` in the output directory (an append-only log of JSON
+lines; a line cut by a kill is dropped on the next start, and the log is fsync'ed at most
+once a second). CMA-ES (``cma``) would handle one objective without constraints only;
+scipy's optimisers are local and neither keep nor resume a study.
 
 Determinism and resumption
 --------------------------
