@@ -101,9 +101,10 @@ def main(argv=None):
     print(f"  compiled engine (batched simulate_many): {t_engine * scale:7.1f} s CPU "
           f"({t_engine / (k * n) * 1e3:.1f} ms per run; steps per run: median "
           f"{np.median(steps):.0f}, p90 {np.percentile(steps, 90):.0f}, max {max(steps)})")
+    est = (t_engine - t_coarse) / 0.8 * scale
     print(f"    of which output sampling at t_sample = {kw['t_sample']}: "
-          f"{(t_engine - t_coarse) / 0.8 * scale:.1f} s CPU (from the same runs at 5x the "
-          f"spacing: {t_coarse * scale:.1f} s)")
+          + (f"{est:.1f} s CPU" if est > 0 else "below the measurement noise")
+          + f" (from the same runs at 5x the spacing: {t_coarse * scale:.1f} s)")
     print(f"  per-run metrics                        : {t_post * scale:7.1f} s CPU "
           f"({t_post / (k * n) * 1e3:.2f} ms per run)")
     print(f"  building the runs (plan, initial draws): {t_plan * scale:7.1f} s CPU "
