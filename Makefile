@@ -32,6 +32,8 @@ docs: setup
 bench: setup
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
+	$(PY) benchmarks/bench_scale.py
+	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_explore.py
 
 # also drops numba's kernel caches (they do not notice a change in engine/layout.py alone)

@@ -84,12 +84,12 @@ def main(argv=None):
     print(f"{'way':62s} {'seconds':>9s} {'x encircle':>11s} {'max |dp| (m)':>13s}")
     for name, t, e in rows:
         print(f"{name:62s} {t:9.3f} {t / t_enc:11.1f} {e:13.2e}")
-    print(f"targets: encircle <= 0.25 s warm ({'met' if t_enc <= 0.25 else 'MISSED'}); "
+    print(f"targets: encircle <= 0.12 s warm ({'met' if t_enc <= 0.12 else 'MISSED'}); "
           f">= 20x faster than solve_ivp ({t_sp / t_enc:.0f}x: {'met' if t_sp / t_enc >= 20 else 'MISSED'}); "
           f"positions within 1e-4 m of the reference ({'met' if err_enc <= 1e-4 else 'MISSED'})")
     imp, first = fresh_process_first_simulate()
     print(f"fresh process: import encircle {imp:.2f} s, first simulate {first:.2f} s "
-          f"(target < 2 s: {'met' if imp + first < 2 else 'MISSED'})")
+          f"(target: first simulate < 1 s: {'met' if first < 1 else 'MISSED'})")
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "examples" / "monte-carlo-1000.toml"
-TARGET_S = 10.0
+TARGET_S = 3.0
 
 
 def encircle_cmd() -> list[str]:

@@ -1,0 +1,115 @@
+"""W3 through the engine: how the cost of a run grows with the number of UAVs.
+
+    python benchmarks/bench_scale.py [--max-n 4096] [--dense-max-n 512] [--out out/bench]
+
+Scenario (issue W3): ``Formation.lattice(n, 120 m)`` around the paper's target, ``R = 300``,
+``sigma = 10``, ``tau = -0.1``, ``k1 = 1``, ``k2 = 1.6``, exact neighbour accelerations; UAVs
+at slot + U(-30, 30) m, speed 10 +- 2 m/s, heading U(-0.3, 0.3); ``encircle.simulate`` with
+RK4, ``dt = 0.01``, 2 s of flight (801 right-hand-side evaluations), output at 0, 1 and 2 s.
+The engine picks its path by n (dense all-pairs up to ``engine.swarm.DENSE_MAX_N``, neighbour
+lists and conjugate gradients beyond); the baseline is the dense path forced at every n up to
+``--dense-max-n``, in the same run. Each point is timed warm (the kernels of both paths are
+compiled by a first small run). Prints wall and CPU seconds, time per evaluation, CG
+products per evaluation, the process's peak memory, the growth exponent between the two
+largest n, and writes a log-log figure ``scaling.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+import encircle
+from encircle.engine import swarm
+
+
+def w3(n: int, seed: int = 0) -> encircle.Scenario:
+    """The W3 scenario with ``n`` UAVs."""
+    rng = np.random.default_rng(seed)
+    form = encircle.Formation.lattice(n, 120.0)
+    xy = form.offsets + rng.uniform(-30.0, 30.0, (n, 2))
+    init = np.column_stack([xy, rng.uniform(8.0, 12.0, n), rng.uniform(-0.3, 0.3, n)])
+    return encircle.Scenario(initial=init, formation=form,
+                             graph=encircle.Graph(R=300.0, sigma=10.0),
+                             controller=encircle.Controller(tau=-0.1, k1=1.0, k2=1.6))
+
+
+def run(n: int, dense: bool = False):
+    orig = swarm.use_sparse
+    if dense:
+        swarm.use_sparse = lambda n: False
+    try:
+        s = w3(n)
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = encircle.simulate(s, t_end=2.0, method="rk4", dt=0.01, t_sample=1.0)
+        return time.perf_counter() - t0, time.process_time() - c0, r
+    finally:
+        swarm.use_sparse = orig
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-n", type=int, default=4096)
+    ap.add_argument("--dense-max-n", type=int, default=512)
+    ap.add_argument("--out", default="out/bench")
+    args = ap.parse_args(argv)
+    run(swarm.DENSE_MAX_N + 8)  # compile both paths before timing
+    run(8, dense=True)
+    ns = [n for n in (4, 16, 64, 256, 1024, 2048, 4096) if n <= args.max_n]
+    rows = []
+    print("W3: hexagonal lattice, RK4 dt = 0.01, 2 s of flight (801 evaluations)")
+    print(f"{'n':>5s} {'path':>6s} {'wall s':>8s} {'cpu s':>8s} {'ms/eval':>8s} {'CG/eval':>8s} "
+          f"{'dense wall s':>12s} {'dense/engine':>12s} {'peak RSS MB':>11s}")
+    for n in ns:
+        wall, cpu, r = run(n)
+        ev = r.integrator["rhs_evaluations"]
+        cg = r.integrator.get("cg_products", 0) / ev
+        dwall = float("nan")
+        if n <= args.dense_max_n and swarm.use_sparse(n):
+            dwall, _, rd = run(n, dense=True)
+            diff = np.abs(rd.positions - r.positions).max()
+            assert diff < 1e-6, f"paths disagree by {diff} m at n = {n}"
+        elif not swarm.use_sparse(n):
+            dwall = wall
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        rows.append((n, wall, cpu, ev))
+        print(f"{n:5d} {r.integrator.get('path', 'dense'):>6s} {wall:8.3f} {cpu:8.3f} "
+              f"{1e3 * cpu / ev:8.3f} {cg:8.1f} {dwall:12.3f} {dwall / wall:12.1f} {rss:11.0f}")
+    if len(rows) >= 2:
+        (n1, w1, c1, _), (n2, w2, c2, _) = rows[-2], rows[-1]
+        k = np.log(n2 / n1)
+        print(f"growth {n1} -> {n2}: wall n^{np.log(w2 / w1) / k:.2f}, cpu n^{np.log(c2 / c1) / k:.2f} "
+              f"(target: no steeper than n^1.2)")
+    targets = {1024: 4.0, 4096: 20.0}
+    for n, lim in targets.items():
+        hit = [w for m, w, _, _ in rows if m == n]
+        if hit:
+            print(f"n = {n}: {hit[0]:.2f} s wall (target <= {lim:g} s: "
+                  f"{'met' if hit[0] <= lim else 'MISSED'})")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    n_arr = np.array([r[0] for r in rows], float)
+    ax.loglog(n_arr, [1e3 * r[2] / r[3] for r in rows], "o-", label="engine (CPU ms per evaluation)")
+    ref = n_arr / n_arr[0] * rows[0][2] / rows[0][3] * 1e3
+    ax.loglog(n_arr, ref, "k:", label="~ n")
+    ax.set_xlabel("UAVs n")
+    ax.set_ylabel("ms per right-hand-side evaluation")
+    ax.set_title("W3 cost per evaluation against n")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "scaling.png", dpi=120)
+    print(f"wrote {out / 'scaling.png'}")
+
+
+if __name__ == "__main__":
+    main()
