@@ -107,7 +107,7 @@ def test_nan_result_is_refused(saved, tmp_path, capsys):
     bad.save(path)
     assert main(["animate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "result.positions" in err
+    assert err.count("\n") == 1 and "the run diverged (non-finite states): nothing to animate" in err
 
 
 def test_warped_frames_are_dense_in_the_transient():

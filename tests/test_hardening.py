@@ -688,8 +688,8 @@ def test_animate_bad_options_are_one_line(tmp_path, capsys, opt, value):
     f = tmp_path / "r.nc"
     encircle.simulate(encircle.paper_scenario("A", 0.0), t_end=0.5).save(f)
     code, out, err = run_cli(capsys, "animate", f, opt, value)
-    low = "10" if opt == "--dpi" else "1"
-    assert (code, out, err) == (2, "", f"encircle animate: {opt} {value} must be >= {low}\n")
+    assert (code, out) == (2, "") and err.count("\n") == 1
+    assert err.startswith(f"encircle animate: {opt[2:]} = {value} is out of range: must be")
 
 
 def test_short_flags(tmp_path, capsys):

@@ -321,9 +321,6 @@ def cmd_animate(args) -> int:
     from .metrics import is_finite_run
     from .result import Result
 
-    for name, low in (("fps", 1), ("frames", 1), ("dpi", 10)):
-        if getattr(args, name) < low:
-            raise CLIError(f"encircle animate: --{name} {getattr(args, name)} must be >= {low}")
     src = Path(args.result)
     if not src.is_file():
         raise CLIError(f"{src}: file not found")
