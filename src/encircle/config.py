@@ -29,6 +29,7 @@ m/s, rad. ::
 
     [formation]                     # eqn:obj; n is the number of UAVs
     delta = 100.0                   # polygon radius, m, > 0
+    # kind = "lattice"              # or "rings": large formations, with spacing = 120.0 (m)
     # angles = [...]                # psi_i, rad, one per UAV (default 2 pi i / n)
     # offsets = [[x, y], ...]       # explicit offsets P_i instead of delta/angles
 
@@ -94,7 +95,8 @@ Random initial states
     seed = 0                        # root seed, >= 0
     sample = 0                      # which draw of that seed (a sweep uses 0, 1, 2, ...)
     relative_to = "target"          # x and y around the target's position at t = 0
-                                    # ("origin": absolute)
+                                    # ("slots": around each UAV's own slot, target + P_i;
+                                    # "origin": absolute)
     x = [-150.0, 150.0]             # each component: a number (constant), [lo, hi] or
     y = [-150.0, 150.0]             #   {uniform = [lo, hi]}, or {normal = [mean, std]}
     v = [5.0, 10.0]                 # default: uniform on [uav.v_min, uav.v_max]
@@ -369,10 +371,11 @@ class InitialSpec:
 
 
 def draw_initial(spec: InitialSpec, target_p0: ArrayLike, uav: UAVModel,
-                 sample: int | None = None) -> np.ndarray:
+                 sample: int | None = None, offsets: ArrayLike | None = None) -> np.ndarray:
     """Initial states ``(n, 4)`` of draw ``sample`` of ``spec``.
 
-    ``target_p0 (2,)``: the target's position at t = 0 (used when ``relative_to="target"``).
+    ``target_p0 (2,)``: the target's position at t = 0 (used when ``relative_to`` is
+    ``"target"`` or ``"slots"``); ``offsets (n, 2)``: the formation's slots (``"slots"``).
     """
     rng = spec.generator(sample)
     n = spec.n
@@ -386,8 +389,10 @@ def draw_initial(spec: InitialSpec, target_p0: ArrayLike, uav: UAVModel,
         else:
             cols.append(rng.normal(d[1], d[2], n))
     init = np.column_stack(cols)
-    if spec.relative_to == "target":
+    if spec.relative_to in ("target", "slots"):
         init[:, :2] += np.asarray(target_p0, float)
+    if spec.relative_to == "slots" and offsets is not None:  # around each UAV's own slot
+        init[:, :2] += np.asarray(offsets, float)
     if v[0] == "uniform":  # rounding of lo + (hi - lo) u can never leave [lo, hi] by more
         np.clip(init[:, 2], v[1], v[2], out=init[:, 2])
     return init
@@ -430,8 +435,8 @@ def _initial_spec(ctx, d) -> InitialSpec:
     if sample < 0:
         ctx.range_error("initial.sample", sample, "an integer >= 0")
     rel = _str(ctx, "initial.relative_to", d.get("relative_to", "target"))
-    if rel not in ("target", "origin"):
-        ctx.range_error("initial.relative_to", rel, "one of 'target', 'origin'")
+    if rel not in ("target", "origin", "slots"):
+        ctx.range_error("initial.relative_to", rel, "one of 'target', 'origin', 'slots'")
     kw = {}
     for c in ("x", "y", "v", "phi"):
         if c in d:
@@ -696,6 +701,9 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
         initial, spec = initial
     formation = _BAD if initial is _BAD else part(_formation, ctx, data.get("formation", {}),
                                                   initial.shape[0])
+    if spec is not None and spec.relative_to == "slots" and formation is not _BAD:
+        initial = draw_initial(spec, target.sample(np.zeros(1))[0][0], uav,
+                               offsets=formation.offsets)
     graph = part(_component, ctx, data.get("graph", {}), Graph, "graph")
     controller = part(_controller, ctx, data.get("controller", {}))
     noise = part(_component, ctx, data.get("noise", {}), MeasurementNoise, "noise")
@@ -767,7 +775,26 @@ def _initial(ctx, data, uav, target, prefix):
 
 
 def _formation(ctx, fd, n):
-    _keys(ctx, fd, ("delta", "angles", "offsets"), "formation")
+    """``[formation]``: a polygon (``delta``, ``angles``), explicit ``offsets``, or a large
+    formation of given ``spacing``: ``kind = "lattice"`` (hexagonal-lattice disc) or
+    ``kind = "rings"`` (concentric rings, optional ``first_radius``)."""
+    if isinstance(fd, dict) and fd.get("kind", "polygon") != "polygon":
+        kind = _str(ctx, "formation.kind", fd["kind"])
+        if kind not in ("lattice", "rings"):
+            ctx.range_error("formation.kind", kind, "one of 'polygon', 'lattice', 'rings'")
+        _keys(ctx, fd, ("kind", "spacing") + (("first_radius",) if kind == "rings" else ()),
+              "formation")
+        if "spacing" not in fd:
+            ctx.fail("formation.spacing", f"formation.spacing is missing: a {kind} formation "
+                     "needs the distance between slots, m")
+        kw = {"spacing": _num(ctx, "formation.spacing", fd["spacing"])}
+        if "first_radius" in fd:
+            kw["first_radius"] = _num(ctx, "formation.first_radius", fd["first_radius"])
+        try:
+            return getattr(Formation, kind)(n, **kw)
+        except ValidationError as e:
+            ctx.from_validation(e)
+    _keys(ctx, fd, ("kind", "delta", "angles", "offsets"), "formation")
     fkw = {}
     if "delta" in fd:
         fkw["delta"] = _num(ctx, "formation.delta", fd["delta"])

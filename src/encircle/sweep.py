@@ -141,7 +141,7 @@ STAT_COLUMNS = ("steps", "rejected", "rhs_evaluations", "limited", "diverged")
 
 _SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_threshold")
 _GRID_SECOND = {
-    "formation": ("delta", "angles", "offsets"),
+    "formation": ("kind", "delta", "angles", "offsets", "spacing", "first_radius"),
     "target": tuple(sorted({"kind", *itertools.chain(*_TARGET_KEYS.values())})),
     "graph": sweep_keys("graph"),
     "controller": ("law", *sweep_keys("controller")),
@@ -233,7 +233,8 @@ class _Plan:
         name = f"{self.d['name']} run {run}"
         if spec.initial_spec is not None:
             p0 = scen.target.sample(np.zeros(1))[0][0]
-            init = draw_initial(spec.initial_spec, p0, scen.uav, self.sample_of(run))
+            init = draw_initial(spec.initial_spec, p0, scen.uav, self.sample_of(run),
+                                offsets=scen.formation.offsets)
             scen = scen.replace(initial=init, name=name)
         else:
             scen = scen.replace(name=name)
