@@ -24,7 +24,7 @@ BAD_FILES = [
     ("bad TOML", "t_end = = 3\n", "invalid TOML: Invalid value (at line 1, column 9)"),
     ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: controller, formation, graph, "
      "initial, integrator, name, noise, observer, t_end, target, uav"),
-    ("unknown key in a table", B + "[graph]\nrange = 300.0\n", "unknown key graph.range: allowed here: R, sigma"),
+    ("unknown key in a table", B + "[graph]\nrange = 300.0\n", "unknown key graph.range: allowed here: R, sigma, target_link"),
     ("missing initial", "[graph]\nR = 300.0\n", "initial is missing: give initial = [[x, y, v, phi], ...] "
      "or an [initial] table of random states"),
     # every out-of-range field
@@ -39,7 +39,7 @@ BAD_FILES = [
     ("initial.v", "[initial]\nn = 2\nv = [1.0, 10.0]\n",
      "initial.v = [1.0, 10.0] is out of range: must be within [uav.v_min, uav.v_max] = [5, 25]"),
     ("initial.relative_to", '[initial]\nn = 2\nrelative_to = "moon"\n',
-     "initial.relative_to = 'moon' is out of range: must be one of 'target', 'origin'"),
+     "initial.relative_to = 'moon' is out of range: must be one of 'target', 'origin', 'slots'"),
     ("formation.delta", B + "[formation]\ndelta = 0.0\n", "formation.delta = 0.0 is out of range: must be a finite number > 0"),
     ("formation.angles", B + "[formation]\nangles = [0.0, 1.0, 2.0]\n",
      "formation.angles = [0.0, 1.0, 2.0] is out of range: must be a list of n = 2 angles (one per UAV)"),
@@ -61,7 +61,7 @@ BAD_FILES = [
     ("controller.k1", B + "[controller]\nk1 = 0.0\n", "controller.k1 = 0.0 is out of range: must be a finite number > 0"),
     ("controller.k2", B + "[controller]\nk2 = -1.6\n", "controller.k2 = -1.6 is out of range: must be a finite number > 0"),
     ("controller.neighbour_accel", B + '[controller]\nneighbour_accel = "psychic"\n',
-     "controller.neighbour_accel = 'psychic' is out of range: must be one of 'exact', 'previous', 'target'"),
+     "controller.neighbour_accel = 'psychic' is out of range: must be one of 'exact', 'previous', 'target', 'rounds'"),
     ("controller.sample_period", B + "[controller]\nsample_period = 0.0\n",
      "controller.sample_period = 0.0 is out of range: must be a finite number > 0 (or omitted)"),
     ("uav.v_min", B + "[uav]\nv_min = 0.0\n", "uav.v_min = 0.0 is out of range: must be a finite number > 0"),

@@ -82,7 +82,7 @@ def test_metrics_and_schema_are_rendered_from_the_package(site):
 
 #: modules whose text still cites a file outside the project; they are being rewritten by
 #: their owners (strict xfail: fixing one makes its entry here fail, so it gets removed)
-_STILL_CITING_OUTSIDE = ("encircle.plots", "encircle.report", "encircle.explore.settings")
+_STILL_CITING_OUTSIDE = ()
 
 
 def _page_module(page):

@@ -52,7 +52,9 @@ def _metrics(page, run=0):
 
 
 def _same(a, b):
-    return a == b or (math.isnan(a) and math.isnan(b))
+    """Equal, or both undefined (NaN on the page, null in strict-JSON metrics.json)."""
+    nan = (lambda x: x is None or (isinstance(x, float) and math.isnan(x)))
+    return a == b or (nan(a) and nan(b))
 
 
 # ----------------------------------------------------------------------- settings -> views
@@ -225,7 +227,8 @@ def test_every_bad_control_gets_its_message(values, runner):
 def test_a_run_too_long_to_draw_is_refused_not_attempted(values, runner):
     n = runner.simulations
     page = compute(dict(values, t_end=1e6), False, S.PAPER_BASE, runner)
-    assert page.errors["t_end"].startswith("t_end = 1e+06 gives 10000001 output samples")
+    # refused before anything runs: beyond the horizon limit (encircle.limits)
+    assert page.errors["t_end"].startswith("t_end = 1000000.0 is out of range")
     assert runner.simulations == n
 
 

@@ -207,8 +207,8 @@ class _Faulty(methods.RK4):
     at: int = 12
     fault: str = "nan"
 
-    def run(self, parallel, y0, model, pair, t_end, ts, out):
-        super().run(parallel, y0, model, pair, t_end, ts, out)
+    def run(self, parallel, y0, model, pair, t_end, ts, out, **kw):
+        super().run(parallel, y0, model, pair, t_end, ts, out, **kw)
         oy = out[0]
         if self.fault == "nan":
             oy[0, self.at:, 0, 0] = np.nan
@@ -239,11 +239,11 @@ class _Raising(methods.RK4):
     """Fault injection: the compiled loop stops with ZeroDivisionError (as numba does on a
     singular solve) whenever the batch holds a run with k1 = 7."""
 
-    def run(self, parallel, y0, model, *rest):
+    def run(self, parallel, y0, model, *rest, **kw):
         lp = model[1]  # the fractional law's kernel parameters: alpha1, alpha2, k1, k2
         if np.any(lp[:, 2] == 7.0):
             raise ZeroDivisionError("division by zero")
-        super().run(parallel, y0, model, *rest)
+        super().run(parallel, y0, model, *rest, **kw)
 
 
 def test_engine_error_in_a_batch_flags_only_its_run():
@@ -578,6 +578,8 @@ def test_examples_validate_and_run_briefly(tmp_path, capsys, example):
     f = EXAMPLES / example
     code, out, err = run_cli(capsys, "validate", f)
     assert code == 0 and err == ""
+    if "[space]" in f.read_text():  # a tune file: validated above, run by tests/test_tune.py
+        return
     if "[sweep]" in f.read_text():
         code, _, err = run_cli(capsys, "sweep", f, "-o", tmp_path / "o", "-q", "-j", "1",
                                "--set", "random.count=1", "--set", "scenario.t_end=0.5")

@@ -284,7 +284,7 @@ def cmd_validate(args) -> int:
             if "space" in data and "base" in data:  # a tune file
                 from .tune import load_tune
 
-                print(f"{f}: ok ({load_tune(f, args.overrides).describe()})")
+                line = f"{f}: ok ({load_tune(f, args.overrides).describe()})"
             elif is_sweep_data(data):
                 sw = load_sweep(f, args.overrides)
                 line = f"{f}: ok ({sw.describe()})"

@@ -163,6 +163,11 @@ DECISIONS: tuple[Decision, ...] = (
                    "accelerations count as zero.",
                    "`Controller(neighbour_accel=\"target\")`",
                    "`[controller] neighbour_accel = \"target\"`"),
+            Option("rounds", "m rounds of neighbour-to-neighbour messages (Jacobi sweeps) per "
+                   "control update, from the previous sample's accelerations: decentralised, "
+                   "m = 1 is \"previous\", and it tends to \"exact\" as m grows.",
+                   "`Controller(neighbour_accel=\"rounds\", rounds=8)`",
+                   "`[controller] neighbour_accel = \"rounds\"`, `rounds = 8`"),
         ),
     ),
     Decision(

@@ -8,6 +8,7 @@ the field, the bad value and the allowed range, e.g.
 from __future__ import annotations
 
 import math
+import os
 import numbers
 from collections.abc import Sequence
 
@@ -37,7 +38,7 @@ class FileFormatError(ValueError):
     """A file encircle cannot use (not written by encircle, damaged, of another format):
     ``str(err)`` is one line, ``file: what is wrong``."""
 
-    def __init__(self, file, message: str):
+    def __init__(self, file: str | os.PathLike, message: str):
         self.file = str(file)
         self.message = " ".join(str(message).split())
         super().__init__(f"{self.file}: {self.message}")

@@ -163,7 +163,7 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
     }
 
 
-def is_finite_run(result) -> bool:
+def is_finite_run(result: Result) -> bool:
     """Whether ``result`` did not diverge: its flag says so and every output is finite."""
     if result.integrator.get("diverged"):
         return False

@@ -368,7 +368,8 @@ def load_sweep(path: str | os.PathLike, overrides: Iterable[str] = (), chunk_siz
     return sweep_from_dict(data, path, chunk_size=chunk_size, save_results=save_results)
 
 
-def sweep_from_dict(data: dict, path, chunk_size=None, save_results=None) -> Sweep:
+def sweep_from_dict(data: dict, path: str | os.PathLike, chunk_size: int | None = None,
+                    save_results: bool | None = None) -> Sweep:
     """Validate a parsed sweep file as if read from ``path`` (relative file names resolve
     against its directory, errors name it, the default name is its stem); see
     :func:`load_sweep`."""

@@ -25,7 +25,7 @@ and rebuilds when needed; ``skin = 0`` rebuilds at every call.
 
 How UAVs beyond ``R`` learn about the target (``target_link``):
 
-``"range"`` (default, the paper's: NOTES.md decision 4)
+``"range"`` (default, the paper's: reading decision 4)
     ``a_it = exp(-sigma r_it / R)`` within ``R``, else 0. Theorem 1's spanning-tree condition
     then asks every UAV to reach the target through a chain of UAV links; in a large lattice
     only the UAVs near the centre see the target directly, everything else is relayed, and

@@ -1,7 +1,7 @@
 """A two-level preconditioner for the exact neighbour-acceleration solve of large swarms.
 
 Jacobi-preconditioned CG on ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c``
-(NOTES.md decision 3) needs O(diameter) iterations: the target is only within ``R`` of a few
+(reading decision 3) needs O(diameter) iterations: the target is only within ``R`` of a few
 UAVs, so ``lambda_min(L_n + B_n)`` falls like 1 / hops^2 and slow, smooth error modes
 spread one hop per iteration. A coarse correction removes them: UAVs are aggregated by
 square cells of side ``side`` (about ``R``), ``P (n, m)`` is the 0/1 aggregation matrix

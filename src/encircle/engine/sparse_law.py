@@ -14,7 +14,7 @@ neighbour j, ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``
 ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` over UAV neighbours and the target.
 :func:`paper_pair` is the paper's (``lp = [alpha1, alpha2, k1, k2]``).
 
-Neighbour-acceleration modes (NOTES.md decision 3; codes as :mod:`.layout` plus one):
+Neighbour-acceleration modes (reading decision 3; codes as :mod:`encircle.engine.layout` plus one):
 
 ``MODE_EXACT``
     ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c`` solved by Jacobi-preconditioned
@@ -472,7 +472,7 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
     Parameters
     ----------
     y : (n, >=4) states ``[x, y, v, phi, ...]`` (``eqn:model``)
-    par : (NPAR,) the run's packed parameters (:mod:`.layout`; speed bounds and limits used)
+    par : (NPAR,) the run's packed parameters (:mod:`encircle.engine.layout`; speed bounds and limits used)
     offsets : (n, 2) formation offsets (``eqn:obj``)
     tgt : (6,) target ``[px, py, vx, vy, ax, ay]`` at this time
     pair, lp : the law's pair term and its parameters (module docstring)
@@ -519,7 +519,7 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
         b[i, 0] = tw[i] * tgt[4] + c[i, 0]
         b[i, 1] = tw[i] * tgt[5] + c[i, 1]
     if mode == MODE_EXACT:
-        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (NOTES.md decision 3)
+        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (reading decision 3)
         for i in range(n):
             if rooted[i] == 0:  # no path to the target: the group holds speed and heading
                 b[i, 0] = 0.0

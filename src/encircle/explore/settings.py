@@ -90,7 +90,7 @@ KNOBS: tuple[Knob, ...] = (
     Knob("k1", "k₁ (position gain)", "controller.k1", "slider", 0.1, 5.0, 0.1, marks=(1, 2, 3, 4, 5)),
     Knob("k2", "k₂ (velocity gain)", "controller.k2", "slider", 0.1, 5.0, 0.1, marks=(1, 2, 3, 4, 5)),
     Knob("neighbour_accel", "neighbour accelerations", "controller.neighbour_accel", "choice",
-         options=tuple((m, m) for m in NEIGHBOUR_MODES), help="NOTES decision 3"),
+         options=tuple((m, m) for m in NEIGHBOUR_MODES), help="reading decision 3"),
     Knob("R", "R (range, m)", "graph.R", "slider", 50.0, 600.0, 10.0, section="graph",
          marks=(100, 300, 500), help="eqn:adj"),
     Knob("sigma", "σ (link decay)", "graph.sigma", "slider", 0.0, 30.0, 0.5, section="graph",
