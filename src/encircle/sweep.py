@@ -869,8 +869,12 @@ class _Store:
 
 
 @contextlib.contextmanager
-def _locked(out: Path):
+def _locked(out: Path, error: type = None,
+            message: str = "another encircle sweep is writing to this store"):
+    """Hold the output folder's lock (one writer at a time), or raise ``error`` naming it."""
     import fcntl
+
+    error = SweepError if error is None else error
 
     out.mkdir(parents=True, exist_ok=True)
     fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
@@ -878,7 +882,7 @@ def _locked(out: Path):
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise SweepError(f"{out}: another encircle sweep is writing to this store") from None
+            raise error(f"{out}: {message}") from None
         yield
     finally:
         os.close(fd)

@@ -125,8 +125,11 @@ from .config import (ConfigError, _Ctx, _int, _is_num, _keys, _show_value, _str,
                      deep_merge, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
 from .metrics import METRIC_DOCS
+from .tomlio import key as toml_key
+from .tomlio import to_toml
+from .tomlio import value as toml_value
 from .paper import PAPER_TAUS
-from .sweep import (SweepError, _atomic_write, _available_cores, _check_grid_key, _plan_for,
+from .sweep import (SweepError, _atomic_write, _locked, _available_cores, _check_grid_key, _plan_for,
                     _point_dict, _worker_init, compute_chunk, load_sweep, sweep_from_dict)
 
 __all__ = ["tune", "load_tune", "TuneProblem", "Param", "Objective", "Constraint", "TuneError",
@@ -937,48 +940,10 @@ def _pareto(table, problem: TuneProblem):
 
 
 # ---------------------------------------------------------------------------- outputs
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def toml_text(d: dict) -> str:
-    """A scenario (or sweep) table as TOML text: scalars and lists first, then one
-    ``[table]`` per sub-table (deeper tables inline); ``tomllib.loads`` gives ``d`` back."""
-    lines, tables = [], []
-    for k, v in d.items():
-        if isinstance(v, dict):
-            tables.append((k, v))
-        elif isinstance(v, list) and v and all(isinstance(r, list) for r in v):
-            lines.append(f"{_toml_key(k)} = [")
-            lines.extend(f"  {_toml_value(r)}," for r in v)
-            lines.append("]")
-        else:
-            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
-    for k, v in tables:
-        lines.append("")
-        lines.append(f"[{_toml_key(k)}]")
-        lines.extend(f"{_toml_key(kk)} = {_toml_value(vv)}" for kk, vv in v.items())
-    return "\n".join(lines) + "\n"
+    """A scenario (or sweep) table as TOML text (:func:`encircle.tomlio.to_toml`);
+    ``tomllib.loads`` gives ``d`` back."""
+    return to_toml(d)
 
 
 def _fmt(v) -> str:
@@ -1028,11 +993,11 @@ def _write_best(out: Path, problem: TuneProblem, pareto) -> list[Path]:
 
 
 def _sweep_toml(sw: dict) -> str:
-    lines = ["[sweep]"] + [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in sw["sweep"].items()]
+    lines = ["[sweep]"] + [f"{toml_key(k)} = {toml_value(v)}" for k, v in sw["sweep"].items()]
     for t in ("grid", "random"):
         if t in sw:
-            lines += ["", f"[{t}]"] + [f"{json.dumps(k) if '.' in k else _toml_key(k)} = "
-                                       f"{_toml_value(v)}" for k, v in sw[t].items()]
+            lines += ["", f"[{t}]"] + [f"{json.dumps(k) if '.' in k else toml_key(k)} = "
+                                       f"{toml_value(v)}" for k, v in sw[t].items()]
     return "\n".join(lines) + "\n"
 
 
@@ -1276,22 +1241,6 @@ def _space_text(p: Param) -> str:
 
 
 # ---------------------------------------------------------------------------- driver
-@contextlib.contextmanager
-def _locked(out: Path):
-    import fcntl
-
-    out.mkdir(parents=True, exist_ok=True)
-    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise TuneError(f"{out}: another encircle tune is writing to this directory") from None
-        yield
-    finally:
-        os.close(fd)
-
-
 _OUTPUTS = ("manifest.json", "study.journal", "trials.csv", "pareto.csv", "pareto.png",
             "reference.csv", "summary.html")
 
@@ -1419,7 +1368,7 @@ def tune(source, out=None, *, overrides=(), trials: int | None = None,
     t0 = time.perf_counter()
     level = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    with _locked(out):
+    with _locked(out, TuneError, "another encircle tune is writing to this directory"):
         _open_out(out, problem, overwrite)
         ex = _Executor(problem, scheduler, client, workers, retries, connect_timeout)
         bar = _Bar(problem, n_trials, progress)
