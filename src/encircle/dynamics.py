@@ -37,6 +37,10 @@ class UAVModel(Component):
         Limit on ``|v'|`` in m/s^2, ``> 0`` (``inf``: none, the paper's setting).
     max_turn_rate : float
         Limit on ``|phi'|`` in rad/s, ``> 0`` (``inf``: none).
+    safety_radius : float
+        Separation in metres below which two UAVs are in a close approach, ``>= 0``
+        (default 10 m, a typical minimum for small fixed-wing UAVs; 0: no close-approach
+        events). It only reports (:mod:`encircle.safety`): the model has no collisions.
     """
 
     section = "uav"
@@ -46,6 +50,8 @@ class UAVModel(Component):
                              doc="limit on |v'|")
     max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, inf_ok=True, engine="MAXTURN",
                                  doc="limit on |phi'|")
+    safety_radius: float = param(10.0, unit="m", ge=0,
+                                 doc="close-approach separation (reported only; 0: off)")
 
     def _check(self):
         if not self.v_min < self.v_max:

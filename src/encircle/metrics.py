@@ -67,6 +67,12 @@ METRICS: dict[str, Metric] = {
     "time_on_bound": Metric("s", "total time UAVs spent on a speed bound, summed over UAVs"),
     "max_time_on_bound": Metric("s", "longest total time one UAV spent on a speed bound"),
     "disconnections": Metric("1", "number of times a UAV lost its path to the target"),
+    "min_separation": Metric("m", "smallest distance between two UAVs over the samples"),
+    "min_separation_time": Metric("s", "time of min_separation"),
+    "time_below_safety": Metric("s", "time during which some UAV pair is closer than "
+                                     "uav.safety_radius"),
+    "close_approaches": Metric("1", "number of close-approach episodes (a pair below "
+                                    "uav.safety_radius)"),
     "speed_est_time": Metric(
         "s", "first time after which every UAV's speed-estimate error stays below 1e-3 m/s",
         "no observer, or the estimates never settle"),
@@ -159,6 +165,7 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
         "time_on_bound": float(on_time.sum()),
         "max_time_on_bound": float(on_time.max()),
         "disconnections": float(sum(1 for e in result.events if e["event"] == "lost")),
+        **_safety_metrics(result),
         **_observer_metrics(result),
     }
 
@@ -172,6 +179,18 @@ def is_finite_run(result: Result) -> bool:
     if result.speed_estimates is not None:
         arrays.append(result.speed_estimates)
     return all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def _safety_metrics(result) -> dict:
+    from .safety import min_separation, time_below
+
+    pos = result.positions[:, :-1]
+    d, when = min_separation(result.t, pos)
+    radius = float(result.params.get("safety_radius", 0.0) or 0.0)
+    return {"min_separation": d, "min_separation_time": when,
+            "time_below_safety": time_below(result.t, pos, radius),
+            "close_approaches": float(sum(1 for e in result.events
+                                          if e["event"] == "close_approach"))}
 
 
 def _observer_metrics(result) -> dict:

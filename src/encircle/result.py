@@ -51,8 +51,10 @@ class Result:
     formation_error : (T, n) metres, ``|p_i - p_t - P_i|``
     speed_estimates : (T, n) m/s or None (no observer)
     offsets : (n, 2) desired offsets ``P_i``
-    events : list of dict ``{"time", "uav", "event": "lost" | "regained"}``: a UAV losing or
-        regaining a path to the target (while lost, its group holds speed and heading)
+    events : list of dict ``{"time", "uav", "event", ...}`` in time order: ``"lost"`` |
+        ``"regained"``, a UAV losing or regaining a path to the target (while lost, its group
+        holds speed and heading); ``"close_approach"`` (with ``"other"``, ``"until"``,
+        ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.safety`)
     integrator : dict: method, step or tolerances, step counts, version, and the honesty
         flags: ``limited`` (the step limit was reached, or the sampled motion was faster than
         ``v_max`` allows: ``impossible_motion_at`` is the first such output time),
@@ -114,6 +116,10 @@ class Result:
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
+        from .safety import close_approaches
+
+        evs = sorted(evs + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius),
+                     key=lambda e: e["time"])
         info = dict(info, version=__version__)
         return cls(t=np.asarray(t, float).copy(), positions=pos, speeds=speeds, headings=heads,
                    inputs=np.asarray(inputs, float).copy(), lambda2=np.asarray(lambda2, float).copy(),
