@@ -22,7 +22,8 @@ from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, M
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, TS, V, VH,
                      VMAX, VMIN, X, Y, ZH)
 
-__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "lambda2", "held_input",
+__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "apply_input", "lambda2",
+           "held_input",
            "derivatives", "observer_rhs"]
 
 
@@ -207,18 +208,24 @@ def control_law(t, y, model, work, pair):
 
     # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
     for i in range(n):
-        ci, si = c[i, 2], c[i, 3]
-        v = y[i, V]
-        if (mode == MODE_EXACT and rooted[i] == 0) or (acc[i, 0] == 0.0 and acc[i, 1] == 0.0):
-            dv, dphi = 0.0, 0.0
-        else:
-            dv = ci * acc[i, 0] + si * acc[i, 1]
-            dphi = (-si * acc[i, 0] + ci * acc[i, 1]) / v
-        dv, dphi = saturate_input(v, dv, dphi, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN])
-        u[i, 0] = dv
-        u[i, 1] = dphi
-        acc[i, 0] = ci * dv - v * si * dphi
-        acc[i, 1] = si * dv + v * ci * dphi
+        u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
+            y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
+            mode == MODE_EXACT and rooted[i] == 0, par)
+
+
+@njit(cache=True, inline="always")
+def apply_input(v, ci, si, ax, ay, hold, par):
+    """One UAV's input ``u_i = M_i^-1 p''_i`` (``eqn:model``) for the desired acceleration
+    ``(ax, ay)`` at speed ``v`` and heading cosine/sine ``ci, si``, then the actuator limits
+    and the speed bound; ``hold`` (or a zero acceleration) holds speed and heading. Returns
+    ``(v', phi', applied ax, applied ay)`` with the applied ``p'' = M_i u_i``."""
+    if hold or (ax == 0.0 and ay == 0.0):
+        dv, dphi = 0.0, 0.0
+    else:
+        dv = ci * ax + si * ay
+        dphi = (-si * ax + ci * ay) / v
+    dv, dphi = saturate_input(v, dv, dphi, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN])
+    return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
 @njit(cache=True)

@@ -50,11 +50,10 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import sig
-from ..dynamics import saturate_input
 from ..graph import edge_weight
-from .layout import (MAXACC, MAXTURN, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V,
-                     VMAX, VMIN, X, Y)
+from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
+from .rhs import apply_input
 from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
@@ -448,18 +447,9 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
     """``u_i = M_i^-1 p''_i`` (``eqn:model``), limits and the speed bound, then the applied
     ``acc = M_i u_i`` (as the dense law)."""
     for i in range(y.shape[0]):
-        v = y[i, V]
-        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
-        if (exact and rooted[i] == 0) or (acc[i, 0] == 0.0 and acc[i, 1] == 0.0):
-            dv, dphi = 0.0, 0.0
-        else:
-            dv = ci * acc[i, 0] + si * acc[i, 1]
-            dphi = (-si * acc[i, 0] + ci * acc[i, 1]) / v
-        dv, dphi = saturate_input(v, dv, dphi, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN])
-        u[i, 0] = dv
-        u[i, 1] = dphi
-        acc[i, 0] = ci * dv - v * si * dphi
-        acc[i, 1] = si * dv + v * ci * dphi
+        u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
+            y[i, V], np.cos(y[i, PHI]), np.sin(y[i, PHI]), acc[i, 0], acc[i, 1],
+            exact and rooted[i] == 0, par)
 
 
 @njit(cache=True)
