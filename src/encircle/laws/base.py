@@ -67,6 +67,22 @@ __all__ = ["ControlLaw", "NEIGHBOUR_MODES"]
 NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds")
 
 
+def _stable_identity(pair) -> None:
+    """Give a law's compiled pair term an identity that is the same in every process.
+
+    The engine's kernels take the pair term as an argument, so it is part of their cached
+    signatures; numba names a function argument in its cache index by a random id drawn
+    per process, so a fresh process would never find its kernels and recompile them all.
+    Naming it by its module and qualified name instead makes the cached kernels load."""
+    if pair is None or not hasattr(pair, "_set_uuid"):
+        return
+    uid = f"encircle-law:{pair.py_func.__module__}.{pair.py_func.__qualname__}"
+    try:
+        pair._set_uuid(uid)
+    except AssertionError:  # it already has one (pickled before): keep it
+        pass
+
+
 @dataclass(frozen=True)
 class ControlLaw(Component):
     """Base of the control laws: the settings every law shares (keywords only)."""
@@ -86,6 +102,10 @@ class ControlLaw(Component):
                         doc="message rounds per update in the 'rounds' mode")
     solve_tol: float = param(1e-10, kw_only=True, gt=0, lt=1, engine="SOLVE_TOL",
                              doc="relative residual of the sparse exact solve (large swarms)")
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        _stable_identity(cls.__dict__.get("pair"))
 
     def pack(self) -> np.ndarray:
         """The law's kernel parameters ``lp`` (1-D float array) that ``pair`` receives."""
