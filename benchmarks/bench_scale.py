@@ -100,8 +100,11 @@ def main(argv=None):
     fig, ax = plt.subplots(figsize=(5.5, 4))
     n_arr = np.array([r[0] for r in rows], float)
     ax.loglog(n_arr, [1e3 * r[2] / r[3] for r in rows], "o-", label="engine (CPU ms per evaluation)")
-    ref = n_arr / n_arr[0] * rows[0][2] / rows[0][3] * 1e3
-    ax.loglog(n_arr, ref, "k:", label="~ n")
+    ref = n_arr / n_arr[-1] * rows[-1][2] / rows[-1][3] * 1e3  # through the largest n
+    ax.loglog(n_arr, ref, "k:", label="slope 1 (cost ~ n)")
+    ax.axvline(swarm.DENSE_MAX_N, color="0.6", lw=0.8)
+    ax.text(swarm.DENSE_MAX_N * 1.1, ax.get_ylim()[0] * 2, "dense | neighbour lists",
+            fontsize=8, color="0.4")
     ax.set_xlabel("UAVs n")
     ax.set_ylabel("ms per right-hand-side evaluation")
     ax.set_title("W3 cost per evaluation against n")
