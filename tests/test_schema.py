@@ -139,3 +139,31 @@ def test_results_carry_the_declared_parameters():
     for name, _ in schema.params_of(type(r.scenario.controller)):
         assert name in r.params
     assert r.params["R"] == 300.0 and r.params["law"] == "fractional"
+
+
+def test_a_fresh_process_loads_the_law_specialised_kernels_from_the_cache(tmp_path):
+    """Kernels that take a law's pair term as an argument are cached under its stable
+    identity: a second process finds them (its index gains no new entry) instead of
+    compiling them again."""
+    src = _copy_package(tmp_path)
+    code = """
+        import json
+        import encircle
+        from encircle.engine import cache
+        from encircle.simulation import evaluate_rhs
+        s = encircle.paper_scenario("A", -0.1)
+        d, u = evaluate_rhs(s, 1.0, s.initial)
+        print(json.dumps({"u": u.tolist(), "dir": str(cache.cache_dir())}))
+    """
+    first = _run(src, code, tmp_path)
+
+    def entries():
+        import pickle
+
+        (idx,) = Path(first["dir"]).rglob("swarm.closed_loop-*.nbi")
+        with open(idx, "rb") as fh:
+            pickle.load(fh)
+            return len(pickle.loads(fh.read())[1])
+    n1 = entries()
+    second = _run(src, code, tmp_path)
+    assert second == first and entries() == n1 == 1
