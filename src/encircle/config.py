@@ -678,14 +678,8 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
     lists them all, one line each (``encircle validate`` prints them all).
     """
     ctx = _Ctx(file, prefix)
-    errors: list[ConfigError] = []
-
-    def part(fn, *args):
-        try:
-            return fn(*args)
-        except ConfigError as e:
-            errors.extend(e.errors)
-            return _BAD
+    errors = _Errors()
+    part = errors.part
 
     if not isinstance(data, dict):
         ctx.type_error("", data, "a table")
@@ -733,16 +727,38 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
             check_run(scen, t_end, meth, ts)
         except ValidationError as e:
             part(ctx.from_validation, e, _IMAP)
-    if errors:
-        first = errors[0]
-        first.errors = errors
-        raise first
+    errors.raise_all()
     return RunSpec(scenario=scen, t_end=t_end, method=method, t_sample=t_sample,
                    initial_spec=spec, data=data, options=kw)
 
 
 #: a section that failed validation
 _BAD = object()
+
+
+class _Errors:
+    """A file's problems, collected section by section so that all are reported at once."""
+
+    def __init__(self):
+        self.found: list[ConfigError] = []
+
+    def __bool__(self) -> bool:
+        return bool(self.found)
+
+    def part(self, fn, *args):
+        """``fn(*args)``, or :data:`_BAD` after recording its ConfigError(s)."""
+        try:
+            return fn(*args)
+        except ConfigError as e:
+            self.found.extend(e.errors)
+            return _BAD
+
+    def raise_all(self) -> None:
+        """Raise the first problem, carrying every one in its ``errors``, if any."""
+        if self.found:
+            first = self.found[0]
+            first.errors = self.found
+            raise first
 
 _IMAP = {"method": "integrator.method", "dt": "integrator.dt", "rtol": "integrator.rtol",
          "atol": "integrator.atol", "t_sample": "integrator.t_sample"}

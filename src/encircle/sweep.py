@@ -121,7 +121,7 @@ from .engine import fingerprint
 from .progress import Progress
 from .schema import sweep_keys
 from .limits import MAX_GRID_POINTS, MAX_RUNS
-from .config import (SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
+from .config import (_BAD, _Errors, SCENARIO_KEYS, ConfigError, RunSpec, _Ctx, _INITIAL_KEYS, _INTEGRATOR_KEYS,
                      _TARGET_KEYS, _int, _is_num, _keys, _num, _str, canonical_json, deep_merge,
                      draw_initial, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
@@ -379,14 +379,8 @@ def sweep_from_dict(data: dict, path: str | os.PathLike, chunk_size: int | None 
     if not is_sweep_data(data):
         raise ConfigError(file, "is a scenario file, not a sweep (a sweep has a [sweep], [grid] "
                           "or [random] table): use encircle run")
-    errors: list[ConfigError] = []
-
-    def part(fn, *args):
-        try:
-            return fn(*args)
-        except ConfigError as e:
-            errors.extend(e.errors)
-            return _BAD
+    errors = _Errors()
+    part = errors.part
 
     for k in data:
         if k not in ("sweep", "scenario", "grid", "random"):
@@ -424,10 +418,7 @@ def sweep_from_dict(data: dict, path: str | os.PathLike, chunk_size: int | None 
             n_points *= len(g)
     if not errors:
         part(_check_sizes, ctx, n_points, count)
-    if errors:
-        first = errors[0]
-        first.errors = errors
-        raise first
+    errors.raise_all()
     cs, save, thr = head[1:]
 
     definition = {"format": FORMAT, "encircle": __version__, "engine": fingerprint(),
@@ -445,9 +436,6 @@ def sweep_from_dict(data: dict, path: str | os.PathLike, chunk_size: int | None 
             raise ConfigError(file, f"grid point {p} ({vals}): {_as_written(e, '', rnd is not None)}") from None
     return sweep
 
-
-#: a section that failed validation
-_BAD = object()
 
 
 def _sweep_table(ctx, sw, path, chunk_size, save_results):
