@@ -26,16 +26,7 @@ import numpy as np
 import encircle
 from encircle.engine import swarm
 
-
-def w3(n: int, seed: int = 0) -> encircle.Scenario:
-    """The W3 scenario with ``n`` UAVs."""
-    rng = np.random.default_rng(seed)
-    form = encircle.Formation.lattice(n, 120.0)
-    xy = form.offsets + rng.uniform(-30.0, 30.0, (n, 2))
-    init = np.column_stack([xy, rng.uniform(8.0, 12.0, n), rng.uniform(-0.3, 0.3, n)])
-    return encircle.Scenario(initial=init, formation=form,
-                             graph=encircle.Graph(R=300.0, sigma=10.0),
-                             controller=encircle.Controller(tau=-0.1, k1=1.0, k2=1.6))
+from bench_swarm import w3_scenario  # the one W3 scenario (benchmarks/ is on sys.path)
 
 
 def run(n: int, dense: bool = False):
@@ -43,7 +34,7 @@ def run(n: int, dense: bool = False):
     if dense:
         swarm.use_sparse = lambda n: False
     try:
-        s = w3(n)
+        s = w3_scenario(n)
         t0, c0 = time.perf_counter(), time.process_time()
         r = encircle.simulate(s, t_end=2.0, method="rk4", dt=0.01, t_sample=1.0)
         return time.perf_counter() - t0, time.process_time() - c0, r
