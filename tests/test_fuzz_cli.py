@@ -36,26 +36,8 @@ FUZZ_SWEEP = settings(FUZZ, max_examples=_N or 25)
 
 
 # ---------------------------------------------------------------------------- TOML text
-def toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return "{" + ", ".join(f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-
-
-def toml_key(k: str) -> str:
-    return k if k.replace("_", "").isalnum() else json.dumps(k)
+from encircle.tomlio import key as toml_key  # noqa: E402  (the project's TOML writer)
+from encircle.tomlio import value as toml_value  # noqa: E402
 
 
 def toml_doc(d: dict) -> str:
