@@ -116,6 +116,7 @@ def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, 
     agg = np.full(n, -1, dtype=np.int64)
     Lc = np.zeros((0, 0))
     bw = 0
+    coarse = np.zeros(16 * n + 4096)
     fresh = two_level
     K = np.zeros((4, n, 4))
     yt = np.zeros_like(y)
@@ -143,7 +144,10 @@ def rk4_sparse(y, s0, n_steps, dt, par, offsets, ttab, pair, lp, nbr, cnt, ref, 
             if code == 1:
                 return s
             if two_level and (code == 2 or fresh):
-                Lc, bw = build_two_level(yt, rooted, nbr, cnt, wgt, wsum, side, agg)
+                m, bw = build_two_level(yt, rooted, nbr, cnt, wgt, wsum, side, agg, coarse)
+                if m < 0:  # no room for the band: Jacobi alone
+                    m, bw = 0, 0
+                Lc = coarse[: m * (bw + 1)].reshape((m, bw + 1))
                 fresh = False
         for i in range(n):
             for q in range(4):

@@ -151,11 +151,23 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed, two_level):
     agg, Lc, bw = NOAGG, NOPRE, 0
     if two_level:
         agg = np.zeros(n, dtype=np.int64)
-        Lc, bw = build_two_level(y, rooted, nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), 300.0, agg)
-        # the factor is the Cholesky factor of the aggregated matrix P^T G P
-        P = np.zeros((n, Lc.shape[0]))
+        buf = np.zeros(16 * n)
+        m, bw = build_two_level(y, rooted, nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), 300.0, agg,
+                                buf)
+        assert m > 1 and bw >= 1
+        Lc = buf[: m * (bw + 1)].reshape(m, bw + 1)
+        # the band holds the Cholesky factor of the aggregated matrix P^T G P
+        F = np.zeros((m, m))
+        for r in range(m):
+            for c in range(max(0, r - bw), r + 1):
+                F[r, c] = Lc[r, c - r + bw]
+        P = np.zeros((n, m))
         P[agg >= 0, agg[agg >= 0]] = 1.0
-        np.testing.assert_allclose(np.tril(Lc) @ np.tril(Lc).T, P.T @ G @ P, atol=1e-12)
+        np.testing.assert_allclose(F @ F.T, P.T @ G @ P, atol=1e-12)
+        np.testing.assert_allclose(F, np.linalg.cholesky(P.T @ G @ P), atol=1e-12)
+        # no room for the band: the caller falls back to Jacobi
+        assert build_two_level(y, rooted, nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), 300.0,
+                               agg.copy(), np.zeros(m * (bw + 1) - 1))[0] == -1
     for tol in (1e-4, 1e-8, 1e-12):
         x = rng.normal(0, 1, (n, 2))  # any start, unrooted rows are reset to 0
         its, rel = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x, tol, 1000,

@@ -12,9 +12,9 @@ square cells of side ``side`` (about ``R``), ``P (n, m)`` is the 0/1 aggregation
 is symmetric positive definite, so CG stays CG. The coarse matrix ``P^T G P`` (one row per
 aggregate, coupled to neighbouring cells only) is numbered by cell, row-major, so it is
 banded with half-bandwidth about the number of cells per grid row; it is factored once
-(banded Cholesky, O(m bw^2)) when the neighbour lists are rebuilt, and each application
-costs O(n + m bw). A stale factor (weights drift between rebuilds) keeps ``M`` SPD and
-only costs iterations.
+(banded Cholesky, O(m bw^2), kept in band storage: O(m bw) numbers) when the neighbour
+lists are rebuilt, and each application costs O(n + m bw). A stale factor (weights drift
+between rebuilds) keeps ``M`` SPD and only costs iterations.
 """
 
 from __future__ import annotations
@@ -22,12 +22,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_two_level", "apply_two_level"]
+__all__ = ["build_two_level", "band_view", "apply_two_level"]
 
 
 @njit(cache=True)
-def build_two_level(pos, rooted, nbr, cnt, wgt, wsum, side, agg):
-    """Aggregate the rooted UAVs by cells of side ``side`` and factor the coarse matrix.
+def build_two_level(pos, rooted, nbr, cnt, wgt, wsum, side, agg, buf):
+    """Aggregate the rooted UAVs by cells of side ``side`` and factor the coarse matrix into
+    ``buf``, in band storage.
 
     Parameters
     ----------
@@ -36,11 +37,16 @@ def build_two_level(pos, rooted, nbr, cnt, wgt, wsum, side, agg):
     nbr, cnt, wgt : neighbour list and current weights; ``wsum (n,)`` the degrees ``d_i``
     side : float, aggregate cell side in metres (``> 0``)
     agg : (n,) int64 out, aggregate of each UAV (``-1``: none)
+    buf : (capacity,) float64 out, the factor: :func:`band_view` of ``(m, bw)``
 
     Returns
     -------
-    Lc : (m, m) the banded Cholesky factor of ``P^T G P`` (lower triangle, band only)
-    bw : int, its half-bandwidth
+    m : int, the number of aggregates; -1 if the factor (``m (bw + 1)`` numbers) does not
+        fit ``buf`` (then the preconditioner is Jacobi alone, still SPD: only slower)
+    bw : int, the factor's half-bandwidth
+
+    The factor ``Lc`` of ``P^T G P = Lc Lc^T`` (lower triangular, band ``bw``) is stored
+    as ``B (m, bw + 1)`` with ``Lc[a, b] = B[a, b - a + bw]`` for ``a - bw <= b <= a``.
     """
     n = pos.shape[0]
     cap = nbr.shape[1]
@@ -67,42 +73,61 @@ def build_two_level(pos, rooted, nbr, cnt, wgt, wsum, side, agg):
             agg[i] = m - 1
         else:
             agg[i] = -1
-    Ac = np.zeros((m, m))
     bw = 0
     for i in range(n):
         a = agg[i]
         if a < 0:
             continue
-        Ac[a, a] += wsum[i]
+        for k in range(min(cnt[i], cap)):
+            if wgt[i, k] > 0.0:
+                b = agg[nbr[i, k]]
+                if b >= 0:
+                    bw = max(bw, abs(a - b))
+    if m * (bw + 1) > buf.shape[0]:
+        return -1, 0
+    B = band_view(buf, m, bw)
+    B[:, :] = 0.0
+    # the lower triangle of P^T G P (each coupling seen from both ends: keep b <= a)
+    for i in range(n):
+        a = agg[i]
+        if a < 0:
+            continue
+        B[a, bw] += wsum[i]
         for k in range(min(cnt[i], cap)):
             w = wgt[i, k]
             if w > 0.0:
                 b = agg[nbr[i, k]]
-                if b >= 0:
-                    Ac[a, b] -= w
-                    bw = max(bw, abs(a - b))
-    # banded Cholesky in place: Ac = Lc Lc^T
+                if 0 <= b <= a:
+                    B[a, b - a + bw] -= w
+    # banded Cholesky in place: P^T G P = Lc Lc^T
     for j in range(m):
-        s = Ac[j, j]
+        s = B[j, bw]
         for k in range(max(0, j - bw), j):
-            s -= Ac[j, k] * Ac[j, k]
+            s -= B[j, k - j + bw] * B[j, k - j + bw]
         if s <= 0.0:  # cannot happen for an SPD coarse matrix; keep M SPD anyway
             s = 1e-300 if s == 0.0 else -s
         d = np.sqrt(s)
-        Ac[j, j] = d
+        B[j, bw] = d
         for i in range(j + 1, min(m, j + bw + 1)):
-            t = Ac[i, j]
+            t = B[i, j - i + bw]
             for k in range(max(0, i - bw), j):
-                t -= Ac[i, k] * Ac[j, k]
-            Ac[i, j] = t / d
-    return Ac, bw
+                t -= B[i, k - i + bw] * B[j, k - j + bw]
+            B[i, j - i + bw] = t / d
+    return m, bw
+
+
+@njit(cache=True, inline="always")
+def band_view(buf, m, bw):
+    """The factor's band ``(m, bw + 1)`` as a view of the front of ``buf``."""
+    return buf[: m * (bw + 1)].reshape((m, bw + 1))
 
 
 @njit(cache=True)
 def apply_two_level(r, dinv, agg, Lc, bw, z, rc):
-    """``z = D^-1 r + P (P^T G P)^-1 P^T r`` for ``r, z: (n, 2)``; ``rc (m, 2)`` is work.
+    """``z = D^-1 r + P (P^T G P)^-1 P^T r`` for ``r, z: (n, 2)``; ``rc (>= m, 2)`` is work.
 
-    With no aggregate (``Lc`` of size 0) this is the Jacobi preconditioner ``z = D^-1 r``.
+    ``Lc (m, bw + 1)`` is the band of the coarse factor (:func:`build_two_level`); with no
+    aggregate (``m = 0``) this is the Jacobi preconditioner ``z = D^-1 r``.
     """
     n = r.shape[0]
     m = Lc.shape[0]
@@ -123,17 +148,17 @@ def apply_two_level(r, dinv, agg, Lc, bw, z, rc):
     for a in range(m):
         sx, sy = rc[a, 0], rc[a, 1]
         for k in range(max(0, a - bw), a):
-            sx -= Lc[a, k] * rc[k, 0]
-            sy -= Lc[a, k] * rc[k, 1]
-        rc[a, 0] = sx / Lc[a, a]
-        rc[a, 1] = sy / Lc[a, a]
+            sx -= Lc[a, k - a + bw] * rc[k, 0]
+            sy -= Lc[a, k - a + bw] * rc[k, 1]
+        rc[a, 0] = sx / Lc[a, bw]
+        rc[a, 1] = sy / Lc[a, bw]
     for a in range(m - 1, -1, -1):
         sx, sy = rc[a, 0], rc[a, 1]
         for k in range(a + 1, min(m, a + bw + 1)):
-            sx -= Lc[k, a] * rc[k, 0]
-            sy -= Lc[k, a] * rc[k, 1]
-        rc[a, 0] = sx / Lc[a, a]
-        rc[a, 1] = sy / Lc[a, a]
+            sx -= Lc[k, a - k + bw] * rc[k, 0]
+            sy -= Lc[k, a - k + bw] * rc[k, 1]
+        rc[a, 0] = sx / Lc[a, bw]
+        rc[a, 1] = sy / Lc[a, bw]
     for i in range(n):
         a = agg[i]
         if a >= 0:

@@ -330,7 +330,8 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
     maxiter : int, iteration limit (per call, both columns together)
     work : (>=5, n, 2) work array (rows 1-4 used; row 0 may hold ``b``)
     agg, Lc, bw : the two-level preconditioner from
-        :func:`~encircle.engine.preconditioner.build_two_level`; ``Lc`` of shape ``(0, 0)``
+        :func:`~encircle.engine.preconditioner.build_two_level` (``Lc``: the band of its
+        factor, :func:`~encircle.engine.preconditioner.band_view`); ``Lc`` of shape ``(0, 0)``
         for Jacobi alone
 
     Returns
