@@ -256,7 +256,8 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         info = dict(settings)
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
-                        list_rebuilds=int(stats[r, L.ST_REBUILDS]))
+                        list_rebuilds=int(stats[r, L.ST_REBUILDS]),
+                        coarse_fallbacks=int(stats[r, L.ST_COARSE]))
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, s.uav.v_max)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
@@ -333,7 +334,7 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     inputs : array (n, 2)
         Applied ``[v', phi']``.
     """
-    from .engine.swarm import closed_loop, new_work
+    from .engine.swarm import evaluate, new_work
     from .errors import check_choice
 
     check_choice("path", path, ("auto", "dense", "sparse"))
@@ -349,5 +350,5 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
     work = new_work(n, kind)
     dy = np.zeros_like(y)
-    closed_loop(t, y, model, work, type(scenario.controller).pair, dy)
+    evaluate(t, y, model, work, type(scenario.controller).pair, dy)
     return dy, work[0].copy()
