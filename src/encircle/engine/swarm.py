@@ -25,23 +25,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 from numba.extending import overload
-from numba.typed import List
 
-from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
+from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_COARSE, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
 from .neighbours import build_lists, max_displacement
-from .preconditioner import build_two_level
+from .preconditioner import band_view, build_two_level
 from .layout import TS
 from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse
 
-__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "make_work", "control", "closed_loop", "lambda_space",
+__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "lambda_space",
            "finish",
-           "SKIN_FRACTION", "MAX_CG_ITERATIONS"]
+           "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
 
 #: neighbour-list skin as a fraction of the range R
 SKIN_FRACTION = 0.1
 #: CG iteration limit per solve
 MAX_CG_ITERATIONS = 2000
+#: room for the coarse factor's band, numbers per UAV (beyond it: Jacobi alone, counted in
+#: ``Result.integrator["coarse_fallbacks"]``); the W3 lattice (120 m, R = 300 m) needs about 0.06 n^1.5 (0.12 M for n = 16384)
+COARSE_PER_UAV = 16
 
 
 def kind_marker(n: int, capacity: int = 0, sparse: bool | None = None) -> np.ndarray:
@@ -52,22 +54,16 @@ def kind_marker(n: int, capacity: int = 0, sparse: bool | None = None) -> np.nda
     return np.zeros((max(8, int(capacity)), 1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sparse_work(n, cap):
+    # all arrays (no container): the kernels between the integrator and the law are compiled
+    # without reference counting, which cannot pass containers through
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n, cap), dtype=np.int32),
             np.zeros(n, dtype=np.int64), np.zeros((n, 6)), np.zeros(6), np.zeros((n, cap)),
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
-            np.zeros((n, 2)), np.full(n, -1, dtype=np.int64), _factor_slot(),
-            np.zeros(4, dtype=np.int64))
-
-
-@njit(cache=True)
-def _factor_slot():
-    """A one-element list holding the coarse factor (its size changes at list rebuilds)."""
-    slot = List()
-    slot.append(np.zeros((0, 0)))
-    return slot
+            np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
+            np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(6, dtype=np.int64))
 
 
 def make_work(n, kind):
@@ -87,11 +83,11 @@ def control(t, y, model, work, pair):
     raise NotImplementedError  # pragma: no cover
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=True)
 def _sparse_control(t, y, model, work, pair):
     par, lp, offsets, ttab, noise = model
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
-     Lc, sstat) = work
+     coarse, sstat) = work  # sstat: CG products, rebuilds, capacity needed, bw, m, fallbacks
     R, sigma = par[RANGE], par[SIGMA]
     skin = SKIN_FRACTION * R
     rebuilt = False
@@ -109,15 +105,21 @@ def _sparse_control(t, y, model, work, pair):
     its, rel = sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor,
                                   int(par[MODE]), acc_mem, guess, par[SOLVE_TOL],
                                   MAX_CG_ITERATIONS, int(par[ROUNDS]), u, acc, rooted, wgt, tw,
-                                  wsum, swork, agg, Lc[0], sstat[3], False)
+                                  wsum, swork, agg, band_view(coarse, sstat[4], sstat[3]),
+                                  sstat[3], False)
     sstat[0] += its
     if rebuilt and int(par[MODE]) == 0:
         # refresh the two-level preconditioner (Jacobi + cell aggregates of side R) with the
         # new lists, for the solves until the next rebuild
-        Lc[0], sstat[3] = build_two_level(y, rooted, nbr, cnt, wgt, wsum, R, agg)
+        m, bw = build_two_level(y, rooted, nbr, cnt, wgt, wsum, R, agg, coarse)
+        if m < 0:  # the band does not fit: Jacobi alone until the next rebuild
+            m, bw = 0, 0
+            sstat[5] += 1
+        sstat[4] = m
+        sstat[3] = bw
 
 
-@overload(control, jit_options={"cache": True})
+@overload(control, jit_options={"cache": True, "error_model": "numpy", "_nrt": False}, inline="always")
 def _control(t, y, model, work, pair):
     if len(work) == 9:
         return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
@@ -153,10 +155,11 @@ def _finish(work, stats):
         stats[ST_CG] += sstat[0]
         stats[ST_REBUILDS] += sstat[1]
         stats[ST_OVERFLOW] = sstat[2]
+        stats[ST_COARSE] += sstat[5]
     return sparse
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def closed_loop(t, y, model, work, pair, dy):
     """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
     ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
@@ -170,7 +173,14 @@ def closed_loop(t, y, model, work, pair, dy):
     derivatives(t, y, u, par, noise, c, dy)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=True)
+def evaluate(t, y, model, work, pair, dy):
+    """:func:`closed_loop` callable from Python (the sparse path's work holds a typed list,
+    whose crossing from Python needs reference counting)."""
+    closed_loop(t, y, model, work, pair, dy)
+
+
+@njit(cache=True, error_model="numpy")
 def new_work(n, kind):
     """:func:`make_work` callable from Python."""
     return make_work(n, kind)
