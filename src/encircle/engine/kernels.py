@@ -5,11 +5,11 @@ dense-output formula. Each exists once, here."""
 import numpy as np
 from numba import njit
 
-__all__ = ["sig", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
+__all__ = ["sig", "copy_into", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
            "dense_weights"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def sig(x, a):
     """Signed power ``sig(x)^a = sign(x) |x|^a`` (``eqn:controllerCJ``): a plain power of a
     negative ``x`` is NaN. Exactly ``x`` when ``a == 1`` and 0 at ``x == 0``."""
@@ -22,7 +22,16 @@ def sig(x, a):
     return 0.0 * x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
+def copy_into(dst, src):
+    """``dst[...] = src`` for 2-D arrays of one shape, element by element (slice assignment
+    may allocate, which the kernels compiled without reference counting cannot)."""
+    for i in range(src.shape[0]):
+        for q in range(src.shape[1]):
+            dst[i, q] = src[i, q]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def hermite_basis(th):
     """Cubic Hermite basis ``(h00, h10, h01, h11)`` at ``th`` in [0, 1]."""
     th2 = th * th
@@ -30,7 +39,7 @@ def hermite_basis(th):
     return 2.0 * th3 - 3.0 * th2 + 1.0, th3 - 2.0 * th2 + th, -2.0 * th3 + 3.0 * th2, th3 - th2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_combine(y, h, k1, k2, k3, k4, ncols, out):
     """``out[:, :ncols] = y + h/6 (k1 + 2 k2 + 2 k3 + k4)`` (classical RK4's update)."""
     for i in range(y.shape[0]):
@@ -60,7 +69,7 @@ DP_P = np.array([
     [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dense_weights(th, w, dw):
     """Weights of the Dormand-Prince dense output at ``th`` in [0, 1]:
     ``y(t + th h) = y + h sum_r w[r] K_r`` and ``y'(t + th h) = sum_r dw[r] K_r``."""
