@@ -160,7 +160,7 @@ def test_a_fresh_process_loads_the_law_specialised_kernels_from_the_cache(tmp_pa
     def entries():
         import pickle
 
-        (idx,) = Path(first["dir"]).rglob("swarm.closed_loop-*.nbi")
+        (idx,) = Path(first["dir"]).rglob("swarm.evaluate-*.nbi")
         with open(idx, "rb") as fh:
             pickle.load(fh)
             return len(pickle.loads(fh.read())[1])

@@ -29,7 +29,7 @@ from .rk4 import run_rk4
 __all__ = ["batch_rk4", "batch_dopri", "threads"]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True)
 def _rk4_runs(runs, y0, model, pair, kind, dt, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx = model
     oy, ou, ol, ev, nev, st = out
@@ -38,7 +38,7 @@ def _rk4_runs(runs, y0, model, pair, kind, dt, t_end, t_sample, out):
         nev[r] = run_rk4(y0[r], m, pair, kind, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True)
 def _dopri_runs(runs, y0, model, pair, kind, opts, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx = model
     oy, ou, ol, ev, nev, st = out

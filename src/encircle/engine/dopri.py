@@ -12,7 +12,7 @@ The speed observer, if any, rides apart (:mod:`.observer_ride`).
 import numpy as np
 from numba import njit
 
-from .kernels import DP_A, DP_B, DP_C, DP_E, dense_weights
+from .kernels import DP_A, DP_B, DP_C, DP_E, copy_into, dense_weights
 from .layout import (NPLANT, OBS, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS, ST_STEPS, TS,
                      VH, ZH)
 from .observer_ride import observer_advance, observer_work
@@ -23,7 +23,7 @@ from .stepping import project, refresh_memory, track_events
 __all__ = ["run_dopri"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _stages(t, h, y, K, yt, ynew, model, work, pair):
     """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
     the plant's columns; ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
@@ -43,11 +43,11 @@ def _stages(t, h, y, K, yt, ynew, model, work, pair):
         if st < 6:
             closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
         else:
-            ynew[:, :] = yt
+            copy_into(ynew, yt)
             closed_loop(t + h, ynew, model, work, pair, K[6])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _error_norm(h, y, ynew, K, rtol, atol):
     """RMS of the embedded error estimate over the plant's states, scaled by
     ``atol[q] + rtol max(|y|, |ynew|)``."""
@@ -64,7 +64,7 @@ def _error_norm(h, y, ynew, K, rtol, atol):
     return np.sqrt(acc / (n * NPLANT))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _dense_state(th, h, y, K, w, dw, out):
     """The state at ``t + th h`` from the step's dense output (every column)."""
     dense_weights(th, w, dw)
@@ -76,7 +76,7 @@ def _dense_state(th, h, y, K, w, dw, out):
             out[i, q] = y[i, q] + h * s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
     Returns the number of connectivity events."""

@@ -15,7 +15,7 @@ from .rhs import observer_rhs
 __all__ = ["observer_advance"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _plant_at(th, h, y, K, w, dw, out, dout):
     """Plant states ``x, y, v, phi`` and their time derivatives at ``t + th h``."""
     dense_weights(th, w, dw)
@@ -30,7 +30,7 @@ def _plant_at(th, h, y, K, w, dw, out, dout):
             dout[i, q] = d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _obs_f(tau, t, h, y, K, obs, par, noise, wk, dobs):
     pl, dpl = wk[0], wk[1]
     w, dw = wk[7, 0], wk[7, 1]
@@ -40,13 +40,13 @@ def _obs_f(tau, t, h, y, K, obs, par, noise, wk, dobs):
                                               dpl[i, PHI], obs[i, 0], obs[i, 1], par, noise)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observer_work(n):
     """Work space of :func:`observer_advance` for n UAVs."""
     return np.zeros((8, max(n, 2), 7))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def observer_advance(a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
     """Advance the observer states ``obs (n, 2)`` from ``a`` to ``b`` inside the plant step
     ``[t, t + h]`` (stages ``K``) with RK4 sub-steps of at most ``dt_obs``."""

@@ -10,6 +10,7 @@ large-swarm path (:mod:`.swarm`).
 import numpy as np
 from numba import njit
 
+from .kernels import copy_into
 from .layout import RANGE, SIGMA, TAB_H, TLINK
 from .rhs import lambda2, target_at
 from .swarm import closed_loop
@@ -18,16 +19,16 @@ from .stepping import project
 __all__ = ["emit"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def emit(k, ts, y, model, work, pair, dy, L, out):
     """Record sample ``k`` at time ``ts`` from the (interpolated) state ``y``; ``dy (n,
     NSTATE)`` and ``L (n+1, n+1)`` are work space."""
     par = model[0]
     out_y, out_u, out_lam = out[0], out[1], out[2]
     project(y, par)
-    out_y[k] = y
+    copy_into(out_y[k], y)
     closed_loop(ts, y, model, work, pair, dy)
-    out_u[k] = work[0]
+    copy_into(out_u[k], work[0])
     tgt = work[8]
     target_at(ts, model[3], par[TAB_H], tgt)  # also under a hold, where the law did not run
     if L.shape[0] == y.shape[0] + 1:

@@ -27,7 +27,7 @@ __all__ = ["work_arrays", "target_at", "kinematics", "control_law", "apply_input
            "derivatives", "observer_rhs"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def work_arrays(n):
     """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
@@ -38,7 +38,7 @@ def work_arrays(n):
             np.zeros((n, 6)), np.zeros(6))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def target_at(t, ttab, h, out):
     """Target ``[px, py, vx, vy, ax, ay]`` at time ``t`` into ``out (6,)``: cubic Hermite for
     position and velocity, linear for acceleration; exact at table nodes."""
@@ -59,7 +59,7 @@ def target_at(t, ttab, h, out):
         out[4 + d] = (1.0 - th) * ttab[k, 4 + d] + th * ttab[k + 1, 4 + d]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematics(y, c):
     """Cache per-UAV ``cos phi, sin phi, v cos phi, v sin phi`` in ``c[:, 2:6]``."""
     for i in range(y.shape[0]):
@@ -70,7 +70,7 @@ def kinematics(y, c):
         c[i, 5] = y[i, V] * si
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def control_law(t, y, model, work, pair):
     """Inputs of every UAV at state ``y``, after actuator limits and the speed bound.
 
@@ -213,7 +213,7 @@ def control_law(t, y, model, work, pair):
             mode == MODE_EXACT and rooted[i] == 0, par)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def apply_input(v, ci, si, ax, ay, hold, par):
     """One UAV's input ``u_i = M_i^-1 p''_i`` (``eqn:model``) for the desired acceleration
     ``(ax, ay)`` at speed ``v`` and heading cosine/sine ``ci, si``, then the actuator limits
@@ -228,7 +228,7 @@ def apply_input(v, ci, si, ax, ay, hold, par):
     return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=True)
 def lambda2(y, tgt, R, sigma, floor, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
@@ -251,7 +251,7 @@ def lambda2(y, tgt, R, sigma, floor, L):
     return np.linalg.eigvalsh(L)[1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def held_input(y, par, u_hold, u):
     """Zero-order-held inputs ``u_hold`` with the speed bound applied at state ``y``."""
     for i in range(y.shape[0]):
@@ -261,7 +261,7 @@ def held_input(y, par, u_hold, u):
         u[i, 1] = dphi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise):
     """Speed observer of UAV ``i`` (reading decision 5; ``eqn:nonlnrObs`` corrected):
     measured ``x, y, phi`` (plus seeded noise), known ``phi'`` and applied ``v'``.
@@ -283,7 +283,7 @@ def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise):
     return vh + w + c1, dv + c2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def derivatives(t, y, u, par, noise, c, dy):
     """``dy = f(y, u)``: unicycle with speed state (``eqn:model``) and, if one runs, the
     speed observer (:func:`observer_rhs`)."""

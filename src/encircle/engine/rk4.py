@@ -12,14 +12,14 @@ from .layout import ST_RHS, ST_STEPS
 __all__ = ["run_rk4"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _axpy(y, a, k, out):
     for i in range(y.shape[0]):
         for q in range(y.shape[1]):
             out[i, q] = y[i, q] + a * k[i, q]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
     """Integrate one run with steps ``dt`` (the last one cut at ``t_end``). Samples come
     from the cubic Hermite interpolant between step ends (4th order, exact at step points).

@@ -4,6 +4,7 @@ speed bound projected after every accepted step."""
 
 from numba import njit
 
+from .kernels import copy_into
 from .layout import MODE, MODE_PREVIOUS, MODE_ROUNDS, TS, V, VMAX, VMIN
 from .rhs import kinematics
 from .swarm import control
@@ -11,7 +12,7 @@ from .swarm import control
 __all__ = ["refresh_memory", "track_events", "project"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def refresh_memory(t, y, model, work, pair, next_sample):
     """At a step start: sample the law into the hold and/or the previous-acceleration
     memory when due. Returns the next control sample instant and whether memory changed."""
@@ -23,20 +24,20 @@ def refresh_memory(t, y, model, work, pair, next_sample):
         if t >= next_sample - 1e-9 * Ts:
             kinematics(y, c)
             control(t, y, model, work, pair)
-            u_hold[:, :] = u
+            copy_into(u_hold, u)
             if previous:
-                acc_mem[:, :] = acc
+                copy_into(acc_mem, acc)
             return next_sample + Ts, True
         return next_sample, False
     if previous:
         kinematics(y, c)
         control(t, y, model, work, pair)
-        acc_mem[:, :] = acc
+        copy_into(acc_mem, acc)
         return next_sample, True
     return next_sample, False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def track_events(t, rooted, prev_rooted, events, n_events):
     """Record each UAV whose path to the target appeared or vanished since the last call:
     rows ``[t, uav, rooted]`` of ``events``; returns the new count (it may exceed the rows)."""
@@ -52,7 +53,7 @@ def track_events(t, rooted, prev_rooted, events, n_events):
     return n_events
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def project(y, par):
     """Keep speeds on ``[v_min, v_max]``; returns True if anything moved."""
     moved = False
