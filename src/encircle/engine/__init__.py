@@ -3,6 +3,14 @@ points are :func:`encircle.simulate` and :func:`encircle.simulate_many`.
 
 Importing this package installs the fingerprint-keyed kernel cache (:mod:`.cache`) before any
 kernel is defined; it imports nothing else of encircle.
+
+Compiler options. The kernels between an integrator's loop and the law (the right-hand
+side, the stages, the output, the control memory, the observer ride) allocate nothing and
+are compiled with ``_nrt=False``: no reference counting of the arrays passed down at each
+call, which otherwise took a third of the time of a small swarm's run. Flags are inherited
+by callees that set none, so the few kernels they call that do allocate (``lambda_2``'s
+eigensolver, the large-swarm law) say ``_nrt=True``, and every work array handed down is a
+plain array (no container). All kernels use numpy's error model (no division checks).
 """
 
 from __future__ import annotations
