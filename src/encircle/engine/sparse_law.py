@@ -98,8 +98,13 @@ def new_work(n: int) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
-                   vel):
-    """Weights and consensus term of UAV ``i`` (``vel`` of every UAV filled beforehand)."""
+                   vel, once):
+    """Weights and consensus term of UAV ``i`` (``vel`` of every UAV filled beforehand).
+
+    ``once``: each unordered pair's term is evaluated from its lower-index end only and
+    applied to both ends (``c_i -= a_ij f``, ``c_j += a_ij f``, as the dense law; ``c``
+    zeroed beforehand, rows in order); otherwise row ``i`` evaluates all its pairs and writes
+    ``c_i`` alone (rows independent: any order, in parallel)."""
     cap = nbr.shape[1]
     xi, yi = y[i, X], y[i, Y]
     phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
@@ -113,11 +118,15 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
         wgt[i, k] = w
         if w > 0.0:
-            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
-                          vix - vel[j, 0], viy - vel[j, 1], lp)
-            cx -= w * fx
-            cy -= w * fy
             ws += w
+            if not once or j > i:
+                fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
+                              vix - vel[j, 0], viy - vel[j, 1], lp)
+                cx -= w * fx
+                cy -= w * fy
+                if once:
+                    c[j, 0] += w * fx
+                    c[j, 1] += w * fy
     for k in range(m, cap):
         wgt[i, k] = 0.0
     dx, dy = xi - tgt[0], yi - tgt[1]
@@ -130,8 +139,12 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         cx -= w * fx
         cy -= w * fy
         ws += w
-    c[i, 0] = cx
-    c[i, 1] = cy
+    if once:
+        c[i, 0] += cx
+        c[i, 1] += cy
+    else:
+        c[i, 0] = cx
+        c[i, 1] = cy
     wsum[i] = ws
 
 
@@ -156,49 +169,14 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     c : (n, 2) out, consensus terms; ``vel (n, 2)`` out, ``p'_i = v [cos phi, sin phi]``
     """
     n = y.shape[0]
-    cap = nbr.shape[1]
     for i in range(n):
         vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
         c[i, 0] = 0.0
         c[i, 1] = 0.0
     for i in range(n):
-        xi, yi = y[i, X], y[i, Y]
-        phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
-        vix, viy = vel[i, 0], vel[i, 1]
-        cx, cy = 0.0, 0.0
-        ws = 0.0
-        m = min(cnt[i], cap)
-        for k in range(m):
-            j = nbr[i, k]
-            dx, dy = xi - y[j, X], yi - y[j, Y]
-            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
-            wgt[i, k] = w
-            if w > 0.0:
-                ws += w
-                if j > i:
-                    fx, fy = pair(phx - (y[j, X] - offsets[j, 0]),
-                                  phy - (y[j, Y] - offsets[j, 1]),
-                                  vix - vel[j, 0], viy - vel[j, 1], lp)
-                    cx -= w * fx
-                    cy -= w * fy
-                    c[j, 0] += w * fx
-                    c[j, 1] += w * fy
-        for k in range(m, cap):
-            wgt[i, k] = 0.0
-        dx, dy = xi - tgt[0], yi - tgt[1]
-        w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
-        if w == 0.0:
-            w = floor
-        tw[i] = w
-        if w > 0.0:  # the target: ph_t = p_t
-            fx, fy = pair(phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
-            cx -= w * fx
-            cy -= w * fy
-            ws += w
-        c[i, 0] += cx
-        c[i, 1] += cy
-        wsum[i] = ws
+        _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
+                       c, vel, True)
 
 
 @njit(cache=True)
@@ -247,15 +225,16 @@ class WarmStart:
 def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw,
                              wsum, c, vel):
     """:func:`consensus_terms` in parallel over UAVs (``prange``; rows are independent, the
-    list being full, at the price of evaluating each pair's term from both ends). Worth it only for large n on idle cores: a parallel region costs tens of
-    microseconds, and milliseconds on an oversubscribed machine."""
+    list being full, at the price of evaluating each pair's term from both ends). Worth it
+    only for large n on idle cores: a parallel region costs tens of microseconds, and
+    milliseconds on an oversubscribed machine."""
     n = y.shape[0]
     for i in prange(n):
         vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
     for i in prange(n):
         _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
-                       c, vel)
+                       c, vel, False)
 
 
 @njit(cache=True)
