@@ -1,0 +1,300 @@
+"""Robustness study: how the formation and the paper's four claims fare when one condition
+at a time departs from the ideal run (late or lost messages, the observer in the loop,
+measurement noise, wind, ...), for each ``tau``, over random starts.
+
+``encircle robust FILE --out DIR`` runs a study file; :func:`run_study` does the same in
+Python. Every condition axis is one sweep (:mod:`encircle.sweep`): its grid is the axis's
+values times the study's ``tau``, every grid point meets the same random starts (common
+random numbers), and its store under ``DIR/<axis>/`` never loses finished work (rerun the
+command to resume). The outputs are computed from the stores' summaries:
+
+- ``runs.csv``: one row per run: ``axis, value, tau, sample`` and every metric;
+- ``stats.csv``: per axis, value and tau: the fraction of starts that converged, and the
+  mean and 95th percentile of each metric over the starts;
+- ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
+  :mod:`encircle.claims` applied to the means over the starts (a start that never converged
+  makes its ``tau``'s convergence time infinite);
+- ``<axis>.png``: convergence time, effort, smoothness and minimum separation against the
+  axis's values, one line per ``tau`` (the mean over the starts);
+- ``index.html``: the verdict table and the figures.
+
+Study file
+----------
+::
+
+    [study]
+    name = "robustness"             # label (default: the file's stem)
+    base = "paper-A.toml"           # scenario file, relative to this file
+    taus = [-0.2, -0.1, 0.0, 0.1, 0.2]
+    margin = 0.05                   # the claims' relative margin (encircle.claims.RULE)
+    convergence_threshold = 1.0     # m
+    chunk_size = 25                 # runs per checkpoint file
+
+    [scenario]                      # scenario keys on top of the base (as a sweep's)
+    t_end = 150.0
+
+    [random]                        # the starts (as a sweep's [random])
+    count = 20
+    seed = 0
+
+    [axes]                          # condition key -> values, the first one the ideal
+    "comm.latency" = [0.0, 0.25, 0.5, 1.0]
+    "controller.speed_source" = ["true", "observer"]
+
+Axis keys are any sweep grid keys (``encircle sweep``'s ``[grid]``); values may be numbers,
+strings or tables.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .claims import CLAIMS, evaluate
+from .config import ConfigError, read_toml
+
+if TYPE_CHECKING:  # annotations only
+    import pandas
+
+__all__ = ["Study", "load_study", "run_study", "STUDY_METRICS", "study_tables"]
+
+#: the metrics drawn against each axis (and their labels)
+STUDY_METRICS = (("convergence_time", "convergence time (s)"), ("effort", "effort (m/s)"),
+                 ("smoothness", "smoothness (m/s^2, lower is smoother)"),
+                 ("min_separation", "minimum separation (m)"))
+
+_STUDY_KEYS = ("name", "base", "taus", "margin", "convergence_threshold", "chunk_size")
+_TOP_KEYS = ("study", "scenario", "random", "axes")
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file: one :class:`~encircle.sweep.Sweep` per axis.
+
+    Attributes
+    ----------
+    file : str
+    name : str
+    taus : tuple of float
+    margin : float
+    axes : dict
+        Axis key -> its :class:`~encircle.sweep.Sweep` (grid: the axis's values, then tau).
+    """
+
+    file: str
+    name: str
+    taus: tuple
+    margin: float
+    axes: dict
+
+    def describe(self) -> str:
+        runs = sum(sw.n_runs for sw in self.axes.values())
+        return (f"study {self.name!r}: {len(self.axes)} axes ({', '.join(self.axes)}), "
+                f"{len(self.taus)} tau, {runs} runs")
+
+
+def _slug(key: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key)
+
+
+def load_study(path: str | os.PathLike) -> Study:
+    """Read and validate a study file (errors name the file and the key, all at once).
+
+    Raises
+    ------
+    encircle.config.ConfigError
+    """
+    from .sweep import sweep_from_dict
+
+    path = Path(path)
+    file = str(path)
+    data = read_toml(path)
+    errs = []
+    for k in data:
+        if k not in _TOP_KEYS:
+            errs.append(f"unknown key {k}: allowed here: {', '.join(_TOP_KEYS)}")
+    st = data.get("study", {})
+    if not isinstance(st, dict):
+        raise ConfigError(file, "study: must be a table")
+    for k in st:
+        if k not in _STUDY_KEYS:
+            errs.append(f"unknown key study.{k}: allowed here: {', '.join(_STUDY_KEYS)}")
+    name = st.get("name", path.stem)
+    taus = st.get("taus", [-0.2, -0.1, 0.0, 0.1, 0.2])
+    if (not isinstance(taus, list) or not taus
+            or not all(isinstance(t, (int, float)) and not isinstance(t, bool) and t > -0.5
+                       for t in taus)):
+        errs.append(f"study.taus = {taus!r} is out of range: must be a list of numbers > -0.5")
+        taus = []
+    margin = st.get("margin", 0.05)
+    if not isinstance(margin, (int, float)) or isinstance(margin, bool) or not margin >= 0:
+        errs.append(f"study.margin = {margin!r} is out of range: must be a number >= 0")
+    axes = data.get("axes")
+    if not isinstance(axes, dict) or not axes:
+        errs.append("axes: must be a table of at least one key = [values]")
+        axes = {}
+    for key, vals in axes.items():
+        if key in ("controller.tau", "tau"):
+            errs.append(f"axes.{key}: tau is swept by study.taus, not an axis")
+        elif not isinstance(vals, list) or len(vals) < 2:
+            errs.append(f"axes.\"{key}\" = {vals!r}: must be a list of at least two values "
+                        "(the first one the ideal)")
+    if errs:
+        raise ConfigError(file, "; ".join(errs))
+    sweep = {k: st[k] for k in ("base", "chunk_size") if k in st}
+    if "convergence_threshold" in st:
+        sweep["convergence_threshold"] = st["convergence_threshold"]
+    sweeps = {}
+    for key, vals in axes.items():
+        d = {"sweep": dict(sweep, name=f"{name}-{_slug(key)}"),
+             "grid": {key: vals, "controller.tau": [float(t) for t in taus]}}
+        for k in ("scenario", "random"):
+            if k in data:
+                d[k] = data[k]
+        try:
+            sweeps[key] = sweep_from_dict(d, path)
+        except ConfigError as e:
+            raise ConfigError(file, f"axes.\"{key}\": {e.message}") from None
+    return Study(file=file, name=name, taus=tuple(float(t) for t in taus), margin=float(margin),
+                 axes=sweeps)
+
+
+def study_tables(study: Study, summaries: dict) -> tuple:
+    """``(runs, stats, verdicts)`` DataFrames (module docstring) from each axis's sweep
+    summary (``summaries[axis]``, as :func:`encircle.sweep.run_sweep` returns)."""
+    import pandas as pd
+
+    metrics = [m for m in summaries[next(iter(summaries))].columns
+               if m in _metric_names()]
+    frames = []
+    for key, table in summaries.items():
+        f = pd.DataFrame({"axis": key, "value": [_label(v) for v in table[key]],
+                          "tau": table["controller.tau"].astype(float),
+                          "sample": table["sample"] if "sample" in table else 0})
+        frames.append(pd.concat([f, table[metrics].reset_index(drop=True)], axis=1))
+    runs = pd.concat(frames, ignore_index=True)
+
+    rows, verdicts = [], []
+    for (key, value), sub in runs.groupby(["axis", "value"], sort=False):
+        means = []
+        for tau, g in sub.groupby("tau", sort=False):
+            row = {"axis": key, "value": value, "tau": tau, "starts": len(g),
+                   "converged": float(np.isfinite(g["convergence_time"]).mean())}
+            mean = {"set": "all", "tau": tau}
+            for m in metrics:
+                x = g[m].to_numpy(float)
+                if m == "convergence_time":  # a start that never converged: infinitely slow
+                    x = np.where(np.isnan(x), np.inf, x)
+                row[f"{m}_mean"] = float(np.mean(x)) if len(x) else math.nan
+                row[f"{m}_p95"] = float(np.percentile(x, 95)) if len(x) else math.nan
+                mean[m] = row[f"{m}_mean"]
+            rows.append(row)
+            means.append(mean)
+        for v in evaluate(pd.DataFrame(means), margin=study.margin):
+            verdicts.append({"axis": key, "value": value, "claim": v.claim.number,
+                             "holds": bool(v.holds)})
+    stats = pd.DataFrame(rows)
+    verd = pd.DataFrame(verdicts)
+    return runs, stats, verd
+
+
+def _metric_names():
+    from .metrics import METRIC_DOCS
+
+    return METRIC_DOCS
+
+
+def _label(v) -> str:
+    """A condition value as a short label (tables as compact JSON)."""
+    if isinstance(v, float) and float(v).is_integer():
+        return f"{v:g}"
+    if isinstance(v, (dict, list)):
+        return json.dumps(v, separators=(",", ":"), sort_keys=True)
+    return str(v)
+
+
+def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = None,
+              progress: bool = True, overwrite: bool = False) -> dict:
+    """Run (or resume) every axis's sweep into ``out/<axis>/``, then write the tables, the
+    figures and ``index.html`` into ``out``. Returns ``{"runs", "stats", "verdicts"}``
+    DataFrames."""
+    from .sweep import run_sweep
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = {}
+    for key, sw in study.axes.items():
+        summaries[key] = run_sweep(sw, out / _slug(key), workers=workers, progress=progress,
+                                   overwrite=overwrite)
+    runs, stats, verdicts = study_tables(study, summaries)
+    runs.to_csv(out / "runs.csv", index=False)
+    stats.to_csv(out / "stats.csv", index=False)
+    verdicts.to_csv(out / "verdicts.csv", index=False)
+    figures = {key: _figure(study, key, stats, out / f"{_slug(key)}.png") for key in study.axes}
+    (out / "index.html").write_text(_page(study, stats, verdicts, figures), encoding="utf-8")
+    return {"runs": runs, "stats": stats, "verdicts": verdicts}
+
+
+def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .style import RC, tau_color, tau_label
+
+    sub = stats[stats["axis"] == key]
+    values = list(dict.fromkeys(sub["value"]))
+    try:
+        xs = [float(v) for v in values]
+        numeric = True
+    except ValueError:
+        xs, numeric = list(range(len(values))), False
+    runs = sub["starts"].iloc[0]
+    with plt.rc_context(RC):
+        fig, axs = plt.subplots(2, 2, figsize=(10, 6.6), sharex=True, constrained_layout=True)
+        for ax, (m, label) in zip(axs.flat, STUDY_METRICS):
+            for tau in study.taus:
+                g = sub[np.isclose(sub["tau"], tau)].set_index("value").reindex(values)
+                y = g[f"{m}_mean"].to_numpy(float)
+                ax.plot(xs, np.where(np.isfinite(y), y, np.nan), "o-", color=tau_color(tau),
+                        label=tau_label(tau), lw=1.6, ms=4)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        for ax in axs[1]:
+            ax.set_xlabel(key)
+            if not numeric:
+                ax.set_xticks(xs, values)
+        handles, labels = axs[0, 0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncols=len(study.taus),
+                   fontsize=9, frameon=False)
+        fig.suptitle(f"{study.name}: against {key} (first value: the ideal run); mean over "
+                     f"{runs} starts (convergence time: no point if a start never converged)",
+                     fontsize=10)
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return path.name
+
+
+def _page(study: Study, stats, verdicts, figures: dict) -> str:
+    from jinja2 import Environment, PackageLoader, select_autoescape
+
+    env = Environment(loader=PackageLoader("encircle", "templates/robustness"),
+                      autoescape=select_autoescape())
+    claims = {c.number: c.statement for c in CLAIMS}
+    rows = []
+    for (key, value), g in verdicts.groupby(["axis", "value"], sort=False):
+        s = stats[(stats["axis"] == key) & (stats["value"] == value)]
+        rows.append({"axis": key, "value": value,
+                     "holds": {int(r.claim): bool(r.holds) for r in g.itertuples()},
+                     "converged": float(s["converged"].mean())})
+    return env.get_template("index.html.j2").render(
+        study=study, claims=claims, rows=rows, figures=figures, escape=html.escape)
