@@ -159,7 +159,7 @@ def test_bad_input_table(tmp_path, capsys, what, text, message):
      "(a sweep has a [sweep], [grid] or [random] table): use encircle run"),
     (["run"], "encircle run: the following arguments are required: FILE (see encircle run --help)"),
     (["frobnicate"], "encircle: argument COMMAND: invalid choice: 'frobnicate' (choose from 'run', 'sweep', "
-     "'tune', 'validate', 'reproduce', 'animate', 'explore') (see encircle --help)"),
+     "'tune', 'robust', 'validate', 'reproduce', 'animate', 'explore') (see encircle --help)"),
     (["sweep", "x.toml", "--chunk-size", "x"],
      "encircle sweep: argument --chunk-size: invalid int value: 'x' (see encircle sweep --help)"),
     (["sweep", str(EXAMPLES / "tau-sweep.toml"), "--workers", "0"], "encircle sweep: --workers 0 must be >= 1"),

@@ -1,4 +1,4 @@
-"""The ``encircle`` command: run, sweep, tune, validate, reproduce, animate, explore.
+"""The ``encircle`` command: run, sweep, tune, robust, validate, reproduce, animate, explore.
 
 Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
 store that belongs to another sweep, an unreachable scheduler) is printed as one line on
@@ -97,7 +97,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local worker processes (default: one per core; 1: this process)")
     t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
     t.add_argument("--set", dest="overrides", **sets)
-    t.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    t.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+
+    b = add("robust", "Robustness study: the formation and the paper's claims when one "
+                      "condition at a time departs from the ideal run, for each tau, over "
+                      "random starts (resumable).",
+            "  encircle robust examples/robust-study.toml --out out/robust-study\n"
+            "rerunning the same command after a crash resumes it")
+    b.add_argument("file", metavar="FILE", help="study file (TOML)")
+    b.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    b.add_argument("-j", "--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core; 1: this process)")
+    b.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary line")
 
     v = add("validate", "Check scenario, sweep or tune files without running them.",
             "  encircle validate examples/*.toml")
@@ -273,6 +285,22 @@ def cmd_tune(args) -> int:
     return cli_tune(args)
 
 
+def cmd_robust(args) -> int:
+    from .robustness import load_study, run_study
+
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"encircle robust: --workers {args.workers} must be >= 1")
+    study = load_study(args.file)
+    out = Path(args.out) if args.out else _default_out(args.file)
+    tables = run_study(study, out, workers=args.workers, progress=not args.quiet,
+                       overwrite=args.overwrite)
+    if not args.quiet:
+        v = tables["verdicts"]
+        print(f"{study.name}: {len(tables['runs'])} runs, {int(v['holds'].sum())} of {len(v)} "
+              f"verdicts hold -> {out / 'index.html'}")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from .config import ConfigError, is_sweep_data, load_scenario, read_toml
     from .sweep import load_sweep
@@ -365,7 +393,8 @@ def cmd_explore(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "validate": cmd_validate,
+_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "robust": cmd_robust,
+             "validate": cmd_validate,
              "reproduce": cmd_reproduce, "animate": cmd_animate, "explore": cmd_explore}
 
 
