@@ -1,0 +1,121 @@
+"""The robustness study (encircle.robustness, ``encircle robust``)."""
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import encircle
+from encircle.config import ConfigError
+from encircle.robustness import load_study, run_study
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+STUDY = """
+[study]
+name = "tiny"
+base = "{base}"
+chunk_size = 10
+
+[scenario]
+t_end = 20.0
+integrator = {{method = "adaptive", rtol = 1e-6, atol = 1e-6, t_sample = 0.1}}
+
+[random]
+count = 2
+seed = 3
+x = [-100.0, 100.0]
+y = [0.0, 150.0]
+v = [5.0, 10.0]
+
+[axes]
+"graph.R" = [300.0, 200.0]
+"""
+
+
+def _write(tmp_path, text, name="study.toml"):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("robust")
+    f = _write(tmp, STUDY.format(base=(EXAMPLES / "paper-A.toml").as_posix()))
+    study = load_study(f)
+    return study, run_study(study, tmp / "out", workers=1, progress=False), tmp / "out"
+
+
+def test_a_study_writes_its_tables_figures_and_page(tiny):
+    study, tables, out = tiny
+    runs, stats, verdicts = tables["runs"], tables["stats"], tables["verdicts"]
+    assert len(runs) == 2 * 5 * 2 and len(stats) == 2 * 5 and len(verdicts) == 2 * 4
+    assert set(verdicts["claim"]) == {1, 2, 3, 4}
+    for name in ("runs.csv", "stats.csv", "verdicts.csv", "graph.R.png", "index.html"):
+        assert (out / name).stat().st_size > 0
+    page = (out / "index.html").read_text()
+    assert "claim 4" in page and "graph.R" in page and "graph.R.png" in page
+    back = pd.read_csv(out / "verdicts.csv", dtype={"value": str})
+    assert back["holds"].tolist() == verdicts["holds"].tolist()
+    assert back["value"].tolist() == verdicts["value"].tolist()
+
+
+def test_stats_are_the_means_over_starts_of_independent_runs(tiny):
+    """Oracle: the same starts simulated one by one with encircle.simulate."""
+    study, tables, _ = tiny
+    sw = study.axes["graph.R"]
+    params = sw.parameters()
+    pick = params[(params["graph.R"] == 200.0) & np.isclose(params["controller.tau"], -0.1)]
+    effort, conv = [], []
+    for run in pick["run"]:
+        spec = sw.run_spec(int(run))
+        m = encircle.simulate(spec.scenario, **spec.simulate_kwargs()).metrics()
+        effort.append(m["effort"])
+        conv.append(m["convergence_time"])
+    st = tables["stats"]
+    row = st[(st["value"] == "200") & np.isclose(st["tau"], -0.1)].iloc[0]
+    assert row["effort_mean"] == pytest.approx(np.mean(effort), rel=1e-9)
+    assert row["converged"] == pytest.approx(np.mean(np.isfinite(conv)))
+    want = np.mean([math.inf if math.isnan(c) else c for c in conv])
+    assert row["convergence_time_mean"] == pytest.approx(want, rel=1e-9)
+
+
+def test_claim_4_verdict_follows_the_rule_on_the_means(tiny):
+    study, tables, _ = tiny
+    st, v = tables["stats"], tables["verdicts"]
+    for value in ("300", "200"):
+        s = st[st["value"] == value].set_index("tau")["convergence_time_mean"]
+        neg, pos = s.loc[[-0.2, -0.1]].mean(), s.loc[[0.1, 0.2]].mean()
+        holds = bool(neg > pos * (1 + study.margin)) if np.isfinite(pos) else False
+        got = v[(v["value"] == value) & (v["claim"] == 4)]["holds"].item()
+        assert got == holds
+
+
+def test_a_rerun_resumes_from_the_stores(tiny, tmp_path):
+    study, tables, out = tiny
+    again = run_study(study, out, workers=1, progress=False)
+    pd.testing.assert_frame_equal(again["stats"], tables["stats"])
+
+
+@pytest.mark.parametrize("text, key", [
+    ('[study]\nbase = "{base}"\nwhat = 1\n[axes]\n"graph.R" = [300.0, 200.0]\n', "study.what"),
+    ('[study]\nbase = "{base}"\n[axes]\n"controller.tau" = [0.1, 0.2]\n', "axes.controller.tau"),
+    ('[study]\nbase = "{base}"\n[axes]\n"graph.R" = [300.0]\n', 'axes."graph.R"'),
+    ('[study]\nbase = "{base}"\n[axes]\n"graph.Q" = [1.0, 2.0]\n', 'axes."graph.Q"'),
+    ('[study]\nbase = "{base}"\ntaus = [-0.7, 0.1]\n[axes]\n"graph.R" = [300.0, 200.0]\n', "study.taus"),
+    ('[study]\nbase = "{base}"\n', "axes"),
+])
+def test_bad_study_files_name_the_key(tmp_path, text, key):
+    f = _write(tmp_path, text.format(base=(EXAMPLES / "paper-A.toml").as_posix()))
+    with pytest.raises(ConfigError) as e:
+        load_study(f)
+    assert key in str(e.value) and "\n" not in str(e.value)
+    p = subprocess.run([sys.executable, "-m", "encircle", "robust", str(f), "-o",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
+    assert key in p.stderr
