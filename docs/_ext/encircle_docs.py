@@ -279,7 +279,7 @@ _GROUPS = [
                                   "dynamics", "control", "laws", "targets", "observers",
                                   "sensing"]),
     ("Results", ["result", "metrics", "jsonio"]),
-    ("Files, sweeps and the command line", ["config", "schema", "sweep", "tune", "cli",
+    ("Files, sweeps and the command line", ["config", "schema", "sweep", "tune", "robustness", "cli",
                                             "errors", "progress"]),
     ("The paper: equations, errata, analysis", ["equations", "errata", "analysis", "reference",
                                                 "claims"]),
