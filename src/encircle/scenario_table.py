@@ -1,0 +1,179 @@
+"""A :class:`~encircle.scenario.Scenario` as the table of a scenario file, and back.
+
+:func:`scenario_to_table` writes the *resolved* scenario: the initial states as explicit rows,
+the formation's offsets (or radius and angles for a polygon), the target by kind with its
+parameters (a recorded or waypoint target with its times inline), and every declared
+parameter of ``graph``, ``uav``, ``controller``, ``observer`` and ``noise``. Reading that table
+with :func:`encircle.config.scenario_from_dict` builds an equal scenario, so a run saved with
+it (:meth:`encircle.result.Result.save`, attribute ``scenario``) can be simulated again.
+
+The table is made of JSON types only (strict JSON: a parameter without limit, ``inf``, is
+written ``null`` and read back as ``inf``). A scenario that no table can express (a target
+given as a Python function, a field this module does not know) raises
+:class:`NotRepresentable`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+
+__all__ = ["NotRepresentable", "scenario_to_table", "scenario_from_table", "scenario_json",
+           "scenario_from_json", "same_scenario"]
+
+#: the Scenario fields written explicitly (the others must be components or left unset)
+_KNOWN = ("initial", "formation", "target", "graph", "controller", "uav", "observer",
+          "observer_initial_speed", "noise", "name")
+
+
+class NotRepresentable(ValueError):
+    """The scenario has a part no scenario file can express (the message says which)."""
+
+
+def _floats(a) -> list:
+    return np.asarray(a, float).tolist()
+
+
+def _component(comp) -> dict:
+    """The declared parameters of a component; ``None`` values (optional, unset) are left
+    out, ``inf`` becomes ``None`` (strict JSON)."""
+    out = {}
+    for k, v in comp.values().items():
+        if v is None:
+            continue
+        if isinstance(v, float) and math.isinf(v):
+            v = None
+        elif isinstance(v, tuple):
+            v = list(v)
+        elif isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return out
+
+
+def _target(tgt) -> dict:
+    from . import targets as T
+
+    if isinstance(tgt, T.PaperManeuver):
+        return {"kind": "paper", "reading": tgt.reading, "speed": float(tgt.speed),
+                "heading": float(tgt.heading), "amplitude": float(tgt.amplitude),
+                "period": float(tgt.period)}
+    if isinstance(tgt, T.ConstantVelocity):
+        return {"kind": "constant_velocity", "velocity": _floats(tgt.velocity),
+                "start": _floats(tgt.start)}
+    if isinstance(tgt, T.Circle):
+        return {"kind": "circle", "center": _floats(tgt.center), "radius": float(tgt.radius),
+                "speed": float(tgt.speed), "phase": float(tgt.phase)}
+    if isinstance(tgt, T.Waypoints):
+        return {"kind": "waypoints", "points": _floats(tgt.points), "times": _floats(tgt.times)}
+    if isinstance(tgt, T.Recorded):
+        return {"kind": "recorded", "times": _floats(tgt.times),
+                "positions": _floats(tgt.positions)}
+    raise NotRepresentable(f"a {type(tgt).__name__} target has no scenario-file form")
+
+
+def scenario_to_table(scenario) -> dict:
+    """The scenario-file table (JSON types only) of ``scenario``; see the module docstring.
+
+    Raises
+    ------
+    NotRepresentable
+        For a part no scenario file can express.
+    """
+    from .schema import Component
+
+    s = scenario
+    f = s.formation
+    if f.angles is not None:     # a polygon: radius and angles rebuild the same offsets
+        form = {"delta": float(f.delta), "angles": _floats(f.angles)}
+    else:
+        form = {"offsets": _floats(f.offsets)}
+    out = {"name": s.name, "initial": _floats(s.initial), "formation": form,
+           "target": _target(s.target), "graph": _component(s.graph),
+           "controller": {"law": s.controller.law, **_component(s.controller)},
+           "uav": _component(s.uav), "noise": _component(s.noise)}
+    if s.observer is not None:
+        obs = _component(s.observer)
+        if s.observer_initial_speed is not None:
+            obs["initial_speed"] = _floats(s.observer_initial_speed)
+        out["observer"] = obs
+    for fld in dataclasses.fields(s):      # fields added later: components by section
+        if fld.name in _KNOWN:
+            continue
+        v = getattr(s, fld.name)
+        if isinstance(v, Component) and v.section:
+            out[v.section] = _component(v)
+        elif v is not None:
+            raise NotRepresentable(f"scenario field {fld.name!r} ({type(v).__name__}) has no "
+                                   "scenario-file form here")
+    return out
+
+
+def _restore_inf(table: dict) -> dict:
+    """``None`` -> ``inf`` for the parameters that allow ``inf`` (the inverse of
+    :func:`_component`)."""
+    from .laws import LAWS
+    from .schema import params_of, sections
+
+    out = dict(table)
+    for sec, classes in sections().items():
+        if not isinstance(out.get(sec), dict):
+            continue
+        if sec == "controller":
+            classes = [LAWS.get(out[sec].get("law", "fractional"), classes[0])]
+        decl = {k: p for cls in classes for k, p in params_of(cls)}
+        d = dict(out[sec])
+        for k, v in list(d.items()):
+            if v is None:
+                if k in decl and decl[k].inf_ok:
+                    d[k] = math.inf
+                else:
+                    del d[k]
+        out[sec] = d
+    return out
+
+
+def scenario_from_table(table: dict, file: str = "<scenario>"):
+    """The :class:`~encircle.scenario.Scenario` of a table written by
+    :func:`scenario_to_table` (validated by :func:`encircle.config.scenario_from_dict`;
+    a bad table raises its :class:`~encircle.config.ConfigError`)."""
+    from .config import scenario_from_dict
+
+    return scenario_from_dict(_restore_inf(table), file=file).scenario
+
+
+def scenario_json(scenario) -> str:
+    """:func:`scenario_to_table` as strict JSON text, checked: the text reads back as a
+    scenario equal to ``scenario`` (:func:`same_scenario`), else :class:`NotRepresentable`."""
+    from . import jsonio
+
+    text = jsonio.dumps(scenario_to_table(scenario), separators=(",", ":"))
+    back = scenario_from_json(text)
+    if not same_scenario(back, scenario):
+        raise NotRepresentable("the scenario does not read back equal from its table")
+    return text
+
+
+def scenario_from_json(text: str, file: str = "<scenario>"):
+    """The scenario of a :func:`scenario_json` text."""
+    return scenario_from_table(json.loads(text), file=file)
+
+
+def same_scenario(a, b) -> bool:
+    """Whether two scenarios are equal field by field: the same initial states, offsets,
+    target kind and parameters, component parameters and name (arrays exactly)."""
+    try:
+        return _eq(scenario_to_table(a), scenario_to_table(b))
+    except NotRepresentable:
+        return False
+
+
+def _eq(x, y) -> bool:
+    if isinstance(x, dict) and isinstance(y, dict):
+        return x.keys() == y.keys() and all(_eq(x[k], y[k]) for k in x)
+    if isinstance(x, list) and isinstance(y, list):
+        return len(x) == len(y) and all(_eq(u, v) for u, v in zip(x, y))
+    return type(x) is type(y) and x == y
