@@ -61,7 +61,8 @@ class Result:
         ``diverged`` (a state, input or ``lambda_2`` became non-finite, first at
         ``diverged_at``; every metric is then NaN)
     params : dict: the scenario's scalar parameters
-    scenario : the Scenario, when the result was simulated in this process (None if loaded)
+    scenario : the Scenario (simulated in this process, or rebuilt by :meth:`load`; None
+        when loaded from a file that does not record it)
     """
 
     t: np.ndarray
@@ -371,17 +372,31 @@ class Result:
         return df
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write as NetCDF-4 (h5netcdf), CF conventions: the dataset of :meth:`to_xarray`."""
-        self.to_xarray().to_netcdf(path, engine="h5netcdf")
+        """Write as NetCDF-4 (h5netcdf), CF conventions: the dataset of :meth:`to_xarray`,
+        plus the resolved scenario as the strict-JSON attribute ``scenario`` (a scenario-file
+        table, :mod:`encircle.scenario_table`) when the result has one that a file can
+        express, so that :meth:`load` rebuilds it."""
+        ds = self.to_xarray()
+        if self.scenario is not None:
+            from .scenario_table import NotRepresentable, scenario_json
+
+            try:
+                ds.attrs["scenario"] = scenario_json(self.scenario)
+            except NotRepresentable:  # e.g. a target given as a Python function
+                pass
+        ds.to_netcdf(path, engine="h5netcdf")
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Result":
         """Read a file written by :meth:`save` (by this version or 0.1.0).
 
-        Arrays, parameters, integrator record and events come back as saved; ``scenario``
-        is None (the parameters are in ``params``). Raises
+        Arrays, parameters, integrator record and events come back as saved, and
+        ``scenario`` is rebuilt from the file's ``scenario`` attribute (equal to the
+        scenario that ran: simulating it again gives the same run). A file without that
+        attribute (an older file, or a scenario no file can express) loads
+        with ``scenario = None``; the parameters are still in ``params``. Raises
         :class:`~encircle.errors.FileFormatError` (one line naming the file) for a missing,
-        foreign or damaged file.
+        foreign or damaged file, or a ``scenario`` attribute that does not build.
         """
         import xarray as xr
 
@@ -401,10 +416,20 @@ class Result:
                 raise FileFormatError(path, f"not a result file written by encircle run (no "
                                             f"variable {var!r})")
         try:
-            return cls.from_xarray(ds)
+            res = cls.from_xarray(ds)
         except (KeyError, ValueError, TypeError, IndexError) as e:
             raise FileFormatError(path, f"not a result file written by encircle run "
                                         f"({type(e).__name__})") from None
+        if "scenario" in ds.attrs:
+            from .scenario_table import scenario_from_json
+
+            try:
+                res.scenario = scenario_from_json(str(ds.attrs["scenario"]),
+                                                  file=f"{path}: attribute scenario")
+            except Exception as e:  # noqa: BLE001 - JSON or ConfigError: one line either way
+                raise FileFormatError(path, f"its scenario attribute does not build a "
+                                            f"scenario ({' '.join(str(e).split())})") from None
+        return res
 
     @classmethod
     def from_xarray(cls, ds: "xarray.Dataset") -> "Result":
