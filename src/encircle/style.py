@@ -12,7 +12,9 @@ defines a colour or an agent's name.
 
 from __future__ import annotations
 
-from matplotlib.colors import LinearSegmentedColormap, to_hex
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.colors import LinearSegmentedColormap, ListedColormap, to_hex
 
 __all__ = [
     "UAV_COLORS",
@@ -29,6 +31,9 @@ __all__ = [
     "PAPER_TAU_COLORS",
     "OBSERVER_COLORS",
     "SET_STYLES",
+    "SWARM_ERROR_CMAP",
+    "SIZE_CMAP",
+    "size_colors",
     "RC",
     "uav_name",
     "agent_names",
@@ -73,6 +78,13 @@ PAPER_TAU_COLORS = {t: c for t, c in _TAU_ANCHORS if -0.25 < t < 0.25}
 OBSERVER_COLORS = {"linear": "#B15928", "fractional": "#E7298A"}
 #: initial sets A and B, where both appear in one axes
 SET_STYLES = {"A": {"ls": "-", "marker": "o"}, "B": {"ls": "--", "marker": "s"}}
+
+#: a large swarm's UAVs coloured by their formation error (log scale): plasma without its
+#: pale-yellow end, so the largest errors stay visible on white (dark = in place)
+SWARM_ERROR_CMAP = ListedColormap(colormaps["plasma"](np.linspace(0.0, 0.82, 256)),
+                                  name="encircle_error")
+#: one colour per swarm size n in studies over n (light = few UAVs, dark = many)
+SIZE_CMAP = "viridis"
 
 #: matplotlib rc settings of every figure and of the animation
 RC = {
@@ -133,3 +145,13 @@ def tau_color(tau: float) -> str:
 def tau_label(tau: float) -> str:
     """``'τ = −0.2'`` with a true minus sign."""
     return "τ = " + f"{tau:+g}".replace("+0", "0").replace("-", "\u2212").lstrip("+")
+
+
+def size_colors(ns) -> list[str]:
+    """One colour per swarm size in ``ns`` (in order), evenly spaced on :data:`SIZE_CMAP`
+    from its light-green end (fewest UAVs) to dark blue (most)."""
+    ns = list(ns)
+    cmap = colormaps[SIZE_CMAP]
+    if len(ns) == 1:
+        return [to_hex(cmap(0.3))]
+    return [to_hex(cmap(0.85 - 0.75 * k / (len(ns) - 1))) for k in range(len(ns))]
