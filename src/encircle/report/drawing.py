@@ -14,11 +14,21 @@ import os
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
-__all__ = ["render", "start_pool", "draw_all", "COST"]
+__all__ = ["render", "start_pool", "draw_all", "COST", "plot_function"]
 
 #: relative cost of the figure kinds: the slowest are submitted first
 COST = {"fig_run": 4, "fig_proof_terms": 3, "fig_claims": 3, "fig_1d_convergence": 2,
-        "fig_scenario": 2, "fig_observer_example": 2, "fig_lemma1": 2}
+        "fig_scenario": 2, "fig_observer_example": 2, "fig_lemma1": 2,
+        "swarm_plots.fig_swarm_snapshot": 4, "swarm_plots.fig_swarm_run": 3}
+
+
+def plot_function(name: str):
+    """The figure function ``name``: ``"fig_run"`` in :mod:`encircle.plots`, or
+    ``"module.function"`` in another module of encircle (``"swarm_plots.fig_rounds"``)."""
+    import importlib
+
+    mod, _, fn = name.rpartition(".")
+    return getattr(importlib.import_module(f"encircle.{mod or 'plots'}"), fn)
 
 
 def render(draw, stem, formats, dpi) -> list[str]:
@@ -30,7 +40,7 @@ def render(draw, stem, formats, dpi) -> list[str]:
     from .. import plots
 
     name, args, kwargs = draw
-    fig = getattr(plots, name)(*args, **kwargs)
+    fig = plot_function(name)(*args, **kwargs)
     return [str(p) for p in plots.save_figure(fig, Path(stem), formats=formats, dpi=dpi)]
 
 

@@ -27,10 +27,11 @@ OBSERVER_THRESHOLD = 1e-3
 class FigureSpec:
     """One figure of the report.
 
-    ``draw = (name, args, kwargs)`` names a figure function of :mod:`encircle.plots` and
+    ``draw = (name, args, kwargs)`` names a figure function of :mod:`encircle.plots` (or
+    ``"module.function"`` of another encircle module, :func:`.drawing.plot_function`) and
     its (picklable) arguments, so that figures can be drawn in worker processes; ``data``
     builds the ``xarray.Dataset`` written beside the figure; ``section`` is one of
-    ``"paper"``, ``"claims"``, ``"proof"``, ``"alternative"``.
+    ``"paper"``, ``"claims"``, ``"proof"``, ``"alternative"``, ``"beyond"``.
     """
 
     stem: str
@@ -43,10 +44,10 @@ class FigureSpec:
 
     def figure(self):
         """Draw the figure in this process."""
-        from .. import plots
+        from .drawing import plot_function
 
         name, args, kwargs = self.draw
-        return getattr(plots, name)(*args, **kwargs)
+        return plot_function(name)(*args, **kwargs)
 
 
 def _call(name, *args, **kwargs):
