@@ -18,6 +18,7 @@ import encircle
 from encircle import claims as C
 from encircle.paper import PAPER_TAUS
 from encircle.report import reproduce
+from encircle.report.beyond import BeyondSettings
 
 PAPER_FIGURES = [f"fig{k:02d}" for k in range(1, 13)]
 
@@ -25,7 +26,7 @@ PAPER_FIGURES = [f"fig{k:02d}" for k in range(1, 13)]
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     d = tmp_path_factory.mktemp("reproduce")
-    report = reproduce(d, progress=False)
+    report = reproduce(d, progress=False, beyond=BeyondSettings.quick())  # small, short
     assert report == d / "report.html"
     return d
 
@@ -45,12 +46,13 @@ def test_every_promised_file(out):
     stems = _stems(out)
     for prefix in PAPER_FIGURES:                    # Figures 1-12 of the paper
         assert any(s.startswith(prefix + "_") for s in stems), prefix
-    for extra in ("figL1_", "figP1_", "figC1_", "figU1_", "figU2_"):
+    for extra in ("figL1_", "figP1_", "figC1_", "figU1_", "figU2_", "figB1_", "figB2_",
+                  "figB3_", "figB4_"):
         assert any(s.startswith(extra) for s in stems), extra
     for s in stems:
         assert (out / "figures" / f"{s}.pdf").exists(), s
         assert (out / "data" / f"{s}.nc").exists(), s
-    assert len(stems) == 17
+    assert len(stems) == 21
 
 
 def test_no_figure_is_empty(out):
@@ -93,7 +95,7 @@ def test_report_refers_to_and_embeds_every_figure(out, html):
 def test_report_is_self_contained(html):
     assert not re.search(r"""(src|href)=["']https?://""", html)
     assert "<script" not in html and "<link" not in html
-    assert html.count("data:image/png;base64,") == 17
+    assert html.count("data:image/png;base64,") == 21
 
 
 def test_report_has_verdicts_settings_and_decisions(html):
@@ -208,3 +210,15 @@ def test_report_renders_in_headless_chromium(out, tmp_path):
     im = np.asarray(Image.open(shot).convert("L"), dtype=float)
     assert im.shape[1] == 1280 and im.std() > 20
     assert (im < 128).mean() > 0.005                # text and figures were drawn
+
+
+def test_beyond_section_is_in_the_report_with_its_runs_kept(out, html):
+    assert 'id="beyond"' in html and 'href="#beyond"' in html
+    assert "What this section costs" in html and "--no-beyond" in html
+    for k in range(1, 5):
+        assert f"Figure B{k}." in html
+    kept = sorted(p.name for p in (out / "beyond").glob("*.nc"))
+    assert "lattice-n64-seed0.nc" in kept and "rounds-n16-exact-seed0.nc" in kept
+    assert not list((out / "beyond").glob("*.tmp"))        # every stored run is complete
+    r = encircle.Result.load(out / "beyond" / "lattice-n64-seed0.nc")
+    assert r.n == 64 and r.scenario is not None

@@ -2,11 +2,13 @@
 measured table, and one self-contained HTML page.
 
 :func:`reproduce` simulates the paper's runs (sets A and B, five ``tau``), the alternative
-reading of the target manoeuvre, the observer runs and the worked examples; then it writes
+reading of the target manoeuvre, the observer runs, the worked examples and (unless
+``beyond=False``) the large-swarm runs of :mod:`.beyond`; then it writes
 into ``out``::
 
     figures/figNN_<name>.png, .pdf   Figures 1-12 of the paper and the extra figures
     data/figNN_<name>.nc             the data behind each figure (NetCDF-4)
+    beyond/<run>.nc, timings.json    the runs of the "beyond the paper" section (kept)
     claims.csv, claims.md            metrics per set and tau, then the verdicts
     proof_checks.csv                 the residual r_s against F, ||(L_n+B_n)^-1|| per run
     report.html                      everything on one self-contained page
@@ -17,6 +19,8 @@ The package, one concern per module:
 :mod:`.data`           the figure data builders (``data_*``, ``xarray.Dataset`` each)
 :mod:`.specs`          the figures: what each draws and its caption, computed from data
 :mod:`.errata`         the errata summary and the reading decisions
+:mod:`.beyond`         the "beyond the paper" section: large swarms (Figures B1-B4)
+:mod:`.store`          finished runs kept on disk as they finish, reused when they match
 :mod:`.drawing`        drawing the figures in a process pool
 :mod:`.page`           ``report.html`` and ``claims.md`` from the Jinja2 templates of
                        ``encircle/templates/report/``

@@ -18,7 +18,7 @@ _STAGES = 6
 
 
 def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), dpi=150,
-              threshold=1.0, margin=0.05, workers=None) -> Path:
+              threshold=1.0, margin=0.05, workers=None, beyond=True) -> Path:
     """Regenerate every figure of the paper, the data behind it and the claims table.
 
     Parameters
@@ -41,6 +41,11 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         Processes drawing the figures in parallel (default ``min(2, cpu count)``; 0 draws
         them in this process). A script calling this with workers needs the
         ``if __name__ == "__main__":`` guard (see :mod:`encircle.report.drawing`).
+    beyond : bool or BeyondSettings
+        The "beyond the paper" section (:mod:`encircle.report.beyond`): True for its default
+        settings (a 1024-UAV run and two studies, about a minute on two cores), a
+        :class:`~encircle.report.beyond.BeyondSettings` for others, False to skip it. Its
+        runs are kept in ``out/beyond/`` as they finish and reused by the next call.
 
     Returns
     -------
@@ -66,7 +71,7 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
 
     timings = {}
     pool = start_pool(workers)     # first: the workers' imports overlap the simulations
-    prog = Progress(_STAGES + 17, label="encircle reproduce", enabled=progress)
+    prog = Progress(_STAGES + 1 + 17, label="encircle reproduce", enabled=progress)
     try:
         prog.describe("simulating the ten paper runs (sets A, B x five tau)")
         t0 = time.perf_counter()
@@ -103,12 +108,22 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         r0 = runs[0]
         lam_sq = ideal_lambda2(r0.offsets, r0.params["R"], r0.params["sigma"])
         timings["analysis"] = time.perf_counter() - t0
-        prog.advance(1, "drawing figures")
+        prog.advance(1, "beyond the paper: large swarms")
 
         specs = figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma,
                              ds_proof, table, verdicts, lam_sq, PAPER_TAUS, t_end, C.F_FLOOR,
                              threshold)
-        prog.set_total(_STAGES + len(specs))
+        bx = None
+        if beyond is not False and beyond is not None:
+            from .beyond import BeyondSettings, beyond_specs, run_beyond
+
+            settings = beyond if isinstance(beyond, BeyondSettings) else BeyondSettings()
+            t0 = time.perf_counter()
+            bx = run_beyond(out / "beyond", settings, threshold, prog)
+            specs += beyond_specs(bx)
+            timings["beyond the paper (simulations)"] = time.perf_counter() - t0
+        prog.advance(1, "drawing figures")
+        prog.set_total(_STAGES + 1 + len(specs))
         t0 = time.perf_counter()
         written = draw_all(specs, pool, fig_dir, data_dir, formats, dpi, prog)
         timings["figures and data"] = time.perf_counter() - t0
@@ -122,6 +137,7 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         ctx = page_context(C, specs, written, out, runs, alt_runs, alt_table, alt_verdicts,
                            obs_runs, table, verdicts, resid, ds_1d, ds_obs_ex, lam_sq, margin,
                            threshold, timings, t_end)
+        ctx["beyond"] = bx.context() if bx is not None else None
         md = render_claims_md({
             **ctx, "sets": sets, "taus": PAPER_TAUS, "t_end": t_end, "citation": CITATION,
             "code": code_version(), "verdict_objects": verdicts,
