@@ -254,6 +254,9 @@ def test_reproduce_calls_report_or_fails_in_one_line(tmp_path, capsys, monkeypat
     monkeypatch.setitem(sys.modules, "encircle.report", fake)
     code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "--quiet")
     assert code == 0 and calls == [(str(tmp_path), False)]
+    fake.reproduce = lambda out="out", progress=True, **kw: calls.append(kw) or Path(out)
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "-q", "--no-beyond")
+    assert code == 0 and calls[-1] == {"beyond": False}
 
 
 def test_validate_checks_every_file(tmp_path, capsys):

@@ -111,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("-o", "--out", metavar="DIR", default="out", help="output directory (default: out)")
     rp.add_argument("-j", "--jobs", dest="workers", type=int, metavar="N",
                     help="worker processes for the sweeps behind the figures (default: one per core)")
+    rp.add_argument("--no-beyond", action="store_true",
+                    help="skip the 'beyond the paper' section (a 1024-UAV run and two studies "
+                         "of large swarms, about a minute on two cores)")
     rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
@@ -312,6 +315,8 @@ def cmd_reproduce(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"encircle reproduce: --jobs {args.workers} must be >= 1")
     kw = {} if args.workers is None else {"workers": args.workers}
+    if args.no_beyond:
+        kw["beyond"] = False
     reproduce(args.out, progress=not args.quiet, **kw)  # ends with its own summary line
     return 0
 
