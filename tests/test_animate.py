@@ -185,3 +185,51 @@ def test_many_uavs_stay_readable():
     assert sc.edges is None and sc.ax.get_legend() is None
     assert sc.dots.get_sizes().max() < 28 and "links not drawn" in sc.label.get_text()
     assert agent_names(n)[-1] == "target"
+
+
+def _lattice(n, T=21, t_end=4.0):
+    """n UAVs converging exponentially onto a hexagonal lattice around a moving target."""
+    t = np.linspace(0.0, t_end, T)
+    off = encircle.Formation.lattice(n, 120.0).offsets
+    p0 = off + np.random.default_rng(2).uniform(-30, 30, (n, 2))
+    tgt = np.stack([10 * t, np.zeros(T)], -1)
+    P = tgt[:, None] + off + np.exp(-t)[:, None, None] * (p0 - off)
+    return Result(t=t, positions=np.concatenate([P, tgt[:, None]], axis=1),
+                  speeds=np.full((T, n + 1), 10.0), headings=np.zeros((T, n + 1)),
+                  inputs=np.zeros((T, n, 2)), lambda2=1e-3 + 1e-4 * (1 - np.exp(-t)),
+                  formation_error=np.linalg.norm(P - tgt[:, None] - off, axis=-1), offsets=off,
+                  params={"R": 300.0, "sigma": 10.0, "name": f"lattice-{n}"})
+
+
+def test_a_swarm_is_coloured_by_its_formation_error():
+    from encircle.animate import MAX_TRAIL_UAVS, _ERROR_FLOOR
+
+    res = _lattice(MAX_TRAIL_UAVS + 44)
+    sc = _Scene(res, frames=6, dpi=40, trail=20.0, view="target")
+    for f in (0, 3):
+        sc.draw(f)
+        k = sc.idx[f]
+        np.testing.assert_array_equal(sc.dots.get_array(),
+                                      np.maximum(res.formation_error[k], _ERROR_FLOOR))
+    assert sc.trails is None and sc.edges is None and sc.ax.get_legend() is None
+    assert len(sc.fig.axes) == 4                    # swarm, colour bar, lambda_2, errors
+    assert sc.axe is not None and sc.axe.get_yscale() == "log"     # the errors' panel
+    lo, hi = sc.axl.get_ylim()                       # lambda_2 on the range of its data
+    assert lo > 0.9e-3 and hi < 1.2e-3
+    assert "colour: formation error" in sc.fig._suptitle.get_text()
+    # dots sized by the slots' spacing on screen: smaller for a larger swarm, never merged
+    big = _Scene(_lattice(1024, T=5), frames=3, dpi=40, trail=20.0)
+    d_pt = np.sqrt(big.dots.get_sizes()[0])
+    spacing_pt = 120.0 * 0.45 * 10 * 72 / (2 * np.median(big.half))
+    assert d_pt < spacing_pt and d_pt < np.sqrt(sc.dots.get_sizes()[0])
+
+
+def test_palette_holds_the_swarm_error_colours():
+    from matplotlib.colors import to_rgb
+
+    from encircle.style import SWARM_ERROR_CMAP
+
+    pal = np.array(gif_palette()).reshape(-1, 3)
+    for x in (0.0, 1.0):
+        rgb = np.round(255 * np.array(to_rgb(SWARM_ERROR_CMAP(x)))).astype(int)
+        assert np.any(np.all(pal == rgb, axis=1))

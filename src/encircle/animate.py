@@ -13,7 +13,12 @@ palette is fixed before the first frame and holds those colours exactly.
   error and of ``lambda_2`` (plus a uniform part, so the steady state still moves);
   ``"linear"`` samples time evenly.
 - **Many UAVs**: above :data:`MAX_LEGEND_UAVS` no per-UAV legend and thinner, smaller marks;
-  above :data:`MAX_LINK_UAVS` UAVs the links are not drawn (counted in the caption).
+  above :data:`MAX_LINK_UAVS` UAVs (a swarm) the links are not drawn (counted in the
+  caption), each UAV is coloured by its formation error (one colour bar, the colours of the
+  report's large-swarm figures, :mod:`encircle.swarm_plots`), the dots are sized by the
+  slots' spacing on screen so that neighbours never merge, a panel of the formation errors
+  (median and maximum) runs under ``lambda_2``, and the ``lambda_2`` axis spans its data;
+  above :data:`MAX_TRAIL_UAVS` UAVs there are no trails.
 
 GIF through Pillow (always available); MP4 through ffmpeg, only where an ``ffmpeg`` binary
 exists.
@@ -27,11 +32,12 @@ import numpy as np
 
 from .errors import ValidationError, check_choice, check_int, check_real
 from .graph import weights
-from .style import (LINK_CMAP, RC, TARGET_COLOR, UAV_COLORS, WARNING_COLOR, agent_colors,
-                    agent_names)
+from .style import (LINK_CMAP, RC, SWARM_ERROR_CMAP, TARGET_COLOR, UAV_COLORS, WARNING_COLOR,
+                    agent_colors, agent_names)
 
 __all__ = ["animate", "animation", "AnimationError", "frame_indices", "change_measure",
-           "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS"]
+           "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS",
+           "MAX_TRAIL_UAVS"]
 
 #: camera modes of :func:`animate`
 VIEWS = ("fit", "target", "world")
@@ -39,8 +45,13 @@ VIEWS = ("fit", "target", "world")
 WARPS = ("change", "linear")
 #: above this many UAVs: no per-UAV legend, smaller markers
 MAX_LEGEND_UAVS = 12
-#: above this many UAVs the links are not drawn (their number grows like n^2)
+#: above this many UAVs the links are not drawn (their number grows like n^2) and the UAVs
+#: are coloured by their formation error
 MAX_LINK_UAVS = 64
+#: above this many UAVs no trails (at a swarm's scale they are noise over the formation)
+MAX_TRAIL_UAVS = 256
+#: the formation error drawn at the bottom of the colour scale (m)
+_ERROR_FLOOR = 1e-2
 #: share of the frames spread evenly in time when ``warp="change"``
 _UNIFORM_SHARE = 0.25
 #: the cursor on the lambda_2 panel
@@ -192,13 +203,21 @@ class _Scene:
             # the live edges of each frame: weights of every pair (eqn:adj), 0 out of range
             self.W = weights(pos[self.idx], R, sigma)[:, self.iu, self.ju]
         many = n > MAX_LEGEND_UAVS
+        self.swarm = swarm = n > MAX_LINK_UAVS
         colors = agent_colors(n)
         self.rgba = np.array([to_rgba(c) for c in colors])
+        self.err = np.asarray(result.formation_error, float)
 
         with rc_context(RC):
             fig = Figure(figsize=(10, 4.6), dpi=dpi, layout="constrained")
             FigureCanvasAgg(fig)
-            ax, axl = fig.subplots(1, 2, width_ratios=(1.25, 1))
+            if swarm:      # lambda_2 over the formation errors on the right
+                gs = fig.add_gridspec(2, 2, width_ratios=(1.25, 1))
+                ax = fig.add_subplot(gs[:, 0])
+                axl, axe = fig.add_subplot(gs[0, 1]), fig.add_subplot(gs[1, 1])
+            else:
+                ax, axl = fig.subplots(1, 2, width_ratios=(1.25, 1))
+                axe = None
             # the whole path, faint (only the target's when the UAVs are many)
             paths = [pos[:, n]] if many else [pos[:, i] for i in range(n + 1)]
             ax.add_collection(LineCollection(paths, colors=[TARGET_COLOR] if many else colors,
@@ -216,44 +235,90 @@ class _Scene:
             else:
                 self.edges = None
             dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-            # many UAVs: short, thin, faint trails (else they hide the formation)
+            # many UAVs: short, thin, faint trails (else they hide the formation); none for
+            # a swarm of more than MAX_TRAIL_UAVS
             trail = trail if not many else trail * (MAX_LEGEND_UAVS / n) ** 0.5
             self.k_trail = max(1, int(round(trail / dt)))
             self.trail_step = max(1, self.k_trail // 40)
-            self.trails = LineCollection([], colors=colors, linewidths=0.3 if many else 1.2,
-                                         alpha=0.5 if many else 1.0, zorder=2)
-            ax.add_collection(self.trails)
-            size = 28.0 if not many else max(2.0, 28.0 * (MAX_LEGEND_UAVS / n))
-            self.dots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1], c=colors[:n], s=size, zorder=3,
-                                   marker="o", edgecolors="white",
-                                   linewidths=0.5 if not many else 0.0)
-            self.star = ax.scatter([pos[0, n, 0]], [pos[0, n, 1]], c=[TARGET_COLOR], s=120,
-                                   marker="*", zorder=4, edgecolors="white", linewidths=0.6)
+            self.trails = None
+            if n <= MAX_TRAIL_UAVS and trail > 0:
+                self.trails = LineCollection([], colors="0.55" if swarm else colors,
+                                             linewidths=0.3 if many else 1.2,
+                                             alpha=0.5 if many else 1.0, zorder=2)
+                ax.add_collection(self.trails)
+            if swarm:
+                from matplotlib.colors import LogNorm as _Log
+
+                from .swarm_plots import marker_area, slot_spacing
+
+                # the axes are about 0.45 of the 10-inch width: slots this many points apart
+                ax_pt = 0.45 * 10.0 * 72.0
+                spacing_pt = slot_spacing(result.offsets) * ax_pt / (2.0 * np.median(self.half))
+                size = marker_area(n, spacing_pt, fill=0.5)
+                self.err_norm = _Log(vmin=_ERROR_FLOOR,
+                                     vmax=max(float(np.nanmax(self.err)), 10 * _ERROR_FLOOR))
+                self.dots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1],
+                                       c=np.maximum(self.err[0], _ERROR_FLOOR),
+                                       cmap=SWARM_ERROR_CMAP, norm=self.err_norm, s=size,
+                                       zorder=3, marker="o", linewidths=0.0)
+                cb = fig.colorbar(self.dots, ax=ax, fraction=0.04, pad=0.02)
+                cb.set_label("formation error |pᵢ − pₜ − Pᵢ| (m)")
+            else:
+                size = 28.0 if not many else max(2.0, 28.0 * (MAX_LEGEND_UAVS / n))
+                self.dots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1], c=colors[:n], s=size,
+                                       zorder=3, marker="o", edgecolors="white",
+                                       linewidths=0.5 if not many else 0.0)
+            # a swarm's dark dots: a larger star with a white halo stays visible among them
+            self.star = ax.scatter([pos[0, n, 0]], [pos[0, n, 1]], c=[TARGET_COLOR],
+                                   s=220 if swarm else 120, marker="*", zorder=4,
+                                   edgecolors="white", linewidths=1.4 if swarm else 0.6)
             names = agent_names(n)
             if not many:
                 handles = [Line2D([], [], ls="", marker="o", color=c, ms=6) for c in colors[:n]]
                 handles.append(Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=9))
                 ax.legend(handles, names, fontsize=7, loc="upper left", ncols=2,
                           framealpha=0.8, frameon=True)
-            self.ax = ax
+            self.ax, self.axl, self.axe = ax, axl, axe
             self.label = ax.set_title("", loc="left", fontsize=9)
             axl.plot(t, lam, color=TARGET_COLOR, lw=1.0)
-            axl.set(ylabel="λ₂ (algebraic connectivity)", title="algebraic connectivity λ₂(t)")
-            axl.set_xlabel("t (s)")
+            axl.set(ylabel="λ₂ (algebraic connectivity)" if not swarm else "λ₂",
+                    title="algebraic connectivity λ₂(t)")
             ts = transient_end(result)
-            if ts is not None:
-                split_time_axis(axl, float(t[0]), ts, float(t[-1]))
+            for a in (axl, axe):
+                if a is None:
+                    continue
+                if ts is not None:
+                    split_time_axis(a, float(t[0]), ts, float(t[-1]), note=a is not axl
+                                    or axe is None)
+                else:
+                    a.set_xlim(t[0], t[-1])
+                    a.set_xlabel("t (s)")
+            if swarm:
+                lo, hi = float(np.nanmin(lam)), float(np.nanmax(lam))
+                pad = 0.1 * (hi - lo) if hi > lo else 0.1 * abs(hi) + 1e-12
+                axl.set_ylim(lo - pad, hi + pad)
+                axl.set_xlabel("")
             else:
-                axl.set_xlim(t[0], t[-1])
-            axl.set_ylim(bottom=0)
+                axl.set_ylim(bottom=0)
             self.cursor = axl.axvline(t[0], color=_CURSOR_COLOR, lw=0.8)
             self.mark, = axl.plot([t[0]], [lam[0]], "o", color=_CURSOR_COLOR, ms=5)
+            self.ecursor = None
+            if swarm:
+                emax = np.maximum(self.err.max(axis=1), _ERROR_FLOOR * 1e-2)
+                emed = np.maximum(np.median(self.err, axis=1), _ERROR_FLOOR * 1e-2)
+                axe.plot(t, emax, color=WARNING_COLOR, lw=1.0, label="maximum")
+                axe.plot(t, emed, color="0.3", lw=1.0, label="median")
+                axe.set_yscale("log")
+                axe.set(ylabel="formation error (m)", title="formation errors of the UAVs")
+                axe.legend(loc="upper right", fontsize=7)
+                self.ecursor = axe.axvline(t[0], color=_CURSOR_COLOR, lw=0.8)
             view_text = {"fit": "camera follows the formation", "target": "centred on the target",
                          "world": "whole path"}[view]
             warp_text = ("frames dense where things change" if warp == "change"
                          else "frames even in time")
+            colour_text = "; colour: formation error" if swarm else ""
             fig.suptitle(f"{result.params.get('name', '') or 'run'}: {n} UAVs; {view_text}; "
-                         f"{warp_text}", fontsize=9)
+                         f"{warp_text}{colour_text}", fontsize=9)
         self.fig = fig
 
     def draw(self, f):
@@ -268,19 +333,24 @@ class _Scene:
             nlive = int(live.sum())
             self.edges.set_segments(np.stack([p[self.iu[live]], p[self.ju[live]]], axis=1))
             self.edges.set_array(self.W[f][live])
-        lo = max(0, k - self.k_trail)
-        seg = pos[lo:k + 1:self.trail_step]
-        if len(seg) < 2 or not np.array_equal(seg[-1], p):
-            seg = np.concatenate([seg, p[None]])
-        self.trails.set_segments(list(np.swapaxes(seg, 0, 1)))
+        if self.trails is not None:
+            lo = max(0, k - self.k_trail)
+            seg = pos[lo:k + 1:self.trail_step]
+            if len(seg) < 2 or not np.array_equal(seg[-1], p):
+                seg = np.concatenate([seg, p[None]])
+            self.trails.set_segments(list(np.swapaxes(seg, 0, 1)))
         self.dots.set_offsets(p[:self.n])
+        if self.swarm:
+            self.dots.set_array(np.maximum(self.err[k], _ERROR_FLOOR))
+            self.ecursor.set_xdata([t[k], t[k]])
         self.star.set_offsets(p[self.n:self.n + 1])
         self.cursor.set_xdata([t[k], t[k]])
         self.mark.set_data([t[k]], [self.lam[k]])
         links = f"live links: {nlive}" if self.links else f"links not drawn (> {MAX_LINK_UAVS} UAVs)"
         self.label.set_text(f"t = {t[k]:6.1f} s   {links}   λ₂ = {self.lam[k]:.3g}   "
                             f"view ±{h:.0f} m")
-        artists = [self.trails, self.dots, self.star, self.label, self.cursor, self.mark]
+        artists = [self.dots, self.star, self.label, self.cursor, self.mark]
+        artists += [a for a in (self.trails, self.ecursor) if a is not None]
         return artists + ([self.edges] if self.links else [])
 
 
@@ -369,8 +439,8 @@ def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail:
 
 def gif_palette() -> list[int]:
     """The GIF's fixed palette, 256 RGB triples flattened: the UAV and target colours
-    exactly, their blends with white (anti-aliasing, faint paths), greys, the link map and
-    the cursor colour. Fixed before the first frame, so no colour is merged with another."""
+    exactly, their blends with white (anti-aliasing, faint paths), greys, the link map, the
+    formation-error map of swarms and the cursor colour. Fixed before the first frame, so no colour is merged with another."""
     from matplotlib import colormaps
     from matplotlib.colors import to_rgb
 
@@ -382,6 +452,7 @@ def gif_palette() -> list[int]:
     cols += [(g, g, g) for g in np.linspace(0.0, 1.0, 40)]
     cmap = colormaps[LINK_CMAP]
     cols += [cmap(x)[:3] for x in np.linspace(0.0, 1.0, 64)]
+    cols += [SWARM_ERROR_CMAP(x)[:3] for x in np.linspace(0.0, 1.0, 64)]  # a swarm's errors
     cols = cols[:256] + [(1.0, 1.0, 1.0)] * (256 - len(cols))
     flat = []
     for c in cols:
