@@ -221,9 +221,9 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
     cx.plot(n, cpu[k] * n / n[k], ":", color="0.5", label="∝ n")
     cx.set_yscale("log")
     _log_ticks(cx)
-    cx.set_ylabel(f"CPU time of one run (s), {ds.attrs.get('t_end', float('nan')):g} s of flight")
+    cx.set_ylabel("CPU time per run (s)")
     cx.legend(loc="upper left")
-    _panel_title(cx, "c", "cost")
+    _panel_title(cx, "c", f"cost of {ds.attrs.get('t_end', float('nan')):g} s of flight")
     _suptitle(fig, label, title or "Hexagonal-lattice swarms of growing size")
     return fig
 
@@ -249,7 +249,7 @@ def fig_rounds(ds, *, threshold=1.0, floor=1e-6, label=None, title=None) -> Figu
                    ls=(0, (5, 3)))
         ok = np.isfinite(tc[k])
         bx.plot(ms[ok], tc[k][ok], "o-", color=c, label=f"n = {n}")
-        bx.plot(ms[~ok], np.full((~ok).sum(), (1.04 + 0.035 * k) * tmax), "x", color=c, ms=7,
+        bx.plot(ms[~ok], np.full((~ok).sum(), (1.06 + 0.035 * k) * tmax), "x", color=c, ms=7,
                 mew=1.5)
         te = float(ds["exact_convergence_time"].values[k])
         if np.isfinite(te):
@@ -264,7 +264,7 @@ def fig_rounds(ds, *, threshold=1.0, floor=1e-6, label=None, title=None) -> Figu
     _log_ticks(ax)
     ax.set_ylabel(f"final formation error (m), at t = {tmax:g} s")
     _panel_title(ax, "a", "error at the end of the run")
-    top = 1.04 + 0.035 * len(ns)
+    top = 1.06 + 0.035 * len(ns)
     bx.set_ylim(0, (top + 0.04) * tmax)
     bx.axhline(tmax, color="0.8", lw=0.8)
     bx.text(0.99, (top - 0.005) * tmax, "not converged (×)", fontsize=7.5, color="0.35",

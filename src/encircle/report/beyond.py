@@ -42,8 +42,8 @@ class BeyondSettings:
     n: int = 1024
     #: swarm sizes of the scaling study (Figure B3); ``n`` is reused if among them
     ns: tuple = (16, 32, 64, 128, 256, 512, 1024)
-    #: horizon (s) of the large run and the scaling study
-    t_end: float = 30.0
+    #: horizon (s) of the large run and the scaling study (they converge in about 7 s)
+    t_end: float = 20.0
     #: swarm sizes and rounds of the message-rounds study (Figure B4)
     rounds_ns: tuple = (16, 64, 256)
     rounds_ms: tuple = (1, 2, 4, 8, 16, 32, 64)
@@ -258,6 +258,13 @@ def _warm(s):
                  rtol=s.rtol, atol=s.atol)
 
 
+def _errors_lambda2(res, reference):
+    """What Figure B2 draws: the formation errors, lambda_2 and its reference level."""
+    ds = res.to_xarray(metrics=False)[["formation_error", "lambda2"]]
+    ds["lambda2"].attrs["reference_ideal_formation"] = reference
+    return ds
+
+
 def _call(name, *args, **kwargs):
     return (name, args, kwargs)
 
@@ -316,7 +323,7 @@ def beyond_specs(bx: Beyond) -> list[FigureSpec]:
         + f"to {num(big.lambda2[-1])}; dashed, the ideal lattice's {num(bx.lambda2_ideal)}.",
         _call("swarm_plots.fig_swarm_run", big, reference=bx.lambda2_ideal, threshold=thr,
               label="Figure B2"),
-        lambda: big.to_xarray(), section="beyond"))
+        lambda: _errors_lambda2(big, bx.lambda2_ideal), section="beyond"))
     sc = bx.scaling
     nn = sc["n"].values
     tcs = sc["convergence_time"].values
@@ -338,11 +345,11 @@ def beyond_specs(bx: Beyond) -> list[FigureSpec]:
         "figB3_lattice_scaling", "Figure B3", "Convergence, connectivity and cost against n",
         f"The same scenario for n = {', '.join(str(int(v)) for v in nn)} ({num(s.t_end)} s "
         f"each, seed {s.seed}). (a) Convergence time ({num(thr)} m): " + conv
-        + f" (b) λ₂ of the ideal lattice falls like n^{num(slope, 2)} (a disc of growing "
+        + f" (b) λ₂ of the ideal lattice falls like n^({num(slope, 2)}) (a disc of growing "
         f"diameter is ever easier to cut in two); the runs end within "
         f"{num(100 * lam_dev, 2)} % of their ideal formation's value. (c) CPU time of one run on this machine, from {num(cpu[0])} s "
         f"(n = {int(nn[0])}) to {num(cpu[-1])} s (n = {int(nn[-1])}), growing like "
-        f"n^{num(cslope, 2)} over the three largest (sparse neighbour lists and the conjugate-"
+        f"n^({num(cslope, 2)}) over the three largest (sparse neighbour lists and the conjugate-"
         f"gradient exact solve above {_dense_max_n()} UAVs); measured when each run was simulated.",
         _call("swarm_plots.fig_scaling", sc, label="Figure B3"), lambda: sc,
         section="beyond"))
