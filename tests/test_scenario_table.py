@@ -9,7 +9,6 @@ import pytest
 import encircle
 from encircle import Result, simulate
 from encircle.config import is_sweep_data, load_scenario, read_toml
-from encircle.errors import FileFormatError
 from encircle.scenario_table import (NotRepresentable, same_scenario, scenario_from_json,
                                      scenario_json, scenario_to_table)
 from encircle.targets import FromCallable
@@ -111,12 +110,14 @@ def test_function_target_saves_without_scenario(tmp_path):
     assert Result.load(tmp_path / "f.nc").scenario is None
 
 
-def test_damaged_scenario_attribute_is_one_line_naming_the_file(run, tmp_path):
+def test_unbuildable_scenario_attribute_warns_naming_the_file(run, tmp_path):
     path = tmp_path / "bad.nc"
     ds = run.to_xarray()
     table = json.loads(scenario_json(run.scenario))
     table["controller"]["tau"] = -0.9
     ds.attrs["scenario"] = json.dumps(table)
     ds.to_netcdf(path, engine="h5netcdf")
-    with pytest.raises(FileFormatError, match=r"bad\.nc: its scenario attribute.*controller\.tau"):
-        Result.load(path)
+    with pytest.warns(UserWarning, match=r"bad\.nc: its scenario attribute.*controller\.tau"):
+        back = Result.load(path)
+    assert back.scenario is None
+    np.testing.assert_array_equal(back.positions, run.positions)

@@ -394,9 +394,11 @@ class Result:
         ``scenario`` is rebuilt from the file's ``scenario`` attribute (equal to the
         scenario that ran: simulating it again gives the same run). A file without that
         attribute (an older file, or a scenario no file can express) loads
-        with ``scenario = None``; the parameters are still in ``params``. Raises
+        with ``scenario = None``; the parameters are still in ``params``. A ``scenario``
+        attribute this version cannot build (a newer file's) gives a warning naming the
+        file and the reason, and ``scenario = None``. Raises
         :class:`~encircle.errors.FileFormatError` (one line naming the file) for a missing,
-        foreign or damaged file, or a ``scenario`` attribute that does not build.
+        foreign or damaged file.
         """
         import xarray as xr
 
@@ -427,8 +429,11 @@ class Result:
                 res.scenario = scenario_from_json(str(ds.attrs["scenario"]),
                                                   file=f"{path}: attribute scenario")
             except Exception as e:  # noqa: BLE001 - JSON or ConfigError: one line either way
-                raise FileFormatError(path, f"its scenario attribute does not build a "
-                                            f"scenario ({' '.join(str(e).split())})") from None
+                import warnings       # the arrays are sound: load them, say what is missing
+
+                warnings.warn(f"{path}: its scenario attribute does not build a scenario "
+                              f"({' '.join(str(e).split())}); loaded with scenario = None",
+                              stacklevel=2)
         return res
 
     @classmethod
