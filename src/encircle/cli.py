@@ -117,7 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
-                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists).",
+                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists); a swarm "
+                       "of more than 64 UAVs is coloured by formation error, with the errors "
+                       "under lambda_2.",
             "  encircle animate out/paper-A/result.nc --out paper-A.gif --frames 100 --fps 15")
     a.add_argument("result", metavar="RESULT", help="a result file written by encircle run (NetCDF)")
     a.add_argument("-o", "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
