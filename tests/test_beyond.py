@@ -116,3 +116,16 @@ def test_rerun_loads_everything(quick):
     again = run_beyond(d, bx.settings, threshold=1.0)
     assert again.context()["simulated"] == 0
     np.testing.assert_array_equal(again.big.positions, bx.big.positions)
+
+
+def test_ideal_lambda2_against_networkx():
+    import networkx as nx
+
+    from encircle.graph import weights
+    from encircle.report.beyond import ideal_lambda2
+
+    off = encircle.Formation.lattice(40, 120.0).offsets
+    W = weights(np.vstack([off, [[0.0, 0.0]]]), 300.0, 10.0)
+    G = nx.from_numpy_array(W)
+    want = nx.algebraic_connectivity(G, weight="weight", tol=1e-12, method="lanczos")
+    assert ideal_lambda2(off, 300.0, 10.0) == pytest.approx(want, rel=1e-8)

@@ -186,7 +186,8 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
     """Against the number of UAVs ``n`` (``ds`` over dimension ``n``): (a) convergence time
     (``convergence_time``); (b) ``lambda2_final`` (dots) beside ``lambda2_ideal`` (line) and
     ``lambda2_min`` (open); (c) ``cpu_seconds`` of the run, with a line ``proportional to n``
-    through the largest run."""
+    through the largest run and, if the attribute ``dense_max_n`` is set, where the engine
+    switches from all pairs to neighbour lists."""
     n = np.asarray(ds["n"].values, float)
     fig = _figure((11.0, 3.7))
     ax, bx, cx = fig.subplots(1, 3)
@@ -221,6 +222,11 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
     cx.plot(n, cpu[k] * n / n[k], ":", color="0.5", label="∝ n")
     cx.set_yscale("log")
     _log_ticks(cx)
+    dense = ds.attrs.get("dense_max_n")
+    if dense is not None and n.min() <= dense < n.max():
+        cx.axvline(dense + 0.5, color="0.6", lw=0.9, ls="--")
+        cx.text(dense + 0.5, 0.04, f" neighbour lists\n above n = {int(dense)}", fontsize=7.5,
+                color="0.35", transform=cx.get_xaxis_transform(), va="bottom")
     cx.set_ylabel("CPU time per run (s)")
     cx.legend(loc="upper left")
     _panel_title(cx, "c", f"cost of {ds.attrs.get('t_end', float('nan')):g} s of flight")

@@ -31,7 +31,7 @@ from ..paper import eq
 from .specs import FigureSpec, num
 
 __all__ = ["BeyondSettings", "Beyond", "lattice_table", "lattice_scenario", "run_beyond",
-           "beyond_specs", "jacobi_radius", "settled_time", "SETTLED_SHARE"]
+           "beyond_specs", "jacobi_radius", "ideal_lambda2", "settled_time", "SETTLED_SHARE"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,15 @@ def lattice_scenario(n: int, seed: int = 0, mode: str = "exact", rounds: int | N
     from ..config import scenario_from_dict
 
     return scenario_from_dict(lattice_table(n, seed, mode, rounds), file="<beyond>").scenario
+
+
+def ideal_lambda2(offsets, R: float, sigma: float) -> float:
+    """``lambda_2`` of the ideal formation (UAVs exactly at ``P_i`` around the target), by
+    the engine's sparse eigensolver (:func:`encircle.engine.connectivity.lambda2_positions`)."""
+    from ..engine.connectivity import lambda2_positions
+
+    P = np.vstack([np.asarray(offsets, float), [[0.0, 0.0]]])
+    return float(lambda2_positions(P, float(R), float(sigma))[0])
 
 
 def jacobi_radius(offsets, R: float, sigma: float) -> float:
@@ -169,7 +178,6 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
     """
     import xarray as xr
 
-    from .data import ideal_lambda2
     from .store import RunStore
 
     s = settings or BeyondSettings()
@@ -198,7 +206,7 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
     timings = store.timings()
     rows = [_metrics_row(by_n[n], threshold) for n in ns]
     ideal = [ideal_lambda2(by_n[n].offsets, by_n[n].params["R"], by_n[n].params["sigma"])
-             for n in ns]
+             for n in ns]       # sparse: a dense eigensolve of 1025 nodes takes seconds
     cpu = [timings.get(f"lattice-n{n}-seed{s.seed}", {}).get("cpu_seconds", np.nan) for n in ns]
     scaling = xr.Dataset(
         {k: ("n", np.array([r[k] for r in rows]), {"units": u, "long_name": ln}) for k, u, ln in (
@@ -209,6 +217,7 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
             ("steps", "1", "accepted integrator steps"))},
         coords={"n": ("n", ns, {"long_name": "number of UAVs"})},
         attrs={"threshold": threshold, "t_end": s.t_end, "seed": s.seed,
+               "dense_max_n": _dense_max_n(),
                "scenario": "lattice spacing 120 m, R = 300 m, sigma = 10, tau = -0.1"})
     scaling["lambda2_ideal"] = ("n", np.array(ideal),
                                 {"units": "1", "long_name": "lambda_2 of the ideal formation"})
