@@ -123,10 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("-o", "--out", metavar="DIR", default="out", help="output directory (default: out)")
     rp.add_argument("-j", "--jobs", dest="workers", type=int, metavar="N",
                     help="worker processes for the sweeps behind the figures (default: one per core)")
+    rp.add_argument("--no-beyond", action="store_true",
+                    help="skip the 'beyond the paper' section (a 1024-UAV run and two studies "
+                         "of large swarms, about a minute on two cores)")
     rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
-                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists).",
+                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists); a swarm "
+                       "of more than 64 UAVs is coloured by formation error, with the errors "
+                       "under lambda_2.",
             "  encircle animate out/paper-A/result.nc --out paper-A.gif --frames 100 --fps 15")
     a.add_argument("result", metavar="RESULT", help="a result file written by encircle run (NetCDF)")
     a.add_argument("-o", "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
@@ -340,6 +345,8 @@ def cmd_reproduce(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"encircle reproduce: --jobs {args.workers} must be >= 1")
     kw = {} if args.workers is None else {"workers": args.workers}
+    if args.no_beyond:
+        kw["beyond"] = False
     reproduce(args.out, progress=not args.quiet, **kw)  # ends with its own summary line
     return 0
 
