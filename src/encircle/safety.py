@@ -11,16 +11,21 @@ finely to bound it tighter.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
-__all__ = ["pair_distances", "min_separation", "time_below", "close_approaches"]
+__all__ = ["pair_distances", "closest", "min_separation", "time_below", "close_approaches"]
 
 #: time samples per chunk when pair distances are formed (memory: chunk x n(n-1)/2 floats)
 _CHUNK_PAIRS = 4_000_000
 
 
+@functools.lru_cache(maxsize=8)
 def _pairs(n: int):
-    return np.triu_indices(n, k=1)
+    i, j = np.triu_indices(n, k=1)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
 
 
 def pair_distances(positions) -> np.ndarray:
@@ -31,7 +36,7 @@ def pair_distances(positions) -> np.ndarray:
     return np.hypot(p[:, i, 0] - p[:, j, 0], p[:, i, 1] - p[:, j, 1])
 
 
-def _closest(positions) -> np.ndarray:
+def closest(positions) -> np.ndarray:
     """Closest-pair distance at each sample ``(T,)`` (inf with fewer than two UAVs)."""
     p = np.asarray(positions, float)
     T, n = p.shape[:2]
@@ -41,22 +46,23 @@ def _closest(positions) -> np.ndarray:
     return np.concatenate([pair_distances(p[k:k + step]).min(axis=1) for k in range(0, T, step)])
 
 
-def min_separation(t, positions) -> tuple[float, float]:
+def min_separation(t, positions, near=None) -> tuple[float, float]:
     """``(distance m, time s)`` of the closest UAV pair over the samples (``(inf, nan)`` with
-    fewer than two UAVs)."""
-    d = _closest(positions)
+    fewer than two UAVs); ``near``: :func:`closest` of ``positions`` if already known."""
+    d = closest(positions) if near is None else near
     if not np.isfinite(d).any():
         return float("inf"), float("nan")
     k = int(np.argmin(d))
     return float(d[k]), float(np.asarray(t)[k])
 
 
-def time_below(t, positions, radius: float) -> float:
+def time_below(t, positions, radius: float, near=None) -> float:
     """Time (s) during which some UAV pair is closer than ``radius``: the trapezoidal
-    integral of the indicator over the output grid (0 when ``radius`` is 0)."""
+    integral of the indicator over the output grid (0 when ``radius`` is 0); ``near``:
+    :func:`closest` of ``positions`` if already known."""
     if radius <= 0:
         return 0.0
-    below = (_closest(positions) < radius).astype(float)
+    below = ((closest(positions) if near is None else near) < radius).astype(float)
     if below.size < 2:
         return 0.0
     return float(np.sum(0.5 * (below[1:] + below[:-1]) * np.diff(np.asarray(t, float))))
