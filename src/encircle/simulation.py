@@ -102,6 +102,16 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
     Scenarios may differ in everything, including the number of UAVs (runs are grouped by
     n). Arguments as in :func:`simulate`; returns one Result per scenario, in order.
     """
+    return _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
+                          parallel, lambda2_every)
+
+
+def _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel,
+                   lambda2_every, assemble=None):
+    """:func:`simulate_many`; ``assemble``, if given, replaces :meth:`Result.from_engine`
+    (same arguments, the engine's arrays of one run as views into the batch's) and what it
+    returns is returned instead of each Result (the metrics-only path of
+    :mod:`encircle.batch_metrics`)."""
     scenarios = list(scenarios)
     for k, s in enumerate(scenarios):
         if not isinstance(s, Scenario):
@@ -124,7 +134,7 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
         by_n.setdefault((s.n, type(s.controller)), []).append(k)
     for (n, _), idx in by_n.items():
         group = [scenarios[k] for k in idx]
-        for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel, every)):
+        for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel, every, assemble)):
             results[k] = res
     return results
 
@@ -182,7 +192,7 @@ def _sparse_lambda2(group, ts, out_y, out_lam, every: int):
 
 
 def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel,
-               lambda2_every: int = 1):
+               lambda2_every: int = 1, assemble=None):
     R = len(group)
     tab_h = meth.table_step()
     # shared tables: one per distinct target (equal frozen targets count as one) and noise
@@ -241,7 +251,8 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
         if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
             return [res for s in group
-                    for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every)]
+                    for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every,
+                                          assemble)]
         failed = type(e).__name__
         for a in (out_y, out_u, out_lam):
             a[:] = np.nan
@@ -252,6 +263,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         _sparse_lambda2(group, ts, out_y, out_lam, lambda2_every)
         settings["lambda2_every"] = int(lambda2_every)
     out = []
+    assemble = assemble or Result.from_engine
     for r, s in enumerate(group):
         info = dict(settings)
         if sparse:
@@ -274,7 +286,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
         with np.errstate(all="ignore") if diverged_at is not None else contextlib.nullcontext():
             # a diverged run's outputs hold NaN/inf: derived arrays are NaN too, silently
-            out.append(Result.from_engine(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
+            out.append(assemble(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
     return out
 
 
