@@ -1,0 +1,285 @@
+"""Figures of merit of a batch of runs straight from the engine's arrays, without Results.
+
+A tune (and any caller that needs only :func:`encircle.metrics.metrics` of many runs) does
+not need a :class:`~encircle.result.Result` per run: :func:`simulate_metrics` runs
+:func:`encircle.simulate_many`'s engine pass keeping of each run only an :class:`EngineRun`
+(the engine's arrays, as views into the batch's, nothing copied or derived) and :func:`batch_metrics` computes
+every metric of :data:`encircle.metrics.METRICS` over the whole batch in numpy, array by
+array instead of run by run.
+
+The values are those of ``metrics(Result.from_engine(...))``, bit for bit: every
+elementwise formula is written in the same order, and every reduction runs over the same
+axis layout as the per-run code (a sum over a run's samples is numpy's pairwise sum along
+a contiguous axis in both; maxima and minima are exact in any order). ``tests/
+test_batch_metrics.py`` checks equality with ``==`` against the per-run path on runs with
+an observer, a safety radius, close approaches, disconnections and runs on the speed
+bounds. A run that is not clean (diverged, an engine error, a non-finite target sample) is
+handed to the per-run path itself, so its NaN rules stay in one place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .metrics import METRICS, metrics
+
+__all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "metrics_chunk"]
+
+
+@dataclass(frozen=True, eq=False)
+class EngineRun:
+    """One run as the engine left it (the arguments of :meth:`Result.from_engine`).
+
+    Attributes
+    ----------
+    scenario : Scenario
+    t : (T,) seconds
+    states : (T, n, NSTATE) sampled states ``[x, y, v, phi, zh, vh]``
+    inputs : (T, n, 2) applied ``[v', phi']``
+    lambda2 : (T,)
+    events : (k, 3) ``[time, uav (0-based), regained (1) | lost (0)]``
+    info : dict, the integrator record (steps, flags)
+    """
+
+    scenario: object
+    t: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    lambda2: np.ndarray
+    events: np.ndarray
+    info: dict
+
+    @classmethod
+    def from_engine(cls, scenario, t, states, inputs, lambda2, events, info) -> "EngineRun":
+        """:meth:`Result.from_engine`'s signature (the ``assemble`` of simulate_many)."""
+        return cls(scenario, t, states, inputs, lambda2, events, info)
+
+    def result(self):
+        """The full :class:`~encircle.result.Result` of this run."""
+        from .result import Result
+
+        return Result.from_engine(self.scenario, self.t, self.states, self.inputs,
+                                  self.lambda2, self.events, self.info)
+
+
+def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
+    """``simulate_many(scenarios, **kwargs)`` and the metrics of each run, without Results.
+
+    Returns
+    -------
+    metrics : dict
+        ``{name: float64 (k,)}`` for every metric of :data:`~encircle.metrics.METRICS`, runs
+        in the order of ``scenarios``.
+    runs : list of EngineRun
+        Each run's engine record (``runs[i].info`` holds the integrator statistics).
+    """
+    runs = _engine_runs(scenarios, **kwargs)
+    return batch_metrics(runs, threshold), runs
+
+
+def _engine_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, rtol=None,
+                 atol=None, t_sample=None, observer=None, parallel: bool = True,
+                 lambda2_every: int = 1) -> list:
+    """:func:`encircle.simulate_many` (same arguments and defaults), returning EngineRun."""
+    from .simulation import _simulate_many
+
+    return _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
+                          parallel, lambda2_every, assemble=EngineRun.from_engine)
+
+
+def batch_metrics(runs, threshold: float = 1.0) -> dict:
+    """Every metric of each of ``runs`` (EngineRun): ``{name: float64 (k,)}``, in the order
+    of :data:`~encircle.metrics.METRICS`; equal to :func:`encircle.metrics.metrics` of each
+    run's Result."""
+    runs = list(runs)
+    out = {k: np.full(len(runs), np.nan) for k in METRICS}
+    groups: dict = {}
+    for i, r in enumerate(runs):  # one vectorised pass per (n, output grid)
+        t = np.asarray(r.t, float)
+        groups.setdefault((r.states.shape[1], t.shape[0], t.tobytes()), []).append(i)
+    for idx in groups.values():
+        vals = _group_metrics([runs[i] for i in idx], threshold)
+        for k in METRICS:
+            out[k][idx] = vals[k]
+    return out
+
+
+def _target_samples(runs, t):
+    """Target position and velocity ``(R, T, 2)`` each; one sampling per distinct target."""
+    R, T = len(runs), t.shape[0]
+    P, VT = np.empty((R, T, 2)), np.empty((R, T, 2))
+    seen: dict = {}
+    for r, run in enumerate(runs):
+        tgt = run.scenario.target
+        try:
+            key = hash(tgt), tgt
+        except TypeError:
+            key = id(tgt), None
+        if key not in seen:
+            p_t, v_t, _ = tgt.sample(t)
+            seen[key] = (p_t, v_t)
+        P[r], VT[r] = seen[key]
+    return P, VT
+
+
+def _trapz(y, t):
+    f = np.trapezoid if hasattr(np, "trapezoid") else np.trapz
+    return f(y, t, axis=-1)
+
+
+def _convergence(t, e, threshold):
+    """:func:`encircle.metrics.convergence_time` of each row of ``e (R, T, n)``."""
+    above = ~(np.max(e, axis=-1) < threshold)  # (R, T); NaN counts as above
+    T = t.shape[0]
+    any_above = above.any(axis=1)
+    k = T - np.argmax(above[:, ::-1], axis=1)  # one past the last sample above
+    val = np.where(k < T, t[np.minimum(k, T - 1)], np.nan)
+    return np.where(any_above, val, t[0])
+
+
+def _group_metrics(runs, threshold):
+    """Metrics of runs that share n and the output grid; unclean runs by the per-run path."""
+    t = np.asarray(runs[0].t, float)
+    P, VT = _target_samples(runs, t)
+    Y = np.stack([r.states for r in runs])          # (R, T, n, NSTATE)
+    U = np.stack([r.inputs for r in runs])          # (R, T, n, 2)
+    lam = np.stack([r.lambda2 for r in runs])       # (R, T)
+    off = np.stack([r.scenario.formation.offsets for r in runs])  # (R, n, 2)
+    R = Y.shape[0]
+    with np.errstate(all="ignore"):
+        err = np.linalg.norm(Y[:, :, :, :2] - P[:, :, None, :] - off[:, None], axis=-1)
+        clean = np.array([not r.info.get("diverged") for r in runs])
+        clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
+        clean &= np.isfinite(np.hypot(VT[..., 0], VT[..., 1])).all(axis=1)
+        clean &= np.isfinite(Y[..., :4]).all(axis=(1, 2, 3)) & np.isfinite(U).all(axis=(1, 2, 3))
+        clean &= np.isfinite(lam).all(axis=1) & np.isfinite(err).all(axis=(1, 2))
+        for r, run in enumerate(runs):
+            if run.scenario.observer is not None:
+                clean[r] &= bool(np.isfinite(Y[r, :, :, 5]).all())
+        vals = _clean_metrics(runs, t, Y, U, lam, err, threshold) if clean.any() else None
+    out = {k: np.full(R, np.nan) for k in METRICS}
+    if vals is not None:
+        for k in METRICS:
+            out[k][clean] = vals[k][clean]
+    for r in np.flatnonzero(~clean):  # diverged or otherwise unclean: the per-run rules
+        with np.errstate(all="ignore"):  # as simulate_many builds a diverged run's Result
+            m = metrics(runs[r].result(), threshold=threshold)
+        for k in METRICS:
+            out[k][r] = m[k]
+    return out
+
+
+def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
+    """Every metric of every run of the group, as :func:`encircle.metrics.metrics` computes
+    them (each line names the per-run expression it mirrors)."""
+    R, T, n = Y.shape[0], Y.shape[1], Y.shape[2]
+    v, phi = Y[..., 2], Y[..., 3]
+    dv, dphi = U[..., 0], U[..., 1]
+    c, s = np.cos(phi), np.sin(phi)
+    # Result.accelerations: p''_i = M_i u_i (eqn:model)
+    acc = np.stack([c * dv - v * s * dphi, s * dv + v * c * dphi], axis=-1)
+    dt = np.diff(t)
+    out = {
+        "convergence_time": _convergence(t, err, threshold),
+        "final_error": err[:, -1].max(axis=-1),
+        "peak_dv": np.abs(dv).max(axis=(1, 2)),
+        "peak_dphi": np.abs(dphi).max(axis=(1, 2)),
+        "effort": _trapz(np.linalg.norm(acc, axis=-1).sum(axis=2), t),
+        "effort_dv": _trapz(np.abs(dv).sum(axis=2), t),
+        "effort_dphi": _trapz(np.abs(dphi).sum(axis=2), t),
+        "smoothness": np.linalg.norm(np.diff(acc, axis=1), axis=-1).reshape(R, -1).sum(axis=1),
+        "lambda2_min": lam.min(axis=1),
+        "lambda2_final": lam[:, -1].copy(),
+        "lambda2_tv": np.abs(np.diff(lam, axis=1)).sum(axis=1),
+        "lambda2_max_rate": (np.max(np.abs(np.diff(lam, axis=1)) / dt, axis=1) if T > 1
+                             else np.zeros(R)),
+    }
+    # time on a speed bound (metrics: tol = 1e-6 max(1, |v_max|))
+    vmin = np.array([r.scenario.uav.v_min for r in runs], float)
+    vmax = np.array([r.scenario.uav.v_max for r in runs], float)
+    tol = 1e-6 * np.maximum(1.0, np.abs(vmax))
+    lo, hi = (vmin + tol)[:, None, None], (vmax - tol)[:, None, None]
+    on = (v <= lo) | (v >= hi)
+    on_time = ((on[:, 1:] & on[:, :-1]) * dt[None, :, None]).sum(axis=1)  # (R, n)
+    out["time_on_bound"] = on_time.sum(axis=1)
+    out["max_time_on_bound"] = on_time.max(axis=1)
+    out["disconnections"] = np.array([float(np.sum(~(np.asarray(r.events)[:, 2] > 0.5)))
+                                      if len(r.events) else 0.0 for r in runs])
+    out.update(_safety(runs, t, Y))
+    out.update(_observer(runs, t, Y))
+    return out
+
+
+def _safety(runs, t, Y) -> dict:
+    """:func:`encircle.safety.min_separation`, ``time_below`` and the count of
+    ``close_approaches`` episodes, over UAV pairs in ``triu_indices`` order."""
+    R, T, n = Y.shape[0], Y.shape[1], Y.shape[2]
+    radius = np.array([float(r.scenario.uav.safety_radius or 0.0) for r in runs])
+    sep, when = np.full(R, np.inf), np.full(R, np.nan)
+    below_t, episodes = np.zeros(R), np.zeros(R)
+    if n < 2:
+        return {"min_separation": sep, "min_separation_time": when,
+                "time_below_safety": below_t, "close_approaches": episodes}
+    ii, jj = np.triu_indices(n, k=1)
+    p = Y[..., :2]
+    d = np.hypot(p[:, :, ii, 0] - p[:, :, jj, 0], p[:, :, ii, 1] - p[:, :, jj, 1])  # (R, T, P)
+    closest = d.min(axis=-1)                                                     # (R, T)
+    fin = np.isfinite(closest).any(axis=1)
+    k = np.argmin(np.where(np.isfinite(closest), closest, np.inf), axis=1)
+    sep = np.where(fin, closest[np.arange(R), k], np.inf)
+    when = np.where(fin, t[k], np.nan)
+    act = radius > 0
+    if act.any() and T >= 2:
+        b = (closest < radius[:, None]).astype(float)
+        below_t = np.where(act, np.sum(0.5 * (b[:, 1:] + b[:, :-1]) * np.diff(t), axis=1), 0.0)
+    if act.any():
+        close = d < radius[:, None, None]
+        starts = close[:, 0, :].sum(axis=1) + (close[:, 1:] & ~close[:, :-1]).sum(axis=(1, 2))
+        episodes = np.where(act, starts, 0).astype(float)
+    return {"min_separation": sep, "min_separation_time": when,
+            "time_below_safety": below_t, "close_approaches": episodes}
+
+
+def _observer(runs, t, Y) -> dict:
+    """speed_est_time (1e-3 m/s), speed_est_rms / _max over the second half of the run
+    (:meth:`Result.observer_stats`); NaN for runs without an observer."""
+    R = Y.shape[0]
+    out = {k: np.full(R, np.nan) for k in ("speed_est_time", "speed_est_rms", "speed_est_max")}
+    has = np.array([r.scenario.observer is not None for r in runs])
+    if not has.any():
+        return out
+    e = Y[has][..., 2] - Y[has][..., 5]                 # speeds - speed_estimates (T, n)
+    out["speed_est_time"][has] = _convergence(t, np.abs(e), 1e-3)
+    sel = t >= 0.5 * float(t[-1])
+    w = e[:, sel].reshape(e.shape[0], -1)
+    out["speed_est_rms"][has] = np.sqrt(np.mean(w ** 2, axis=1))
+    out["speed_est_max"][has] = np.max(np.abs(w), axis=1)
+    return out
+
+
+def metrics_chunk(definition: dict, runs, parallel: bool = False, key: str | None = None) -> dict:
+    """:func:`encircle.sweep.compute_chunk` without Results: ``{"run": int64 (k,),
+    <metric>: float64 (k,) ..., <integrator statistic>: (k,) ...}`` (the same values),
+    rows in the order of ``runs``. Pure; a Dask task."""
+    from .sweep import STAT_COLUMNS, _plan_for
+
+    plan = _plan_for(definition, key)
+    runs = [int(r) for r in runs]
+    specs = [plan.run_spec(r) for r in runs]
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(specs):
+        groups.setdefault(s.group_key(), []).append(i)
+    engine = [None] * len(runs)
+    for idx in groups.values():
+        kw = specs[idx[0]].simulate_kwargs()
+        for i, r in zip(idx, _engine_runs([specs[i].scenario for i in idx], parallel=parallel,
+                                          **kw)):
+            engine[i] = r
+    out = {"run": np.array(runs, dtype=np.int64)}
+    out.update(batch_metrics(engine, float(definition["threshold"])))
+    for s in STAT_COLUMNS:
+        dtype = bool if s in ("limited", "diverged") else np.int64
+        out[s] = np.array([r.info.get(s, 0) for r in engine], dtype=dtype)
+    return out

@@ -1,0 +1,93 @@
+"""batch_metrics: every metric of a batch, computed from the engine's arrays without
+Results, equals ``Result.metrics()`` of each run exactly (the per-run path is the oracle),
+including runs with an observer, close approaches, disconnections, speed bounds and an
+unclean (diverged) run; metrics_chunk equals the sweep task compute_chunk."""
+
+import numpy as np
+import pytest
+
+import encircle
+from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate_many
+from encircle.batch_metrics import EngineRun, batch_metrics, metrics_chunk, simulate_metrics
+from encircle.metrics import METRICS
+from encircle.sweep import compute_chunk
+from encircle.targets import ConstantVelocity
+from encircle.tune import load_tune
+
+
+def _cases():
+    a = encircle.paper_scenario("A", -0.1)
+    close = a.initial.copy()
+    close[1, :2] = close[0, :2] + [3.0, 2.0]  # two UAVs start 3.6 m apart (< 10 m safety)
+    far = a.initial.copy()
+    far[3, :2] = [5000.0, 5000.0]  # out of range of everyone: held
+    lost = Scenario(initial=np.array([[0.0, 280.0, 25.0, np.pi / 2], [0.0, 700.0, 10.0, -np.pi / 2]]),
+                    formation=Formation(2, 50.0), target=ConstantVelocity((0.0, 0.0)),
+                    graph=Graph(300.0, 10.0), controller=Controller(0.0, 1.0, 1.6),
+                    uav=UAVModel(5.0, 25.0, max_turn_rate=0.1))
+    return [a, a.replace(controller=Controller(-0.3, 0.3, 1.6)),
+            a.replace(initial=close), a.replace(initial=far), lost,
+            encircle.paper_scenario("B", 0.2, observer="fractional"),
+            a.replace(uav=UAVModel(5.0, 10.5, safety_radius=0.0))]
+
+
+def _same(a: dict, b: dict):
+    assert list(a) == list(b) == list(METRICS)
+    for k in METRICS:
+        np.testing.assert_array_equal(np.asarray(a[k], float), np.asarray(b[k], float), err_msg=k)
+
+
+@pytest.fixture(scope="module")
+def cases():
+    return _cases()
+
+
+def test_batch_equals_per_run_metrics_exactly(cases):
+    got, runs = simulate_metrics(cases, t_end=40.0, t_sample=0.1, parallel=False, threshold=1.0)
+    ref = [r.metrics() for r in simulate_many(cases, t_end=40.0, t_sample=0.1, parallel=False)]
+    _same(got, {k: [m[k] for m in ref] for k in METRICS})
+    # the cases exercise what the metrics count
+    assert got["close_approaches"][2] >= 1 and got["time_below_safety"][2] > 0
+    assert got["disconnections"][4] >= 1
+    assert np.isfinite(got["speed_est_rms"][5]) and np.isnan(got["speed_est_rms"][0])
+    assert got["time_on_bound"][6] > 0
+    assert [r.info["steps"] for r in runs] == [r["steps"] for r in
+                                               (x.integrator for x in simulate_many(
+                                                   cases, t_end=40.0, t_sample=0.1, parallel=False))]
+
+
+def test_threshold_and_explicit_output_times(cases):
+    ts = np.concatenate([np.arange(0, 20, 0.25), [20.0]])
+    got, _ = simulate_metrics(cases[:3], t_end=20.0, t_sample=ts, parallel=True, threshold=25.0)
+    ref = [r.metrics(threshold=25.0) for r in simulate_many(cases[:3], t_end=20.0, t_sample=ts)]
+    _same(got, {k: [m[k] for m in ref] for k in METRICS})
+
+
+def test_unclean_run_takes_the_per_run_rules(cases):
+    _, (run,) = simulate_metrics(cases[:1], t_end=5.0)
+    states = run.states.copy()
+    states[10:, 0, 0] = np.nan
+    bad = EngineRun(run.scenario, run.t, states, run.inputs, run.lambda2, run.events,
+                    dict(run.info, diverged=True))
+    got = batch_metrics([run, bad])
+    assert all(np.isnan(got[k][1]) for k in METRICS)
+    assert got["peak_dv"][0] == run.result().metrics()["peak_dv"]
+
+
+def test_metrics_chunk_equals_compute_chunk():
+    """The tune's task against the sweep's (Results and per-run metrics), on random starts
+    of a tune problem's base: every column equal."""
+    p = load_tune({"base": {"scenario": {"t_end": 30.0, "initial": encircle.paper.INITIAL_SETS["A"].tolist(),
+                                         "integrator": {"rtol": 1e-5, "atol": 1e-5, "t_sample": 0.1}},
+                            "random": {"count": 5, "seed": 3, "x": [-120.0, 120.0], "y": [-120.0, 120.0]}},
+                   "space": {"controller.tau": [-0.3, 0.3]},
+                   "objectives": [{"metric": "convergence_time", "statistic": "max"}]})
+    d = p.definition({"controller.tau": -0.25})
+    ids = [4, 0, 2]
+    a = metrics_chunk(d, ids, False)
+    b = compute_chunk(d, ids, False, False)
+    assert b.pop("results") is None
+    assert list(a) == list(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        assert a[k].dtype == b[k].dtype
