@@ -280,11 +280,11 @@ def test_resume_after_interruptions_gives_the_same_tables(small_run, tmp_path, m
     calls = {"n": 0}
     real = _Executor.evaluate
 
-    def dying(self, definition, tag):  # the process "dies" in the middle of trial 5
+    def dying(self, definition, tag, runs=None):  # the process "dies" in the middle of trial 5
         calls["n"] += 1
         if tag == "5":
             raise KeyboardInterrupt
-        return real(self, definition, tag)
+        return real(self, definition, tag, runs)
 
     monkeypatch.setattr(_Executor, "evaluate", dying)
     with pytest.raises(KeyboardInterrupt):

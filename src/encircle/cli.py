@@ -94,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--trials", type=int, metavar="N", help="total trials (overrides the file)")
     t.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address")
     t.add_argument("--workers", type=int, metavar="N",
-                   help="local worker processes (default: one per core; 1: this process)")
+                   help="local worker processes (default: this process, the engine's threads "
+                        "over the cores; N >= 2: a pool of N processes)")
     t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
     t.add_argument("--set", dest="overrides", **sets)
     t.add_argument("--quiet", action="store_true", help="no progress bar, no summary")

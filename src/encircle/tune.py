@@ -44,6 +44,7 @@ Tune file
     population = 20                 # nsga2: individuals per generation
     # startup = 10                  # tpe: random trials before the model
     # reference = true              # also evaluate the paper's five tau at the base values
+    # prune = true                  # stop a trial's runs once a constraint is proven violated
     # chunk_size = 25               # runs per task on Dask (default: spread over the workers)
 
 ``convergence_time`` and ``speed_est_time`` are NaN for a run that never gets there; in the
@@ -84,13 +85,30 @@ output directory of another problem is refused (``overwrite=True`` discards it).
 
 Execution
 ---------
-A trial is one batch: every run of ``[base]`` with the trial's parameters, simulated by
-:func:`encircle.sweep.compute_chunk` (the sweep task, which calls
-:func:`encircle.simulate_many`). Locally, with several cores, the batch is split over a pool
-of forked worker processes (one per core, each with the serial kernel), so the per-run
-post-processing (outputs, metrics) is parallel too; with ``workers=1`` it runs in this
-process with the parallel kernel. With a Dask scheduler address, the batch is submitted as
-tasks with retries, exactly as sweeps are.
+A trial's runs are simulated in batches by :func:`encircle.batch_metrics.metrics_chunk`:
+one :func:`encircle.simulate_many` call per batch, its metrics computed from the engine's
+arrays over the whole batch (no Result objects; the same values as
+:func:`encircle.sweep.compute_chunk`, bit for bit). Locally the batch runs in this process,
+the engine's threads spreading its runs over the cores (``workers=k >= 2``: a pool of k
+forked processes instead, each with the serial kernel). With a Dask scheduler address, the
+batch is submitted as tasks with retries, as sweeps are.
+
+Early stopping
+--------------
+Most trials of a constrained search are hopeless, and many show it at their first start:
+with ``prune = true`` (default) a trial's runs go in stages (2, 8, 32, ... runs in all, x4,
+then every run; start 0 at every grid point first) and the trial stops as soon as the runs
+done prove a constraint violated for any superset of them: a ``max`` above a ``<=`` bound
+or a ``min`` below a ``>=`` bound (a max only grows as runs are added), or a run that never
+converged. Such a trial is infeasible whatever the other runs give; it is told to the
+optimiser as a complete, infeasible trial (``Trial.set_constraint``, as every trial) whose
+statistics and violations are those of the runs done (lower bounds of the full ones; the
+count of never-converged runs is scaled to all the runs, its share times ``n``), and
+``trials.csv`` marks it (``pruned``, ``runs``). Feasible trials, and so the Pareto table
+and ``best/``, always have every run. Stopping early changes what the optimiser sees of
+infeasible trials, so a study with pruning differs from one without after its first
+stopped trial (``prune = false`` evaluates every run of every trial; the same seed gives
+the same study either way). The reference points are always evaluated in full.
 
 Outputs (``out``)
 -----------------
@@ -129,14 +147,15 @@ from .tomlio import key as toml_key
 from .tomlio import to_toml
 from .tomlio import value as toml_value
 from .paper import PAPER_TAUS
-from .sweep import (SweepError, _atomic_write, _locked, _available_cores, _check_grid_key, _plan_for,
-                    _point_dict, _worker_init, compute_chunk, load_sweep, sweep_from_dict)
+from .batch_metrics import metrics_chunk
+from .sweep import (SweepError, _atomic_write, _locked, _check_grid_key, _plan_for, _point_dict,
+                    _worker_init, load_sweep, sweep_from_dict)
 
 __all__ = ["tune", "load_tune", "TuneProblem", "Param", "Objective", "Constraint", "TuneError",
            "STATISTICS", "statistic", "pareto_mask", "FORMAT"]
 
-#: output format version (part of the problem hash)
-FORMAT = 1
+#: output format version (part of the problem hash); 2: staged evaluation (``prune``)
+FORMAT = 2
 
 #: statistics over the runs of a trial
 STATISTICS = ("mean", "p95", "max", "min")
@@ -146,7 +165,7 @@ NEVER_METRICS = ("convergence_time", "speed_est_time")
 _OBSERVER_METRICS = ("speed_est_time", "speed_est_rms", "speed_est_max")
 _TOP_KEYS = ("base", "space", "objectives", "constraints", "tune")
 _TUNE_KEYS = ("trials", "seed", "sampler", "population", "startup", "reference", "chunk_size",
-              "name")
+              "name", "prune")
 _SAMPLERS = ("nsga2", "tpe")
 _NEVER_LABEL = "every run converged"
 
@@ -233,6 +252,9 @@ class TuneProblem:
     trials, seed, population, startup : int
     sampler : str
     reference : bool
+    prune : bool
+        Evaluate a trial's runs in stages and stop once a constraint is proven violated
+        (see "Early stopping" in the module docstring).
     chunk_size : int or None
     hash : str
         SHA-256 of everything that determines the study's results (not ``trials``).
@@ -250,6 +272,7 @@ class TuneProblem:
     population: int = 20
     startup: int = 10
     reference: bool = True
+    prune: bool = True
     chunk_size: int | None = None
     hash: str = ""
 
@@ -346,6 +369,9 @@ def load_tune(source, overrides=()) -> TuneProblem:
     reference = t.get("reference", True)
     if not isinstance(reference, bool):
         ctx.type_error("tune.reference", reference, "true or false")
+    prune = t.get("prune", True)
+    if not isinstance(prune, bool):
+        ctx.type_error("tune.prune", prune, "true or false")
     chunk = t.get("chunk_size")
     if chunk is not None:
         chunk = _pos_int(ctx, "tune.chunk_size", chunk, 1)
@@ -353,12 +379,13 @@ def load_tune(source, overrides=()) -> TuneProblem:
             "objectives": [dataclasses.asdict(o) for o in objectives],
             "constraints": [dataclasses.asdict(c) for c in constraints], "seed": seed,
             "sampler": sampler, "population": population if sampler == "nsga2" else None,
-            "startup": startup if sampler == "tpe" else None, "optuna": _optuna_version()}
+            "startup": startup if sampler == "tpe" else None, "optuna": _optuna_version(),
+            "prune": prune}
     h = hashlib.sha256(canonical_json(spec).encode()).hexdigest()
     return TuneProblem(file=file, name=name, base=base, space=space, objectives=objectives,
                        constraints=constraints, trials=trials, seed=seed, sampler=sampler,
                        population=population, startup=startup, reference=reference,
-                       chunk_size=chunk, hash=h)
+                       prune=prune, chunk_size=chunk, hash=h)
 
 
 def _optuna_version() -> str:
@@ -646,7 +673,7 @@ def pareto_mask(values: np.ndarray, directions) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- execution
 class _Executor:
-    """Evaluates one trial's batch of runs: in this process, on a local pool, or on Dask."""
+    """Evaluates runs of a trial: in this process, on a local pool, or on Dask."""
 
     def __init__(self, problem: TuneProblem, scheduler=None, client=None, workers=None,
                  retries=3, connect_timeout=10.0):
@@ -654,21 +681,19 @@ class _Executor:
         self.n = problem.n_runs
         self.pool = self.client = None
         self.own_client = False
+        self.parts = 1
         if scheduler is not None or client is not None:
             self._connect(scheduler, client, connect_timeout)
-        else:
-            nw = workers if workers is not None else _available_cores()
-            self.nw = max(1, min(nw, self.n))
-            if self.nw > 1:
-                import multiprocessing as mp
-                from concurrent.futures import ProcessPoolExecutor
+        elif workers is not None and workers > 1 and self.n > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-                ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-                self.pool = ProcessPoolExecutor(max_workers=self.nw, mp_context=ctx,
-                                                initializer=_worker_init)
-                self.pool.submit(int).result()  # fork now, before any thread starts
-            cs = problem.chunk_size or math.ceil(self.n / self.nw)
-            self.chunks = [list(range(i, min(i + cs, self.n))) for i in range(0, self.n, cs)]
+            nw = min(workers, self.n)
+            ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+            self.pool = ProcessPoolExecutor(max_workers=nw, mp_context=ctx,
+                                            initializer=_worker_init)
+            self.pool.submit(int).result()  # fork now, before any thread starts
+            self.parts = nw
 
     def _connect(self, scheduler, client, timeout):
         try:
@@ -683,35 +708,37 @@ class _Executor:
                                 f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
             self.own_client = True
         self.client = client
-        threads = max(1, sum(client.nthreads().values()))
-        cs = self.problem.chunk_size or math.ceil(self.n / threads)
-        self.chunks = [list(range(i, min(i + cs, self.n))) for i in range(0, self.n, cs)]
+        self.parts = max(1, sum(client.nthreads().values()))
 
-    def evaluate(self, definition: dict, tag: str) -> dict:
-        """Every run of ``definition``: ``{"run": ..., <metric>: (n,) ...}`` in run order."""
+    def _chunks(self, runs: list) -> list:
+        cs = self.problem.chunk_size or math.ceil(len(runs) / self.parts)
+        return [runs[i:i + cs] for i in range(0, len(runs), cs)]
+
+    def evaluate(self, definition: dict, tag: str, runs=None) -> dict:
+        """Runs ``runs`` (ids; default every run) of ``definition``: ``{"run": ...,
+        <metric>: (k,) ..., <integrator statistic>: (k,) ...}`` in the order of ``runs``
+        (:func:`encircle.batch_metrics.metrics_chunk`)."""
         key = hashlib.sha256(canonical_json(definition).encode()).hexdigest()
+        runs = list(range(self.n)) if runs is None else [int(r) for r in runs]
         if self.client is not None:
-            futs = [self.client.submit(compute_chunk, definition, ids, False, False, key,
+            futs = [self.client.submit(metrics_chunk, definition, ids, False, key,
                                        key=f"encircle-tune-{key[:10]}-{tag}-{ids[0]}",
                                        retries=self.retries, pure=False)
-                    for ids in self.chunks]
+                    for ids in self._chunks(runs)]
             parts = self.client.gather(futs)
         elif self.pool is not None:
             from concurrent.futures.process import BrokenProcessPool
 
             try:
-                futs = [self.pool.submit(compute_chunk, definition, ids, False, False, key)
-                        for ids in self.chunks]
+                futs = [self.pool.submit(metrics_chunk, definition, ids, False, key)
+                        for ids in self._chunks(runs)]
                 parts = [f.result() for f in futs]
             except BrokenProcessPool:
                 raise TuneError("a local worker process died (out of memory?); finished trials "
                                 "are kept: rerun the same command to resume") from None
-        else:
-            parts = [compute_chunk(definition, ids, True, False, key) for ids in self.chunks]
-        if len(parts) == 1:
-            return parts[0]
-        return {k: (np.concatenate([p[k] for p in parts]) if k != "results" else None)
-                for k in parts[0]}
+        else:  # this process: one batch, the engine's threads over the cores
+            parts = [metrics_chunk(definition, runs, True, key)]
+        return _concat(parts)
 
     def close(self):
         if self.pool is not None:
@@ -720,26 +747,92 @@ class _Executor:
             self.client.close()
 
 
+def _concat(parts: list) -> dict:
+    if len(parts) == 1:
+        return parts[0]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 def _horizons(definition: dict, n_runs: int) -> np.ndarray:
     plan = _plan_for(definition)
     return np.array([plan.point_spec(r // plan.count).t_end for r in range(n_runs)], dtype=float)
 
 
-def _evaluate(problem: TuneProblem, ex: _Executor, values: dict, tag: str) -> dict:
+def _stages(n: int) -> list[int]:
+    """Cumulative run counts of a staged trial: 2, 8, 32, ... (x4), then all ``n``."""
+    out, k = [], 2
+    while k < n:
+        out.append(k)
+        k *= 4
+    return out + [n]
+
+
+def _run_order(problem: TuneProblem) -> list[int]:
+    """The order a trial's runs are evaluated in: start 0 at every grid point, then start 1,
+    ... (so that a first stage meets every condition)."""
+    c = problem.base.count
+    return sorted(range(problem.n_runs), key=lambda r: (r % c, r // c))
+
+
+def _monotone(c: Constraint) -> bool:
+    """Whether the constraint's statistic over some of the runs bounds it over all of them
+    on the violating side: a max only grows and a min only falls as runs are added."""
+    return (c.statistic, c.op) in (("max", "<="), ("min", ">="))
+
+
+def _prunable(problem: TuneProblem) -> bool:
+    return problem.prune and (bool(problem.never_metrics) or
+                              any(_monotone(c) for c in problem.constraints))
+
+
+def _proven_violated(problem: TuneProblem, out: dict, horizons: np.ndarray) -> bool:
+    """Whether the runs in ``out`` already prove a constraint violated for every superset:
+    a monotone constraint's statistic beyond its bound, or a run that never converged."""
+    for m in problem.never_metrics:
+        if np.isnan(np.asarray(out[m], float)).any():
+            return True
+    for c in problem.constraints:
+        if not _monotone(c):
+            continue
+        v = np.asarray(out[c.metric], dtype=float)
+        if c.metric in NEVER_METRICS:
+            v = np.where(np.isnan(v), horizons, v)
+        if c.violation(statistic(v, c.statistic)) > 0:  # NaN: not proven
+            return True
+    return False
+
+
+def _evaluate(problem: TuneProblem, ex: _Executor, values: dict, tag: str,
+              prune: bool | None = None) -> dict:
     """Evaluate one parameter point: ``{"stats", "censored", "never", "violations",
-    "feasible"}``, or ``{"error": message}`` when the point is not a valid scenario."""
+    "feasible", "runs", "pruned"}``, or ``{"error": message}`` when the point is not a valid
+    scenario. With pruning (``problem.prune`` unless ``prune`` says otherwise) the runs go
+    in stages (:func:`_stages`) and stop once a constraint is proven violated: the
+    statistics are then over the ``runs`` evaluated (``pruned`` True)."""
     defn = problem.definition(values)
     try:
         horizons = _horizons(defn, problem.n_runs)  # also builds (validates) every point
     except ConfigError as e:
         return {"error": " ".join(e.message.split())}
-    out = ex.evaluate(defn, tag)
-    stats, censored, never = _statistics(problem, out, horizons)
+    n = problem.n_runs
+    staged = _prunable(problem) if prune is None else (prune and _prunable(problem))
+    order = _run_order(problem)
+    parts, done = [], 0
+    for k in (_stages(n) if staged else [n]):
+        parts.append(ex.evaluate(defn, tag, order[done:k]))
+        done = k
+        out = _concat(parts)
+        if k < n and _proven_violated(problem, out, horizons[out["run"]]):
+            break
+    stats, censored, never = _statistics(problem, out, horizons[out["run"]])
     violations = {c.label: c.violation(censored[c.column]) for c in problem.constraints}
     if problem.never_metrics:
-        violations[_NEVER_LABEL] = float(sum(never[m] for m in problem.never_metrics))
+        # a stopped trial's count is scaled to all n runs (its share of failures times n):
+        # 1 failure in 2 runs must not look closer to feasible than 3 failures in 50
+        violations[_NEVER_LABEL] = float(sum(never[m] for m in problem.never_metrics)) * n / done
     return {"stats": stats, "censored": censored, "never": never, "violations": violations,
-            "feasible": all(v <= 0 for v in violations.values())}
+            "feasible": all(v <= 0 for v in violations.values()),  # a pruned trial never is
+            "runs": done, "pruned": done < n}
 
 
 # ---------------------------------------------------------------------------- study
@@ -840,6 +933,8 @@ def _run_trial(study, trial, problem, ex, i):
     trial.set_user_attr("encircle:stats", res["stats"])
     trial.set_user_attr("encircle:never", res["never"])
     trial.set_user_attr("encircle:censored", res["censored"])
+    if res["pruned"]:  # stopped early: infeasible, statistics over the runs evaluated
+        trial.set_user_attr("encircle:runs", res["runs"])
     for label, v in res["violations"].items():
         trial.set_constraint(label, v)
     vals = [res["censored"][o.column] for o in problem.objectives]
@@ -905,6 +1000,9 @@ def _trials_table(study, problem: TuneProblem, n_trials: int):
         viol = t.constraints if ok else {}
         row["feasible"] = bool(ok and all(v <= 0 for v in viol.values()))
         row["violation"] = float(sum(v for v in viol.values() if v > 0)) if ok else float("nan")
+        runs = t.user_attrs.get("encircle:runs", problem.n_runs)
+        row["runs"] = int(runs) if stats is not None else 0
+        row["pruned"] = bool(ok and runs < problem.n_runs)
         for o in problem.objectives:
             row[o.column] = stats[o.column] if stats else float("nan")
         for c in problem.constraints:
@@ -935,7 +1033,8 @@ def _pareto(table, problem: TuneProblem):
     asc = [o.direction == "minimize" for o in problem.objectives]
     p = p.sort_values(cols + ["trial"], ascending=asc + [True], kind="stable").reset_index(drop=True)
     p.insert(0, "rank", np.arange(1, len(p) + 1))
-    drop = ["state", "feasible", "violation", "error"] + [c for c in p.columns if c.endswith(".censored")]
+    drop = ["state", "feasible", "violation", "runs", "pruned", "error"] + \
+        [c for c in p.columns if c.endswith(".censored")]
     return p.drop(columns=drop, errors="ignore")
 
 
@@ -1016,7 +1115,7 @@ def _references(out: Path, problem: TuneProblem, ex: _Executor):
         return pd.read_csv(path)
     rows = []
     for tau in PAPER_TAUS:
-        res = _evaluate(problem, ex, {"controller.tau": tau}, f"ref{tau:+g}")
+        res = _evaluate(problem, ex, {"controller.tau": tau}, f"ref{tau:+g}", prune=False)
         if "error" in res:
             continue
         row = {"tau": tau, "feasible": res["feasible"],
@@ -1083,9 +1182,12 @@ def _plot(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
             never = np.zeros(len(inf), dtype=bool)
             for m in problem.never_metrics:
                 never |= inf.get(f"{m}.never", 0).to_numpy() > 0 if f"{m}.never" in inf else False
-            for sel, mk, lab in ((~never, "x", "infeasible trials"),
-                                 (never, ">", "infeasible: some runs never converge "
-                                             "(drawn at the horizon)")):
+            stopped = inf["pruned"].to_numpy(bool) if "pruned" in inf else np.zeros(len(inf), bool)
+            for sel, mk, lab in ((~never & ~stopped, "x", "infeasible trials"),
+                                 (never & ~stopped, ">", "infeasible: some runs never converge "
+                                                         "(drawn at the horizon)"),
+                                 (stopped, ".", "infeasible, stopped early: statistics over "
+                                                "the runs done")):
                 if sel.any():
                     ax.scatter(_xy(inf, xcol)[sel], _xy(inf, ycol)[sel], s=18, marker=mk,
                                c="0.65", lw=0.9, label=f"{lab} ({int(sel.sum())})")
@@ -1174,7 +1276,9 @@ text-align:right}th{background:#f3f3f3}code{background:#f3f3f3;padding:0 3px}</s
 <h1>encircle tune: {{ p.name }}</h1>
 <p>{{ p.n_runs }} runs per trial ({{ runs }}), {{ n_trials }} trials with optuna's
 {{ sampler }} (seed {{ p.seed }}): {{ n_feasible }} feasible, {{ n_failed }} failed,
-{{ pareto|length }} Pareto point(s). {{ elapsed }}</p>
+{{ pareto|length }} Pareto point(s).{% if n_pruned %} {{ n_pruned }} infeasible trial(s) were
+stopped early, once a constraint was proven violated ({{ n_runs_done }} runs simulated in
+all).{% endif %} {{ elapsed }}</p>
 <ul>
 <li>space: {% for s in space %}<code>{{ s }}</code>{% if not loop.last %}, {% endif %}{% endfor %}</li>
 <li>objectives: {% for o in p.objectives %}{{ o.direction }} <code>{{ o.column }}</code>{% if not loop.last %}, {% endif %}{% endfor %}</li>
@@ -1222,6 +1326,8 @@ def _summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
         p=problem, runs=runs, n_trials=len(table), sampler=_SAMPLER_NAMES[problem.sampler],
         n_feasible=int(table["feasible"].sum()) if len(table) else 0,
         n_failed=int((table["state"] == "failed").sum()) if len(table) else 0,
+        n_pruned=int(table["pruned"].sum()) if "pruned" in table else 0,
+        n_runs_done=int(table["runs"].sum()) if "runs" in table else 0,
         pareto=pareto, space=[_space_text(p) for p in problem.space],
         constraints=[c.label for c in problem.constraints], answer=answer, png=png,
         pareto_html=pareto_html, refs_html=refs_html,
@@ -1283,6 +1389,8 @@ class _Bar:
         self.bar = None
         self.best = None
         self.n_feasible = 0
+        self.runs = 0
+        self.n_pruned = 0
 
     def start(self, done: int):
         self.t0, self.n0, self.done = time.perf_counter(), done, done
@@ -1301,6 +1409,8 @@ class _Bar:
 
     def advance(self, res: dict):
         self.done += 1
+        self.runs += res.get("runs", 0)
+        self.n_pruned += bool(res.get("pruned"))
         o = self.problem.objectives[0]
         if res.get("feasible"):
             self.n_feasible += 1
@@ -1308,9 +1418,10 @@ class _Bar:
             if self.best is None or (v < self.best if o.direction == "minimize" else v > self.best):
                 self.best = v
         if self.bar is not None:
-            rate = (self.done - self.n0) * self.problem.n_runs / max(time.perf_counter() - self.t0, 1e-9)
+            rate = self.runs / max(time.perf_counter() - self.t0, 1e-9)
             best = f"best {o.column} {self.best:.4g}" if self.best is not None else "none feasible yet"
-            self.bar.update(self.task, advance=1, info=f"{rate:,.0f} runs/s, {best}")
+            stopped = f", {self.n_pruned} stopped early" if self.n_pruned else ""
+            self.bar.update(self.task, advance=1, info=f"{rate:,.0f} runs/s{stopped}, {best}")
 
     def stop(self):
         if self.bar is not None:
@@ -1339,7 +1450,8 @@ def tune(source, out=None, *, overrides=(), trials: int | None = None,
     client : dask.distributed.Client, optional
         An existing client instead of ``scheduler`` (not closed here).
     workers : int, optional
-        Local worker processes (default: one per core; ``1``: this process).
+        Local worker processes: default (or ``1``) this process, the engine's threads
+        spreading each batch over the cores; ``k >= 2`` a pool of k forked processes.
     progress : bool
         Progress bar on stderr (when it is a terminal).
     overwrite : bool
