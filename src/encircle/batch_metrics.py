@@ -150,14 +150,11 @@ def _group_metrics(runs, threshold):
     R = Y.shape[0]
     with np.errstate(all="ignore"):
         err = np.linalg.norm(Y[:, :, :, :2] - P[:, :, None, :] - off[:, None], axis=-1)
+        # "diverged" is simulate_many's check that every state, input and lambda_2 is finite
         clean = np.array([not r.info.get("diverged") for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
         clean &= np.isfinite(np.hypot(VT[..., 0], VT[..., 1])).all(axis=1)
-        clean &= np.isfinite(Y[..., :4]).all(axis=(1, 2, 3)) & np.isfinite(U).all(axis=(1, 2, 3))
-        clean &= np.isfinite(lam).all(axis=1) & np.isfinite(err).all(axis=(1, 2))
-        for r, run in enumerate(runs):
-            if run.scenario.observer is not None:
-                clean[r] &= bool(np.isfinite(Y[r, :, :, 5]).all())
+        clean &= np.isfinite(err).all(axis=(1, 2))
         vals = _clean_metrics(runs, t, Y, U, lam, err, threshold) if clean.any() else None
     out = {k: np.full(R, np.nan) for k in METRICS}
     if vals is not None:
