@@ -142,7 +142,7 @@ import numpy as np
 from .config import (ConfigError, _Ctx, _int, _is_num, _keys, _show_value, _str, canonical_json,
                      deep_merge, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
-from .metrics import METRIC_DOCS
+from .metrics import METRIC_DOCS, METRICS
 from .tomlio import key as toml_key
 from .tomlio import to_toml
 from .tomlio import value as toml_value
@@ -1261,10 +1261,8 @@ def _axis_label(col: str) -> str:
     if col.rpartition(".")[2] not in STATISTICS:
         return col
     m, _, s = col.rpartition(".")
-    doc = METRIC_DOCS.get(m, "")
-    unit = doc.rsplit(", ", 1)[-1] if ", " in doc else ""
-    unit = unit.split(" ")[0] if unit else ""
-    return f"{s} of {m} over the runs" + (f" ({unit})" if unit and len(unit) < 10 else "")
+    unit = METRICS[m].unit if m in METRICS else ""  # UDUNITS: "m s-2", "s"; "1" for a count
+    return f"{s} of {m} over the runs" + (f" ({unit})" if unit and unit != "1" else "")
 
 
 _HTML = """<!doctype html>
