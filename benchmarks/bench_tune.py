@@ -25,6 +25,7 @@ a time, all measured in the same benchmark run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import resource
 import tempfile
@@ -48,6 +49,8 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--no-unpruned", dest="unpruned", action="store_false",
                     help="skip timing the study without early stopping")
+    ap.add_argument("--out", default=None, help="keep the studies' outputs here (default: a "
+                                                "temporary directory)")
     args = ap.parse_args(argv)
 
     import dataclasses
@@ -75,14 +78,16 @@ def main(argv=None):
     def run(prob, name):
         spent["wall"] = 0.0
         cpu0, t0 = _cpu(), time.perf_counter()
-        T.tune(prob, Path(tmp) / name, trials=args.trials, progress=False, workers=args.workers)
+        T.tune(prob, Path(tmp) / name, trials=args.trials, progress=False, workers=args.workers,
+               overwrite=True)
         return (time.perf_counter() - t0, _cpu() - cpu0, spent["wall"],
                 pd.read_csv(Path(tmp) / name / "trials.csv"))
 
     T._evaluate = timed
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            T.tune(problem, Path(tmp) / "warm", trials=1, progress=False, workers=args.workers)
+        with (contextlib.nullcontext(args.out) if args.out else tempfile.TemporaryDirectory()) as tmp:
+            T.tune(problem, Path(tmp) / "warm", trials=1, progress=False, workers=args.workers,
+                   overwrite=True)
             t_tune, cpu_tune, eval_tune, trials = run(problem, "tune")
             if args.unpruned:
                 t_full, cpu_full, eval_full, full = run(dataclasses.replace(problem, prune=False),
@@ -135,7 +140,8 @@ def main(argv=None):
           f"{'met' if t_tune <= TARGET_S else 'NOT met'}")
     print(f"  {int(trials['pruned'].sum())} trials stopped early (a constraint proven violated), "
           f"{int(trials['feasible'].sum())} feasible; {runs_done} runs simulated of "
-          f"{args.trials * n} ({runs_done / t_tune:,.0f} runs/s)")
+          f"{args.trials * n} ({runs_done / t_tune:,.0f} runs/s), and "
+          f"{5 * n if problem.reference else 0} of the paper's five tau (reference.csv, in full)")
     if args.unpruned:
         print(f"the same study without early stopping (prune = false): {t_full:.1f} s wall, "
               f"{cpu_full:.1f} s CPU = {cpu_full / cpu_tune:.1f}x the tune's CPU time, "
