@@ -131,6 +131,7 @@ if TYPE_CHECKING:  # annotations only
     import pandas
 
 __all__ = ["Sweep", "SweepError", "load_sweep", "sweep_from_dict", "run_sweep", "compute_chunk",
+           "engine_runs",
            "STAT_COLUMNS", "FORMAT"]
 
 #: store format version (part of the definition hash)
@@ -622,31 +623,42 @@ def compute_chunk(definition: dict, runs: Sequence[int], parallel: bool = False,
 
     Returns ``{"run": int64 (k,), <metric>: float64 (k,) ..., "steps": ..., "results":
     list of Result (scenario dropped) or None}``, rows in the order of ``runs``. Pure: the
-    values depend only on the definition and the run ids. This is the Dask task.
+    values depend only on the definition and the run ids. This is the Dask task. The
+    metrics come from the batch's arrays (:mod:`encircle.batch_metrics`, equal to each
+    run's :meth:`Result.metrics`); Results are built only if ``keep_results``.
     """
-    from .simulation import simulate_many
+    from .batch_metrics import batch_metrics
+
+    engine = engine_runs(definition, runs, parallel, key)
+    out = {"run": np.array([int(r) for r in runs], dtype=np.int64)}
+    out.update(batch_metrics(engine, float(definition["threshold"])))
+    for s in STAT_COLUMNS:
+        dtype = bool if s in ("limited", "diverged") else np.int64
+        out[s] = np.array([r.info.get(s, 0) for r in engine], dtype=dtype)
+    out["results"] = ([dataclasses.replace(r.result(), scenario=None) for r in engine]
+                      if keep_results else None)
+    return out
+
+
+def engine_runs(definition: dict, runs: Sequence[int], parallel: bool = False,
+                key: str | None = None) -> list:
+    """The engine's record (:class:`encircle.batch_metrics.EngineRun`) of each of ``runs``
+    of a sweep definition, in their order: one batched engine pass per group of runs the
+    engine can batch together."""
+    from .batch_metrics import simulate_runs
 
     plan = _plan_for(definition, key)
-    runs = [int(r) for r in runs]
-    specs = [plan.run_spec(r) for r in runs]
+    specs = [plan.run_spec(int(r)) for r in runs]
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(specs):
         groups.setdefault(s.group_key(), []).append(i)
-    results = [None] * len(runs)
+    engine = [None] * len(specs)
     for idx in groups.values():
         kw = specs[idx[0]].simulate_kwargs()
-        for i, r in zip(idx, simulate_many([specs[i].scenario for i in idx], parallel=parallel, **kw)):
-            results[i] = r
-    thr = float(definition["threshold"])
-    rows = [r.metrics(threshold=thr) for r in results]
-    out = {"run": np.array(runs, dtype=np.int64)}
-    for m in rows[0]:
-        out[m] = np.array([row[m] for row in rows], dtype=np.float64)
-    for s in STAT_COLUMNS:
-        dtype = bool if s in ("limited", "diverged") else np.int64
-        out[s] = np.array([r.integrator.get(s, 0) for r in results], dtype=dtype)
-    out["results"] = [dataclasses.replace(r, scenario=None) for r in results] if keep_results else None
-    return out
+        for i, r in zip(idx, simulate_runs([specs[i].scenario for i in idx], parallel=parallel,
+                                           **kw)):
+            engine[i] = r
+    return engine
 
 
 def _fsync_replace(tmp: Path, final: Path):
