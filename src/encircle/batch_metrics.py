@@ -25,7 +25,7 @@ import numpy as np
 
 from .metrics import METRICS, metrics
 
-__all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "metrics_chunk"]
+__all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,11 +75,11 @@ def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
     runs : list of EngineRun
         Each run's engine record (``runs[i].info`` holds the integrator statistics).
     """
-    runs = _engine_runs(scenarios, **kwargs)
+    runs = simulate_runs(scenarios, **kwargs)
     return batch_metrics(runs, threshold), runs
 
 
-def _engine_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, rtol=None,
+def simulate_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, rtol=None,
                  atol=None, t_sample=None, observer=None, parallel: bool = True,
                  lambda2_every: int = 1) -> list:
     """:func:`encircle.simulate_many` (same arguments and defaults), returning EngineRun."""
@@ -253,30 +253,4 @@ def _observer(runs, t, Y) -> dict:
     w = e[:, sel].reshape(e.shape[0], -1)
     out["speed_est_rms"][has] = np.sqrt(np.mean(w ** 2, axis=1))
     out["speed_est_max"][has] = np.max(np.abs(w), axis=1)
-    return out
-
-
-def metrics_chunk(definition: dict, runs, parallel: bool = False, key: str | None = None) -> dict:
-    """:func:`encircle.sweep.compute_chunk` without Results: ``{"run": int64 (k,),
-    <metric>: float64 (k,) ..., <integrator statistic>: (k,) ...}`` (the same values),
-    rows in the order of ``runs``. Pure; a Dask task."""
-    from .sweep import STAT_COLUMNS, _plan_for
-
-    plan = _plan_for(definition, key)
-    runs = [int(r) for r in runs]
-    specs = [plan.run_spec(r) for r in runs]
-    groups: dict[str, list[int]] = {}
-    for i, s in enumerate(specs):
-        groups.setdefault(s.group_key(), []).append(i)
-    engine = [None] * len(runs)
-    for idx in groups.values():
-        kw = specs[idx[0]].simulate_kwargs()
-        for i, r in zip(idx, _engine_runs([specs[i].scenario for i in idx], parallel=parallel,
-                                          **kw)):
-            engine[i] = r
-    out = {"run": np.array(runs, dtype=np.int64)}
-    out.update(batch_metrics(engine, float(definition["threshold"])))
-    for s in STAT_COLUMNS:
-        dtype = bool if s in ("limited", "diverged") else np.int64
-        out[s] = np.array([r.info.get(s, 0) for r in engine], dtype=dtype)
     return out
