@@ -85,10 +85,9 @@ output directory of another problem is refused (``overwrite=True`` discards it).
 
 Execution
 ---------
-A trial's runs are simulated in batches by :func:`encircle.batch_metrics.metrics_chunk`:
-one :func:`encircle.simulate_many` call per batch, its metrics computed from the engine's
-arrays over the whole batch (no Result objects; the same values as
-:func:`encircle.sweep.compute_chunk`, bit for bit). Locally the batch runs in this process,
+A trial's runs are simulated in batches as a sweep's chunks (:func:`encircle.sweep.compute_chunk`):
+one engine pass per batch, its metrics computed from the engine's arrays over the whole
+batch (:mod:`encircle.batch_metrics`, no Result objects). Locally the batch runs in this process,
 the engine's threads spreading its runs over the cores (``workers=k >= 2``: a pool of k
 forked processes instead, each with the serial kernel). With a Dask scheduler address, the
 batch is submitted as tasks with retries, as sweeps are.
@@ -147,9 +146,8 @@ from .tomlio import key as toml_key
 from .tomlio import to_toml
 from .tomlio import value as toml_value
 from .paper import PAPER_TAUS
-from .batch_metrics import metrics_chunk
 from .sweep import (SweepError, _atomic_write, _locked, _check_grid_key, _plan_for, _point_dict,
-                    _worker_init, load_sweep, sweep_from_dict)
+                    _worker_init, compute_chunk, load_sweep, sweep_from_dict)
 
 __all__ = ["tune", "load_tune", "TuneProblem", "Param", "Objective", "Constraint", "TuneError",
            "STATISTICS", "statistic", "pareto_mask", "FORMAT"]
@@ -717,11 +715,11 @@ class _Executor:
     def evaluate(self, definition: dict, tag: str, runs=None) -> dict:
         """Runs ``runs`` (ids; default every run) of ``definition``: ``{"run": ...,
         <metric>: (k,) ..., <integrator statistic>: (k,) ...}`` in the order of ``runs``
-        (:func:`encircle.batch_metrics.metrics_chunk`)."""
+        (:func:`encircle.sweep.compute_chunk`)."""
         key = hashlib.sha256(canonical_json(definition).encode()).hexdigest()
         runs = list(range(self.n)) if runs is None else [int(r) for r in runs]
         if self.client is not None:
-            futs = [self.client.submit(metrics_chunk, definition, ids, False, key,
+            futs = [self.client.submit(_trial_chunk, definition, ids, False, key,
                                        key=f"encircle-tune-{key[:10]}-{tag}-{ids[0]}",
                                        retries=self.retries, pure=False)
                     for ids in self._chunks(runs)]
@@ -730,14 +728,14 @@ class _Executor:
             from concurrent.futures.process import BrokenProcessPool
 
             try:
-                futs = [self.pool.submit(metrics_chunk, definition, ids, False, key)
+                futs = [self.pool.submit(_trial_chunk, definition, ids, False, key)
                         for ids in self._chunks(runs)]
                 parts = [f.result() for f in futs]
             except BrokenProcessPool:
                 raise TuneError("a local worker process died (out of memory?); finished trials "
                                 "are kept: rerun the same command to resume") from None
         else:  # this process: one batch, the engine's threads over the cores
-            parts = [metrics_chunk(definition, runs, True, key)]
+            parts = [_trial_chunk(definition, runs, True, key)]
         return _concat(parts)
 
     def close(self):
@@ -745,6 +743,13 @@ class _Executor:
             self.pool.shutdown(wait=True, cancel_futures=True)
         if self.own_client:
             self.client.close()
+
+
+def _trial_chunk(definition: dict, runs, parallel: bool, key: str) -> dict:
+    """A sweep chunk's metrics and statistics (no Results): the tune's task."""
+    out = compute_chunk(definition, runs, parallel, False, key)
+    del out["results"]
+    return out
 
 
 def _concat(parts: list) -> dict:
