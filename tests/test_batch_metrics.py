@@ -1,16 +1,16 @@
 """batch_metrics: every metric of a batch, computed from the engine's arrays without
 Results, equals ``Result.metrics()`` of each run exactly (the per-run path is the oracle),
 including runs with an observer, close approaches, disconnections, speed bounds and an
-unclean (diverged) run; metrics_chunk equals the sweep task compute_chunk."""
+unclean (diverged) run; the sweep task compute_chunk equals runs simulated alone."""
 
 import numpy as np
 import pytest
 
 import encircle
 from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate_many
-from encircle.batch_metrics import EngineRun, batch_metrics, metrics_chunk, simulate_metrics
+from encircle.batch_metrics import EngineRun, batch_metrics, simulate_metrics
 from encircle.metrics import METRICS
-from encircle.sweep import compute_chunk
+from encircle.sweep import _plan_for, compute_chunk
 from encircle.targets import ConstantVelocity
 from encircle.tune import load_tune
 
@@ -74,9 +74,9 @@ def test_unclean_run_takes_the_per_run_rules(cases):
     assert got["peak_dv"][0] == run.result().metrics()["peak_dv"]
 
 
-def test_metrics_chunk_equals_compute_chunk():
-    """The tune's task against the sweep's (Results and per-run metrics), on random starts
-    of a tune problem's base: every column equal."""
+def test_compute_chunk_equals_per_run_results():
+    """The sweep's (and tune's) task against each run simulated alone and its
+    Result.metrics(), on random starts of a tune problem's base: every metric equal."""
     p = load_tune({"base": {"scenario": {"t_end": 30.0, "initial": encircle.paper.INITIAL_SETS["A"].tolist(),
                                          "integrator": {"rtol": 1e-5, "atol": 1e-5, "t_sample": 0.1}},
                             "random": {"count": 5, "seed": 3, "x": [-120.0, 120.0], "y": [-120.0, 120.0]}},
@@ -84,10 +84,13 @@ def test_metrics_chunk_equals_compute_chunk():
                    "objectives": [{"metric": "convergence_time", "statistic": "max"}]})
     d = p.definition({"controller.tau": -0.25})
     ids = [4, 0, 2]
-    a = metrics_chunk(d, ids, False)
-    b = compute_chunk(d, ids, False, False)
-    assert b.pop("results") is None
-    assert list(a) == list(b)
-    for k in a:
-        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
-        assert a[k].dtype == b[k].dtype
+    b = compute_chunk(d, ids, False, True, None)
+    plan = _plan_for(d)
+    for row, run in enumerate(ids):
+        spec = plan.run_spec(run)
+        want = encircle.simulate(spec.scenario, **spec.simulate_kwargs()).metrics(
+            threshold=float(d["threshold"]))
+        for k, v in want.items():
+            np.testing.assert_array_equal(b[k][row], v, err_msg=k)
+        assert b["results"][row].metrics(threshold=float(d["threshold"])) == pytest.approx(
+            want, nan_ok=True)
