@@ -6,10 +6,11 @@ solves the exact neighbour-acceleration system by elimination; beyond, the spars
 skin of ``R / 10``, rebuilt when some UAV has moved more than half the skin) and solves
 ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c`` (reading decision 3) by
 conjugate gradients with a two-level preconditioner (Jacobi plus a coarse correction on cell
-aggregates, :mod:`.preconditioner`, refreshed at list rebuilds), warm-started from the
-previous solution, to the relative residual ``controller.solve_tol``. Both give the same numbers (to the solve's
-tolerance; ``tests/test_swarm.py``): the choice is speed only, O(n^2)-O(n^3) against
-O(n d) per evaluation for d neighbours.
+aggregates, :mod:`.preconditioner`, refreshed at list rebuilds), warm-started from the last
+two solves extrapolated in time (:func:`.sparse_law.warm_guess`), to the relative residual
+``controller.solve_tol``. Both give the same numbers (to the solve's tolerance;
+``tests/test_swarm.py``): the choice is speed only, O(n^2)-O(n^3) against O(n d) per
+evaluation for d neighbours.
 
 The choice is made by the *type* of a marker array the batch passes to the integrators
 (``kind``: 1-D for dense, 2-D ``(capacity, 1)`` for sparse, its first dimension the
@@ -31,7 +32,7 @@ from .neighbours import build_lists, max_displacement
 from .preconditioner import band_view, build_two_level
 from .layout import TS
 from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
-from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse
+from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "lambda_space",
            "finish",
@@ -63,7 +64,8 @@ def _sparse_work(n, cap):
             np.zeros(n, dtype=np.int64), np.zeros((n, 6)), np.zeros(6), np.zeros((n, cap)),
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
             np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
-            np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(6, dtype=np.int64))
+            np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(6, dtype=np.int64),
+            np.zeros((2, n, 2)), np.full(2, -np.inf))
 
 
 def make_work(n, kind):
@@ -87,7 +89,8 @@ def control(t, y, model, work, pair):
 def _sparse_control(t, y, model, work, pair):
     par, lp, offsets, ttab, noise = model
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
-     coarse, sstat) = work  # sstat: CG products, rebuilds, capacity needed, bw, m, fallbacks
+     coarse, sstat, hist, th) = work  # sstat: CG products, rebuilds, capacity needed, bw, m,
+    # fallbacks; hist, th: the last two exact solves and their times (the warm start)
     R, sigma = par[RANGE], par[SIGMA]
     skin = SKIN_FRACTION * R
     rebuilt = False
@@ -102,13 +105,18 @@ def _sparse_control(t, y, model, work, pair):
             ref[i, 1] = y[i, 1]
     target_at(t, ttab, par[TAB_H], tgt)
     floor = np.exp(-sigma) if par[TLINK] > 0.0 else 0.0
+    exact = int(par[MODE]) == 0
+    if exact:  # start CG from the last two solves extrapolated to t
+        warm_guess(t, hist, th, guess)
     its, rel = sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor,
                                   int(par[MODE]), acc_mem, guess, par[SOLVE_TOL],
                                   MAX_CG_ITERATIONS, int(par[ROUNDS]), u, acc, rooted, wgt, tw,
                                   wsum, swork, agg, band_view(coarse, sstat[4], sstat[3]),
                                   sstat[3], False)
     sstat[0] += its
-    if rebuilt and int(par[MODE]) == 0:
+    if exact:
+        warm_store(t, guess, hist, th)
+    if rebuilt and exact:
         # refresh the two-level preconditioner (Jacobi + cell aggregates of side R) with the
         # new lists, for the solves until the next rebuild
         m, bw = build_two_level(y, rooted, nbr, cnt, wgt, wsum, R, agg, coarse)
