@@ -64,3 +64,26 @@ def test_every_run_reports_separation():
 def test_safety_radius_validated():
     with pytest.raises(encircle.errors.ValidationError, match="uav.safety_radius"):
         encircle.UAVModel(safety_radius=-1.0)
+
+
+def test_large_swarms_use_a_kd_tree_with_the_brute_force_answer():
+    """Beyond KDTREE_MIN_N UAVs the pairs come from a k-d tree: same closest distances and
+    the same close approaches as all pairs by brute force (numpy, here)."""
+    from encircle.safety import KDTREE_MIN_N, close_approaches, closest
+
+    rng = np.random.default_rng(7)
+    T, n = 12, KDTREE_MIN_N + 22
+    p = rng.uniform(0, 600, (T, n, 2))
+    diff = p[:, :, None, :] - p[:, None, :, :]
+    d = np.sqrt((diff ** 2).sum(-1))
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    np.testing.assert_allclose(closest(p), d.min(axis=(1, 2)), rtol=1e-12)
+    t = np.arange(T, dtype=float)
+    got = {(e["uav"] - 1, e["other"] - 1, e["time"]) for e in close_approaches(t, p, 15.0)}
+    want = set()
+    for i in range(n):
+        for j in range(i + 1, n):
+            b = np.concatenate([[False], d[:, i, j] < 15.0, [False]])
+            for s in np.flatnonzero(b[1:] & ~b[:-1]):
+                want.add((i, j, float(t[s])))
+    assert got == want and len(want) > 5

@@ -3,8 +3,10 @@
 no collision, it only reports).
 
 Everything is computed from the sampled positions ``Result.positions (T, n+1, 2)`` (UAV
-pairs only; the target is not counted), vectorised over pairs and chunked over time so that
-large swarms stay within memory. Between samples nothing is known: with the default 0.1 s
+pairs only; the target is not counted): up to :data:`KDTREE_MIN_N` UAVs over all pairs,
+vectorised and chunked over time; beyond, with a k-d tree per sample
+(:class:`scipy.spatial.cKDTree`: nearest neighbours and the pairs within the radius), so
+that a sample costs O(n log n) instead of O(n^2). Between samples nothing is known: with the default 0.1 s
 output at 25 m/s a pair may pass up to ~2.5 m closer than the sampled minimum; sample more
 finely to bound it tighter.
 """
@@ -15,10 +17,13 @@ import functools
 
 import numpy as np
 
-__all__ = ["pair_distances", "closest", "min_separation", "time_below", "close_approaches"]
+__all__ = ["pair_distances", "closest", "min_separation", "time_below", "close_approaches",
+           "KDTREE_MIN_N"]
 
 #: time samples per chunk when pair distances are formed (memory: chunk x n(n-1)/2 floats)
 _CHUNK_PAIRS = 4_000_000
+#: from this many UAVs on, pairs are found with a k-d tree
+KDTREE_MIN_N = 128
 
 
 @functools.lru_cache(maxsize=8)
@@ -42,6 +47,10 @@ def closest(positions) -> np.ndarray:
     T, n = p.shape[:2]
     if n < 2:
         return np.full(T, np.inf)
+    if n >= KDTREE_MIN_N:
+        from scipy.spatial import cKDTree
+
+        return np.array([cKDTree(p[k]).query(p[k], k=2)[0][:, 1].min() for k in range(T)])
     step = max(1, _CHUNK_PAIRS // (n * (n - 1) // 2))
     return np.concatenate([pair_distances(p[k:k + step]).min(axis=1) for k in range(0, T, step)])
 
@@ -78,14 +87,8 @@ def close_approaches(t, positions, radius: float) -> list[dict]:
     if radius <= 0 or n < 2:
         return []
     # only the pairs that ever come close (usually none) are followed in time
-    step = max(1, _CHUNK_PAIRS // (n * (n - 1) // 2))
-    ii, jj = _pairs(n)
-    close = np.zeros(ii.size, dtype=bool)
-    for k in range(0, len(t), step):
-        close |= (pair_distances(p[k:k + step]) < radius).any(axis=0)
     events = []
-    for q in np.flatnonzero(close):
-        i, j = int(ii[q]), int(jj[q])
+    for i, j in _close_pairs(p, radius):
         d = np.hypot(p[:, i, 0] - p[:, j, 0], p[:, i, 1] - p[:, j, 1])
         b = np.concatenate([[False], d < radius, [False]])
         starts = np.flatnonzero(b[1:] & ~b[:-1])
@@ -96,3 +99,23 @@ def close_approaches(t, positions, radius: float) -> list[dict]:
                            "distance": float(d[s:e].min())})
     events.sort(key=lambda ev: (ev["time"], ev["uav"], ev["other"]))
     return events
+
+
+def _close_pairs(p, radius: float) -> list[tuple[int, int]]:
+    """The pairs ``(i, j)``, ``i < j``, closer than ``radius`` at some sample of ``p (T, n,
+    2)``, in ``numpy.triu_indices`` order."""
+    n = p.shape[1]
+    if n >= KDTREE_MIN_N:
+        from scipy.spatial import cKDTree
+
+        found = set()
+        for k in range(p.shape[0]):
+            for i, j in cKDTree(p[k]).query_pairs(radius, output_type="ndarray"):
+                found.add((int(min(i, j)), int(max(i, j))))
+        return sorted(found)  # (the exact test d < radius is made on each pair's series)
+    step = max(1, _CHUNK_PAIRS // (n * (n - 1) // 2))
+    ii, jj = _pairs(n)
+    close = np.zeros(ii.size, dtype=bool)
+    for k in range(0, p.shape[0], step):
+        close |= (pair_distances(p[k:k + step]) < radius).any(axis=0)
+    return [(int(ii[q]), int(jj[q])) for q in np.flatnonzero(close)]
