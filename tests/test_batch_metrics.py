@@ -94,3 +94,22 @@ def test_compute_chunk_equals_per_run_results():
             np.testing.assert_array_equal(b[k][row], v, err_msg=k)
         assert b["results"][row].metrics(threshold=float(d["threshold"])) == pytest.approx(
             want, nan_ok=True)
+
+
+def test_batch_of_a_larger_swarm_takes_safety_run_by_run():
+    """From _PAIRS_PER_RUN_N UAVs on the safety metrics are taken run by run: still equal to
+    Result.metrics() (two UAVs start within the safety radius)."""
+    from encircle.batch_metrics import _PAIRS_PER_RUN_N
+
+    n = _PAIRS_PER_RUN_N + 4
+    rng = np.random.default_rng(2)
+    init = np.column_stack([rng.uniform(-300, 300, (n, 2)), rng.uniform(8, 12, n),
+                            rng.uniform(-np.pi, np.pi, n)])
+    init[1, :2] = init[0, :2] + [2.0, 1.0]
+    s = Scenario(initial=init, formation=Formation.rings(n, 60.0), target=ConstantVelocity((5.0, 0.0)),
+                 graph=Graph(300.0, 10.0), controller=Controller(-0.1, 1.0, 1.6),
+                 uav=UAVModel(5.0, 25.0, safety_radius=10.0))
+    got, runs = simulate_metrics([s, s.replace(tau=0.1)], t_end=10.0, rtol=1e-6, atol=1e-6)
+    want = [r.result().metrics() for r in runs]
+    _same(got, {k: [w[k] for w in want] for k in METRICS})
+    assert got["close_approaches"][0] >= 1

@@ -27,6 +27,10 @@ from .metrics import METRICS, metrics
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
+#: from this many UAVs on, the safety metrics are taken run by run (memory: the batch's pair
+#: distances are runs x samples x n(n-1)/2 numbers)
+_PAIRS_PER_RUN_N = 16
+
 
 @dataclass(frozen=True, eq=False)
 class EngineRun:
@@ -217,6 +221,17 @@ def _safety(runs, t, Y) -> dict:
     sep, when = np.full(R, np.inf), np.full(R, np.nan)
     below_t, episodes = np.zeros(R), np.zeros(R)
     if n < 2:
+        return {"min_separation": sep, "min_separation_time": when,
+                "time_below_safety": below_t, "close_approaches": episodes}
+    if n >= _PAIRS_PER_RUN_N:  # (R, T, pairs) would not fit: run by run, as the Result path
+        from .safety import close_approaches, closest, min_separation, time_below
+
+        for r in range(R):
+            pr = Y[r, :, :, :2]
+            near = closest(pr)
+            sep[r], when[r] = min_separation(t, pr, near)
+            below_t[r] = time_below(t, pr, radius[r], near) if T >= 2 else 0.0
+            episodes[r] = float(len(close_approaches(t, pr, radius[r])))
         return {"min_separation": sep, "min_separation_time": when,
                 "time_below_safety": below_t, "close_approaches": episodes}
     ii, jj = np.triu_indices(n, k=1)
