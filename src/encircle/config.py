@@ -54,6 +54,7 @@ m/s, rad. ::
     k2 = 1.6                        # > 0
     neighbour_accel = "exact"       # exact | previous | target (reading decision 3)
     # sample_period = 0.05          # zero-order hold, s (omit: continuous)
+    # speed_source = "true"         # true | observer (output feedback; needs [observer])
 
     [uav]
     v_min = 5.0                     # 0 < v_min < v_max
@@ -73,6 +74,27 @@ m/s, rad. ::
     heading_std = 0.0
     period = 0.01
     seed = 0
+
+    [wind]                          # added to the kinematics (encircle.wind)
+    velocity = [0.0, 0.0]           # constant wind [w_x, w_y], m/s
+    gust_std = 0.0                  # Ornstein-Uhlenbeck gusts, m/s per component
+    gust_tau = 2.0                  # their correlation time, s
+    gust_period = 0.1               # spacing of their table, s
+    seed = 0
+
+    [comm]                          # messages between UAVs (encircle.comm); n <= 56
+    period = 0.0                    # broadcast period, s (0: ideal, current states known)
+    latency = 0.0                   # s
+    jitter = 0.0                    # extra delay, uniform on [0, jitter), s
+    loss = 0.0                      # probability per link and message
+    seed = 0
+    hold = "hold"                   # hold | extrapolate the last message
+
+    # [[faults]]                    # one table per fault (encircle.faults); n <= 56
+    # uav = 2                       # 1-based
+    # t = 40.0                      # s
+    # kind = "drop"                 # drop | silent | stuck
+    # (and formation.reslot = "none" | "redistribute")
 
     [integrator]
     method = "adaptive"             # adaptive (Dormand-Prince 5(4)) | rk4
@@ -137,6 +159,8 @@ from .graph import Graph
 from .observers import Observer
 from .scenario import Scenario
 from .sensing import MeasurementNoise
+from .comm import Comm
+from .wind import Wind
 from . import targets as T
 
 if TYPE_CHECKING:  # annotations only
@@ -333,7 +357,7 @@ def _mat(ctx, key, v, cols):
 
 # ---------------------------------------------------------------------------- schema
 SCENARIO_KEYS = ("name", "t_end", "initial", "formation", "target", "graph", "controller",
-                 "uav", "observer", "noise", "integrator")
+                 "uav", "observer", "noise", "wind", "comm", "faults", "integrator")
 
 _TARGET_KEYS = {
     "paper": ("reading", "speed", "heading", "amplitude", "period"),
@@ -701,8 +725,14 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
     graph = part(_component, ctx, data.get("graph", {}), Graph, "graph")
     controller = part(_controller, ctx, data.get("controller", {}))
     noise = part(_component, ctx, data.get("noise", {}), MeasurementNoise, "noise")
+    wind = part(_component, ctx, data.get("wind", {}), Wind, "wind")
+    comm = part(_component, ctx, data.get("comm", {}), Comm, "comm")
+    fdict = data.get("formation", {})
+    faults = part(_faults, ctx, data.get("faults", []),
+                  fdict.get("reslot", "none") if isinstance(fdict, dict) else "none")
     obs = part(_observer, ctx, data["observer"]) if "observer" in data else (None, None)
-    parts = (name, uav, target, initial, formation, graph, controller, noise, obs)
+    parts = (name, uav, target, initial, formation, graph, controller, noise, wind, comm, faults,
+             obs)
     scen = _BAD
     if not any(x is _BAD for x in parts):
         observer, speeds = obs
@@ -711,7 +741,8 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
             try:
                 return Scenario(initial=initial, formation=formation, target=target, graph=graph,
                                 controller=controller, uav=uav, observer=observer,
-                                observer_initial_speed=speeds, noise=noise, name=name)
+                                observer_initial_speed=speeds, noise=noise, wind=wind,
+                                comm=comm, faults=faults, name=name)
             except ValidationError as e:
                 ctx.from_validation(e, {"observer_initial_speed": "observer.initial_speed"})
         scen = part(build)
@@ -790,6 +821,30 @@ def _initial(ctx, data, uav, target, prefix):
     ctx.type_error("initial", data["initial"], "a list of rows [x, y, v, phi] or a table")
 
 
+def _faults(ctx, entries, reslot):
+    """``[[faults]]`` entries (``uav``, ``t``, ``kind``) and ``formation.reslot``."""
+    from .faults import Fault, Faults
+
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        ctx.type_error("faults", entries, "a list of tables [[faults]] with uav, t, kind")
+    out = []
+    for k, e in enumerate(entries):
+        _keys(ctx, e, ("uav", "t", "kind"), f"faults[{k}]")
+        for key in ("uav", "t"):
+            if key not in e:
+                ctx.fail(f"faults[{k}].{key}", f"faults[{k}].{key} is missing")
+        try:
+            out.append(Fault(uav=e["uav"], t=e["t"], kind=e.get("kind", "drop")))
+        except ValidationError as err:
+            ctx.from_validation(err, {"faults.uav": f"faults[{k}].uav",
+                                      "faults.t": f"faults[{k}].t",
+                                      "faults.kind": f"faults[{k}].kind"})
+    try:
+        return Faults(faults=tuple(out), reslot=reslot)
+    except ValidationError as err:
+        ctx.from_validation(err)
+
+
 def _formation(ctx, fd, n):
     """``[formation]``: a polygon (``delta``, ``angles``), explicit ``offsets``, or a large
     formation of given ``spacing``: ``kind = "lattice"`` (hexagonal-lattice disc) or
@@ -798,8 +853,8 @@ def _formation(ctx, fd, n):
         kind = _str(ctx, "formation.kind", fd["kind"])
         if kind not in ("lattice", "rings"):
             ctx.range_error("formation.kind", kind, "one of 'polygon', 'lattice', 'rings'")
-        _keys(ctx, fd, ("kind", "spacing") + (("first_radius",) if kind == "rings" else ()),
-              "formation")
+        _keys(ctx, fd, ("kind", "spacing", "reslot") + (("first_radius",) if kind == "rings"
+                                                          else ()), "formation")
         if "spacing" not in fd:
             ctx.fail("formation.spacing", f"formation.spacing is missing: a {kind} formation "
                      "needs the distance between slots, m")
@@ -810,7 +865,7 @@ def _formation(ctx, fd, n):
             return getattr(Formation, kind)(n, **kw)
         except ValidationError as e:
             ctx.from_validation(e)
-    _keys(ctx, fd, ("kind", "delta", "angles", "offsets"), "formation")
+    _keys(ctx, fd, ("kind", "delta", "angles", "offsets", "reslot"), "formation")
     fkw = {}
     if "delta" in fd:
         fkw["delta"] = _num(ctx, "formation.delta", fd["delta"])

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # annotations only
     from .result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record",
-           "is_finite_run"]
+           "is_finite_run", "formation_error_alive"]
 
 
 @dataclass(frozen=True)
@@ -150,8 +150,8 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
     dt = np.diff(t)
     on_time = ((on[1:] & on[:-1]) * dt[:, None]).sum(axis=0)
     return {
-        "convergence_time": convergence_time(t, result.formation_error, threshold),
-        "final_error": float(result.formation_error[-1].max()),
+        "convergence_time": convergence_time(t, formation_error_alive(result), threshold),
+        "final_error": float(formation_error_alive(result)[-1].max()),
         "peak_dv": float(np.abs(u[..., 0]).max()),
         "peak_dphi": float(np.abs(u[..., 1]).max()),
         "effort": _trapz(np.linalg.norm(acc, axis=-1).sum(axis=1), t),
@@ -170,12 +170,25 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
     }
 
 
+def formation_error_alive(result: Result) -> np.ndarray:
+    """``result.formation_error`` with the UAVs a ``"drop"`` fault removed counted as 0
+    from their drop on (their error is NaN there: they left the formation)."""
+    err = result.formation_error
+    drops = [f for f in result.params.get("faults") or () if f.get("kind") == "drop"]
+    if not drops:
+        return err
+    err = err.copy()
+    for f in drops:
+        err[result.t >= f["t"], int(f["uav"]) - 1] = 0.0
+    return err
+
+
 def is_finite_run(result: Result) -> bool:
     """Whether ``result`` did not diverge: its flag says so and every output is finite."""
     if result.integrator.get("diverged"):
         return False
     arrays = [result.positions, result.speeds, result.headings, result.inputs, result.lambda2,
-              result.formation_error]
+              formation_error_alive(result)]
     if result.speed_estimates is not None:
         arrays.append(result.speed_estimates)
     return all(bool(np.all(np.isfinite(a))) for a in arrays)

@@ -113,12 +113,17 @@ class Result:
         heads = np.concatenate([states[:, :, 3], np.arctan2(v_t[:, 1], v_t[:, 0])[:, None]], axis=1)
         off = scenario.formation.offsets
         err = np.linalg.norm(states[:, :, :2] - p_t[:, None, :] - off[None], axis=-1)
+        if scenario.faults:  # slots moved by a reslot; dropped UAVs leave the formation
+            from .faults import formation_error
+
+            err = formation_error(scenario.faults, t, states[:, :, :2], p_t, off)
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
         from .safety import close_approaches
 
-        evs = sorted(evs + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius),
+        evs = sorted(evs + scenario.faults.records()
+                     + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius),
                      key=lambda e: e["time"])
         info = dict(info, version=__version__)
         return cls(t=np.asarray(t, float).copy(), positions=pos, speeds=speeds, headings=heads,

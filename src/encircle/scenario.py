@@ -17,6 +17,9 @@ from .errors import ValidationError, check_array
 from .formation import Formation
 from .graph import Graph
 from .sensing import MeasurementNoise
+from .comm import Comm
+from .faults import Faults
+from .wind import Wind
 from .targets import PaperManeuver, TargetMotion
 
 __all__ = ["Scenario"]
@@ -48,6 +51,13 @@ class Scenario:
         Initial speed estimates in m/s; default ``(v_min + v_max) / 2`` for every UAV (the
         observer knows nothing of the speed but its bounds). The position-like observer state
         ``zh`` starts at its measured value.
+    wind : Wind
+        Constant wind and gusts added to the kinematics (:mod:`encircle.wind`; default none).
+    comm : Comm
+        Broadcast period, latency, jitter and loss of the UAVs' messages
+        (:mod:`encircle.comm`; default ideal: current states known).
+    faults : Faults
+        UAV faults (drop, silent, stuck) and the reslot policy (:mod:`encircle.faults`).
     noise : MeasurementNoise
         Noise on the observer's measurements (the controller uses the true state).
     name : str
@@ -63,6 +73,9 @@ class Scenario:
     observer: object | None = None
     observer_initial_speed: np.ndarray | None = None
     noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    wind: Wind = field(default_factory=Wind)
+    comm: Comm = field(default_factory=Comm)
+    faults: Faults = field(default_factory=Faults)
     name: str = "scenario"
 
     def __post_init__(self):
@@ -72,7 +85,8 @@ class Scenario:
             raise ValidationError("initial", "no UAV", "at least one row [x, y, v, phi]")
         object.__setattr__(self, "initial", init)
         for fname, cls in (("graph", Graph), ("controller", ControlLaw), ("uav", UAVModel),
-                           ("noise", MeasurementNoise)):
+                           ("noise", MeasurementNoise), ("wind", Wind), ("comm", Comm),
+                           ("faults", Faults)):
             if not isinstance(getattr(self, fname), cls):
                 raise ValidationError(fname, getattr(self, fname), f"a {cls.__name__}")
         if not isinstance(self.target, TargetMotion):
@@ -92,9 +106,30 @@ class Scenario:
         from .observers import make_observer
 
         object.__setattr__(self, "observer", make_observer(self.observer))
+        self.faults.check(n)
+        if self.controller.speed_source == "observer" and self.observer is None:
+            raise ValidationError("controller.speed_source", "observer",
+                                  "'true' when the scenario has no observer (set observer)")
+        from .engine.sparse_law import DENSE_MAX_N
+
+        if n > DENSE_MAX_N:
+            for key, on in (("controller.speed_source", self.controller.speed_source == "observer"),
+                            ("comm.period", self.comm.active), ("faults", bool(self.faults))):
+                if on:
+                    raise ValidationError(key, getattr(self.comm, "period") if key == "comm.period"
+                                          else ("observer" if key.startswith("controller")
+                                                else "faults"),
+                                          f"its default with n = {n} UAVs: real conditions "
+                                          f"need n <= {DENSE_MAX_N} (the dense path)")
         if self.observer_initial_speed is not None:
             vh = check_array("observer_initial_speed", self.observer_initial_speed, (n,))
             object.__setattr__(self, "observer_initial_speed", vh)
+
+    @property
+    def conditioned(self) -> bool:
+        """True when the real-conditions law runs (faults, messages or output feedback)."""
+        return (bool(self.faults) or self.comm.active
+                or self.controller.speed_source == "observer")
 
     @property
     def n(self) -> int:
@@ -172,4 +207,4 @@ class Scenario:
 
 
 #: sections whose parameters ``Scenario.replace`` reaches into
-_SECTIONS = ("graph", "uav", "controller", "observer", "noise")
+_SECTIONS = ("graph", "uav", "controller", "observer", "noise", "wind", "comm")

@@ -17,7 +17,7 @@ NetCDF attributes (:func:`scenario_params`), documented (:func:`parameter_table`
 for the engine (:mod:`encircle.engine.layout`, :func:`pack_engine_params`).
 
 The sections, in engine order, are ``graph``, ``uav``, ``controller`` (one class per control
-law, :mod:`encircle.laws`), ``observer``, ``noise`` and ``integrator``.
+law, :mod:`encircle.laws`), ``observer``, ``noise``, ``wind``, ``comm`` and ``integrator``.
 """
 
 from __future__ import annotations
@@ -165,10 +165,12 @@ def sections() -> dict[str, list[type]]:
     from .laws import LAWS
     from .observers import Observer
     from .sensing import MeasurementNoise
+    from .comm import Comm
+    from .wind import Wind
 
     return {"graph": [Graph], "uav": [UAVModel], "controller": list(LAWS.values()),
-            "observer": [Observer], "noise": [MeasurementNoise],
-            "integrator": list(METHODS.values())}
+            "observer": [Observer], "noise": [MeasurementNoise], "wind": [Wind],
+            "comm": [Comm], "integrator": list(METHODS.values())}
 
 
 def component_classes() -> Iterator[tuple[str, type]]:
@@ -181,7 +183,8 @@ def component_classes() -> Iterator[tuple[str, type]]:
 def engine_slots() -> dict[str, int]:
     """Slot name -> index in the engine's per-run parameter vector, from the declarations
     (one slot per distinct ``engine`` name, in section and field order), then the engine's
-    own slots ``OBS`` (an observer runs) and ``TAB_H`` (target-table spacing)."""
+    own slots ``OBS`` (an observer runs), ``TAB_H`` (target-table spacing), ``COND`` (the
+    real-conditions law runs: :mod:`encircle.engine.conditions`) and ``WIND`` (wind acts)."""
     slots: dict[str, int] = {}
     for sec, cls in component_classes():
         if sec == "controller":
@@ -194,7 +197,7 @@ def engine_slots() -> dict[str, int]:
     for _, p in params_of(ControlLaw):
         if p.engine and p.engine not in slots:
             slots[p.engine] = len(slots)
-    for extra in ("OBS", "TAB_H"):
+    for extra in ("OBS", "TAB_H", "COND", "WIND"):
         slots[extra] = len(slots)
     return slots
 
@@ -203,7 +206,7 @@ def pack_engine_params(scenario, slots: dict[str, int], tab_h: float) -> np.ndar
     """The engine's parameter vector of one scenario (see :func:`engine_slots`)."""
     par = np.zeros(len(slots))
     for comp in (scenario.graph, scenario.uav, scenario.controller, scenario.observer,
-                 scenario.noise):
+                 scenario.noise, scenario.wind, scenario.comm):
         if comp is None:
             continue
         for name, p in params_of(comp):
@@ -211,6 +214,8 @@ def pack_engine_params(scenario, slots: dict[str, int], tab_h: float) -> np.ndar
                 par[slots[p.engine]] = p.pack(getattr(comp, name))
     par[slots["OBS"]] = 1.0 if scenario.observer is not None else 0.0
     par[slots["TAB_H"]] = tab_h
+    par[slots["COND"]] = 1.0 if scenario.conditioned else 0.0
+    par[slots["WIND"]] = 1.0 if scenario.wind.active else 0.0
     return par
 
 
@@ -234,6 +239,11 @@ def scenario_params(scenario) -> dict:
     out["observer"] = None if obs is None else {k: v for k, v in obs.values().items()
                                                if k != "name"}
     out["noise"] = scenario.noise.values()
+    out["wind"] = {k: list(v) if isinstance(v, tuple) else v
+                   for k, v in scenario.wind.values().items()}  # as JSON reads it back
+    out["comm"] = scenario.comm.values()
+    out["faults"] = [{"uav": f.uav, "t": f.t, "kind": f.kind} for f in scenario.faults.faults]
+    out["reslot"] = scenario.faults.reslot
     return out
 
 

@@ -117,6 +117,8 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
     checked: set = set()
     for s in scenarios:
         meth.check_sample_period(s.controller.sample_period)
+        if getattr(meth, "name", "") == "rk4":
+            s.comm.check_grid(meth.dt)
         check_run(s, t_end, meth, ts, checked)
     results: list[Result | None] = [None] * len(scenarios)
     by_n: dict[tuple, list[int]] = {}  # one compiled pass per (n, law)
@@ -181,6 +183,46 @@ def _sparse_lambda2(group, ts, out_y, out_lam, every: int):
         out_lam[r] = np.asarray(vals)[held]
 
 
+def _conditions_env(group: list[Scenario], n: int, t_end: float) -> tuple:
+    """The batch's real-conditions tables and state (:func:`.engine.conditions.env_of`):
+    shared wind tables (row 0: no wind) and per-run fault tables, link masks, message rings
+    and views, comm counters and perceived-state work (sized to nothing when unused)."""
+    from .comm import ring_size
+    from .faults import FT_RESLOT, FT_T, fault_table
+
+    R = len(group)
+    tabs, widx, seen = [np.zeros((1, 2))], np.zeros(R, dtype=np.int64), {}
+    for r, s in enumerate(group):
+        if s.wind.active:
+            if s.wind not in seen:
+                seen[s.wind] = len(tabs)
+                tabs.append(s.wind.table(t_end))
+            widx[r] = seen[s.wind]
+    K = max(a.shape[0] for a in tabs)
+    wind = np.zeros((len(tabs), K, 2))
+    for k, a in enumerate(tabs):
+        wind[k, :a.shape[0]] = a
+        wind[k, a.shape[0]:] = a[-1]  # a constant wind stays constant (one row: constant)
+    F = max(len(s.faults.faults) for s in group)
+    ft = np.zeros((R, F, FT_RESLOT + 1 + 2 * n))
+    ft[:, :, FT_T] = np.inf  # padding rows never strike
+    for r, s in enumerate(group):
+        if s.faults:
+            ft[r, :len(s.faults.faults)] = fault_table(s.faults, s.formation.offsets)
+    lk = np.ones((R, 2, n + 1))
+    comm = any(s.comm.active for s in group)
+    M = max(ring_size(s.comm) for s in group)
+    ring = np.zeros((R, M, n if comm else 0, 10))
+    ring[..., 7] = -1.0  # no broadcast yet
+    view = np.zeros((R, n if comm else 0, n if comm else 0, 10))
+    view[..., 6] = -np.inf  # no message yet
+    view[..., 7] = -1.0
+    cint = np.zeros((R, 4), dtype=np.int64)
+    cint[:, 2] = M
+    pv = np.zeros((R, n, 8))
+    return (wind, widx, ft, lk, ring, view, cint, pv)
+
+
 def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel,
                lambda2_every: int = 1):
     R = len(group)
@@ -222,7 +264,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     events = np.zeros((R, L.MAX_EVENTS, 3))
     n_events = np.zeros(R, dtype=np.int64)
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
-    model = (par, lp, off, ttab, tidx, noise, nidx)
+    model = (par, lp, off, ttab, tidx, noise, nidx, _conditions_env(group, n, t_end))
     out = (out_y, out_u, out_lam, events, n_events, stats)
     failed = None
     sparse = swarm.use_sparse(n)
@@ -342,8 +384,11 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     st = np.asarray(states, dtype=float)
     y[:, : st.shape[1]] = st
     par = _pack_params(scenario, tab_h)
+    from .engine.conditions import env_of
+
     model = (par, scenario.controller.pack(), np.ascontiguousarray(scenario.formation.offsets),
-             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)))
+             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)),
+             env_of(_conditions_env([scenario], n, t + 1.0), 0))
     if path == "auto":
         path = "sparse" if swarm.use_sparse(n) else "dense"
     kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))

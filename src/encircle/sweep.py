@@ -148,6 +148,8 @@ _GRID_SECOND = {
     "uav": sweep_keys("uav"),
     "observer": ("kind", *sweep_keys("observer"), "name", "initial_speed"),
     "noise": sweep_keys("noise"),
+    "wind": sweep_keys("wind"),
+    "comm": sweep_keys("comm"),
     "integrator": _INTEGRATOR_KEYS,
     "initial": _INITIAL_KEYS,
 }

@@ -9,8 +9,9 @@ the same machine code serves both cases, so each law is compiled once.
 
 Batched arguments: ``y0 (R, n, NSTATE)``; ``kind`` selects the dense or the large-swarm
 path (:mod:`.swarm`); ``model = (par (R, NPAR), lp (R, P), offsets
-(R, n, 2), ttab (Kt, K, 6), tidx (R,), noise (Kn, K', n, 3), nidx (R,))`` — target tables
-and noise tables are shared, each run picks its own by index; ``out = (out_y (R, T, n,
+(R, n, 2), ttab (Kt, K, 6), tidx (R,), noise (Kn, K', n, 3), nidx (R,), env)`` — target tables
+and noise tables are shared, each run picks its own by index; ``env`` holds the real
+conditions' tables and state (:func:`.conditions.env_of`); ``out = (out_y (R, T, n,
 NSTATE), out_u (R, T, n, 2), out_lam (R, T), events (R, MAX_EVENTS, 3), n_events (R,),
 stats (R, NSTAT))``.
 """
@@ -23,6 +24,7 @@ import os
 import numpy as np
 from numba import njit
 
+from .conditions import env_of
 from .dopri import run_dopri
 from .rk4 import run_rk4
 
@@ -31,19 +33,19 @@ __all__ = ["batch_rk4", "batch_dopri", "threads"]
 
 @njit(cache=True, nogil=True)
 def _rk4_runs(runs, y0, model, pair, kind, dt, t_end, t_sample, out):
-    par, lp, off, ttab, tidx, noise, nidx = model
+    par, lp, off, ttab, tidx, noise, nidx, env = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
-        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
+        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]], env_of(env, r))
         nev[r] = run_rk4(y0[r], m, pair, kind, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
 @njit(cache=True, nogil=True)
 def _dopri_runs(runs, y0, model, pair, kind, opts, t_end, t_sample, out):
-    par, lp, off, ttab, tidx, noise, nidx = model
+    par, lp, off, ttab, tidx, noise, nidx, env = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
-        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]])
+        m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]], env_of(env, r))
         nev[r] = run_dopri(y0[r], m, pair, kind, opts, t_end, t_sample,
                            (oy[r], ou[r], ol[r], ev[r], st[r]))
 

@@ -6,15 +6,19 @@ is bounded: a step at ``h_min`` is accepted even if its error test fails (counte
 ``stats[ST_FORCED]``), and after ``max_steps`` steps the rest of the horizon is covered in
 ``max_steps / 100`` equal steps without error control (``stats[ST_LIMITED]``).
 
-The speed observer, if any, rides apart (:mod:`.observer_ride`).
+The speed observer, if any, rides apart (:mod:`.observer_ride`), unless the controller uses
+its estimates (``speed_source = "observer"``): then it is integrated with the plant, its
+columns in the error norm (``zh`` with the position's ``atol``, ``vh`` with the speed's).
+Steps end at faults, broadcasts and inbox reads (:mod:`.conditions`).
 """
 
 import numpy as np
 from numba import njit
 
 from .kernels import DP_A, DP_B, DP_C, DP_E, dense_weights
-from .layout import (NPLANT, OBS, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS, ST_STEPS, TS,
-                     VH, ZH)
+from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS,
+                     ST_STEPS, TS, VH, ZH)
+from .conditions import next_boundary, step_start
 from .observer_ride import observer_advance, observer_work
 from .output import emit
 from .swarm import closed_loop, finish, lambda_space, make_work
@@ -24,14 +28,14 @@ __all__ = ["run_dopri"]
 
 
 @njit(cache=True)
-def _stages(t, h, y, K, yt, ynew, model, work, pair):
+def _stages(t, h, y, K, yt, ynew, model, work, pair, ncols):
     """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
-    the plant's columns; ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
+    the first ``ncols`` columns (the plant's, or all with the observer in the loop); ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
     (first same as last)."""
     n = y.shape[0]
     for st in range(1, 7):
         for i in range(n):
-            for q in range(NPLANT):
+            for q in range(ncols):
                 acc_s = 0.0
                 if st < 6:
                     for r in range(st):
@@ -48,20 +52,21 @@ def _stages(t, h, y, K, yt, ynew, model, work, pair):
 
 
 @njit(cache=True)
-def _error_norm(h, y, ynew, K, rtol, atol):
-    """RMS of the embedded error estimate over the plant's states, scaled by
-    ``atol[q] + rtol max(|y|, |ynew|)``."""
+def _error_norm(h, y, ynew, K, rtol, atol, ncols):
+    """RMS of the embedded error estimate over the first ``ncols`` states, scaled by
+    ``atol[q] + rtol max(|y|, |ynew|)`` (observer columns: the position and speed atol)."""
     n = y.shape[0]
     acc = 0.0
     for i in range(n):
-        for q in range(NPLANT):
+        for q in range(ncols):
             e = 0.0
             for r in range(7):
                 e += DP_E[r] * K[r, i, q]
-            sc = atol[q] + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
+            aq = atol[q] if q < NPLANT else (atol[0] if q == ZH else atol[2])
+            sc = aq + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
             e = h * e / sc
             acc += e * e
-    return np.sqrt(acc / (n * NPLANT))
+    return np.sqrt(acc / (n * ncols))
 
 
 @njit(cache=True)
@@ -84,10 +89,14 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     n, S = y0.shape
     events, stats = out[3], out[4]
     par_full = model[0]
-    has_obs = par_full[OBS] > 0.0
+    coupled = par_full[OBS] > 0.0 and par_full[SPEED_SRC] > 0.0
+    has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
+    ncols = S if coupled else NPLANT
+    cond = par_full[COND] > 0.0
     par = par_full.copy()
-    par[OBS] = 0.0  # the plant's stages skip the observer
-    pmodel = (par, model[1], model[2], model[3], model[4])
+    if has_obs:
+        par[OBS] = 0.0  # the plant's stages skip the observer
+    pmodel = (par, model[1], model[2], model[3], model[4], model[5])
     y = y0.copy()
     obs = np.empty((n, 2))
     obs[:, 0] = y0[:, ZH]
@@ -118,8 +127,9 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     h_lim = h0
     fac = 1.0
     while True:
+        struck = cond and step_start(t, y, pmodel, work, pair)
         next_sample, refreshed = refresh_memory(t, y, pmodel, work, pair, next_sample)
-        if first or refreshed or moved:
+        if first or refreshed or moved or struck:
             closed_loop(t, y, pmodel, work, pair, K[0])
             stats[ST_RHS] += 1
         else:  # first same as last: K[6] of the accepted step is f(t, y)
@@ -153,11 +163,16 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
             if Ts > 0.0 and t + h > next_sample - 1e-9 * Ts and next_sample < t_end:
                 h = next_sample - t
                 last = False
-            _stages(t, h, y, K, yt, ynew, pmodel, work, pair)
+            if cond:  # faults, broadcasts and reads at step boundaries
+                tb = next_boundary(pmodel)
+                if t + h > tb and tb < t_end and tb > t:
+                    h = tb - t
+                    last = False
+            _stages(t, h, y, K, yt, ynew, pmodel, work, pair, ncols)
             for i in range(n + 1):
                 rooted6[i] = rooted[i]
             stats[ST_RHS] += 6
-            en = _error_norm(h, y, ynew, K, rtol, atol)
+            en = _error_norm(h, y, ynew, K, rtol, atol, ncols)
             if en <= 1.0 or h <= h_min or limited:
                 if en > 1.0 and not limited:
                     stats[ST_FORCED] += 1

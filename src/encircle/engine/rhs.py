@@ -3,7 +3,7 @@ controllers (``eqn:controlIP``, ``eqn:controllerCJ``) around a law's pair term
 (:mod:`encircle.laws.base`), the UAV model (``eqn:model``) and the speed observer (reading
 decision 5) for one run.
 
-Arguments are bundled: ``model = (par, lp, offsets, ttab, noise)`` — the run's engine
+Arguments are bundled: ``model = (par, lp, offsets, ttab, noise, env)`` — the run's engine
 parameters ``(NPAR,)`` (:data:`.layout.SLOTS`), the law's kernel parameters, the desired
 offsets ``(n, 2)``, the tabulated target ``(K, 6)`` and the observer's noise ``(Kn, n, 3)`` —
 and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt)`` from :func:`work_arrays`.
@@ -79,7 +79,7 @@ def control_law(t, y, model, work, pair):
     ``acc_mem (n, 2)`` holds neighbours' accelerations for the ``"previous"`` mode.
     ``c[:, 2:6]`` must hold :func:`kinematics` of ``y``.
     """
-    par, lp, offsets, ttab, noise = model
+    par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
     u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]

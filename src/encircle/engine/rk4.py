@@ -7,7 +7,8 @@ from .kernels import hermite_basis, rk4_combine
 from .output import emit
 from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
-from .layout import ST_RHS, ST_STEPS
+from .layout import COND, ST_RHS, ST_STEPS
+from .conditions import step_start
 
 __all__ = ["run_rk4"]
 
@@ -47,6 +48,8 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
     t_prev = 0.0
     for s in range(n_steps + 1):
         t = min(s * dt, t_end)
+        if model[0][COND] > 0.0:  # faults, broadcasts and reads (engine.conditions)
+            step_start(t, y, model, work, pair)
         next_sample, _ = refresh_memory(t, y, model, work, pair, next_sample)
         closed_loop(t, y, model, work, pair, k1)
         stats[ST_RHS] += 1

@@ -4,7 +4,7 @@ speed bound projected after every accepted step."""
 
 from numba import njit
 
-from .layout import MODE, MODE_PREVIOUS, MODE_ROUNDS, TS, V, VMAX, VMIN
+from .layout import MODE, MODE_PREVIOUS, MODE_ROUNDS, SPEED_SRC, TS, V, VH, VMAX, VMIN
 from .rhs import kinematics
 from .swarm import control
 
@@ -54,13 +54,20 @@ def track_events(t, rooted, prev_rooted, events, n_events):
 
 @njit(cache=True)
 def project(y, par):
-    """Keep speeds on ``[v_min, v_max]``; returns True if anything moved."""
+    """Keep speeds on ``[v_min, v_max]``; returns True if anything moved. With the observer
+    in the loop (``speed_source = "observer"``) its estimate moves by the same amount: it
+    knows the ``v'`` the envelope let through, so the step's overshoot was never applied."""
     moved = False
+    coupled = par[SPEED_SRC] > 0.0
     for i in range(y.shape[0]):
         if y[i, V] > par[VMAX]:
+            if coupled:
+                y[i, VH] += par[VMAX] - y[i, V]
             y[i, V] = par[VMAX]
             moved = True
         elif y[i, V] < par[VMIN]:
+            if coupled:
+                y[i, VH] += par[VMIN] - y[i, V]
             y[i, V] = par[VMIN]
             moved = True
     return moved

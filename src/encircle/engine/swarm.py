@@ -30,7 +30,8 @@ from numba.typed import List
 from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
 from .neighbours import build_lists, max_displacement
 from .preconditioner import build_two_level
-from .layout import TS
+from .layout import COND, TS, WIND
+from .conditions import add_wind, conditioned_law
 from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse
 
@@ -89,7 +90,7 @@ def control(t, y, model, work, pair):
 
 @njit(cache=True)
 def _sparse_control(t, y, model, work, pair):
-    par, lp, offsets, ttab, noise = model
+    par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
      Lc, sstat) = work
     R, sigma = par[RANGE], par[SIGMA]
@@ -120,7 +121,12 @@ def _sparse_control(t, y, model, work, pair):
 @overload(control, jit_options={"cache": True})
 def _control(t, y, model, work, pair):
     if len(work) == 9:
-        return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+        def dense(t, y, model, work, pair):
+            if model[0][COND] > 0.0:  # real conditions (engine.conditions): dense only
+                conditioned_law(t, y, model, work, pair)
+            else:
+                control_law(t, y, model, work, pair)
+        return dense
     return lambda t, y, model, work, pair: _sparse_control(t, y, model, work, pair)
 
 
@@ -168,6 +174,8 @@ def closed_loop(t, y, model, work, pair, dy):
     else:
         control(t, y, model, work, pair)
     derivatives(t, y, u, par, noise, c, dy)
+    if par[WIND] > 0.0:
+        add_wind(t, par, model[5][0], dy)
 
 
 @njit(cache=True)

@@ -46,6 +46,10 @@ A UAV with no neighbour at all holds speed and heading (``u = 0``) in every mode
 ``sample_period=None`` is continuous control; a positive value samples the law with a
 zero-order hold at that period (the speed bound still acts continuously).
 
+``speed_source="true"`` (default) gives the law the true speeds; ``"observer"`` closes the
+loop through the speed observer (output feedback): each UAV's own speed and its neighbours'
+velocities come from the observers' estimates (:mod:`encircle.engine.conditions`).
+
 Writing a law: subclass :class:`ControlLaw` as a frozen dataclass in a new module of
 :mod:`encircle.laws`, declare its parameters with :func:`encircle.schema.param`, give it a
 ``law`` name, a compiled ``pair`` and a ``pack``, and add one line to ``LAWS`` in
@@ -61,10 +65,13 @@ import numpy as np
 
 from ..schema import Component, param
 
-__all__ = ["ControlLaw", "NEIGHBOUR_MODES"]
+__all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
 
 #: how neighbours' accelerations enter; the engine's mode codes are the indices
 NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds")
+#: where a law's speeds come from: the true ones, or the speed observer's estimates
+#: (output feedback, :mod:`encircle.engine.conditions`)
+SPEED_SOURCES = ("true", "observer")
 
 
 def _stable_identity(pair) -> None:
@@ -102,6 +109,10 @@ class ControlLaw(Component):
                         doc="message rounds per update in the 'rounds' mode")
     solve_tol: float = param(1e-10, kw_only=True, gt=0, lt=1, engine="SOLVE_TOL",
                              doc="relative residual of the sparse exact solve (large swarms)")
+    speed_source: str = param("true", "choice", kw_only=True, choices=SPEED_SOURCES,
+                              engine="SPEED_SRC",
+                              doc="speeds the law uses: the true ones, or each UAV's observer "
+                                  "estimate (needs an observer; n <= 56)")
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
