@@ -27,7 +27,8 @@ Gusts: an Ornstein-Uhlenbeck process per component, stationary with standard dev
 ``gust_std`` and correlation time ``gust_tau``, sampled exactly at ``gust_period`` spacing
 (``g_{k+1} = g_k e^{-h/tau} + gust_std sqrt(1 - e^{-2h/tau}) N(0, 1)``, ``g_0`` drawn from
 the stationary law) from a seeded generator before the compiled loop runs, and linearly
-interpolated in between (so the right-hand side stays continuous in time).
+interpolated in between (so the right-hand side stays continuous in time;
+:func:`encircle.engine.conditions.wind_at`).
 """
 
 from __future__ import annotations
@@ -36,12 +37,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .errors import ValidationError
 from .schema import Component, param
 
-__all__ = ["Wind", "wind_at", "steady_state_offset"]
+__all__ = ["Wind", "steady_state_offset"]
 
 
 @dataclass(frozen=True)
@@ -96,24 +96,6 @@ class Wind(Component):
         for k in range(1, K):
             g[k] = a * g[k - 1] + b * z[k]
         return w[None, :] + g
-
-
-@njit(cache=True, inline="always")
-def wind_at(t, wtab, period):
-    """The wind ``(w_x, w_y)`` at time ``t`` from a table of :meth:`Wind.table` (linear
-    between samples; a one-row table is constant)."""
-    K = wtab.shape[0]
-    if K == 1:
-        return wtab[0, 0], wtab[0, 1]
-    s = t / period
-    k = int(np.floor(s))
-    if k < 0:
-        k = 0
-    elif k > K - 2:
-        k = K - 2
-    th = s - k
-    return ((1.0 - th) * wtab[k, 0] + th * wtab[k + 1, 0],
-            (1.0 - th) * wtab[k, 1] + th * wtab[k + 1, 1])
 
 
 def steady_state_offset(wind, k1: float, k2: float, tau: float) -> np.ndarray:
