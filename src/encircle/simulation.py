@@ -191,6 +191,8 @@ def _conditions_env(group: list[Scenario], n: int, t_end: float) -> tuple:
     from .faults import FT_RESLOT, FT_T, fault_table
 
     R = len(group)
+    if not any(s.wind.active or s.conditioned for s in group):
+        return ()  # the ideal batch: compiled without the real conditions' code
     tabs, widx, seen = [np.zeros((1, 2))], np.zeros(R, dtype=np.int64), {}
     for r, s in enumerate(group):
         if s.wind.active:
@@ -384,11 +386,11 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     st = np.asarray(states, dtype=float)
     y[:, : st.shape[1]] = st
     par = _pack_params(scenario, tab_h)
-    from .engine.conditions import env_of
-
+    env = _conditions_env([scenario], n, t + 1.0)
+    if env:  # run 0's tables and state (engine.conditions.env_of)
+        env = (env[0][env[1][0]],) + tuple(a[0] for a in env[2:])
     model = (par, scenario.controller.pack(), np.ascontiguousarray(scenario.formation.offsets),
-             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)),
-             env_of(_conditions_env([scenario], n, t + 1.0), 0))
+             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)), env)
     if path == "auto":
         path = "sparse" if swarm.use_sparse(n) else "dense"
     kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))

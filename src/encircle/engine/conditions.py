@@ -6,7 +6,9 @@ knows of ``i`` (a message, a mask, an estimate), so :func:`conditioned_law` visi
 pairs: ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` (``eqn:controllerCJ``) with
 ``i``'s own perceived state and ``j`` as ``i`` knows it. It runs only when the run's
 ``par[COND]`` is set (faults, ``[comm] period > 0`` or ``speed_source = "observer"``;
-dense path only): the ideal path pays one branch per evaluation.
+dense path only). A batch with no real condition at all passes ``env = ()`` and its compiled
+loop contains none of this module's code (the entry points :func:`cond_control`,
+:func:`cond_wind`, :func:`step_start`, :func:`next_boundary` are then no-ops, chosen by type).
 
 ``model[5] = env = (wind (Kw, 2), ft (F, 7 + 2n), lk (2, n+1), ring (M, n, 10),
 view (n, n, 10), cint (4,), pv (n, 8))`` for one run:
@@ -33,17 +35,18 @@ kinematics. Neighbours' velocities are their perceived ones (they broadcast esti
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from ..comm import delivered
 from ..dynamics import saturate_input
 from ..graph import edge_weight
-from .layout import (C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
+from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
                      MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, NOISE_PERIOD,
                      PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TLINK, TS, V, VH, VMAX, VMIN,
-                     WIND_PERIOD, X, Y)
-from .rhs import kinematics, target_at
+                     WIND, WIND_PERIOD, X, Y)
+from .rhs import control_law, kinematics, target_at
 
-__all__ = ["env_of", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
+__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
            "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT",
            "KIND_DROP", "KIND_SILENT", "KIND_STUCK"]
 
@@ -52,12 +55,62 @@ FT_T, FT_UAV, FT_KIND, FT_STRUCK, FT_U0, FT_U1, FT_RESLOT = range(7)
 KIND_DROP, KIND_SILENT, KIND_STUCK = 0, 1, 2
 
 
-@njit(cache=True, inline="always")
+def _empty(env_type) -> bool:
+    return len(env_type.types) == 0
+
+
 def env_of(env, r):
     """Run ``r``'s ``env`` from the batch's ``(wind (Kw, K, 2), widx (R,), ft (R, F, C),
-    lk (R, 2, n+1), ring (R, M, n, 10), view (R, n', n', 10), cint (R, 4), pv (R, n, 8))``."""
-    wind, widx, ft, lk, ring, view, cint, pv = env
-    return (wind[widx[r]], ft[r], lk[r], ring[r], view[r], cint[r], pv[r])
+    lk (R, 2, n+1), ring (R, M, n, 10), view (R, n', n', 10), cint (R, 4), pv (R, n, 8))``,
+    or ``()`` (a batch without any real condition: its compiled loop has none of this
+    module's code)."""
+    raise NotImplementedError  # pragma: no cover - compiled: see overload
+
+
+@overload(env_of, jit_options={"cache": True})
+def _env_of(env, r):
+    if _empty(env):
+        return lambda env, r: ()
+
+    def impl(env, r):
+        wind, widx, ft, lk, ring, view, cint, pv = env
+        return (wind[widx[r]], ft[r], lk[r], ring[r], view[r], cint[r], pv[r])
+    return impl
+
+
+def cond_control(t, y, model, work, pair):
+    """The dense path's law: :func:`conditioned_law` when ``par[COND]`` is set, else the
+    ideal :func:`.rhs.control_law` (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(cond_control, jit_options={"cache": True})
+def _cond_control(t, y, model, work, pair):
+    if _empty(model.types[5]):
+        return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+
+    def impl(t, y, model, work, pair):
+        if model[0][COND] > 0.0:
+            conditioned_law(t, y, model, work, pair)
+        else:
+            control_law(t, y, model, work, pair)
+    return impl
+
+
+def cond_wind(t, par, model, dy):
+    """The wind in ``dy`` when ``par[WIND]`` is set (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(cond_wind, jit_options={"cache": True}, inline="always")
+def _cond_wind(t, par, model, dy):
+    if _empty(model.types[5]):
+        return lambda t, par, model, dy: None
+
+    def impl(t, par, model, dy):
+        if par[WIND] > 0.0:
+            add_wind(t, par, model[5][0], dy)
+    return impl
 
 
 @njit(cache=True, inline="always")
@@ -324,7 +377,7 @@ def _next_fault(ft):
 
 
 @njit(cache=True)
-def next_boundary(model):
+def _next_boundary(model):
     """The next instant a step must end at: a fault still to strike, a broadcast or an
     inbox read (inf: none)."""
     par, env = model[0], model[5]
@@ -413,7 +466,7 @@ def _read(model, m):
 
 
 @njit(cache=True)
-def step_start(t, y, model, work, pair):
+def _step_start(t, y, model, work, pair):
     """At a step start: strike the faults due, broadcast and read messages due. Returns
     True if the right-hand side changed."""
     par, env = model[0], model[5]
@@ -431,3 +484,29 @@ def step_start(t, y, model, work, pair):
             cint[1] += 1
             changed = True
     return changed
+
+
+def step_start(t, y, model, work, pair):
+    """At a step start: strike the faults due, broadcast and read the messages due; True if
+    the right-hand side changed (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(step_start, jit_options={"cache": True}, inline="always")
+def _step_start_ov(t, y, model, work, pair):
+    if _empty(model.types[5]):
+        return lambda t, y, model, work, pair: False
+    return lambda t, y, model, work, pair: _step_start(t, y, model, work, pair)
+
+
+def next_boundary(model):
+    """The next instant a step must end at: a fault still to strike, a broadcast or an
+    inbox read (inf: none; compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(next_boundary, jit_options={"cache": True}, inline="always")
+def _next_boundary_ov(model):
+    if _empty(model.types[5]):
+        return lambda model: np.inf
+    return lambda model: _next_boundary(model)

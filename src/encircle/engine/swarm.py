@@ -30,8 +30,8 @@ from numba.typed import List
 from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
 from .neighbours import build_lists, max_displacement
 from .preconditioner import build_two_level
-from .layout import COND, TS, WIND
-from .conditions import add_wind, conditioned_law
+from .layout import TS
+from .conditions import cond_control, cond_wind
 from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse
 
@@ -121,12 +121,10 @@ def _sparse_control(t, y, model, work, pair):
 @overload(control, jit_options={"cache": True})
 def _control(t, y, model, work, pair):
     if len(work) == 9:
-        def dense(t, y, model, work, pair):
-            if model[0][COND] > 0.0:  # real conditions (engine.conditions): dense only
-                conditioned_law(t, y, model, work, pair)
-            else:
-                control_law(t, y, model, work, pair)
-        return dense
+        if len(model.types[5].types) == 0:  # no real condition in the batch: the ideal law
+            return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+        # real conditions (engine.conditions) are dense-path only
+        return lambda t, y, model, work, pair: cond_control(t, y, model, work, pair)
     return lambda t, y, model, work, pair: _sparse_control(t, y, model, work, pair)
 
 
@@ -174,8 +172,7 @@ def closed_loop(t, y, model, work, pair, dy):
     else:
         control(t, y, model, work, pair)
     derivatives(t, y, u, par, noise, c, dy)
-    if par[WIND] > 0.0:
-        add_wind(t, par, model[5][0], dy)
+    cond_wind(t, par, model, dy)
 
 
 @njit(cache=True)
