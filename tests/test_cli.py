@@ -22,8 +22,8 @@ B8 = "initial = [[18.2, 71.5, 8.0, 0.0], [-11.7, 97.7, 8.0, 0.8]]\n"
 #: (what is wrong, file text, the message after "FILE: ")
 BAD_FILES = [
     ("bad TOML", "t_end = = 3\n", "invalid TOML: Invalid value (at line 1, column 9)"),
-    ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: controller, formation, graph, "
-     "initial, integrator, name, noise, observer, t_end, target, uav"),
+    ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: comm, controller, faults, formation, graph, "
+     "initial, integrator, name, noise, observer, t_end, target, uav, wind"),
     ("unknown key in a table", B + "[graph]\nrange = 300.0\n", "unknown key graph.range: allowed here: R, sigma, target_link"),
     ("missing initial", "[graph]\nR = 300.0\n", "initial is missing: give initial = [[x, y, v, phi], ...] "
      "or an [initial] table of random states"),

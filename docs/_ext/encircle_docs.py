@@ -277,7 +277,7 @@ def _repair_docstring(app, what, name, obj, options, lines):
 _GROUPS = [
     ("Scenarios and simulation", ["scenario", "simulation", "paper", "formation", "graph",
                                   "dynamics", "control", "laws", "targets", "observers",
-                                  "sensing"]),
+                                  "sensing", "wind", "comm", "faults"]),
     ("Results", ["result", "metrics", "jsonio"]),
     ("Files, sweeps and the command line", ["config", "schema", "sweep", "tune", "cli",
                                             "errors", "progress"]),

@@ -301,7 +301,9 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
                         list_rebuilds=int(stats[r, L.ST_REBUILDS]))
-        diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, s.uav.v_max)
+        # the wind adds to the ground speed (eqn:model plus wind)
+        v_ground = s.uav.v_max + (s.wind.max_speed(t_end) if s.wind.active else 0.0)
+        diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, v_ground)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
                     limited=bool(stats[r, L.ST_LIMITED]) or jump is not None,

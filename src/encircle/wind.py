@@ -80,6 +80,10 @@ class Wind(Component):
     def active(self) -> bool:
         return self.gust_std > 0 or any(w != 0.0 for w in self.velocity)
 
+    def max_speed(self, t_end: float) -> float:
+        """The largest wind speed over ``[0, t_end]``, m/s."""
+        return float(np.hypot(*self.table(t_end).T).max())
+
     def table(self, t_end: float) -> np.ndarray:
         """Wind samples ``(K, 2)`` at ``t = k * gust_period`` (one row, constant, without
         gusts)."""

@@ -494,7 +494,7 @@ def step_start(t, y, model, work, pair):
 
 @overload(step_start, jit_options={"cache": True}, inline="always")
 def _step_start_ov(t, y, model, work, pair):
-    if _empty(model.types[5]):
+    if _empty(model.types[5]) or len(work) != 9:  # no condition, or the sparse path (wind only)
         return lambda t, y, model, work, pair: False
     return lambda t, y, model, work, pair: _step_start(t, y, model, work, pair)
 
