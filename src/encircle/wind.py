@@ -15,7 +15,7 @@ constant velocity ``v_t``, every UAV in range of the target, the steady state ha
 differences vanish and the pair term with the target (``eqn:controllerCJ``) is ``k1
 sig(e_i)^alpha1 + k2 sig(-w)^alpha2`` with ``e_i = p_i - p_t - P_i``. A rigid displacement
 ``e_i = e`` of the whole formation gives zero UAV-UAV position terms and ``c_i = 0`` for all
-``i`` iff, component by component (``d`` = x, y),
+``i`` iff, component by component (``d`` = x, y)::
 
     e_d = sign(w_d) ((k2 / k1) |w_d|^alpha2)^(1 / alpha1)
 

@@ -28,7 +28,7 @@ Output feedback (``speed_source = "observer"``): UAV ``i`` perceives its speed a
 observer's estimate ``vh_i`` clipped to ``[v_min, v_max]`` (it knows its bounds; this keeps
 ``M_i`` of ``eqn:model`` invertible while a poor estimate converges) and its heading as
 measured (true heading plus the seeded measurement noise); positions are true. The input is
-``u_i = M_i^-1 p''_i`` with the perceived ``M_i``; the speed bound (NOTES decision 8) is the
+``u_i = M_i^-1 p''_i`` with the perceived ``M_i``; the speed bound (reading decision 8) is the
 airframe's and acts on the true speed, and the applied ``p''_i = M_i u_i`` uses the true
 kinematics. Neighbours' velocities are their perceived ones (they broadcast estimates).
 """
