@@ -159,7 +159,7 @@ def test_bad_input_table(tmp_path, capsys, what, text, message):
      "(a sweep has a [sweep], [grid] or [random] table): use encircle run"),
     (["run"], "encircle run: the following arguments are required: FILE (see encircle run --help)"),
     (["frobnicate"], "encircle: argument COMMAND: invalid choice: 'frobnicate' (choose from 'run', 'sweep', "
-     "'tune', 'validate', 'reproduce', 'animate', 'explore') (see encircle --help)"),
+     "'tune', 'robust', 'validate', 'reproduce', 'animate', 'explore') (see encircle --help)"),
     (["sweep", "x.toml", "--chunk-size", "x"],
      "encircle sweep: argument --chunk-size: invalid int value: 'x' (see encircle sweep --help)"),
     (["sweep", str(EXAMPLES / "tau-sweep.toml"), "--workers", "0"], "encircle sweep: --workers 0 must be >= 1"),
@@ -254,6 +254,9 @@ def test_reproduce_calls_report_or_fails_in_one_line(tmp_path, capsys, monkeypat
     monkeypatch.setitem(sys.modules, "encircle.report", fake)
     code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "--quiet")
     assert code == 0 and calls == [(str(tmp_path), False)]
+    fake.reproduce = lambda out="out", progress=True, **kw: calls.append(kw) or Path(out)
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "-q", "--no-beyond")
+    assert code == 0 and calls[-1] == {"beyond": False}
 
 
 def test_validate_checks_every_file(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""The ``encircle`` command: run, sweep, tune, validate, reproduce, animate, explore.
+"""The ``encircle`` command: run, sweep, tune, robust, validate, reproduce, animate, explore.
 
 Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
 store that belongs to another sweep, an unreachable scheduler) is printed as one line on
@@ -97,7 +97,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local worker processes (default: one per core; 1: this process)")
     t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
     t.add_argument("--set", dest="overrides", **sets)
-    t.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    t.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+
+    b = add("robust", "Robustness study: the formation and the paper's claims when one "
+                      "condition at a time departs from the ideal run, for each tau, over "
+                      "random starts (resumable).",
+            "  encircle robust examples/robust-study.toml --out out/robust-study\n"
+            "rerunning the same command after a crash resumes it")
+    b.add_argument("file", metavar="FILE", help="study file (TOML)")
+    b.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    b.add_argument("-j", "--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core; 1: this process)")
+    b.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary line")
 
     v = add("validate", "Check scenario, sweep or tune files without running them.",
             "  encircle validate examples/*.toml")
@@ -111,10 +123,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("-o", "--out", metavar="DIR", default="out", help="output directory (default: out)")
     rp.add_argument("-j", "--jobs", dest="workers", type=int, metavar="N",
                     help="worker processes for the sweeps behind the figures (default: one per core)")
+    rp.add_argument("--no-beyond", action="store_true",
+                    help="skip the 'beyond the paper' section (a 1024-UAV run and two studies "
+                         "of large swarms, about a minute on two cores)")
     rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
-                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists).",
+                       "and lambda_2(t) beside them (GIF, or MP4 where ffmpeg exists); a swarm "
+                       "of more than 64 UAVs is coloured by formation error, with the errors "
+                       "under lambda_2.",
             "  encircle animate out/paper-A/result.nc --out paper-A.gif --frames 100 --fps 15")
     a.add_argument("result", metavar="RESULT", help="a result file written by encircle run (NetCDF)")
     a.add_argument("-o", "--out", metavar="FILE", help="FILE.gif or FILE.mp4 (default: RESULT with .gif)")
@@ -273,6 +290,22 @@ def cmd_tune(args) -> int:
     return cli_tune(args)
 
 
+def cmd_robust(args) -> int:
+    from .robustness import load_study, run_study
+
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"encircle robust: --workers {args.workers} must be >= 1")
+    study = load_study(args.file)
+    out = Path(args.out) if args.out else _default_out(args.file)
+    tables = run_study(study, out, workers=args.workers, progress=not args.quiet,
+                       overwrite=args.overwrite)
+    if not args.quiet:
+        v = tables["verdicts"]
+        print(f"{study.name}: {len(tables['runs'])} runs, {int(v['holds'].sum())} of {len(v)} "
+              f"verdicts hold -> {out / 'index.html'}")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from .config import ConfigError, is_sweep_data, load_scenario, read_toml
     from .sweep import load_sweep
@@ -312,6 +345,8 @@ def cmd_reproduce(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"encircle reproduce: --jobs {args.workers} must be >= 1")
     kw = {} if args.workers is None else {"workers": args.workers}
+    if args.no_beyond:
+        kw["beyond"] = False
     reproduce(args.out, progress=not args.quiet, **kw)  # ends with its own summary line
     return 0
 
@@ -365,7 +400,8 @@ def cmd_explore(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "validate": cmd_validate,
+_COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "robust": cmd_robust,
+             "validate": cmd_validate,
              "reproduce": cmd_reproduce, "animate": cmd_animate, "explore": cmd_explore}
 
 

@@ -300,7 +300,8 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         info = dict(settings)
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
-                        list_rebuilds=int(stats[r, L.ST_REBUILDS]))
+                        list_rebuilds=int(stats[r, L.ST_REBUILDS]),
+                        coarse_fallbacks=int(stats[r, L.ST_COARSE]))
         # the wind adds to the ground speed (eqn:model plus wind)
         v_ground = s.uav.v_max + (s.wind.max_speed(t_end) if s.wind.active else 0.0)
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, v_ground)
@@ -379,7 +380,7 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     inputs : array (n, 2)
         Applied ``[v', phi']``.
     """
-    from .engine.swarm import closed_loop, new_work
+    from .engine.swarm import evaluate, new_work
     from .errors import check_choice
 
     check_choice("path", path, ("auto", "dense", "sparse"))
@@ -398,5 +399,5 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
     work = new_work(n, kind)
     dy = np.zeros_like(y)
-    closed_loop(t, y, model, work, type(scenario.controller).pair, dy)
+    evaluate(t, y, model, work, type(scenario.controller).pair, dy)
     return dy, work[0].copy()

@@ -6,6 +6,11 @@ is bounded: a step at ``h_min`` is accepted even if its error test fails (counte
 ``stats[ST_FORCED]``), and after ``max_steps`` steps the rest of the horizon is covered in
 ``max_steps / 100`` equal steps without error control (``stats[ST_LIMITED]``).
 
+Step-size control: the standard ``0.9 h err^(-1/5)`` within ``[h/5, 5 h]``, and no growth
+right after a rejection (as Hairer and Wanner's DOPRI5: 2 % fewer evaluations on the
+paper's runs, 7 % fewer on random starts, where the speed bounds and actuator limits cause
+many rejections; their PI controller did worse on both).
+
 The speed observer, if any, rides apart (:mod:`.observer_ride`), unless the controller uses
 its estimates (``speed_source = "observer"``): then it is integrated with the plant, its
 columns in the error norm (``zh`` with the position's ``atol``, ``vh`` with the speed's).
@@ -15,7 +20,7 @@ Steps end at faults, broadcasts and inbox reads (:mod:`.conditions`).
 import numpy as np
 from numba import njit
 
-from .kernels import DP_A, DP_B, DP_C, DP_E, dense_weights
+from .kernels import DP_A, DP_B, DP_C, DP_E, copy_into, dense_weights
 from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS,
                      ST_STEPS, TS, VH, ZH)
 from .conditions import next_boundary, step_start
@@ -27,7 +32,7 @@ from .stepping import project, refresh_memory, track_events
 __all__ = ["run_dopri"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _stages(t, h, y, K, yt, ynew, model, work, pair):
     """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
     the plant's columns; ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
@@ -47,11 +52,11 @@ def _stages(t, h, y, K, yt, ynew, model, work, pair):
         if st < 6:
             closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
         else:
-            ynew[:, :] = yt
+            copy_into(ynew, yt)
             closed_loop(t + h, ynew, model, work, pair, K[6])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _error_norm(h, y, ynew, K, rtol, atol):
     """RMS of the embedded error estimate over the plant's states, scaled by
     ``atol[q] + rtol max(|y|, |ynew|)``."""
@@ -88,7 +93,7 @@ def _stages_cols(t, h, y, K, yt, ynew, model, work, pair, ncols):
         if st < 6:
             closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
         else:
-            ynew[:, :] = yt
+            copy_into(ynew, yt)
             closed_loop(t + h, ynew, model, work, pair, K[6])
 
 
@@ -110,7 +115,7 @@ def _error_norm_cols(h, y, ynew, K, rtol, atol, ncols):
     return np.sqrt(acc / (n * ncols))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _dense_state(th, h, y, K, w, dw, out):
     """The state at ``t + th h`` from the step's dense output (every column)."""
     dense_weights(th, w, dw)
@@ -122,7 +127,7 @@ def _dense_state(th, h, y, K, w, dw, out):
             out[i, q] = y[i, q] + h * s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
     Returns the number of connectivity events."""
@@ -189,6 +194,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
         if t >= t_end * (1.0 - 1e-14):
             break
         # one accepted step from t, cut at the horizon and the next control sample
+        rejected = False
         while True:
             limited = steps >= max_steps
             if limited:
@@ -224,7 +230,10 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
                 if en > 1.0 and not limited:
                     stats[ST_FORCED] += 1
                 fac = 5.0 if en == 0.0 else min(5.0, max(0.2, 0.9 * en ** -0.2))
+                if rejected:  # no growth right after a rejection (as Hairer's DOPRI5)
+                    fac = min(fac, 1.0)
                 break
+            rejected = True
             stats[ST_REJECTED] += 1
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
         # dense output for the samples in (t, t + h]; the observer rides along
