@@ -26,3 +26,32 @@ def test_robustness_sweeps_load(name):
         assert (c0.period, c0.latency, c0.loss, c0.jitter) == (0.1, 0.0, 0.0, 0.05)
         assert c1.loss == 0.1 and s.run_spec(32).scenario.comm.latency == 0.2
         assert s.run_spec(4 * 5 * 8).scenario.controller.tau == -0.1
+
+
+def test_robustness_study_file_loads():
+    from encircle.robustness import load_study
+
+    st = load_study(EX / "robust-study.toml")
+    assert set(st.axes) == {"comm", "controller.speed_source", "noise.position_std"}
+    comm = st.axes["comm"]
+    assert comm.n_runs == 8 * 5 * 8
+    assert not comm.run_spec(0).scenario.comm.active  # the first value: the ideal run
+    assert comm.run_spec(8 * 5 * 7).scenario.comm.loss == 0.5
+    assert st.axes["controller.speed_source"].run_spec(40).scenario.controller.speed_source \
+        == "observer"
+
+
+def test_real_conditions_survive_the_scenario_table():
+    import encircle
+    from encircle.comm import Comm
+    from encircle.faults import Fault, Faults
+    from encircle.scenario_table import same_scenario, scenario_from_table, scenario_to_table
+    from encircle.wind import Wind
+
+    s = encircle.paper_scenario("A", -0.1).replace(
+        faults=Faults(faults=(Fault(uav=2, t=3.0, kind="silent"),), reslot="redistribute"),
+        comm=Comm(period=0.1, loss=0.2), wind=Wind(velocity=(1.0, 2.0)))
+    t = scenario_to_table(s)
+    assert t["faults"] == [{"uav": 2, "t": 3.0, "kind": "silent"}]
+    assert t["formation"]["reslot"] == "redistribute"
+    assert same_scenario(s, scenario_from_table(t))

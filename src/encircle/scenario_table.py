@@ -104,6 +104,13 @@ def scenario_to_table(scenario) -> dict:
         if fld.name in _KNOWN:
             continue
         v = getattr(s, fld.name)
+        if fld.name == "faults":  # [[faults]] entries and formation.reslot (encircle.faults)
+            if v.faults:
+                out["faults"] = [{"uav": f.uav, "t": float(f.t), "kind": f.kind}
+                                 for f in v.faults]
+            if v.reslot != "none":
+                form["reslot"] = v.reslot
+            continue
         if isinstance(v, Component) and v.section:
             out[v.section] = _component(v)
         elif v is not None:
