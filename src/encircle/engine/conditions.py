@@ -131,7 +131,7 @@ def wind_at(t, wtab, period):
             (1.0 - th) * wtab[k, 1] + th * wtab[k + 1, 1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def add_wind(t, par, wtab, dy):
     """The wind in the kinematics (``eqn:model`` plus wind): ``x' += w_x``, ``y' += w_y``."""
     wx, wy = wind_at(t, wtab, par[WIND_PERIOD])
@@ -140,7 +140,7 @@ def add_wind(t, par, wtab, dy):
         dy[i, Y] += wy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _perceive(t, y, par, noise, c, pv):
     """``pv`` = each UAV's perceived ``[x, y, vx, vy, cos phi, sin phi]`` (module
     docstring); ``c[:, 2:6]`` holds the true kinematics."""
@@ -175,7 +175,7 @@ def _perceive(t, y, par, noise, c, pv):
             pv[i, 5] = c[i, 3]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def conditioned_law(t, y, model, work, pair):
     """The control law under real conditions (module docstring): writes ``u``, ``acc`` and
     ``rooted`` of ``work`` as :func:`.rhs.control_law` does. ``c[:, 2:6]`` must hold
