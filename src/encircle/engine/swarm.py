@@ -31,6 +31,7 @@ from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_COARSE, ST_
 from .neighbours import build_lists, max_displacement
 from .preconditioner import band_view, build_two_level
 from .layout import TS
+from .conditions import cond_control, cond_wind
 from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
@@ -87,7 +88,7 @@ def control(t, y, model, work, pair):
 
 @njit(cache=True, error_model="numpy", _nrt=True)
 def _sparse_control(t, y, model, work, pair):
-    par, lp, offsets, ttab, noise = model
+    par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
      coarse, sstat, hist, th) = work  # sstat: CG products, rebuilds, capacity needed, bw, m,
     # fallbacks; hist, th: the last two exact solves and their times (the warm start)
@@ -130,7 +131,10 @@ def _sparse_control(t, y, model, work, pair):
 @overload(control, jit_options={"cache": True, "error_model": "numpy", "_nrt": False}, inline="always")
 def _control(t, y, model, work, pair):
     if len(work) == 9:
-        return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+        if len(model.types[5].types) == 0:  # no real condition in the batch: the ideal law
+            return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+        # real conditions (engine.conditions) are dense-path only
+        return lambda t, y, model, work, pair: cond_control(t, y, model, work, pair)
     return lambda t, y, model, work, pair: _sparse_control(t, y, model, work, pair)
 
 
@@ -179,6 +183,7 @@ def closed_loop(t, y, model, work, pair, dy):
     else:
         control(t, y, model, work, pair)
     derivatives(t, y, u, par, noise, c, dy)
+    cond_wind(t, par, model, dy)
 
 
 @njit(cache=True, error_model="numpy", _nrt=True)
