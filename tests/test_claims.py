@@ -136,3 +136,19 @@ def test_csv_frame_and_markdown(short_runs):
     md = C.verdicts_markdown(verdicts)
     assert md.count("| 1. ") == 1 and "mean tau<0" in md
     assert C.table_markdown(table).count("\n") == 11
+
+
+def test_never_converging_on_both_sides_decides_nothing():
+    """Claim 4 compares convergence times; when neither sign of tau ever converges (both
+    infinite) the claim is undecided and does not hold; when only tau < 0 never does, tau < 0
+    is slower."""
+    import math
+
+    from encircle.claims import MetricComparison
+
+    def cmp(neg, pos):
+        return MetricComparison("convergence_time", "A", neg, pos, (neg,), (pos,), "higher",
+                                0.05).holds
+    assert not cmp(math.inf, math.inf)
+    assert cmp(math.inf, 20.0) and not cmp(20.0, math.inf)
+    assert cmp(22.0, 20.0) and not cmp(20.5, 20.0)

@@ -143,9 +143,11 @@ class MetricComparison:
         neg, pos = self.neg_mean, self.pos_mean
         if math.isnan(neg) or math.isnan(pos):
             return False
+        if math.isinf(neg) and math.isinf(pos):  # neither ever gets there: undecided
+            return False
         if self.direction == "lower":
             return neg <= pos - self.margin * abs(pos)
-        if math.isinf(neg) and not math.isinf(pos):
+        if math.isinf(neg):
             return True
         return neg >= pos + self.margin * abs(pos)
 
