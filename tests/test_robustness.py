@@ -34,6 +34,7 @@ v = [5.0, 10.0]
 
 [axes]
 "graph.R" = [300.0, 200.0]
+"slower" = [{{}}, {{"uav.v_max" = 15.0, "graph.sigma" = 12.0}}]
 """
 
 
@@ -54,9 +55,11 @@ def tiny(tmp_path_factory):
 def test_a_study_writes_its_tables_figures_and_page(tiny):
     study, tables, out = tiny
     runs, stats, verdicts = tables["runs"], tables["stats"], tables["verdicts"]
-    assert len(runs) == 2 * 5 * 2 and len(stats) == 2 * 5 and len(verdicts) == 2 * 4
+    assert len(runs) == 2 * 2 * 5 * 2 and len(stats) == 2 * 2 * 5 and len(verdicts) == 2 * 2 * 4
+    assert set(stats["value"]) == {"300", "200", "ideal", "uav.v_max = 15, graph.sigma = 12"}
     assert set(verdicts["claim"]) == {1, 2, 3, 4}
-    for name in ("runs.csv", "stats.csv", "verdicts.csv", "graph.R.png", "index.html"):
+    for name in ("runs.csv", "stats.csv", "verdicts.csv", "graph.R.png", "index.html",
+                 "graph.R/0/summary.csv", "graph.R/1/summary.csv", "slower/1/summary.csv"):
         assert (out / name).stat().st_size > 0
     page = (out / "index.html").read_text()
     assert "claim 4" in page and "graph.R" in page and "graph.R.png" in page
@@ -68,9 +71,10 @@ def test_a_study_writes_its_tables_figures_and_page(tiny):
 def test_stats_are_the_means_over_starts_of_independent_runs(tiny):
     """Oracle: the same starts simulated one by one with encircle.simulate."""
     study, tables, _ = tiny
-    sw = study.axes["graph.R"]
+    label, sw = study.axes["graph.R"][1]
+    assert label == "200"
     params = sw.parameters()
-    pick = params[(params["graph.R"] == 200.0) & np.isclose(params["controller.tau"], -0.1)]
+    pick = params[np.isclose(params["controller.tau"], -0.1)]
     effort, conv = [], []
     for run in pick["run"]:
         spec = sw.run_spec(int(run))
@@ -107,6 +111,9 @@ def test_a_rerun_resumes_from_the_stores(tiny, tmp_path):
     ('[study]\nbase = "{base}"\n[axes]\n"controller.tau" = [0.1, 0.2]\n', "axes.controller.tau"),
     ('[study]\nbase = "{base}"\n[axes]\n"graph.R" = [300.0]\n', 'axes."graph.R"'),
     ('[study]\nbase = "{base}"\n[axes]\n"graph.Q" = [1.0, 2.0]\n', 'axes."graph.Q"'),
+    ('[study]\nbase = "{base}"\n[axes]\n"with observer" = [{{}}, 1.0]\n', 'axes."with observer"[1]'),
+    ('[study]\nbase = "{base}"\n[axes]\n"with observer" = [{{}}, {{"graph.Q" = 1.0}}]\n',
+     'axes."with observer"[1]'),
     ('[study]\nbase = "{base}"\ntaus = [-0.7, 0.1]\n[axes]\n"graph.R" = [300.0, 200.0]\n', "study.taus"),
     ('[study]\nbase = "{base}"\n', "axes"),
 ])

@@ -3,19 +3,22 @@ at a time departs from the ideal run (late or lost messages, the observer in the
 measurement noise, wind, ...), for each ``tau``, over random starts.
 
 ``encircle robust FILE --out DIR`` runs a study file; :func:`run_study` does the same in
-Python. Every condition axis is one sweep (:mod:`encircle.sweep`): its grid is the axis's
-values times the study's ``tau``, every grid point meets the same random starts (common
-random numbers), and its store under ``DIR/<axis>/`` never loses finished work (rerun the
-command to resume). The outputs are computed from the stores' summaries:
+Python. Every value of a condition axis is one sweep (:mod:`encircle.sweep`): the study's
+scenario with that value, a grid over the study's ``tau``, every point meeting the same
+random starts (common random numbers); its store under ``DIR/<axis>/<k>/`` never loses
+finished work (rerun the command to resume). The outputs are computed from the stores' summaries:
 
 - ``runs.csv``: one row per run: ``axis, value, tau, sample`` and every metric;
 - ``stats.csv``: per axis, value and tau: the fraction of starts that converged, and the
-  mean and 95th percentile of each metric over the starts;
+  mean and 95th percentile (the nearest start at or above it) of each metric over the
+  starts;
 - ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
   :mod:`encircle.claims` applied to the means over the starts (a start that never converged
-  makes its ``tau``'s convergence time infinite);
-- ``<axis>.png``: convergence time, effort, smoothness and minimum separation against the
-  axis's values, one line per ``tau`` (the mean over the starts);
+  makes its ``tau``'s convergence time infinite; claim 4 is undecided, so it does not hold,
+  when neither sign of ``tau`` converges);
+- ``<axis>.png``: convergence time, final formation error, effort, smoothness, minimum
+  separation and minimum ``lambda_2`` against the axis's values, one line per ``tau`` (the
+  mean over the starts);
 - ``index.html``: the verdict table and the figures.
 
 Study file
@@ -41,8 +44,13 @@ Study file
     "comm.latency" = [0.0, 0.25, 0.5, 1.0]
     "controller.speed_source" = ["true", "observer"]
 
-Axis keys are any sweep grid keys (``encircle sweep``'s ``[grid]``); values may be numbers,
-strings or tables.
+An axis named by a scenario key (``comm.latency``, ``comm``, ``controller.speed_source``,
+``noise.position_std``, ...) takes that key's values (numbers, strings or tables). An axis
+with any other name is a list of combined conditions, each a table of scenario keys, ``{}``
+for the ideal::
+
+    "observer in the loop" = [{}, {"controller.speed_source" = "observer"},
+                              {"controller.speed_source" = "observer", "noise.position_std" = 1.0}]
 """
 
 from __future__ import annotations
@@ -59,7 +67,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .claims import CLAIMS, evaluate
-from .config import ConfigError, read_toml
+from .config import SCENARIO_KEYS, ConfigError, deep_merge, read_toml
 
 if TYPE_CHECKING:  # annotations only
     import pandas
@@ -67,9 +75,11 @@ if TYPE_CHECKING:  # annotations only
 __all__ = ["Study", "load_study", "run_study", "STUDY_METRICS", "study_tables"]
 
 #: the metrics drawn against each axis (and their labels)
-STUDY_METRICS = (("convergence_time", "convergence time (s)"), ("effort", "effort (m/s)"),
+STUDY_METRICS = (("convergence_time", "convergence time (s)"),
+                 ("final_error", "final formation error (m)"), ("effort", "effort (m/s)"),
                  ("smoothness", "smoothness (m/s^2, lower is smoother)"),
-                 ("min_separation", "minimum separation (m)"))
+                 ("min_separation", "minimum separation (m)"),
+                 ("lambda2_min", "minimum lambda_2"))
 
 _STUDY_KEYS = ("name", "base", "taus", "margin", "convergence_threshold", "chunk_size")
 _TOP_KEYS = ("study", "scenario", "random", "axes")
@@ -86,7 +96,8 @@ class Study:
     taus : tuple of float
     margin : float
     axes : dict
-        Axis key -> its :class:`~encircle.sweep.Sweep` (grid: the axis's values, then tau).
+        Axis key -> ``[(value label, Sweep), ...]``: one sweep per value (the study's
+        scenario with that value, a grid over tau, the study's random starts).
     """
 
     file: str
@@ -96,7 +107,7 @@ class Study:
     axes: dict
 
     def describe(self) -> str:
-        runs = sum(sw.n_runs for sw in self.axes.values())
+        runs = sum(sw.n_runs for points in self.axes.values() for _, sw in points)
         return (f"study {self.name!r}: {len(self.axes)} axes ({', '.join(self.axes)}), "
                 f"{len(self.taus)} tau, {runs} runs")
 
@@ -112,7 +123,7 @@ def load_study(path: str | os.PathLike) -> Study:
     ------
     encircle.config.ConfigError
     """
-    from .sweep import sweep_from_dict
+    from .sweep import _set_path, sweep_from_dict
 
     path = Path(path)
     file = str(path)
@@ -152,35 +163,51 @@ def load_study(path: str | os.PathLike) -> Study:
     sweep = {k: st[k] for k in ("base", "chunk_size") if k in st}
     if "convergence_threshold" in st:
         sweep["convergence_threshold"] = st["convergence_threshold"]
-    sweeps = {}
+    scenario = data.get("scenario", {})
+    axes_out = {}
     for key, vals in axes.items():
-        d = {"sweep": dict(sweep, name=f"{name}-{_slug(key)}"),
-             "grid": {key: vals, "controller.tau": [float(t) for t in taus]}}
-        for k in ("scenario", "random"):
-            if k in data:
-                d[k] = data[k]
-        try:
-            sweeps[key] = sweep_from_dict(d, path)
-        except ConfigError as e:
-            raise ConfigError(file, f"axes.\"{key}\": {e.message}") from None
+        combined = key.split(".")[0] not in SCENARIO_KEYS
+        points = []
+        for k, v in enumerate(vals):
+            if combined and not isinstance(v, dict):
+                raise ConfigError(file, f"axes.\"{key}\"[{k}] = {v!r}: an axis that is not a "
+                                  "scenario key is a list of tables of scenario keys (e.g. "
+                                  "{\"controller.speed_source\" = \"observer\"}, {} for the ideal)")
+            over: dict = {}
+            for dotted, x in (v.items() if combined else [(key, v)]):
+                _set_path(over, tuple(dotted.split(".")), x)
+            d = {"sweep": dict(sweep, name=f"{name}-{_slug(key)}-{k}"),
+                 "scenario": deep_merge(scenario, over),
+                 "grid": {"controller.tau": [float(t) for t in taus]}}
+            if "random" in data:
+                d["random"] = data["random"]
+            try:
+                sw = sweep_from_dict(d, path)
+            except ConfigError as e:
+                raise ConfigError(file, f"axes.\"{key}\"[{k}] = {_label(v)}: {e.message}") from None
+            points.append((_combined_label(v) if combined else _label(v), sw))
+        axes_out[key] = points
     return Study(file=file, name=name, taus=tuple(float(t) for t in taus), margin=float(margin),
-                 axes=sweeps)
+                 axes=axes_out)
 
 
 def study_tables(study: Study, summaries: dict) -> tuple:
-    """``(runs, stats, verdicts)`` DataFrames (module docstring) from each axis's sweep
-    summary (``summaries[axis]``, as :func:`encircle.sweep.run_sweep` returns)."""
+    """``(runs, stats, verdicts)`` DataFrames (module docstring) from the sweeps' summaries
+    (``summaries[axis] = [(value label, summary DataFrame), ...]``, each as
+    :func:`encircle.sweep.run_sweep` returns)."""
     import pandas as pd
 
-    metrics = [m for m in summaries[next(iter(summaries))].columns
-               if m in _metric_names()]
+    names = _metric_names()
     frames = []
-    for key, table in summaries.items():
-        f = pd.DataFrame({"axis": key, "value": [_label(v) for v in table[key]],
-                          "tau": table["controller.tau"].astype(float),
-                          "sample": table["sample"] if "sample" in table else 0})
-        frames.append(pd.concat([f, table[metrics].reset_index(drop=True)], axis=1))
+    for key, points in summaries.items():
+        for label, table in points:
+            metrics = [m for m in table.columns if m in names]
+            f = pd.DataFrame({"axis": key, "value": label,
+                              "tau": table["controller.tau"].astype(float),
+                              "sample": table["sample"] if "sample" in table else 0})
+            frames.append(pd.concat([f, table[metrics].reset_index(drop=True)], axis=1))
     runs = pd.concat(frames, ignore_index=True)
+    metrics = [m for m in runs.columns if m in names]
 
     rows, verdicts = [], []
     for (key, value), sub in runs.groupby(["axis", "value"], sort=False):
@@ -194,7 +221,7 @@ def study_tables(study: Study, summaries: dict) -> tuple:
                 if m == "convergence_time":  # a start that never converged: infinitely slow
                     x = np.where(np.isnan(x), np.inf, x)
                 row[f"{m}_mean"] = float(np.mean(x)) if len(x) else math.nan
-                row[f"{m}_p95"] = float(np.percentile(x, 95)) if len(x) else math.nan
+                row[f"{m}_p95"] = float(np.percentile(x, 95, method="higher")) if len(x) else math.nan
                 mean[m] = row[f"{m}_mean"]
             rows.append(row)
             means.append(mean)
@@ -210,6 +237,11 @@ def _metric_names():
     from .metrics import METRIC_DOCS
 
     return METRIC_DOCS
+
+
+def _combined_label(v: dict) -> str:
+    """A combined condition ``{key: value, ...}`` as a short label ("ideal" when empty)."""
+    return ", ".join(f"{k} = {_label(x)}" for k, x in v.items()) or "ideal"
 
 
 def _label(v) -> str:
@@ -231,9 +263,10 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summaries = {}
-    for key, sw in study.axes.items():
-        summaries[key] = run_sweep(sw, out / _slug(key), workers=workers, progress=progress,
-                                   overwrite=overwrite)
+    for key, points in study.axes.items():
+        summaries[key] = [(label, run_sweep(sw, out / _slug(key) / str(k), workers=workers,
+                                            progress=progress, overwrite=overwrite))
+                          for k, (label, sw) in enumerate(points)]
     runs, stats, verdicts = study_tables(study, summaries)
     runs.to_csv(out / "runs.csv", index=False)
     stats.to_csv(out / "stats.csv", index=False)
@@ -260,7 +293,7 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
         xs, numeric = list(range(len(values))), False
     runs = sub["starts"].iloc[0]
     with plt.rc_context(RC):
-        fig, axs = plt.subplots(2, 2, figsize=(10, 6.6), sharex=True, constrained_layout=True)
+        fig, axs = plt.subplots(2, 3, figsize=(13, 6.6), sharex=True, constrained_layout=True)
         for ax, (m, label) in zip(axs.flat, STUDY_METRICS):
             for tau in study.taus:
                 g = sub[np.isclose(sub["tau"], tau)].set_index("value").reindex(values)
@@ -272,7 +305,9 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
         for ax in axs[1]:
             ax.set_xlabel(key)
             if not numeric:
-                ax.set_xticks(xs, values)
+                long = max(len(v) for v in values) > 12
+                ax.set_xticks(xs, values, rotation=20 if long else 0, ha="right" if long else "center",
+                              fontsize=7 if long else None)
         handles, labels = axs[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncols=len(study.taus),
                    fontsize=9, frameon=False)
