@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = add("validate", "Check scenario, sweep or tune files without running them.",
             "  encircle validate examples/*.toml")
-    v.add_argument("files", nargs="+", metavar="FILE", help="scenario, sweep or tune files (TOML)")
+    v.add_argument("files", nargs="+", metavar="FILE", help="scenario, sweep, tune or study files (TOML)")
     v.add_argument("--set", dest="overrides", **sets)
     v.add_argument("-q", "--quiet", action="store_true",
                    help="print only the errors (one line each, every error of every file)")
@@ -319,6 +319,12 @@ def cmd_validate(args) -> int:
                 from .tune import load_tune
 
                 line = f"{f}: ok ({load_tune(f, args.overrides).describe()})"
+            elif "axes" in data and "study" in data:  # a robustness study
+                from .robustness import load_study
+
+                if args.overrides:
+                    raise CLIError(f"encircle validate: {f}: --set does not apply to a study file")
+                line = f"{f}: ok ({load_study(f).describe()})"
             elif is_sweep_data(data):
                 sw = load_sweep(f, args.overrides)
                 line = f"{f}: ok ({sw.describe()})"
