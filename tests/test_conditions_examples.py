@@ -28,58 +28,20 @@ def test_robustness_sweeps_load(name):
         assert s.run_spec(4 * 5 * 8).scenario.controller.tau == -0.1
 
 
-#: a study of the real conditions for ``encircle robust`` (encircle.robustness)
-STUDY = """# Robustness study (issue 10): do the paper's claims survive late and lost messages, the
-# observer in the loop and measurement noise? One axis at a time, each against the ideal
-# run (its first value), for five tau over the same 8 random starts.
-# 3 axes x (8 + 2 + 3 values) x 5 tau x 8 starts = 520 runs of 100 s.
-#
-#   encircle robust examples/robust-study.toml --out out/robust-study
-
-[study]
-name = "robust-study"
-base = "paper-A.toml"
-taus = [-0.2, -0.1, 0.0, 0.1, 0.2]
-chunk_size = 20
-
-[scenario]
-t_end = 100.0
-integrator.rtol = 1e-6
-integrator.atol = 1e-6
-observer = "fractional"             # runs alongside; the speed_source axis closes the loop
-
-[random]
-count = 8
-seed = 13
-x = [-100.0, 100.0]
-y = [0.0, 150.0]
-v = [5.0, 10.0]
-
-[axes]
-# the ideal, then broadcasts every 0.1 s: on time, late (0.25 to 1 s), lost (10 to 50 %)
-"comm" = [{period = 0.0}, {period = 0.1}, {period = 0.1, latency = 0.25},
-          {period = 0.1, latency = 0.5}, {period = 0.1, latency = 1.0},
-          {period = 0.1, loss = 0.1}, {period = 0.1, loss = 0.3}, {period = 0.1, loss = 0.5}]
-"controller.speed_source" = ["true", "observer"]
-"noise.position_std" = [0.0, 0.5, 1.0]
-"""
-
-
-def test_robustness_study_of_the_conditions_loads(tmp_path):
-    import shutil
-
+def test_robustness_study_of_the_conditions_loads():
     from encircle.robustness import load_study
 
-    shutil.copy(EX / "paper-A.toml", tmp_path / "paper-A.toml")
-    (tmp_path / "study.toml").write_text(STUDY)
-    st = load_study(tmp_path / "study.toml")
-    assert set(st.axes) == {"comm", "controller.speed_source", "noise.position_std"}
-    comm = st.axes["comm"]
-    assert comm.n_runs == 8 * 5 * 8
-    assert not comm.run_spec(0).scenario.comm.active  # the first value: the ideal run
-    assert comm.run_spec(8 * 5 * 7).scenario.comm.loss == 0.5
-    assert st.axes["controller.speed_source"].run_spec(40).scenario.controller.speed_source \
-        == "observer"
+    st = load_study(EX / "robust-study.toml")
+    assert list(st.axes) == ["late messages", "lost messages", "observer in the loop", "wind"]
+    late = st.axes["late messages"]
+    assert [label for label, _ in late][0] == "ideal"
+    assert not late[0][1].run_spec(0).scenario.comm.active  # the first value: the ideal run
+    assert late[4][1].run_spec(0).scenario.comm.latency == 1.0
+    assert st.axes["lost messages"][3][1].run_spec(0).scenario.comm.loss == 0.5
+    obs = st.axes["observer in the loop"][2][1].run_spec(5).scenario
+    assert obs.controller.speed_source == "observer" and obs.noise.position_std == 0.5
+    assert st.axes["wind"][2][1].run_spec(0).scenario.wind.gust_std == 1.0
+    assert sum(sw.n_runs for points in st.axes.values() for _, sw in points) == 640
 
 
 def test_real_conditions_survive_the_scenario_table():

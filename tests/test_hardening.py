@@ -580,6 +580,8 @@ def test_examples_validate_and_run_briefly(tmp_path, capsys, example):
     assert code == 0 and err == ""
     if "[space]" in f.read_text():  # a tune file: validated above, run by tests/test_tune.py
         return
+    if "[axes]" in f.read_text():  # a robustness study: run by tests/test_robustness.py
+        return
     if "[sweep]" in f.read_text():
         code, _, err = run_cli(capsys, "sweep", f, "-o", tmp_path / "o", "-q", "-j", "1",
                                "--set", "random.count=1", "--set", "scenario.t_end=0.5")
