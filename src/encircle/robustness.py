@@ -185,7 +185,8 @@ def load_study(path: str | os.PathLike) -> Study:
                 sw = sweep_from_dict(d, path)
             except ConfigError as e:
                 raise ConfigError(file, f"axes.\"{key}\"[{k}] = {_label(v)}: {e.message}") from None
-            points.append((_combined_label(v) if combined else _label(v), sw))
+            points.append((_combined_label(v) if combined or isinstance(v, dict) else _label(v),
+                           sw))
         axes_out[key] = points
     return Study(file=file, name=name, taus=tuple(float(t) for t in taus), margin=float(margin),
                  axes=axes_out)
