@@ -90,10 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
             "  encircle tune examples/tune-smooth.toml --out out/tune-smooth\n"
             "rerunning the same command after a crash resumes the study")
     t.add_argument("file", metavar="FILE", help="tune file (TOML)")
-    t.add_argument("--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    t.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
     t.add_argument("--trials", type=int, metavar="N", help="total trials (overrides the file)")
     t.add_argument("--scheduler", metavar="ADDRESS", help="Dask distributed scheduler address")
-    t.add_argument("--workers", type=int, metavar="N",
+    t.add_argument("-j", "--workers", type=int, metavar="N",
                    help="local worker processes (default: this process, the engine's threads "
                         "over the cores; N >= 2: a pool of N processes)")
     t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
