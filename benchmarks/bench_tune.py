@@ -57,7 +57,7 @@ def main(argv=None):
     import importlib
 
     T = importlib.import_module("encircle.tune")  # the module (encircle.tune is the function)
-    from encircle.batch_metrics import _engine_runs, batch_metrics
+    from encircle.batch_metrics import simulate_runs, batch_metrics
     from encircle.simulation import simulate
     from encircle.sweep import _plan_for
 
@@ -113,7 +113,7 @@ def main(argv=None):
         single = [simulate(s.scenario, parallel=False, **kw).metrics(threshold=thr) for s in specs]
         t_single += _clock() - t0
         t0 = _clock()
-        raw = _engine_runs([s.scenario for s in specs], parallel=False, **kw)
+        raw = simulate_runs([s.scenario for s in specs], parallel=False, **kw)
         t1 = _clock()
         batched = batch_metrics(raw, thr)
         t2 = _clock()
