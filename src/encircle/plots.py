@@ -73,6 +73,7 @@ __all__ = [
     "plot_inputs",
     "plot_speed_heading",
     "plot_errors",
+    "mark_convergence",
     "plot_lambda2",
     "plot_speed_estimates",
     "fig_scenario",
@@ -422,6 +423,21 @@ def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None, t_split=None):
         _time_axis(ax, t, t_max, t_split)
 
 
+def mark_convergence(ax, t, err, threshold: float, text: str) -> float:
+    """Draw the threshold (dotted) and, if the errors ``err (T, n)`` settle below it, the
+    convergence time (dashed, annotated with ``text.format(threshold=..., tc=...)``, see
+    :func:`encircle.metrics.convergence_time`). Returns that time (NaN if never)."""
+    from .metrics import convergence_time  # noqa: PLC0415
+
+    ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
+    tc = convergence_time(t, err, threshold)
+    if np.isfinite(tc):
+        ax.axvline(tc, color="0.4", lw=0.8, ls="--")
+        ax.annotate(text.format(threshold=threshold, tc=tc), xy=(tc, threshold),
+                    xytext=(6, 8), textcoords="offset points", fontsize=7.5, color="0.25")
+    return tc
+
+
 def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None, t_split=None):
     """Formation errors ``|p_i - p_t - P_i|`` (m) with the convergence threshold and time.
 
@@ -439,14 +455,7 @@ def plot_errors(ax, result, *, threshold=1.0, log=True, floor=1e-6, t_max=None, 
             note += " (finite-time convergence: it reaches 0)"
         ax.text(0.99, 0.015, note, transform=ax.transAxes, ha="right", va="bottom",
                 fontsize=7, color="0.35")
-    ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
-    from .metrics import convergence_time  # noqa: PLC0415
-
-    tc = convergence_time(t, err, threshold)
-    if np.isfinite(tc):
-        ax.axvline(tc, color="0.4", lw=0.8, ls="--")
-        ax.annotate(f"converged ({threshold:g} m): {tc:.1f} s", xy=(tc, threshold),
-                    xytext=(6, 8), textcoords="offset points", fontsize=7.5, color="0.25")
+    mark_convergence(ax, t, err, threshold, "converged ({threshold:g} m): {tc:.1f} s")
     if log:
         ax.set_yscale("log")
         _log_ticks(ax)

@@ -23,7 +23,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
-from .plots import _figure, _log_ticks, _panel_title, _styled, _suptitle, _time_axis
+from .plots import (_figure, _log_ticks, _panel_title, _styled, _suptitle, _time_axis,
+                    mark_convergence)
 from .style import SWARM_ERROR_CMAP, TARGET_COLOR, WARNING_COLOR, size_colors
 
 __all__ = ["fig_swarm_snapshot", "fig_swarm_run", "fig_scaling", "fig_rounds", "marker_area",
@@ -135,8 +136,6 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
     """(a) The formation errors of all UAVs over time as statistics: median, the 5-95 %
     band and the maximum (log axis), with the threshold and the convergence time; (b)
     ``lambda_2(t)`` with an optional reference level (the ideal formation's)."""
-    from .metrics import convergence_time
-
     t, err = result.t, result.formation_error
     fig = _figure((9.6, 3.9))
     ax, bx = fig.subplots(1, 2)
@@ -145,12 +144,7 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
     ax.fill_between(t, clip(q05), clip(q95), color="0.75", lw=0, label="5-95 % of UAVs")
     ax.plot(t, clip(q50), color="0.25", lw=1.3, label="median")
     ax.plot(t, clip(err.max(axis=1)), color=WARNING_COLOR, lw=1.3, label="maximum")
-    ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
-    tc = convergence_time(t, err, threshold)
-    if np.isfinite(tc):
-        ax.axvline(tc, color="0.4", lw=0.8, ls="--")
-        ax.annotate(f"all within {threshold:g} m from {tc:g} s", xy=(tc, threshold),
-                    xytext=(6, 8), textcoords="offset points", fontsize=7.5, color="0.25")
+    mark_convergence(ax, t, err, threshold, "all within {threshold:g} m from {tc:g} s")
     ax.set_yscale("log")
     _log_ticks(ax)
     low = float(np.min(clip(q05)))
