@@ -33,51 +33,11 @@ __all__ = ["run_dopri"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _stages(t, h, y, K, yt, ynew, model, work, pair):
+def _stages(t, h, y, K, yt, ynew, model, work, pair, ncols):
     """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
-    the plant's columns; ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
-    (first same as last)."""
-    n = y.shape[0]
-    for st in range(1, 7):
-        for i in range(n):
-            for q in range(NPLANT):
-                acc_s = 0.0
-                if st < 6:
-                    for r in range(st):
-                        acc_s += DP_A[st, r] * K[r, i, q]
-                else:
-                    for r in range(6):
-                        acc_s += DP_B[r] * K[r, i, q]
-                yt[i, q] = y[i, q] + h * acc_s
-        if st < 6:
-            closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
-        else:
-            copy_into(ynew, yt)
-            closed_loop(t + h, ynew, model, work, pair, K[6])
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _error_norm(h, y, ynew, K, rtol, atol):
-    """RMS of the embedded error estimate over the plant's states, scaled by
-    ``atol[q] + rtol max(|y|, |ynew|)``."""
-    n = y.shape[0]
-    acc = 0.0
-    for i in range(n):
-        for q in range(NPLANT):
-            e = 0.0
-            for r in range(7):
-                e += DP_E[r] * K[r, i, q]
-            sc = atol[q] + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
-            e = h * e / sc
-            acc += e * e
-    return np.sqrt(acc / (n * NPLANT))
-
-
-@njit(cache=True)
-def _stages_cols(t, h, y, K, yt, ynew, model, work, pair, ncols):
-    """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
-    the first ``ncols`` columns (the plant's, or all with the observer in the loop); ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)``
-    (first same as last)."""
+    the first ``ncols`` columns (the plant's, or all with the observer in the loop);
+    ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)`` (first same as
+    last)."""
     n = y.shape[0]
     for st in range(1, 7):
         for i in range(n):
@@ -97,8 +57,8 @@ def _stages_cols(t, h, y, K, yt, ynew, model, work, pair, ncols):
             closed_loop(t + h, ynew, model, work, pair, K[6])
 
 
-@njit(cache=True)
-def _error_norm_cols(h, y, ynew, K, rtol, atol, ncols):
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _error_norm(h, y, ynew, K, rtol, atol, ncols):
     """RMS of the embedded error estimate over the first ``ncols`` states, scaled by
     ``atol[q] + rtol max(|y|, |ynew|)`` (observer columns: the position and speed atol)."""
     n = y.shape[0]
@@ -215,17 +175,11 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
                 if t + h > tb and tb < t_end and tb > t:
                     h = tb - t
                     last = False
-            if coupled:  # the observer in the loop: every column
-                _stages_cols(t, h, y, K, yt, ynew, pmodel, work, pair, ncols)
-            else:
-                _stages(t, h, y, K, yt, ynew, pmodel, work, pair)
-            for i in range(n + 1):
-                rooted6[i] = rooted[i]
+            _stages(t, h, y, K, yt, ynew, pmodel, work, pair, ncols)  # ncols: with the
+            for i in range(n + 1):                                   # observer in the loop,
+                rooted6[i] = rooted[i]                               # every column
             stats[ST_RHS] += 6
-            if coupled:
-                en = _error_norm_cols(h, y, ynew, K, rtol, atol, ncols)
-            else:
-                en = _error_norm(h, y, ynew, K, rtol, atol)
+            en = _error_norm(h, y, ynew, K, rtol, atol, ncols)
             if en <= 1.0 or h <= h_min or limited:
                 if en > 1.0 and not limited:
                     stats[ST_FORCED] += 1
