@@ -5,7 +5,7 @@ dense-output formula. Each exists once, here."""
 import numpy as np
 from numba import njit
 
-__all__ = ["sig", "copy_into", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
+__all__ = ["sig", "copy_into", "table_interval", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
            "dense_weights"]
 
 
@@ -29,6 +29,20 @@ def copy_into(dst, src):
     for i in range(src.shape[0]):
         for q in range(src.shape[1]):
             dst[i, q] = src[i, q]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def table_interval(t, h, K):
+    """The interval of a table of ``K >= 2`` rows ``h`` apart that holds ``t`` (clamped to
+    the first and the last): its index ``k`` and the fraction ``th`` of it (outside
+    ``[0, 1]`` beyond the table's ends)."""
+    s = t / h
+    k = int(np.floor(s))
+    if k < 0:
+        k = 0
+    elif k > K - 2:
+        k = K - 2
+    return k, s - k
 
 
 @njit(cache=True, error_model="numpy", inline="always")
