@@ -17,12 +17,14 @@ from numba import njit
 from ..dynamics import saturate_input
 from ..graph import edge_weight
 from ..observers import observer_correction
-from .kernels import hermite_basis
+from .kernels import hermite_basis, table_interval
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
-                     NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, TS, V, VH,
+                     NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
                      VMAX, VMIN, X, Y, ZH)
 
-__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "apply_input", "lambda2",
+__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "rooted_by_rows", "exact_accelerations",
+           "sweep_accelerations",
+           "apply_input", "lambda2",
            "held_input",
            "derivatives", "observer_rhs"]
 
@@ -42,14 +44,7 @@ def work_arrays(n):
 def target_at(t, ttab, h, out):
     """Target ``[px, py, vx, vy, ax, ay]`` at time ``t`` into ``out (6,)``: cubic Hermite for
     position and velocity, linear for acceleration; exact at table nodes."""
-    K = ttab.shape[0]
-    s = t / h
-    k = int(np.floor(s))
-    if k < 0:
-        k = 0
-    elif k > K - 2:
-        k = K - 2
-    th = s - k
+    k, th = table_interval(t, h, ttab.shape[0])
     h00, h10, h01, h11 = hermite_basis(th)
     for d in range(2):
         out[d] = (h00 * ttab[k, d] + h10 * h * ttab[k, 2 + d]
@@ -123,6 +118,65 @@ def control_law(t, y, model, work, pair):
                     c[j, 1] += fy
 
     # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
+    rooted_by_rows(n, W, rooted)
+
+    # desired accelerations p''_i: W_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
+    if mode == MODE_EXACT:
+        exact_accelerations(n, W, rooted, c, tgt, G, acc)
+    else:
+        # "previous" (one Jacobi sweep from the last sample), "rounds" (several), "target"
+        # (none: neighbours' accelerations count as zero)
+        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]))
+
+    # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
+    for i in range(n):
+        u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
+            y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
+            mode == MODE_EXACT and rooted[i] == 0, par)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, rounds):
+    """Neighbour accelerations without the global solve, into ``acc (n, 2)``: one Jacobi
+    sweep from the last sample's accelerations ``acc_mem`` (``"previous"``), ``rounds``
+    sweeps (``"rounds"``; each sweep's messages kept in ``G[:, :2]``), or none
+    (``"target"``: neighbours' accelerations count as zero); weights as in
+    :func:`exact_accelerations`."""
+    sweeps = 1 if mode != MODE_ROUNDS else rounds
+    if n == 1:
+        sweeps = 1  # no UAV neighbour: one sweep is exact
+    for sweep in range(sweeps):
+        for i in range(n):
+            wsum = W[i, n]
+            ax = W[i, n] * tgt[4] + c[i, 0]
+            ay = W[i, n] * tgt[5] + c[i, 1]
+            for j in range(n):
+                if j != i:
+                    wsum += W[i, j]
+                    if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:
+                        if sweep == 0:
+                            ax += W[i, j] * acc_mem[j, 0]
+                            ay += W[i, j] * acc_mem[j, 1]
+                        else:  # the previous sweep's messages, kept in G[:, :2]
+                            ax += W[i, j] * G[j, 0]
+                            ay += W[i, j] * G[j, 1]
+            if wsum > 0.0:
+                acc[i, 0] = ax / wsum
+                acc[i, 1] = ay / wsum
+            else:  # no neighbour at all: hold speed and heading
+                acc[i, 0] = 0.0
+                acc[i, 1] = 0.0
+        if sweep < sweeps - 1:
+            for i in range(n):
+                G[i, 0] = acc[i, 0]
+                G[i, 1] = acc[i, 1]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rooted_by_rows(n, W, rooted):
+    """``rooted (n+1,)``: 1 for the target and every UAV with a path to it in the graph of
+    the weights each UAV uses (``W[i, j] > 0``: UAV ``i`` hears ``j``; ``j = n`` the
+    target), Theorem 1's spanning-tree condition."""
     for i in range(n):
         rooted[i] = 0
     rooted[n] = 1
@@ -137,80 +191,47 @@ def control_law(t, y, model, work, pair):
                         changed = True
                         break
 
-    # desired accelerations p''_i: W_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
-    if mode == MODE_EXACT:
-        # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c  (reading decision 3)
-        for i in range(n):
-            for j in range(n):
-                G[i, j] = 0.0
-            if rooted[i] == 1:
-                wsum = W[i, n]
-                for j in range(n):
-                    if j != i:
-                        G[i, j] = -W[i, j]
-                        wsum += W[i, j]
-                G[i, i] = wsum
-                acc[i, 0] = W[i, n] * tgt[4] + c[i, 0]
-                acc[i, 1] = W[i, n] * tgt[5] + c[i, 1]
-            else:  # no path to the target: the group holds speed and heading
-                G[i, i] = 1.0
-                acc[i, 0] = 0.0
-                acc[i, 1] = 0.0
-        # G is weakly diagonally dominant and irreducible on each rooted group:
-        # Gaussian elimination without pivoting is stable.
-        for k in range(n):
-            piv = G[k, k]
-            for i in range(k + 1, n):
-                f = G[i, k] / piv
-                if f != 0.0:
-                    for j in range(k, n):
-                        G[i, j] -= f * G[k, j]
-                    acc[i, 0] -= f * acc[k, 0]
-                    acc[i, 1] -= f * acc[k, 1]
-        for k in range(n - 1, -1, -1):
-            sx, sy = acc[k, 0], acc[k, 1]
-            for j in range(k + 1, n):
-                sx -= G[k, j] * acc[j, 0]
-                sy -= G[k, j] * acc[j, 1]
-            acc[k, 0] = sx / G[k, k]
-            acc[k, 1] = sy / G[k, k]
-    else:
-        # "previous" (one Jacobi sweep from the last sample), "rounds" (several), "target"
-        # (none: neighbours' accelerations count as zero)
-        sweeps = 1 if mode != MODE_ROUNDS else int(par[ROUNDS])
-        if n == 1:
-            sweeps = 1  # no UAV neighbour: one sweep is exact
-        for sweep in range(sweeps):
-            for i in range(n):
-                wsum = W[i, n]
-                ax = W[i, n] * tgt[4] + c[i, 0]
-                ay = W[i, n] * tgt[5] + c[i, 1]
-                for j in range(n):
-                    if j != i:
-                        wsum += W[i, j]
-                        if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:
-                            if sweep == 0:
-                                ax += W[i, j] * acc_mem[j, 0]
-                                ay += W[i, j] * acc_mem[j, 1]
-                            else:  # the previous sweep's messages, kept in G[:, :2]
-                                ax += W[i, j] * G[j, 0]
-                                ay += W[i, j] * G[j, 1]
-                if wsum > 0.0:
-                    acc[i, 0] = ax / wsum
-                    acc[i, 1] = ay / wsum
-                else:  # no neighbour at all: hold speed and heading
-                    acc[i, 0] = 0.0
-                    acc[i, 1] = 0.0
-            if sweep < sweeps - 1:
-                for i in range(n):
-                    G[i, 0] = acc[i, 0]
-                    G[i, 1] = acc[i, 1]
 
-    # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
+@njit(cache=True, error_model="numpy", inline="always")
+def exact_accelerations(n, W, rooted, c, tgt, G, acc):
+    """The exact neighbour accelerations: ``[(L_n + B_n) kron I2] p''_f = (b_n kron I2)
+    p''_t + c`` (reading decision 3) into ``acc (n, 2)``, row ``i`` from the weights UAV ``i``
+    uses, ``W[i, :n]`` and ``W[i, n]`` (the target's); ``G (n, n)`` is work space. A UAV
+    with no path to the target (``rooted[i] == 0``) gets 0: it holds speed and heading."""
     for i in range(n):
-        u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
-            y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
-            mode == MODE_EXACT and rooted[i] == 0, par)
+        for j in range(n):
+            G[i, j] = 0.0
+        if rooted[i] == 1:
+            wsum = W[i, n]
+            for j in range(n):
+                if j != i:
+                    G[i, j] = -W[i, j]
+                    wsum += W[i, j]
+            G[i, i] = wsum
+            acc[i, 0] = W[i, n] * tgt[4] + c[i, 0]
+            acc[i, 1] = W[i, n] * tgt[5] + c[i, 1]
+        else:  # no path to the target: the group holds speed and heading
+            G[i, i] = 1.0
+            acc[i, 0] = 0.0
+            acc[i, 1] = 0.0
+    # G is weakly diagonally dominant and irreducible on each rooted group:
+    # Gaussian elimination without pivoting is stable.
+    for k in range(n):
+        piv = G[k, k]
+        for i in range(k + 1, n):
+            f = G[i, k] / piv
+            if f != 0.0:
+                for j in range(k, n):
+                    G[i, j] -= f * G[k, j]
+                acc[i, 0] -= f * acc[k, 0]
+                acc[i, 1] -= f * acc[k, 1]
+    for k in range(n - 1, -1, -1):
+        sx, sy = acc[k, 0], acc[k, 1]
+        for j in range(k + 1, n):
+            sx -= G[k, j] * acc[j, 0]
+            sy -= G[k, j] * acc[j, 1]
+        acc[k, 0] = sx / G[k, k]
+        acc[k, 1] = sy / G[k, k]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
