@@ -40,11 +40,13 @@ from numba.extending import overload
 from ..comm import delivered
 from ..dynamics import saturate_input
 from ..graph import edge_weight
+from .kernels import table_interval
 from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
-                     MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, NOISE_PERIOD,
+                     MODE, MODE_EXACT, MODE_TARGET, NOISE_PERIOD,
                      PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TLINK, TS, V, VH, VMAX, VMIN,
                      WIND, WIND_PERIOD, X, Y)
-from .rhs import control_law, kinematics, target_at
+from .rhs import (control_law, exact_accelerations, kinematics, rooted_by_rows,
+                  sweep_accelerations, target_at)
 
 __all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
            "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT",
@@ -117,16 +119,9 @@ def _cond_wind(t, par, model, dy):
 def wind_at(t, wtab, period):
     """The wind ``(w_x, w_y)`` at ``t`` from a :meth:`encircle.wind.Wind.table` (linear
     between samples; a one-row table is constant)."""
-    K = wtab.shape[0]
-    if K == 1:
+    if wtab.shape[0] == 1:
         return wtab[0, 0], wtab[0, 1]
-    s = t / period
-    k = int(np.floor(s))
-    if k < 0:
-        k = 0
-    elif k > K - 2:
-        k = K - 2
-    th = s - k
+    k, th = table_interval(t, period, wtab.shape[0])
     return ((1.0 - th) * wtab[k, 0] + th * wtab[k + 1, 0],
             (1.0 - th) * wtab[k, 1] + th * wtab[k + 1, 1])
 
@@ -240,19 +235,7 @@ def conditioned_law(t, y, model, work, pair):
     W[n, n] = 0.0
 
     # which UAVs have a path to the target in the graph of what they hear (Theorem 1)
-    for i in range(n):
-        rooted[i] = 0
-    rooted[n] = 1
-    changed = True
-    while changed:
-        changed = False
-        for i in range(n):
-            if rooted[i] == 0:
-                for j in range(n + 1):
-                    if rooted[j] == 1 and W[i, j] > 0.0:
-                        rooted[i] = 1
-                        changed = True
-                        break
+    rooted_by_rows(n, W, rooted)
 
     hold_unrooted = mode == MODE_EXACT or comm
     if comm:
@@ -276,67 +259,9 @@ def conditioned_law(t, y, model, work, pair):
     elif mode == MODE_EXACT:
         # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c (reading decision 3), with
         # the links each UAV hears (rows: row-diagonally dominant, elimination is stable)
-        for i in range(n):
-            for j in range(n):
-                G[i, j] = 0.0
-            if rooted[i] == 1:
-                wsum = W[i, n]
-                for j in range(n):
-                    if j != i:
-                        G[i, j] = -W[i, j]
-                        wsum += W[i, j]
-                G[i, i] = wsum
-                acc[i, 0] = W[i, n] * tgt[4] + c[i, 0]
-                acc[i, 1] = W[i, n] * tgt[5] + c[i, 1]
-            else:  # no path to the target: hold speed and heading
-                G[i, i] = 1.0
-                acc[i, 0] = 0.0
-                acc[i, 1] = 0.0
-        for k in range(n):
-            piv = G[k, k]
-            for i in range(k + 1, n):
-                f = G[i, k] / piv
-                if f != 0.0:
-                    for j in range(k, n):
-                        G[i, j] -= f * G[k, j]
-                    acc[i, 0] -= f * acc[k, 0]
-                    acc[i, 1] -= f * acc[k, 1]
-        for k in range(n - 1, -1, -1):
-            sx, sy = acc[k, 0], acc[k, 1]
-            for j in range(k + 1, n):
-                sx -= G[k, j] * acc[j, 0]
-                sy -= G[k, j] * acc[j, 1]
-            acc[k, 0] = sx / G[k, k]
-            acc[k, 1] = sy / G[k, k]
+        exact_accelerations(n, W, rooted, c, tgt, G, acc)
     else:  # "previous", "rounds", "target" as in the ideal law
-        sweeps = 1 if mode != MODE_ROUNDS else int(par[ROUNDS])
-        if n == 1:
-            sweeps = 1
-        for sweep in range(sweeps):
-            for i in range(n):
-                wsum = W[i, n]
-                ax = W[i, n] * tgt[4] + c[i, 0]
-                ay = W[i, n] * tgt[5] + c[i, 1]
-                for j in range(n):
-                    if j != i:
-                        wsum += W[i, j]
-                        if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:
-                            if sweep == 0:
-                                ax += W[i, j] * acc_mem[j, 0]
-                                ay += W[i, j] * acc_mem[j, 1]
-                            else:
-                                ax += W[i, j] * G[j, 0]
-                                ay += W[i, j] * G[j, 1]
-                if wsum > 0.0:
-                    acc[i, 0] = ax / wsum
-                    acc[i, 1] = ay / wsum
-                else:
-                    acc[i, 0] = 0.0
-                    acc[i, 1] = 0.0
-            if sweep < sweeps - 1:
-                for i in range(n):
-                    G[i, 0] = acc[i, 0]
-                    G[i, 1] = acc[i, 1]
+        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]))
 
     # u_i = M_i^-1 p''_i (eqn:model) with the perceived M_i; limits; the speed bound on the
     # true speed; the applied p'' from the true kinematics. The desired p''_i is kept for
