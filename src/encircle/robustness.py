@@ -55,7 +55,6 @@ for the ideal::
 
 from __future__ import annotations
 
-import html
 import json
 import math
 import os
@@ -278,12 +277,10 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
 
 
 def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .style import RC, tau_color, tau_label
+    """Draw ``<axis>.png`` (a :class:`matplotlib.figure.Figure` in the project's style, as
+    :mod:`encircle.plots` draws: no pyplot, no global backend) and return its file name."""
+    from .plots import _figure as new_figure, _styled
+    from .style import tau_color, tau_label
 
     sub = stats[stats["axis"] == key]
     values = list(dict.fromkeys(sub["value"]))
@@ -293,8 +290,11 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
     except ValueError:
         xs, numeric = list(range(len(values))), False
     runs = sub["starts"].iloc[0]
-    with plt.rc_context(RC):
-        fig, axs = plt.subplots(2, 3, figsize=(13, 6.6), sharex=True, constrained_layout=True)
+
+    @_styled
+    def draw():
+        fig = new_figure((13, 6.6))
+        axs = fig.subplots(2, 3, sharex=True)
         for ax, (m, label) in zip(axs.flat, STUDY_METRICS):
             for tau in study.taus:
                 g = sub[np.isclose(sub["tau"], tau)].set_index("value").reindex(values)
@@ -307,8 +307,8 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
             ax.set_xlabel(key)
             if not numeric:
                 long = max(len(v) for v in values) > 12
-                ax.set_xticks(xs, values, rotation=20 if long else 0, ha="right" if long else "center",
-                              fontsize=7 if long else None)
+                ax.set_xticks(xs, values, rotation=20 if long else 0,
+                              ha="right" if long else "center", fontsize=7 if long else None)
         handles, labels = axs[0, 0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncols=len(study.taus),
                    fontsize=9, frameon=False)
@@ -316,7 +316,8 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
                      f"{runs} starts (convergence time: no point if a start never converged)",
                      fontsize=10)
         fig.savefig(path, dpi=120)
-        plt.close(fig)
+
+    draw()
     return path.name
 
 
@@ -333,4 +334,4 @@ def _page(study: Study, stats, verdicts, figures: dict) -> str:
                      "holds": {int(r.claim): bool(r.holds) for r in g.itertuples()},
                      "converged": float(s["converged"].mean())})
     return env.get_template("index.html.j2").render(
-        study=study, claims=claims, rows=rows, figures=figures, escape=html.escape)
+        study=study, claims=claims, rows=rows, figures=figures)
