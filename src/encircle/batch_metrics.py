@@ -224,13 +224,13 @@ def _safety(runs, t, Y) -> dict:
         return {"min_separation": sep, "min_separation_time": when,
                 "time_below_safety": below_t, "close_approaches": episodes}
     if n >= _PAIRS_PER_RUN_N:  # (R, T, pairs) would not fit: run by run, as the Result path
-        from .safety import close_approaches, closest, min_separation, time_below
+        from .safety import close_approaches, separation
 
         for r in range(R):
             pr = Y[r, :, :, :2]
-            near = closest(pr)
-            sep[r], when[r] = min_separation(t, pr, near)
-            below_t[r] = time_below(t, pr, radius[r], near) if T >= 2 else 0.0
+            m = separation(t, pr, radius[r])
+            sep[r], when[r] = m["min_separation"], m["min_separation_time"]
+            below_t[r] = m["time_below_safety"]
             episodes[r] = float(len(close_approaches(t, pr, radius[r])))
         return {"min_separation": sep, "min_separation_time": when,
                 "time_below_safety": below_t, "close_approaches": episodes}

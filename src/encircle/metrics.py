@@ -195,14 +195,10 @@ def is_finite_run(result: Result) -> bool:
 
 
 def _safety_metrics(result) -> dict:
-    from .safety import closest, min_separation, time_below
+    from .safety import separation
 
-    pos = result.positions[:, :-1]
-    near = closest(pos)
-    d, when = min_separation(result.t, pos, near)
     radius = float(result.params.get("safety_radius", 0.0) or 0.0)
-    return {"min_separation": d, "min_separation_time": when,
-            "time_below_safety": time_below(result.t, pos, radius, near),
+    return {**separation(result.t, result.positions[:, :-1], radius),
             "close_approaches": float(sum(1 for e in result.events
                                           if e["event"] == "close_approach"))}
 

@@ -17,8 +17,8 @@ import functools
 
 import numpy as np
 
-__all__ = ["pair_distances", "closest", "min_separation", "time_below", "close_approaches",
-           "KDTREE_MIN_N"]
+__all__ = ["pair_distances", "closest", "min_separation", "time_below", "separation",
+           "close_approaches", "KDTREE_MIN_N"]
 
 #: time samples per chunk when pair distances are formed (memory: chunk x n(n-1)/2 floats)
 _CHUNK_PAIRS = 4_000_000
@@ -75,6 +75,15 @@ def time_below(t, positions, radius: float, near=None) -> float:
     if below.size < 2:
         return 0.0
     return float(np.sum(0.5 * (below[1:] + below[:-1]) * np.diff(np.asarray(t, float))))
+
+
+def separation(t, positions, radius: float) -> dict:
+    """The run's ``min_separation``, ``min_separation_time`` and ``time_below_safety``
+    (:data:`encircle.metrics.METRICS`), the closest-pair series computed once."""
+    near = closest(positions)
+    d, when = min_separation(t, positions, near)
+    return {"min_separation": d, "min_separation_time": when,
+            "time_below_safety": time_below(t, positions, radius, near)}
 
 
 def close_approaches(t, positions, radius: float) -> list[dict]:
