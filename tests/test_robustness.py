@@ -98,6 +98,8 @@ def test_claim_4_verdict_follows_the_rule_on_the_means(tiny):
         holds = bool(neg > pos * (1 + study.margin)) if np.isfinite(pos) else False
         got = v[(v["value"] == value) & (v["claim"] == 4)]["holds"].item()
         assert got == holds
+        row = v[(v["value"] == value) & (v["claim"] == 4)]
+        assert row["undecided"].item() == bool(np.isinf(neg) and np.isinf(pos))
 
 
 def test_a_rerun_resumes_from_the_stores(tiny, tmp_path):

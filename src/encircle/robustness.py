@@ -14,8 +14,8 @@ finished work (rerun the command to resume). The outputs are computed from the s
   starts;
 - ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
   :mod:`encircle.claims` applied to the means over the starts (a start that never converged
-  makes its ``tau``'s convergence time infinite; claim 4 is undecided, so it does not hold,
-  when neither sign of ``tau`` converges);
+  makes its ``tau``'s convergence time infinite; a claim is ``undecided``, and so does not
+  hold, when a deciding metric is infinite for both signs of ``tau``);
 - ``<axis>.png``: convergence time, final formation error, effort, smoothness, minimum
   separation and minimum ``lambda_2`` against the axis's values, one line per ``tau`` (the
   mean over the starts);
@@ -226,8 +226,11 @@ def study_tables(study: Study, summaries: dict) -> tuple:
             rows.append(row)
             means.append(mean)
         for v in evaluate(pd.DataFrame(means), margin=study.margin):
+            # undecided: a deciding metric infinite on both sides (no tau ever gets there)
+            undecided = any(math.isinf(c.neg_mean) and math.isinf(c.pos_mean)
+                            for c in v.deciding)
             verdicts.append({"axis": key, "value": value, "claim": v.claim.number,
-                             "holds": bool(v.holds)})
+                             "holds": bool(v.holds), "undecided": bool(undecided)})
     stats = pd.DataFrame(rows)
     verd = pd.DataFrame(verdicts)
     return runs, stats, verd
@@ -332,6 +335,7 @@ def _page(study: Study, stats, verdicts, figures: dict) -> str:
         s = stats[(stats["axis"] == key) & (stats["value"] == value)]
         rows.append({"axis": key, "value": value,
                      "holds": {int(r.claim): bool(r.holds) for r in g.itertuples()},
+                     "undecided": {int(r.claim): bool(r.undecided) for r in g.itertuples()},
                      "converged": float(s["converged"].mean())})
     return env.get_template("index.html.j2").render(
         study=study, claims=claims, rows=rows, figures=figures)
