@@ -43,8 +43,11 @@ def _numeric_sources() -> list[Path]:
 
 @functools.lru_cache(maxsize=1)
 def kernel_fingerprint() -> str:
-    """Hash of every numeric source file of the package (names and contents)."""
-    h = hashlib.sha256()
+    """Hash of every numeric source file of the package (names and contents) and of how
+    :mod:`.vecmath` compiles on this machine."""
+    from .vecmath import KEY
+
+    h = hashlib.sha256(KEY.encode())
     for p in _numeric_sources():
         h.update(p.relative_to(_PKG).as_posix().encode())
         h.update(p.read_bytes())
