@@ -63,6 +63,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..engine.pairs import register_block
 from ..schema import Component, param
 
 __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
@@ -98,6 +99,9 @@ class ControlLaw(Component):
     law: ClassVar[str] = ""
     #: the compiled pair term (a numba ``njit`` function), see the module docstring
     pair: ClassVar[object] = None
+    #: optionally, the same term for a block of pairs at once (a speed-up only, see
+    #: :mod:`encircle.engine.pairs`); ``None``: the engine calls ``pair`` on each pair
+    pairs: ClassVar[object] = None
 
     neighbour_accel: str = param("exact", "choice", kw_only=True, choices=NEIGHBOUR_MODES,
                                  engine="MODE",
@@ -117,6 +121,8 @@ class ControlLaw(Component):
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         _stable_identity(cls.__dict__.get("pair"))
+        if cls.__dict__.get("pairs") is not None:
+            register_block(cls.pair, cls.pairs)
 
     def pack(self) -> np.ndarray:
         """The law's kernel parameters ``lp`` (1-D float array) that ``pair`` receives."""

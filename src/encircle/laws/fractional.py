@@ -17,6 +17,8 @@ import numpy as np
 from numba import njit
 
 from ..engine.kernels import sig
+from ..engine.pairs import DP, DV, F, T0, pad
+from ..engine.vecmath import spow
 from ..schema import param
 from .base import ControlLaw
 
@@ -28,6 +30,17 @@ def _pair(dpx, dpy, dvx, dvy, lp):
     # lp = [alpha1, alpha2, k1, k2]  (eqn:controllerCJ)
     return (lp[2] * sig(dpx, lp[0]) + lp[3] * sig(dvx, lp[1]),
             lp[2] * sig(dpy, lp[0]) + lp[3] * sig(dvy, lp[1]))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pairs(P, S, m, lp):
+    # the same for a block of pairs (encircle.engine.pairs), the signed powers as vectors:
+    # sig(dp)^alpha1 into block T0, sig(dv)^alpha2 into T0 + 1
+    cnt = pad(2 * m)
+    spow(P, DP * S, T0 * S, cnt, lp[0])
+    spow(P, DV * S, (T0 + 1) * S, cnt, lp[1])
+    for k in range(cnt):
+        P[F * S + k] = lp[2] * P[T0 * S + k] + lp[3] * P[(T0 + 1) * S + k]
 
 
 @dataclass(frozen=True)
@@ -48,6 +61,7 @@ class FractionalPower(ControlLaw):
 
     law: ClassVar[str] = "fractional"
     pair: ClassVar[object] = _pair
+    pairs: ClassVar[object] = _pairs
 
     tau: float = param(0.0, gt=-0.5, doc="power parameter (0: linear law, < 0: finite time)")
     k1: float = param(1.0, unit="s-2", gt=0, doc="gain on position differences")
