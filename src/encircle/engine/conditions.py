@@ -45,7 +45,7 @@ from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED
                      MODE, MODE_EXACT, MODE_TARGET, NOISE_PERIOD,
                      PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TLINK, TS, V, VH, VMAX, VMIN,
                      WIND, WIND_PERIOD, X, Y)
-from .rhs import (control_law, exact_accelerations, kinematics, rooted_by_rows,
+from .rhs import (DENSE_WORK, control_law, exact_accelerations, kinematics, rooted_by_rows,
                   sweep_accelerations, target_at)
 
 __all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
@@ -177,7 +177,7 @@ def conditioned_law(t, y, model, work, pair):
     :func:`.rhs.kinematics` of ``y``."""
     par, lp, offsets, ttab, noise, env = model
     ft, lk, view, pv = env[1], env[2], env[4], env[6]
-    u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work
+    u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work[:9]
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
     floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0
@@ -419,7 +419,7 @@ def step_start(t, y, model, work, pair):
 
 @overload(step_start, jit_options={"cache": True}, inline="always")
 def _step_start_ov(t, y, model, work, pair):
-    if _empty(model.types[5]) or len(work) != 9:  # no condition, or the sparse path (wind only)
+    if _empty(model.types[5]) or len(work) != DENSE_WORK:  # no condition, or the sparse path
         return lambda t, y, model, work, pair: False
     return lambda t, y, model, work, pair: _step_start(t, y, model, work, pair)
 

@@ -6,7 +6,8 @@ decision 5) for one run.
 Arguments are bundled: ``model = (par, lp, offsets, ttab, noise, env)`` — the run's engine
 parameters ``(NPAR,)`` (:data:`.layout.SLOTS`), the law's kernel parameters, the desired
 offsets ``(n, 2)``, the tabulated target ``(K, 6)`` and the observer's noise ``(Kn, n, 3)`` —
-and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt)`` from :func:`work_arrays`.
+and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt, P, IJ)`` from
+:func:`work_arrays`.
 The closed loop over either the dense or the large-swarm path is :func:`.swarm.closed_loop`.
 ``pair`` is the law's compiled pair term. States are ``y: (n, NSTATE)``.
 """
@@ -15,18 +16,23 @@ import numpy as np
 from numba import njit
 
 from ..dynamics import saturate_input
-from ..graph import edge_weight
+from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
 from .kernels import hermite_basis, table_interval
+from .pairs import BLOCKS, DP, DV, F, T0, pad, pair_terms
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
                      VMAX, VMIN, X, Y, ZH)
 
-__all__ = ["work_arrays", "target_at", "kinematics", "control_law", "rooted_by_rows", "exact_accelerations",
+__all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
            "apply_input", "lambda2",
            "held_input",
            "derivatives", "observer_rhs"]
+
+
+#: entries of the dense path's work tuple (the large-swarm path's has more)
+DENSE_WORK = 11
 
 
 @njit(cache=True, error_model="numpy")
@@ -34,10 +40,13 @@ def work_arrays(n):
     """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
     ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
-    terms and kinematics cache ``c (n, 6)``, the target's state ``tgt (6,)``."""
+    terms and kinematics cache ``c (n, 6)``, the target's state ``tgt (6,)``, the pair
+    buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2)``."""
+    npairs = n * (n + 1) // 2
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
-            np.zeros((n, 6)), np.zeros(6))
+            np.zeros((n, 6)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
+            np.zeros((2, npairs), dtype=np.int64))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -75,47 +84,13 @@ def control_law(t, y, model, work, pair):
     ``c[:, 2:6]`` must hold :func:`kinematics` of ``y``.
     """
     par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
-    u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work
+    u, acc, acc_mem, u_hold, rooted, W, G, c, tgt, P, IJ = work
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
     floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0  # target_link = "broadcast"
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
-
-    # pairwise weights (eqn:adj) and consensus terms, each unordered pair once (the pair
-    # term is odd): c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)
-    for i in range(n):
-        c[i, 0] = 0.0
-        c[i, 1] = 0.0
-        W[i, i] = 0.0
-    W[n, n] = 0.0
-    for i in range(n):
-        vix, viy = c[i, 4], c[i, 5]
-        phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
-        for j in range(i + 1, n + 1):
-            if j < n:
-                px, py = y[j, X], y[j, Y]
-                vjx, vjy = c[j, 4], c[j, 5]
-                qx, qy = px - offsets[j, 0], py - offsets[j, 1]
-            else:  # the target: its offset is zero (ph_t = p_t)
-                px, py = tgt[0], tgt[1]
-                vjx, vjy = tgt[2], tgt[3]
-                qx, qy = px, py
-            dx, dy = y[i, X] - px, y[i, Y] - py
-            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sgm)
-            if j == n and w < floor:
-                w = floor
-            W[i, j] = w
-            W[j, i] = w
-            if w > 0.0:
-                gx, gy = pair(phx - qx, phy - qy, vix - vjx, viy - vjy, lp)
-                fx = w * gx
-                fy = w * gy
-                c[i, 0] -= fx
-                c[i, 1] -= fy
-                if j < n:
-                    c[j, 0] += fx
-                    c[j, 1] += fy
+    consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ)
 
     # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
     rooted_by_rows(n, W, rooted)
@@ -133,6 +108,75 @@ def control_law(t, y, model, work, pair):
         u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
             y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
             mode == MODE_EXACT and rooted[i] == 0, par)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ):
+    """Pairwise weights ``W`` (``eqn:adj``; the target's at least ``floor``) and consensus
+    terms ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` into ``c[:, :2]``, the law's
+    pair term ``f`` evaluated for the linked pairs as one block (:mod:`.pairs`), each
+    unordered pair once (``f`` is odd). ``c[:, 2:6]`` must hold :func:`kinematics` of
+    ``y``."""
+    n = y.shape[0]
+    S = P.shape[0] // BLOCKS
+    # the weights of every pair (eqn:adj), the exponentials as one vector (scratch blocks)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n + 1):
+            if j < n:
+                dx, dy = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+            else:  # the target
+                dx, dy = y[i, X] - tgt[0], y[i, Y] - tgt[1]
+            P[T0 * S + k] = np.sqrt(dx * dx + dy * dy)
+            k += 1
+    for q in range(k, pad(k)):
+        P[T0 * S + q] = 0.0
+    edge_weights(P, T0 * S, (T0 + 1) * S, pad(k), R, sgm)
+    for i in range(n):
+        c[i, 0] = 0.0
+        c[i, 1] = 0.0
+        W[i, i] = 0.0
+    W[n, n] = 0.0
+    m = 0
+    k = 0
+    for i in range(n):
+        phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
+        vix, viy = c[i, 4], c[i, 5]
+        for j in range(i + 1, n + 1):
+            w = P[(T0 + 1) * S + k]
+            k += 1
+            if j == n and w < floor:
+                w = floor
+            W[i, j] = w
+            W[j, i] = w
+            if w > 0.0:
+                if j < n:
+                    qx, qy = y[j, X] - offsets[j, 0], y[j, Y] - offsets[j, 1]
+                    vjx, vjy = c[j, 4], c[j, 5]
+                else:  # the target: its offset is zero (ph_t = p_t)
+                    qx, qy = tgt[0], tgt[1]
+                    vjx, vjy = tgt[2], tgt[3]
+                IJ[0, m] = i
+                IJ[1, m] = j
+                P[DP * S + 2 * m] = phx - qx
+                P[DP * S + 2 * m + 1] = phy - qy
+                P[DV * S + 2 * m] = vix - vjx
+                P[DV * S + 2 * m + 1] = viy - vjy
+                m += 1
+    for k in range(2 * m, pad(2 * m)):  # padding: never read back (see .pairs)
+        P[DP * S + k] = 1.0
+        P[DV * S + k] = 1.0
+    pair_terms(pair, P, S, m, lp)
+    for k in range(m):
+        i, j = IJ[0, k], IJ[1, k]
+        w = W[i, j]
+        fx = w * P[F * S + 2 * k]
+        fy = w * P[F * S + 2 * k + 1]
+        c[i, 0] -= fx
+        c[i, 1] -= fy
+        if j < n:
+            c[j, 0] += fx
+            c[j, 1] += fy
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -32,7 +32,7 @@ from .neighbours import build_lists, max_displacement
 from .preconditioner import band_view, build_two_level
 from .layout import TS
 from .conditions import cond_control, cond_wind
-from .rhs import control_law, derivatives, held_input, kinematics, target_at, work_arrays
+from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "lambda_space",
@@ -130,7 +130,7 @@ def _sparse_control(t, y, model, work, pair):
 
 @overload(control, jit_options={"cache": True, "error_model": "numpy", "_nrt": False}, inline="always")
 def _control(t, y, model, work, pair):
-    if len(work) == 9:
+    if len(work) == DENSE_WORK:
         if len(model.types[5].types) == 0:  # no real condition in the batch: the ideal law
             return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
         # real conditions (engine.conditions) are dense-path only
@@ -157,7 +157,7 @@ def finish(work, stats):
 
 @overload(finish, jit_options={"cache": True})
 def _finish(work, stats):
-    if len(work) == 9:
+    if len(work) == DENSE_WORK:
         def dense(work, stats):
             return None
         return dense
