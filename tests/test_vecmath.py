@@ -91,3 +91,4 @@ def test_block_equals_the_one_pair_term(name, tau):
 def test_fractional_law_has_a_block_and_the_machine_is_reported():
     assert LAWS["fractional"].pairs is not None
     assert vecmath.KEY in ("scalar", "libmvec-4", "libmvec-8")
+

@@ -1,12 +1,13 @@
 """Small compiled building blocks shared by every kernel: the signed power, the cubic
-Hermite basis, the classical RK4 combination and the Dormand-Prince 5(4) tableau with its
-dense-output formula. Each exists once, here."""
+Hermite basis, the classical RK4 combination, the Dormand-Prince 5(4) tableau with its
+dense-output formula and the eigenvalues of a small symmetric matrix. Each exists once,
+here."""
 
 import numpy as np
 from numba import njit
 
 __all__ = ["sig", "copy_into", "table_interval", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
-           "dense_weights"]
+           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -90,3 +91,55 @@ def dense_weights(th, w, dw):
     for r in range(7):
         w[r] = th * (DP_P[r, 0] + th * (DP_P[r, 1] + th * (DP_P[r, 2] + th * DP_P[r, 3])))
         dw[r] = DP_P[r, 0] + th * (2.0 * DP_P[r, 1] + th * (3.0 * DP_P[r, 2] + th * 4.0 * DP_P[r, 3]))
+
+
+#: most agents (UAVs and the target) whose ``lambda_2`` is found by :func:`jacobi_eigenvalues`
+#: (beyond, LAPACK is faster: 5.2 against 4.9 us at 8 agents, 1.2 against 2.5 us at 5)
+JACOBI_MAX = 7
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def jacobi_eigenvalues(A, m):
+    """Eigenvalues of the symmetric ``A[:m, :m]`` on its diagonal, in place (that block is
+    destroyed), by cyclic Jacobi rotations (Golub & Van Loan, "Matrix Computations", sec.
+    8.5; the rotation as in Numerical Recipes' ``jacobi``): sweeps until the off-diagonal
+    part is below ``1e-15`` of the block's Frobenius norm, at most 60. Allocates nothing: for
+    the per-sample ``lambda_2`` of a few agents, where LAPACK's set-up and numba's
+    allocations cost more than the work itself."""
+    frob = 0.0
+    for p in range(m):
+        for q in range(m):
+            frob += A[p, q] * A[p, q]
+    tol = 1e-30 * frob
+    for sweep in range(60):
+        off = 0.0
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                off += A[p, q] * A[p, q]
+        if off <= tol:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                if abs(theta) > 1e150:
+                    t = 0.5 / theta
+                else:
+                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    if theta < 0.0:
+                        t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                A[p, p] -= t * apq
+                A[q, q] += t * apq
+                A[p, q] = 0.0
+                A[q, p] = 0.0
+                for r in range(m):
+                    if r != p and r != q:
+                        arp, arq = A[r, p], A[r, q]
+                        A[r, p] = c * arp - s * arq
+                        A[p, r] = A[r, p]
+                        A[r, q] = s * arp + c * arq
+                        A[q, r] = A[r, q]

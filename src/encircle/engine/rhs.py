@@ -18,7 +18,7 @@ from numba import njit
 from ..dynamics import saturate_input
 from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
-from .kernels import hermite_basis, table_interval
+from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, table_interval
 from .pairs import BLOCKS, DP, DV, F, T0, pad, pair_terms
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
@@ -297,8 +297,14 @@ def apply_input(v, ci, si, ax, ay, hold, par):
 def lambda2(y, tgt, R, sigma, floor, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
-    (``L (n+1, n+1)`` is work space; ``floor``: the target's weight beyond ``R``)."""
+    (``L (n+1, n+1)`` is work space; ``floor``: the target's weight beyond ``R``).
+
+    Up to :data:`.kernels.JACOBI_MAX` agents: the known null vector ``1`` is deflated by a
+    Householder reflection ``H`` (``H 1 = sqrt(n+1) e_n``, so ``H L H`` has a zero last row
+    and column) and ``lambda_2`` is the least eigenvalue of the leading ``n x n`` block, by
+    Jacobi rotations; beyond, LAPACK's ``eigvalsh``."""
     n = y.shape[0]
+    m = n + 1
     L[:, :] = 0.0
     for i in range(n):
         for j in range(i + 1, n + 1):
@@ -313,7 +319,32 @@ def lambda2(y, tgt, R, sigma, floor, L):
             L[j, i] = -w
             L[i, i] += w
             L[j, j] += w
-    return np.linalg.eigvalsh(L)[1]
+    if m > JACOBI_MAX:
+        return np.linalg.eigvalsh(L)[1]
+    if m == 2:
+        return L[0, 0] + L[1, 1]  # the one non-zero eigenvalue: 2 a_1t
+    # v = 1 / sqrt(m) - e_last, H = I - beta v v^T; H L H = L - beta (v w^T + w v^T)
+    # + beta^2 (v^T w) v v^T with w = L v
+    x = 1.0 / np.sqrt(m)
+    beta = 2.0 / (m * x * x + 1.0 - 2.0 * x)
+    vw = 0.0
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += L[i, j] * (x - 1.0 if j == n else x)
+        L[i, n] = s  # w_i in the last column (not needed any more: the block is n x n)
+    for i in range(m):
+        vw += (x - 1.0 if i == n else x) * L[i, n]
+    for i in range(n):
+        for j in range(i, n):  # v_i = v_j = x in the block
+            a = L[i, j] - beta * x * (L[j, n] + L[i, n]) + beta * beta * vw * x * x
+            L[i, j] = a
+            L[j, i] = a
+    jacobi_eigenvalues(L, n)
+    lam = L[0, 0]
+    for i in range(1, n):
+        lam = min(lam, L[i, i])
+    return lam
 
 
 @njit(cache=True, error_model="numpy", inline="always")
