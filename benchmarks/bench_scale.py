@@ -70,11 +70,15 @@ def main(argv=None):
         rows.append((n, wall, cpu, ev))
         print(f"{n:5d} {r.integrator.get('path', 'dense'):>6s} {wall:8.3f} {cpu:8.3f} "
               f"{1e3 * cpu / ev:8.3f} {cg:8.1f} {dwall:12.3f} {dwall / wall:12.1f} {rss:11.0f}")
-    if len(rows) >= 2:
-        (n1, w1, c1, _), (n2, w2, c2, _) = rows[-2], rows[-1]
-        k = np.log(n2 / n1)
-        print(f"growth {n1} -> {n2}: wall n^{np.log(w2 / w1) / k:.2f}, cpu n^{np.log(c2 / c1) / k:.2f} "
-              f"(target: no steeper than n^1.2)")
+    by_n = {r[0]: r for r in rows}
+    # the measure is 1024 -> 4096; the two largest n as well when they differ
+    for a, b in {(1024, 4096), tuple(r[0] for r in rows[-2:])}:
+        if a in by_n and b in by_n and a < b:
+            (n1, w1, c1, _), (n2, w2, c2, _) = by_n[a], by_n[b]
+            k = np.log(n2 / n1)
+            print(f"growth {n1} -> {n2}: wall n^{np.log(w2 / w1) / k:.2f}, "
+                  f"cpu n^{np.log(c2 / c1) / k:.2f}"
+                  + (" (target: no steeper than n^1.2)" if (a, b) == (1024, 4096) else ""))
     targets = {1024: 4.0, 4096: 20.0}
     for n, lim in targets.items():
         hit = [w for m, w, _, _ in rows if m == n]

@@ -47,7 +47,7 @@ def pair_terms(pair, P, S, m, lp):
     raise NotImplementedError  # pragma: no cover - compiled
 
 
-@overload(pair_terms, jit_options={"cache": True, "error_model": "numpy"}, inline="always")
+@overload(pair_terms, jit_options={"cache": True, "error_model": "numpy"})
 def _pair_terms(pair, P, S, m, lp):
     block = _BLOCKS.get(getattr(getattr(pair, "dispatcher", None), "py_func", None))
     if block is not None:

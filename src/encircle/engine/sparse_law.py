@@ -51,6 +51,7 @@ from numba import njit, prange
 
 from .kernels import sig
 from ..graph import edge_weight
+from .pairs import BLOCKS, DP, DV, F, pad, pair_terms
 from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
 from .rhs import apply_input
@@ -68,6 +69,8 @@ __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_M
 #: whole RK4 run on the 2-core development machine): dense 0.067 ms vs sparse 0.087 ms at
 #: n = 48, dense 0.198 ms vs sparse 0.162 ms at n = 64; the crossover's midpoint
 DENSE_MAX_N = 56
+#: pairs evaluated per block by :func:`consensus_terms` (at least two neighbour lists' worth)
+PAIR_CHUNK = 256
 
 
 def use_sparse(n: int) -> bool:
@@ -98,13 +101,10 @@ def new_work(n: int) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
-                   vel, once):
-    """Weights and consensus term of UAV ``i`` (``vel`` of every UAV filled beforehand).
-
-    ``once``: each unordered pair's term is evaluated from its lower-index end only and
-    applied to both ends (``c_i -= a_ij f``, ``c_j += a_ij f``, as the dense law; ``c``
-    zeroed beforehand, rows in order); otherwise row ``i`` evaluates all its pairs and writes
-    ``c_i`` alone (rows independent: any order, in parallel)."""
+                   vel):
+    """Weights and consensus term of UAV ``i`` alone, evaluating each of its pairs (``vel``
+    of every UAV filled beforehand): rows are independent, in any order or in parallel
+    (:func:`consensus_terms_parallel`)."""
     cap = nbr.shape[1]
     xi, yi = y[i, X], y[i, Y]
     phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
@@ -119,14 +119,10 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         wgt[i, k] = w
         if w > 0.0:
             ws += w
-            if not once or j > i:
-                fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
-                              vix - vel[j, 0], viy - vel[j, 1], lp)
-                cx -= w * fx
-                cy -= w * fy
-                if once:
-                    c[j, 0] += w * fx
-                    c[j, 1] += w * fy
+            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
+                          vix - vel[j, 0], viy - vel[j, 1], lp)
+            cx -= w * fx
+            cy -= w * fy
     for k in range(m, cap):
         wgt[i, k] = 0.0
     dx, dy = xi - tgt[0], yi - tgt[1]
@@ -139,12 +135,8 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         cx -= w * fx
         cy -= w * fy
         ws += w
-    if once:
-        c[i, 0] += cx
-        c[i, 1] += cy
-    else:
-        c[i, 0] = cx
-        c[i, 1] = cy
+    c[i, 0] = cx
+    c[i, 1] = cy
     wsum[i] = ws
 
 
@@ -154,7 +146,8 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     """Weights (``eqn:adj``) and consensus terms ``c_i = -sum_j a_ij f(ph_i - ph_j,
     p'_i - p'_j)`` over each UAV's list and the target (serial: each unordered pair's term
     is evaluated once, from its lower-index end, and applied to both ends, ``c_i -= a_ij f``,
-    ``c_j += a_ij f``, as the dense law; see :func:`consensus_terms_parallel`).
+    ``c_j += a_ij f``, as the dense law; the terms a block at a time, :mod:`.pairs`; see
+    :func:`consensus_terms_parallel`).
 
     Parameters
     ----------
@@ -169,14 +162,80 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     c : (n, 2) out, consensus terms; ``vel (n, 2)`` out, ``p'_i = v [cos phi, sin phi]``
     """
     n = y.shape[0]
+    cap = nbr.shape[1]
     for i in range(n):
         vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
         c[i, 0] = 0.0
         c[i, 1] = 0.0
+    # the pair terms a block at a time (.pairs): rows are walked in order, each linked pair
+    # j > i (and the target) queued, and the queue evaluated and applied when a row might
+    # not fit in it any more
+    chunk = max(PAIR_CHUNK, 2 * (cap + 1))
+    S = pad(2 * chunk)
+    P = np.ones(BLOCKS * S)
+    qi = np.empty(chunk, dtype=np.int64)
+    qj = np.empty(chunk, dtype=np.int64)
+    qw = np.empty(chunk)
+    m = 0
     for i in range(n):
-        _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
-                       c, vel, True)
+        if m + cap + 1 > chunk:
+            _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n)
+            m = 0
+        xi, yi = y[i, X], y[i, Y]
+        phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
+        ws = 0.0
+        k_end = min(cnt[i], cap)
+        for k in range(k_end):
+            j = nbr[i, k]
+            dx, dy = xi - y[j, X], yi - y[j, Y]
+            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+            wgt[i, k] = w
+            if w > 0.0:
+                ws += w
+                if j > i:
+                    qi[m], qj[m], qw[m] = i, j, w
+                    P[DP * S + 2 * m] = phx - (y[j, X] - offsets[j, 0])
+                    P[DP * S + 2 * m + 1] = phy - (y[j, Y] - offsets[j, 1])
+                    P[DV * S + 2 * m] = vel[i, 0] - vel[j, 0]
+                    P[DV * S + 2 * m + 1] = vel[i, 1] - vel[j, 1]
+                    m += 1
+        for k in range(k_end, cap):
+            wgt[i, k] = 0.0
+        dx, dy = xi - tgt[0], yi - tgt[1]
+        w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
+        if w == 0.0:
+            w = floor
+        tw[i] = w
+        if w > 0.0:  # the target: ph_t = p_t
+            qi[m], qj[m], qw[m] = i, n, w
+            P[DP * S + 2 * m] = phx - tgt[0]
+            P[DP * S + 2 * m + 1] = phy - tgt[1]
+            P[DV * S + 2 * m] = vel[i, 0] - tgt[2]
+            P[DV * S + 2 * m + 1] = vel[i, 1] - tgt[3]
+            m += 1
+            ws += w
+        wsum[i] = ws
+    _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n)
+
+
+@njit(cache=True, inline="always")
+def _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n):
+    """Evaluate the ``m`` queued pairs' terms as one block and apply them to both ends,
+    ``c_i -= a_ij f``, ``c_j += a_ij f`` (``j = n``: the target, nothing to apply)."""
+    for k in range(2 * m, pad(2 * m)):  # padding: never read back (see .pairs)
+        P[DP * S + k] = 1.0
+        P[DV * S + k] = 1.0
+    pair_terms(pair, P, S, m, lp)
+    for k in range(m):
+        i, j, w = qi[k], qj[k], qw[k]
+        fx = w * P[F * S + 2 * k]
+        fy = w * P[F * S + 2 * k + 1]
+        c[i, 0] -= fx
+        c[i, 1] -= fy
+        if j < n:
+            c[j, 0] += fx
+            c[j, 1] += fy
 
 
 @njit(cache=True)
@@ -234,7 +293,7 @@ def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, l
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
     for i in prange(n):
         _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
-                       c, vel, False)
+                       c, vel)
 
 
 @njit(cache=True)

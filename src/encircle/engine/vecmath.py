@@ -96,35 +96,35 @@ def _vector_call(name):
 if _ISA:
     _vpow, _vexp = _vector_call("pow"), _vector_call("exp")
 
-    @njit(cache=True, error_model="numpy", inline="always")
+    @njit(cache=True, error_model="numpy")
     def _powers(buf, src, dst, count, a):
         for k in range(0, count, WIDTH):
             _vpow(buf, src + k, dst + k, a)
 
-    @njit(cache=True, error_model="numpy", inline="always")
+    @njit(cache=True, error_model="numpy")
     def _exps(buf, src, dst, count):
         for k in range(0, count, WIDTH):
             _vexp(buf, src + k, dst + k)
 else:
-    @njit(cache=True, error_model="numpy", inline="always")
+    @njit(cache=True, error_model="numpy")
     def _powers(buf, src, dst, count, a):
         for k in range(count):
             buf[dst + k] = buf[src + k] ** a
 
-    @njit(cache=True, error_model="numpy", inline="always")
+    @njit(cache=True, error_model="numpy")
     def _exps(buf, src, dst, count):
         for k in range(count):
             buf[dst + k] = np.exp(buf[src + k])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def vexp(buf, src, dst, count):
     """``exp`` of ``buf[src:src+count]`` into ``buf[dst:dst+count]`` (equal or disjoint
     ranges; ``count`` a multiple of 8)."""
     _exps(buf, src, dst, count)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def spow(buf, src, dst, count, a):
     """Signed powers ``sig(x)^a`` (``eqn:controllerCJ``) of ``buf[src:src+count]`` into
     ``buf[dst:dst+count]`` (disjoint ranges), for a power ``a > 0``; ``count`` a multiple of
@@ -135,9 +135,8 @@ def spow(buf, src, dst, count, a):
             buf[dst + k] = buf[src + k]
         return
     for k in range(count):  # a zero would send a whole vector down libmvec's slow path
-        x = abs(buf[src + k])
-        buf[dst + k] = x if x > 0.0 else 1.0
+        buf[dst + k] = abs(buf[src + k]) if buf[src + k] != 0.0 else 1.0
     _powers(buf, dst, dst, count, a)
     for k in range(count):
-        x = buf[src + k]
-        buf[dst + k] = np.copysign(buf[dst + k], x) if x != 0.0 else x
+        buf[dst + k] = (np.copysign(buf[dst + k], buf[src + k]) if buf[src + k] != 0.0
+                        else buf[src + k])

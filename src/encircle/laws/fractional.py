@@ -32,7 +32,7 @@ def _pair(dpx, dpy, dvx, dvy, lp):
             lp[2] * sig(dpy, lp[0]) + lp[3] * sig(dvy, lp[1]))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _pairs(P, S, m, lp):
     # the same for a block of pairs (encircle.engine.pairs), the signed powers as vectors:
     # sig(dp)^alpha1 into block T0, sig(dv)^alpha2 into T0 + 1
