@@ -12,7 +12,8 @@ from encircle.engine.neighbours import NeighbourList
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import control_law, kinematics, target_at, work_arrays
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
-                                        cg_solve, new_work, paper_pair, paper_pair_params,
+                                        cg_solve, edge_list, edge_matvec, laplacian_matvec,
+                                        new_work, paper_pair, paper_pair_params,
                                         sparse_control_law)
 from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
@@ -182,6 +183,32 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed, two_level):
     its2, _ = cg_solve(nl.nbr, nl.cnt, nl.wgt, A[:n].sum(axis=1), rooted, b, x.copy(), 1e-8,
                        1000, new_work(n), agg, Lc, bw)
     assert its2 == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_edge_list_product_equals_the_lists_product_and_the_dense_matrix(seed):
+    # the solve's product from each edge once (edge_list/edge_matvec) against the product
+    # from the full lists and against the dense matrix, on partly rooted graphs
+    rng = np.random.default_rng(seed)
+    n = 120
+    s = random_scenario(rng, n, 2500, -0.1)
+    y = np.column_stack([s.initial, np.zeros((n, 2))])
+    nl = NeighbourList(n, s.graph.R, s.graph.sigma)
+    nl.update(y, (0.0, 0.0))
+    rooted = nl.rooted()
+    assert 0 < rooted[:n].sum() < n  # some UAVs have no path to the target
+    A = nl.adjacency().toarray()
+    wsum = A[:n].sum(axis=1)
+    G = np.where(rooted[:n, None] == 1, np.diag(wsum) - A[:n, :n], np.eye(n))
+    p = rng.normal(0, 1, (n, 2))
+    q1, q2 = np.zeros((n, 2)), np.zeros((n, 2))
+    s1 = laplacian_matvec(nl.nbr, nl.cnt, nl.wgt, wsum, rooted, p, q1)
+    start, ej, ew = edge_list(nl.nbr, nl.cnt, nl.wgt, rooted)
+    assert ej.shape[0] == np.count_nonzero(np.triu(A[:n, :n] * rooted[:n, None], 1))
+    s2 = edge_matvec(start, ej, ew, wsum, rooted, p, q2)
+    np.testing.assert_allclose(q2, G @ p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(q1, q2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s1, s2, rtol=1e-12)
 
 
 def _rotate(p, a):

@@ -59,7 +59,7 @@ from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
            "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel",
-           "laplacian_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
+           "laplacian_matvec", "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse"]
 
 
@@ -299,7 +299,8 @@ def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, l
 @njit(cache=True)
 def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
     """``q = [(L_n + B_n) kron I2] p`` on rooted rows, ``q_i = p_i`` on unrooted rows (their
-    identity block). Returns ``(p . q)`` per column ``(sx, sy)``."""
+    identity block), from the neighbour lists. Returns ``(p . q)`` per column ``(sx, sy)``.
+    (The solve uses :func:`edge_matvec`, the same product from each edge once.)"""
     n = p.shape[0]
     cap = nbr.shape[1]
     sx, sy = 0.0, 0.0
@@ -317,6 +318,64 @@ def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
         else:
             q[i, 0] = p[i, 0]
             q[i, 1] = p[i, 1]
+        sx += p[i, 0] * q[i, 0]
+        sy += p[i, 1] * q[i, 1]
+    return sx, sy
+
+
+@njit(cache=True)
+def edge_list(nbr, cnt, wgt, rooted):
+    """The linked pairs ``i < j`` between rooted UAVs, each once, by rows: ``(start, ej,
+    ew)``, row ``i``'s pairs at ``start[i]:start[i+1]`` (half the lists' entries, so half the
+    memory a product streams: the solve's products are memory-bound beyond a thousand
+    UAVs). A rooted UAV's neighbours are all rooted, so no link joins a rooted UAV to an
+    unrooted one."""
+    n = nbr.shape[0]
+    cap = nbr.shape[1]
+    total = 0
+    for i in range(n):
+        total += min(cnt[i], cap)
+    start = np.empty(n + 1, dtype=np.int64)
+    ej = np.empty(total, dtype=np.int32)
+    ew = np.empty(total)
+    m = 0
+    for i in range(n):
+        start[i] = m
+        if rooted[i] == 1:
+            for k in range(min(cnt[i], cap)):
+                j = nbr[i, k]
+                w = wgt[i, k]
+                if j > i and w > 0.0:
+                    ej[m] = j
+                    ew[m] = w
+                    m += 1
+    start[n] = m
+    return start, ej[:m], ew[:m]
+
+
+@njit(cache=True)
+def edge_matvec(start, ej, ew, wsum, rooted, p, q):
+    """:func:`laplacian_matvec` from the edge list of :func:`edge_list`: ``q_i = d_i p_i -
+    sum_j a_ij p_j`` on rooted rows, each edge applied to both ends, ``q_i = p_i`` on
+    unrooted rows. Returns ``(p . q)`` per column."""
+    n = p.shape[0]
+    for i in range(n):
+        d = wsum[i] if rooted[i] == 1 else 1.0
+        q[i, 0] = d * p[i, 0]
+        q[i, 1] = d * p[i, 1]
+    for i in range(n):
+        pix, piy = p[i, 0], p[i, 1]
+        ax, ay = 0.0, 0.0
+        for k in range(start[i], start[i + 1]):
+            j, w = ej[k], ew[k]
+            ax += w * p[j, 0]
+            ay += w * p[j, 1]
+            q[j, 0] -= w * pix
+            q[j, 1] -= w * piy
+        q[i, 0] -= ax
+        q[i, 1] -= ay
+    sx, sy = 0.0, 0.0
+    for i in range(n):
         sx += p[i, 0] * q[i, 0]
         sy += p[i, 1] * q[i, 1]
     return sx, sy
@@ -382,6 +441,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
     """
     n = x.shape[0]
     r, z, p, q = work[1], work[2], work[3], work[4]
+    es, ej, ew = edge_list(nbr, cnt, wgt, rooted)
     rc = np.empty((Lc.shape[0], 2))
     dinv = np.empty(n)
     bbx, bby = 0.0, 0.0
@@ -399,7 +459,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
     its = 0
     for restart in range(4):
         # true residual r = b - G x
-        laplacian_matvec(nbr, cnt, wgt, wsum, rooted, x, q)
+        edge_matvec(es, ej, ew, wsum, rooted, x, q)
         for i in range(n):
             r[i, 0] = b[i, 0] - q[i, 0]
             r[i, 1] = b[i, 1] - q[i, 1]
@@ -412,7 +472,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
             p[i, 0] = z[i, 0]
             p[i, 1] = z[i, 1]
         while its < maxiter and not (donex and doney):
-            pqx, pqy = laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q)
+            pqx, pqy = edge_matvec(es, ej, ew, wsum, rooted, p, q)
             its += 1
             ax = 0.0 if donex or pqx <= 0.0 else rzx / pqx
             ay = 0.0 if doney or pqy <= 0.0 else rzy / pqy
@@ -425,7 +485,7 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
             rzx, rzy = nrzx, nrzy
             _cg_direction(p, z, bx, by)
     # the true residual at exit (r holds it unless the recursion ran last)
-    laplacian_matvec(nbr, cnt, wgt, wsum, rooted, x, q)
+    edge_matvec(es, ej, ew, wsum, rooted, x, q)
     rrx, rry = 0.0, 0.0
     for i in range(n):
         ex = b[i, 0] - q[i, 0]
