@@ -11,6 +11,12 @@ call, which otherwise took a third of the time of a small swarm's run. Flags are
 by callees that set none, so the few kernels they call that do allocate (``lambda_2``'s
 eigensolver, the large-swarm law) say ``_nrt=True``, and every work array handed down is a
 plain array (no container). All kernels use numpy's error model (no division checks).
+
+Vector maths. The laws' pair terms are evaluated a block of pairs at a time (:mod:`.pairs`),
+so the fractional law's signed powers and the edge weights' exponentials are vectors,
+computed by glibc's libmvec where the machine has it (:mod:`.vecmath`; its choice is part
+of the cache's fingerprint). The in-loop ``lambda_2`` of a few agents uses Jacobi rotations
+on the deflated Laplacian instead of LAPACK (:func:`.rhs.lambda2`).
 """
 
 from __future__ import annotations

@@ -53,7 +53,9 @@ velocities come from the observers' estimates (:mod:`encircle.engine.conditions`
 Writing a law: subclass :class:`ControlLaw` as a frozen dataclass in a new module of
 :mod:`encircle.laws`, declare its parameters with :func:`encircle.schema.param`, give it a
 ``law`` name, a compiled ``pair`` and a ``pack``, and add one line to ``LAWS`` in
-``encircle/laws/__init__.py``.
+``encircle/laws/__init__.py``. Optionally give ``pairs``, the same term for a block of pairs
+at once (vector maths; :mod:`encircle.engine.pairs`): the dense and the large-swarm laws
+then call it instead of ``pair`` pair by pair.
 """
 
 from __future__ import annotations
