@@ -11,9 +11,10 @@ The buffer ``P`` is flat, in blocks of ``S`` numbers (a multiple of 8, at least 
 number of pairs): block ``DP`` holds the ``m`` pairs' position differences ``dp = ph_i -
 ph_j`` interleaved (``P[DP*S + 2k]`` the x of pair ``k``, ``P[DP*S + 2k + 1]`` its y), ``DV``
 their velocity differences ``dv = p'_i - p'_j``, and ``F`` gets the terms; blocks ``T0``
-and ``T0 + 1`` are scratch for the law. Entries ``2m ... pad(2m)`` of each block are
-padding: filled with 1 (a zero would send the vector powers down their slow path), never
-read back.
+and ``T0 + 1`` are scratch for the law; block ``AW`` holds the pairs' weights ``a_ij``
+(one per pair). Entries ``2m ... pad(2m)`` of ``DP`` and ``DV`` are padding: filled with 1
+(a zero would send the vector powers down their slow path), never read back.
+:func:`apply_pair_terms` evaluates the block and applies it to both ends of each pair.
 """
 
 from __future__ import annotations
@@ -21,11 +22,12 @@ from __future__ import annotations
 from numba import njit
 from numba.extending import overload
 
-__all__ = ["DP", "DV", "F", "T0", "BLOCKS", "pad", "register_block", "pair_terms"]
+__all__ = ["DP", "DV", "F", "T0", "AW", "BLOCKS", "pad", "register_block", "pair_terms",
+           "apply_pair_terms"]
 
-DP, DV, F, T0 = 0, 1, 2, 3
-#: blocks of the buffer (two of scratch from T0)
-BLOCKS = 5
+DP, DV, F, T0, AW = 0, 1, 2, 3, 5
+#: blocks of the buffer (two of scratch from T0, then the weights)
+BLOCKS = 6
 
 _BLOCKS: dict = {}
 
@@ -59,3 +61,23 @@ def _pair_terms(pair, P, S, m, lp):
                 P[DP * S + 2 * k], P[DP * S + 2 * k + 1], P[DV * S + 2 * k],
                 P[DV * S + 2 * k + 1], lp)
     return one_by_one
+
+
+@njit(cache=True, inline="always")
+def apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n):
+    """Evaluate the ``m`` pairs ``(qi[k], qj[k])`` of ``P`` as one block and apply each term
+    to both ends with its weight ``a = P[AW*S + k]``: ``c_i -= a f``, ``c_j += a f`` (each
+    unordered pair once: the pair term is odd; ``j = n`` is the target, nothing applied)."""
+    for k in range(2 * m, pad(2 * m)):  # padding: never read back
+        P[DP * S + k] = 1.0
+        P[DV * S + k] = 1.0
+    pair_terms(pair, P, S, m, lp)
+    for k in range(m):
+        i, j, w = qi[k], qj[k], P[AW * S + k]
+        fx = w * P[F * S + 2 * k]
+        fy = w * P[F * S + 2 * k + 1]
+        c[i, 0] -= fx
+        c[i, 1] -= fy
+        if j < n:
+            c[j, 0] += fx
+            c[j, 1] += fy

@@ -19,7 +19,7 @@ from ..dynamics import saturate_input
 from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
 from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, table_interval
-from .pairs import BLOCKS, DP, DV, F, T0, pad, pair_terms
+from .pairs import AW, BLOCKS, DP, DV, T0, apply_pair_terms, pad
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
                      VMAX, VMIN, X, Y, ZH)
@@ -158,25 +158,13 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ):
                     vjx, vjy = tgt[2], tgt[3]
                 IJ[0, m] = i
                 IJ[1, m] = j
+                P[AW * S + m] = w
                 P[DP * S + 2 * m] = phx - qx
                 P[DP * S + 2 * m + 1] = phy - qy
                 P[DV * S + 2 * m] = vix - vjx
                 P[DV * S + 2 * m + 1] = viy - vjy
                 m += 1
-    for k in range(2 * m, pad(2 * m)):  # padding: never read back (see .pairs)
-        P[DP * S + k] = 1.0
-        P[DV * S + k] = 1.0
-    pair_terms(pair, P, S, m, lp)
-    for k in range(m):
-        i, j = IJ[0, k], IJ[1, k]
-        w = W[i, j]
-        fx = w * P[F * S + 2 * k]
-        fy = w * P[F * S + 2 * k + 1]
-        c[i, 0] -= fx
-        c[i, 1] -= fy
-        if j < n:
-            c[j, 0] += fx
-            c[j, 1] += fy
+    apply_pair_terms(pair, lp, P, S, m, IJ[0], IJ[1], c, n)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

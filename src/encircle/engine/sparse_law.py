@@ -51,7 +51,7 @@ from numba import njit, prange
 
 from .kernels import sig
 from ..graph import edge_weight
-from .pairs import BLOCKS, DP, DV, F, pad, pair_terms
+from .pairs import AW, BLOCKS, DP, DV, apply_pair_terms, pad
 from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
 from .rhs import apply_input
@@ -176,11 +176,10 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     P = np.ones(BLOCKS * S)
     qi = np.empty(chunk, dtype=np.int64)
     qj = np.empty(chunk, dtype=np.int64)
-    qw = np.empty(chunk)
     m = 0
     for i in range(n):
         if m + cap + 1 > chunk:
-            _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n)
+            apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
             m = 0
         xi, yi = y[i, X], y[i, Y]
         phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
@@ -194,7 +193,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             if w > 0.0:
                 ws += w
                 if j > i:
-                    qi[m], qj[m], qw[m] = i, j, w
+                    qi[m], qj[m], P[AW * S + m] = i, j, w
                     P[DP * S + 2 * m] = phx - (y[j, X] - offsets[j, 0])
                     P[DP * S + 2 * m + 1] = phy - (y[j, Y] - offsets[j, 1])
                     P[DV * S + 2 * m] = vel[i, 0] - vel[j, 0]
@@ -208,7 +207,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             w = floor
         tw[i] = w
         if w > 0.0:  # the target: ph_t = p_t
-            qi[m], qj[m], qw[m] = i, n, w
+            qi[m], qj[m], P[AW * S + m] = i, n, w
             P[DP * S + 2 * m] = phx - tgt[0]
             P[DP * S + 2 * m + 1] = phy - tgt[1]
             P[DV * S + 2 * m] = vel[i, 0] - tgt[2]
@@ -216,26 +215,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             m += 1
             ws += w
         wsum[i] = ws
-    _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n)
-
-
-@njit(cache=True, inline="always")
-def _apply_block(pair, lp, P, S, m, qi, qj, qw, c, n):
-    """Evaluate the ``m`` queued pairs' terms as one block and apply them to both ends,
-    ``c_i -= a_ij f``, ``c_j += a_ij f`` (``j = n``: the target, nothing to apply)."""
-    for k in range(2 * m, pad(2 * m)):  # padding: never read back (see .pairs)
-        P[DP * S + k] = 1.0
-        P[DV * S + k] = 1.0
-    pair_terms(pair, P, S, m, lp)
-    for k in range(m):
-        i, j, w = qi[k], qj[k], qw[k]
-        fx = w * P[F * S + 2 * k]
-        fy = w * P[F * S + 2 * k + 1]
-        c[i, 0] -= fx
-        c[i, 1] -= fy
-        if j < n:
-            c[j, 0] += fx
-            c[j, 1] += fy
+    apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
 
 
 @njit(cache=True)
