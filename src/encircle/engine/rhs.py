@@ -209,10 +209,12 @@ def rooted_by_rows(n, W, rooted):
     """``rooted (n+1,)``: 1 for the target and every UAV with a path to it in the graph of
     the weights each UAV uses (``W[i, j] > 0``: UAV ``i`` hears ``j``; ``j = n`` the
     target), Theorem 1's spanning-tree condition."""
-    for i in range(n):
-        rooted[i] = 0
+    left = 0
+    for i in range(n):  # the target's own neighbours first: often every UAV
+        rooted[i] = 1 if W[i, n] > 0.0 else 0
+        left += 1 - rooted[i]
     rooted[n] = 1
-    changed = True
+    changed = left > 0
     while changed:
         changed = False
         for i in range(n):
@@ -249,11 +251,12 @@ def exact_accelerations(n, W, rooted, c, tgt, G, acc):
     # G is weakly diagonally dominant and irreducible on each rooted group:
     # Gaussian elimination without pivoting is stable.
     for k in range(n):
-        piv = G[k, k]
+        inv = 1.0 / G[k, k]
+        G[k, k] = inv  # kept for the back substitution (only G[k, k+1:] is read there)
         for i in range(k + 1, n):
-            f = G[i, k] / piv
+            f = G[i, k] * inv
             if f != 0.0:
-                for j in range(k, n):
+                for j in range(k + 1, n):  # (column k below the pivot is never read again)
                     G[i, j] -= f * G[k, j]
                 acc[i, 0] -= f * acc[k, 0]
                 acc[i, 1] -= f * acc[k, 1]
@@ -262,8 +265,8 @@ def exact_accelerations(n, W, rooted, c, tgt, G, acc):
         for j in range(k + 1, n):
             sx -= G[k, j] * acc[j, 0]
             sy -= G[k, j] * acc[j, 1]
-        acc[k, 0] = sx / G[k, k]
-        acc[k, 1] = sy / G[k, k]
+        acc[k, 0] = sx * G[k, k]
+        acc[k, 1] = sy * G[k, k]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
