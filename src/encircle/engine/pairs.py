@@ -5,7 +5,7 @@ A law's :attr:`~encircle.laws.base.ControlLaw.pair` gives the term of one pair. 
 also give ``pairs``, the same term for a block of pairs at once, which can use vector maths
 (the fractional law's signed powers, :func:`.vecmath.spow`); :func:`pair_terms` calls it if
 the law has one and otherwise calls ``pair`` on each pair, so ``pairs`` is only ever a
-speed-up (``tests/test_laws.py`` checks a law's block against its pair term).
+speed-up (``tests/test_vecmath.py`` checks a law's block against its pair term).
 
 The buffer ``P`` is flat, in blocks of ``S`` numbers (a multiple of 8, at least twice the
 number of pairs): block ``DP`` holds the ``m`` pairs' position differences ``dp = ph_i -
@@ -14,7 +14,8 @@ their velocity differences ``dv = p'_i - p'_j``, and ``F`` gets the terms; block
 and ``T0 + 1`` are scratch for the law; block ``AW`` holds the pairs' weights ``a_ij``
 (one per pair). Entries ``2m ... pad(2m)`` of ``DP`` and ``DV`` are padding: filled with 1
 (a zero would send the vector powers down their slow path), never read back.
-:func:`apply_pair_terms` evaluates the block and applies it to both ends of each pair.
+:func:`queue_pair` writes one pair in; :func:`apply_pair_terms` evaluates the block and
+applies it to both ends of each pair.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from numba import njit
 from numba.extending import overload
 
 __all__ = ["DP", "DV", "F", "T0", "AW", "BLOCKS", "pad", "register_block", "pair_terms",
-           "apply_pair_terms"]
+           "queue_pair", "apply_pair_terms"]
 
 DP, DV, F, T0, AW = 0, 1, 2, 3, 5
 #: blocks of the buffer (two of scratch from T0, then the weights)
@@ -61,6 +62,19 @@ def _pair_terms(pair, P, S, m, lp):
                 P[DP * S + 2 * k], P[DP * S + 2 * k + 1], P[DV * S + 2 * k],
                 P[DV * S + 2 * k + 1], lp)
     return one_by_one
+
+
+@njit(cache=True, inline="always")
+def queue_pair(P, S, qi, qj, m, i, j, w, dpx, dpy, dvx, dvy):
+    """Write pair ``m`` of the block: its ends ``(i, j)`` into ``qi, qj``, its weight and its
+    differences ``dp``, ``dv`` into ``P``. Returns ``m + 1``."""
+    qi[m], qj[m] = i, j
+    P[AW * S + m] = w
+    P[DP * S + 2 * m] = dpx
+    P[DP * S + 2 * m + 1] = dpy
+    P[DV * S + 2 * m] = dvx
+    P[DV * S + 2 * m + 1] = dvy
+    return m + 1
 
 
 @njit(cache=True, inline="always")

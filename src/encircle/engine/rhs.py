@@ -19,7 +19,7 @@ from ..dynamics import saturate_input
 from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
 from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, table_interval
-from .pairs import AW, BLOCKS, DP, DV, T0, apply_pair_terms, pad
+from .pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
                      VMAX, VMIN, X, Y, ZH)
@@ -156,14 +156,8 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ):
                 else:  # the target: its offset is zero (ph_t = p_t)
                     qx, qy = tgt[0], tgt[1]
                     vjx, vjy = tgt[2], tgt[3]
-                IJ[0, m] = i
-                IJ[1, m] = j
-                P[AW * S + m] = w
-                P[DP * S + 2 * m] = phx - qx
-                P[DP * S + 2 * m + 1] = phy - qy
-                P[DV * S + 2 * m] = vix - vjx
-                P[DV * S + 2 * m + 1] = viy - vjy
-                m += 1
+                m = queue_pair(P, S, IJ[0], IJ[1], m, i, j, w, phx - qx, phy - qy,
+                               vix - vjx, viy - vjy)
     apply_pair_terms(pair, lp, P, S, m, IJ[0], IJ[1], c, n)
 
 
@@ -252,7 +246,7 @@ def exact_accelerations(n, W, rooted, c, tgt, G, acc):
     # Gaussian elimination without pivoting is stable.
     for k in range(n):
         inv = 1.0 / G[k, k]
-        G[k, k] = inv  # kept for the back substitution (only G[k, k+1:] is read there)
+        G[k, k] = inv  # the pivot's reciprocal, for the back substitution below
         for i in range(k + 1, n):
             f = G[i, k] * inv
             if f != 0.0:

@@ -51,7 +51,7 @@ from numba import njit, prange
 
 from .kernels import sig
 from ..graph import edge_weight
-from .pairs import AW, BLOCKS, DP, DV, apply_pair_terms, pad
+from .pairs import BLOCKS, apply_pair_terms, pad, queue_pair
 from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
 from .rhs import apply_input
@@ -193,12 +193,9 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             if w > 0.0:
                 ws += w
                 if j > i:
-                    qi[m], qj[m], P[AW * S + m] = i, j, w
-                    P[DP * S + 2 * m] = phx - (y[j, X] - offsets[j, 0])
-                    P[DP * S + 2 * m + 1] = phy - (y[j, Y] - offsets[j, 1])
-                    P[DV * S + 2 * m] = vel[i, 0] - vel[j, 0]
-                    P[DV * S + 2 * m + 1] = vel[i, 1] - vel[j, 1]
-                    m += 1
+                    m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - offsets[j, 0]),
+                                   phy - (y[j, Y] - offsets[j, 1]), vel[i, 0] - vel[j, 0],
+                                   vel[i, 1] - vel[j, 1])
         for k in range(k_end, cap):
             wgt[i, k] = 0.0
         dx, dy = xi - tgt[0], yi - tgt[1]
@@ -207,12 +204,8 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
             w = floor
         tw[i] = w
         if w > 0.0:  # the target: ph_t = p_t
-            qi[m], qj[m], P[AW * S + m] = i, n, w
-            P[DP * S + 2 * m] = phx - tgt[0]
-            P[DP * S + 2 * m + 1] = phy - tgt[1]
-            P[DV * S + 2 * m] = vel[i, 0] - tgt[2]
-            P[DV * S + 2 * m + 1] = vel[i, 1] - tgt[3]
-            m += 1
+            m = queue_pair(P, S, qi, qj, m, i, n, w, phx - tgt[0], phy - tgt[1],
+                           vel[i, 0] - tgt[2], vel[i, 1] - tgt[3])
             ws += w
         wsum[i] = ws
     apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
