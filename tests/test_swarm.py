@@ -5,6 +5,7 @@ ring and lattice formations, the m-round mode."""
 import networkx as nx
 import numpy as np
 import pytest
+from numba import njit
 
 import encircle
 from encircle.engine import layout as L
@@ -12,8 +13,7 @@ from encircle.engine.neighbours import NeighbourList
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import control_law, kinematics, target_at, work_arrays
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
-                                        cg_solve, edge_list, edge_matvec, laplacian_matvec,
-                                        new_work, paper_pair, paper_pair_params,
+                                        cg_solve, edge_list, edge_matvec, new_work, paper_pair, paper_pair_params,
                                         sparse_control_law)
 from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
@@ -136,17 +136,48 @@ def test_skin_rebuild_rule_keeps_lists_exact():
     assert builds < nl.rebuilds < 31  # rebuilt sometimes, not every step
 
 
+def _random_lists(rng, n, spread):
+    """A random swarm's state, its neighbour lists (no skin), rooted flags and dense
+    adjacency ``(n+1, n+1)``."""
+    s = random_scenario(rng, n, spread, -0.1)
+    y = np.column_stack([s.initial, np.zeros((n, 2))])
+    nl = NeighbourList(n, s.graph.R, s.graph.sigma)
+    nl.update(y, (0.0, 0.0))
+    return y, nl, nl.rooted(), nl.adjacency().toarray()
+
+
+@njit(cache=False)
+def _lists_product(nbr, cnt, wgt, wsum, rooted, p, q):
+    """``q = [(L_n + B_n) kron I2] p`` row by row from the full lists (the engine's product
+    before the edge list), ``q_i = p_i`` on unrooted rows; returns ``(p . q)`` per column."""
+    n = p.shape[0]
+    cap = nbr.shape[1]
+    sx, sy = 0.0, 0.0
+    for i in range(n):
+        if rooted[i] == 1:
+            ax, ay = wsum[i] * p[i, 0], wsum[i] * p[i, 1]
+            for k in range(min(cnt[i], cap)):
+                w = wgt[i, k]
+                if w > 0.0:
+                    j = nbr[i, k]
+                    ax -= w * p[j, 0]
+                    ay -= w * p[j, 1]
+            q[i, 0] = ax
+            q[i, 1] = ay
+        else:
+            q[i, 0] = p[i, 0]
+            q[i, 1] = p[i, 1]
+        sx += p[i, 0] * q[i, 0]
+        sy += p[i, 1] * q[i, 1]
+    return sx, sy
+
+
 @pytest.mark.parametrize("two_level", [False, True])
 @pytest.mark.parametrize("seed", range(3))
 def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed, two_level):
     rng = np.random.default_rng(seed)
     n = 150
-    s = random_scenario(rng, n, 1600, -0.1)
-    y = np.column_stack([s.initial, np.zeros((n, 2))])
-    nl = NeighbourList(n, s.graph.R, s.graph.sigma)
-    nl.update(y, (0.0, 0.0))
-    rooted = nl.rooted()
-    A = nl.adjacency().toarray()
+    y, nl, rooted, A = _random_lists(rng, n, 1600)
     G = np.diag(A[:n].sum(axis=1)) - A[:n, :n]
     b = rng.normal(0, 1, (n, 2)) * rooted[:n, None]
     agg, Lc, bw = NOAGG, NOPRE, 0
@@ -188,21 +219,17 @@ def test_cg_meets_its_tolerance_and_matches_a_direct_solve(seed, two_level):
 @pytest.mark.parametrize("seed", range(3))
 def test_edge_list_product_equals_the_lists_product_and_the_dense_matrix(seed):
     # the solve's product from each edge once (edge_list/edge_matvec) against the product
-    # from the full lists and against the dense matrix, on partly rooted graphs
+    # from the full lists (the engine's before) and against the dense matrix, on partly
+    # rooted graphs
     rng = np.random.default_rng(seed)
     n = 120
-    s = random_scenario(rng, n, 2500, -0.1)
-    y = np.column_stack([s.initial, np.zeros((n, 2))])
-    nl = NeighbourList(n, s.graph.R, s.graph.sigma)
-    nl.update(y, (0.0, 0.0))
-    rooted = nl.rooted()
+    _, nl, rooted, A = _random_lists(rng, n, 2500)
     assert 0 < rooted[:n].sum() < n  # some UAVs have no path to the target
-    A = nl.adjacency().toarray()
     wsum = A[:n].sum(axis=1)
     G = np.where(rooted[:n, None] == 1, np.diag(wsum) - A[:n, :n], np.eye(n))
     p = rng.normal(0, 1, (n, 2))
     q1, q2 = np.zeros((n, 2)), np.zeros((n, 2))
-    s1 = laplacian_matvec(nl.nbr, nl.cnt, nl.wgt, wsum, rooted, p, q1)
+    s1 = _lists_product(nl.nbr, nl.cnt, nl.wgt, wsum, rooted, p, q1)
     start, ej, ew = edge_list(nl.nbr, nl.cnt, nl.wgt, rooted)
     assert ej.shape[0] == np.count_nonzero(np.triu(A[:n, :n] * rooted[:n, None], 1))
     s2 = edge_matvec(start, ej, ew, wsum, rooted, p, q2)

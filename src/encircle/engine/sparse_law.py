@@ -59,7 +59,7 @@ from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
            "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel",
-           "laplacian_matvec", "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
+           "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse"]
 
 
@@ -270,33 +270,6 @@ def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, l
 
 
 @njit(cache=True)
-def laplacian_matvec(nbr, cnt, wgt, wsum, rooted, p, q):
-    """``q = [(L_n + B_n) kron I2] p`` on rooted rows, ``q_i = p_i`` on unrooted rows (their
-    identity block), from the neighbour lists. Returns ``(p . q)`` per column ``(sx, sy)``.
-    (The solve uses :func:`edge_matvec`, the same product from each edge once.)"""
-    n = p.shape[0]
-    cap = nbr.shape[1]
-    sx, sy = 0.0, 0.0
-    for i in range(n):
-        if rooted[i] == 1:
-            ax, ay = wsum[i] * p[i, 0], wsum[i] * p[i, 1]
-            for k in range(min(cnt[i], cap)):
-                w = wgt[i, k]
-                if w > 0.0:
-                    j = nbr[i, k]
-                    ax -= w * p[j, 0]
-                    ay -= w * p[j, 1]
-            q[i, 0] = ax
-            q[i, 1] = ay
-        else:
-            q[i, 0] = p[i, 0]
-            q[i, 1] = p[i, 1]
-        sx += p[i, 0] * q[i, 0]
-        sy += p[i, 1] * q[i, 1]
-    return sx, sy
-
-
-@njit(cache=True)
 def edge_list(nbr, cnt, wgt, rooted):
     """The linked pairs ``i < j`` between rooted UAVs, each once, by rows: ``(start, ej,
     ew)``, row ``i``'s pairs at ``start[i]:start[i+1]`` (half the lists' entries, so half the
@@ -328,9 +301,9 @@ def edge_list(nbr, cnt, wgt, rooted):
 
 @njit(cache=True)
 def edge_matvec(start, ej, ew, wsum, rooted, p, q):
-    """:func:`laplacian_matvec` from the edge list of :func:`edge_list`: ``q_i = d_i p_i -
-    sum_j a_ij p_j`` on rooted rows, each edge applied to both ends, ``q_i = p_i`` on
-    unrooted rows. Returns ``(p . q)`` per column."""
+    """``q = [(L_n + B_n) kron I2] p`` from the edge list of :func:`edge_list`: ``q_i = d_i
+    p_i - sum_j a_ij p_j`` on rooted rows, each edge applied to both ends, ``q_i = p_i`` on
+    unrooted rows (their identity block). Returns ``(p . q)`` per column ``(sx, sy)``."""
     n = p.shape[0]
     for i in range(n):
         d = wsum[i] if rooted[i] == 1 else 1.0
