@@ -55,7 +55,9 @@ class Result:
         ``"regained"``, a UAV losing or regaining a path to the target (while lost, its group
         holds speed and heading); ``"close_approach"`` (with ``"other"``, ``"until"``,
         ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.safety`)
-    integrator : dict: method, step or tolerances, step counts, version, and the honesty
+    integrator : dict: method, step or tolerances, step counts (``steps``, ``rejected``,
+        ``forced`` at ``h_min``, ``rhs_evaluations``; adaptive: ``bound_events``, the steps
+        ended at a UAV's arrival on a speed bound), version, and the honesty
         flags: ``limited`` (the step limit was reached, or the sampled motion was faster than
         ``v_max`` allows: ``impossible_motion_at`` is the first such output time),
         ``diverged`` (a state, input or ``lambda_2`` became non-finite, first at

@@ -319,6 +319,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, v_ground)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
+                    bound_events=int(stats[r, L.ST_BOUND]),
                     limited=bool(stats[r, L.ST_LIMITED]) or jump is not None,
                     diverged=diverged_at is not None)
         if diverged_at is not None:

@@ -41,6 +41,7 @@ from ..comm import delivered
 from ..dynamics import saturate_input
 from ..graph import edge_weight
 from .kernels import table_interval
+from .speed_bound import speed_bounds
 from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
                      MODE, MODE_EXACT, MODE_TARGET, NOISE_PERIOD,
                      PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TLINK, TS, V, VH, VMAX, VMIN,
@@ -277,15 +278,16 @@ def conditioned_law(t, y, model, work, pair):
         else:
             dv = ci * ax + si * ay
             dphi = (-si * ax + ci * ay) / vp
-        dv, dphi = saturate_input(y[i, V], dv, dphi, par[VMIN], par[VMAX], par[MAXACC],
-                                  par[MAXTURN])
+        lo, hi = speed_bounds(par, i)
+        dv, dphi = saturate_input(y[i, V], dv, dphi, lo, hi, par[MAXACC], par[MAXTURN])
         u[i, 0] = dv
         u[i, 1] = dphi
     for k in range(ft.shape[0]):  # stuck UAVs: inputs frozen (the speed bound still acts)
         if ft[k, FT_STRUCK] > 0.0 and int(ft[k, FT_KIND]) == KIND_STUCK:
             i = int(ft[k, FT_UAV])
-            u[i, 0], u[i, 1] = saturate_input(y[i, V], ft[k, FT_U0], ft[k, FT_U1], par[VMIN],
-                                              par[VMAX], np.inf, np.inf)
+            lo, hi = speed_bounds(par, i)
+            u[i, 0], u[i, 1] = saturate_input(y[i, V], ft[k, FT_U0], ft[k, FT_U1], lo, hi,
+                                              np.inf, np.inf)
     for i in range(n):
         v, ci, si = y[i, V], c[i, 2], c[i, 3]
         acc[i, 0] = ci * u[i, 0] - v * si * u[i, 1]

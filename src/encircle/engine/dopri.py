@@ -8,8 +8,15 @@ is bounded: a step at ``h_min`` is accepted even if its error test fails (counte
 
 Step-size control: the standard ``0.9 h err^(-1/5)`` within ``[h/5, 5 h]``, and no growth
 right after a rejection (as Hairer and Wanner's DOPRI5: 2 % fewer evaluations on the
-paper's runs, 7 % fewer on random starts, where the speed bounds and actuator limits cause
-many rejections; their PI controller did worse on both).
+paper's runs, 7 % fewer on random starts; their PI controller did worse on both, and again
+after the speed-bound events below: 8 % more evaluations on the paper's runs, 5 % more on
+random starts).
+
+A UAV's arrival on a speed bound, where ``v'`` jumps, is an event (:mod:`.speed_bound`):
+free UAVs keep a smooth law through the step, the arrival is found on the dense output and
+the step ends there. On 100 random starts of the Monte Carlo sweep this took the rejected
+steps from 64 to 21 per run and the evaluations from 2827 to 2345; on the ten paper runs,
+the evaluations from 296k to 284k, with the same accuracy.
 
 The speed observer, if any, rides apart (:mod:`.observer_ride`), unless the controller uses
 its estimates (``speed_source = "observer"``): then it is integrated with the plant, its
@@ -21,11 +28,12 @@ import numpy as np
 from numba import njit
 
 from .kernels import DP_A, DP_B, DP_C, DP_E, copy_into, dense_weights
-from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_FORCED, ST_LIMITED, ST_REJECTED, ST_RHS,
-                     ST_STEPS, TS, VH, ZH)
+from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_BOUND, ST_FORCED, ST_LIMITED, ST_REJECTED,
+                     ST_RHS, ST_STEPS, TS, VH, ZH)
 from .conditions import next_boundary, step_start
 from .observer_ride import observer_advance, observer_work
 from .output import emit
+from .speed_bound import bounded_copy, first_crossing, freeze_bounds, restore_bounds
 from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
 
@@ -99,7 +107,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
     ncols = S if coupled else NPLANT
     cond = par_full[COND] > 0.0
-    par = par_full.copy()
+    par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
     if has_obs:
         par[OBS] = 0.0  # the plant's stages skip the observer
     pmodel = (par, model[1], model[2], model[3], model[4], model[5])
@@ -133,6 +141,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     h_lim = h0
     fac = 1.0
     while True:
+        freeze_bounds(y, par)
         struck = cond and step_start(t, y, pmodel, work, pair)
         next_sample, refreshed = refresh_memory(t, y, pmodel, work, pair, next_sample)
         if first or refreshed or moved or struck:
@@ -190,8 +199,17 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
             rejected = True
             stats[ST_REJECTED] += 1
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
-        # dense output for the samples in (t, t + h]; the observer rides along
-        t_new = t_end if last else t + h
+        # a free UAV reaching a speed bound ends the step there (.speed_bound)
+        th_ev, who = first_crossing(h, y, ynew, K, par, wts, dwts)
+        if th_ev < 1.0:
+            _dense_state(th_ev, h, y, K, wts, dwts, ynew)
+            last = False
+            stats[ST_BOUND] += 1
+        elif who >= 0:
+            stats[ST_BOUND] += 1
+        restore_bounds(par)  # samples take the inputs the true bounds let through
+        # dense output for the samples in (t, t_new]; the observer rides along
+        t_new = t_end if last else (t + h if th_ev >= 1.0 else t + th_ev * h)
         t_obs = t
         while isamp < T and t_sample[isamp] <= t_new + 1e-12 * max(1.0, t_end):
             if has_obs:

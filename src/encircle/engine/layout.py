@@ -22,12 +22,13 @@ globals().update(SLOTS)  # RANGE, SIGMA, VMIN, VMAX, MAXACC, MAXTURN, MODE, TS, 
 # neighbour-acceleration modes (laws.NEIGHBOUR_MODES order)
 MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, MODE_ROUNDS = 0, 1, 2, 3
 
-# integrator statistics (the last four: the large-swarm path's CG products, neighbour-list
-# rebuilds, the capacity its lists needed beyond their own (0 if none), and the rebuilds
-# whose coarse preconditioner did not fit its room)
+# integrator statistics (ST_CG ... ST_COARSE: the large-swarm path's CG products,
+# neighbour-list rebuilds, the capacity its lists needed beyond their own (0 if none), and the
+# rebuilds whose coarse preconditioner did not fit its room; ST_BOUND: the adaptive steps
+# ended at a UAV's arrival on a speed bound, .speed_bound)
 (ST_STEPS, ST_REJECTED, ST_FORCED, ST_RHS, ST_LIMITED, ST_CG, ST_REBUILDS, ST_OVERFLOW,
- ST_COARSE) = range(9)
-NSTAT = 9
+ ST_COARSE, ST_BOUND) = range(10)
+NSTAT = 10
 
 # disconnection event rows: [time, uav, connected (1) / lost (0)]
 MAX_EVENTS = 512
@@ -35,4 +36,5 @@ MAX_EVENTS = 512
 __all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "NPLANT", "SLOTS", "NPAR",
            "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "ST_STEPS", "ST_REJECTED",
            "ST_FORCED", "ST_RHS", "ST_LIMITED", "ST_CG", "ST_REBUILDS", "ST_OVERFLOW", "ST_COARSE",
+           "ST_BOUND",
            "NSTAT", "MAX_EVENTS", *SLOTS]

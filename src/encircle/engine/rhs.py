@@ -19,10 +19,11 @@ from ..dynamics import saturate_input
 from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
 from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, table_interval
+from .speed_bound import speed_bounds
 from .pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
-                     VMAX, VMIN, X, Y, ZH)
+                     X, Y, ZH)
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
@@ -107,7 +108,7 @@ def control_law(t, y, model, work, pair):
     for i in range(n):
         u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
             y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
-            mode == MODE_EXACT and rooted[i] == 0, par)
+            mode == MODE_EXACT and rooted[i] == 0, par, i)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -264,8 +265,8 @@ def exact_accelerations(n, W, rooted, c, tgt, G, acc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def apply_input(v, ci, si, ax, ay, hold, par):
-    """One UAV's input ``u_i = M_i^-1 p''_i`` (``eqn:model``) for the desired acceleration
+def apply_input(v, ci, si, ax, ay, hold, par, i):
+    """UAV ``i``'s input ``u_i = M_i^-1 p''_i`` (``eqn:model``) for the desired acceleration
     ``(ax, ay)`` at speed ``v`` and heading cosine/sine ``ci, si``, then the actuator limits
     and the speed bound; ``hold`` (or a zero acceleration) holds speed and heading. Returns
     ``(v', phi', applied ax, applied ay)`` with the applied ``p'' = M_i u_i``."""
@@ -274,7 +275,8 @@ def apply_input(v, ci, si, ax, ay, hold, par):
     else:
         dv = ci * ax + si * ay
         dphi = (-si * ax + ci * ay) / v
-    dv, dphi = saturate_input(v, dv, dphi, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN])
+    lo, hi = speed_bounds(par, i)
+    dv, dphi = saturate_input(v, dv, dphi, lo, hi, par[MAXACC], par[MAXTURN])
     return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
@@ -336,7 +338,8 @@ def lambda2(y, tgt, R, sigma, floor, L):
 def held_input(y, par, u_hold, u):
     """Zero-order-held inputs ``u_hold`` with the speed bound applied at state ``y``."""
     for i in range(y.shape[0]):
-        dv, dphi = saturate_input(y[i, V], u_hold[i, 0], u_hold[i, 1], par[VMIN], par[VMAX],
+        lo, hi = speed_bounds(par, i)
+        dv, dphi = saturate_input(y[i, V], u_hold[i, 0], u_hold[i, 1], lo, hi,
                                   np.inf, np.inf)
         u[i, 0] = dv
         u[i, 1] = dphi

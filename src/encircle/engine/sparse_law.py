@@ -494,7 +494,7 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
     for i in range(y.shape[0]):
         u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
             y[i, V], np.cos(y[i, PHI]), np.sin(y[i, PHI]), acc[i, 0], acc[i, 1],
-            exact and rooted[i] == 0, par)
+            exact and rooted[i] == 0, par, i)
 
 
 @njit(cache=True)

@@ -159,7 +159,8 @@ def page_context(C, specs, written, out, runs, alt_runs, alt_table, alt_verdicts
     worst = max(neg, key=lambda x: x[2]["ratio_max"])
     inv_sq = inv_norm_square(resid)
     integ = r0.integrator
-    skip = ("steps", "rejected", "forced", "rhs_evaluations", "limited", "events_truncated")
+    skip = ("steps", "rejected", "forced", "rhs_evaluations", "bound_events", "limited",
+            "events_truncated")
     labelled = [(_run_label(r), r) for r in runs]
     labelled += [(f"{_run_label(r)}, {k} observer (Figure 5)", r) for k, r in obs_runs.items()]
     labelled += [(f"{_run_label(r)}, unicycle manoeuvre (alternative)", r) for r in alt_runs]

@@ -1,0 +1,146 @@
+"""The speed bound as an event of the adaptive integrator.
+
+The model's speed bound (``v' = 0`` at ``v_min`` or ``v_max`` while the law pushes out,
+:func:`encircle.dynamics.saturate_input`) makes ``v'`` jump when a UAV reaches a bound. An
+integrator that meets the jump inside a step sees a large error estimate, rejects, and
+halves its way down to a step small enough to step over it: on random starts of the paper's
+four UAVs, the ten or so bound arrivals of a 100 s run caused four fifths of its rejected
+steps, and a step-size recovery after each.
+
+So the adaptive integrator (:mod:`.dopri`) treats an arrival as an event:
+
+1. At each step start every UAV strictly inside its bounds is *free*: for the whole step its
+   bounds are lifted (``-inf, inf``), so each stage sees the same smooth law, whatever the
+   stage's speed. A UAV on a bound (or within ``BAND`` of it) keeps its bounds, as before.
+2. After an accepted step, the first time ``th`` in ``(0, 1]`` at which a free UAV's speed
+   on the step's dense output leaves ``[v_min, v_max]`` is found (:func:`first_crossing`;
+   the ends and three inner points are checked, then the crossing is bracketed and found
+   by the Illinois method).
+3. The step is cut there: the run continues from the dense output at ``t + th h`` with that
+   UAV's speed put on its bound, so from then on it is on the bound. The next step starts
+   with a fresh evaluation (the first-same-as-last stage belongs to the uncut step).
+
+Bounds travel in a run's working copy of the parameter vector, ``2 n`` slots past
+:data:`.layout.NPAR` (``[v_min_i, v_max_i]`` per UAV, :func:`bounded_copy`); every saturation
+reads them through :func:`speed_bounds`, which falls back to the global bounds on a vector
+without them (the fixed-step method, whose steps cannot be cut). Sampled inputs are taken
+with the true bounds (:func:`restore_bounds` before each sample).
+"""
+
+import numpy as np
+from numba import njit
+
+from .kernels import dense_weights
+from .layout import NPAR, V, VMAX, VMIN
+
+__all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
+           "first_crossing"]
+
+#: a UAV within this much of a bound at a step start (relative to ``max(1, |bound|)``) keeps
+#: its bounds for the step: a speed that just left a bound and returns to it is not an event
+#: (that would cut the next step to nothing)
+BAND = 1e-9
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def speed_bounds(par, i):
+    """UAV ``i``'s ``(v_min, v_max)`` for this step: its own slots in a bounded copy, else
+    the scenario's."""
+    if par.shape[0] > NPAR:
+        return par[NPAR + 2 * i], par[NPAR + 2 * i + 1]
+    return par[VMIN], par[VMAX]
+
+
+@njit(cache=True, error_model="numpy")
+def bounded_copy(par, n):
+    """A run's working copy of ``par`` with per-UAV bound slots, set to the true bounds."""
+    out = np.empty(NPAR + 2 * n)
+    out[:NPAR] = par[:NPAR]
+    restore_bounds(out)
+    return out
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def restore_bounds(par):
+    """Every UAV's slots back to the true bounds."""
+    for k in range((par.shape[0] - NPAR) // 2):
+        par[NPAR + 2 * k] = par[VMIN]
+        par[NPAR + 2 * k + 1] = par[VMAX]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def freeze_bounds(y, par):
+    """At a step start: lift the bounds of every UAV strictly inside them (farther than
+    :data:`BAND` from both), keep them for the others."""
+    lo, hi = par[VMIN], par[VMAX]
+    blo = BAND * max(1.0, abs(lo))
+    bhi = BAND * max(1.0, abs(hi))
+    for i in range(y.shape[0]):
+        v = y[i, V]
+        if v > lo + blo and v < hi - bhi:
+            par[NPAR + 2 * i] = -np.inf
+            par[NPAR + 2 * i + 1] = np.inf
+        else:
+            par[NPAR + 2 * i] = lo
+            par[NPAR + 2 * i + 1] = hi
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _excess(th, h, y, K, i, w, dw, lo, hi):
+    """How far UAV ``i``'s dense-output speed at ``th`` is outside ``[lo, hi]`` (negative
+    inside: the distance to the nearer bound with a minus sign)."""
+    dense_weights(th, w, dw)
+    s = 0.0
+    for r in range(7):
+        s += K[r, i, V] * w[r]
+    v = y[i, V] + h * s
+    return max(lo - v, v - hi)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def first_crossing(h, y, ynew, K, par, w, dw):
+    """The first ``th`` in ``(0, 1]`` where a free UAV's speed leaves its bounds on the
+    step's dense output, and the UAV (``(2.0, -1)`` if none). ``w, dw (7,)``: work."""
+    lo, hi = par[VMIN], par[VMAX]
+    best, who = 2.0, -1
+    for i in range(y.shape[0]):
+        if par[NPAR + 2 * i] != -np.inf:
+            continue  # on a bound for this step
+        # bracket: the first of th = 1/4, 1/2, 3/4, 1 outside
+        a, b = 0.0, -1.0
+        fa = max(lo - y[i, V], y[i, V] - hi)
+        fb = 0.0
+        for q in range(1, 5):
+            if a >= best:
+                break  # a crossing after this one's start cannot come first
+            th = 0.25 * q
+            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess(
+                th, h, y, K, i, w, dw, lo, hi)
+            if f > 0.0:
+                b, fb = th, f
+                break
+            a, fa = th, f
+        if b < 0.0:
+            continue
+        # Illinois: fa < 0 < fb; stop at 1e-13 of the step
+        side = 0
+        for it in range(80):
+            if b - a <= 1e-13:
+                break
+            c = (a * fb - b * fa) / (fb - fa)
+            if not (c > a and c < b):
+                c = 0.5 * (a + b)
+            fc = _excess(c, h, y, K, i, w, dw, lo, hi)
+            if fc > 0.0:
+                b, fb = c, fc
+                if side == 1:
+                    fa *= 0.5
+                side = 1
+            else:
+                a, fa = c, fc
+                if side == -1:
+                    fb *= 0.5
+                side = -1
+        if b < best:
+            best, who = b, i
+    return best, who
