@@ -113,3 +113,25 @@ def test_batch_of_a_larger_swarm_takes_safety_run_by_run():
     want = [r.result().metrics() for r in runs]
     _same(got, {k: [w[k] for w in want] for k in METRICS})
     assert got["close_approaches"][0] >= 1
+
+
+def test_the_kernels_pairwise_sum_is_numpys():
+    """metrics_kernel sums series as numpy's add.reduce does (pairwise), bit for bit; also
+    after a reload from the on-disk cache, in a fresh process (a recursive form crashed
+    there)."""
+    import subprocess
+    import sys
+
+    code = ("import numpy as np\n"
+            "from encircle.metrics_kernel import _pairwise\n"
+            "rng = np.random.default_rng(1)\n"
+            "bad = 0\n"
+            "for n in list(range(0, 300)) + [1000, 1001, 4000, 12345]:\n"
+            "    a = rng.normal(size=max(n, 1)) * 10.0 ** rng.integers(-8, 8, size=max(n, 1))\n"
+            "    bad += int(_pairwise(a, 0, n) != np.add.reduce(a[:n]))\n"
+            "print(bad)\n")
+    for _ in range(2):  # the second loads what the first compiled
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert out.stdout.strip() == "0"

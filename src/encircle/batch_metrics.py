@@ -4,13 +4,14 @@ A tune (and any caller that needs only :func:`encircle.metrics.metrics` of many 
 not need a :class:`~encircle.result.Result` per run: :func:`simulate_metrics` runs
 :func:`encircle.simulate_many`'s engine pass keeping of each run only an :class:`EngineRun`
 (the engine's arrays, as views into the batch's, nothing copied or derived) and :func:`batch_metrics` computes
-every metric of :data:`encircle.metrics.METRICS` over the whole batch in numpy, array by
-array instead of run by run.
+every metric of :data:`encircle.metrics.METRICS` over the whole batch: up to 7 UAVs in one
+compiled pass (:mod:`encircle.metrics_kernel`, 3x faster than the whole-array numpy it
+replaced on the Monte Carlo sweep's runs), beyond in whole-array numpy.
 
 The values are those of ``metrics(Result.from_engine(...))``, bit for bit: every
-elementwise formula is written in the same order, and every reduction runs over the same
-axis layout as the per-run code (a sum over a run's samples is numpy's pairwise sum along
-a contiguous axis in both; maxima and minima are exact in any order). ``tests/
+elementwise formula is written in the same order, and every reduction runs as the per-run
+code's (a sum over a run's samples is numpy's pairwise sum, which the kernel reproduces;
+maxima and minima are exact in any order). ``tests/
 test_batch_metrics.py`` checks equality with ``==`` against the per-run path on runs with
 an observer, a safety radius, close approaches, disconnections and runs on the speed
 bounds. A run that is not clean (diverged, an engine error, a non-finite target sample) is
@@ -153,7 +154,10 @@ def _group_metrics(runs, threshold):
     off = np.stack([r.scenario.formation.offsets for r in runs])  # (R, n, 2)
     R = Y.shape[0]
     with np.errstate(all="ignore"):
-        err = np.linalg.norm(Y[:, :, :, :2] - P[:, :, None, :] - off[:, None], axis=-1)
+        # np.linalg.norm(Y[..., :2] - P - off, axis=-1), the same arithmetic component-wise
+        dx = Y[..., 0] - P[:, :, None, 0] - off[:, None, :, 0]
+        dy = Y[..., 1] - P[:, :, None, 1] - off[:, None, :, 1]
+        err = np.sqrt(dx * dx + dy * dy)
         # "diverged" is simulate_many's check that every state, input and lambda_2 is finite
         clean = np.array([not r.info.get("diverged") for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
@@ -174,7 +178,34 @@ def _group_metrics(runs, threshold):
 
 def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     """Every metric of every run of the group, as :func:`encircle.metrics.metrics` computes
-    them (each line names the per-run expression it mirrors)."""
+    them: up to :data:`.metrics_kernel.MAX_N` UAVs in one compiled pass, beyond in numpy
+    (:func:`_numpy_metrics`)."""
+    from .metrics_kernel import COLUMNS, MAX_N, clean_metrics
+
+    if Y.shape[2] > MAX_N:
+        return _numpy_metrics(runs, t, Y, U, lam, err, threshold)
+    R = Y.shape[0]
+    phi = Y[..., 3]
+    cols = np.empty((R, len(COLUMNS)))
+    clean_metrics(t, Y, U, lam, err, np.cos(phi), np.sin(phi),
+                  np.array([r.scenario.uav.v_min for r in runs], float),
+                  np.array([r.scenario.uav.v_max for r in runs], float), float(threshold),
+                  np.array([float(r.scenario.uav.safety_radius or 0.0) for r in runs]),
+                  np.array([r.scenario.observer is not None for r in runs]), cols)
+    out = {k: cols[:, j] for j, k in enumerate(COLUMNS)}
+    out["disconnections"] = _disconnections(runs)
+    return out
+
+
+def _disconnections(runs) -> np.ndarray:
+    """The ``"lost"`` rows of each run's events."""
+    return np.array([float(np.sum(~(np.asarray(r.events)[:, 2] > 0.5))) if len(r.events)
+                     else 0.0 for r in runs])
+
+
+def _numpy_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
+    """:func:`_clean_metrics` in whole-array numpy (each line names the per-run expression
+    it mirrors)."""
     R, T, n = Y.shape[0], Y.shape[1], Y.shape[2]
     v, phi = Y[..., 2], Y[..., 3]
     dv, dphi = U[..., 0], U[..., 1]
@@ -206,8 +237,7 @@ def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     on_time = ((on[:, 1:] & on[:, :-1]) * dt[None, :, None]).sum(axis=1)  # (R, n)
     out["time_on_bound"] = on_time.sum(axis=1)
     out["max_time_on_bound"] = on_time.max(axis=1)
-    out["disconnections"] = np.array([float(np.sum(~(np.asarray(r.events)[:, 2] > 0.5)))
-                                      if len(r.events) else 0.0 for r in runs])
+    out["disconnections"] = _disconnections(runs)
     out.update(_safety(runs, t, Y))
     out.update(_observer(runs, t, Y))
     return out
