@@ -80,9 +80,10 @@ Execution
 Locally (default), with several chunks, a pool of worker processes (one per available core,
 ``--workers N``; started by ``fork`` on Linux) runs whole chunks, each through
 :func:`encircle.simulate_many` with ``parallel=False``. Processes rather than numba's
-``prange`` threads, because a run's post-processing after the compiled loop (outputs,
-``lambda_2``, metrics: numpy and Python, single-threaded) costs about as much as the loop
-itself, and processes put every core on both. With one worker or one chunk the chunks run
+``prange`` threads, because a run's post-processing after the compiled loop (building
+each run's scenario, the checks of its outputs, the metrics' numpy parts: Python and
+single-threaded) is an eighth of the loop's time on the Monte Carlo sweep, and processes
+put every core on both. With one worker or one chunk the chunks run
 in this process with ``parallel=True`` (numba ``prange`` over the chunk's runs).
 
 With a Dask scheduler address, each chunk is one task submitted with ``retries``; a worker
