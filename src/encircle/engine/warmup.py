@@ -23,7 +23,8 @@ __all__ = ["warmup", "warmup_all"]
 
 def warmup(laws=None) -> float:
     """Run each law (default: all of :data:`encircle.laws.LAWS`) under each integrator,
-    batched (parallel) and single (serial), with and without an observer. Returns seconds."""
+    batched (parallel) and single (serial), with and without an observer, and the batch
+    metrics' kernel (with the last law). Returns seconds."""
     import encircle
     from encircle.analysis import simulate_1d
     from encircle.laws import LAWS
@@ -36,6 +37,10 @@ def warmup(laws=None) -> float:
         for method in ("adaptive", "rk4"):
             encircle.simulate(s, t_end=1.0, method=method, observer="fractional")
             encircle.simulate_many([s, s], t_end=1.0, method=method)
+    if laws is None or list(LAWS)[-1] in laws:  # with the last law's process: the compiled
+        from encircle.batch_metrics import simulate_metrics  # metrics of sweeps and tunes
+
+        simulate_metrics([base, base], t_end=1.0, parallel=False)
     if laws is None:
         simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
         observer_example("fractional", t_end=0.1)
