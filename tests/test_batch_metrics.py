@@ -25,10 +25,14 @@ def _cases():
                     formation=Formation(2, 50.0), target=ConstantVelocity((0.0, 0.0)),
                     graph=Graph(300.0, 10.0), controller=Controller(0.0, 1.0, 1.6),
                     uav=UAVModel(5.0, 25.0, max_turn_rate=0.1))
+    obs = encircle.paper_scenario("B", 0.2, observer="fractional")
+    alone = Scenario(initial=np.array([[0.0, 300.0, 24.0, 0.0]]), formation=Formation(1, 50.0),
+                     target=ConstantVelocity((20.0, 0.0)), graph=Graph(400.0, 10.0),
+                     controller=Controller(-0.1, 1.0, 1.6), uav=UAVModel(5.0, 25.0),
+                     observer=obs.observer)  # one UAV: its (T, 1) arrays reduce as 1-D ones
     return [a, a.replace(controller=Controller(-0.3, 0.3, 1.6)),
-            a.replace(initial=close), a.replace(initial=far), lost,
-            encircle.paper_scenario("B", 0.2, observer="fractional"),
-            a.replace(uav=UAVModel(5.0, 10.5, safety_radius=0.0))]
+            a.replace(initial=close), a.replace(initial=far), lost, obs,
+            a.replace(uav=UAVModel(5.0, 10.5, safety_radius=0.0)), alone]
 
 
 def _same(a: dict, b: dict):
@@ -51,6 +55,7 @@ def test_batch_equals_per_run_metrics_exactly(cases):
     assert got["disconnections"][4] >= 1
     assert np.isfinite(got["speed_est_rms"][5]) and np.isnan(got["speed_est_rms"][0])
     assert got["time_on_bound"][6] > 0
+    assert got["time_on_bound"][7] > 0 and np.isfinite(got["speed_est_rms"][7])
     assert [r.info["steps"] for r in runs] == [r["steps"] for r in
                                                (x.integrator for x in simulate_many(
                                                    cases, t_end=40.0, t_sample=0.1, parallel=False))]
@@ -135,3 +140,37 @@ def test_the_kernels_pairwise_sum_is_numpys():
                              timeout=600)
         assert out.returncode == 0, out.stderr[-2000:]
         assert out.stdout.strip() == "0"
+
+
+@pytest.mark.parametrize("n", range(1, 8))
+def test_the_kernel_equals_the_numpy_batch_on_random_arrays(n):
+    """metrics_kernel against the whole-array numpy path (itself checked against the per-run
+    metrics above) on random arrays for every n the kernel serves: irregular output times,
+    speeds on and off the bounds at random, pairs below the safety radius, an observer."""
+    from types import SimpleNamespace
+
+    from encircle.batch_metrics import _clean_metrics, _numpy_metrics
+
+    rng = np.random.default_rng(n)
+    R, T = 5, 2000
+    t = np.concatenate([[0.0], np.sort(rng.uniform(0.0, 70.0, T - 2)), [70.0]])
+    Y = rng.normal(0.0, 30.0, (R, T, n, 6))
+    Y[..., 2] = np.where(rng.random((R, T, n)) < 0.8, rng.choice([5.0, 25.0], (R, T, n)),
+                         rng.uniform(5.0, 25.0, (R, T, n)))
+    Y[..., 5] = Y[..., 2] + rng.normal(0.0, 1e-3, (R, T, n))
+    U = rng.normal(0.0, 2.0, (R, T, n, 2))
+    lam = rng.uniform(0.0, 1.0, (R, T))
+    err = rng.uniform(0.0, 2.0, (R, T, n)) * np.linspace(3.0, 0.1, T)[None, :, None]
+    runs = [SimpleNamespace(
+        scenario=SimpleNamespace(uav=SimpleNamespace(v_min=5.0, v_max=25.0,
+                                                     safety_radius=(20.0 if r % 2 else 0.0)),
+                                 observer=(object() if r < 2 else None)),
+        events=np.array([[1.0, 0.0, 0.0]]) if r == 3 else np.zeros((0, 3))) for r in range(R)]
+    got = _clean_metrics(runs, t, Y, U, lam, err, 1.0)
+    want = _numpy_metrics(runs, t, Y, U, lam, err, 1.0)
+    assert set(got) == set(want)
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    assert want["time_on_bound"].min() > 0 and np.isfinite(want["speed_est_rms"][:2]).all()
+    if n > 1:
+        assert want["close_approaches"][1] >= 1

@@ -295,7 +295,9 @@ def _observer(runs, t, Y) -> dict:
     e = Y[has][..., 2] - Y[has][..., 5]                 # speeds - speed_estimates (T, n)
     out["speed_est_time"][has] = _convergence(t, np.abs(e), 1e-3)
     sel = t >= 0.5 * float(t[-1])
-    w = e[:, sel].reshape(e.shape[0], -1)
+    # contiguous, as the per-run (true - est)[sel], so numpy sums each row pairwise (with one
+    # UAV the selection is a strided view, summed in another order)
+    w = np.ascontiguousarray(e[:, sel].reshape(e.shape[0], -1))
     out["speed_est_rms"][has] = np.sqrt(np.mean(w ** 2, axis=1))
     out["speed_est_max"][has] = np.max(np.abs(w), axis=1)
     return out

@@ -9,7 +9,8 @@ same bit for bit (``tests/test_batch_metrics.py`` compares with ``==``):
   (:func:`_pairwise`, numpy's ``pairwise_sum``: eight accumulators per block of at most 128,
   halves beyond);
 - a sum over a few UAVs (fewer than 8: the kernel serves no more, see ``MAX_N``) and over a
-  strided axis (the time on a bound per UAV) is sequential, as numpy's reductions there;
+  strided axis (the time on a bound per UAV) is sequential, as numpy's reductions there
+  (with one UAV that axis is contiguous, and pairwise);
 - ``np.linalg.norm`` of a pair is ``sqrt(x*x + y*y)``, ``np.trapezoid`` is
   ``sum((t[k+1] - t[k]) * (y[k+1] + y[k]) / 2)``;
 - cosines and sines of the headings come from numpy (its vector ``cos`` and libm's may differ
@@ -194,7 +195,7 @@ def clean_metrics(t, Y, U, lam, err, c, s, vmin, vmax, threshold, radius, has_ob
         for k in range(T - 1):
             d = abs(lam[r, k + 1] - lam[r, k])
             tr[k] = d
-            rate = d / dt[k] if k == 0 else max(rate, d / dt[k])
+            rate = max(rate, d / dt[k])
         out[r, 8] = lo
         out[r, 9] = lam[r, T - 1]
         out[r, 10] = _pairwise(tr, 0, T - 1)
@@ -208,7 +209,10 @@ def clean_metrics(t, Y, U, lam, err, c, s, vmin, vmax, threshold, radius, has_ob
             for i in range(n):
                 v0, v1 = Y[r, k, i, 2], Y[r, k + 1, i, 2]
                 both = (v0 <= blo or v0 >= bhi) and (v1 <= blo or v1 >= bhi)
-                on_t[i] += (1.0 if both else 0.0) * dt[k]
+                tr[k] = (1.0 if both else 0.0) * dt[k]
+                on_t[i] += tr[k]
+        if n == 1:  # a (T-1, 1) array is contiguous along time: numpy sums it pairwise
+            on_t[0] = _pairwise(tr, 0, T - 1)
         out[r, 12] = _pairwise(on_t, 0, n)
         mx = on_t[0]
         for i in range(1, n):
