@@ -100,16 +100,12 @@ def new_work(n: int) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
-                   vel):
-    """Weights and consensus term of UAV ``i`` alone, evaluating each of its pairs (``vel``
-    of every UAV filled beforehand): rows are independent, in any order or in parallel
-    (:func:`consensus_terms_parallel`)."""
+def _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum):
+    """UAV ``i``'s edge weights (``eqn:adj``) into ``wgt[i]`` (zero past its list), its
+    target weight (at least ``floor`` beyond ``R``) into ``tw[i]`` and ``d_i = sum_j a_ij +
+    a_it`` into ``wsum[i]``. Returns the length of its list."""
     cap = nbr.shape[1]
     xi, yi = y[i, X], y[i, Y]
-    phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
-    vix, viy = vel[i, 0], vel[i, 1]
-    cx, cy = 0.0, 0.0
     ws = 0.0
     m = min(cnt[i], cap)
     for k in range(m):
@@ -119,10 +115,6 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         wgt[i, k] = w
         if w > 0.0:
             ws += w
-            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
-                          vix - vel[j, 0], viy - vel[j, 1], lp)
-            cx -= w * fx
-            cy -= w * fy
     for k in range(m, cap):
         wgt[i, k] = 0.0
     dx, dy = xi - tgt[0], yi - tgt[1]
@@ -130,14 +122,37 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
     if w == 0.0:
         w = floor
     tw[i] = w
+    if w > 0.0:
+        ws += w
+    wsum[i] = ws
+    return m
+
+
+@njit(cache=True, inline="always")
+def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+                   vel):
+    """Weights and consensus term of UAV ``i`` alone, evaluating each of its pairs (``vel``
+    of every UAV filled beforehand): rows are independent, in any order or in parallel
+    (:func:`consensus_terms_parallel`)."""
+    m = _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum)
+    phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
+    vix, viy = vel[i, 0], vel[i, 1]
+    cx, cy = 0.0, 0.0
+    for k in range(m):
+        w = wgt[i, k]
+        if w > 0.0:
+            j = nbr[i, k]
+            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
+                          vix - vel[j, 0], viy - vel[j, 1], lp)
+            cx -= w * fx
+            cy -= w * fy
+    w = tw[i]
     if w > 0.0:  # the target: ph_t = p_t
         fx, fy = pair(phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
         cx -= w * fx
         cy -= w * fy
-        ws += w
     c[i, 0] = cx
     c[i, 1] = cy
-    wsum[i] = ws
 
 
 @njit(cache=True)
@@ -181,33 +196,19 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
         if m + cap + 1 > chunk:
             apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
             m = 0
-        xi, yi = y[i, X], y[i, Y]
-        phx, phy = xi - offsets[i, 0], yi - offsets[i, 1]
-        ws = 0.0
-        k_end = min(cnt[i], cap)
+        k_end = _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum)
+        phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
         for k in range(k_end):
             j = nbr[i, k]
-            dx, dy = xi - y[j, X], yi - y[j, Y]
-            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
-            wgt[i, k] = w
-            if w > 0.0:
-                ws += w
-                if j > i:
-                    m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - offsets[j, 0]),
-                                   phy - (y[j, Y] - offsets[j, 1]), vel[i, 0] - vel[j, 0],
-                                   vel[i, 1] - vel[j, 1])
-        for k in range(k_end, cap):
-            wgt[i, k] = 0.0
-        dx, dy = xi - tgt[0], yi - tgt[1]
-        w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
-        if w == 0.0:
-            w = floor
-        tw[i] = w
+            w = wgt[i, k]
+            if w > 0.0 and j > i:
+                m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - offsets[j, 0]),
+                               phy - (y[j, Y] - offsets[j, 1]), vel[i, 0] - vel[j, 0],
+                               vel[i, 1] - vel[j, 1])
+        w = tw[i]
         if w > 0.0:  # the target: ph_t = p_t
             m = queue_pair(P, S, qi, qj, m, i, n, w, phx - tgt[0], phy - tgt[1],
                            vel[i, 0] - tgt[2], vel[i, 1] - tgt[3])
-            ws += w
-        wsum[i] = ws
     apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
 
 
