@@ -201,15 +201,14 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
         # a free UAV reaching a speed bound ends the step there (.speed_bound)
         th_ev, who = first_crossing(h, y, ynew, K, par, wts, dwts)
-        if th_ev < 1.0:
-            _dense_state(th_ev, h, y, K, wts, dwts, ynew)
-            last = False
+        if who >= 0:
             stats[ST_BOUND] += 1
-        elif who >= 0:
-            stats[ST_BOUND] += 1
+            if th_ev < 1.0:
+                _dense_state(th_ev, h, y, K, wts, dwts, ynew)
+                last = False
         restore_bounds(par)  # samples take the inputs the true bounds let through
         # dense output for the samples in (t, t_new]; the observer rides along
-        t_new = t_end if last else (t + h if th_ev >= 1.0 else t + th_ev * h)
+        t_new = t_end if last else t + min(th_ev, 1.0) * h
         t_obs = t
         while isamp < T and t_sample[isamp] <= t_new + 1e-12 * max(1.0, t_end):
             if has_obs:
