@@ -37,10 +37,12 @@ def warmup(laws=None) -> float:
         for method in ("adaptive", "rk4"):
             encircle.simulate(s, t_end=1.0, method=method, observer="fractional")
             encircle.simulate_many([s, s], t_end=1.0, method=method)
-    if laws is None or list(LAWS)[-1] in laws:  # with the last law's process: the compiled
-        from encircle.batch_metrics import simulate_metrics  # metrics of sweeps and tunes
+    last = list(LAWS)[-1]
+    if laws is None or last in laws:  # the compiled metrics of sweeps and tunes, with the
+        from encircle.batch_metrics import simulate_metrics  # last law's own (compiled) kernels
 
-        simulate_metrics([base, base], t_end=1.0, parallel=False)
+        s = base.replace(law=last)
+        simulate_metrics([s, s], t_end=1.0, parallel=False)
     if laws is None:
         simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
         observer_example("fractional", t_end=0.1)
