@@ -113,11 +113,11 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     pmodel = (par, model[1], model[2], model[3], model[4], model[5])
     y = y0.copy()
     obs = np.empty((n, 2))
-    obs[:, 0] = y0[:, ZH]
-    obs[:, 1] = y0[:, VH]
+    for i in range(n):
+        obs[i, 0] = y0[i, ZH]
+        obs[i, 1] = y0[i, VH]
     owork = observer_work(n)
-    K = np.empty((7, n, S))
-    K[:, :, NPLANT:] = 0.0
+    K = np.zeros((7, n, S))  # the observer columns stay 0 unless it is in the loop
     yt = y0.copy()  # observer columns stay defined: stages only touch the plant
     ynew = y0.copy()
     ys = np.empty_like(y)
@@ -133,8 +133,10 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     t = 0.0
     h = h0
     next_sample = 0.0
-    n_events = 0
-    isamp = 0
+    # counters as int64 from the start: a literal 0 would compile emit() and
+    # track_events() a second time for it (numba types a literal argument apart)
+    n_events = np.int64(0)
+    isamp = np.int64(0)
     first = True
     moved = False
     steps = 0
@@ -148,7 +150,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
             closed_loop(t, y, pmodel, work, pair, K[0])
             stats[ST_RHS] += 1
         else:  # first same as last: K[6] of the accepted step is f(t, y)
-            K[0] = K[6]
+            copy_into(K[0], K[6])
             for i in range(n + 1):
                 rooted[i] = rooted6[i]
         if first:
@@ -217,7 +219,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
                 t_obs = min(t_sample[isamp], t_new)
             th = (t_sample[isamp] - t) / h
             if th >= 1.0:
-                ys[:, :] = ynew
+                copy_into(ys, ynew)
             else:
                 _dense_state(th, h, y, K, wts, dwts, ys)
             if has_obs:
@@ -231,7 +233,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
             for i in range(n):
                 ynew[i, ZH] = obs[i, 0]
                 ynew[i, VH] = obs[i, 1]
-        y[:, :] = ynew
+        copy_into(y, ynew)
         moved = project(y, par)
         t = t_new
         steps += 1
