@@ -3,7 +3,7 @@
 import numpy as np
 from numba import njit
 
-from .kernels import hermite_basis, rk4_combine
+from .kernels import copy_into, hermite_basis, rk4_combine
 from .output import emit
 from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
@@ -43,8 +43,8 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
     T = t_sample.shape[0]
     n_steps = int(np.ceil(t_end / dt - 1e-9))
     next_sample = 0.0
-    n_events = 0
-    isamp = 0
+    n_events = np.int64(0)  # int64, not a literal 0: see .dopri
+    isamp = np.int64(0)
     t_prev = 0.0
     for s in range(n_steps + 1):
         t = min(s * dt, t_end)
@@ -61,7 +61,7 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
         while isamp < T and t_sample[isamp] <= t + 1e-9 * dt:
             ts = t_sample[isamp]
             if s == 0 or abs(ts - t) <= 1e-9 * dt:
-                ys[:, :] = y
+                copy_into(ys, y)
             else:
                 h = t - t_prev
                 h00, h10, h01, h11 = hermite_basis((ts - t_prev) / h)
@@ -81,8 +81,8 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
         _axpy(y, h, k3, yt)
         closed_loop(t + h, yt, model, work, pair, k4)
         stats[ST_RHS] += 3
-        yp[:, :] = y
-        fp[:, :] = k1
+        copy_into(yp, y)
+        copy_into(fp, k1)
         rk4_combine(yp, h, k1, k2, k3, k4, S, y)
         project(y, model[0])
         t_prev = t
