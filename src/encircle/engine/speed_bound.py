@@ -55,7 +55,8 @@ def speed_bounds(par, i):
 def bounded_copy(par, n):
     """A run's working copy of ``par`` with per-UAV bound slots, set to the true bounds."""
     out = np.empty(NPAR + 2 * n)
-    out[:NPAR] = par[:NPAR]
+    for k in range(NPAR):  # (an element loop: slice assignment compiles seconds of checks)
+        out[k] = par[k]
     restore_bounds(out)
     return out
 
