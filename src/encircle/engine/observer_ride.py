@@ -58,9 +58,10 @@ def observer_advance(a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
     hs = (b - a) / m
     n = obs.shape[0]
     k1, k2, k3, k4, ot = wk[2, :n, :2], wk[3, :n, :2], wk[4, :n, :2], wk[5, :n, :2], wk[6, :n, :2]
+    oa = obs[:n, :2]  # the same array type as ot: _obs_f compiles once, not twice
     for s in range(m):
         tau = a + s * hs
-        _obs_f(tau, t, h, y, K, obs, par, noise, wk, k1)
+        _obs_f(tau, t, h, y, K, oa, par, noise, wk, k1)
         for i in range(n):
             for q in range(2):
                 ot[i, q] = obs[i, q] + 0.5 * hs * k1[i, q]
