@@ -261,7 +261,7 @@ def clean_metrics(t, Y, U, lam, err, c, s, vmin, vmax, threshold, radius, has_ob
                 emax[k] = m
             out[r, 18] = _converged_at(t, emax, 1e-3, T)
             half = 0.5 * t[T - 1]
-            cnt = 0
+            cnt = np.int64(0)  # not a literal 0: _pairwise would compile twice
             mxe = 0.0
             for k in range(T):
                 if t[k] >= half:
