@@ -6,8 +6,10 @@ Usage: ``python -m encircle.engine.warmup [--law NAME]``
 
 The laws' kernels are specialised per law (the pair term is an argument of every kernel
 above it), so they are compiled in one process per law, as many at a time as there are
-cores; a final pass in this process then loads them all, and compiles anything a
-concurrent write to a shared cache index left out.
+cores; the law-independent kernels ride along, the batch metrics' with the last law and the
+analysis' with the first, so the processes take about the same time. A final pass in this
+process then loads them all, and compiles anything a concurrent write to a shared cache
+index left out.
 """
 
 from __future__ import annotations
@@ -21,10 +23,12 @@ import time
 __all__ = ["warmup", "warmup_all"]
 
 
-def warmup(laws=None) -> float:
+def warmup(laws=None, analysis=None) -> float:
     """Run each law (default: all of :data:`encircle.laws.LAWS`) under each integrator,
-    batched (parallel) and single (serial), with and without an observer, and the batch
-    metrics' kernel (with the last law). Returns seconds."""
+    batched (parallel) and single (serial), with and without an observer, the batch
+    metrics' kernel (with the last law) and, if ``analysis`` (default: with the first law),
+    the analysis' kernels (:func:`~encircle.analysis.simulate_1d`, the observer example).
+    Returns seconds."""
     import encircle
     from encircle.analysis import simulate_1d
     from encircle.laws import LAWS
@@ -43,7 +47,9 @@ def warmup(laws=None) -> float:
 
         s = base.replace(law=last)
         simulate_metrics([s, s], t_end=1.0, parallel=False)
-    if laws is None:
+    if analysis is None:
+        analysis = laws is None or list(LAWS)[0] in laws
+    if analysis:
         simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
         observer_example("fractional", t_end=0.1)
     return time.perf_counter() - t0
