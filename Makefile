@@ -36,7 +36,8 @@ bench: setup
 	$(PY) benchmarks/bench_tune.py
 	$(PY) benchmarks/bench_explore.py
 
-# also drops numba's kernel caches (they do not notice a change in engine/layout.py alone)
+# also drops the compiled kernel caches (never needed for correctness: they are keyed by a
+# fingerprint of every numeric source, see engine/cache.py)
 clean:
 	rm -rf $(OUT) .pytest_cache .hypothesis $(VENV)/.ready docs/api
 	find src -name __pycache__ -type d -prune -exec rm -rf {} +
