@@ -23,12 +23,11 @@ import time
 __all__ = ["warmup", "warmup_all"]
 
 
-def warmup(laws=None, analysis=None) -> float:
+def warmup(laws=None) -> float:
     """Run each law (default: all of :data:`encircle.laws.LAWS`) under each integrator,
-    batched (parallel) and single (serial), with and without an observer, the batch
-    metrics' kernel (with the last law) and, if ``analysis`` (default: with the first law),
-    the analysis' kernels (:func:`~encircle.analysis.simulate_1d`, the observer example).
-    Returns seconds."""
+    batched (parallel) and single (serial), with and without an observer; with the last
+    law the batch metrics' kernel, with the first the analysis' kernels
+    (:func:`~encircle.analysis.simulate_1d`, the observer example). Returns seconds."""
     import encircle
     from encircle.analysis import simulate_1d
     from encircle.laws import LAWS
@@ -41,15 +40,13 @@ def warmup(laws=None, analysis=None) -> float:
         for method in ("adaptive", "rk4"):
             encircle.simulate(s, t_end=1.0, method=method, observer="fractional")
             encircle.simulate_many([s, s], t_end=1.0, method=method)
-    last = list(LAWS)[-1]
+    first, last = list(LAWS)[0], list(LAWS)[-1]
     if laws is None or last in laws:  # the compiled metrics of sweeps and tunes, with the
         from encircle.batch_metrics import simulate_metrics  # last law's own (compiled) kernels
 
         s = base.replace(law=last)
         simulate_metrics([s, s], t_end=1.0, parallel=False)
-    if analysis is None:
-        analysis = laws is None or list(LAWS)[0] in laws
-    if analysis:
+    if laws is None or first in laws:
         simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
         observer_example("fractional", t_end=0.1)
     return time.perf_counter() - t0
