@@ -84,7 +84,7 @@ def main(argv=None):
     print(f"  sweep, whole command, best of {len(times)}: {t_sweep:7.2f} s  "
           f"(all: {', '.join(f'{t:.2f}' for t in times)}; warm-up {warm:.2f} s; "
           f"target <= {TARGET_S:g} s: {'met' if t_sweep <= TARGET_S else 'NOT met'})")
-    print(f"  sweep, --workers 1 (one process, numba prange):          {t1:7.2f} s")
+    print(f"  sweep, --workers 1 (one process, the batch's threads):  {t1:7.2f} s")
     print(f"  scipy solve_ivp RK45 one by one, {len(runs)} runs scaled to 1000: {t_base:7.1f} s "
           f"({per_run:.2f} s per run)")
     print(f"  ratio baseline / sweep: {t_base / t_sweep:,.0f}x")

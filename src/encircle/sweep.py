@@ -79,12 +79,12 @@ Execution
 ---------
 Locally (default), with several chunks, a pool of worker processes (one per available core,
 ``--workers N``; started by ``fork`` on Linux) runs whole chunks, each through
-:func:`encircle.simulate_many` with ``parallel=False``. Processes rather than numba's
-``prange`` threads, because a run's post-processing after the compiled loop (building
+:func:`encircle.simulate_many` with ``parallel=False``. Processes rather than the batch's
+threads (:mod:`encircle.engine.batch`), because a run's post-processing after the compiled loop (building
 each run's scenario, the checks of its outputs, the metrics' numpy parts: Python and
 single-threaded) is an eighth of the loop's time on the Monte Carlo sweep, and processes
 put every core on both. With one worker or one chunk the chunks run
-in this process with ``parallel=True`` (numba ``prange`` over the chunk's runs).
+in this process with ``parallel=True`` (the batch's threads over the chunk's runs).
 
 With a Dask scheduler address, each chunk is one task submitted with ``retries``; a worker
 that dies mid-task has its task rerun elsewhere by the scheduler. Inside Dask tasks the
@@ -909,7 +909,7 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, scheduler: str | None = N
         An existing client instead of ``scheduler`` (not closed here).
     workers : int, optional
         Local execution only: worker processes (default: one per available core). ``1``
-        runs in this process with the parallel kernel (numba ``prange`` over a chunk's runs).
+        runs in this process with the parallel batch (threads over a chunk's runs).
     progress : bool
         Show a progress bar on stderr (only when stderr is a terminal).
     overwrite : bool
