@@ -36,8 +36,8 @@ from encircle.engine.connectivity import lambda2_positions
 from encircle.engine.neighbours import NeighbourList, build_lists, max_displacement
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import target_at
-from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, new_work, paper_pair,
-                                        paper_pair_params, sparse_control_law, warm_guess,
+from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, new_work,
+                                        sparse_control_law, warm_guess,
                                         warm_store, WarmStart)
 from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
@@ -165,7 +165,7 @@ def run_sparse(s: encircle.Scenario, tol: float, t_end: float = T_END, parallel=
     tab_h = dt / 2.0  # RK4 stages on table nodes, as the engine's RK4
     par = _pack_params(s, tab_h)
     ttab = tabulate(s.target, t_end + 0.1, tab_h)
-    lp = paper_pair_params(s.controller.tau, s.controller.k1, s.controller.k2)
+    lp = s.controller.pack()
     nl = NeighbourList(n, s.graph.R, s.graph.sigma, skin=SKIN, capacity=16)
     y = np.ascontiguousarray(s.initial.copy())
     nl.rebuild(y)
@@ -178,7 +178,7 @@ def run_sparse(s: encircle.Scenario, tol: float, t_end: float = T_END, parallel=
     step = 0
     while step < n_steps:
         step = rk4_sparse(y, step, n_steps, dt, par, np.ascontiguousarray(s.formation.offsets),
-                          ttab, paper_pair, lp, nl.nbr, nl.cnt, ref, s.graph.R, s.graph.sigma,
+                          ttab, s.controller.code(), lp, nl.nbr, nl.cnt, ref, s.graph.R, s.graph.sigma,
                           SKIN, tol, 20 * n + 200, guess, stats, parallel, warm,
                           ws.hist, ws.th, two_level, s.graph.R, mode, m_rounds, acc_mem)
         if step < n_steps:  # overflow: grow the capacity, rebuild at the step start

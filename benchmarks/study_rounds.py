@@ -30,9 +30,10 @@ from pathlib import Path
 import numpy as np
 
 import encircle
+from encircle.laws import FractionalPower
 from encircle.engine.neighbours import NeighbourList
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_ROUNDS, new_work,
-                                        paper_pair, paper_pair_params, sparse_control_law)
+                                        sparse_control_law)
 from encircle.engine.rhs import target_at
 from encircle.simulation import _pack_params
 from encircle.targets import tabulate
@@ -112,13 +113,13 @@ def main(argv=None):
     y = np.ascontiguousarray(s.initial)
     par = _pack_params(s, 0.01)
     tgt = np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.2])
-    lp = paper_pair_params(-0.1, k1, k2)
+    lp = FractionalPower(tau=-0.1, k1=k1, k2=k2).pack()
     nl = NeighbourList(n, 300.0, 10.0)
     nl.rebuild(y)
 
     def law(mode, m):
         u, acc = np.zeros((n, 2)), np.zeros((n, 2))
-        sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt, paper_pair, lp,
+        sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt, FractionalPower.code(), lp,
                            nl.nbr, nl.cnt, 300.0, 10.0, 0.0, mode, np.zeros((n, 2)),
                            np.zeros((n, 2)), 1e-14, 10000, m, u, acc,
                            np.zeros(n + 1, dtype=np.int64), nl.wgt, nl.tw, np.zeros(n),

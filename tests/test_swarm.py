@@ -8,12 +8,13 @@ import pytest
 from numba import njit
 
 import encircle
+from encircle.laws import FractionalPower
 from encircle.engine import layout as L
 from encircle.engine.neighbours import NeighbourList
 from encircle.engine.preconditioner import build_two_level
 from encircle.engine.rhs import control_law, kinematics, target_at, work_arrays
 from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
-                                        cg_solve, edge_list, edge_matvec, new_work, paper_pair, paper_pair_params,
+                                        cg_solve, edge_list, edge_matvec, new_work,
                                         sparse_control_law)
 from encircle.graph import laplacian, weights
 from encircle.simulation import _pack_params
@@ -42,7 +43,7 @@ def dense(s, t, y, acc_mem):
     work = work_arrays(n)
     work[2][:] = acc_mem
     kinematics(y, work[7])
-    control_law(t, y, model, work, type(s.controller).pair)
+    control_law(t, y, model, work, s.controller.code())
     return work[0], work[1], work[4], work[8], par
 
 
@@ -51,12 +52,13 @@ def sparse(s, y, tgt, par, acc_mem, mode, skin=0.0, cap=4, m=1, tol=1e-13, guess
     n = s.n
     nl = NeighbourList(n, s.graph.R, s.graph.sigma, skin=skin, capacity=cap)
     nl.rebuild(y)
-    lp = paper_pair_params(s.controller.tau, s.controller.k1, s.controller.k2)
+    lp = s.controller.pack()
     u, acc = np.zeros((n, 2)), np.zeros((n, 2))
     rooted = np.zeros(n + 1, dtype=np.int64)
     g = np.zeros((n, 2)) if guess is None else guess.copy()
     its, rel = sparse_control_law(y, par, np.ascontiguousarray(s.formation.offsets), tgt,
-                                  paper_pair, lp, nl.nbr, nl.cnt, s.graph.R, s.graph.sigma, 0.0,
+                                  s.controller.code(), lp, nl.nbr, nl.cnt, s.graph.R,
+                                  s.graph.sigma, 0.0,
                                   mode, acc_mem, g, tol, 10 * n + 100, m, u, acc, rooted, nl.wgt,
                                   nl.tw, np.zeros(n), new_work(n), NOAGG, NOPRE, 0, parallel)
     return u, acc, rooted, its, rel, nl
@@ -384,8 +386,9 @@ def test_broadcast_target_link_roots_everyone_and_matches_a_numpy_oracle():
     off = np.ascontiguousarray(s.formation.offsets)
     u, acc = np.zeros((n, 2)), np.zeros((n, 2))
     rooted = np.zeros(n + 1, dtype=np.int64)
-    lp = paper_pair_params(-0.1, 1.0, 1.6)
-    its, rel = sparse_control_law(y, par, off, tgt, paper_pair, lp, nl.nbr, nl.cnt, 300.0, 10.0,
+    lp = FractionalPower(tau=-0.1, k1=1.0, k2=1.6).pack()
+    its, rel = sparse_control_law(y, par, off, tgt, FractionalPower.code(), lp, nl.nbr, nl.cnt,
+                                  300.0, 10.0,
                                   nl.floor, MODE_EXACT, np.zeros((n, 2)), np.zeros((n, 2)), 1e-13,
                                   1000, 1, u, acc, rooted, nl.wgt, nl.tw, np.zeros(n),
                                   new_work(n), NOAGG, NOPRE, 0)

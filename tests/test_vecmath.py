@@ -10,7 +10,8 @@ import pytest
 from numba import njit
 
 from encircle.engine import vecmath
-from encircle.engine.pairs import BLOCKS, DP, DV, F, pad, pair_terms
+from encircle.engine.callbacks import call_block
+from encircle.engine.pairs import BLOCKS, DP, DV, F, pad
 from encircle.engine.vecmath import spow
 from encircle.laws import LAWS
 
@@ -60,14 +61,14 @@ def test_scalar_fallback_agrees():
 
 
 @njit(cache=False)
-def _block(pair, D, lp):
+def _block(law, D, lp):
     m = D.shape[0]
     S = pad(2 * m)
     P = np.ones(BLOCKS * S)
     for k in range(m):
         P[DP * S + 2 * k], P[DP * S + 2 * k + 1] = D[k, 0], D[k, 1]
         P[DV * S + 2 * k], P[DV * S + 2 * k + 1] = D[k, 2], D[k, 3]
-    pair_terms(pair, P, S, m, lp)
+    call_block(law, P, S, m, lp)
     out = np.empty((m, 2))
     for k in range(m):
         out[k, 0], out[k, 1] = P[F * S + 2 * k], P[F * S + 2 * k + 1]
@@ -81,7 +82,7 @@ def test_block_equals_the_one_pair_term(name, tau):
     rng = np.random.default_rng(4)
     D = np.column_stack([rng.normal(0, 100, (13, 2)), rng.normal(0, 10, (13, 2))])
     D[3] = 0.0
-    got = _block(type(law).pair, D, law.pack())
+    got = _block(law.code(), D, law.pack())
     ref = law.pair_term(D[:, :2], D[:, 2:])
     np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-300)
     if tau == 0.0 or name != "fractional":

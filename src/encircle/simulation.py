@@ -283,7 +283,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     kind = swarm.kind_marker(n, _list_capacity(y0, par) if sparse else 0, sparse)
     try:
         while True:
-            meth.run(bool(parallel) and R > 1, y0, model, type(group[0].controller).pair, t_end,
+            meth.run(bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
                      ts, out, kind=kind)
             need = int(stats[:, L.ST_OVERFLOW].max())
             if need <= kind.shape[0]:
@@ -412,5 +412,5 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
     work = new_work(n, kind)
     dy = np.zeros_like(y)
-    evaluate(t, y, model, work, type(scenario.controller).pair, dy)
+    evaluate(t, y, model, work, scenario.controller.code(), dy)
     return dy, work[0].copy()

@@ -12,6 +12,10 @@ by callees that set none, so the few kernels they call that do allocate (``lambd
 eigensolver, the large-swarm law) say ``_nrt=True``, and every work array handed down is a
 plain array (no container). All kernels use numpy's error model (no division checks).
 
+Laws. A control law enters the kernels as the addresses of its two compiled C callbacks
+(:mod:`encircle.engine.callbacks`), the same type for every law, so the kernels are
+compiled once for all laws and a new law compiles only its callbacks.
+
 Vector maths. The laws' pair terms are evaluated a block of pairs at a time (:mod:`.pairs`),
 so the fractional law's signed powers and the edge weights' exponentials are vectors,
 computed by glibc's libmvec where the machine has it (:mod:`.vecmath`; its choice is part

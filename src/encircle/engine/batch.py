@@ -32,21 +32,21 @@ __all__ = ["batch_rk4", "batch_dopri", "threads"]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _rk4_runs(runs, y0, model, pair, kind, dt, t_end, t_sample, out):
+def _rk4_runs(runs, y0, model, law, kind, dt, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx, env = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
         m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]], env_of(env, r))
-        nev[r] = run_rk4(y0[r], m, pair, kind, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
+        nev[r] = run_rk4(y0[r], m, law, kind, dt, t_end, t_sample, (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _dopri_runs(runs, y0, model, pair, kind, opts, t_end, t_sample, out):
+def _dopri_runs(runs, y0, model, law, kind, opts, t_end, t_sample, out):
     par, lp, off, ttab, tidx, noise, nidx, env = model
     oy, ou, ol, ev, nev, st = out
     for r in runs:
         m = (par[r], lp[r], off[r], ttab[tidx[r]], noise[nidx[r]], env_of(env, r))
-        nev[r] = run_dopri(y0[r], m, pair, kind, opts, t_end, t_sample,
+        nev[r] = run_dopri(y0[r], m, law, kind, opts, t_end, t_sample,
                            (oy[r], ou[r], ol[r], ev[r], st[r]))
 
 
@@ -75,12 +75,12 @@ def _spread(kernel, parallel, R, *args):
             f.result()
 
 
-def batch_rk4(parallel, y0, model, pair, kind, dt, t_end, t_sample, out):
+def batch_rk4(parallel, y0, model, law, kind, dt, t_end, t_sample, out):
     """Fixed-step RK4 over a batch (:func:`.rk4.run_rk4` for each run)."""
-    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, pair, kind, dt, t_end, t_sample, out)
+    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, law, kind, dt, t_end, t_sample, out)
 
 
-def batch_dopri(parallel, y0, model, pair, kind, opts, t_end, t_sample, out):
+def batch_dopri(parallel, y0, model, law, kind, opts, t_end, t_sample, out):
     """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run)."""
-    _spread(_dopri_runs, parallel, y0.shape[0], y0, model, pair, kind, opts, t_end, t_sample,
+    _spread(_dopri_runs, parallel, y0.shape[0], y0, model, law, kind, opts, t_end, t_sample,
             out)

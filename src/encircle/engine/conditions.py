@@ -40,6 +40,7 @@ from numba.extending import overload
 from ..comm import delivered
 from ..dynamics import saturate_input
 from ..graph import edge_weight
+from .callbacks import call_one
 from .kernels import table_interval
 from .speed_bound import speed_bounds
 from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
@@ -81,22 +82,22 @@ def _env_of(env, r):
     return impl
 
 
-def cond_control(t, y, model, work, pair):
+def cond_control(t, y, model, work, law):
     """The dense path's law: :func:`conditioned_law` when ``par[COND]`` is set, else the
     ideal :func:`.rhs.control_law` (compiled: see overload)."""
     raise NotImplementedError  # pragma: no cover
 
 
 @overload(cond_control, jit_options={"cache": True})
-def _cond_control(t, y, model, work, pair):
+def _cond_control(t, y, model, work, law):
     if _empty(model.types[5]):
-        return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+        return lambda t, y, model, work, law: control_law(t, y, model, work, law)
 
-    def impl(t, y, model, work, pair):
+    def impl(t, y, model, work, law):
         if model[0][COND] > 0.0:
-            conditioned_law(t, y, model, work, pair)
+            conditioned_law(t, y, model, work, law)
         else:
-            control_law(t, y, model, work, pair)
+            control_law(t, y, model, work, law)
     return impl
 
 
@@ -172,7 +173,7 @@ def _perceive(t, y, par, noise, c, pv):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def conditioned_law(t, y, model, work, pair):
+def conditioned_law(t, y, model, work, law):
     """The control law under real conditions (module docstring): writes ``u``, ``acc`` and
     ``rooted`` of ``work`` as :func:`.rhs.control_law` does. ``c[:, 2:6]`` must hold
     :func:`.rhs.kinematics` of ``y``."""
@@ -228,7 +229,7 @@ def conditioned_law(t, y, model, work, pair):
             w *= ok
             W[i, j] = w
             if w > 0.0:
-                gx, gy = pair(phx - qx, phy - qy, vix - vjx, viy - vjy, lp)
+                gx, gy = call_one(law, phx - qx, phy - qy, vix - vjx, viy - vjy, lp)
                 cx -= w * gx
                 cy -= w * gy
         c[i, 0] = cx
@@ -317,7 +318,7 @@ def _next_boundary(model):
 
 
 @njit(cache=True)
-def _strike(t, y, model, work, pair):
+def _strike(t, y, model, work, law):
     """Strike the faults due at ``t``: a stuck UAV keeps the inputs it had at ``t`` (the
     held ones under a zero-order hold), a drop under ``reslot`` moves the slots."""
     par, offsets, env = model[0], model[2], model[5]
@@ -328,7 +329,7 @@ def _strike(t, y, model, work, pair):
         if ft[k, FT_STRUCK] == 0.0 and t >= ft[k, FT_T] - 1e-12 * max(1.0, ft[k, FT_T]):
             if from_law:
                 kinematics(y, work[7])
-                conditioned_law(t, y, model, work, pair)
+                conditioned_law(t, y, model, work, law)
                 from_law = False
             i = int(ft[k, FT_UAV])
             u = work[3] if par[TS] > 0.0 else work[0]
@@ -348,7 +349,7 @@ def _strike(t, y, model, work, pair):
 
 
 @njit(cache=True)
-def _broadcast(t, y, model, work, pair, k):
+def _broadcast(t, y, model, work, law, k):
     """Every UAV's broadcast ``k`` (at ``t = k * period``) into the ring: perceived
     position and velocity at ``t``, and its desired acceleration ``p''`` at ``t`` (its law's,
     before the actuator limits, as in the exact mode's system; computed with the inbox it
@@ -356,7 +357,7 @@ def _broadcast(t, y, model, work, pair, k):
     env = model[5]
     ring, cint, pv = env[3], env[5], env[6]
     kinematics(y, work[7])
-    conditioned_law(t, y, model, work, pair)  # pv at t; acc with the inbox held until t
+    conditioned_law(t, y, model, work, law)  # pv at t; acc with the inbox held until t
     s = k % cint[2]
     for j in range(y.shape[0]):
         for q in range(4):
@@ -393,17 +394,17 @@ def _read(model, m):
 
 
 @njit(cache=True)
-def _step_start(t, y, model, work, pair):
+def _step_start(t, y, model, work, law):
     """At a step start: strike the faults due, broadcast and read messages due. Returns
     True if the right-hand side changed."""
     par, env = model[0], model[5]
-    changed = _strike(t, y, model, work, pair)
+    changed = _strike(t, y, model, work, law)
     P = par[C_PERIOD]
     if P > 0.0:
         cint = env[5]
         tol = 1e-9 * P
         while t >= cint[0] * P - tol:
-            _broadcast(t, y, model, work, pair, cint[0])
+            _broadcast(t, y, model, work, law, cint[0])
             cint[0] += 1
             changed = True
         while t >= cint[1] * P + par[C_LATENCY] - tol and cint[1] < cint[0]:
@@ -413,17 +414,17 @@ def _step_start(t, y, model, work, pair):
     return changed
 
 
-def step_start(t, y, model, work, pair):
+def step_start(t, y, model, work, law):
     """At a step start: strike the faults due, broadcast and read the messages due; True if
     the right-hand side changed (compiled: see overload)."""
     raise NotImplementedError  # pragma: no cover
 
 
 @overload(step_start, jit_options={"cache": True}, inline="always")
-def _step_start_ov(t, y, model, work, pair):
+def _step_start_ov(t, y, model, work, law):
     if _empty(model.types[5]) or len(work) != DENSE_WORK:  # no condition, or the sparse path
-        return lambda t, y, model, work, pair: False
-    return lambda t, y, model, work, pair: _step_start(t, y, model, work, pair)
+        return lambda t, y, model, work, law: False
+    return lambda t, y, model, work, law: _step_start(t, y, model, work, law)
 
 
 def next_boundary(model):

@@ -41,7 +41,7 @@ __all__ = ["run_dopri"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _stages(t, h, y, K, yt, ynew, model, work, pair, ncols):
+def _stages(t, h, y, K, yt, ynew, model, work, law, ncols):
     """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
     the first ``ncols`` columns (the plant's, or all with the observer in the loop);
     ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)`` (first same as
@@ -59,10 +59,10 @@ def _stages(t, h, y, K, yt, ynew, model, work, pair, ncols):
                         acc_s += DP_B[r] * K[r, i, q]
                 yt[i, q] = y[i, q] + h * acc_s
         if st < 6:
-            closed_loop(t + DP_C[st] * h, yt, model, work, pair, K[st])
+            closed_loop(t + DP_C[st] * h, yt, model, work, law, K[st])
         else:
             copy_into(ynew, yt)
-            closed_loop(t + h, ynew, model, work, pair, K[6])
+            closed_loop(t + h, ynew, model, work, law, K[6])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -96,7 +96,7 @@ def _dense_state(th, h, y, K, w, dw, out):
 
 
 @njit(cache=True, error_model="numpy")
-def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
+def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
     Returns the number of connectivity events."""
     rtol, atol, h0, h_min, h_max, max_steps, dt_obs = opts
@@ -144,10 +144,10 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
     fac = 1.0
     while True:
         freeze_bounds(y, par)
-        struck = cond and step_start(t, y, pmodel, work, pair)
-        next_sample, refreshed = refresh_memory(t, y, pmodel, work, pair, next_sample)
+        struck = cond and step_start(t, y, pmodel, work, law)
+        next_sample, refreshed = refresh_memory(t, y, pmodel, work, law, next_sample)
         if first or refreshed or moved or struck:
-            closed_loop(t, y, pmodel, work, pair, K[0])
+            closed_loop(t, y, pmodel, work, law, K[0])
             stats[ST_RHS] += 1
         else:  # first same as last: K[6] of the accepted step is f(t, y)
             copy_into(K[0], K[6])
@@ -159,7 +159,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
         n_events = track_events(t, rooted, prev_rooted, events, n_events)
         if first:
             while isamp < T and t_sample[isamp] <= 1e-12:
-                emit(isamp, t_sample[isamp], y, pmodel, work, pair, yt, L, out)
+                emit(isamp, t_sample[isamp], y, pmodel, work, law, yt, L, out)
                 isamp += 1
             first = False
         if t >= t_end * (1.0 - 1e-14):
@@ -186,7 +186,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
                 if t + h > tb and tb < t_end and tb > t:
                     h = tb - t
                     last = False
-            _stages(t, h, y, K, yt, ynew, pmodel, work, pair, ncols)  # ncols: with the
+            _stages(t, h, y, K, yt, ynew, pmodel, work, law, ncols)  # ncols: with the
             for i in range(n + 1):                                   # observer in the loop,
                 rooted6[i] = rooted[i]                               # every column
             stats[ST_RHS] += 6
@@ -226,7 +226,7 @@ def run_dopri(y0, model, pair, kind, opts, t_end, t_sample, out):
                 for i in range(n):
                     ys[i, ZH] = obs[i, 0]
                     ys[i, VH] = obs[i, 1]
-            emit(isamp, t_sample[isamp], ys, pmodel, work, pair, yt, L, out)
+            emit(isamp, t_sample[isamp], ys, pmodel, work, law, yt, L, out)
             isamp += 1
         if has_obs:
             observer_advance(t_obs, t_new, t, h, y, K, obs, par_full, model[4], dt_obs, owork)

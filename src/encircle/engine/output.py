@@ -20,14 +20,14 @@ __all__ = ["emit"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def emit(k, ts, y, model, work, pair, dy, L, out):
+def emit(k, ts, y, model, work, law, dy, L, out):
     """Record sample ``k`` at time ``ts`` from the (interpolated) state ``y``; ``dy (n,
     NSTATE)`` and ``L (n+1, n+1)`` are work space."""
     par = model[0]
     out_y, out_u, out_lam = out[0], out[1], out[2]
     project(y, par)
     copy_into(out_y[k], y)
-    closed_loop(ts, y, model, work, pair, dy)
+    closed_loop(ts, y, model, work, law, dy)
     copy_into(out_u[k], work[0])
     tgt = work[8]
     target_at(ts, model[3], par[TAB_H], tgt)  # also under a hold, where the law did not run

@@ -9,7 +9,8 @@ offsets ``(n, 2)``, the tabulated target ``(K, 6)`` and the observer's noise ``(
 and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt, P, IJ)`` from
 :func:`work_arrays`.
 The closed loop over either the dense or the large-swarm path is :func:`.swarm.closed_loop`.
-``pair`` is the law's compiled pair term. States are ``y: (n, NSTATE)``.
+``law`` is the law's compiled code (its callbacks' addresses,
+:mod:`encircle.engine.callbacks`). States are ``y: (n, NSTATE)``.
 """
 
 import numpy as np
@@ -76,7 +77,7 @@ def kinematics(y, c):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def control_law(t, y, model, work, pair):
+def control_law(t, y, model, work, law):
     """Inputs of every UAV at state ``y``, after actuator limits and the speed bound.
 
     Writes ``u (n, 2)`` = applied ``[v', phi']``, ``acc (n, 2)`` = applied ``p''``,
@@ -91,7 +92,7 @@ def control_law(t, y, model, work, pair):
     floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0  # target_link = "broadcast"
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
-    consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ)
+    consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ)
 
     # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
     rooted_by_rows(n, W, rooted)
@@ -112,7 +113,7 @@ def control_law(t, y, model, work, pair):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ):
+def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
     """Pairwise weights ``W`` (``eqn:adj``; the target's at least ``floor``) and consensus
     terms ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` into ``c[:, :2]``, the law's
     pair term ``f`` evaluated for the linked pairs as one block (:mod:`.pairs`), each
@@ -159,7 +160,7 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, pair, lp, W, c, P, IJ):
                     vjx, vjy = tgt[2], tgt[3]
                 m = queue_pair(P, S, IJ[0], IJ[1], m, i, j, w, phx - qx, phy - qy,
                                vix - vjx, viy - vjy)
-    apply_pair_terms(pair, lp, P, S, m, IJ[0], IJ[1], c, n)
+    apply_pair_terms(law, lp, P, S, m, IJ[0], IJ[1], c, n)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -21,7 +21,7 @@ def _axpy(y, a, k, out):
 
 
 @njit(cache=True, error_model="numpy")
-def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
+def run_rk4(y0, model, law, kind, dt, t_end, t_sample, out):
     """Integrate one run with steps ``dt`` (the last one cut at ``t_end``). Samples come
     from the cubic Hermite interpolant between step ends (4th order, exact at step points).
     Returns the number of connectivity events."""
@@ -49,9 +49,9 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
     for s in range(n_steps + 1):
         t = min(s * dt, t_end)
         if model[0][COND] > 0.0:  # faults, broadcasts and reads (engine.conditions)
-            step_start(t, y, model, work, pair)
-        next_sample, _ = refresh_memory(t, y, model, work, pair, next_sample)
-        closed_loop(t, y, model, work, pair, k1)
+            step_start(t, y, model, work, law)
+        next_sample, _ = refresh_memory(t, y, model, work, law, next_sample)
+        closed_loop(t, y, model, work, law, k1)
         stats[ST_RHS] += 1
         if s == 0:
             for i in range(n):
@@ -69,17 +69,17 @@ def run_rk4(y0, model, pair, kind, dt, t_end, t_sample, out):
                     for q in range(S):
                         ys[i, q] = (h00 * yp[i, q] + h10 * h * fp[i, q]
                                     + h01 * y[i, q] + h11 * h * k1[i, q])
-            emit(isamp, ts, ys, model, work, pair, yt, L, out)
+            emit(isamp, ts, ys, model, work, law, yt, L, out)
             isamp += 1
         if s == n_steps:
             break
         h = min(dt, t_end - t)
         _axpy(y, 0.5 * h, k1, yt)
-        closed_loop(t + 0.5 * h, yt, model, work, pair, k2)
+        closed_loop(t + 0.5 * h, yt, model, work, law, k2)
         _axpy(y, 0.5 * h, k2, yt)
-        closed_loop(t + 0.5 * h, yt, model, work, pair, k3)
+        closed_loop(t + 0.5 * h, yt, model, work, law, k3)
         _axpy(y, h, k3, yt)
-        closed_loop(t + h, yt, model, work, pair, k4)
+        closed_loop(t + h, yt, model, work, law, k4)
         stats[ST_RHS] += 3
         copy_into(yp, y)
         copy_into(fp, k1)

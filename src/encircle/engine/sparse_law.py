@@ -4,15 +4,12 @@ loop and a decentralised m-round approximation of it.
 
 This computes exactly what the dense :func:`encircle.engine.rhs.control_law` writes
 (``u``, ``acc``, ``rooted``), in O(n d) work per evaluation instead of O(n^2) pairs and an
-O(n^3) elimination. The law's pair term is a plug-in (the engine's law interface)::
-
-    pair(dpx, dpy, dvx, dvy, lp) -> (fx, fy)
-
-an ``@njit(inline="always")`` function: the *unweighted* consensus term of UAV i from
-neighbour j, ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``),
-``dv = p'_i - p'_j``, odd in ``(dp, dv)``; ``lp`` its parameters. The law then is
-``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` over UAV neighbours and the target.
-:func:`paper_pair` is the paper's (``lp = [alpha1, alpha2, k1, k2]``).
+O(n^3) elimination. The law's pair term is a plug-in (:mod:`encircle.laws.base`), received
+as its compiled code ``law`` (:data:`encircle.engine.callbacks.LawCode`) with its
+parameters ``lp``: the *unweighted* consensus term ``f(dp, dv)`` of UAV i from neighbour
+j, ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``), ``dv = p'_i -
+p'_j``, odd in ``(dp, dv)``. The law then is ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i -
+p'_j)`` over UAV neighbours and the target.
 
 Neighbour-acceleration modes (reading decision 3; codes as :mod:`encircle.engine.layout` plus one):
 
@@ -49,8 +46,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import sig
 from ..graph import edge_weight
+from .callbacks import call_one
 from .pairs import BLOCKS, apply_pair_terms, pad, queue_pair
 from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
@@ -58,7 +55,7 @@ from .rhs import apply_input
 from .preconditioner import apply_two_level
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
-           "paper_pair", "paper_pair_params", "consensus_terms", "consensus_terms_parallel",
+           "consensus_terms", "consensus_terms_parallel",
            "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse"]
 
@@ -76,21 +73,6 @@ PAIR_CHUNK = 256
 def use_sparse(n: int) -> bool:
     """Dispatch rule: the neighbour-list law for ``n > DENSE_MAX_N`` UAVs, else dense."""
     return n > DENSE_MAX_N
-
-
-@njit(cache=True, inline="always")
-def paper_pair(dpx, dpy, dvx, dvy, lp):
-    """Unweighted pair term of ``eqn:controllerCJ``:
-    ``f = k1 sig(dp)^alpha1 + k2 sig(dv)^alpha2`` element-wise, ``lp = [alpha1, alpha2, k1, k2]``."""
-    a1, a2, k1, k2 = lp[0], lp[1], lp[2], lp[3]
-    return (k1 * sig(dpx, a1) + k2 * sig(dvx, a2),
-            k1 * sig(dpy, a1) + k2 * sig(dvy, a2))
-
-
-def paper_pair_params(tau: float, k1: float, k2: float) -> np.ndarray:
-    """``lp = [alpha1, alpha2, k1, k2]`` of :func:`paper_pair` (``eqn:controllerCJ``:
-    ``alpha1 = 2 tau + 1``, ``alpha2 = (2 tau + 1) / (tau + 1)``)."""
-    return np.array([2.0 * tau + 1.0, (2.0 * tau + 1.0) / (tau + 1.0), k1, k2])
 
 
 def new_work(n: int) -> np.ndarray:
@@ -129,7 +111,7 @@ def _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum):
 
 
 @njit(cache=True, inline="always")
-def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
                    vel):
     """Weights and consensus term of UAV ``i`` alone, evaluating each of its pairs (``vel``
     of every UAV filled beforehand): rows are independent, in any order or in parallel
@@ -142,13 +124,14 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
         w = wgt[i, k]
         if w > 0.0:
             j = nbr[i, k]
-            fx, fy = pair(phx - (y[j, X] - offsets[j, 0]), phy - (y[j, Y] - offsets[j, 1]),
-                          vix - vel[j, 0], viy - vel[j, 1], lp)
+            fx, fy = call_one(law, phx - (y[j, X] - offsets[j, 0]),
+                              phy - (y[j, Y] - offsets[j, 1]), vix - vel[j, 0],
+                              viy - vel[j, 1], lp)
             cx -= w * fx
             cy -= w * fy
     w = tw[i]
     if w > 0.0:  # the target: ph_t = p_t
-        fx, fy = pair(phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
+        fx, fy = call_one(law, phx - tgt[0], phy - tgt[1], vix - tgt[2], viy - tgt[3], lp)
         cx -= w * fx
         cy -= w * fy
     c[i, 0] = cx
@@ -156,7 +139,7 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt,
 
 
 @njit(cache=True)
-def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
                     vel):
     """Weights (``eqn:adj``) and consensus terms ``c_i = -sum_j a_ij f(ph_i - ph_j,
     p'_i - p'_j)`` over each UAV's list and the target (serial: each unordered pair's term
@@ -171,7 +154,8 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     tgt : (>=4,) target ``[px, py, vx, vy, ...]``
     nbr, cnt : the neighbour list (:mod:`.neighbours`)
     R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
-    pair, lp : the law's pair term and its parameters
+    law, lp : the law's compiled code (:data:`encircle.engine.callbacks.LawCode`) and its
+        parameters
     wgt : (n, cap) out, edge weights; ``tw (n,)`` out, target weights
     wsum : (n,) out, ``d_i = a_it + sum_j a_ij`` (diagonal of ``L_n + B_n``)
     c : (n, 2) out, consensus terms; ``vel (n, 2)`` out, ``p'_i = v [cos phi, sin phi]``
@@ -194,7 +178,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
     m = 0
     for i in range(n):
         if m + cap + 1 > chunk:
-            apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
+            apply_pair_terms(law, lp, P, S, m, qi, qj, c, n)
             m = 0
         k_end = _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum)
         phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
@@ -209,7 +193,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, t
         if w > 0.0:  # the target: ph_t = p_t
             m = queue_pair(P, S, qi, qj, m, i, n, w, phx - tgt[0], phy - tgt[1],
                            vel[i, 0] - tgt[2], vel[i, 1] - tgt[3])
-    apply_pair_terms(pair, lp, P, S, m, qi, qj, c, n)
+    apply_pair_terms(law, lp, P, S, m, qi, qj, c, n)
 
 
 @njit(cache=True)
@@ -255,7 +239,7 @@ class WarmStart:
 
 
 @njit(cache=True, parallel=True)
-def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw,
+def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw,
                              wsum, c, vel):
     """:func:`consensus_terms` in parallel over UAVs (``prange``; rows are independent, the
     list being full, at the price of evaluating each pair's term from both ends). Worth it
@@ -266,7 +250,7 @@ def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, l
         vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
     for i in prange(n):
-        _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum,
+        _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum,
                        c, vel)
 
 
@@ -499,7 +483,7 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
 
 
 @njit(cache=True)
-def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor, mode,
+def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor, mode,
                        acc_mem, guess, tol, maxiter, m_rounds, u, acc, rooted, wgt, tw, wsum,
                        work, agg, Lc, bw, parallel=False):
     """Inputs of every UAV at state ``y`` over neighbour lists: what the dense
@@ -511,7 +495,8 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
     par : (NPAR,) the run's packed parameters (:mod:`encircle.engine.layout`; speed bounds and limits used)
     offsets : (n, 2) formation offsets (``eqn:obj``)
     tgt : (6,) target ``[px, py, vx, vy, ax, ay]`` at this time
-    pair, lp : the law's pair term and its parameters (module docstring)
+    law, lp : the law's compiled code (:data:`encircle.engine.callbacks.LawCode`) and its
+        parameters (module docstring)
     nbr, cnt : neighbour list with candidates within at least ``R`` (:mod:`.neighbours`)
     R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
         (0: the paper's; see :data:`.neighbours.TARGET_LINKS`)
@@ -543,10 +528,10 @@ def sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor
     tmp = work[6]
     c = work[7]
     if parallel:
-        consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw,
+        consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw,
                                  wsum, c, vel)
     else:
-        consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, pair, lp, wgt, tw, wsum, c,
+        consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
                         vel)
     rooted_bfs(nbr, cnt, wgt, tw, rooted)
     its, rel = 0, 0.0

@@ -13,7 +13,7 @@ __all__ = ["refresh_memory", "track_events", "project"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def refresh_memory(t, y, model, work, pair, next_sample):
+def refresh_memory(t, y, model, work, law, next_sample):
     """At a step start: sample the law into the hold and/or the previous-acceleration
     memory when due. Returns the next control sample instant and whether memory changed."""
     par = model[0]
@@ -23,7 +23,7 @@ def refresh_memory(t, y, model, work, pair, next_sample):
     if Ts > 0.0:
         if t >= next_sample - 1e-9 * Ts:
             kinematics(y, c)
-            control(t, y, model, work, pair)
+            control(t, y, model, work, law)
             copy_into(u_hold, u)
             if previous:
                 copy_into(acc_mem, acc)
@@ -31,7 +31,7 @@ def refresh_memory(t, y, model, work, pair, next_sample):
         return next_sample, False
     if previous:
         kinematics(y, c)
-        control(t, y, model, work, pair)
+        control(t, y, model, work, law)
         copy_into(acc_mem, acc)
         return next_sample, True
     return next_sample, False

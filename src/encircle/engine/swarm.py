@@ -81,13 +81,13 @@ def _make_work(n, kind):
     return lambda n, kind: _sparse_work(n, kind.shape[0])
 
 
-def control(t, y, model, work, pair):
+def control(t, y, model, work, law):
     """The control law on either path (compiled: see overload)."""
     raise NotImplementedError  # pragma: no cover
 
 
 @njit(cache=True, error_model="numpy", _nrt=True)
-def _sparse_control(t, y, model, work, pair):
+def _sparse_control(t, y, model, work, law):
     par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
      coarse, sstat, hist, th) = work  # sstat: CG products, rebuilds, capacity needed, bw, m,
@@ -109,7 +109,7 @@ def _sparse_control(t, y, model, work, pair):
     exact = int(par[MODE]) == 0
     if exact:  # start CG from the last two solves extrapolated to t
         warm_guess(t, hist, th, guess)
-    its, rel = sparse_control_law(y, par, offsets, tgt, pair, lp, nbr, cnt, R, sigma, floor,
+    its, rel = sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
                                   int(par[MODE]), acc_mem, guess, par[SOLVE_TOL],
                                   MAX_CG_ITERATIONS, int(par[ROUNDS]), u, acc, rooted, wgt, tw,
                                   wsum, swork, agg, band_view(coarse, sstat[4], sstat[3]),
@@ -129,13 +129,13 @@ def _sparse_control(t, y, model, work, pair):
 
 
 @overload(control, jit_options={"cache": True, "error_model": "numpy", "_nrt": False}, inline="always")
-def _control(t, y, model, work, pair):
+def _control(t, y, model, work, law):
     if len(work) == DENSE_WORK:
         if len(model.types[5].types) == 0:  # no real condition in the batch: the ideal law
-            return lambda t, y, model, work, pair: control_law(t, y, model, work, pair)
+            return lambda t, y, model, work, law: control_law(t, y, model, work, law)
         # real conditions (engine.conditions) are dense-path only
-        return lambda t, y, model, work, pair: cond_control(t, y, model, work, pair)
-    return lambda t, y, model, work, pair: _sparse_control(t, y, model, work, pair)
+        return lambda t, y, model, work, law: cond_control(t, y, model, work, law)
+    return lambda t, y, model, work, law: _sparse_control(t, y, model, work, law)
 
 
 def lambda_space(n, kind):
@@ -172,7 +172,7 @@ def _finish(work, stats):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def closed_loop(t, y, model, work, pair, dy):
+def closed_loop(t, y, model, work, law, dy):
     """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
     ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
     par, noise = model[0], model[4]
@@ -181,16 +181,16 @@ def closed_loop(t, y, model, work, pair, dy):
     if par[TS] > 0.0:
         held_input(y, par, u_hold, u)
     else:
-        control(t, y, model, work, pair)
+        control(t, y, model, work, law)
     derivatives(t, y, u, par, noise, c, dy)
     cond_wind(t, par, model, dy)
 
 
 @njit(cache=True, error_model="numpy", _nrt=True)
-def evaluate(t, y, model, work, pair, dy):
+def evaluate(t, y, model, work, law, dy):
     """:func:`closed_loop` callable from Python (the sparse path's work holds a typed list,
     whose crossing from Python needs reference counting)."""
-    closed_loop(t, y, model, work, pair, dy)
+    closed_loop(t, y, model, work, law, dy)
 
 
 @njit(cache=True, error_model="numpy")

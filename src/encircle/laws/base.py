@@ -55,7 +55,9 @@ Writing a law: subclass :class:`ControlLaw` as a frozen dataclass in a new modul
 ``law`` name, a compiled ``pair`` and a ``pack``, and add one line to ``LAWS`` in
 ``encircle/laws/__init__.py``. Optionally give ``pairs``, the same term for a block of pairs
 at once (vector maths; :mod:`encircle.engine.pairs`): the dense and the large-swarm laws
-then call it instead of ``pair`` pair by pair.
+then call it instead of ``pair`` pair by pair. The engine calls a law through two compiled
+C callbacks (:meth:`ControlLaw.code`, :mod:`encircle.engine.callbacks`), so the engine is
+compiled once for every law and a new law compiles alone, in about a second.
 """
 
 from __future__ import annotations
@@ -65,7 +67,6 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..engine.pairs import register_block
 from ..schema import Component, param
 
 __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
@@ -75,22 +76,8 @@ NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds")
 #: where a law's speeds come from: the true ones, or the speed observer's estimates
 #: (output feedback, :mod:`encircle.engine.conditions`)
 SPEED_SOURCES = ("true", "observer")
-
-
-def _stable_identity(pair) -> None:
-    """Give a law's compiled pair term an identity that is the same in every process.
-
-    The engine's kernels take the pair term as an argument, so it is part of their cached
-    signatures; numba names a function argument in its cache index by a random id drawn
-    per process, so a fresh process would never find its kernels and recompile them all.
-    Naming it by its module and qualified name instead makes the cached kernels load."""
-    if pair is None or not hasattr(pair, "_set_uuid"):
-        return
-    uid = f"encircle-law:{pair.py_func.__module__}.{pair.py_func.__qualname__}"
-    try:
-        pair._set_uuid(uid)
-    except AssertionError:  # it already has one (pickled before): keep it
-        pass
+#: law class -> (its callbacks, their addresses), see :meth:`ControlLaw.code`
+_CODE: dict = {}
 
 
 @dataclass(frozen=True)
@@ -120,11 +107,19 @@ class ControlLaw(Component):
                               doc="speeds the law uses: the true ones, or each UAV's observer "
                                   "estimate (needs an observer; n <= 56)")
 
-    def __init_subclass__(cls, **kw):
-        super().__init_subclass__(**kw)
-        _stable_identity(cls.__dict__.get("pair"))
-        if cls.__dict__.get("pairs") is not None:
-            register_block(cls.pair, cls.pairs)
+    @classmethod
+    def code(cls) -> tuple[int, int]:
+        """The law's compiled code as the engine receives it: the addresses of its two C
+        callbacks (:mod:`encircle.engine.callbacks`), compiled or loaded from the cache on
+        first use, about a second for a new law (the engine itself is the same for every
+        law)."""
+        got = _CODE.get(cls)
+        if got is None:
+            from ..engine.callbacks import compile_law
+
+            callbacks = compile_law(cls.pair, cls.pairs)  # kept alive here
+            got = _CODE[cls] = (callbacks, (callbacks[0].address, callbacks[1].address))
+        return got[1]
 
     def pack(self) -> np.ndarray:
         """The law's kernel parameters ``lp`` (1-D float array) that ``pair`` receives."""
