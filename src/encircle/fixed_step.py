@@ -43,7 +43,8 @@ def rk4(rhs, x0, times, dt_max, p):
     m = x0.shape[0]
     out = np.empty((n_out, m))
     x = x0.copy()
-    out[0] = x
+    for i in range(m):  # element loops: a row assignment compiles numba's shape-error path
+        out[0, i] = x[i]
     d1 = np.empty(m)
     d2 = np.empty(m)
     d3 = np.empty(m)
@@ -68,5 +69,6 @@ def rk4(rhs, x0, times, dt_max, p):
             rhs(tmp, p, d4)
             for i in range(m):
                 x[i] = x[i] + h / 6.0 * (d1[i] + 2.0 * d2[i] + 2.0 * d3[i] + d4[i])
-        out[k + 1] = x
+        for i in range(m):
+            out[k + 1, i] = x[i]
     return out
