@@ -1,0 +1,113 @@
+"""A law enters the engine as the addresses of its compiled callbacks
+(``encircle.engine.callbacks``): one engine for every law, a new law compiles alone, and a law
+outside the package recompiles when its file changes."""
+
+import subprocess
+import sys
+import textwrap
+import uuid
+
+import numpy as np
+import pytest
+from numba import njit
+
+import encircle
+from encircle.engine import batch
+from encircle.engine.callbacks import LawCode, call_block, call_one
+from encircle.engine.pairs import BLOCKS, DP, DV, F, pad
+from encircle.laws import LAWS
+
+
+@njit(cache=False)
+def _through_callbacks(law, D, lp):
+    m = D.shape[0]
+    S = pad(2 * m)
+    P = np.ones(BLOCKS * S)
+    for k in range(m):
+        P[DP * S + 2 * k], P[DP * S + 2 * k + 1] = D[k, 0], D[k, 1]
+        P[DV * S + 2 * k], P[DV * S + 2 * k + 1] = D[k, 2], D[k, 3]
+    call_block(law, P, S, m, lp)
+    block, one = np.empty((m, 2)), np.empty((m, 2))
+    for k in range(m):
+        block[k, 0], block[k, 1] = P[F * S + 2 * k], P[F * S + 2 * k + 1]
+        one[k, 0], one[k, 1] = call_one(law, D[k, 0], D[k, 1], D[k, 2], D[k, 3], lp)
+    return block, one
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_callbacks_give_the_pair_term(name):
+    law = LAWS[name]()
+    D = np.random.default_rng(7).normal(0, 30, (11, 4))
+    block, one = _through_callbacks(law.code(), D, law.pack())
+    ref = law.pair_term(D[:, :2], D[:, 2:])
+    assert np.array_equal(one, ref)  # the one-pair callback is the compiled pair itself
+    np.testing.assert_allclose(block, ref, rtol=1e-14, atol=1e-300)
+
+
+def test_the_engine_is_compiled_once_for_every_law():
+    s = encircle.paper_scenario("A", -0.1)
+    encircle.simulate(s, t_end=1.0)
+    before = list(batch._dopri_runs.signatures)
+    for name in LAWS:
+        encircle.simulate(s.replace(law=name), t_end=1.0)
+    assert batch._dopri_runs.signatures == before  # no law added a specialisation
+    assert {sig[3] for sig in before} == {LawCode}
+
+
+_LAW = """
+# {token}
+from dataclasses import dataclass
+from typing import ClassVar
+import numpy as np
+from numba import njit
+from encircle.laws.base import ControlLaw
+from encircle.schema import param
+
+@njit(inline="always")
+def _pair(dpx, dpy, dvx, dvy, lp):
+    return {gain} * lp[0] * dpx + dvx, {gain} * lp[0] * dpy + dvy
+
+@dataclass(frozen=True)
+class Mine(ControlLaw):
+    law: ClassVar[str] = "mine"
+    pair: ClassVar[object] = _pair
+    k: float = param(1.0, gt=0, doc="gain")
+
+    def pack(self):
+        return np.array([self.k])
+"""
+
+_RUN = """
+import numpy as np, encircle
+from numba import njit
+from encircle.engine.callbacks import call_one
+from encircle.laws.base import _CODE
+from mine import Mine
+
+@njit
+def f(law, lp):
+    return call_one(law, 2.0, 0.0, 0.5, 0.0, lp)
+
+law = Mine(k=1.5)
+fx = f(law.code(), law.pack())[0]
+hits = sum(cb.cache_hits for cb in _CODE[Mine][0])
+r = encircle.simulate(encircle.paper_scenario("A", 0.0).replace(controller=law), t_end=2.0)
+print(fx, hits, np.isfinite(r.positions).all())
+"""
+
+
+def test_a_law_outside_the_package_is_cached_and_recompiles_when_edited(tmp_path):
+    def run():
+        out = subprocess.run([sys.executable, "-c", _RUN], cwd=tmp_path, check=True,
+                             capture_output=True, text=True).stdout.split()
+        return float(out[0]), int(out[1]), out[2]
+
+    token = uuid.uuid4().hex  # a file no earlier session cached
+    (tmp_path / "mine.py").write_text(textwrap.dedent(_LAW.format(gain="1.0", token=token)))
+    fx, _, ok = run()
+    assert fx == 1.5 * 2.0 + 0.5 and ok == "True"
+    assert run()[1] == 2  # the next process loads both callbacks from the cache
+    (tmp_path / "mine.py").write_text(textwrap.dedent(_LAW.format(gain="2.0", token=token)))
+    fx, hits, _ = run()
+    assert fx == 2.0 * 1.5 * 2.0 + 0.5  # the edit is seen: not the cached old code
+    assert hits == 0
