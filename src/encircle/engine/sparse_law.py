@@ -217,10 +217,15 @@ def warm_guess(t, hist, th, out):
 def warm_store(t, x, hist, th):
     """Record the solve ``x (n, 2)`` at time ``t`` in ``hist (2, n, 2)``, ``th (2,)`` (a new
     time shifts the history; the same time overwrites the latest)."""
-    if t != th[1]:
-        hist[0, :, :] = hist[1]
+    n = x.shape[0]
+    if t != th[1]:  # (element loops: a slice assignment compiles numba's shape-error path)
+        for i in range(n):
+            hist[0, i, 0] = hist[1, i, 0]
+            hist[0, i, 1] = hist[1, i, 1]
         th[0] = th[1]
-    hist[1, :, :] = x
+    for i in range(n):
+        hist[1, i, 0] = x[i, 0]
+        hist[1, i, 1] = x[i, 1]
     th[1] = t
 
 
