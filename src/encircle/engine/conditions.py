@@ -96,8 +96,9 @@ def _cond_control(t, y, model, work, law):
     def impl(t, y, model, work, law):
         if model[0][COND] > 0.0:
             conditioned_law(t, y, model, work, law)
-        else:
-            control_law(t, y, model, work, law)
+        else:  # the ideal law with the ideal model's type: its compiled code is reused
+            control_law(t, y, (model[0], model[1], model[2], model[3], model[4], ()), work,
+                        law)
     return impl
 
 
