@@ -2,7 +2,7 @@
 fresh process's first ``simulate`` only loads machine code. Also removes the cached kernels
 of other code versions (:func:`encircle.engine.cache.prune`).
 
-Usage: ``python -m encircle.engine.warmup``
+Usage: ``python -m encircle.engine.warmup [--all]``
 
 The engine's kernels are the same for every law (a law enters as the addresses of its
 compiled callbacks, :mod:`encircle.engine.callbacks`), so each is compiled once, in this
@@ -10,13 +10,41 @@ one process: the laws' callbacks (about a second each), then each integrator's k
 which share most of theirs (the right-hand side, the output, the control memory). Splitting the integrators
 over two processes was measured no faster in wall time on two cores and took 1.5-1.9x the
 CPU, both processes compiling the shared kernels.
+
+The engine's two other paths, real conditions and the large-swarm law, are specialisations
+of their own that compile on first use, about a minute each per integrator; ``--all``
+compiles them too, after the rest, one process per path (for example on a cluster's
+machines before a sweep).
 """
 
 from __future__ import annotations
 
+import argparse
+import os
+import subprocess
+import sys
 import time
 
-__all__ = ["warmup", "warmup_all"]
+__all__ = ["warmup", "warmup_all", "warmup_path", "PATHS"]
+
+def _conditions():
+    import encircle
+
+    return encircle.paper_scenario("A", -0.1).replace(
+        **{"comm.period": 0.1, "comm.latency": 0.2, "comm.loss": 0.1})
+
+
+def _swarm():
+    from encircle.config import scenario_from_dict
+
+    return scenario_from_dict({
+        "initial": {"n": 60, "seed": 0, "x": [-30.0, 30.0], "y": [-30.0, 30.0],
+                    "v": [8.0, 12.0], "phi": [-0.3, 0.3], "relative_to": "slots"},
+        "formation": {"kind": "lattice", "spacing": 120.0}}).scenario
+
+
+#: the paths ``--all`` adds: a scenario that takes each
+PATHS = {"conditions": _conditions, "swarm": _swarm}
 
 
 def warmup() -> float:
@@ -43,15 +71,53 @@ def warmup() -> float:
     return time.perf_counter() - t0
 
 
-def warmup_all() -> float:
-    """Prune stale kernels, then compile everything (:func:`warmup`). Returns seconds."""
+def warmup_path(name: str) -> float:
+    """Compile the kernels of the path ``name`` of :data:`PATHS` under each integrator.
+    Returns seconds."""
+    import encircle
+
+    t0 = time.perf_counter()
+    s = PATHS[name]()
+    for method in ("adaptive", "rk4"):
+        encircle.simulate(s, t_end=0.5, method=method)
+    return time.perf_counter() - t0
+
+
+def warmup_all(paths=()) -> float:
+    """Prune stale kernels, compile everything (:func:`warmup`), then the ``paths`` of
+    :data:`PATHS`, one process each, as many at a time as there are cores. Returns
+    seconds."""
     from encircle.engine import cache
 
     t0 = time.perf_counter()
     cache.prune()
     warmup()
+    todo, running = list(paths), []
+    while todo or running:
+        while todo and len(running) < _cores():
+            running.append(subprocess.Popen([sys.executable, "-m", "encircle.engine.warmup",
+                                             "--path", todo.pop(0)]))
+        done = running.pop(0)
+        if done.wait() != 0:
+            raise SystemExit(f"encircle: compiling the {done.args[-1]} path failed")
     return time.perf_counter() - t0
 
 
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 if __name__ == "__main__":
-    print(f"encircle: compiled engine kernels in {warmup_all():.1f} s")
+    ap = argparse.ArgumentParser(description="Compile the engine's kernels into the cache.")
+    ap.add_argument("--all", action="store_true",
+                    help="also the real-conditions and large-swarm paths (minutes)")
+    ap.add_argument("--path", choices=sorted(PATHS), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.path:
+        warmup_path(args.path)
+    else:
+        secs = warmup_all(sorted(PATHS) if args.all else ())
+        print(f"encircle: compiled engine kernels in {secs:.1f} s")
