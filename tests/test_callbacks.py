@@ -111,3 +111,12 @@ def test_a_law_outside_the_package_is_cached_and_recompiles_when_edited(tmp_path
     fx, hits, _ = run()
     assert fx == 2.0 * 1.5 * 2.0 + 0.5  # the edit is seen: not the cached old code
     assert hits == 0
+
+
+def test_warmup_all_paths_take_the_paths_they_name():
+    from encircle.engine import swarm
+    from encircle.engine.warmup import PATHS
+
+    cond, big = PATHS["conditions"](), PATHS["swarm"]()
+    assert cond.conditioned and not swarm.use_sparse(cond.n)
+    assert not big.conditioned and swarm.use_sparse(big.n)
