@@ -13,35 +13,25 @@ from numba import njit
 
 import encircle
 from encircle.engine import batch
-from encircle.engine.callbacks import LawCode, call_block, call_one
-from encircle.engine.pairs import BLOCKS, DP, DV, F, pad
+from encircle.engine.callbacks import LawCode, call_one
 from encircle.laws import LAWS
 
 
 @njit(cache=False)
-def _through_callbacks(law, D, lp):
-    m = D.shape[0]
-    S = pad(2 * m)
-    P = np.ones(BLOCKS * S)
-    for k in range(m):
-        P[DP * S + 2 * k], P[DP * S + 2 * k + 1] = D[k, 0], D[k, 1]
-        P[DV * S + 2 * k], P[DV * S + 2 * k + 1] = D[k, 2], D[k, 3]
-    call_block(law, P, S, m, lp)
-    block, one = np.empty((m, 2)), np.empty((m, 2))
-    for k in range(m):
-        block[k, 0], block[k, 1] = P[F * S + 2 * k], P[F * S + 2 * k + 1]
-        one[k, 0], one[k, 1] = call_one(law, D[k, 0], D[k, 1], D[k, 2], D[k, 3], lp)
-    return block, one
+def _one_by_one(law, D, lp):
+    out = np.empty((D.shape[0], 2))
+    for k in range(D.shape[0]):
+        out[k, 0], out[k, 1] = call_one(law, D[k, 0], D[k, 1], D[k, 2], D[k, 3], lp)
+    return out
 
 
 @pytest.mark.parametrize("name", sorted(LAWS))
-def test_callbacks_give_the_pair_term(name):
+def test_the_one_pair_callback_is_the_pair_term(name):
+    # (the block callback: tests/test_vecmath.py)
     law = LAWS[name]()
     D = np.random.default_rng(7).normal(0, 30, (11, 4))
-    block, one = _through_callbacks(law.code(), D, law.pack())
-    ref = law.pair_term(D[:, :2], D[:, 2:])
-    assert np.array_equal(one, ref)  # the one-pair callback is the compiled pair itself
-    np.testing.assert_allclose(block, ref, rtol=1e-14, atol=1e-300)
+    assert np.array_equal(_one_by_one(law.code(), D, law.pack()),
+                          law.pair_term(D[:, :2], D[:, 2:]))
 
 
 def test_the_engine_is_compiled_once_for_every_law():
