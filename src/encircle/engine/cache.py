@@ -22,7 +22,7 @@ from pathlib import Path
 
 from numba.core import caching as _caching
 
-__all__ = ["kernel_fingerprint", "cache_dir", "install", "prune"]
+__all__ = ["kernel_fingerprint", "cache_dir", "install", "prune", "stable_identity"]
 
 _PKG = Path(__file__).resolve().parent.parent
 # a module is numeric if it uses numba or declares parameters (engine slots derive from them)
@@ -130,3 +130,17 @@ def prune() -> list[Path]:
                 shutil.rmtree(d, ignore_errors=True)
                 gone.append(d)
     return gone
+
+
+def stable_identity(dispatcher):
+    """Name a compiled function by its module and qualified name; returns it (a decorator).
+
+    A kernel that takes a compiled function as an argument is specialised on it, and numba
+    names such an argument in the kernel's cache key by an id drawn afresh in each process:
+    the kernel would never be found in the cache. A stable name makes it load."""
+    py = dispatcher.py_func
+    try:
+        dispatcher._set_uuid(f"encircle:{py.__module__}.{py.__qualname__}")
+    except AssertionError:  # it already has one (unpickled): keep it
+        pass
+    return dispatcher
