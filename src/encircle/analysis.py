@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
+from encircle.engine.cache import stable_identity
 from encircle.engine.kernels import sig as sig_scalar  # the one compiled signed power
 from encircle.errors import ValidationError, check_array, check_real
 from encircle.fixed_step import rk4
@@ -209,6 +210,7 @@ def gains_1d(tau: float, k1: float) -> float:
     return k1 + 1.0 + tau
 
 
+@stable_identity  # an argument of the compiled RK4: cached under a stable name
 @njit(cache=True)
 def _rhs_1d(x, p, out):
     # eqn:SysDyn1D (Eq. 49) with signed powers; p = (k1, k2, alpha1, alpha2)

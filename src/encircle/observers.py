@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
+from encircle.engine.cache import stable_identity
 from encircle.engine.kernels import sig as sig_scalar
 from encircle.errors import ValidationError, check_array, check_choice, check_real
 from encircle.fixed_step import rk4
@@ -207,6 +208,7 @@ def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
 # The paper's two-state example (eqn:exmpDynm, eqn:linObsv, eqn:nonlinObsv)
 # --------------------------------------------------------------------------------------
 
+@stable_identity  # an argument of the compiled RK4: cached under a stable name
 @njit(cache=True)
 def _example_rhs(s, p, out):
     # plant eqn:exmpDynm (Eq. 60): y1' = y2, y2' = -y1 - y2, output y1
