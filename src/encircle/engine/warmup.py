@@ -6,10 +6,11 @@ Usage: ``python -m encircle.engine.warmup [--all]``
 
 The engine's kernels are the same for every law (a law enters as the addresses of its
 compiled callbacks, :mod:`encircle.engine.callbacks`), so each is compiled once, in this
-one process: the laws' callbacks (about a second each), then each integrator's kernels,
-which share most of theirs (the right-hand side, the output, the control memory). Splitting the integrators
-over two processes was measured no faster in wall time on two cores and took 1.5-1.9x the
-CPU, both processes compiling the shared kernels.
+process: the laws' callbacks (about a second each), then each integrator's kernels, which
+share most of theirs (the right-hand side, the output, the control memory), so they stay in
+one process (split over two, the integrators took no less wall time on two cores and 1.5-1.9x
+the CPU). The kernels that share nothing with the engine's, the batch metrics' and the
+analysis' (fixed-step), compile meanwhile in a second process where there is a second core.
 
 The engine's two other paths, real conditions and the large-swarm law, are specialisations
 of their own that compile on first use, about a minute each per integrator; ``--all``
@@ -26,6 +27,7 @@ import sys
 import time
 
 __all__ = ["warmup", "warmup_all", "warmup_path", "PATHS"]
+
 
 def _conditions():
     import encircle
@@ -47,28 +49,52 @@ def _swarm():
 PATHS = {"conditions": _conditions, "swarm": _swarm}
 
 
-def warmup() -> float:
-    """Compile (or load) the laws' callbacks and each integrator's kernels, single (serial)
-    with an observer and batched (parallel) without; the batch metrics' kernels and the
-    analysis' (:func:`~encircle.analysis.simulate_1d`, the observer example). Returns
-    seconds."""
-    import encircle
-    from encircle.analysis import simulate_1d
-    from encircle.batch_metrics import simulate_metrics
-    from encircle.laws import LAWS
-    from encircle.observers import observer_example
+def warmup(engine: bool = True, aside: bool = True) -> float:
+    """Compile (or load) the kernels; returns seconds.
 
+    ``engine``: the laws' callbacks and each integrator's kernels, single (serial) with an
+    observer and batched (parallel) without. ``aside``: the kernels that share nothing with
+    those, the batch metrics' (on the arrays a batch of the engine gives them) and the
+    analysis' (:func:`~encircle.analysis.simulate_1d`, the observer example)."""
     t0 = time.perf_counter()
+    if engine:
+        _engine()
+    if aside:
+        _aside()
+    return time.perf_counter() - t0
+
+
+def _engine():
+    import encircle
+    from encircle.laws import LAWS
+
     for law in LAWS.values():
         law.code()
     s = encircle.paper_scenario("A", -0.1)
     for method in ("adaptive", "rk4"):
         encircle.simulate(s, t_end=1.0, method=method, observer="fractional")
         encircle.simulate_many([s, s], t_end=1.0, method=method)
-    simulate_metrics([s, s], t_end=1.0, parallel=False)  # the metrics of sweeps and tunes
+
+
+def _aside():
+    import numpy as np
+
+    import encircle
+    from encircle.analysis import simulate_1d
+    from encircle.batch_metrics import EngineRun, batch_metrics
+    from encircle.engine.layout import NSTATE
+    from encircle.observers import observer_example
+
+    # the metrics of sweeps and tunes, on arrays of the types a batch of the engine gives
+    s = encircle.paper_scenario("A", -0.1)
+    t = np.linspace(0.0, 1.0, 11)
+    states = np.zeros((t.shape[0], s.n, NSTATE))
+    states[:, :, 2] = 10.0
+    runs = [EngineRun(s, t, states, np.zeros((t.shape[0], s.n, 2)), np.ones(t.shape[0]),
+                      np.zeros((0, 3)), {}) for _ in range(2)]
+    batch_metrics(runs)
     simulate_1d(-0.2, 0.3, 1.1, t_end=0.1)
     observer_example("fractional", t_end=0.1)
-    return time.perf_counter() - t0
 
 
 def warmup_path(name: str) -> float:
@@ -84,14 +110,20 @@ def warmup_path(name: str) -> float:
 
 
 def warmup_all(paths=()) -> float:
-    """Prune stale kernels, compile everything (:func:`warmup`), then the ``paths`` of
-    :data:`PATHS`, one process each, as many at a time as there are cores. Returns
-    seconds."""
+    """Prune stale kernels, compile everything (:func:`warmup`: the kernels aside in a second
+    process when there is a second core), then the ``paths`` of :data:`PATHS`, one process
+    each, as many at a time as there are cores. Returns seconds."""
     from encircle.engine import cache
 
     t0 = time.perf_counter()
     cache.prune()
-    warmup()
+    if _cores() > 1:
+        aside = subprocess.Popen([sys.executable, "-m", "encircle.engine.warmup", "--aside"])
+        warmup(aside=False)
+        if aside.wait() != 0:
+            raise SystemExit("encircle: compiling the metrics' and analysis' kernels failed")
+    else:
+        warmup()
     todo, running = list(paths), []
     while todo or running:
         while todo and len(running) < _cores():
@@ -115,9 +147,12 @@ if __name__ == "__main__":
     ap.add_argument("--all", action="store_true",
                     help="also the real-conditions and large-swarm paths (minutes)")
     ap.add_argument("--path", choices=sorted(PATHS), help=argparse.SUPPRESS)
+    ap.add_argument("--aside", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.path:
         warmup_path(args.path)
+    elif args.aside:
+        warmup(engine=False)
     else:
         secs = warmup_all(sorted(PATHS) if args.all else ())
         print(f"encircle: compiled engine kernels in {secs:.1f} s")
