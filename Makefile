@@ -30,6 +30,7 @@ docs: setup
 	$(PY) -m sphinx -W --keep-going -q -b html docs $(OUT)/docs
 
 bench: setup
+	$(PY) benchmarks/bench_compile.py
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
 	$(PY) benchmarks/bench_scale.py
