@@ -7,10 +7,11 @@ Usage: ``python -m encircle.engine.warmup [--all]``
 The engine's kernels are the same for every law (a law enters as the addresses of its
 compiled callbacks, :mod:`encircle.engine.callbacks`), so each is compiled once, in this
 process: the laws' callbacks (about a second each), then each integrator's kernels, which
-share most of theirs (the right-hand side, the output, the control memory), so they stay in
-one process (split over two, the integrators took no less wall time on two cores and 1.5-1.9x
-the CPU). The kernels that share nothing with the engine's, the batch metrics' and the
-analysis' (fixed-step), compile meanwhile in a second process where there is a second core.
+share most of theirs (the right-hand side, the output, the control memory), so they stay
+in one process (split over two, the integrators took no less wall time on two cores and
+1.5-1.9x the CPU). The kernels that share nothing with the engine's, the batch metrics'
+and the analysis' (fixed-step), compile meanwhile in a second process where there is a
+second core.
 
 The engine's two other paths, real conditions and the large-swarm law, are specialisations
 of their own that compile on first use, about a minute each per integrator; ``--all``
