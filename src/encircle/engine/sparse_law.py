@@ -48,6 +48,7 @@ from numba import njit, prange
 
 from ..graph import edge_weight
 from .callbacks import call_one
+from .kernels import copy_into
 from .pairs import BLOCKS, apply_pair_terms, pad, queue_pair
 from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
 from .neighbours import rooted_bfs
@@ -217,15 +218,10 @@ def warm_guess(t, hist, th, out):
 def warm_store(t, x, hist, th):
     """Record the solve ``x (n, 2)`` at time ``t`` in ``hist (2, n, 2)``, ``th (2,)`` (a new
     time shifts the history; the same time overwrites the latest)."""
-    n = x.shape[0]
-    if t != th[1]:  # (element loops: a slice assignment compiles numba's shape-error path)
-        for i in range(n):
-            hist[0, i, 0] = hist[1, i, 0]
-            hist[0, i, 1] = hist[1, i, 1]
+    if t != th[1]:  # (copy_into: a slice assignment compiles numba's shape-error path)
+        copy_into(hist[0], hist[1])
         th[0] = th[1]
-    for i in range(n):
-        hist[1, i, 0] = x[i, 0]
-        hist[1, i, 1] = x[i, 1]
+    copy_into(hist[1], x)
     th[1] = t
 
 
