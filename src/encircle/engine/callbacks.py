@@ -128,10 +128,6 @@ def compile_law(pair, pairs=None):
     return block, _callback(_one_of(pair), _ONE_SIG, key, "one")
 
 
-def _array_data(context, builder, arrty, arr):
-    return context.make_array(arrty)(context, builder, arr).data
-
-
 @intrinsic
 def _call_block(typingctx, addr, P, S, m, lp):
     def codegen(context, builder, sig, args):
@@ -139,9 +135,10 @@ def _call_block(typingctx, addr, P, S, m, lp):
         i64 = ir.IntType(64)
         fnty = ir.FunctionType(ir.VoidType(), [f8p, i64, i64, f8p, i64])
         fn = builder.inttoptr(args[0], fnty.as_pointer())
+        P_arr = context.make_array(sig.args[1])(context, builder, args[1])
         lp_arr = context.make_array(sig.args[4])(context, builder, args[4])
-        builder.call(fn, [_array_data(context, builder, sig.args[1], args[1]), args[2],
-                          args[3], lp_arr.data, builder.extract_value(lp_arr.shape, 0)])
+        builder.call(fn, [P_arr.data, args[2], args[3], lp_arr.data,
+                          builder.extract_value(lp_arr.shape, 0)])
         return context.get_dummy_value()
     return types.void(types.int64, P, types.int64, types.int64, lp), codegen
 
