@@ -12,7 +12,8 @@ from numba import njit
 from encircle.engine import vecmath
 from encircle.engine.callbacks import call_block
 from encircle.engine.pairs import BLOCKS, DP, DV, F, pad
-from encircle.engine.vecmath import spow
+from encircle.engine.vecmath import spow, vdecay
+from encircle.graph import weights
 from encircle.laws import LAWS
 
 
@@ -40,6 +41,37 @@ def test_signed_powers_match_numpy(a):
     assert np.all(np.abs(got[nz] - ref[nz]) <= 1e-15 * np.abs(ref[nz]))  # libmvec: <= 4 ulp
     assert np.all(np.abs(got[~nz]) <= 1e-300) and np.all(np.isfinite(got))
     assert np.array_equal(np.signbit(got[x != 0]), np.signbit(x[x != 0]))
+
+
+def test_signed_powers_of_nan_are_nan():
+    x = np.array([np.nan, 2.0, -np.nan, -3.0, 0.0, np.inf, -np.inf, 1.0])
+    got = _spow(x, 0.6)
+    assert np.isnan(got[[0, 2]]).all()
+    np.testing.assert_allclose(got[[1, 3, 4, 7]], _sig(x[[1, 3, 4, 7]], 0.6), rtol=1e-15)
+    assert got[5] == np.inf and got[6] == -np.inf
+
+
+@njit(cache=False)
+def _decay(x, R, sigma):
+    n = x.shape[0]
+    cnt = ((n + 7) // 8) * 8
+    buf = np.zeros(2 * cnt)
+    buf[:n] = x
+    vdecay(buf, 0, cnt, cnt, R, sigma)
+    return buf[cnt:cnt + n]
+
+
+@pytest.mark.parametrize("sigma", [0.0, 1.0, 10.0])
+def test_edge_weight_exponentials_match_the_adjacency(sigma):
+    # distances of random agents: graph.weights (numpy) is the reference; at R exactly, in
+    # range; beyond and NaN, 0
+    rng = np.random.default_rng(4)
+    p = rng.uniform(-400, 400, (9, 2))
+    ref = weights(p, 300.0, sigma)[np.triu_indices(9, 1)]
+    d = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))[np.triu_indices(9, 1)]
+    got = _decay(np.r_[d, 300.0, 300.0 + 1e-9, np.nan], 300.0, sigma)
+    np.testing.assert_allclose(got[:-2], np.r_[ref, np.exp(-sigma)], rtol=1e-15, atol=0)
+    assert got[-2] == 0.0 and got[-1] == 0.0
 
 
 def test_power_one_is_exact():

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
-from .engine.vecmath import vexp
+from .engine.vecmath import vdecay
 from .schema import Component, param
 
 __all__ = [
@@ -88,13 +88,8 @@ def edge_weight(r: float, R: float, sigma: float) -> float:
 def edge_weights(buf, src, dst, count, R, sigma):
     """:func:`edge_weight` of the distances ``buf[src:src+count]`` into
     ``buf[dst:dst+count]`` (disjoint ranges, ``count`` a multiple of 8), the exponentials as
-    vectors (:func:`encircle.engine.vecmath.vexp`)."""
-    for k in range(count):
-        buf[dst + k] = -sigma * buf[src + k] / R
-    vexp(buf, dst, dst, count)
-    for k in range(count):
-        if not buf[src + k] <= R:
-            buf[dst + k] = 0.0
+    vectors (:func:`encircle.engine.vecmath.vdecay`)."""
+    vdecay(buf, src, dst, count, R, sigma)
 
 
 def weights(positions: ArrayLike, R: float, sigma: float) -> np.ndarray:

@@ -6,11 +6,14 @@ vectorises the loops around them, but its LLVM lowers the vector ``pow`` back to
 calls: pip's llvmlite has no vector maths library (Intel's SVML needs conda's). glibc ships
 one, libmvec (since 2.22, every current Linux): :func:`spow` calls its ``_ZGVeN8vv_pow``
 (AVX-512, 8 at a time, about 4.4 ns per power here) or ``_ZGVdN4vv_pow`` (AVX2, 4 at a time,
-7.5 ns) directly, through a numba intrinsic. libmvec's powers are within 4 ulp of the
-correctly rounded value (glibc's documented bound); the scalar ``pow`` within 1 ulp.
+7.5 ns) directly, through a numba intrinsic, with the sign and the zeros handled in vector
+instructions around the call (before, as scalar loops, they cost half as much again as the
+powers). :func:`vdecay` computes the edge weights' exponentials (``eqn:adj``) the same way.
+libmvec's powers are within 4 ulp of the correctly rounded value (glibc's documented bound);
+the scalar ``pow`` within 1 ulp.
 
 Where libmvec or the instruction set is missing (not Linux, not x86-64, an older CPU, or
-``ENCIRCLE_VECMATH=0``) :func:`spow` is the scalar loop. The choice (:data:`KEY`) is part
+``ENCIRCLE_VECMATH=0``) :func:`spow` and :func:`vdecay` are scalar loops. The choice (:data:`KEY`) is part
 of the kernel cache's fingerprint (:mod:`.cache`), so kernels compiled one way are never
 loaded the other.
 """
@@ -25,7 +28,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["KEY", "WIDTH", "spow", "vexp"]
+__all__ = ["KEY", "WIDTH", "spow", "vdecay"]
 
 
 def _choose() -> tuple[str, int]:
@@ -55,73 +58,102 @@ def _choose() -> tuple[str, int]:
 #: the libmvec functions used, with their vector-ABI argument codes
 _FUNCS = {"pow": "vv", "exp": "v"}
 _ISA, WIDTH = _choose()
-#: how :func:`spow` and :func:`vexp` are compiled on this machine (part of the kernel
+#: how :func:`spow` and :func:`vdecay` are compiled on this machine (part of the kernel
 #: fingerprint)
 KEY = f"libmvec-{WIDTH}" if _ISA else "scalar"
 
 
-def _vector_call(name):
-    """An intrinsic ``(buf, src, dst, *scalars)``: ``buf[dst:dst+WIDTH] = name(buf[src:
-    src+WIDTH], *scalars)``, one libmvec call (scalars broadcast to every lane)."""
+def _declare(mod, name, fnty):
+    """The function ``name`` of the module, declared if it is not yet (llvmlite's
+    ``declare_intrinsic`` knows no vector types)."""
+    fn = mod.globals.get(name)
+    return fn if fn is not None else ir.Function(mod, fnty, name)
+
+
+def _vector_call(kind):
+    """An intrinsic over one vector of ``WIDTH`` lanes, ``buf[src:src+WIDTH]`` into
+    ``buf[dst:dst+WIDTH]``, one libmvec call with vector instructions around it:
+
+    ``"signed pow"`` ``(buf, src, dst, a)``
+        ``sign(x) |x|^a``, 0 at ``x = 0`` (whose lanes get 1 into the call: a zero sends the
+        whole vector down libmvec's slow path).
+    ``"decay"`` ``(buf, src, dst, R, sigma)``
+        ``exp(-sigma x / R)`` where ``x <= R``, else 0 (``eqn:adj``'s edge weight of a pair at
+        distance ``x``; NaN distances give 0).
+    """
+    name = "pow" if kind == "signed pow" else "exp"
     symbol = f"_ZGV{_ISA}N{WIDTH}{_FUNCS[name]}_{name}"
-    nargs = len(_FUNCS[name])
 
     def codegen(context, builder, signature, args):
         vt = ir.VectorType(ir.DoubleType(), WIDTH)
         mod = builder.module
-        fn = mod.globals.get(symbol)
-        if fn is None:
-            fn = ir.Function(mod, ir.FunctionType(vt, [vt] * nargs), symbol)
+        fn = _declare(mod, symbol, ir.FunctionType(vt, [vt] * len(_FUNCS[name])))
         arr = context.make_array(signature.args[0])(context, builder, args[0])
         ptr = vt.as_pointer()
-        vals = [builder.load(builder.bitcast(builder.gep(arr.data, [args[1]]), ptr), align=8)]
+        x = builder.load(builder.bitcast(builder.gep(arr.data, [args[1]]), ptr), align=8)
+        scalars = []
         for a in args[3:]:
             v = ir.Constant(vt, ir.Undefined)
             for k in range(WIDTH):
                 v = builder.insert_element(v, a, ir.Constant(ir.IntType(32), k))
-            vals.append(v)
+            scalars.append(v)
+        if kind == "signed pow":
+            zero = builder.fcmp_ordered("==", x, ir.Constant(vt, [0.0] * WIDTH))
+            fabs = _declare(mod, f"llvm.fabs.v{WIDTH}f64", ir.FunctionType(vt, [vt]))
+            ax = builder.select(zero, ir.Constant(vt, [1.0] * WIDTH), builder.call(fabs, [x]))
+            copysign = _declare(mod, f"llvm.copysign.v{WIDTH}f64", ir.FunctionType(vt, [vt, vt]))
+            res = builder.call(copysign, [builder.call(fn, [ax, scalars[0]]), x])
+            res = builder.select(zero, x, res)
+        else:  # (-sigma x) / R, in the scalar formula's order (the same rounding)
+            R, sigma = scalars
+            e = builder.call(fn, [builder.fdiv(builder.fmul(builder.fneg(sigma), x), R)])
+            res = builder.select(builder.fcmp_ordered("<=", x, R), e,
+                                 ir.Constant(vt, [0.0] * WIDTH))
         out = builder.bitcast(builder.gep(arr.data, [args[2]]), ptr)
-        builder.store(builder.call(fn, vals), out, align=8)
+        builder.store(res, out, align=8)
         return context.get_dummy_value()
 
-    if nargs == 1:
-        def typer(typingctx, buf, src, dst):
-            return types.void(buf, src, dst), codegen
-    else:
+    if kind == "signed pow":
         def typer(typingctx, buf, src, dst, a):
             return types.void(buf, src, dst, a), codegen
+    else:
+        def typer(typingctx, buf, src, dst, R, sigma):
+            return types.void(buf, src, dst, R, sigma), codegen
     return intrinsic(typer)
 
 
 if _ISA:
-    _vpow, _vexp = _vector_call("pow"), _vector_call("exp")
+    _vspow, _vdecay = _vector_call("signed pow"), _vector_call("decay")
 
     @njit(cache=True, error_model="numpy")
-    def _powers(buf, src, dst, count, a):
+    def _signed_powers(buf, src, dst, count, a):
         for k in range(0, count, WIDTH):
-            _vpow(buf, src + k, dst + k, a)
+            _vspow(buf, src + k, dst + k, a)
 
     @njit(cache=True, error_model="numpy")
-    def _exps(buf, src, dst, count):
+    def _decays(buf, src, dst, count, R, sigma):
         for k in range(0, count, WIDTH):
-            _vexp(buf, src + k, dst + k)
+            _vdecay(buf, src + k, dst + k, R, sigma)
 else:
     @njit(cache=True, error_model="numpy")
-    def _powers(buf, src, dst, count, a):
+    def _signed_powers(buf, src, dst, count, a):
         for k in range(count):
-            buf[dst + k] = buf[src + k] ** a
+            x = buf[src + k]
+            buf[dst + k] = np.copysign(abs(x) ** a, x) if x != 0.0 else x
 
     @njit(cache=True, error_model="numpy")
-    def _exps(buf, src, dst, count):
+    def _decays(buf, src, dst, count, R, sigma):
         for k in range(count):
-            buf[dst + k] = np.exp(buf[src + k])
+            x = buf[src + k]
+            buf[dst + k] = np.exp(-sigma * x / R) if x <= R else 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def vexp(buf, src, dst, count):
-    """``exp`` of ``buf[src:src+count]`` into ``buf[dst:dst+count]`` (equal or disjoint
-    ranges; ``count`` a multiple of 8)."""
-    _exps(buf, src, dst, count)
+def vdecay(buf, src, dst, count, R, sigma):
+    """Edge weights ``exp(-sigma x / R)`` of the distances ``x = buf[src:src+count]`` within
+    ``R``, else 0 (``eqn:adj``), into ``buf[dst:dst+count]`` (equal or disjoint ranges;
+    ``count`` a multiple of 8)."""
+    _decays(buf, src, dst, count, R, sigma)
 
 
 @njit(cache=True, error_model="numpy")
@@ -134,9 +166,4 @@ def spow(buf, src, dst, count, a):
         for k in range(count):
             buf[dst + k] = buf[src + k]
         return
-    for k in range(count):  # a zero would send a whole vector down libmvec's slow path
-        buf[dst + k] = abs(buf[src + k]) if buf[src + k] != 0.0 else 1.0
-    _powers(buf, dst, dst, count, a)
-    for k in range(count):
-        buf[dst + k] = (np.copysign(buf[dst + k], buf[src + k]) if buf[src + k] != 0.0
-                        else buf[src + k])
+    _signed_powers(buf, src, dst, count, a)
