@@ -1,11 +1,12 @@
 """The in-loop lambda_2 of a few agents (engine.rhs.lambda2: the null vector deflated by a
-Householder reflection, then Jacobi rotations) against a dense eigensolver (numpy's LAPACK)."""
+Householder reflection, then Jacobi rotations, cold or warm-started from the last call's
+eigenvectors) against a dense eigensolver (numpy's LAPACK)."""
 
 import numpy as np
 import pytest
 
-from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues
-from encircle.engine.rhs import lambda2
+from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues, warm_start
+from encircle.engine.rhs import WARM_RESTART, lambda2, lambda2_space
 from encircle.graph import weights
 
 
@@ -28,6 +29,56 @@ def test_in_loop_lambda2_equals_a_dense_eigensolver(n):
         assert abs(got - ref) <= 1e-13 * max(1.0, A.sum()), (trial, got, ref)
 
 
+def _dense_lambda2(y, tgt, sigma, floor):
+    n = y.shape[0]
+    A = weights(np.vstack([y[:, :2], tgt[None, :2]]), 300.0, sigma)
+    A[:n, n] = np.maximum(A[:n, n], floor)
+    A[n, :n] = A[:n, n]
+    return np.linalg.eigvalsh(np.diag(A.sum(1)) - A)[1], A.sum()
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 6])
+def test_warm_started_lambda2_along_a_path_equals_a_dense_eigensolver(n):
+    # a smooth path (as along a run), then jumps (a new graph each call), past the restarts;
+    # a symmetric polygon about the target (repeated eigenvalues) among them
+    rng = np.random.default_rng(10 + n)
+    L = lambda2_space(n)
+    p0, vel = rng.uniform(-250, 250, (n, 2)), rng.normal(0, 3, (n, 2))
+    ang = 2 * np.pi * np.arange(n) / n
+    for k in range(3 * WARM_RESTART + 5):
+        y = np.zeros((n, 6))
+        if k < 2 * WARM_RESTART:
+            y[:, :2] = p0 + 0.1 * k * vel
+        elif k % 2:
+            y[:, :2] = 120.0 * np.c_[np.cos(ang), np.sin(ang)]
+        else:
+            y[:, :2] = rng.uniform(-400, 400, (n, 2))
+        tgt = np.zeros(6)
+        got = lambda2(y, tgt, 300.0, 2.0, 0.0, L)
+        ref, scale = _dense_lambda2(y, tgt, 2.0, 0.0)
+        assert abs(got - ref) <= 1e-13 * max(1.0, scale), (k, got, ref)
+    V = L[n + 1:2 * n + 1, :n]  # the carried eigenvectors stay orthogonal
+    np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-14)
+
+
+def test_warm_start_keeps_the_eigenvalues_and_jacobi_tracks_the_eigenvectors():
+    rng = np.random.default_rng(6)
+    for m in range(1, 7):
+        B = rng.normal(size=(m, m))
+        B = B + B.T
+        A = B.copy()
+        V = np.eye(m)
+        jacobi_eigenvalues(A, m, V)  # V: the eigenvectors, B V = V diag
+        np.testing.assert_allclose(V.T @ B @ V, np.diag(np.diag(A)), rtol=0,
+                                   atol=1e-13 * np.abs(B).max())
+        C = B + 1e-3 * (lambda E: E + E.T)(rng.normal(size=(m, m)))  # a nearby matrix
+        A2 = C.copy()
+        warm_start(A2, m, V, np.zeros((m, m)))
+        jacobi_eigenvalues(A2, m, V)
+        np.testing.assert_allclose(np.sort(np.diag(A2)), np.linalg.eigvalsh(C), rtol=0,
+                                   atol=1e-13 * np.abs(C).max())
+
+
 def test_jacobi_eigenvalues_of_random_symmetric_matrices():
     rng = np.random.default_rng(5)
     for m in range(1, 9):
@@ -37,6 +88,6 @@ def test_jacobi_eigenvalues_of_random_symmetric_matrices():
         B[:, 0] *= 1e-3
         A = np.zeros((m + 2, m + 2))
         A[:m, :m] = B
-        jacobi_eigenvalues(A, m)
+        jacobi_eigenvalues(A, m, np.zeros((0, 0)))
         np.testing.assert_allclose(np.sort(np.diag(A)[:m]), np.linalg.eigvalsh(B),
                                    rtol=0, atol=1e-14 * np.abs(B).max())

@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["sig", "copy_into", "table_interval", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
-           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues"]
+           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues", "warm_start"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -99,13 +99,16 @@ JACOBI_MAX = 7
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def jacobi_eigenvalues(A, m):
+def jacobi_eigenvalues(A, m, V):
     """Eigenvalues of the symmetric ``A[:m, :m]`` on its diagonal, in place (that block is
     destroyed), by cyclic Jacobi rotations (Golub & Van Loan, "Matrix Computations", sec.
     8.5; the rotation as in Numerical Recipes' ``jacobi``): sweeps until the off-diagonal
-    part is below ``1e-15`` of the block's Frobenius norm, at most 60. Allocates nothing: for
-    the per-sample ``lambda_2`` of a few agents, where LAPACK's set-up and numba's
-    allocations cost more than the work itself."""
+    part is below ``1e-15`` of the block's Frobenius norm, at most 60. If ``V`` has rows
+    (``V (m, m)`` or more), the rotations are applied to its columns too: ``V J`` (for a
+    warm start, :func:`warm_start`). Allocates nothing: for the per-sample ``lambda_2`` of a
+    few agents, where LAPACK's set-up and numba's allocations cost more than the work
+    itself."""
+    track = V.shape[0] > 0
     frob = 0.0
     for p in range(m):
         for q in range(m):
@@ -143,3 +146,30 @@ def jacobi_eigenvalues(A, m):
                         A[p, r] = A[r, p]
                         A[r, q] = s * arp + c * arq
                         A[q, r] = A[r, q]
+                if track:
+                    for r in range(m):
+                        vrp, vrq = V[r, p], V[r, q]
+                        V[r, p] = c * vrp - s * vrq
+                        V[r, q] = s * vrp + c * vrq
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def warm_start(A, m, V, T):
+    """``A[:m, :m] <- V^T A V`` with ``V (m, m)`` orthogonal (``T (m, m)`` work space): a
+    symmetric matrix in the eigenvectors of a nearby one is nearly diagonal, and
+    :func:`jacobi_eigenvalues` with ``V`` then needs a sweep or two where it would need
+    five or six from the start. The eigenvalues are those of ``A`` (to rounding: ``V`` is
+    orthogonal to rounding)."""
+    for i in range(m):
+        for j in range(m):
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * V[k, j]
+            T[i, j] = s
+    for i in range(m):
+        for j in range(i, m):
+            s = 0.0
+            for k in range(m):
+                s += V[k, i] * T[k, j]
+            A[i, j] = s
+            A[j, i] = s

@@ -22,7 +22,7 @@ __all__ = ["emit"]
 @njit(cache=True, error_model="numpy", _nrt=False)
 def emit(k, ts, y, model, work, law, dy, L, out):
     """Record sample ``k`` at time ``ts`` from the (interpolated) state ``y``; ``dy (n,
-    NSTATE)`` and ``L (n+1, n+1)`` are work space."""
+    NSTATE)`` and ``L`` (:func:`.rhs.lambda2_space`) are work space."""
     par = model[0]
     out_y, out_u, out_lam = out[0], out[1], out[2]
     project(y, par)
@@ -31,7 +31,7 @@ def emit(k, ts, y, model, work, law, dy, L, out):
     copy_into(out_u[k], work[0])
     tgt = work[8]
     target_at(ts, model[3], par[TAB_H], tgt)  # also under a hold, where the law did not run
-    if L.shape[0] == y.shape[0] + 1:
+    if L.shape[0] > 0:
         floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
         out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], floor, L)
     else:  # the large-swarm path: computed afterwards by a sparse eigensolver

@@ -32,7 +32,7 @@ from .neighbours import build_lists, max_displacement
 from .preconditioner import band_view, build_two_level
 from .layout import TS
 from .conditions import cond_control, cond_wind
-from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, target_at, work_arrays
+from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, lambda2_space, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "lambda_space",
@@ -146,7 +146,7 @@ def lambda_space(n, kind):
 @overload(lambda_space, jit_options={"cache": True})
 def _lambda_space(n, kind):
     if kind.ndim == 1:
-        return lambda n, kind: np.zeros((n + 1, n + 1))
+        return lambda n, kind: lambda2_space(n)
     return lambda n, kind: np.zeros((0, 0))
 
 
