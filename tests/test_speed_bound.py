@@ -9,7 +9,7 @@ import encircle
 from encircle import simulate
 from encircle.engine.kernels import DP_P
 from encircle.engine.layout import NPAR, V, VMAX, VMIN
-from encircle.engine.speed_bound import bounded_copy, first_crossing, freeze_bounds
+from encircle.engine.speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights
 from encircle.reference import ReferenceModel
 
 
@@ -17,6 +17,12 @@ def _par(vmin=5.0, vmax=25.0, n=2):
     p = np.zeros(NPAR)
     p[VMIN], p[VMAX] = vmin, vmax
     return bounded_copy(p, n)
+
+
+def _crossing(h, y, ynew, K, par):
+    wq = np.empty((3, 7))
+    quarter_weights(wq, np.empty(7))
+    return first_crossing(h, y, ynew, K, par, np.empty(7), np.empty(7), wq)
 
 
 def _dense_speed(th, h, v0, Kv):
@@ -43,7 +49,7 @@ def test_a_straight_descent_crosses_where_the_line_does():
         y, K, ynew = _step([v0, 10.0], np.full((2, 7), -1.0) * [[1], [0]], 2.0)
         par = _par()
         freeze_bounds(y, par)
-        th, who = first_crossing(2.0, y, ynew, K, par, np.empty(7), np.empty(7))
+        th, who = _crossing(2.0, y, ynew, K, par)
         assert who == 0 and abs(th - want) < 1e-12, (v0, th)
 
 
@@ -58,7 +64,7 @@ def test_the_first_crossing_of_random_steps_matches_a_fine_scan():
         y, K, ynew = _step(v0, Kv, h)
         par = _par(n=n)
         freeze_bounds(y, par)
-        th, who = first_crossing(h, y, ynew, K, par, np.empty(7), np.empty(7))
+        th, who = _crossing(h, y, ynew, K, par)
         # the scan: the search brackets the crossing between the last of th = 0, 1/4, 1/2,
         # 3/4 inside and the first of 1/4 ... 1 outside (an excursion out and back between
         # two of them is not an event); the first grid point outside after the bracket's start
@@ -87,7 +93,7 @@ def test_a_uav_on_its_bound_keeps_it_and_is_no_event():
     freeze_bounds(y, par)
     assert par[NPAR] == 5.0 and par[NPAR + 2] == 5.0  # on it, and within BAND of it
     assert par[NPAR + 4] == -np.inf
-    th, who = first_crossing(1.0, y, ynew, K, par, np.empty(7), np.empty(7))
+    th, who = _crossing(1.0, y, ynew, K, par)
     assert who == -1 and th == 2.0  # UAV 2 ends at 7 m/s: inside
 
 

@@ -33,7 +33,7 @@ from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_BOUND, ST_FORCED, ST_LIMIT
 from .conditions import next_boundary, step_start
 from .observer_ride import observer_advance, observer_work
 from .output import emit
-from .speed_bound import bounded_copy, first_crossing, freeze_bounds, restore_bounds
+from .speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights, restore_bounds
 from .swarm import closed_loop, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
 
@@ -123,6 +123,8 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     ys = np.empty_like(y)
     wts = np.empty(7)
     dwts = np.empty(7)
+    wq = np.empty((3, 7))
+    quarter_weights(wq, dwts)
     L = lambda_space(n, kind)
     work = make_work(n, kind)
     rooted = work[4]
@@ -202,7 +204,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             stats[ST_REJECTED] += 1
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
         # a free UAV reaching a speed bound ends the step there (.speed_bound)
-        th_ev, who = first_crossing(h, y, ynew, K, par, wts, dwts)
+        th_ev, who = first_crossing(h, y, ynew, K, par, wts, dwts, wq)
         if who >= 0:
             stats[ST_BOUND] += 1
             if th_ev < 1.0:

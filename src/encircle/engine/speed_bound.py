@@ -34,7 +34,7 @@ from .kernels import dense_weights
 from .layout import NPAR, V, VMAX, VMIN
 
 __all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
-           "first_crossing"]
+           "quarter_weights", "first_crossing"]
 
 #: a UAV within this much of a bound at a step start (relative to ``max(1, |bound|)``) keeps
 #: its bounds for the step: a speed that just left a bound and returns to it is not an event
@@ -99,9 +99,28 @@ def _excess(th, h, y, K, i, w, dw, lo, hi):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def first_crossing(h, y, ynew, K, par, w, dw):
+def quarter_weights(wq, dw):
+    """The dense output's weights at ``th = 1/4, 1/2, 3/4`` into the rows of ``wq (3, 7)``,
+    for :func:`first_crossing` (``dw (7,)``: work)."""
+    for q in range(3):
+        dense_weights(0.25 * (q + 1), wq[q], dw)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _excess_at(wq, q, h, y, K, i, lo, hi):
+    """:func:`_excess` at ``th = (q + 1) / 4``, from :func:`quarter_weights`' ``wq``."""
+    s = 0.0
+    for r in range(7):
+        s += K[r, i, V] * wq[q, r]
+    v = y[i, V] + h * s
+    return max(lo - v, v - hi)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def first_crossing(h, y, ynew, K, par, w, dw, wq):
     """The first ``th`` in ``(0, 1]`` where a free UAV's speed leaves its bounds on the
-    step's dense output, and the UAV (``(2.0, -1)`` if none). ``w, dw (7,)``: work."""
+    step's dense output, and the UAV (``(2.0, -1)`` if none). ``w, dw (7,)``: work; ``wq``:
+    :func:`quarter_weights`."""
     lo, hi = par[VMIN], par[VMAX]
     best, who = 2.0, -1
     for i in range(y.shape[0]):
@@ -115,8 +134,8 @@ def first_crossing(h, y, ynew, K, par, w, dw):
             if a >= best:
                 break  # a crossing after this one's start cannot come first
             th = 0.25 * q
-            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess(
-                th, h, y, K, i, w, dw, lo, hi)
+            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess_at(
+                wq, q - 1, h, y, K, i, lo, hi)
             if f > 0.0:
                 b, fb = th, f
                 break
