@@ -1,12 +1,13 @@
 """The in-loop lambda_2 of a few agents (engine.rhs.lambda2: the null vector deflated by a
-Householder reflection, then Jacobi rotations, cold or warm-started from the last call's
-eigenvectors) against a dense eigensolver (numpy's LAPACK)."""
+Householder reflection, then Jacobi rotations, or along a run a Rayleigh-quotient iteration
+from the last call's eigenvector, certified by a definiteness test) against a dense
+eigensolver (numpy's LAPACK)."""
 
 import numpy as np
 import pytest
 
-from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues, warm_start
-from encircle.engine.rhs import WARM_RESTART, lambda2, lambda2_space
+from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues, least_eigenvalue
+from encircle.engine.rhs import lambda2, lambda2_space
 from encircle.graph import weights
 
 
@@ -39,15 +40,15 @@ def _dense_lambda2(y, tgt, sigma, floor):
 
 @pytest.mark.parametrize("n", [2, 3, 4, 6])
 def test_warm_started_lambda2_along_a_path_equals_a_dense_eigensolver(n):
-    # a smooth path (as along a run), then jumps (a new graph each call), past the restarts;
-    # a symmetric polygon about the target (repeated eigenvalues) among them
+    # a smooth path (as along a run), then jumps (a new graph each call); a symmetric polygon
+    # about the target (repeated eigenvalues) among them
     rng = np.random.default_rng(10 + n)
     L = lambda2_space(n)
     p0, vel = rng.uniform(-250, 250, (n, 2)), rng.normal(0, 3, (n, 2))
     ang = 2 * np.pi * np.arange(n) / n
-    for k in range(3 * WARM_RESTART + 5):
+    for k in range(200):
         y = np.zeros((n, 6))
-        if k < 2 * WARM_RESTART:
+        if k < 150:
             y[:, :2] = p0 + 0.1 * k * vel
         elif k % 2:
             y[:, :2] = 120.0 * np.c_[np.cos(ang), np.sin(ang)]
@@ -57,26 +58,52 @@ def test_warm_started_lambda2_along_a_path_equals_a_dense_eigensolver(n):
         got = lambda2(y, tgt, 300.0, 2.0, 0.0, L)
         ref, scale = _dense_lambda2(y, tgt, 2.0, 0.0)
         assert abs(got - ref) <= 1e-13 * max(1.0, scale), (k, got, ref)
-    V = L[n + 1:2 * n + 1, :n]  # the carried eigenvectors stay orthogonal
-    np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-14)
 
 
-def test_warm_start_keeps_the_eigenvalues_and_jacobi_tracks_the_eigenvectors():
-    rng = np.random.default_rng(6)
+def _least(B, S):
+    m = B.shape[0]
+    A = np.zeros((m + 1, m + 1))
+    A[:m, :m] = B
+    return least_eigenvalue(A, m, S)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 6])
+def test_least_eigenvalue_is_certified_whatever_the_warm_vector(m):
+    rng = np.random.default_rng(20 + m)
+    for trial in range(40):
+        Q = np.linalg.qr(rng.normal(size=(m, m)))[0]
+        lam = np.sort(rng.uniform(0, 3, m))
+        if trial % 4 == 1 and m > 1:
+            lam[1] = lam[0]  # a repeated least eigenvalue
+        if trial % 4 == 2:
+            lam[0] = 0.0  # singular (a disconnected graph)
+        B = (Q * lam) @ Q.T
+        B = 0.5 * (B + B.T)
+        S = np.zeros((m + 4, m + 1))
+        S[m + 3, 0] = 1.0  # "warm", from a vector that is
+        if trial % 3 == 0:
+            S[m, :m] = Q[:, -1]  # the largest eigenvalue's: the iteration stays there,
+        elif trial % 3 == 1:   # and the certificate must fail
+            S[m, :m] = Q[:, 0]  # the least one's
+        else:
+            v = rng.normal(size=m)
+            S[m, :m] = v / np.linalg.norm(v)
+        got = _least(B, S)
+        ref = np.linalg.eigvalsh(B)[0]
+        assert abs(got - ref) <= 1e-13 * max(1.0, np.trace(B)), (trial, got, ref)
+        if trial % 4 != 1:  # the vector kept for the next call is the least eigenvalue's
+            x = S[m, :m]
+            np.testing.assert_allclose(B @ x, ref * x, rtol=0,
+                                       atol=1e-7 * max(1.0, np.trace(B)))
+
+
+def test_least_eigenvalue_cold_start_matches_jacobi():
+    rng = np.random.default_rng(7)
     for m in range(1, 7):
-        B = rng.normal(size=(m, m))
-        B = B + B.T
-        A = B.copy()
-        V = np.eye(m)
-        jacobi_eigenvalues(A, m, V)  # V: the eigenvectors, B V = V diag
-        np.testing.assert_allclose(V.T @ B @ V, np.diag(np.diag(A)), rtol=0,
-                                   atol=1e-13 * np.abs(B).max())
-        C = B + 1e-3 * (lambda E: E + E.T)(rng.normal(size=(m, m)))  # a nearby matrix
-        A2 = C.copy()
-        warm_start(A2, m, V, np.zeros((m, m)))
-        jacobi_eigenvalues(A2, m, V)
-        np.testing.assert_allclose(np.sort(np.diag(A2)), np.linalg.eigvalsh(C), rtol=0,
-                                   atol=1e-13 * np.abs(C).max())
+        E = rng.normal(size=(m, m))
+        B = E @ E.T
+        got = _least(B, np.zeros((m + 4, m + 1)))
+        assert abs(got - np.linalg.eigvalsh(B)[0]) <= 1e-13 * np.trace(B)
 
 
 def test_jacobi_eigenvalues_of_random_symmetric_matrices():

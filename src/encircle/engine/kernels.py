@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["sig", "copy_into", "table_interval", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
-           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues", "warm_start"]
+           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues", "LEAST_TOL", "least_eigenvalue"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -104,10 +104,10 @@ def jacobi_eigenvalues(A, m, V):
     destroyed), by cyclic Jacobi rotations (Golub & Van Loan, "Matrix Computations", sec.
     8.5; the rotation as in Numerical Recipes' ``jacobi``): sweeps until the off-diagonal
     part is below ``1e-15`` of the block's Frobenius norm, at most 60. If ``V`` has rows
-    (``V (m, m)`` or more), the rotations are applied to its columns too: ``V J`` (for a
-    warm start, :func:`warm_start`). Allocates nothing: for the per-sample ``lambda_2`` of a
-    few agents, where LAPACK's set-up and numba's allocations cost more than the work
-    itself."""
+    (``V (m, m)`` or more), the rotations are applied to its columns too: ``V J``, the
+    eigenvectors if ``V`` was the identity. Allocates nothing: for the per-sample
+    ``lambda_2`` of a few agents, where LAPACK's set-up and numba's allocations cost more
+    than the work itself."""
     track = V.shape[0] > 0
     frob = 0.0
     for p in range(m):
@@ -153,23 +153,118 @@ def jacobi_eigenvalues(A, m, V):
                         V[r, q] = s * vrp + c * vrq
 
 
+#: margin of the definiteness test that certifies :func:`least_eigenvalue`'s warm result,
+#: relative to the trace
+LEAST_TOL = 1e-14
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
-def warm_start(A, m, V, T):
-    """``A[:m, :m] <- V^T A V`` with ``V (m, m)`` orthogonal (``T (m, m)`` work space): a
-    symmetric matrix in the eigenvectors of a nearby one is nearly diagonal, and
-    :func:`jacobi_eigenvalues` with ``V`` then needs a sweep or two where it would need
-    five or six from the start. The eigenvalues are those of ``A`` (to rounding: ``V`` is
-    orthogonal to rounding)."""
+def _definite_above(A, m, s, S):
+    """Whether ``A[:m, :m] - s I`` is positive definite: its ``L D L^T`` factors (into
+    ``S[:m, :m]``) have positive pivots only (Sylvester's law of inertia: no eigenvalue of
+    ``A`` at or below ``s``)."""
+    for i in range(m):
+        for j in range(i + 1):
+            v = A[i, j] - (s if i == j else 0.0)
+            for k in range(j):
+                v -= S[i, k] * S[j, k] * S[k, k]
+            if i == j:
+                if not v > 0.0:
+                    return False
+                S[i, i] = v
+            else:
+                S[i, j] = v / S[j, j]
+    return True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _shifted_solve(A, m, mu, S, X, Z):
+    """``(A - mu I) z = x`` for ``x = S[X, :m]`` into ``z = S[Z, :m]``, by elimination with
+    partial pivoting in ``S[:m, :m]``; False if a pivot is exactly 0 (``mu`` is then an
+    eigenvalue)."""
     for i in range(m):
         for j in range(m):
-            s = 0.0
-            for k in range(m):
-                s += A[i, k] * V[k, j]
-            T[i, j] = s
+            S[i, j] = A[i, j] - (mu if i == j else 0.0)
+        S[Z, i] = S[X, i]
+    for k in range(m):
+        p = k
+        for i in range(k + 1, m):
+            if abs(S[i, k]) > abs(S[p, k]):
+                p = i
+        if S[p, k] == 0.0:
+            return False
+        if p != k:
+            for j in range(m):
+                S[k, j], S[p, j] = S[p, j], S[k, j]
+            S[Z, k], S[Z, p] = S[Z, p], S[Z, k]
+        for i in range(k + 1, m):
+            f = S[i, k] / S[k, k]
+            if f != 0.0:
+                for j in range(k + 1, m):
+                    S[i, j] -= f * S[k, j]
+                S[Z, i] -= f * S[Z, k]
+    for k in range(m - 1, -1, -1):
+        acc = S[Z, k]
+        for j in range(k + 1, m):
+            acc -= S[k, j] * S[Z, j]
+        S[Z, k] = acc / S[k, k]
+    return True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def least_eigenvalue(A, m, S):
+    """The least eigenvalue of the symmetric positive semi-definite ``A[:m, :m]``, warm-started
+    from the eigenvector of the last call. ``S (m + 4, >= m)`` is work space carried from call
+    to call (all zero at first): ``S[m]`` the eigenvector, ``S[m + 3, 0]`` whether it is set.
+
+    Warm: Rayleigh-quotient iteration from that vector (at most four steps, each a shifted
+    solve) until the residual ``|A x - mu x|`` is below ``1e-15`` of the trace; there is an
+    eigenvalue within the residual of ``mu``. The result is certified the least by a
+    definiteness test: ``A - (mu - d) I`` positive definite, ``d`` = :data:`LEAST_TOL` of the
+    trace, so no eigenvalue lies below ``mu - d``. Along a run, where the graph changes little
+    between samples, the vector of the last sample is nearly exact and this costs a few
+    matrix-vector products. Otherwise (the first call, no convergence, or an iteration drawn
+    to another eigenvalue): :func:`jacobi_eigenvalues` from the start (``A`` is then
+    destroyed), whose eigenvector is kept for the next call."""
+    X, Z, Y, F = m, m + 1, m + 2, m + 3
+    scale = 0.0
     for i in range(m):
-        for j in range(i, m):
-            s = 0.0
-            for k in range(m):
-                s += V[k, i] * T[k, j]
-            A[i, j] = s
-            A[j, i] = s
+        scale += abs(A[i, i])
+    if S[F, 0] > 0.0:
+        for it in range(4):
+            mu = 0.0
+            for i in range(m):
+                acc = 0.0
+                for j in range(m):
+                    acc += A[i, j] * S[X, j]
+                S[Y, i] = acc
+                mu += S[X, i] * acc
+            rho2 = 0.0
+            for i in range(m):
+                d = S[Y, i] - mu * S[X, i]
+                rho2 += d * d
+            lim = 1e-15 * scale
+            if rho2 <= lim * lim or not _shifted_solve(A, m, mu, S, X, Z):
+                if _definite_above(A, m, mu - LEAST_TOL * scale, S):
+                    return mu
+                break
+            nz = 0.0
+            for i in range(m):
+                nz += S[Z, i] * S[Z, i]
+            nz = np.sqrt(nz)
+            if not (nz > 0.0 and nz < np.inf):
+                break
+            for i in range(m):
+                S[X, i] = S[Z, i] / nz
+    for i in range(m):
+        for j in range(m):
+            S[i, j] = 1.0 if i == j else 0.0
+    jacobi_eigenvalues(A, m, S)
+    k = 0
+    for i in range(1, m):
+        if A[i, i] < A[k, k]:
+            k = i
+    for i in range(m):
+        S[X, i] = S[i, k]
+    S[F, 0] = 1.0
+    return A[k, k]

@@ -19,7 +19,7 @@ from numba import njit
 from ..dynamics import saturate_input
 from ..graph import edge_weight, edge_weights
 from ..observers import observer_correction
-from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, table_interval, warm_start
+from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, least_eigenvalue, table_interval
 from .speed_bound import speed_bounds
 from .pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
@@ -28,7 +28,7 @@ from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, M
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
-           "apply_input", "lambda2", "lambda2_space", "WARM_RESTART",
+           "apply_input", "lambda2", "lambda2_space",
            "held_input",
            "derivatives", "observer_rhs"]
 
@@ -292,9 +292,9 @@ def lambda2(y, tgt, R, sigma, floor, L):
     Householder reflection ``H`` (``H 1 = sqrt(n+1) e_n``, so ``H L H`` has a zero last row
     and column) and ``lambda_2`` is the least eigenvalue of the leading ``n x n`` block, by
     Jacobi rotations; beyond, LAPACK's ``eigvalsh``. With :func:`lambda2_space`'s work
-    space, the rotations start from the eigenvectors of the previous call
-    (:func:`.kernels.warm_start`; afresh every :data:`WARM_RESTART` calls): along a run,
-    where the graph changes little between samples, that takes a third of the time."""
+    space, from the eigenvector of the previous call (:func:`.kernels.least_eigenvalue`):
+    along a run, where the graph changes little between samples, in about a third of the
+    time."""
     n = y.shape[0]
     m = n + 1
     for i in range(m):
@@ -334,39 +334,21 @@ def lambda2(y, tgt, R, sigma, floor, L):
             a = L[i, j] - beta * x * (L[j, n] + L[i, n]) + beta * beta * vw * x * x
             L[i, j] = a
             L[j, i] = a
-    if L.shape[0] >= m + 2 * n + 1:  # warm: V = L[m:m+n, :n], T below it, then the count
-        V, T = L[m:m + n, :n], L[m + n:m + 2 * n, :n]
-        if L[m + 2 * n, 0] >= WARM_RESTART:
-            for i in range(n):
-                for j in range(n):
-                    V[i, j] = 1.0 if i == j else 0.0
-            L[m + 2 * n, 0] = 0.0
-        if L[m + 2 * n, 0] > 0.0:
-            warm_start(L, n, V, T)
-        L[m + 2 * n, 0] += 1.0
-        jacobi_eigenvalues(L, n, V)
-    else:
-        jacobi_eigenvalues(L, n, L[:0, :0])
+    if L.shape[0] >= m + n + 4:  # warm (lambda2_space): the carried vector below the block
+        return least_eigenvalue(L, n, L[m:])
+    jacobi_eigenvalues(L, n, L[:0, :0])
     lam = L[0, 0]
     for i in range(1, n):
         lam = min(lam, L[i, i])
     return lam
 
 
-#: calls of :func:`lambda2` between fresh starts of its rotations (the eigenvectors it
-#: carries stay orthogonal to rounding)
-WARM_RESTART = 64
-
-
 @njit(cache=True, error_model="numpy")
 def lambda2_space(n):
-    """Work space for :func:`lambda2` along a run, ``(3 n + 2, n + 1)``: the Laplacian, the
-    eigenvectors carried from call to call (the identity at first), their work space and a
-    count of calls."""
-    L = np.zeros((3 * n + 2, n + 1))
-    for i in range(n):
-        L[n + 1 + i, i] = 1.0
-    return L
+    """Work space for :func:`lambda2` along a run, ``(2 n + 5, n + 1)``: the Laplacian, then
+    :func:`.kernels.least_eigenvalue`'s, with the eigenvector it carries from call to
+    call."""
+    return np.zeros((2 * n + 5, n + 1))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
