@@ -6,6 +6,8 @@ eigensolver (numpy's LAPACK)."""
 import numpy as np
 import pytest
 
+import encircle
+from encircle.comm import Comm
 from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues, least_eigenvalue
 from encircle.engine.rhs import lambda2, lambda2_space
 from encircle.graph import weights
@@ -118,3 +120,43 @@ def test_jacobi_eigenvalues_of_random_symmetric_matrices():
         jacobi_eigenvalues(A, m, np.zeros((0, 0)))
         np.testing.assert_allclose(np.sort(np.diag(A)[:m]), np.linalg.eigvalsh(B),
                                    rtol=0, atol=1e-14 * np.abs(B).max())
+
+
+def _sampled_reference(r, floor):
+    """numpy: lambda_2 of the graph of each sample's positions (the target last)."""
+    s = r.scenario
+    n = s.n
+    out = np.empty(r.t.size)
+    for k in range(r.t.size):
+        A = weights(r.positions[k], s.graph.R, s.graph.sigma)
+        A[:n, n] = np.maximum(A[:n, n], floor)
+        A[n, :n] = A[:n, n]
+        out[k] = np.linalg.eigvalsh(np.diag(A.sum(1)) - A)[1]
+    return out
+
+
+def _case(name):
+    s = encircle.paper_scenario("A", -0.1)
+    if name == "hold":  # held inputs: from the positions, the law's weights are stale
+        return s.replace(**{"controller.sample_period": 0.3})
+    if name == "conditions":  # the weights each UAV used: from the positions
+        return s.replace(comm=Comm(period=0.1, loss=0.2))
+    if name == "broadcast":  # the target's floor, from the law's weights
+        return s.replace(**{"graph.target_link": "broadcast", "graph.R": 150.0})
+    if name == "nine":  # beyond JACOBI_MAX agents: LAPACK, from the law's weights
+        rng = np.random.default_rng(3)
+        xy = rng.uniform(-200, 200, (9, 2))
+        init = np.column_stack([xy, rng.uniform(6, 24, 9), rng.uniform(-np.pi, np.pi, 9)])
+        return encircle.Scenario(initial=init, formation=encircle.Formation(n=9, delta=80.0))
+    return s
+
+
+@pytest.mark.parametrize("name", ["ideal", "hold", "conditions", "broadcast", "nine"])
+def test_sampled_lambda2_of_a_run_equals_a_dense_eigensolver(name):
+    s = _case(name)
+    r = encircle.simulate(s, t_end=40.0, t_sample=0.2)
+    floor = np.exp(-s.graph.sigma) if s.graph.target_link == "broadcast" else 0.0
+    ref = _sampled_reference(r, floor)
+    scale = max(1.0, 2 * s.n)  # the trace's bound: weights <= 1
+    np.testing.assert_allclose(r.lambda2, ref, rtol=0, atol=1e-13 * scale)
+    assert np.ptp(ref) > 1e-3  # the graph changed along the run

@@ -11,8 +11,8 @@ import numpy as np
 from numba import njit
 
 from .kernels import copy_into
-from .layout import RANGE, SIGMA, TAB_H, TLINK
-from .rhs import lambda2, target_at
+from .layout import COND, RANGE, SIGMA, TAB_H, TLINK, TS
+from .rhs import lambda2, lambda2_of_weights, target_at
 from .swarm import closed_loop
 from .stepping import project
 
@@ -32,7 +32,11 @@ def emit(k, ts, y, model, work, law, dy, L, out):
     tgt = work[8]
     target_at(ts, model[3], par[TAB_H], tgt)  # also under a hold, where the law did not run
     if L.shape[0] > 0:
-        floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
-        out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], floor, L)
+        if par[TS] == 0.0 and par[COND] == 0.0:
+            # the ideal law has just run at this state: its weights are the graph's
+            out_lam[k] = lambda2_of_weights(work[5], L)
+        else:  # a held input, or real conditions (the weights each UAV used)
+            floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
+            out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], floor, L)
     else:  # the large-swarm path: computed afterwards by a sparse eigensolver
         out_lam[k] = np.nan

@@ -28,7 +28,7 @@ from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, M
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
-           "apply_input", "lambda2", "lambda2_space",
+           "apply_input", "lambda2", "lambda2_of_weights", "laplacian_lambda2", "lambda2_space",
            "held_input",
            "derivatives", "observer_rhs"]
 
@@ -286,15 +286,7 @@ def lambda2(y, tgt, R, sigma, floor, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
     (``L (n+1, n+1)`` or :func:`lambda2_space`'s is work space; ``floor``: the target's
-    weight beyond ``R``).
-
-    Up to :data:`.kernels.JACOBI_MAX` agents: the known null vector ``1`` is deflated by a
-    Householder reflection ``H`` (``H 1 = sqrt(n+1) e_n``, so ``H L H`` has a zero last row
-    and column) and ``lambda_2`` is the least eigenvalue of the leading ``n x n`` block, by
-    Jacobi rotations; beyond, LAPACK's ``eigvalsh``. With :func:`lambda2_space`'s work
-    space, from the eigenvector of the previous call (:func:`.kernels.least_eigenvalue`):
-    along a run, where the graph changes little between samples, in about a third of the
-    time."""
+    weight beyond ``R``), by :func:`laplacian_lambda2`."""
     n = y.shape[0]
     m = n + 1
     for i in range(m):
@@ -313,8 +305,37 @@ def lambda2(y, tgt, R, sigma, floor, L):
             L[j, i] = -w
             L[i, i] += w
             L[j, j] += w
+    return laplacian_lambda2(L, n)
+
+
+@njit(cache=True, error_model="numpy", _nrt=True)
+def lambda2_of_weights(W, L):
+    """:func:`lambda2` from the weights ``W (n+1, n+1)`` of the graph (``eqn:adj``, the
+    target's floor applied; symmetric, zero diagonal) instead of the positions: those the
+    dense law has just computed at the same state."""
+    m = W.shape[0]
+    for i in range(m):
+        d = 0.0
+        for j in range(m):
+            L[i, j] = -W[i, j]
+            d += W[i, j]
+        L[i, i] = d
+    return laplacian_lambda2(L, m - 1)
+
+
+@njit(cache=True, error_model="numpy", _nrt=True)
+def laplacian_lambda2(L, n):
+    """``lambda_2`` of the Laplacian in ``L[:n+1, :n+1]`` (destroyed). Up to
+    :data:`.kernels.JACOBI_MAX` agents: the known null vector ``1`` is deflated by a
+    Householder reflection ``H`` (``H 1 = sqrt(n+1) e_n``, so ``H L H`` has a zero last row
+    and column) and ``lambda_2`` is the least eigenvalue of the leading ``n x n`` block, by
+    Jacobi rotations; beyond, LAPACK's ``eigvalsh``. With :func:`lambda2_space`'s work
+    space, from the eigenvector of the previous call (:func:`.kernels.least_eigenvalue`):
+    along a run, where the graph changes little between samples, in about a third of the
+    time."""
+    m = n + 1
     if m > JACOBI_MAX:
-        return np.linalg.eigvalsh(L)[1]
+        return np.linalg.eigvalsh(L[:m])[1]
     if m == 2:
         return L[0, 0] + L[1, 1]  # the one non-zero eigenvalue: 2 a_1t
     # v = 1 / sqrt(m) - e_last, H = I - beta v v^T; H L H = L - beta (v w^T + w v^T)
