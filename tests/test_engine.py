@@ -177,7 +177,8 @@ def test_batched_equals_one_at_a_time_exactly():
             r1 = simulate(s, t_end=30.0, method=method)
             np.testing.assert_array_equal(rb.positions, r1.positions)
             np.testing.assert_array_equal(rb.inputs, r1.inputs)
-            assert rb.integrator == r1.integrator
+            np.testing.assert_array_equal(rb.lambda2, r1.lambda2)
+            assert rb.integrator == r1.integrator and rb.events == r1.events
         serial = simulate_many(scen, t_end=30.0, method=method, parallel=False)
         for a, b in zip(batch, serial):
             np.testing.assert_array_equal(a.positions, b.positions)

@@ -207,13 +207,18 @@ class _Faulty(methods.RK4):
     at: int = 12
     fault: str = "nan"
 
-    def run(self, parallel, y0, model, pair, t_end, ts, out, **kw):
-        super().run(parallel, y0, model, pair, t_end, ts, out, **kw)
-        oy = out[0]
-        if self.fault == "nan":
-            oy[0, self.at:, 0, 0] = np.nan
-        else:
-            oy[0, self.at:, 0, 0] += 1e8  # 1e8 m in one sample interval
+    def run(self, parallel, y0, model, pair, t_end, ts, out, done=None, **kw):
+        def damaged(runs):  # before the caller reads the runs (done: as each chunk ends)
+            if 0 in runs:
+                oy = out[0]
+                if self.fault == "nan":
+                    oy[0, self.at:, 0, 0] = np.nan
+                else:
+                    oy[0, self.at:, 0, 0] += 1e8  # 1e8 m in one sample interval
+            if done is not None:
+                done(runs)
+
+        super().run(parallel, y0, model, pair, t_end, ts, out, done=damaged, **kw)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -281,34 +281,14 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     failed = None
     sparse = swarm.use_sparse(n)
     kind = swarm.kind_marker(n, _list_capacity(y0, par) if sparse else 0, sparse)
-    try:
-        while True:
-            meth.run(bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
-                     ts, out, kind=kind)
-            need = int(stats[:, L.ST_OVERFLOW].max())
-            if need <= kind.shape[0]:
-                break
-            # a neighbour list overflowed: rerun the batch with room for 1.5x the crowd
-            kind = swarm.kind_marker(n, int(1.5 * need) + 1, sparse)
-            stats[:] = 0
-            n_events[:] = 0
-    except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
-        if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
-            return [res for s in group
-                    for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every,
-                                          assemble)]
-        failed = type(e).__name__
-        for a in (out_y, out_u, out_lam):
-            a[:] = np.nan
-        n_events[:] = 0
     settings = dict(meth.settings(), engine=fingerprint())
     if sparse:
-        settings.update(path="sparse", neighbour_capacity=int(kind.shape[0]))
-        _sparse_lambda2(group, ts, out_y, out_lam, lambda2_every)
-        settings["lambda2_every"] = int(lambda2_every)
-    out = []
+        settings["path"] = "sparse"
     assemble = assemble or Result.from_engine
-    for r, s in enumerate(group):
+    results = [None] * R
+
+    def build(r):
+        s = group[r]
         info = dict(settings)
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
@@ -334,8 +314,44 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         info["events_truncated"] = bool(n_events[r] > L.MAX_EVENTS)
         with np.errstate(all="ignore") if diverged_at is not None else contextlib.nullcontext():
             # a diverged run's outputs hold NaN/inf: derived arrays are NaN too, silently
-            out.append(assemble(s, ts, out_y[r], out_u[r], out_lam[r], ev, info))
-    return out
+            results[r] = assemble(s, ts, out_y[r], out_u[r], out_lam[r], ev, info)
+
+    def done(runs):
+        # a chunk of the batch has finished (in the batch's worker thread, while the others
+        # compute): its results are assembled now (dense path; the large-swarm path's
+        # lambda_2 and list capacity are known only when the whole batch is)
+        for r in runs:
+            build(int(r))
+
+    try:
+        while True:
+            meth.run(bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
+                     ts, out, kind=kind, done=None if sparse else done)
+            need = int(stats[:, L.ST_OVERFLOW].max())
+            if need <= kind.shape[0]:
+                break
+            # a neighbour list overflowed: rerun the batch with room for 1.5x the crowd
+            kind = swarm.kind_marker(n, int(1.5 * need) + 1, sparse)
+            stats[:] = 0
+            n_events[:] = 0
+    except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
+        if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
+            return [res for s in group
+                    for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every,
+                                          assemble)]
+        failed = type(e).__name__
+        for a in (out_y, out_u, out_lam):
+            a[:] = np.nan
+        n_events[:] = 0
+        results[0] = None
+    if sparse:
+        settings["neighbour_capacity"] = int(kind.shape[0])
+        _sparse_lambda2(group, ts, out_y, out_lam, lambda2_every)
+        settings["lambda2_every"] = int(lambda2_every)
+    for r in range(R):
+        if results[r] is None:
+            build(r)
+    return results
 
 
 #: slack of the speed-bound check on the sampled motion: a UAV may cover up to 10 % more

@@ -61,26 +61,36 @@ def threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _spread(kernel, parallel, R, *args):
+def _spread(kernel, parallel, R, *args, done=None):
     runs = np.arange(R, dtype=np.int64)
     k = threads() if parallel else 1
+
+    def task(c):
+        kernel(c, *args)
+        if done is not None:
+            done(c)
+
     if k == 1 or R == 1:
-        kernel(runs, *args)
+        task(runs)
         return
     # small chunks, handed out in order as threads free up (runs differ in cost)
     size = max(1, R // (8 * k))
     chunks = [runs[i:i + size] for i in range(0, R, size)]
     with cf.ThreadPoolExecutor(max_workers=min(k, len(chunks))) as pool:
-        for f in [pool.submit(kernel, c, *args) for c in chunks]:
+        for f in [pool.submit(task, c) for c in chunks]:
             f.result()
 
 
-def batch_rk4(parallel, y0, model, law, kind, dt, t_end, t_sample, out):
-    """Fixed-step RK4 over a batch (:func:`.rk4.run_rk4` for each run)."""
-    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, law, kind, dt, t_end, t_sample, out)
+def batch_rk4(parallel, y0, model, law, kind, dt, t_end, t_sample, out, done=None):
+    """Fixed-step RK4 over a batch (:func:`.rk4.run_rk4` for each run); ``done(runs)``, if
+    given, is called in the thread that computed them as soon as a chunk of runs is
+    finished (the caller's post-processing then overlaps the other runs' computing)."""
+    _spread(_rk4_runs, parallel, y0.shape[0], y0, model, law, kind, dt, t_end, t_sample, out,
+            done=done)
 
 
-def batch_dopri(parallel, y0, model, law, kind, opts, t_end, t_sample, out):
-    """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run)."""
+def batch_dopri(parallel, y0, model, law, kind, opts, t_end, t_sample, out, done=None):
+    """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run);
+    ``done`` as in :func:`batch_rk4`."""
     _spread(_dopri_runs, parallel, y0.shape[0], y0, model, law, kind, opts, t_end, t_sample,
-            out)
+            out, done=done)

@@ -38,12 +38,12 @@ class RK4(Component):
     def settings(self) -> dict:
         return {"method": self.name, "dt": self.dt}
 
-    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None):
+    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
         from . import batch
         from .swarm import kind_marker
 
         kind = kind_marker(y0.shape[1]) if kind is None else kind
-        batch.batch_rk4(parallel, y0, model, law, kind, self.dt, t_end, ts, out)
+        batch.batch_rk4(parallel, y0, model, law, kind, self.dt, t_end, ts, out, done)
 
 
 @dataclass(frozen=True)
@@ -91,14 +91,14 @@ class Adaptive(Component):
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt}
 
-    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None):
+    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
         from . import batch
         from .swarm import kind_marker
 
         kind = kind_marker(y0.shape[1]) if kind is None else kind
         opts = (self.rtol, self.atol_vector(), self.h0, self.h_min, self.h_max,
                 self.max_steps, self.observer_dt)
-        batch.batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out)
+        batch.batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out, done)
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}
