@@ -1,7 +1,7 @@
 """Small compiled building blocks shared by every kernel: the signed power, the cubic
 Hermite basis, the classical RK4 combination, the Dormand-Prince 5(4) tableau with its
-dense-output formula and the eigenvalues of a small symmetric matrix. Each exists once,
-here."""
+dense-output formula, the eigenvalues of a small symmetric matrix and its least one from a
+nearby eigenvector. Each exists once, here."""
 
 import numpy as np
 from numba import njit
