@@ -158,7 +158,7 @@ def jacobi_eigenvalues(A, m, V):
 LEAST_TOL = 1e-14
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always")
 def _definite_above(A, m, s, S):
     """Whether ``A[:m, :m] - s I`` is positive definite: its ``L D L^T`` factors (into
     ``S[:m, :m]``) have positive pivots only (Sylvester's law of inertia: no eigenvalue of
@@ -177,7 +177,7 @@ def _definite_above(A, m, s, S):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", inline="always")
 def _shifted_solve(A, m, mu, S, X, Z):
     """``(A - mu I) z = x`` for ``x = S[X, :m]`` into ``z = S[Z, :m]``, by elimination with
     partial pivoting in ``S[:m, :m]``; False if a pivot is exactly 0 (``mu`` is then an

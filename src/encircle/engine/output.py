@@ -12,7 +12,7 @@ from numba import njit
 
 from .kernels import copy_into
 from .layout import COND, RANGE, SIGMA, TAB_H, TLINK, TS
-from .rhs import lambda2, lambda2_of_weights, target_at
+from .rhs import laplacian_at, laplacian_lambda2, laplacian_of, target_at
 from .swarm import closed_loop
 from .stepping import project
 
@@ -34,9 +34,10 @@ def emit(k, ts, y, model, work, law, dy, L, out):
     if L.shape[0] > 0:
         if par[TS] == 0.0 and par[COND] == 0.0:
             # the ideal law has just run at this state: its weights are the graph's
-            out_lam[k] = lambda2_of_weights(work[5], L)
-        else:  # a held input, or real conditions (the weights each UAV used)
+            laplacian_of(work[5], L)
+        else:  # a held input, or real conditions (the weights each UAV used): the positions
             floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
-            out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], floor, L)
+            laplacian_at(y, tgt, par[RANGE], par[SIGMA], floor, L)
+        out_lam[k] = laplacian_lambda2(L, y.shape[0])
     else:  # the large-swarm path: computed afterwards by a sparse eigensolver
         out_lam[k] = np.nan

@@ -28,7 +28,7 @@ from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, M
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
-           "apply_input", "lambda2", "lambda2_of_weights", "laplacian_lambda2", "lambda2_space",
+           "apply_input", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
            "held_input",
            "derivatives", "observer_rhs"]
 
@@ -287,6 +287,14 @@ def lambda2(y, tgt, R, sigma, floor, L):
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
     (``L (n+1, n+1)`` or :func:`lambda2_space`'s is work space; ``floor``: the target's
     weight beyond ``R``), by :func:`laplacian_lambda2`."""
+    laplacian_at(y, tgt, R, sigma, floor, L)
+    return laplacian_lambda2(L, y.shape[0])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def laplacian_at(y, tgt, R, sigma, floor, L):
+    """``L[:n+1, :n+1]``, the Laplacian (``eqn:lapc``) of the graph at state ``y`` with the
+    target at ``tgt[:2]`` (``eqn:adj``; the target's weight at least ``floor``)."""
     n = y.shape[0]
     m = n + 1
     for i in range(m):
@@ -305,14 +313,13 @@ def lambda2(y, tgt, R, sigma, floor, L):
             L[j, i] = -w
             L[i, i] += w
             L[j, j] += w
-    return laplacian_lambda2(L, n)
 
 
-@njit(cache=True, error_model="numpy", _nrt=True)
-def lambda2_of_weights(W, L):
-    """:func:`lambda2` from the weights ``W (n+1, n+1)`` of the graph (``eqn:adj``, the
-    target's floor applied; symmetric, zero diagonal) instead of the positions: those the
-    dense law has just computed at the same state."""
+@njit(cache=True, error_model="numpy", inline="always")
+def laplacian_of(W, L):
+    """``L[:m, :m] = D - W``, the Laplacian of the weights ``W (m, m)`` of the graph
+    (``eqn:lapc``; symmetric, zero diagonal): for :func:`laplacian_lambda2` from the weights
+    the dense law has just computed, instead of the positions."""
     m = W.shape[0]
     for i in range(m):
         d = 0.0
@@ -320,7 +327,6 @@ def lambda2_of_weights(W, L):
             L[i, j] = -W[i, j]
             d += W[i, j]
         L[i, i] = d
-    return laplacian_lambda2(L, m - 1)
 
 
 @njit(cache=True, error_model="numpy", _nrt=True)
@@ -357,7 +363,7 @@ def laplacian_lambda2(L, n):
             L[j, i] = a
     if L.shape[0] >= m + n + 4:  # warm (lambda2_space): the carried vector below the block
         return least_eigenvalue(L, n, L[m:])
-    jacobi_eigenvalues(L, n, L[:0, :0])
+    jacobi_eigenvalues(L, n, L[:0])
     lam = L[0, 0]
     for i in range(1, n):
         lam = min(lam, L[i, i])
