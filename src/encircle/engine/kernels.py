@@ -93,8 +93,9 @@ def dense_weights(th, w, dw):
         dw[r] = DP_P[r, 0] + th * (2.0 * DP_P[r, 1] + th * (3.0 * DP_P[r, 2] + th * 4.0 * DP_P[r, 3]))
 
 
-#: most agents (UAVs and the target) whose ``lambda_2`` is found by :func:`jacobi_eigenvalues`
-#: (beyond, LAPACK is faster: 5.2 against 4.9 us at 8 agents, 1.2 against 2.5 us at 5)
+#: most agents (UAVs and the target) whose ``lambda_2`` is found here, by
+#: :func:`least_eigenvalue` along a run and :func:`jacobi_eigenvalues` (beyond, LAPACK is
+#: faster than Jacobi from the start: 5.2 against 4.9 us at 8 agents, 1.2 against 2.5 us at 5)
 JACOBI_MAX = 7
 
 
