@@ -23,6 +23,7 @@ law, :mod:`encircle.laws`), ``observer``, ``noise``, ``wind``, ``comm`` and ``in
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Iterator
@@ -128,10 +129,15 @@ def param(default: Any = dataclasses.MISSING, kind: str = "real", *, kw_only: bo
 
 def params_of(cls_or_obj) -> Iterator[tuple[str, Param]]:
     """``(name, Param)`` of each declared parameter of a component class, in field order."""
-    for f in dataclasses.fields(cls_or_obj):
-        p = f.metadata.get("param")
-        if p is not None:
-            yield f.name, p
+    return iter(_declared(cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)))
+
+
+@functools.cache
+def _declared(cls: type) -> tuple:
+    # a class's fields are fixed once it is made: read them once (every construction and
+    # every replace validates through them)
+    return tuple((f.name, f.metadata["param"]) for f in dataclasses.fields(cls)
+                 if "param" in f.metadata)
 
 
 class Component:
