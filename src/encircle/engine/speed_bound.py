@@ -91,6 +91,12 @@ def _excess(th, h, y, K, i, w, dw, lo, hi):
     """How far UAV ``i``'s dense-output speed at ``th`` is outside ``[lo, hi]`` (negative
     inside: the distance to the nearer bound with a minus sign)."""
     dense_weights(th, w, dw)
+    return _excess_with(w, h, y, K, i, lo, hi)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _excess_with(w, h, y, K, i, lo, hi):
+    """:func:`_excess` from the dense output's weights ``w (7,)`` at its ``th``."""
     s = 0.0
     for r in range(7):
         s += K[r, i, V] * w[r]
@@ -104,16 +110,6 @@ def quarter_weights(wq, dw):
     for :func:`first_crossing` (``dw (7,)``: work)."""
     for q in range(3):
         dense_weights(0.25 * (q + 1), wq[q], dw)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _excess_at(wq, q, h, y, K, i, lo, hi):
-    """:func:`_excess` at ``th = (q + 1) / 4``, from :func:`quarter_weights`' ``wq``."""
-    s = 0.0
-    for r in range(7):
-        s += K[r, i, V] * wq[q, r]
-    v = y[i, V] + h * s
-    return max(lo - v, v - hi)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -134,8 +130,8 @@ def first_crossing(h, y, ynew, K, par, w, dw, wq):
             if a >= best:
                 break  # a crossing after this one's start cannot come first
             th = 0.25 * q
-            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess_at(
-                wq, q - 1, h, y, K, i, lo, hi)
+            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess_with(
+                wq[q - 1], h, y, K, i, lo, hi)
             if f > 0.0:
                 b, fb = th, f
                 break
