@@ -35,7 +35,7 @@ from .conditions import cond_control, cond_wind
 from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, lambda2_space, target_at, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
-__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "lambda_space",
+__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "closed_loop_inline", "lambda_space",
            "finish",
            "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
 
@@ -175,6 +175,16 @@ def _finish(work, stats):
 def closed_loop(t, y, model, work, law, dy):
     """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
     ``u`` and, under continuous control, the connectivity flags in ``rooted``."""
+    closed_loop_inline(t, y, model, work, law, dy)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+def closed_loop_inline(t, y, model, work, law, dy):
+    """:func:`closed_loop`, inlined where it is called: the integrator's stages and the
+    output. A call between kernels passes every field of every array of ``model`` and
+    ``work`` as an argument of its own (about 150); inlined here, the stages of the ten paper
+    runs take about 5 % less time. The law itself stays a call: inlining it (numba's typed IR
+    inliner) tripled the set-up's compile time."""
     par, noise = model[0], model[4]
     u, u_hold, c = work[0], work[3], work[7]
     kinematics(y, c)
