@@ -34,7 +34,7 @@ from .conditions import next_boundary, step_start
 from .observer_ride import observer_advance, observer_work
 from .output import emit
 from .speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights, restore_bounds
-from .swarm import closed_loop, finish, lambda_space, make_work
+from .swarm import closed_loop, closed_loop_inline, finish, lambda_space, make_work
 from .stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri"]
@@ -58,11 +58,11 @@ def _stages(t, h, y, K, yt, ynew, model, work, law, ncols):
                     for r in range(6):
                         acc_s += DP_B[r] * K[r, i, q]
                 yt[i, q] = y[i, q] + h * acc_s
-        if st < 6:
-            closed_loop(t + DP_C[st] * h, yt, model, work, law, K[st])
-        else:
+        if st == 6:
             copy_into(ynew, yt)
-            closed_loop(t + h, ynew, model, work, law, K[6])
+        # one call site, inlined (swarm.closed_loop_inline)
+        closed_loop_inline(t + (DP_C[st] * h if st < 6 else h), ynew if st == 6 else yt,
+                           model, work, law, K[st])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -84,15 +84,18 @@ def _error_norm(h, y, ynew, K, rtol, atol, ncols):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _dense_state(th, h, y, K, w, dw, out):
-    """The state at ``t + th h`` from the step's dense output (every column)."""
+def _dense_state(th, h, y, K, w, dw, ncols, out):
+    """The state at ``t + th h`` from the step's dense output: the first ``ncols`` columns
+    (those the stages integrate); the rest, whose stage derivatives are zero, are ``y``'s."""
     dense_weights(th, w, dw)
     for i in range(y.shape[0]):
-        for q in range(y.shape[1]):
+        for q in range(ncols):
             s = 0.0
             for r in range(7):
                 s += K[r, i, q] * w[r]
             out[i, q] = y[i, q] + h * s
+        for q in range(ncols, y.shape[1]):
+            out[i, q] = y[i, q]
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,7 +211,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
         if who >= 0:
             stats[ST_BOUND] += 1
             if th_ev < 1.0:
-                _dense_state(th_ev, h, y, K, wts, dwts, ynew)
+                _dense_state(th_ev, h, y, K, wts, dwts, ncols, ynew)
                 last = False
         restore_bounds(par)  # samples take the inputs the true bounds let through
         # dense output for the samples in (t, t_new]; the observer rides along
@@ -223,7 +226,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             if th >= 1.0:
                 copy_into(ys, ynew)
             else:
-                _dense_state(th, h, y, K, wts, dwts, ys)
+                _dense_state(th, h, y, K, wts, dwts, ncols, ys)
             if has_obs:
                 for i in range(n):
                     ys[i, ZH] = obs[i, 0]
