@@ -201,6 +201,7 @@ class _Plan:
         self.n_points = int(np.prod(self.shape)) if self.grid else 1
         self.n_runs = self.n_points * self.count
         self._specs: dict[int, RunSpec] = {}
+        self._origins: dict[int, np.ndarray] = {}  # each point's target position at t = 0
         self._targets: dict[str, object] = {}
 
     def point_values(self, p: int) -> tuple:
@@ -218,6 +219,7 @@ class _Plan:
                 spec = dataclasses.replace(spec, scenario=spec.scenario.replace(target=tgt))
             if len(self._specs) > 4096:
                 self._specs.clear()
+                self._origins.clear()
             self._specs[p] = spec
         return spec
 
@@ -236,7 +238,9 @@ class _Plan:
         scen = spec.scenario
         name = f"{self.d['name']} run {run}"
         if spec.initial_spec is not None:
-            p0 = scen.target.sample(np.zeros(1))[0][0]
+            p0 = self._origins.get(p)
+            if p0 is None:
+                p0 = self._origins[p] = scen.target.sample(np.zeros(1))[0][0]
             init = draw_initial(spec.initial_spec, p0, scen.uav, self.sample_of(run),
                                 offsets=scen.formation.offsets)
             scen = scen.replace(initial=init, name=name)
