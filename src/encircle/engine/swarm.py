@@ -183,8 +183,8 @@ def closed_loop_inline(t, y, model, work, law, dy):
     """:func:`closed_loop`, inlined where it is called: the integrator's stages and the
     output. A call between kernels passes every field of every array of ``model`` and
     ``work`` as an argument of its own (about 150); inlined here, the stages of the ten paper
-    runs take about 5 % less time. The law itself stays a call: inlining it (numba's typed IR
-    inliner) tripled the set-up's compile time."""
+    runs take about 2-4 % less time. The law itself stays a call: inlining it too (numba's
+    typed-IR inliner) took 4-7 % off W1 but the set-up's compile from 34 s to 90 s."""
     par, noise = model[0], model[4]
     u, u_hold, c = work[0], work[3], work[7]
     kinematics(y, c)
