@@ -45,10 +45,10 @@ from .kernels import table_interval
 from .speed_bound import speed_bounds
 from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
                      MODE, MODE_EXACT, MODE_TARGET, NOISE_PERIOD,
-                     PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TLINK, TS, V, VH, VMAX, VMIN,
+                     PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TS, V, VH, VMAX, VMIN,
                      WIND, WIND_PERIOD, X, Y)
 from .rhs import (DENSE_WORK, control_law, exact_accelerations, kinematics, rooted_by_rows,
-                  sweep_accelerations, target_at)
+                  sweep_accelerations, target_at, target_floor)
 
 __all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
            "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT",
@@ -183,7 +183,7 @@ def conditioned_law(t, y, model, work, law):
     u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work[:9]
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
-    floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0
+    floor = target_floor(par)
     mode = int(par[MODE])
     comm = par[C_PERIOD] > 0.0
     extrapolate = par[C_HOLD] > 0.0

@@ -28,7 +28,7 @@ from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, M
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",
-           "apply_input", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
+           "apply_input", "target_floor", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
            "held_input",
            "derivatives", "observer_rhs"]
 
@@ -76,6 +76,14 @@ def kinematics(y, c):
         c[i, 5] = y[i, V] * si
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def target_floor(par):
+    """The least weight of a UAV's link to the target (``eqn:adj``): under
+    ``graph.target_link = "broadcast"`` ``exp(-sigma)``, that of a link at ``r = R``, so the
+    target is heard at any distance; else 0 (the paper's range-limited link)."""
+    return np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def control_law(t, y, model, work, law):
     """Inputs of every UAV at state ``y``, after actuator limits and the speed bound.
@@ -89,7 +97,7 @@ def control_law(t, y, model, work, law):
     u, acc, acc_mem, u_hold, rooted, W, G, c, tgt, P, IJ = work
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
-    floor = np.exp(-sgm) if par[TLINK] > 0.0 else 0.0  # target_link = "broadcast"
+    floor = target_floor(par)
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
     consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ)

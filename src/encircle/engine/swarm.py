@@ -27,12 +27,12 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
-from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_COARSE, ST_OVERFLOW, ST_REBUILDS, TAB_H, TLINK
+from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_COARSE, ST_OVERFLOW, ST_REBUILDS, TAB_H
 from .neighbours import build_lists, max_displacement
 from .preconditioner import band_view, build_two_level
 from .layout import TS
 from .conditions import cond_control, cond_wind
-from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, lambda2_space, target_at, work_arrays
+from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, lambda2_space, target_at, target_floor, work_arrays
 from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "closed_loop_inline", "lambda_space",
@@ -105,7 +105,7 @@ def _sparse_control(t, y, model, work, law):
             ref[i, 0] = y[i, 0]
             ref[i, 1] = y[i, 1]
     target_at(t, ttab, par[TAB_H], tgt)
-    floor = np.exp(-sigma) if par[TLINK] > 0.0 else 0.0
+    floor = target_floor(par)
     exact = int(par[MODE]) == 0
     if exact:  # start CG from the last two solves extrapolated to t
         warm_guess(t, hist, th, guess)
