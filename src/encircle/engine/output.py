@@ -11,8 +11,8 @@ import numpy as np
 from numba import njit
 
 from .kernels import copy_into
-from .layout import COND, RANGE, SIGMA, TAB_H, TLINK, TS
-from .rhs import laplacian_at, laplacian_lambda2, laplacian_of, target_at
+from .layout import COND, RANGE, SIGMA, TAB_H, TS
+from .rhs import lambda2, laplacian_lambda2, laplacian_of, target_at, target_floor
 from .swarm import closed_loop_inline
 from .stepping import project
 
@@ -29,15 +29,13 @@ def emit(k, ts, y, model, work, law, dy, L, out):
     copy_into(out_y[k], y)
     closed_loop_inline(ts, y, model, work, law, dy)
     copy_into(out_u[k], work[0])
-    if L.shape[0] > 0:
-        if par[TS] == 0.0 and par[COND] == 0.0:
-            # the ideal law has just run at this state: its weights are the graph's
-            laplacian_of(work[5], L)
-        else:  # a held input, or real conditions (the weights each UAV used): the positions
-            tgt = work[8]
-            target_at(ts, model[3], par[TAB_H], tgt)  # under a hold the law did not run
-            floor = np.exp(-par[SIGMA]) if par[TLINK] > 0.0 else 0.0
-            laplacian_at(y, tgt, par[RANGE], par[SIGMA], floor, L)
-        out_lam[k] = laplacian_lambda2(L, y.shape[0])
-    else:  # the large-swarm path: computed afterwards by a sparse eigensolver
+    if L.shape[0] == 0:  # the large-swarm path: computed afterwards by a sparse eigensolver
         out_lam[k] = np.nan
+    elif par[TS] == 0.0 and par[COND] == 0.0:
+        # the ideal law has just run at this state: its weights are the graph's
+        laplacian_of(work[5], L)
+        out_lam[k] = laplacian_lambda2(L, y.shape[0])
+    else:  # a held input, or real conditions (the weights each UAV used): the positions
+        tgt = work[8]
+        target_at(ts, model[3], par[TAB_H], tgt)  # under a hold the law did not run
+        out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], target_floor(par), L)
