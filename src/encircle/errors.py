@@ -71,7 +71,7 @@ def check_real(field: str, value: object, *, gt: float | None = None, ge: float 
         raise ValidationError(field, value, allowed)  # "1e-6" is text, not a number
     try:
         x = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond a float
         raise ValidationError(field, value, allowed) from None
     if not math.isfinite(x):
         raise ValidationError(field, value, allowed)
@@ -106,7 +106,7 @@ def check_array(field: str, value: object, shape: tuple) -> np.ndarray:
         if raw.dtype.kind not in "iuf":  # text, booleans, objects: not numbers
             raise TypeError
         a = np.asarray(raw, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValidationError(field, value, f"a numeric array of shape {want}") from None
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
         raise ValidationError(field, a if a.size <= 6 else f"array of shape {a.shape}",
@@ -118,6 +118,6 @@ def check_array(field: str, value: object, shape: tuple) -> np.ndarray:
 
 def check_choice(field: str, value: object, choices: Sequence[str]) -> str:
     """Return ``value`` if it is one of ``choices``, else raise listing them."""
-    if value not in choices:
+    if not isinstance(value, str) or value not in choices:  # not an array's elementwise ==
         raise ValidationError(field, value, "one of " + ", ".join(repr(c) for c in choices))
     return value
