@@ -182,7 +182,7 @@ __all__ = [
 ]
 
 
-class ConfigError(Exception):
+class ConfigError(ValueError):
     """A bad scenario or sweep file: ``str(err)`` is one line, ``file: key = value ...``.
 
     ``errors`` lists every problem found in the file (this one first), each a ConfigError.
@@ -199,6 +199,8 @@ class ConfigError(Exception):
 # ---------------------------------------------------------------------------- reading
 def read_toml(path: str | os.PathLike) -> dict:
     """Parse a TOML file, turning every failure into a one-line :class:`ConfigError`."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise ValidationError("path", path, "a file's path (str or os.PathLike)")
     p = Path(path)
     try:
         raw = p.read_bytes()

@@ -157,8 +157,9 @@ _GRID_SECOND = {
 }
 
 
-class SweepError(Exception):
-    """A sweep that cannot proceed (store conflict, lock, scheduler): one-line message."""
+class SweepError(ValueError):
+    """A sweep that cannot proceed (store conflict, lock, scheduler, a bad argument):
+    one-line message."""
 
 
 # ---------------------------------------------------------------------------- definition
@@ -371,8 +372,8 @@ def load_sweep(path: str | os.PathLike, overrides: Iterable[str] = (), chunk_siz
     after one fails; the :class:`~encircle.config.ConfigError` raised is the first problem
     and its ``errors`` lists them all.
     """
-    path = Path(path)
     data = deep_merge(read_toml(path), parse_overrides(overrides))
+    path = Path(path)
     return sweep_from_dict(data, path, chunk_size=chunk_size, save_results=save_results)
 
 
