@@ -142,6 +142,7 @@ from .config import (ConfigError, _Ctx, _int, _is_num, _keys, _show_value, _str,
                      deep_merge, is_sweep_data, parse_overrides, read_toml,
                      resolve_scenario_dict, scenario_from_dict)
 from .metrics import METRIC_DOCS, METRICS
+from .errors import ValidationError
 from .tomlio import key as toml_key
 from .tomlio import to_toml
 from .tomlio import value as toml_value
@@ -326,6 +327,9 @@ def load_tune(source, overrides=()) -> TuneProblem:
     if isinstance(source, dict):
         file, base_dir, data = "<tune>", Path("."), copy.deepcopy(source)
         path = Path("tune.toml")
+    elif not isinstance(source, (str, os.PathLike)):
+        raise ValidationError("source", source, "a tune file's path, its parsed contents (a "
+                                                "dict) or a TuneProblem")
     else:
         path = Path(source)
         file, base_dir, data = str(path), path.parent, read_toml(path)
