@@ -107,8 +107,12 @@ METHODS = {"rk4": RK4, "adaptive": Adaptive}
 def make_method(method, dt=None, rtol=None, atol=None):
     """Build the integrator from ``simulate``'s arguments."""
     if isinstance(method, Component) and method.section == "integrator":
+        for name, v in (("dt", dt), ("rtol", rtol), ("atol", atol)):
+            if v is not None:  # the method object carries its own settings
+                raise ValidationError(name, v, f"omitted with method={method!r} (set it "
+                                               f"there)")
         return method
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise ValidationError("method", method, "one of 'rk4', 'adaptive'")
     if method == "rk4":
         if rtol is not None or atol is not None:
