@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Iterable
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -112,6 +113,9 @@ def _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
     (same arguments, the engine's arrays of one run as views into the batch's) and what it
     returns is returned instead of each Result (the metrics-only path of
     :mod:`encircle.batch_metrics`)."""
+    if isinstance(scenarios, Scenario) or not isinstance(scenarios, Iterable):
+        raise ValidationError("scenarios", scenarios, "a sequence of Scenario (one scenario: "
+                                                      "simulate)")
     scenarios = list(scenarios)
     for k, s in enumerate(scenarios):
         if not isinstance(s, Scenario):
