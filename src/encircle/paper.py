@@ -11,13 +11,13 @@ numbered row.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from .laws import FractionalPower as Controller
 from .dynamics import UAVModel
-from .errors import check_choice
+from .errors import ValidationError, check_choice
 from .formation import Formation
 from .graph import Graph
 from .scenario import Scenario
@@ -108,4 +108,7 @@ def paper_scenario(set: str = "A", tau: float = -0.1, **overrides) -> Scenario:
 def paper_scenarios(sets: Sequence[str] = ("A", "B"), taus: Sequence[float] = PAPER_TAUS,
                     **overrides) -> list[Scenario]:
     """The paper's ten runs (sets A and B, five ``tau``) in that order."""
+    for name, v in (("sets", sets), ("taus", taus)):
+        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+            raise ValidationError(name, v, "a sequence (a list or tuple)")
     return [paper_scenario(s, t, **overrides) for s in sets for t in taus]
