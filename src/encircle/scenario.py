@@ -91,6 +91,8 @@ class Scenario:
                 raise ValidationError(fname, getattr(self, fname), f"a {cls.__name__}")
         if not isinstance(self.target, TargetMotion):
             raise ValidationError("target", self.target, "a TargetMotion")
+        if not isinstance(self.name, str) or "\0" in self.name:
+            raise ValidationError("name", self.name, "a string (without NUL characters)")
         form = self.formation if self.formation is not None else Formation.regular(n)
         if not isinstance(form, Formation):
             raise ValidationError("formation", form, "a Formation")
