@@ -385,12 +385,19 @@ class Result:
         express, so that :meth:`load` rebuilds it."""
         ds = self.to_xarray()
         if self.scenario is not None:
+            from .config import ConfigError
             from .scenario_table import NotRepresentable, scenario_json
 
-            try:
-                ds.attrs["scenario"] = scenario_json(self.scenario)
+            try:  # validated at this run's horizon, as it was simulated
+                ds.attrs["scenario"] = scenario_json(self.scenario, t_end=float(self.t[-1]))
             except NotRepresentable:  # e.g. a target given as a Python function
                 pass
+            except ConfigError as e:  # a file could not set it up so: save the arrays
+                import warnings
+
+                warnings.warn(f"{path}: the scenario is not saved, no scenario file reads it "
+                              f"back ({' '.join(str(e).split())}); load gives scenario = None",
+                              stacklevel=2)
         ds.to_netcdf(path, engine="h5netcdf")
 
     @classmethod

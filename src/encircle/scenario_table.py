@@ -152,12 +152,17 @@ def scenario_from_table(table: dict, file: str = "<scenario>"):
     return scenario_from_dict(_restore_inf(table), file=file).scenario
 
 
-def scenario_json(scenario) -> str:
+def scenario_json(scenario, t_end: float | None = None) -> str:
     """:func:`scenario_to_table` as strict JSON text, checked: the text reads back as a
-    scenario equal to ``scenario`` (:func:`same_scenario`), else :class:`NotRepresentable`."""
+    scenario equal to ``scenario`` (:func:`same_scenario`), else :class:`NotRepresentable`.
+    ``t_end``, if given, is written as the table's horizon, the one it is validated at
+    (a target's motion is bounded over the horizon; the default is 150 s)."""
     from . import jsonio
 
-    text = jsonio.dumps(scenario_to_table(scenario), separators=(",", ":"))
+    table = scenario_to_table(scenario)
+    if t_end is not None:
+        table["t_end"] = float(t_end)
+    text = jsonio.dumps(table, separators=(",", ":"))
     back = scenario_from_json(text)
     if not same_scenario(back, scenario):
         raise NotRepresentable("the scenario does not read back equal from its table")
