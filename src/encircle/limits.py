@@ -20,7 +20,7 @@ MAX_OUTPUT_BYTES     512 MiB                 one engine batch's output arrays (r
                                              x UAVs x 8 numbers x 8 bytes; a sweep chunk)
 MAX_TABLE_ROWS       5 000 000               target table ``t_end / h`` (h = 0.01 s adaptive,
                                              dt / 2 rk4); noise table ``t_end / noise.period``
-                                             times UAVs
+                                             times UAVs; gusts ``t_end / wind.gust_period``
 MAX_STEPS            10 000 000              rk4 steps ``t_end / dt``; adaptive ``max_steps``;
                                              control samples ``t_end / sample_period``
 MAX_UAVS             16 384                  UAVs per scenario (``initial`` rows, ``n``)
@@ -29,13 +29,17 @@ MAX_GRID_POINTS      100 000                 grid points of a sweep (each is val
                                              values of one grid key (``linspace`` num)
 MAX_TARGET_PERIODS   1 000                   periods of the paper manoeuvre's unicycle
                                              reading in ``t_end`` (its path is integrated)
+MIN_PERIOD_STEPS     20                      the paper manoeuvre's ``target.period``, a
+                                             circle's ``2 pi radius / speed``, in steps of
+                                             the target table (0.01 s adaptive, dt / 2 rk4),
+                                             at least: a shorter period aliases
 POSITION_MAX         1e7 m                   initial x, y; target start, center, waypoints,
                                              recorded positions; formation offsets
 DISTANCE_MAX         1e7 m                   ``formation.delta``, ``graph.R``,
                                              ``target.radius``
 TARGET_EXTENT_MAX    1e8 m                   the target's position over ``[0, t_end]``
 SPEED_MAX            1e4 m/s                 ``uav.v_max``, target speeds, observer initial
-                                             speeds
+                                             speeds, ``wind.velocity``, ``wind.gust_std``
 ACCEL_MAX            1e6 m/s^2               ``uav.max_accel`` (finite), ``target.amplitude``,
                                              the target's acceleration over ``[0, t_end]``
 TURN_RATE_MAX        1e4 rad/s               ``uav.max_turn_rate`` (finite)
@@ -68,7 +72,8 @@ from .errors import ValidationError
 
 __all__ = [
     "MAX_T_END", "MAX_OUTPUT_SAMPLES", "MAX_OUTPUT_BYTES", "MAX_TABLE_ROWS", "MAX_STEPS",
-    "MAX_UAVS", "MAX_RUNS", "MAX_GRID_POINTS", "MAX_TARGET_PERIODS", "POSITION_MAX", "DISTANCE_MAX",
+    "MAX_UAVS", "MAX_RUNS", "MAX_GRID_POINTS", "MAX_TARGET_PERIODS", "MIN_PERIOD_STEPS",
+    "POSITION_MAX", "DISTANCE_MAX",
     "TARGET_EXTENT_MAX", "SPEED_MAX", "ACCEL_MAX", "TURN_RATE_MAX", "ANGLE_MAX", "GAIN_MIN",
     "GAIN_MAX", "TAU_MAX", "SIGMA_MAX", "NOISE_POSITION_MAX", "NOISE_HEADING_MAX", "TOL_MIN",
     "ATOL_MAX", "check_count", "check_run", "check_batch_bytes",
@@ -83,6 +88,8 @@ MAX_UAVS = 16_384
 MAX_RUNS = 1_000_000
 MAX_GRID_POINTS = 100_000
 MAX_TARGET_PERIODS = 1_000
+#: a periodic target's period in steps of the engine's target table, at least
+MIN_PERIOD_STEPS = 20
 POSITION_MAX = 1e7
 DISTANCE_MAX = 1e7
 TARGET_EXTENT_MAX = 1e8
@@ -181,10 +188,18 @@ def check_run(scenario, t_end: float, method, ts: np.ndarray, checked: set | Non
             check_count("noise.period", nz.period, (t_end / nz.period + 2) * s.n, MAX_TABLE_ROWS,
                         "noise samples (t_end / noise.period x UAVs)",
                         "raise noise.period or shorten t_end")
-    if checked is None or id(s.target) not in checked:
-        _check_target(s.target, t_end)
+    w = s.wind
+    _bound("wind.velocity", w.velocity, hi=SPEED_MAX, what=" m/s")
+    _bound("wind.gust_std", w.gust_std, hi=SPEED_MAX, what=" m/s")
+    if w.gust_std > 0:
+        check_count("wind.gust_period", w.gust_period, t_end / w.gust_period + 2, MAX_TABLE_ROWS,
+                    "gust samples (t_end / wind.gust_period)",
+                    "raise wind.gust_period or shorten t_end")
+    h = method.table_step() if hasattr(method, "table_step") else None
+    if checked is None or (id(s.target), h) not in checked:
+        _check_target(s.target, t_end, h)
         if checked is not None:
-            checked.add(id(s.target))
+            checked.add((id(s.target), h))
     # the integrator: step counts and tolerances
     if c.sample_period is not None:
         check_count("controller.sample_period", c.sample_period, t_end / c.sample_period,
@@ -215,8 +230,10 @@ def check_run(scenario, t_end: float, method, ts: np.ndarray, checked: set | Non
                     f"target-table rows (t_end / {h:g} s)", "shorten t_end")
 
 
-def _check_target(tgt, t_end: float) -> None:
-    """The target's own parameters, then its motion sampled over ``[0, t_end]``."""
+def _check_target(tgt, t_end: float, h: float | None = None) -> None:
+    """The target's own parameters, then its motion sampled over ``[0, t_end]``. ``h``: the
+    step of the engine's target table, which a periodic motion's period must span
+    :data:`MIN_PERIOD_STEPS` times (else its interpolant is not the motion)."""
     from . import targets as T
 
     if isinstance(tgt, T.PaperManeuver):
@@ -241,6 +258,17 @@ def _check_target(tgt, t_end: float) -> None:
             _bound("target.speed", tgt.speed, hi=SPEED_MAX, what=" m/s")
     elif isinstance(tgt, T.Recorded):
         _bound("target.positions", tgt.positions, hi=POSITION_MAX, what=" m")
+    if h is not None:
+        period, name = None, None
+        if isinstance(tgt, T.PaperManeuver) and tgt.amplitude != 0:
+            period, name = tgt.period, "target.period"
+        elif isinstance(tgt, T.Circle) and tgt.speed != 0:
+            period, name = 2.0 * math.pi * tgt.radius / abs(tgt.speed), "target.speed"
+        if period is not None and not period >= MIN_PERIOD_STEPS * h:
+            shown = tgt.period if name == "target.period" else tgt.speed
+            raise ValidationError(name, shown, f"a motion whose period spans at least "
+                                  f"{MIN_PERIOD_STEPS} steps of the target table "
+                                  f"({MIN_PERIOD_STEPS * h:g} s; it is {period:.3g} s)")
     with np.errstate(all="ignore"):  # overflow here is what the checks below report
         bounds = _closed_form_bounds(tgt, t_end)
         if bounds is None:
@@ -270,7 +298,7 @@ def _closed_form_bounds(tgt, t_end):
         A = abs(tgt.amplitude)
         if tgt.reading == "cartesian":  # lateral |v| <= min(2 A / w, A t), |a| <= A
             v = tgt.speed + min(2.0 * A / w, A * t_end)
-            return tgt.speed * t_end + min(A / w * t_end + A / w**2, A * t_end**2 / 2), v, A
+            return tgt.speed * t_end + min(A / w * t_end + A / (w * w), A * t_end**2 / 2), v, A
         return tgt.speed * t_end, tgt.speed, tgt.speed * A  # unicycle: constant speed
     if isinstance(tgt, T.ConstantVelocity):
         v = float(np.hypot(*tgt.velocity))
