@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ValidationError, check_array, check_int, check_real
+from .limits import MAX_UAVS
 
 __all__ = ["Formation"]
 
@@ -42,7 +43,7 @@ class Formation:
     offsets: np.ndarray | None = field(default=None)
 
     def __post_init__(self):
-        n = check_int("formation.n", self.n, ge=1)
+        n = check_int("formation.n", self.n, ge=1, le=MAX_UAVS)
         object.__setattr__(self, "n", n)
         if self.offsets is not None:
             if self.angles is not None:
@@ -57,11 +58,10 @@ class Formation:
         if self.angles is None:
             ang = 2.0 * np.pi * np.arange(1, n + 1) / n
         else:
-            ang = np.asarray(self.angles, dtype=float)
-            if ang.ndim != 1 or ang.shape[0] != n:
+            ang = check_array("formation.angles", self.angles, (None,))
+            if ang.shape[0] != n:
                 raise ValidationError("formation.angles", self.angles,
                                       f"a list of n = {n} angles (one per UAV)")
-            ang = check_array("formation.angles", ang, (n,))
         object.__setattr__(self, "angles", ang)
         off = delta * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         object.__setattr__(self, "offsets", off)
@@ -94,7 +94,7 @@ class Formation:
         stagger : bool
             Rotate odd rings by half a slot.
         """
-        n = check_int("formation.n", n, ge=1)
+        n = check_int("formation.n", n, ge=1, le=MAX_UAVS)
         spacing = check_real("formation.spacing", spacing, gt=0)
         r0 = spacing if first_radius is None else check_real(
             "formation.first_radius", first_radius, ge=spacing)
@@ -126,7 +126,7 @@ class Formation:
         spacing : float
             Lattice side in metres, ``> 0``.
         """
-        n = check_int("formation.n", n, ge=1)
+        n = check_int("formation.n", n, ge=1, le=MAX_UAVS)
         spacing = check_real("formation.spacing", spacing, gt=0)
         K = int(np.ceil(np.sqrt(n / 3.0))) + 2  # hexagon rings 1..K hold 3K(K+1) > n slots
         i, j = np.meshgrid(np.arange(-2 * K, 2 * K + 1), np.arange(-2 * K, 2 * K + 1))
