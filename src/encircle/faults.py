@@ -26,6 +26,7 @@ rotation), the assignment of survivors to vertices with the least sum of angular
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,17 @@ class Fault:
         object.__setattr__(self, "kind", check_choice("faults.kind", self.kind, FAULT_KINDS))
 
 
+def _fault(k: int, f) -> Fault:
+    """Entry ``k`` of a fault list as a :class:`Fault` (a Fault, or a table of its fields)."""
+    if isinstance(f, Fault):
+        return f
+    fields = ("uav", "t", "kind")
+    if not isinstance(f, dict) or not {"uav", "t"} <= set(f) or not set(f) <= set(fields):
+        raise ValidationError(f"faults[{k}]", f, "a Fault or a table with uav, t and "
+                                                 "optionally kind")
+    return Fault(**f)
+
+
 @dataclass(frozen=True)
 class Faults:
     """The faults of a scenario (in time order) and the reslot policy."""
@@ -65,7 +77,10 @@ class Faults:
     reslot: str = "none"
 
     def __post_init__(self):
-        fs = tuple(f if isinstance(f, Fault) else Fault(**f) for f in self.faults)
+        if isinstance(self.faults, (str, bytes, dict)) or not isinstance(self.faults, Iterable):
+            raise ValidationError("faults", self.faults, "a list of Fault or of tables "
+                                                         "{uav, t, kind}")
+        fs = tuple(_fault(k, f) for k, f in enumerate(self.faults))
         object.__setattr__(self, "faults", tuple(sorted(fs, key=lambda f: f.t)))
         object.__setattr__(self, "reslot", check_choice("formation.reslot", self.reslot, RESLOT))
 
