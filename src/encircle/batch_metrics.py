@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import check_real
 from .metrics import METRICS, metrics
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
@@ -98,6 +99,7 @@ def batch_metrics(runs, threshold: float = 1.0) -> dict:
     """Every metric of each of ``runs`` (EngineRun): ``{name: float64 (k,)}``, in the order
     of :data:`~encircle.metrics.METRICS`; equal to :func:`encircle.metrics.metrics` of each
     run's Result."""
+    threshold = check_real("threshold", threshold, gt=0)
     runs = list(runs)
     out = {k: np.full(len(runs), np.nan) for k in METRICS}
     groups: dict = {}
@@ -248,7 +250,7 @@ def _safety(runs, t, Y) -> dict:
     ``close_approaches`` episodes, over UAV pairs in ``triu_indices`` order."""
     R, T, n = Y.shape[0], Y.shape[1], Y.shape[2]
     radius = np.array([float(r.scenario.uav.safety_radius or 0.0) for r in runs])
-    sep, when = np.full(R, np.inf), np.full(R, np.nan)
+    sep, when = np.full(R, np.nan), np.full(R, np.nan)  # undefined with one UAV
     below_t, episodes = np.zeros(R), np.zeros(R)
     if n < 2:
         return {"min_separation": sep, "min_separation_time": when,
@@ -270,7 +272,7 @@ def _safety(runs, t, Y) -> dict:
     closest = d.min(axis=-1)                                                     # (R, T)
     fin = np.isfinite(closest).any(axis=1)
     k = np.argmin(np.where(np.isfinite(closest), closest, np.inf), axis=1)
-    sep = np.where(fin, closest[np.arange(R), k], np.inf)
+    sep = np.where(fin, closest[np.arange(R), k], np.nan)
     when = np.where(fin, t[k], np.nan)
     act = radius > 0
     if act.any() and T >= 2:

@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import check_real
+
 if TYPE_CHECKING:  # annotations only
     from .result import Result
 
@@ -67,8 +69,9 @@ METRICS: dict[str, Metric] = {
     "time_on_bound": Metric("s", "total time UAVs spent on a speed bound, summed over UAVs"),
     "max_time_on_bound": Metric("s", "longest total time one UAV spent on a speed bound"),
     "disconnections": Metric("1", "number of times a UAV lost its path to the target"),
-    "min_separation": Metric("m", "smallest distance between two UAVs over the samples"),
-    "min_separation_time": Metric("s", "time of min_separation"),
+    "min_separation": Metric("m", "smallest distance between two UAVs over the samples",
+                             "fewer than two UAVs"),
+    "min_separation_time": Metric("s", "time of min_separation", "fewer than two UAVs"),
     "time_below_safety": Metric("s", "time during which some UAV pair is closer than "
                                      "uav.safety_radius"),
     "close_approaches": Metric("1", "number of close-approach episodes (a pair below "
@@ -136,7 +139,9 @@ def _trapz(y, t):
 
 def metrics(result: Result, threshold: float = 1.0) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
-    (which gives each one's unit and meaning); an undefined metric is NaN."""
+    (which gives each one's unit and meaning); an undefined metric is NaN. ``threshold``
+    (m, ``> 0``) is the formation error ``convergence_time`` waits for."""
+    threshold = check_real("threshold", threshold, gt=0)
     if not is_finite_run(result):
         return {k: float("nan") for k in METRIC_DOCS}
     t = result.t

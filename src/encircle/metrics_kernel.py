@@ -236,7 +236,7 @@ def clean_metrics(t, Y, U, lam, err, c, s, vmin, vmax, threshold, radius, has_ob
                     q += 1
             closest[k] = best
         if n < 2:
-            out[r, 14], out[r, 15] = np.inf, np.nan
+            out[r, 14], out[r, 15] = np.nan, np.nan  # undefined (encircle.safety)
         else:
             kb = 0
             for k in range(1, T):

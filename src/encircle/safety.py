@@ -56,11 +56,12 @@ def closest(positions) -> np.ndarray:
 
 
 def min_separation(t, positions, near=None) -> tuple[float, float]:
-    """``(distance m, time s)`` of the closest UAV pair over the samples (``(inf, nan)`` with
-    fewer than two UAVs); ``near``: :func:`closest` of ``positions`` if already known."""
+    """``(distance m, time s)`` of the closest UAV pair over the samples (``(nan, nan)``,
+    undefined, with fewer than two UAVs); ``near``: :func:`closest` of ``positions`` if
+    already known."""
     d = closest(positions) if near is None else near
     if not np.isfinite(d).any():
-        return float("inf"), float("nan")
+        return float("nan"), float("nan")
     k = int(np.argmin(d))
     return float(d[k]), float(np.asarray(t)[k])
 
