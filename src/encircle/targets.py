@@ -159,13 +159,21 @@ class Circle(TargetMotion):
 class _Spline(TargetMotion):
     """Shared by the motions defined by points: a C2 cubic spline of position in time."""
 
-    def _build(self, times, points, field):
+    def _build(self, times, points, field, shown=None):
         from scipy.interpolate import CubicSpline
 
         if times.shape[0] < 2 or np.any(np.diff(times) <= 0):
             raise ValidationError(field, times if times.size <= 6 else f"{times.size} times",
                                   "strictly increasing, with at least 2 samples")
-        self._spl = CubicSpline(times, points, axis=0, bc_type="natural", extrapolate=True)
+        try:
+            with np.errstate(all="ignore"):
+                self._spl = CubicSpline(times, points, axis=0, bc_type="natural",
+                                        extrapolate=True)
+        except ValueError:  # scipy's: its slopes or their squares overflow
+            if shown is None:
+                shown = times if times.size <= 6 else f"{times.size} times"
+            raise ValidationError(field, shown, "a timing a cubic spline can be fitted "
+                                                "through (finite slopes)") from None
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -179,16 +187,21 @@ class Waypoints(_Spline):
 
     def __init__(self, points: ArrayLike, speed: float | None = 10.0, times: ArrayLike | None = None):
         pts = check_array("target.points", points, (None, 2))
+        field = "target.times" if times is not None else "target.speed"
         if times is None:
             speed = check_real("target.speed", speed, gt=0)
             seg = np.hypot(*np.diff(pts, axis=0).T)
             if np.any(seg <= 0):
                 raise ValidationError("target.points", "repeated point", "distinct consecutive waypoints")
-            times = np.concatenate([[0.0], np.cumsum(seg) / speed])
+            with np.errstate(over="ignore"):
+                times = np.concatenate([[0.0], np.cumsum(seg) / speed])
+            if not np.all(np.isfinite(times)):
+                raise ValidationError("target.speed", speed, "a speed at which the path takes "
+                                      "a finite time (its length / speed overflows)")
         else:
             times = check_array("target.times", times, (pts.shape[0],))
         self.points, self.times, self.speed = pts, times, speed
-        self._build(times, pts, "target.times")
+        self._build(times, pts, field, None if field == "target.times" else speed)
 
 
 class Recorded(_Spline):
@@ -221,6 +234,10 @@ class FromCallable(TargetMotion):
         from scipy.interpolate import CubicSpline
 
         lo, hi = float(t.min()) - 2 * self.h, float(t.max()) + 2 * self.h
+        from .limits import MAX_TABLE_ROWS, check_count
+
+        check_count("target.h", self.h, (hi - lo) / self.h + 2, MAX_TABLE_ROWS,
+                    "samples of fn for its spline ((t_end + 4 h) / h)", "raise target.h")
         grid = np.arange(lo, hi + self.h, self.h)
         pos = check_array("target.fn(t)", self.fn(grid), (grid.size, 2))
         s = CubicSpline(grid, pos, axis=0)
