@@ -313,6 +313,9 @@ def observer_example(kind: str, t_end: float = 20.0, dt: float = 1e-3) -> Observ
         obs = make_observer(kind)
     t_end = check_real("t_end", t_end, gt=0.0)
     dt = check_real("dt", dt, gt=0.0, le=t_end)
+    from .limits import MAX_STEPS, check_count
+
+    check_count("dt", dt, t_end / dt, MAX_STEPS, "steps (t_end / dt)", "raise dt or shorten t_end")
     n = max(1, int(math.ceil(t_end / dt - 1e-9)))
     h = t_end / n
     s0 = np.array([1.0, -1.0, -1.0, 1.0])
