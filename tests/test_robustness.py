@@ -102,6 +102,22 @@ def test_claim_4_verdict_follows_the_rule_on_the_means(tiny):
         assert row["undecided"].item() == bool(np.isinf(neg) and np.isinf(pos))
 
 
+def test_verdicts_compare_the_studys_own_taus(tmp_path):
+    # a study of tau = -0.11 and 0.11 decides the claims on those two (the rule's default
+    # taus, -0.2 ... 0.2, are not in it); one without a negative tau decides nothing
+    text = STUDY.format(base=(EXAMPLES / "paper-A.toml").as_posix())
+    text = text.split('"slower"')[0]  # one axis: graph.R
+    out = {}
+    for name, taus in (("both", "[-0.11, 0.11]"), ("positive", "[0.11, 0.2]")):
+        f = _write(tmp_path, text.replace("chunk_size = 10", f"chunk_size = 10\ntaus = {taus}"),
+                   f"{name}.toml")
+        out[name] = run_study(load_study(f), tmp_path / name, workers=1,
+                              progress=False)["verdicts"]
+    both, positive = out["both"], out["positive"]
+    assert not both["undecided"].any() and both["holds"].any()
+    assert positive["undecided"].all() and not positive["holds"].any()
+
+
 def test_a_rerun_resumes_from_the_stores(tiny, tmp_path):
     study, tables, out = tiny
     again = run_study(study, out, workers=1, progress=False)
@@ -118,6 +134,9 @@ def test_a_rerun_resumes_from_the_stores(tiny, tmp_path):
      'axes."with observer"[1]'),
     ('[study]\nbase = "{base}"\ntaus = [-0.7, 0.1]\n[axes]\n"graph.R" = [300.0, 200.0]\n', "study.taus"),
     ('[study]\nbase = "{base}"\n', "axes"),
+    ('[study]\nbase = "{base}"\nname = 3\n[axes]\n"graph.R" = [300.0, 200.0]\n', "study.name"),
+    ('[study]\nbase = "{base}"\n[axes]\n"gains" = [{{}}, {{"controller.tau" = 0.3}}]\n',
+     'axes."gains"[1]'),
 ])
 def test_bad_study_files_name_the_key(tmp_path, text, key):
     f = _write(tmp_path, text.format(base=(EXAMPLES / "paper-A.toml").as_posix()))

@@ -13,9 +13,10 @@ finished work (rerun the command to resume). The outputs are computed from the s
   mean and 95th percentile (the nearest start at or above it) of each metric over the
   starts;
 - ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
-  :mod:`encircle.claims` applied to the means over the starts (a start that never converged
-  makes its ``tau``'s convergence time infinite; a claim is ``undecided``, and so does not
-  hold, when a deciding metric is infinite for both signs of ``tau``);
+  :mod:`encircle.claims` applied to the means over the starts, comparing the study's
+  ``tau < 0`` with its ``tau > 0`` (a start that never converged makes its ``tau``'s
+  convergence time infinite; a claim is ``undecided``, and so does not hold, when the study
+  has no ``tau`` of one sign or a deciding metric is infinite for both signs);
 - ``<axis>.png``: convergence time, final formation error, effort, smoothness, minimum
   separation and minimum ``lambda_2`` against the axis's values, one line per ``tau`` (the
   mean over the starts);
@@ -138,6 +139,9 @@ def load_study(path: str | os.PathLike) -> Study:
         if k not in _STUDY_KEYS:
             errs.append(f"unknown key study.{k}: allowed here: {', '.join(_STUDY_KEYS)}")
     name = st.get("name", path.stem)
+    if not isinstance(name, str):
+        errs.append(f"study.name = {name!r} has the wrong type: must be a string")
+        name = path.stem
     taus = st.get("taus", [-0.2, -0.1, 0.0, 0.1, 0.2])
     if (not isinstance(taus, list) or not taus
             or not all(isinstance(t, (int, float)) and not isinstance(t, bool) and t > -0.5
@@ -174,6 +178,10 @@ def load_study(path: str | os.PathLike) -> Study:
                                   "{\"controller.speed_source\" = \"observer\"}, {} for the ideal)")
             over: dict = {}
             for dotted, x in (v.items() if combined else [(key, v)]):
+                if dotted in ("controller.tau", "tau") or (
+                        dotted == "controller" and isinstance(x, dict) and "tau" in x):
+                    raise ConfigError(file, f"axes.\"{key}\"[{k}] sets tau: tau is swept by "
+                                            "study.taus, not an axis")
                 _set_path(over, tuple(dotted.split(".")), x)
             d = {"sweep": dict(sweep, name=f"{name}-{_slug(key)}-{k}"),
                  "scenario": deep_merge(scenario, over),
@@ -225,10 +233,13 @@ def study_tables(study: Study, summaries: dict) -> tuple:
                 mean[m] = row[f"{m}_mean"]
             rows.append(row)
             means.append(mean)
-        for v in evaluate(pd.DataFrame(means), margin=study.margin):
-            # undecided: a deciding metric infinite on both sides (no tau ever gets there)
-            undecided = any(math.isinf(c.neg_mean) and math.isinf(c.pos_mean)
-                            for c in v.deciding)
+        neg = [t for t in study.taus if t < 0]  # the claims compare the study's own taus
+        pos = [t for t in study.taus if t > 0]
+        for v in evaluate(pd.DataFrame(means), negative=neg, positive=pos, margin=study.margin):
+            # undecided: no tau of one sign to compare, or a deciding metric infinite on both
+            # sides (no tau ever gets there)
+            undecided = not (neg and pos) or any(
+                math.isinf(c.neg_mean) and math.isinf(c.pos_mean) for c in v.deciding)
             verdicts.append({"axis": key, "value": value, "claim": v.claim.number,
                              "holds": bool(v.holds), "undecided": bool(undecided)})
     stats = pd.DataFrame(rows)
