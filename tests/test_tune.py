@@ -346,3 +346,15 @@ def test_cli_tune_runs_and_prints_the_answer(tmp_path, capsys):
     assert (tmp_path / "o" / "pareto.csv").is_file() and not capsys.readouterr().out
     assert main(["tune", str(f), "--out", str(tmp_path / "o")]) == 0  # resumes: nothing to do
     assert "6 trials x 4 runs (0 trials computed now" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("garbage", [b"not json at all\n", b"\xff\xfe\x00garbage\n"])
+def test_a_damaged_journal_is_a_tune_error_naming_it(tmp_path, garbage):
+    from encircle.tune import TuneError
+
+    out = tmp_path / "t"
+    tune(small_problem(trials=2), out, workers=1, progress=False)
+    with open(out / "study.journal", "ab") as f:
+        f.write(garbage)
+    with pytest.raises(TuneError, match="study.journal: damaged"):
+        tune(small_problem(trials=3), out, workers=1, progress=False)

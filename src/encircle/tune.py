@@ -924,9 +924,14 @@ def _open_study(out: Path, problem: TuneProblem):
     journal = out / "study.journal"
     _repair_journal(journal)
     backend = _journal_backend(journal, _FlockLock(out / ".journal.lock"))
-    study = optuna.create_study(study_name=problem.name, storage=JournalStorage(backend),
-                                directions=[o.direction for o in problem.objectives],
-                                sampler=_sampler(problem, 0), load_if_exists=True)
+    try:
+        study = optuna.create_study(study_name=problem.name, storage=JournalStorage(backend),
+                                    directions=[o.direction for o in problem.objectives],
+                                    sampler=_sampler(problem, 0), load_if_exists=True)
+    except (ValueError, UnicodeDecodeError) as e:  # JSONDecodeError is a ValueError
+        raise TuneError(f"{journal}: damaged, not a journal optuna can replay "
+                        f"({type(e).__name__}): use another --out, or --overwrite to start "
+                        "the study afresh") from None
     return study, backend
 
 
