@@ -22,7 +22,8 @@ MAX_TABLE_ROWS       5 000 000               target table ``t_end / h`` (h = 0.0
                                              dt / 2 rk4); noise table ``t_end / noise.period``
                                              times UAVs; gusts ``t_end / wind.gust_period``
 MAX_STEPS            10 000 000              rk4 steps ``t_end / dt``; adaptive ``max_steps``;
-                                             control samples ``t_end / sample_period``
+                                             control samples ``t_end / sample_period``;
+                                             broadcasts ``t_end / comm.period``
 MAX_UAVS             16 384                  UAVs per scenario (``initial`` rows, ``n``)
 MAX_RUNS             1 000 000               runs of a sweep (grid points x ``random.count``)
 MAX_GRID_POINTS      100 000                 grid points of a sweep (each is validated), and
@@ -188,6 +189,9 @@ def check_run(scenario, t_end: float, method, ts: np.ndarray, checked: set | Non
             check_count("noise.period", nz.period, (t_end / nz.period + 2) * s.n, MAX_TABLE_ROWS,
                         "noise samples (t_end / noise.period x UAVs)",
                         "raise noise.period or shorten t_end")
+    if s.comm.period > 0:  # every broadcast and inbox read ends an integrator step
+        check_count("comm.period", s.comm.period, t_end / s.comm.period, MAX_STEPS,
+                    "broadcasts (t_end / comm.period)", "raise comm.period or shorten t_end")
     w = s.wind
     _bound("wind.velocity", w.velocity, hi=SPEED_MAX, what=" m/s")
     _bound("wind.gust_std", w.gust_std, hi=SPEED_MAX, what=" m/s")
