@@ -49,8 +49,10 @@ class Metric:
 METRICS: dict[str, Metric] = {
     "convergence_time": Metric(
         "s", "first time after which every UAV's formation error stays below the threshold "
-             "(1 m) to the end of the run", "the errors never settle below the threshold"),
-    "final_error": Metric("m", "largest formation error at the end of the run"),
+             "(1 m) to the end of the run", "the errors never settle below the threshold, or "
+                                            "every UAV dropped out (a fault)"),
+    "final_error": Metric("m", "largest formation error at the end of the run",
+                          "every UAV dropped out (a fault)"),
     "peak_dv": Metric("m s-2", "peak |v'| (applied tangential acceleration) over UAVs and time"),
     "peak_dphi": Metric("rad s-1", "peak |phi'| (applied turn rate) over UAVs and time"),
     "effort": Metric("m s-1", "integral over time of sum_i |p''_i|, the applied acceleration "
@@ -154,9 +156,14 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
     on = (v <= vmin + tol) | (v >= vmax - tol)
     dt = np.diff(t)
     on_time = ((on[1:] & on[:-1]) * dt[:, None]).sum(axis=0)
+    err = formation_error_alive(result)
+    if _all_dropped(result):  # no formation left to converge: not "converged" at error 0
+        conv = final = float("nan")
+    else:
+        conv, final = convergence_time(t, err, threshold), float(err[-1].max())
     return {
-        "convergence_time": convergence_time(t, formation_error_alive(result), threshold),
-        "final_error": float(formation_error_alive(result)[-1].max()),
+        "convergence_time": conv,
+        "final_error": final,
         "peak_dv": float(np.abs(u[..., 0]).max()),
         "peak_dphi": float(np.abs(u[..., 1]).max()),
         "effort": _trapz(np.linalg.norm(acc, axis=-1).sum(axis=1), t),
@@ -186,6 +193,13 @@ def formation_error_alive(result: Result) -> np.ndarray:
     for f in drops:
         err[result.t >= f["t"], int(f["uav"]) - 1] = 0.0
     return err
+
+
+def _all_dropped(result: Result) -> bool:
+    """Whether every UAV was removed by a ``"drop"`` fault by the end of the run."""
+    drops = {int(f["uav"]) for f in result.params.get("faults") or ()
+             if f.get("kind") == "drop" and f["t"] <= result.t[-1]}
+    return len(drops) >= result.n
 
 
 def is_finite_run(result: Result) -> bool:
