@@ -197,19 +197,27 @@ class ConfigError(ValueError):
 
 
 # ---------------------------------------------------------------------------- reading
+#: the largest TOML file read (a scenario with 16 384 initial rows is about 1 MiB)
+MAX_TOML_BYTES = 64 * 2**20
+
+
 def read_toml(path: str | os.PathLike) -> dict:
     """Parse a TOML file, turning every failure into a one-line :class:`ConfigError`."""
     if not isinstance(path, (str, os.PathLike)):
         raise ValidationError("path", path, "a file's path (str or os.PathLike)")
     p = Path(path)
     try:
-        raw = p.read_bytes()
+        with open(p, "rb") as f:
+            raw = f.read(MAX_TOML_BYTES + 1)  # /dev/zero is a "file" too
     except FileNotFoundError:
         raise ConfigError(path, "file not found") from None
     except IsADirectoryError:
         raise ConfigError(path, "is a directory, not a TOML file") from None
     except OSError as e:
         raise ConfigError(path, f"cannot read: {e.strerror}") from None
+    if len(raw) > MAX_TOML_BYTES:
+        raise ConfigError(path, f"larger than {MAX_TOML_BYTES // 2**20} MiB: not a scenario, "
+                                "sweep or study file")
     try:
         return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

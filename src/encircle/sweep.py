@@ -472,7 +472,8 @@ def _base(ctx, sw, path):
     bname = _str(ctx, "sweep.base", sw["base"])
     bpath = Path(bname) if Path(bname).is_absolute() else path.parent / bname
     if not bpath.is_file():
-        ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} not found)")
+        ctx.range_error("sweep.base", bname, f"an existing scenario file ({bpath} "
+                        f"{'is a directory' if bpath.is_dir() else 'not found'})")
     bdata = read_toml(bpath)
     if is_sweep_data(bdata):
         ctx.range_error("sweep.base", bname, "a scenario file, not a sweep file")
