@@ -365,7 +365,8 @@ def cmd_animate(args) -> int:
 
     src = Path(args.result)
     if not src.is_file():
-        raise CLIError(f"{src}: file not found")
+        what = "is a directory, not a result file" if src.is_dir() else "file not found"
+        raise CLIError(f"{src}: {what}")
     res = Result.load(src)  # a foreign or damaged file: one FileFormatError naming it
     if not is_finite_run(res):
         raise CLIError(f"{src}: the run diverged (non-finite states): nothing to animate")
@@ -391,6 +392,16 @@ def cmd_explore(args) -> int:
     except ImportError as e:
         raise CLIError(f"encircle explore needs dash and plotly ({e}): "
                        "pip install 'encircle[explore]'") from None
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:  # werkzeug would print
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)    # and exit(1) itself
+        try:
+            probe.bind(("127.0.0.1", args.port))
+        except OSError as e:
+            raise CLIError(f"encircle explore: --port {args.port}: cannot listen on "
+                           f"127.0.0.1:{args.port} ({e.strerror or e}): choose another port, "
+                           "or 0 for any free one") from None
     from .explore import make_app, serve
 
     app = make_app(args.file, warm=True)
