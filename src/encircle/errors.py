@@ -49,6 +49,10 @@ def _show(value) -> str:
         if value.size > 6:
             return f"array of shape {value.shape}"
         return np.array2string(value, separator=", ")
+    if isinstance(value, (tuple, list)) and any(isinstance(x, np.generic) for x in value):
+        value = type(value)(x.item() if isinstance(x, np.generic) else x for x in value)
+    if isinstance(value, np.generic):  # np.float64(1.0) -> 1.0
+        value = value.item()
     return repr(value)
 
 
