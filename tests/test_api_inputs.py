@@ -73,6 +73,8 @@ CASES = {
         lambda: encircle.simulate(S.replace(wind=Wind(gust_std=1e160)), t_end=2.0),
         "wind.gust_std"),
     "observer example steps": (lambda: observer_example("linear", t_end=1e5, dt=1e-9), "dt"),
+    "broadcasts beyond the step limit": (
+        lambda: encircle.simulate(S.replace(**{"comm.period": 1e-9}), t_end=3.0), "comm.period"),
 }
 
 
@@ -117,3 +119,36 @@ def test_a_short_run_saves_and_loads_with_its_scenario(tmp_path):
     back = encircle.Result.load(path)
     assert back.scenario is not None and type(back.scenario.target) is type(target)
     np.testing.assert_array_equal(back.positions, r.positions)
+
+
+def test_a_run_whose_every_uav_dropped_out_has_not_converged():
+    faults = Faults(faults=[{"uav": i, "t": 1.0} for i in range(1, 5)])
+    m = encircle.simulate(S.replace(faults=faults), t_end=2.0).metrics()
+    assert np.isnan(m["convergence_time"]) and np.isnan(m["final_error"])
+    assert m["disconnections"] == 4.0
+    for k in ("convergence_time", "final_error"):
+        assert "dropped" in METRICS[k].undefined
+
+
+def _cli(*args):
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "encircle", *args], capture_output=True, text=True,
+                       timeout=120)
+    return p.returncode, p.stderr
+
+
+def test_cli_a_huge_file_is_refused_without_reading_it(tmp_path):
+    code, err = _cli("run", "/dev/zero", "-o", str(tmp_path / "o"))
+    assert code == 2 and err.count("\n") == 1 and "larger than" in err
+
+
+def test_cli_explore_on_a_port_in_use_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        code, err = _cli("explore", "--port", str(s.getsockname()[1]))
+    assert code == 2 and err.count("\n") == 1 and "--port" in err
