@@ -101,7 +101,7 @@ m/s, rad. ::
     rtol = 1e-6                     # adaptive only (default: the engine's)
     atol = 1e-6                     # or per kind: [position m, speed m/s, heading rad]
     # dt = 0.01                     # rk4 only; must divide t_end
-    t_sample = 0.1                  # output spacing, s, or a list of times
+    t_sample = 0.1                  # output spacing, s, or a list of (2 or more) times
 
 Sizes and magnitudes are bounded (far beyond any realistic mission; the table is in
 :mod:`encircle.limits`): for example at most 1e6 output times (``t_end / t_sample``),

@@ -51,8 +51,10 @@ def sample_times(t_end: float, t_sample: float | ArrayLike | None = None) -> np.
     ts = check_array("t_sample", t_sample, (None,))
     check_count("t_sample", f"{ts.size} times", ts.size, MAX_OUTPUT_SAMPLES, "output times",
                 "fewer times")
-    if ts.size == 0 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
-        raise ValidationError("t_sample", ts, f"increasing times within [0, t_end = {t_end:g}]")
+    if ts.size < 2 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
+        # two at least: the metrics are integrals and rates over the output grid
+        raise ValidationError("t_sample", ts, f"at least 2 increasing times within [0, t_end "
+                                              f"= {t_end:g}]")
     return ts
 
 
