@@ -73,6 +73,7 @@ CASES = {
         lambda: encircle.simulate(S.replace(wind=Wind(gust_std=1e160)), t_end=2.0),
         "wind.gust_std"),
     "observer example steps": (lambda: observer_example("linear", t_end=1e5, dt=1e-9), "dt"),
+    "one output time": (lambda: encircle.simulate(S, t_end=3.0, t_sample=[1.0]), "t_sample"),
     "broadcasts beyond the step limit": (
         lambda: encircle.simulate(S.replace(**{"comm.period": 1e-9}), t_end=3.0), "comm.period"),
 }
