@@ -289,7 +289,7 @@ def apply_input(v, ci, si, ax, ay, hold, par, i):
     return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=True)
 def lambda2(y, tgt, R, sigma, floor, L):
     """Algebraic connectivity of the (n+1)-agent graph (``eqn:adj``, ``eqn:lapc``) at state
     ``y`` with the target at ``tgt[:2]``: second-smallest eigenvalue of ``L = D - A``
@@ -338,13 +338,6 @@ def laplacian_of(W, L):
 
 
 @njit(cache=True, error_model="numpy", _nrt=True)
-def _lapack_lambda2(L, m):
-    """``lambda_2`` of the Laplacian in ``L[:m, :m]`` by LAPACK's ``eigvalsh`` (it
-    allocates: the one kernel here compiled with reference counting)."""
-    return np.linalg.eigvalsh(L[:m])[1]
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
 def laplacian_lambda2(L, n):
     """``lambda_2`` of the Laplacian in ``L[:n+1, :n+1]`` (destroyed). Up to
     :data:`.kernels.JACOBI_MAX` agents: the known null vector ``1`` is deflated by a
@@ -356,7 +349,7 @@ def laplacian_lambda2(L, n):
     time."""
     m = n + 1
     if m > JACOBI_MAX:
-        return _lapack_lambda2(L, m)
+        return np.linalg.eigvalsh(L[:m])[1]
     if m == 2:
         return L[0, 0] + L[1, 1]  # the one non-zero eigenvalue: 2 a_1t
     # v = 1 / sqrt(m) - e_last, H = I - beta v v^T; H L H = L - beta (v w^T + w v^T)
