@@ -101,48 +101,38 @@ def _dense_state(th, h, y, K, w, dw, ncols, out):
 @njit(cache=True, error_model="numpy")
 def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
-    Returns the number of connectivity events. Allocates the run's work space and hands it
-    to :func:`_integrate`, the loop."""
-    n, S = y0.shape
-    par_full = model[0]
-    coupled = par_full[OBS] > 0.0 and par_full[SPEED_SRC] > 0.0
-    has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
-    par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
-    if has_obs:
-        par[OBS] = 0.0  # the plant's stages skip the observer
-    pmodel = (par, model[1], model[2], model[3], model[4], model[5])
-    obs = np.empty((n, 2))
-    for i in range(n):
-        obs[i, 0] = y0[i, ZH]
-        obs[i, 1] = y0[i, VH]
-    space = (y0.copy(),  # y
-             obs, observer_work(n),
-             np.zeros((7, n, S)),  # K: the observer columns stay 0 unless it is in the loop
-             y0.copy(),  # yt: observer columns stay defined, the stages only touch the plant
-             y0.copy(),  # ynew
-             np.empty_like(y0),  # ys
-             np.empty(7), np.empty(7), np.empty((3, 7)),  # wts, dwts, wq
-             lambda_space(n, kind), make_work(n, kind),
-             np.ones(n, dtype=np.int64), np.zeros(n + 1, dtype=np.int64))  # prev_rooted, rooted6
-    return _integrate(model, pmodel, law, opts, t_end, t_sample, out, space)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _integrate(model, pmodel, law, opts, t_end, t_sample, out, space):
-    """:func:`run_dopri`'s loop, in the work space it allocated. Compiled without reference
-    counting: the views it takes at each step (``K[0]``, ``K[6]``) cost two atomic
-    operations each otherwise."""
+    Returns the number of connectivity events."""
     rtol, atol, h0, h_min, h_max, max_steps, dt_obs = opts
-    y, obs, owork, K, yt, ynew, ys, wts, dwts, wq, L, work, prev_rooted, rooted6 = space
-    n, S = y.shape
+    n, S = y0.shape
     events, stats = out[3], out[4]
-    par_full, par = model[0], pmodel[0]
+    par_full = model[0]
     coupled = par_full[OBS] > 0.0 and par_full[SPEED_SRC] > 0.0
     has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
     ncols = S if coupled else NPLANT
     cond = par_full[COND] > 0.0
+    par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
+    if has_obs:
+        par[OBS] = 0.0  # the plant's stages skip the observer
+    pmodel = (par, model[1], model[2], model[3], model[4], model[5])
+    y = y0.copy()
+    obs = np.empty((n, 2))
+    for i in range(n):
+        obs[i, 0] = y0[i, ZH]
+        obs[i, 1] = y0[i, VH]
+    owork = observer_work(n)
+    K = np.zeros((7, n, S))  # the observer columns stay 0 unless it is in the loop
+    yt = y0.copy()  # observer columns stay defined: stages only touch the plant
+    ynew = y0.copy()
+    ys = np.empty_like(y)
+    wts = np.empty(7)
+    dwts = np.empty(7)
+    wq = np.empty((3, 7))
     quarter_weights(wq, dwts)
+    L = lambda_space(n, kind)
+    work = make_work(n, kind)
     rooted = work[4]
+    prev_rooted = np.ones(n, dtype=np.int64)
+    rooted6 = np.zeros(n + 1, dtype=np.int64)
     T = t_sample.shape[0]
     Ts = par[TS]
     t = 0.0
