@@ -615,8 +615,21 @@ def _component(ctx, d, cls, name, extra=()):
     parameters (:mod:`encircle.schema`) plus ``extra`` (handled by the caller)."""
     decl = dict(params_of(cls))
     _keys(ctx, d, tuple(decl) + tuple(extra), name)
-    kw = {k: _read_param(ctx, f"{name}.{k}", p, d[k]) for k, p in decl.items() if k in d}
-    try:
+    kw, found = {}, []
+    for k, p in decl.items():  # each value on its own first, so that every bad one is listed
+        if k in d:
+            try:
+                kw[k] = _read_param(ctx, f"{name}.{k}", p, d[k])
+                try:
+                    p.check(f"{name}.{k}", kw[k])
+                except ValidationError as e:
+                    ctx.from_validation(e)
+            except ConfigError as e:
+                found.extend(e.errors)
+    if found:
+        found[0].errors = found
+        raise found[0]
+    try:  # then what relates them (v_min < v_max, ...)
         return cls(**kw)
     except ValidationError as e:
         ctx.from_validation(e)
