@@ -162,6 +162,16 @@ def test_errors_name_file_key_value_and_range(tmp_path):
         assert str(e.value) == f"{tmp_path / 's.toml'}: {msg}"
 
 
+def test_every_bad_value_of_a_table_is_listed(tmp_path):
+    text = ("t_end = -1\ninitial = [[0.0, 0.0, 8.0, 0.0]]\n[controller]\ntau = -0.9\nk1 = \"x\"\n"
+            "[graph]\nR = -1.0\nsigma = -2.0\n[uav]\nv_min = -1.0\n")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(write(tmp_path, text))
+    keys = [x.key for x in e.value.errors]
+    assert keys == ["uav.v_min", "graph.R", "graph.sigma", "controller.tau", "controller.k1",
+                    "t_end"]
+
+
 def test_overrides_and_merge():
     d = parse_overrides(["t_end=20", "controller.tau=-0.2", 'grid."graph.R"=[250, 300]',
                          "name=plain words", 'target={kind="circle", radius=5.0}'])
