@@ -161,7 +161,8 @@ def _group_metrics(runs, threshold):
         dy = Y[..., 1] - P[:, :, None, 1] - off[:, None, :, 1]
         err = np.sqrt(dx * dx + dy * dy)
         # "diverged" is simulate_many's check that every state, input and lambda_2 is finite
-        clean = np.array([not r.info.get("diverged") for r in runs])
+        clean = np.array([not r.info.get("diverged") and "impossible_motion_at" not in r.info
+                          for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
         clean &= np.isfinite(np.hypot(VT[..., 0], VT[..., 1])).all(axis=1)
         clean &= np.isfinite(err).all(axis=(1, 2))

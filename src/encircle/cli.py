@@ -246,10 +246,10 @@ def cmd_run(args) -> int:
         at = info.get("impossible_motion_at")
         why = (f"a UAV moved faster than uav.v_max allows after t = {at:g} s (integration "
                "error: tighten integrator.rtol and integrator.atol, or use rk4 with a smaller dt)"
+               "; the result is flagged limited and has no metrics"
                if at is not None else "the adaptive integrator hit its step limit and finished "
-               "without error control")
-        print(f"encircle: warning: {args.file}: {why}; the result is flagged limited",
-              file=sys.stderr)
+               "without error control; the result is flagged limited")
+        print(f"encircle: warning: {args.file}: {why}", file=sys.stderr)
     plots = [] if args.no_plots else standard_plots(res, out)
     if not args.quiet:
         print(f"{spec.scenario.name}: {spec.scenario.n} UAVs, {spec.t_end:g} s, "

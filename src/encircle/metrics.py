@@ -141,10 +141,13 @@ def _trapz(y, t):
 
 def metrics(result: Result, threshold: float = 1.0) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
-    (which gives each one's unit and meaning); an undefined metric is NaN. ``threshold``
+    (which gives each one's unit and meaning); an undefined metric is NaN, and every one is
+    for a run that diverged or whose motion was impossible (``integrator["diverged"]``,
+    ``integrator["impossible_motion_at"]``). ``threshold``
     (m, ``> 0``) is the formation error ``convergence_time`` waits for."""
     threshold = check_real("threshold", threshold, gt=0)
-    if not is_finite_run(result):
+    if not is_finite_run(result) or "impossible_motion_at" in result.integrator:
+        # diverged, or a UAV moved faster than v_max allows: not a solution of the model
         return {k: float("nan") for k in METRIC_DOCS}
     t = result.t
     u = result.inputs

@@ -59,7 +59,8 @@ class Result:
         ``forced`` at ``h_min``, ``rhs_evaluations``; adaptive: ``bound_events``, the steps
         ended at a UAV's arrival on a speed bound), version, and the honesty
         flags: ``limited`` (the step limit was reached, or the sampled motion was faster than
-        ``v_max`` allows: ``impossible_motion_at`` is the first such output time),
+        ``v_max`` allows: ``impossible_motion_at`` is the first such output time, and every
+        metric is then NaN),
         ``diverged`` (a state, input or ``lambda_2`` became non-finite, first at
         ``diverged_at``; every metric is then NaN)
     params : dict: the scenario's scalar parameters
