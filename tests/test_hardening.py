@@ -282,6 +282,10 @@ def test_impossible_motion_is_flagged_limited():
     # loose tolerances that really do move a UAV faster than v_max are flagged too
     loose = encircle.simulate(s.replace(tau=5.0, k1=1e6, k2=1e6), t_end=2.0, rtol=0.5, atol=1e3)
     assert loose.integrator["limited"] is True
+    # not a solution of the model: no metric, none of them an impossible number
+    for bad in (r, loose):
+        assert all(np.isnan(v) for v in bad.metrics().values())
+    assert np.isfinite(ok.metrics()["final_error"])
 
 
 def test_no_event_after_t_end_and_rk4_steps_divide_the_horizon():
