@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 from . import __version__
@@ -164,6 +165,16 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     tb = "--traceback" in argv
+    shown = warnings.formatwarning
+    if not tb:  # a warning is one line, as an error is (not a file:line and its source)
+        warnings.formatwarning = _warning_line
+    try:
+        return _main(parser, argv, tb)
+    finally:
+        warnings.formatwarning = shown
+
+
+def _main(parser, argv, tb) -> int:
     try:
         args = parser.parse_args(argv)
         if args.command is None:
@@ -180,6 +191,10 @@ def main(argv=None) -> int:
         print(_one_line(e), file=sys.stderr)
         return 2 if _is_user_error(e) else 1
     return status or 0
+
+
+def _warning_line(message, category, filename, lineno, line=None) -> str:
+    return "encircle: warning: " + " ".join(str(message).split()) + "\n"
 
 
 def _is_user_error(e) -> bool:
