@@ -153,3 +153,21 @@ def test_cli_explore_on_a_port_in_use_is_one_line(tmp_path):
         s.listen()
         code, err = _cli("explore", "--port", str(s.getsockname()[1]))
     assert code == 2 and err.count("\n") == 1 and "--port" in err
+
+
+def test_cli_warnings_are_one_line_each(tmp_path):
+    # a result whose scenario attribute no longer builds: loaded with a warning, which the
+    # CLI prints as one line (not a file:line and its source)
+    import xarray as xr
+
+    path = tmp_path / "r.nc"
+    encircle.simulate(S, t_end=1.0).save(path)
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        ds = ds.load()
+    ds.attrs["scenario"] = '{"bad": 1}'
+    bad = tmp_path / "bad.nc"
+    ds.to_netcdf(bad, engine="h5netcdf")
+    code, err = _cli("animate", str(bad), "-o", str(tmp_path / "a.gif"), "--frames", "2",
+                     "--dpi", "20")
+    assert code == 0 and err.count("\n") == 1, err
+    assert err.startswith("encircle: warning: ") and "scenario = None" in err
