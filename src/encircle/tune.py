@@ -833,6 +833,11 @@ def _evaluate(problem: TuneProblem, ex: _Executor, values: dict, tag: str,
         out = _concat(parts)
         if k < n and _proven_violated(problem, out, horizons[out["run"]]):
             break
+    lost = int(np.isnan(np.asarray(out["peak_dv"], dtype=float)).sum())
+    if lost:  # peak_dv is defined for every run that has metrics at all
+        return {"error": f"{lost} of {done} runs have no metrics (diverged, or a UAV moved "
+                         "faster than uav.v_max allows: the integration is not a solution at "
+                         "this point)"}
     stats, censored, never = _statistics(problem, out, horizons[out["run"]])
     violations = {c.label: c.violation(censored[c.column]) for c in problem.constraints}
     if problem.never_metrics:
