@@ -358,3 +358,23 @@ def test_a_damaged_journal_is_a_tune_error_naming_it(tmp_path, garbage):
         f.write(garbage)
     with pytest.raises(TuneError, match="study.journal: damaged"):
         tune(small_problem(trials=3), out, workers=1, progress=False)
+
+
+def test_a_point_whose_runs_have_no_metrics_is_an_error_not_a_nan():
+    # a run that diverged or moved impossibly has NaN metrics: the trial fails with a reason
+    # (optuna refuses a NaN constraint)
+    from encircle.metrics import METRIC_DOCS
+    from encircle.tune import _evaluate, load_tune
+
+    problem = load_tune(small_problem(prune=False))
+
+    class Stub:
+        def evaluate(self, defn, tag, runs):
+            runs = np.asarray(runs, dtype=np.int64)
+            out = {"run": runs, **{m: np.ones(runs.size) for m in METRIC_DOCS}}
+            out["peak_dv"][0] = np.nan
+            return out
+
+    values = {p.key: p.choices[0] if p.choices else p.low for p in problem.space}
+    res = _evaluate(problem, Stub(), values, "0")
+    assert "no metrics" in res["error"] and res["error"].startswith("1 of ")
