@@ -1011,18 +1011,58 @@ def _run_local(sweep, chunks, stored, workers, progress, n_done):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def dask_connect(scheduler: str, timeout: float, error: type):
+    """A ``dask.distributed.Client`` of ``scheduler``, or ``error`` (one line) within about
+    ``timeout`` s: a closed port, a garbled address, a server that is not a Dask scheduler
+    (its reply read as a frame length: a MemoryError) or one that never answers (the
+    handshake has no timeout of its own, so the connection is made in a thread)."""
+    import threading
+
+    from dask.distributed import Client
+
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(scheduler, timeout=f"{float(timeout)}s")
+        except Exception as e:  # noqa: BLE001 - MemoryError too: reported below
+            box["error"] = e
+
+    th = threading.Thread(target=connect, name="encircle-dask-connect", daemon=True)
+    th.start()
+    th.join(float(timeout) + 5.0)
+    head = f"cannot connect to the Dask scheduler at {scheduler}"
+    if th.is_alive():
+        raise error(f"{head}: no answer in {float(timeout) + 5:g} s (is a Dask scheduler there?)")
+    e = box.get("error")
+    if isinstance(e, MemoryError):
+        raise error(f"{head}: the server there does not speak Dask's protocol")
+    if e is not None:
+        raise error(f"{head}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+    # a lost scheduler is reported as one error (dask_lost); distributed's client would log
+    # a traceback per lost connection first
+    import logging
+
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+    return box["client"]
+
+
+def dask_lost():
+    """The errors of a Dask computation whose scheduler went away mid-run."""
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+
+    return (CommClosedError, FutureCancelledError, OSError)
+
+
 def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_done, timeout):
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import as_completed
     except ImportError:  # pragma: no cover - a declared dependency
         raise SweepError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
     own = client is None
     if own:
-        try:
-            client = Client(scheduler, timeout=f"{float(timeout)}s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: "
-                             f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        client = dask_connect(scheduler, timeout, SweepError)
     try:
         defn = sweep.definition
         futures = [client.submit(compute_chunk, defn, ids, False, sweep.save_results, sweep.hash,
@@ -1031,9 +1071,21 @@ def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_don
                    for ids in chunks]
         with Progress(sweep.n_runs, label=sweep.name, done=n_done, enabled=progress,
                       unit="runs", tty_only=True) as bar:
-            for fut in as_completed(futures):
-                stored(fut.result(), bar)
+            done = iter(as_completed(futures))
+            while True:
+                try:
+                    fut = next(done, None)
+                    res = None if fut is None else fut.result()
+                except dask_lost() as e:  # not the store's own errors: those are stored()'s
+                    where = f" at {scheduler}" if scheduler else ""
+                    raise SweepError(f"lost the Dask scheduler{where} ({type(e).__name__}): the "
+                                     "finished chunks are kept, rerun the same command to "
+                                     "resume") from None
+                if fut is None:
+                    break
+                stored(res, bar)
                 fut.release()
     finally:
         if own:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close()
