@@ -148,7 +148,8 @@ from .tomlio import to_toml
 from .tomlio import value as toml_value
 from .paper import PAPER_TAUS
 from .sweep import (SweepError, _atomic_write, _locked, _check_grid_key, _plan_for, _point_dict,
-                    _worker_init, compute_chunk, load_sweep, sweep_from_dict)
+                    _worker_init, compute_chunk, dask_connect, dask_lost, load_sweep,
+                    sweep_from_dict)
 
 __all__ = ["tune", "load_tune", "TuneProblem", "Param", "Objective", "Constraint", "TuneError",
            "STATISTICS", "statistic", "pareto_mask", "FORMAT"]
@@ -699,15 +700,11 @@ class _Executor:
 
     def _connect(self, scheduler, client, timeout):
         try:
-            from dask.distributed import Client
+            import dask.distributed  # noqa: F401
         except ImportError:  # pragma: no cover - a declared dependency
             raise TuneError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
         if client is None:
-            try:
-                client = Client(scheduler, timeout=f"{float(timeout)}s")
-            except (OSError, TimeoutError, ValueError) as e:
-                raise TuneError(f"cannot connect to the Dask scheduler at {scheduler}: "
-                                f"{str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+            client = dask_connect(scheduler, timeout, TuneError)
             self.own_client = True
         self.client = client
         self.parts = max(1, sum(client.nthreads().values()))
@@ -727,7 +724,11 @@ class _Executor:
                                        key=f"encircle-tune-{key[:10]}-{tag}-{ids[0]}",
                                        retries=self.retries, pure=False)
                     for ids in self._chunks(runs)]
-            parts = self.client.gather(futs)
+            try:
+                parts = self.client.gather(futs)
+            except dask_lost() as e:
+                raise TuneError(f"lost the Dask scheduler ({type(e).__name__}): finished trials "
+                                "are kept, rerun the same command to resume") from None
         elif self.pool is not None:
             from concurrent.futures.process import BrokenProcessPool
 
@@ -746,7 +747,8 @@ class _Executor:
         if self.pool is not None:
             self.pool.shutdown(wait=True, cancel_futures=True)
         if self.own_client:
-            self.client.close()
+            with contextlib.suppress(Exception):  # a scheduler already gone
+                self.client.close()
 
 
 def _trial_chunk(definition: dict, runs, parallel: bool, key: str) -> dict:
