@@ -268,6 +268,42 @@ def test_unreachable_scheduler_is_one_line_error(small, tmp_path):
                   connect_timeout=1.0)
 
 
+@pytest.mark.parametrize("reply", ["http", "silent"])
+def test_a_server_that_is_not_a_scheduler_is_one_line_error(small, tmp_path, reply):
+    # an HTTP server's reply read as a Dask frame length was a MemoryError; a server that
+    # never answers hung the handshake past the connect timeout
+    import socket
+    import threading
+    import time
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen()
+    conns = []
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            conns.append(c)
+            if reply == "http":
+                c.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n" * 4)
+
+    threading.Thread(target=serve, daemon=True).start()
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(SweepError, match="cannot connect to the Dask scheduler"):
+            run_sweep(small, tmp_path / "x", scheduler=f"tcp://127.0.0.1:{srv.getsockname()[1]}",
+                      progress=False, connect_timeout=1.0)
+    finally:
+        srv.close()
+        for c in conns:
+            c.close()
+    assert time.monotonic() - t0 < 30.0
+
+
 # ---------------------------------------------------------------------------- files
 def test_grid_errors(tmp_path):
     cases = {
