@@ -229,7 +229,6 @@ def check_run(scenario, t_end: float, method, ts: np.ndarray, checked: set | Non
                                   f"an integer <= {MAX_STEPS}")
         _bound("integrator.rtol", method.rtol, lo=TOL_MIN)
         _bound("integrator.atol", method.atol, lo=TOL_MIN, hi=ATOL_MAX)
-        h = method.table_step()
         check_count("t_end", t_end, t_end / h + 3, MAX_TABLE_ROWS,
                     f"target-table rows (t_end / {h:g} s)", "shorten t_end")
 
@@ -263,13 +262,13 @@ def _check_target(tgt, t_end: float, h: float | None = None) -> None:
     elif isinstance(tgt, T.Recorded):
         _bound("target.positions", tgt.positions, hi=POSITION_MAX, what=" m")
     if h is not None:
-        period, name = None, None
+        period = name = shown = None  # the period, and the key that sets it
         if isinstance(tgt, T.PaperManeuver) and tgt.amplitude != 0:
-            period, name = tgt.period, "target.period"
+            period, name, shown = tgt.period, "target.period", tgt.period
         elif isinstance(tgt, T.Circle) and tgt.speed != 0:
-            period, name = 2.0 * math.pi * tgt.radius / abs(tgt.speed), "target.speed"
+            period = 2.0 * math.pi * tgt.radius / abs(tgt.speed)
+            name, shown = "target.speed", tgt.speed
         if period is not None and not period >= MIN_PERIOD_STEPS * h:
-            shown = tgt.period if name == "target.period" else tgt.speed
             raise ValidationError(name, shown, f"a motion whose period spans at least "
                                   f"{MIN_PERIOD_STEPS} steps of the target table "
                                   f"({MIN_PERIOD_STEPS * h:g} s; it is {period:.3g} s)")
