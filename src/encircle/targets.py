@@ -193,11 +193,8 @@ class Waypoints(_Spline):
             seg = np.hypot(*np.diff(pts, axis=0).T)
             if np.any(seg <= 0):
                 raise ValidationError("target.points", "repeated point", "distinct consecutive waypoints")
-            with np.errstate(over="ignore"):
+            with np.errstate(over="ignore"):  # an overflow is _build's to report
                 times = np.concatenate([[0.0], np.cumsum(seg) / speed])
-            if not np.all(np.isfinite(times)):
-                raise ValidationError("target.speed", speed, "a speed at which the path takes "
-                                      "a finite time (its length / speed overflows)")
         else:
             times = check_array("target.times", times, (pts.shape[0],))
         self.points, self.times, self.speed = pts, times, speed
