@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import check_real
-from .metrics import METRICS, metrics
+from .metrics import METRICS, metrics, unsolved
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
@@ -160,9 +160,9 @@ def _group_metrics(runs, threshold):
         dx = Y[..., 0] - P[:, :, None, 0] - off[:, None, :, 0]
         dy = Y[..., 1] - P[:, :, None, 1] - off[:, None, :, 1]
         err = np.sqrt(dx * dx + dy * dy)
-        # "diverged" is simulate_many's check that every state, input and lambda_2 is finite
-        clean = np.array([not r.info.get("diverged") and "impossible_motion_at" not in r.info
-                          for r in runs])
+        # not unsolved: simulate_many found every state, input and lambda_2 finite and no UAV
+        # faster than v_max allows (encircle.metrics.unsolved)
+        clean = np.array([not unsolved(r.info) for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
         clean &= np.isfinite(np.hypot(VT[..., 0], VT[..., 1])).all(axis=1)
         clean &= np.isfinite(err).all(axis=(1, 2))

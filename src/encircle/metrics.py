@@ -146,8 +146,7 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
     ``integrator["impossible_motion_at"]``). ``threshold``
     (m, ``> 0``) is the formation error ``convergence_time`` waits for."""
     threshold = check_real("threshold", threshold, gt=0)
-    if not is_finite_run(result) or "impossible_motion_at" in result.integrator:
-        # diverged, or a UAV moved faster than v_max allows: not a solution of the model
+    if not is_finite_run(result) or unsolved(result.integrator):
         return {k: float("nan") for k in METRIC_DOCS}
     t = result.t
     u = result.inputs
@@ -203,6 +202,12 @@ def _all_dropped(result: Result) -> bool:
     drops = {int(f["uav"]) for f in result.params.get("faults") or ()
              if f.get("kind") == "drop" and f["t"] <= result.t[-1]}
     return len(drops) >= result.n
+
+
+def unsolved(info: dict) -> bool:
+    """Whether the integrator record ``info`` says the run is not a solution of the model:
+    it diverged, or a UAV moved faster than ``v_max`` allows. Such a run has no metrics."""
+    return bool(info.get("diverged")) or "impossible_motion_at" in info
 
 
 def is_finite_run(result: Result) -> bool:
