@@ -1050,14 +1050,27 @@ def dask_connect(scheduler: str, timeout: float, error: type):
 def dask_lost():
     """The errors of a Dask computation whose scheduler went away mid-run."""
     from distributed.client import FutureCancelledError
-    from distributed.comm.core import CommClosedError
 
-    return (CommClosedError, FutureCancelledError, OSError)
+    return (FutureCancelledError, OSError)  # OSError: distributed's CommClosedError too
+
+
+def _finished(futures, scheduler):
+    """``(future, result)`` as each chunk finishes; a lost scheduler is a SweepError (only
+    here: the store's own errors, raised while the caller stores a result, stay its own)."""
+    from dask.distributed import as_completed
+
+    try:
+        for fut in as_completed(futures):
+            yield fut, fut.result()
+    except dask_lost() as e:
+        where = f" at {scheduler}" if scheduler else ""
+        raise SweepError(f"lost the Dask scheduler{where} ({type(e).__name__}): the finished "
+                         "chunks are kept, rerun the same command to resume") from None
 
 
 def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_done, timeout):
     try:
-        from dask.distributed import as_completed
+        import dask.distributed  # noqa: F401
     except ImportError:  # pragma: no cover - a declared dependency
         raise SweepError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
     own = client is None
@@ -1071,18 +1084,7 @@ def _run_dask(sweep, chunks, stored, scheduler, client, retries, progress, n_don
                    for ids in chunks]
         with Progress(sweep.n_runs, label=sweep.name, done=n_done, enabled=progress,
                       unit="runs", tty_only=True) as bar:
-            done = iter(as_completed(futures))
-            while True:
-                try:
-                    fut = next(done, None)
-                    res = None if fut is None else fut.result()
-                except dask_lost() as e:  # not the store's own errors: those are stored()'s
-                    where = f" at {scheduler}" if scheduler else ""
-                    raise SweepError(f"lost the Dask scheduler{where} ({type(e).__name__}): the "
-                                     "finished chunks are kept, rerun the same command to "
-                                     "resume") from None
-                if fut is None:
-                    break
+            for fut, res in _finished(futures, scheduler):
                 stored(res, bar)
                 fut.release()
     finally:
