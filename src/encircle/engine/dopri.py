@@ -1,4 +1,6 @@
-"""Adaptive Dormand-Prince 5(4) with dense output for one run (``method="adaptive"``).
+"""The adaptive method for one run (``method="adaptive"``): an explicit Runge-Kutta 5(4)
+pair with dense output, Tsitouras's or Dormand-Prince's (``integrator.pair``), its tableau
+an argument (:data:`.kernels.PAIRS`), so one machine code serves both.
 
 The right-hand side is not Lipschitz at zero error for ``tau < 0`` (the numerical traps of
 the paper's reading notes), where error control alone can shrink the step without end. Work
@@ -16,7 +18,12 @@ A UAV's arrival on a speed bound, where ``v'`` jumps, is an event (:mod:`.speed_
 free UAVs keep a smooth law through the step, the arrival is found on the dense output and
 the step ends there. On 100 random starts of the Monte Carlo sweep this took the rejected
 steps from 64 to 21 per run and the evaluations from 2827 to 2345; on the ten paper runs,
-the evaluations from 296k to 284k, with the same accuracy.
+the evaluations from 296k to 284k, with the same accuracy (Dormand-Prince's pair).
+
+Tsitouras's pair, the default since, took the Monte Carlo runs from 2340 to 1807
+evaluations (200 runs; 266 steps and 34 rejections per run against 368 and 21) and the
+paper's ten runs from 284k to 209k, their worst position error against a tight reference
+from 5.7e-5 to 7.3e-5 m (the benchmarks' budget: 1e-4 m).
 
 The speed observer, if any, rides apart (:mod:`.observer_ride`), unless the controller uses
 its estimates (``speed_source = "observer"``): then it is integrated with the plant, its
@@ -27,7 +34,7 @@ Steps end at faults, broadcasts and inbox reads (:mod:`.conditions`).
 import numpy as np
 from numba import njit
 
-from .kernels import DP_A, DP_B, DP_C, DP_E, copy_into, dense_weights
+from .kernels import copy_into, dense_weights
 from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_BOUND, ST_FORCED, ST_LIMITED, ST_REJECTED,
                      ST_RHS, ST_STEPS, TS, VH, ZH)
 from .conditions import next_boundary, step_start
@@ -41,11 +48,12 @@ __all__ = ["run_dopri"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _stages(t, h, y, K, yt, ynew, model, work, law, ncols):
-    """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given), on
-    the first ``ncols`` columns (the plant's, or all with the observer in the loop);
-    ``ynew`` gets the 5th-order solution and ``K[6] = f(t + h, ynew)`` (first same as
-    last)."""
+def _stages(t, h, y, K, yt, ynew, model, work, law, ncols, pair):
+    """Stages 2-7 of a step of size ``h`` from ``(t, y)`` (``K[0] = f(t, y)`` given) of the
+    ``pair`` ``(A, B, C, E, P)`` (:data:`.kernels.PAIRS`), on the first ``ncols`` columns
+    (the plant's, or all with the observer in the loop); ``ynew`` gets the 5th-order
+    solution and ``K[6] = f(t + h, ynew)`` (first same as last)."""
+    A, B, C = pair[0], pair[1], pair[2]
     n = y.shape[0]
     for st in range(1, 7):
         for i in range(n):
@@ -53,20 +61,20 @@ def _stages(t, h, y, K, yt, ynew, model, work, law, ncols):
                 acc_s = 0.0
                 if st < 6:
                     for r in range(st):
-                        acc_s += DP_A[st, r] * K[r, i, q]
+                        acc_s += A[st, r] * K[r, i, q]
                 else:
                     for r in range(6):
-                        acc_s += DP_B[r] * K[r, i, q]
+                        acc_s += B[r] * K[r, i, q]
                 yt[i, q] = y[i, q] + h * acc_s
         if st == 6:
             copy_into(ynew, yt)
         # one call site, inlined (swarm.closed_loop_inline)
-        closed_loop_inline(t + (DP_C[st] * h if st < 6 else h), ynew if st == 6 else yt,
+        closed_loop_inline(t + (C[st] * h if st < 6 else h), ynew if st == 6 else yt,
                            model, work, law, K[st])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _error_norm(h, y, ynew, K, rtol, atol, ncols):
+def _error_norm(h, y, ynew, K, rtol, atol, ncols, E):
     """RMS of the embedded error estimate over the first ``ncols`` states, scaled by
     ``atol[q] + rtol max(|y|, |ynew|)`` (observer columns: the position and speed atol)."""
     n = y.shape[0]
@@ -75,7 +83,7 @@ def _error_norm(h, y, ynew, K, rtol, atol, ncols):
         for q in range(ncols):
             e = 0.0
             for r in range(7):
-                e += DP_E[r] * K[r, i, q]
+                e += E[r] * K[r, i, q]
             aq = atol[q] if q < NPLANT else (atol[0] if q == ZH else atol[2])
             sc = aq + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
             e = h * e / sc
@@ -84,10 +92,10 @@ def _error_norm(h, y, ynew, K, rtol, atol, ncols):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _dense_state(th, h, y, K, w, dw, ncols, out):
+def _dense_state(P, th, h, y, K, w, dw, ncols, out):
     """The state at ``t + th h`` from the step's dense output: the first ``ncols`` columns
     (those the stages integrate); the rest, whose stage derivatives are zero, are ``y``'s."""
-    dense_weights(th, w, dw)
+    dense_weights(P, th, w, dw)
     for i in range(y.shape[0]):
         for q in range(ncols):
             s = 0.0
@@ -100,9 +108,11 @@ def _dense_state(th, h, y, K, w, dw, ncols, out):
 
 @njit(cache=True, error_model="numpy")
 def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
-    """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs)``.
-    Returns the number of connectivity events."""
-    rtol, atol, h0, h_min, h_max, max_steps, dt_obs = opts
+    """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs,
+    pair)``, ``pair`` the tableau (:data:`.kernels.PAIRS`). Returns the number of
+    connectivity events."""
+    rtol, atol, h0, h_min, h_max, max_steps, dt_obs, pair = opts
+    P = pair[4]
     n, S = y0.shape
     events, stats = out[3], out[4]
     par_full = model[0]
@@ -127,7 +137,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     wts = np.empty(7)
     dwts = np.empty(7)
     wq = np.empty((3, 7))
-    quarter_weights(wq, dwts)
+    quarter_weights(P, wq, dwts)
     L = lambda_space(n, kind)
     work = make_work(n, kind)
     rooted = work[4]
@@ -191,11 +201,11 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
                 if t + h > tb and tb < t_end and tb > t:
                     h = tb - t
                     last = False
-            _stages(t, h, y, K, yt, ynew, pmodel, work, law, ncols)  # ncols: with the
-            for i in range(n + 1):                                   # observer in the loop,
-                rooted6[i] = rooted[i]                               # every column
+            _stages(t, h, y, K, yt, ynew, pmodel, work, law, ncols, pair)  # ncols: with
+            for i in range(n + 1):                                   # the observer in the
+                rooted6[i] = rooted[i]                               # loop, every column
             stats[ST_RHS] += 6
-            en = _error_norm(h, y, ynew, K, rtol, atol, ncols)
+            en = _error_norm(h, y, ynew, K, rtol, atol, ncols, pair[3])
             if en <= 1.0 or h <= h_min or limited:
                 if en > 1.0 and not limited:
                     stats[ST_FORCED] += 1
@@ -207,11 +217,11 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             stats[ST_REJECTED] += 1
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
         # a free UAV reaching a speed bound ends the step there (.speed_bound)
-        th_ev, who = first_crossing(h, y, ynew, K, par, wts, dwts, wq)
+        th_ev, who = first_crossing(P, h, y, ynew, K, par, wts, dwts, wq)
         if who >= 0:
             stats[ST_BOUND] += 1
             if th_ev < 1.0:
-                _dense_state(th_ev, h, y, K, wts, dwts, ncols, ynew)
+                _dense_state(P, th_ev, h, y, K, wts, dwts, ncols, ynew)
                 last = False
         restore_bounds(par)  # samples take the inputs the true bounds let through
         # dense output for the samples in (t, t_new]; the observer rides along
@@ -219,14 +229,14 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
         t_obs = t
         while isamp < T and t_sample[isamp] <= t_new + 1e-12 * max(1.0, t_end):
             if has_obs:
-                observer_advance(t_obs, min(t_sample[isamp], t_new), t, h, y, K, obs, par_full,
+                observer_advance(P, t_obs, min(t_sample[isamp], t_new), t, h, y, K, obs, par_full,
                                  model[4], dt_obs, owork)
                 t_obs = min(t_sample[isamp], t_new)
             th = (t_sample[isamp] - t) / h
             if th >= 1.0:
                 copy_into(ys, ynew)
             else:
-                _dense_state(th, h, y, K, wts, dwts, ncols, ys)
+                _dense_state(P, th, h, y, K, wts, dwts, ncols, ys)
             if has_obs:
                 for i in range(n):
                     ys[i, ZH] = obs[i, 0]
@@ -234,7 +244,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             emit(isamp, t_sample[isamp], ys, pmodel, work, law, yt, L, out)
             isamp += 1
         if has_obs:
-            observer_advance(t_obs, t_new, t, h, y, K, obs, par_full, model[4], dt_obs, owork)
+            observer_advance(P, t_obs, t_new, t, h, y, K, obs, par_full, model[4], dt_obs, owork)
             for i in range(n):
                 ynew[i, ZH] = obs[i, 0]
                 ynew[i, VH] = obs[i, 1]

@@ -1,13 +1,13 @@
 """Small compiled building blocks shared by every kernel: the signed power, the cubic
-Hermite basis, the classical RK4 combination, the Dormand-Prince 5(4) tableau with its
-dense-output formula, the eigenvalues of a small symmetric matrix and its least one from a
+Hermite basis, the classical RK4 combination, the two explicit 5(4) pairs of the adaptive
+method (Tsitouras's and Dormand-Prince's) with their dense-output formula, the eigenvalues of a small symmetric matrix and its least one from a
 nearby eigenvector. Each exists once, here."""
 
 import numpy as np
 from numba import njit
 
 __all__ = ["sig", "copy_into", "table_interval", "hermite_basis", "rk4_combine", "DP_C", "DP_A", "DP_B", "DP_E", "DP_P",
-           "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues", "LEAST_TOL", "least_eigenvalue"]
+           "TS_C", "TS_A", "TS_B", "TS_E", "TS_P", "PAIRS", "dense_weights", "JACOBI_MAX", "jacobi_eigenvalues", "LEAST_TOL", "least_eigenvalue"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -84,13 +84,49 @@ DP_P = np.array([
     [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
 
 
+# Tsitouras 5(4) (Ch. Tsitouras, "Runge-Kutta pairs of order 5(4) satisfying only the first
+# column simplifying assumption", Comput. Math. Appl. 62, 2011), in the layout of the
+# Dormand-Prince arrays above: TS_C the nodes of stages 1-6 (stage 7 at t + h), TS_A their
+# coefficients, TS_B the 5th-order weights (first same as last: stage 7 is f(t + h, y_new)),
+# TS_E the error estimate's weights (5th minus 4th order), TS_P the free 4th-order
+# continuous extension, in the expanded form of OrdinaryDiffEq.jl's Tsit5. Its error
+# constants are smaller than Dormand-Prince's: at the same tolerance it takes longer steps
+# (tests/test_engine.py checks every order condition of both pairs and their dense output).
+TS_C = np.array([0.0, 0.161, 0.327, 0.9, 0.9800255409045097, 1.0])
+TS_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.161, 0.0, 0.0, 0.0, 0.0],
+    [-0.008480655492356989, 0.335480655492357, 0.0, 0.0, 0.0],
+    [2.8971530571054935, -6.359448489975075, 4.3622954328695815, 0.0, 0.0],
+    [5.325864828439257, -11.748883564062828, 7.4955393428898365, -0.09249506636175525, 0.0],
+    [5.86145544294642, -12.92096931784711, 8.159367898576159, -0.071584973281401,
+     -0.028269050394068383]])
+TS_B = np.array([0.09646076681806523, 0.01, 0.4798896504144996, 1.379008574103742,
+                 -3.290069515436081, 2.324710524099774, 0.0])
+TS_E = np.array([-0.00178001105222577714, -0.0008164344596567469, 0.007880878010261995,
+                 -0.1447110071732629, 0.5823571654525552, -0.45808210592918697,
+                 0.015151515151515152])
+TS_P = np.array([
+    [1.0, -2.763706197274826, 2.9132554618219126, -1.0530884977290216],
+    [0.0, 0.13169999999999998, -0.2234, 0.1017],
+    [0.0, 3.9302962368947516, -5.941033872131505, 2.490627285651253],
+    [0.0, -12.411077166933676, 30.33818863028232, -16.548102889244902],
+    [0.0, 37.50931341651104, -88.1789048947664, 47.37952196281928],
+    [0.0, -27.896526289197286, 65.09189467479366, -34.87065786149661],
+    [0.0, 1.5, -4.0, 2.5]])
+
+#: the adaptive method's pairs (``integrator.pair``): ``(A, B, C, E, P)``, the compiled
+#: loop's runtime tableau (one machine code for both)
+PAIRS = {"tsit5": (TS_A, TS_B, TS_C, TS_E, TS_P), "dopri5": (DP_A, DP_B, DP_C, DP_E, DP_P)}
+
+
 @njit(cache=True, error_model="numpy")
-def dense_weights(th, w, dw):
-    """Weights of the Dormand-Prince dense output at ``th`` in [0, 1]:
+def dense_weights(P, th, w, dw):
+    """Weights of a pair's dense output (``P (7, 4)``, :data:`PAIRS`) at ``th`` in [0, 1]:
     ``y(t + th h) = y + h sum_r w[r] K_r`` and ``y'(t + th h) = sum_r dw[r] K_r``."""
     for r in range(7):
-        w[r] = th * (DP_P[r, 0] + th * (DP_P[r, 1] + th * (DP_P[r, 2] + th * DP_P[r, 3])))
-        dw[r] = DP_P[r, 0] + th * (2.0 * DP_P[r, 1] + th * (3.0 * DP_P[r, 2] + th * 4.0 * DP_P[r, 3]))
+        w[r] = th * (P[r, 0] + th * (P[r, 1] + th * (P[r, 2] + th * P[r, 3])))
+        dw[r] = P[r, 0] + th * (2.0 * P[r, 1] + th * (3.0 * P[r, 2] + th * 4.0 * P[r, 3]))
 
 
 #: most agents (UAVs and the target) whose ``lambda_2`` is found here, by

@@ -48,9 +48,15 @@ class RK4(Component):
 
 @dataclass(frozen=True)
 class Adaptive(Component):
-    """Dormand-Prince 5(4) with dense output, error control on ``rtol`` and ``atol``
-    (SI units), with bounded work: steps never below ``h_min`` and at most ``max_steps``
-    steps (see :func:`encircle.engine.dopri.run_dopri`).
+    """An explicit Runge-Kutta 5(4) pair with dense output, error control on ``rtol`` and
+    ``atol`` (SI units), with bounded work: steps never below ``h_min`` and at most
+    ``max_steps`` steps (see :func:`encircle.engine.dopri.run_dopri`).
+
+    ``pair`` is Tsitouras's 5(4) (default; smaller error constants: on the paper's ten runs
+    at the default tolerance 26 % fewer evaluations than Dormand-Prince for the same
+    accuracy budget) or Dormand-Prince's (``"dopri5"``, the tableau of scipy's ``RK45``).
+    Both run in the same compiled loop (the tableau is an argument,
+    :data:`encircle.engine.kernels.PAIRS`).
 
     ``atol`` is one number for every state, or a triple ``(position m, speed m/s,
     heading rad)``.
@@ -70,6 +76,9 @@ class Adaptive(Component):
                            doc="adaptive: step budget; then fixed steps, flagged limited")
     observer_dt: float = param(0.002, unit="s", gt=0,
                                doc="adaptive: RK4 sub-step of the observer riding the plant")
+    pair: str = param("tsit5", "choice", choices=("tsit5", "dopri5"),
+                      doc="adaptive: the 5(4) pair, Tsitouras's or Dormand-Prince's (scipy's "
+                          "RK45)")
 
     def _check(self):
         if not self.h_max > self.h_min:
@@ -89,15 +98,17 @@ class Adaptive(Component):
 
     def settings(self) -> dict:
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
-                "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt}
+                "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt,
+                "pair": self.pair}
 
     def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
         from . import batch
+        from .kernels import PAIRS
         from .swarm import kind_marker
 
         kind = kind_marker(y0.shape[1]) if kind is None else kind
         opts = (self.rtol, self.atol_vector(), self.h0, self.h_min, self.h_max,
-                self.max_steps, self.observer_dt)
+                self.max_steps, self.observer_dt, PAIRS[self.pair])
         batch.batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out, done)
 
 

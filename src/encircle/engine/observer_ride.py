@@ -1,8 +1,8 @@
 """The speed observer riding on the plant's dense output (adaptive method).
 
 The observer does not act on the plant, so under the adaptive method it is integrated apart
-from the plant's error control, with classical RK4 sub-steps on the Dormand-Prince dense
-output of each plant step: its non-Lipschitz powers (1/5) never shrink the plant's step.
+from the plant's error control, with classical RK4 sub-steps on the dense output of each
+plant step: its non-Lipschitz powers (1/5) never shrink the plant's step.
 """
 
 import numpy as np
@@ -16,9 +16,10 @@ __all__ = ["observer_advance"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _plant_at(th, h, y, K, w, dw, out, dout):
-    """Plant states ``x, y, v, phi`` and their time derivatives at ``t + th h``."""
-    dense_weights(th, w, dw)
+def _plant_at(P, th, h, y, K, w, dw, out, dout):
+    """Plant states ``x, y, v, phi`` and their time derivatives at ``t + th h`` (``P``: the
+    pair's dense output, :data:`.kernels.PAIRS`)."""
+    dense_weights(P, th, w, dw)
     for i in range(y.shape[0]):
         for q in range(4):
             s = 0.0
@@ -31,10 +32,10 @@ def _plant_at(th, h, y, K, w, dw, out, dout):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _obs_f(tau, t, h, y, K, obs, par, noise, wk, dobs):
+def _obs_f(P, tau, t, h, y, K, obs, par, noise, wk, dobs):
     pl, dpl = wk[0], wk[1]
     w, dw = wk[7, 0], wk[7, 1]
-    _plant_at((tau - t) / h, h, y, K, w, dw, pl, dpl)
+    _plant_at(P, (tau - t) / h, h, y, K, w, dw, pl, dpl)
     for i in range(y.shape[0]):
         dobs[i, 0], dobs[i, 1] = observer_rhs(tau, i, pl[i, X], pl[i, Y], pl[i, PHI], dpl[i, V],
                                               dpl[i, PHI], obs[i, 0], obs[i, 1], par, noise)
@@ -47,9 +48,10 @@ def observer_work(n):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def observer_advance(a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
+def observer_advance(P, a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
     """Advance the observer states ``obs (n, 2)`` from ``a`` to ``b`` inside the plant step
-    ``[t, t + h]`` (stages ``K``) with RK4 sub-steps of at most ``dt_obs``."""
+    ``[t, t + h]`` (stages ``K``, dense output ``P``) with RK4 sub-steps of at most
+    ``dt_obs``."""
     if b <= a:
         return
     m = int(np.ceil((b - a) / dt_obs - 1e-9))
@@ -61,19 +63,19 @@ def observer_advance(a, b, t, h, y, K, obs, par, noise, dt_obs, wk):
     oa = obs[:n, :2]  # the same array type as ot: _obs_f compiles once, not twice
     for s in range(m):
         tau = a + s * hs
-        _obs_f(tau, t, h, y, K, oa, par, noise, wk, k1)
+        _obs_f(P, tau, t, h, y, K, oa, par, noise, wk, k1)
         for i in range(n):
             for q in range(2):
                 ot[i, q] = obs[i, q] + 0.5 * hs * k1[i, q]
-        _obs_f(tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k2)
+        _obs_f(P, tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k2)
         for i in range(n):
             for q in range(2):
                 ot[i, q] = obs[i, q] + 0.5 * hs * k2[i, q]
-        _obs_f(tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k3)
+        _obs_f(P, tau + 0.5 * hs, t, h, y, K, ot, par, noise, wk, k3)
         for i in range(n):
             for q in range(2):
                 ot[i, q] = obs[i, q] + hs * k3[i, q]
-        _obs_f(tau + hs, t, h, y, K, ot, par, noise, wk, k4)
+        _obs_f(P, tau + hs, t, h, y, K, ot, par, noise, wk, k4)
         for i in range(n):
             for q in range(2):
                 obs[i, q] += hs / 6.0 * (k1[i, q] + 2.0 * k2[i, q] + 2.0 * k3[i, q] + k4[i, q])

@@ -87,10 +87,10 @@ def freeze_bounds(y, par):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _excess(th, h, y, K, i, w, dw, lo, hi):
+def _excess(P, th, h, y, K, i, w, dw, lo, hi):
     """How far UAV ``i``'s dense-output speed at ``th`` is outside ``[lo, hi]`` (negative
     inside: the distance to the nearer bound with a minus sign)."""
-    dense_weights(th, w, dw)
+    dense_weights(P, th, w, dw)
     return _excess_with(w, h, y, K, i, lo, hi)
 
 
@@ -105,18 +105,18 @@ def _excess_with(w, h, y, K, i, lo, hi):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def quarter_weights(wq, dw):
+def quarter_weights(P, wq, dw):
     """The dense output's weights at ``th = 1/4, 1/2, 3/4`` into the rows of ``wq (3, 7)``,
     for :func:`first_crossing` (``dw (7,)``: work)."""
     for q in range(3):
-        dense_weights(0.25 * (q + 1), wq[q], dw)
+        dense_weights(P, 0.25 * (q + 1), wq[q], dw)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def first_crossing(h, y, ynew, K, par, w, dw, wq):
+def first_crossing(P, h, y, ynew, K, par, w, dw, wq):
     """The first ``th`` in ``(0, 1]`` where a free UAV's speed leaves its bounds on the
-    step's dense output, and the UAV (``(2.0, -1)`` if none). ``w, dw (7,)``: work; ``wq``:
-    :func:`quarter_weights`."""
+    step's dense output (``P``: the pair's, :data:`.kernels.PAIRS`), and the UAV ((2.0, -1)
+    if none). ``w, dw (7,)``: work; ``wq``: :func:`quarter_weights`."""
     lo, hi = par[VMIN], par[VMAX]
     best, who = 2.0, -1
     for i in range(y.shape[0]):
@@ -146,7 +146,7 @@ def first_crossing(h, y, ynew, K, par, w, dw, wq):
             c = (a * fb - b * fa) / (fb - fa)
             if not (c > a and c < b):
                 c = 0.5 * (a + b)
-            fc = _excess(c, h, y, K, i, w, dw, lo, hi)
+            fc = _excess(P, c, h, y, K, i, w, dw, lo, hi)
             if fc > 0.0:
                 b, fb = c, fc
                 if side == 1:
