@@ -7,8 +7,9 @@ import pytest
 
 import encircle
 from encircle import simulate
-from encircle.engine.kernels import DP_P
+from encircle.engine.kernels import PAIRS
 from encircle.engine.layout import NPAR, V, VMAX, VMIN
+from encircle.engine.methods import Adaptive
 from encircle.engine.speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights
 from encircle.reference import ReferenceModel
 
@@ -19,41 +20,46 @@ def _par(vmin=5.0, vmax=25.0, n=2):
     return bounded_copy(p, n)
 
 
-def _crossing(h, y, ynew, K, par):
+def _crossing(h, y, ynew, K, par, pair="tsit5"):
+    P = PAIRS[pair][4]
     wq = np.empty((3, 7))
-    quarter_weights(wq, np.empty(7))
-    return first_crossing(h, y, ynew, K, par, np.empty(7), np.empty(7), wq)
+    quarter_weights(P, wq, np.empty(7))
+    return first_crossing(P, h, y, ynew, K, par, np.empty(7), np.empty(7), wq)
 
 
-def _dense_speed(th, h, v0, Kv):
-    """numpy transcription of the Dormand-Prince dense output (Shampine) of one component."""
+def _dense_speed(th, h, v0, Kv, pair="tsit5"):
+    """numpy transcription of a pair's dense output (Tsitouras's, or Dormand-Prince's by
+    Shampine) of one component."""
+    P = PAIRS[pair][4]
     th = np.asarray(th, float)[..., None]
-    w = th * (DP_P[:, 0] + th * (DP_P[:, 1] + th * (DP_P[:, 2] + th * DP_P[:, 3])))
+    w = th * (P[:, 0] + th * (P[:, 1] + th * (P[:, 2] + th * P[:, 3])))
     return v0 + h * (w @ Kv)
 
 
-def _step(v0, Kv, h):
+def _step(v0, Kv, h, pair="tsit5"):
     n = len(v0)
     y = np.zeros((n, 6))
     y[:, V] = v0
     K = np.zeros((7, n, 6))
     K[:, :, V] = np.asarray(Kv).T
     ynew = y.copy()
-    ynew[:, V] = [_dense_speed(1.0, h, v0[i], K[:, i, V]) for i in range(n)]
+    ynew[:, V] = [_dense_speed(1.0, h, v0[i], K[:, i, V], pair) for i in range(n)]
     return y, K, ynew
 
 
-def test_a_straight_descent_crosses_where_the_line_does():
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_a_straight_descent_crosses_where_the_line_does(pair):
     # v' = -1 at every stage: v(th) = v0 - h th exactly (the weights sum to th)
     for v0, want in ((6.0, 0.5), (5.3, 0.15), (6.99, 0.995)):
-        y, K, ynew = _step([v0, 10.0], np.full((2, 7), -1.0) * [[1], [0]], 2.0)
+        y, K, ynew = _step([v0, 10.0], np.full((2, 7), -1.0) * [[1], [0]], 2.0, pair)
         par = _par()
         freeze_bounds(y, par)
-        th, who = _crossing(2.0, y, ynew, K, par)
+        th, who = _crossing(2.0, y, ynew, K, par, pair)
         assert who == 0 and abs(th - want) < 1e-12, (v0, th)
 
 
-def test_the_first_crossing_of_random_steps_matches_a_fine_scan():
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_the_first_crossing_of_random_steps_matches_a_fine_scan(pair):
     rng = np.random.default_rng(3)
     grid = np.linspace(0.0, 1.0, 200001)
     found = 0
@@ -61,16 +67,16 @@ def test_the_first_crossing_of_random_steps_matches_a_fine_scan():
         n, h = 3, float(rng.uniform(0.05, 2.0))
         v0 = rng.uniform(5.2, 24.8, n)
         Kv = rng.normal(0, 3.0, (n, 7)) + rng.normal(0, 4.0, (n, 1))
-        y, K, ynew = _step(v0, Kv, h)
+        y, K, ynew = _step(v0, Kv, h, pair)
         par = _par(n=n)
         freeze_bounds(y, par)
-        th, who = _crossing(h, y, ynew, K, par)
+        th, who = _crossing(h, y, ynew, K, par, pair)
         # the scan: the search brackets the crossing between the last of th = 0, 1/4, 1/2,
         # 3/4 inside and the first of 1/4 ... 1 outside (an excursion out and back between
         # two of them is not an event); the first grid point outside after the bracket's start
         first = []
         for i in range(n):
-            v = _dense_speed(grid, h, v0[i], K[:, i, V])
+            v = _dense_speed(grid, h, v0[i], K[:, i, V], pair)
             out = (v < 5.0) | (v > 25.0)
             checks = out[[50000, 100000, 150000, 200000]]
             if checks.any():
@@ -82,7 +88,7 @@ def test_the_first_crossing_of_random_steps_matches_a_fine_scan():
         found += 1
         want, i = min(first)
         assert who == i and abs(th - want) <= 1e-5, (trial, th, want)
-        v = _dense_speed(th, h, v0[i], K[:, i, V])
+        v = _dense_speed(th, h, v0[i], K[:, i, V], pair)
         assert v < 5.0 + 1e-9 or v > 25.0 - 1e-9  # just past the bound
     assert found > 50
 
@@ -97,8 +103,9 @@ def test_a_uav_on_its_bound_keeps_it_and_is_no_event():
     assert who == -1 and th == 2.0  # UAV 2 ends at 7 m/s: inside
 
 
+@pytest.mark.parametrize("pair", sorted(PAIRS))
 @pytest.mark.parametrize("case,tau", [("B", -0.2), ("A", 0.2)])
-def test_runs_reaching_the_bounds_agree_with_scipy(case, tau):
+def test_runs_reaching_the_bounds_agree_with_scipy(case, tau, pair):
     """Bound arrivals located, not stepped over: no step forced at h_min, the samples on
     [v_min, v_max], and the positions within 1e-4 m of DOP853 at 1e-11 (which meets each
     jump of v' by cutting its steps to nothing)."""
@@ -106,7 +113,7 @@ def test_runs_reaching_the_bounds_agree_with_scipy(case, tau):
 
     s = encircle.paper_scenario(case, tau)
     ts = np.linspace(0, 8, 81)
-    r = simulate(s, t_end=8.0, t_sample=ts)
+    r = simulate(s, t_end=8.0, t_sample=ts, method=Adaptive(pair=pair))
     assert r.integrator["bound_events"] >= 3
     assert r.integrator["forced"] == 0
     v = r.speeds[:, :4]
