@@ -97,7 +97,7 @@ m/s, rad. ::
     # (and formation.reslot = "none" | "redistribute")
 
     [integrator]
-    method = "adaptive"             # adaptive (Dormand-Prince 5(4)) | rk4
+    method = "adaptive"             # adaptive (a 5(4) pair: pair = "tsit5" | "dopri5") | rk4
     rtol = 1e-6                     # adaptive only (default: the engine's)
     atol = 1e-6                     # or per kind: [position m, speed m/s, heading rad]
     # dt = 0.01                     # rk4 only; must divide t_end

@@ -71,8 +71,9 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
     t_end : float
         Horizon in seconds, ``> 0``.
     method : {"adaptive", "rk4"} or an integrator object
-        ``"adaptive"``: Dormand-Prince 5(4) with dense output (default, ``rtol = atol =
-        1e-9``); ``"rk4"``: fixed step ``dt`` (default 0.01 s).
+        ``"adaptive"``: an explicit 5(4) pair with dense output, Tsitouras's (default,
+        ``rtol = atol = 1e-9``; Dormand-Prince's with ``Adaptive(pair="dopri5")``);
+        ``"rk4"``: fixed step ``dt`` (default 0.01 s).
     dt, rtol, atol : float, optional
         Step (rk4) or tolerances (adaptive).
     t_sample : float or array, optional
