@@ -90,7 +90,7 @@ def batch_rk4(parallel, y0, model, law, kind, dt, t_end, t_sample, out, done=Non
 
 
 def batch_dopri(parallel, y0, model, law, kind, opts, t_end, t_sample, out, done=None):
-    """Adaptive Dormand-Prince over a batch (:func:`.dopri.run_dopri` for each run);
+    """The adaptive 5(4) method over a batch (:func:`.dopri.run_dopri` for each run);
     ``done`` as in :func:`batch_rk4`."""
     _spread(_dopri_runs, parallel, y0.shape[0], y0, model, law, kind, opts, t_end, t_sample,
             out, done=done)
