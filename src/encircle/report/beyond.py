@@ -51,7 +51,7 @@ class BeyondSettings:
     rounds_t_end: float = 20.0
     #: output spacing (s) of every run
     t_sample: float = 0.25
-    #: integrator tolerances (adaptive Dormand-Prince)
+    #: integrator tolerances (the adaptive method, Tsitouras's 5(4) pair)
     rtol: float = 1e-6
     atol: float = 1e-6
     #: root seed of the initial states
@@ -319,7 +319,7 @@ def beyond_specs(bx: Beyond) -> list[FigureSpec]:
     specs.append(FigureSpec(
         f"figB2_lattice{n}_errors_lambda2", "Figure B2",
         f"{n} UAVs: formation errors and connectivity over time",
-        f"The run of Figure B1 ({num(s.t_end)} s, adaptive Dormand-Prince, rtol = "
+        f"The run of Figure B1 ({num(s.t_end)} s, adaptive Tsitouras 5(4), rtol = "
         f"{num(s.rtol)}, {big.integrator.get('steps')} steps). (a) The {n} formation errors "
         f"as median, 5-95 % band and maximum (log axis): the largest "
         + (f"falls below {num(thr)} m for good at {num(tc)} s" if np.isfinite(tc) else
