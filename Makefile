@@ -15,6 +15,10 @@ $(VENV)/.ready: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[test,explore]"
+	@# the package's bytecode, as a regular (non-editable) install writes it: where
+	@# PYTHONDONTWRITEBYTECODE is set, every process would otherwise compile the sources
+	@# again (0.17 s of each command's start here)
+	$(PY) -m compileall -q src
 	$(PY) -m encircle.engine.warmup
 	touch $@
 
@@ -30,6 +34,7 @@ docs: setup
 	$(PY) -m sphinx -W --keep-going -q -b html docs $(OUT)/docs
 
 bench: setup
+	$(PY) -m compileall -q src
 	$(PY) benchmarks/bench_compile.py
 	$(PY) benchmarks/bench_engine.py
 	$(PY) benchmarks/bench_sweep.py
