@@ -28,10 +28,12 @@ reproduce: setup
 test: setup
 	$(VENV)/bin/pytest
 
-# the documentation site -> $(OUT)/docs/index.html; warnings are errors
+# the documentation site -> $(OUT)/docs/index.html; warnings are errors. Always a fresh
+# build (-E): the parameter and metric tables come from the code, which Sphinx does not
+# watch, so an incremental build kept them stale after a code change
 docs: setup
 	$(PY) -m pip install -q -e ".[docs]"
-	$(PY) -m sphinx -W --keep-going -q -b html docs $(OUT)/docs
+	$(PY) -m sphinx -E -W --keep-going -q -b html docs $(OUT)/docs
 
 bench: setup
 	$(PY) -m compileall -q src
