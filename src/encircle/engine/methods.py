@@ -54,7 +54,10 @@ class Adaptive(Component):
 
     ``pair`` is Tsitouras's 5(4) (default; smaller error constants: on the paper's ten runs
     at the default tolerance 26 % fewer evaluations than Dormand-Prince for the same
-    accuracy budget) or Dormand-Prince's (``"dopri5"``, the tableau of scipy's ``RK45``).
+    accuracy budget) or Dormand-Prince's (``"dopri5"``, the tableau of scipy's ``RK45``),
+    which is the cheaper one for the strongest finite-time laws (about half the evaluations
+    at ``tau = -0.43``, where the chattering after convergence sets the step; the model
+    page's "What tau < 0 costs").
     Both run in the same compiled loop (the tableau is an argument,
     :data:`encircle.engine.kernels.PAIRS`).
 
