@@ -212,6 +212,7 @@ class Result:
         integ = self.integrator or {}
         if integ:
             rows.append(("integrator", f"{integ.get('method', '?')}"
+                         + (f" ({integ['pair']})" if "pair" in integ else "")
                          + (f", {integ['steps']} steps" if "steps" in integ else "")))
         par = "".join(f"<tr><th style='text-align:left'>{esc(str(k))}</th>"
                       f"<td style='text-align:left'>{esc(str(v))}</td></tr>" for k, v in rows)
