@@ -29,6 +29,8 @@ def test_shapes_and_names(res):
 def test_records_integrator_and_version(res):
     info = res.integrator
     assert info["method"] == "adaptive" and info["rtol"] == 1e-9 and info["version"] == encircle.__version__
+    assert info["pair"] == "tsit5"  # the adaptive method's default pair, recorded
+    assert "adaptive (tsit5)" in res._repr_html_()
     assert info["steps"] > 0 and info["rhs_evaluations"] > info["steps"]
 
 
