@@ -1,7 +1,8 @@
 """Small compiled building blocks shared by every kernel: the signed power, the cubic
 Hermite basis, the classical RK4 combination, the two explicit 5(4) pairs of the adaptive
-method (Tsitouras's and Dormand-Prince's) with their dense-output formula, the eigenvalues of a small symmetric matrix and its least one from a
-nearby eigenvector. Each exists once, here."""
+method (Tsitouras's and Dormand-Prince's) with their dense-output formula, the eigenvalues
+of a small symmetric matrix and its least one from a nearby eigenvector. Each exists once,
+here."""
 
 import numpy as np
 from numba import njit
@@ -91,7 +92,7 @@ DP_P = np.array([
 # TS_E the error estimate's weights (5th minus 4th order), TS_P the free 4th-order
 # continuous extension, in the expanded form of OrdinaryDiffEq.jl's Tsit5. Its error
 # constants are smaller than Dormand-Prince's: at the same tolerance it takes longer steps
-# (tests/test_engine.py checks every order condition of both pairs and their dense output).
+# (tests/test_pairs.py checks every order condition of both pairs and their dense output).
 TS_C = np.array([0.0, 0.161, 0.327, 0.9, 0.9800255409045097, 1.0])
 TS_A = np.array([
     [0.0, 0.0, 0.0, 0.0, 0.0],
