@@ -11,6 +11,7 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..schema import Component, param
+from .kernels import PAIRS
 
 __all__ = ["RK4", "Adaptive", "make_method", "METHODS"]
 
@@ -79,7 +80,7 @@ class Adaptive(Component):
                            doc="adaptive: step budget; then fixed steps, flagged limited")
     observer_dt: float = param(0.002, unit="s", gt=0,
                                doc="adaptive: RK4 sub-step of the observer riding the plant")
-    pair: str = param("tsit5", "choice", choices=("tsit5", "dopri5"),
+    pair: str = param("tsit5", "choice", choices=tuple(PAIRS),
                       doc="adaptive: the 5(4) pair, Tsitouras's or Dormand-Prince's (scipy's "
                           "RK45)")
 
@@ -106,7 +107,6 @@ class Adaptive(Component):
 
     def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
         from . import batch
-        from .kernels import PAIRS
         from .swarm import kind_marker
 
         kind = kind_marker(y0.shape[1]) if kind is None else kind
