@@ -1,10 +1,8 @@
-"""``python -m encircle``: the same command line as ``encircle`` (:func:`encircle.cli.main`)."""
+"""``python -m encircle``: the same command line as ``encircle`` (:func:`encircle.cli.console`)."""
 
-import sys
-
-from .cli import main
+from .cli import console
 
 __all__: list[str] = []
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from . import __version__
 
-__all__ = ["main", "build_parser", "standard_plots", "CLIError"]
+__all__ = ["main", "console", "build_parser", "standard_plots", "CLIError"]
 
 
 class CLIError(Exception):
@@ -172,6 +172,23 @@ def main(argv=None) -> int:
         return _main(parser, argv, tb)
     finally:
         warnings.formatwarning = shown
+
+
+def console():
+    """The ``encircle`` console script and ``python -m encircle``: :func:`main`, then exit.
+
+    Before the exit every object is frozen out of the garbage collector (``gc.freeze``):
+    the interpreter's shutdown otherwise runs full collections over every object the
+    imports made, 0.1-0.2 s of each command here, for nothing (the process is ending; its
+    objects are still released by reference counting). Only for the process's last step:
+    :func:`main` itself, called from Python, leaves the collector alone.
+    """
+    import gc
+
+    status = main()
+    sys.stdout.flush()
+    gc.freeze()
+    sys.exit(status)
 
 
 def _main(parser, argv, tb) -> int:
