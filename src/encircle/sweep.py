@@ -963,9 +963,18 @@ def _available_cores() -> int:
 
 def _worker_init():
     """Local worker processes: die with the parent (a killed sweep leaves no orphans) and
-    leave Ctrl-C to the parent."""
+    leave Ctrl-C to the parent.
+
+    Also, as one core's worth of work each: the objects inherited from the parent are
+    frozen out of the garbage collector (``gc.freeze``: its collections then walk only the
+    worker's own objects, and leave the shared pages unwritten), and an OpenBLAS loaded
+    from now on (scipy's, which numba loads with its kernels) starts no thread of its own,
+    whose start-up spin would take the other worker's core."""
+    import gc
     import signal
 
+    gc.freeze()
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
