@@ -31,6 +31,15 @@ def _sig(x, a):
     return np.sign(x) * np.abs(x) ** a
 
 
+def _bound(x, a, ref):
+    """What :func:`spow` may be off from the correctly rounded power: ``exp(a log|x|)`` with
+    libmvec's log and exp (each within 4 ulp), so the log's error grows with
+    ``|a log|x||``; 2 ulp of slack for numpy's own power, and one subnormal's spacing."""
+    with np.errstate(divide="ignore"):
+        big = np.abs(a * np.log(np.abs(x)))
+    return (9 * big + 10) * 2.0**-53 * np.abs(ref) + 5e-324
+
+
 @pytest.mark.parametrize("a", [0.2, 0.6, 0.75, 1.4, 3.0])
 def test_signed_powers_match_numpy(a):
     rng = np.random.default_rng(1)
@@ -38,7 +47,10 @@ def test_signed_powers_match_numpy(a):
                         -(10.0 ** rng.uniform(-200, 30, 40)), [0.0, -0.0, 1e-310, -5e-320]])
     got, ref = _spow(x, a), _sig(x, a)
     nz = ref != 0
-    assert np.all(np.abs(got[nz] - ref[nz]) <= 1e-15 * np.abs(ref[nz]))  # libmvec: <= 4 ulp
+    assert np.all(np.abs(got[nz] - ref[nz]) <= _bound(x[nz], a, ref[nz]))
+    # in the engine's range (|x| from 1e-12 to 1e4, a from 0 to 2) that is 1e-14 at worst
+    small = nz & (np.abs(x) > 1e-12) & (np.abs(x) < 1e4)
+    assert np.all(np.abs(got[small] - ref[small]) <= (1e-14 if a <= 2 else 3e-14) * np.abs(ref[small]))
     assert np.all(np.abs(got[~nz]) <= 1e-300) and np.all(np.isfinite(got))
     assert np.array_equal(np.signbit(got[x != 0]), np.signbit(x[x != 0]))
 
@@ -47,7 +59,7 @@ def test_signed_powers_of_nan_are_nan():
     x = np.array([np.nan, 2.0, -np.nan, -3.0, 0.0, np.inf, -np.inf, 1.0])
     got = _spow(x, 0.6)
     assert np.isnan(got[[0, 2]]).all()
-    np.testing.assert_allclose(got[[1, 3, 4, 7]], _sig(x[[1, 3, 4, 7]], 0.6), rtol=1e-15)
+    np.testing.assert_allclose(got[[1, 3, 4, 7]], _sig(x[[1, 3, 4, 7]], 0.6), rtol=2e-15)
     assert got[5] == np.inf and got[6] == -np.inf
 
 

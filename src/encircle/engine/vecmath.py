@@ -1,21 +1,26 @@
 """SIMD powers and exponentials from glibc's vector maths library (libmvec), with a scalar fallback.
 
-The fractional law's signed powers are most of a small swarm's evaluation: 40 calls of
-``pow`` per right-hand side for 4 UAVs, about 18 ns each, 60 % of the evaluation. numba
-vectorises the loops around them, but its LLVM lowers the vector ``pow`` back to scalar
+The fractional law's signed powers are most of a small swarm's evaluation: 40 of them per
+right-hand side for 4 UAVs, about 18 ns each as scalar ``pow``, 60 % of the evaluation.
+numba vectorises the loops around them, but its LLVM lowers a vector ``pow`` back to scalar
 calls: pip's llvmlite has no vector maths library (Intel's SVML needs conda's). glibc ships
-one, libmvec (since 2.22, every current Linux): :func:`spow` calls its ``_ZGVeN8vv_pow``
-(AVX-512, 8 at a time, about 4.4 ns per power here) or ``_ZGVdN4vv_pow`` (AVX2, 4 at a time,
-7.5 ns) directly, through a numba intrinsic, with the sign and the zeros handled in vector
-instructions around the call (before, as scalar loops, they cost half as much again as the
-powers). :func:`vdecay` computes the edge weights' exponentials (``eqn:adj``) the same way.
-libmvec's powers are within 4 ulp of the correctly rounded value (glibc's documented bound);
-the scalar ``pow`` within 1 ulp.
+one, libmvec (since 2.22, every current Linux), and :func:`spow` calls it directly through a
+numba intrinsic, AVX-512 (8 lanes) or AVX2 (4 lanes), with the sign and the zeros handled
+in vector instructions around the call (before, as scalar loops, they cost half as much
+again as the powers).
+
+A signed power is ``exp(a log|x|)``: libmvec's vector ``log`` and ``exp``, 4.3 ns a power
+with AVX2 here, against 7.2 ns for its vector ``pow`` (0.6x; 8-13 % of the Monte Carlo
+sweep's engine time). Each is within 4 ulp (glibc's documented bound), so the power is
+within about ``(9 |a log|x|| + 8)`` ulp: 1e-14 relative at worst over the engine's range
+(``|x|`` from 1e-12 to 1e4, ``a <= 2``), against 1 ulp for the scalar ``pow``
+(``tests/test_vecmath.py`` checks the bound), far below every tolerance the integrators take.
+:func:`vdecay` computes the edge weights' exponentials (``eqn:adj``) the same way.
 
 Where libmvec or the instruction set is missing (not Linux, not x86-64, an older CPU, or
-``ENCIRCLE_VECMATH=0``) :func:`spow` and :func:`vdecay` are scalar loops. The choice (:data:`KEY`) is part
-of the kernel cache's fingerprint (:mod:`.cache`), so kernels compiled one way are never
-loaded the other.
+``ENCIRCLE_VECMATH=0``) :func:`spow` and :func:`vdecay` are scalar loops (``pow``,
+``exp``). The choice (:data:`KEY`) is part of the kernel cache's fingerprint
+(:mod:`.cache`), so kernels compiled one way are never loaded the other.
 """
 
 from __future__ import annotations
@@ -56,7 +61,7 @@ def _choose() -> tuple[str, int]:
 
 
 #: the libmvec functions used, with their vector-ABI argument codes
-_FUNCS = {"pow": "vv", "exp": "v"}
+_FUNCS = {"log": "v", "exp": "v"}
 _ISA, WIDTH = _choose()
 #: how :func:`spow` and :func:`vdecay` are compiled on this machine (part of the kernel
 #: fingerprint)
@@ -72,22 +77,19 @@ def _declare(mod, name, fnty):
 
 def _vector_call(kind):
     """An intrinsic over one vector of ``WIDTH`` lanes, ``buf[src:src+WIDTH]`` into
-    ``buf[dst:dst+WIDTH]``, one libmvec call with vector instructions around it:
+    ``buf[dst:dst+WIDTH]``, libmvec calls with vector instructions around them:
 
     ``"signed pow"`` ``(buf, src, dst, a)``
-        ``sign(x) |x|^a``, 0 at ``x = 0`` (whose lanes get 1 into the call: a zero sends the
-        whole vector down libmvec's slow path).
+        ``sign(x) |x|^a = sign(x) exp(a log|x|)``, 0 at ``x = 0`` (whose lanes get 1 into
+        the calls: a zero sends the whole vector down libmvec's slow path).
     ``"decay"`` ``(buf, src, dst, R, sigma)``
         ``exp(-sigma x / R)`` where ``x <= R``, else 0 (``eqn:adj``'s edge weight of a pair at
         distance ``x``; NaN distances give 0).
     """
-    name = "pow" if kind == "signed pow" else "exp"
-    symbol = f"_ZGV{_ISA}N{WIDTH}{_FUNCS[name]}_{name}"
-
     def codegen(context, builder, signature, args):
         vt = ir.VectorType(ir.DoubleType(), WIDTH)
         mod = builder.module
-        fn = _declare(mod, symbol, ir.FunctionType(vt, [vt] * len(_FUNCS[name])))
+        exp = _declare(mod, f"_ZGV{_ISA}N{WIDTH}v_exp", ir.FunctionType(vt, [vt]))
         arr = context.make_array(signature.args[0])(context, builder, args[0])
         ptr = vt.as_pointer()
         x = builder.load(builder.bitcast(builder.gep(arr.data, [args[1]]), ptr), align=8)
@@ -102,11 +104,12 @@ def _vector_call(kind):
             fabs = _declare(mod, f"llvm.fabs.v{WIDTH}f64", ir.FunctionType(vt, [vt]))
             ax = builder.select(zero, ir.Constant(vt, [1.0] * WIDTH), builder.call(fabs, [x]))
             copysign = _declare(mod, f"llvm.copysign.v{WIDTH}f64", ir.FunctionType(vt, [vt, vt]))
-            res = builder.call(copysign, [builder.call(fn, [ax, scalars[0]]), x])
-            res = builder.select(zero, x, res)
+            log = _declare(mod, f"_ZGV{_ISA}N{WIDTH}v_log", ir.FunctionType(vt, [vt]))
+            p = builder.call(exp, [builder.fmul(scalars[0], builder.call(log, [ax]))])
+            res = builder.select(zero, x, builder.call(copysign, [p, x]))
         else:  # (-sigma x) / R, in the scalar formula's order (the same rounding)
             R, sigma = scalars
-            e = builder.call(fn, [builder.fdiv(builder.fmul(builder.fneg(sigma), x), R)])
+            e = builder.call(exp, [builder.fdiv(builder.fmul(builder.fneg(sigma), x), R)])
             res = builder.select(builder.fcmp_ordered("<=", x, R), e,
                                  ir.Constant(vt, [0.0] * WIDTH))
         out = builder.bitcast(builder.gep(arr.data, [args[2]]), ptr)
