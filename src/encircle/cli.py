@@ -306,14 +306,14 @@ def cmd_sweep(args) -> int:
     out = Path(args.out) if args.out else _default_out(args.file)
     table = run_sweep(sw, out, scheduler=args.scheduler, workers=args.workers,
                       progress=not args.quiet,
-                      overwrite=args.overwrite)
+                      overwrite=args.overwrite, as_frame=False)
     bad = {k: int(table[k].sum()) for k in ("diverged", "limited") if k in table}
     if any(bad.values()):
         print(f"encircle: warning: {sw.name}: {bad.get('diverged', 0)} runs diverged (their "
               f"metrics are NaN), {bad.get('limited', 0)} are flagged limited: see the "
               "'diverged' and 'limited' columns", file=sys.stderr)
     if not args.quiet:
-        print(f"{sw.name}: {len(table)} runs -> {out / 'summary.parquet'}, {out / 'summary.csv'}")
+        print(f"{sw.name}: {len(table['run'])} runs -> {out / 'summary.parquet'}, {out / 'summary.csv'}")
     return 0
 
 

@@ -323,6 +323,10 @@ class Sweep:
         keys>, [n]`` (columns derived from the definition alone)."""
         import pandas as pd
 
+        return pd.DataFrame(self._parameter_columns())
+
+    def _parameter_columns(self) -> dict:
+        """:meth:`parameters` as a dict of numpy columns."""
         plan = self._plan
         N, C = plan.n_runs, plan.count
         runs = np.arange(N, dtype=np.int64)
@@ -339,7 +343,7 @@ class Sweep:
             cols[key] = np.tile(np.repeat(col, reps), tiles)
         if "n" not in cols and "initial.n" not in cols:
             cols["n"] = np.repeat([s.scenario.n for s in specs], C).astype(np.int64)
-        return pd.DataFrame(cols)
+        return cols
 
     def describe(self) -> str:
         grid = " x ".join(f"{len(v)} {k}" for k, v in self._plan.grid) or "1 point"
@@ -712,6 +716,8 @@ class _Store:
         self.results = out / "results"
         self.manifest_path = out / "manifest.json"
         self.manifest: dict = {}
+        #: the columns of the chunks this process wrote, by file name
+        self.written: dict[str, dict] = {}
 
     def result_path(self, run: int) -> Path:
         return self.results / f"run-{run:07d}.nc"
@@ -821,8 +827,7 @@ class _Store:
         return done
 
     def write_chunk(self, out: dict):
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        from .tables import write_parquet
 
         runs = out["run"]
         sums = {}
@@ -831,12 +836,12 @@ class _Store:
                 path = self.result_path(int(r))
                 _atomic_write(path, res.save)
                 sums[path.name] = _sha256(path)
-        table = pa.table({k: v for k, v in out.items() if k != "results"})
+        columns = {k: np.asarray(v) for k, v in out.items() if k != "results"}
         name = f"chunk-{int(runs[0]):07d}-{int(runs[-1]):07d}.parquet"
         final = self.chunks / name
         tmp = final.with_name(f".tmp-{os.getpid()}-{name}")
         try:
-            pq.write_table(table, tmp)
+            write_parquet(columns, tmp)
             with open(tmp, "rb") as f:
                 os.fsync(f.fileno())
             entry = {"sha256": _sha256(tmp), "runs": len(runs)}
@@ -845,36 +850,50 @@ class _Store:
             self.manifest["chunks"][name] = entry
             self._save_manifest()  # vouch first, then move into place
             os.replace(tmp, final)
+            self.written[name] = columns  # for the summary, which need not read it back
         finally:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
 
-    def summary(self):
-        import pandas as pd
+    def summary(self) -> dict:
+        """The summary table, one row per run in run order (a dict of numpy columns: the
+        sweep's parameters, then each run's metrics and statistics), also written as
+        ``summary.parquet`` and ``summary.csv``. Chunks this process wrote come from
+        memory, the others from their files."""
+        from .tables import csv_text, write_parquet
+
+        parts = []
+        for name in sorted(self.manifest["chunks"]):
+            cols = self.written.get(name)
+            if cols is None:
+                cols = self._read_chunk(self.chunks / name)
+            parts.append(cols)
+        N = self.sweep.n_runs
+        if not parts or not len(parts[0]["run"]):
+            raise SweepError(f"{self.out}: no finished runs")
+        names = list(parts[0])
+        got = {k: np.concatenate([p[k] for p in parts]) for k in names}
+        # each run once (the first chunk that holds it), in run order
+        runs, first = np.unique(got["run"], return_index=True)
+        if len(runs) != N or not np.array_equal(runs, np.arange(N)):
+            raise SweepError(f"{self.out}: {N - len(runs)} of {N} runs are missing")
+        table = self.sweep._parameter_columns()
+        table.update({k: got[k][first] for k in names if k != "run"})
+        pq_path, csv_path = self.out / "summary.parquet", self.out / "summary.csv"
+        _atomic_write(pq_path, lambda p: write_parquet(table, p))
+        text = csv_text(table)
+        _atomic_write(csv_path, lambda p: p.write_text(text))
+        return table
+
+    def _read_chunk(self, f: Path) -> dict:
         import pyarrow.parquet as pq
 
-        frames = []
-        for name in sorted(self.manifest["chunks"]):
-            f = self.chunks / name
-            try:
-                frames.append(pq.read_table(f).to_pandas())
-            except Exception as e:  # noqa: BLE001 - pyarrow raises many types
-                raise SweepError(f"{f}: cannot be read ({type(e).__name__}): rerun the same "
-                                 "command to recompute it") from None
-        df = pd.concat(frames, ignore_index=True) if frames else None
-        N = self.sweep.n_runs
-        if df is None or len(df) == 0:
-            raise SweepError(f"{self.out}: no finished runs")
-        df = df.drop_duplicates("run", keep="first").sort_values("run", kind="stable")
-        df = df.reset_index(drop=True)
-        if len(df) != N or not np.array_equal(df["run"].to_numpy(), np.arange(N)):
-            raise SweepError(f"{self.out}: {N - len(df)} of {N} runs are missing")
-        params = self.sweep.parameters()
-        table = pd.concat([params, df.drop(columns="run")], axis=1)
-        pq_path, csv_path = self.out / "summary.parquet", self.out / "summary.csv"
-        _atomic_write(pq_path, lambda p: table.to_parquet(p, engine="pyarrow", index=False))
-        _atomic_write(csv_path, lambda p: table.to_csv(p, index=False))
-        return table
+        try:
+            t = pq.read_table(f)
+            return {k: t.column(k).to_numpy() for k in t.column_names}
+        except Exception as e:  # noqa: BLE001 - pyarrow raises many types
+            raise SweepError(f"{f}: cannot be read ({type(e).__name__}): rerun the same "
+                             "command to recompute it") from None
 
 
 @contextlib.contextmanager
@@ -901,7 +920,8 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, scheduler: str | None = N
               client: "dask.distributed.Client | None" = None,
               workers: int | None = None, progress: bool = True, overwrite: bool = False,
               retries: int = 3, connect_timeout: float = 10.0,
-              on_chunk: Callable[[int, int], None] | None = None) -> "pandas.DataFrame":
+              on_chunk: Callable[[int, int], None] | None = None,
+              as_frame: bool = True) -> "pandas.DataFrame | dict":
     """Run (or resume) ``sweep`` into the store ``out``; returns the summary DataFrame.
 
     Parameters
@@ -926,6 +946,10 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, scheduler: str | None = N
         Seconds to wait for the Dask scheduler.
     on_chunk : callable, optional
         ``on_chunk(n_done, n_total)`` after each chunk is stored (for tests and hooks).
+    as_frame : bool
+        Return the summary as a pandas DataFrame (default), or as a dict of numpy columns
+        in the same order: then this process never imports pandas (the command line's
+        choice; 0.2-0.3 s of CPU that the workers would otherwise lose to it).
     """
     out = Path(out)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
@@ -951,7 +975,12 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, scheduler: str | None = N
                       connect_timeout)
         elif chunks:
             _run_local(sweep, chunks, stored, workers, progress, n_done)
-        return store.summary()
+        table = store.summary()
+    if not as_frame:
+        return table
+    import pandas as pd
+
+    return pd.DataFrame(table)
 
 
 def _available_cores() -> int:
