@@ -996,9 +996,9 @@ def _worker_init():
 
     Also, as one core's worth of work each: the objects inherited from the parent are
     frozen out of the garbage collector (``gc.freeze``: its collections then walk only the
-    worker's own objects, and leave the shared pages unwritten), and an OpenBLAS loaded
-    from now on (scipy's, which numba loads with its kernels) starts no thread of its own,
-    whose start-up spin would take the other worker's core."""
+    worker's own objects, and leave the shared pages unwritten), an OpenBLAS loaded from
+    now on (scipy's, which numba loads with its kernels) starts no thread of its own, whose
+    start-up spin would take the other worker's core, and malloc keeps freed memory."""
     import gc
     import signal
 
@@ -1009,7 +1009,13 @@ def _worker_init():
         import ctypes
 
         with contextlib.suppress(Exception):
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+            libc = ctypes.CDLL("libc.so.6", use_errno=True)
+            libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+            # glibc's malloc: keep the freed memory of a chunk's arrays (tens of MB) for the
+            # next chunk, instead of handing it back to the kernel and faulting it in again
+            # (M_MMAP_THRESHOLD 256 MB, M_TRIM_THRESHOLD 1 GB: half the sweep's system time)
+            libc.mallopt(-3, 1 << 28)
+            libc.mallopt(-1, 1 << 30)
 
 
 def _run_local(sweep, chunks, stored, workers, progress, n_done):
