@@ -87,8 +87,9 @@ def edge_weight(r: float, R: float, sigma: float) -> float:
 @njit(cache=True, error_model="numpy", inline="always")
 def edge_weights(buf, src, dst, count, R, sigma):
     """:func:`edge_weight` of the distances ``buf[src:src+count]`` into
-    ``buf[dst:dst+count]`` (disjoint ranges, ``count`` a multiple of 8), the exponentials as
-    vectors (:func:`encircle.engine.vecmath.vdecay`)."""
+    ``buf[dst:dst+count]`` (disjoint ranges, ``count`` a multiple of the machine's vector,
+    :func:`encircle.engine.vecmath.lanes`), the exponentials as vectors
+    (:func:`encircle.engine.vecmath.vdecay`)."""
     vdecay(buf, src, dst, count, R, sigma)
 
 

@@ -22,6 +22,7 @@ from ..observers import observer_correction
 from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, least_eigenvalue, table_interval
 from .speed_bound import speed_bounds
 from .pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
+from .vecmath import lanes
 from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
                      NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
                      X, Y, ZH)
@@ -141,7 +142,7 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
             k += 1
     for q in range(k, pad(k)):
         P[T0 * S + q] = 0.0
-    edge_weights(P, T0 * S, (T0 + 1) * S, pad(k), R, sgm)
+    edge_weights(P, T0 * S, (T0 + 1) * S, lanes(k), R, sgm)
     for i in range(n):
         c[i, 0] = 0.0
         c[i, 1] = 0.0

@@ -33,7 +33,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["KEY", "WIDTH", "spow", "vdecay"]
+__all__ = ["KEY", "WIDTH", "lanes", "spow", "vdecay"]
 
 
 def _choose() -> tuple[str, int]:
@@ -151,11 +151,19 @@ else:
             buf[dst + k] = np.exp(-sigma * x / R) if x <= R else 0.0
 
 
+@njit(cache=True, inline="always")
+def lanes(k):
+    """``k`` rounded up to a multiple of :data:`WIDTH`, this machine's vector: how many
+    entries :func:`spow` and :func:`vdecay` need to cover ``k`` (20 for the 20 signed
+    powers of 4 UAVs with AVX2, where a multiple of 8 would compute 24)."""
+    return ((k + WIDTH - 1) // WIDTH) * WIDTH
+
+
 @njit(cache=True, error_model="numpy")
 def vdecay(buf, src, dst, count, R, sigma):
     """Edge weights ``exp(-sigma x / R)`` of the distances ``x = buf[src:src+count]`` within
     ``R``, else 0 (``eqn:adj``), into ``buf[dst:dst+count]`` (equal or disjoint ranges;
-    ``count`` a multiple of 8)."""
+    ``count`` a multiple of :data:`WIDTH`, :func:`lanes`)."""
     _decays(buf, src, dst, count, R, sigma)
 
 
@@ -163,8 +171,8 @@ def vdecay(buf, src, dst, count, R, sigma):
 def spow(buf, src, dst, count, a):
     """Signed powers ``sig(x)^a`` (``eqn:controllerCJ``) of ``buf[src:src+count]`` into
     ``buf[dst:dst+count]`` (disjoint ranges), for a power ``a > 0``; ``count`` a multiple of
-    8 (the widest vector). Exactly ``x`` when ``a == 1``, as :func:`.kernels.sig`, and 0 at
-    ``x == 0``."""
+    :data:`WIDTH` (:func:`lanes`). Exactly ``x`` when ``a == 1``, as :func:`.kernels.sig`,
+    and 0 at ``x == 0``."""
     if a == 1.0:
         for k in range(count):
             buf[dst + k] = buf[src + k]

@@ -17,8 +17,8 @@ import numpy as np
 from numba import njit
 
 from ..engine.kernels import sig
-from ..engine.pairs import DP, DV, F, T0, pad
-from ..engine.vecmath import spow
+from ..engine.pairs import DP, DV, F, T0
+from ..engine.vecmath import lanes, spow
 from ..schema import param
 from .base import ControlLaw
 
@@ -35,8 +35,9 @@ def _pair(dpx, dpy, dvx, dvy, lp):
 @njit(cache=True, error_model="numpy")
 def _pairs(P, S, m, lp):
     # the same for a block of pairs (encircle.engine.pairs), the signed powers as vectors:
-    # sig(dp)^alpha1 into block T0, sig(dv)^alpha2 into T0 + 1
-    cnt = pad(2 * m)
+    # sig(dp)^alpha1 into block T0, sig(dv)^alpha2 into T0 + 1 (as many entries as the
+    # machine's vectors need: the padding up to pad(2 m) holds 1)
+    cnt = lanes(2 * m)
     spow(P, DP * S, T0 * S, cnt, lp[0])
     spow(P, DV * S, (T0 + 1) * S, cnt, lp[1])
     for k in range(cnt):
