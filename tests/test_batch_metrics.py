@@ -79,6 +79,28 @@ def test_unclean_run_takes_the_per_run_rules(cases):
     assert got["peak_dv"][0] == run.result().metrics()["peak_dv"]
 
 
+def test_a_target_speed_that_overflows_sends_its_run_down_the_per_run_path(cases, monkeypatch):
+    """Finite target velocities whose norm overflows (components beyond 1e154) make a run
+    unclean; the cheap bound in front of hypot must still catch them."""
+    import encircle.batch_metrics as bm
+
+    _, runs = simulate_metrics(cases[:2], t_end=5.0)
+    sampled = bm._target_samples
+
+    def huge(rs, t):
+        P, VT = sampled(rs, t)
+        VT[1, 3] = [1.5e308, 1.5e308]  # finite, |v_t| = inf
+        return P, VT
+
+    seen = []
+    monkeypatch.setattr(bm, "_target_samples", huge)
+    monkeypatch.setattr(bm, "metrics", lambda res, threshold: seen.append(res) or
+                        {k: -1.0 for k in METRICS})
+    got = batch_metrics(runs)
+    assert len(seen) == 1 and got["peak_dv"][1] == -1.0
+    assert got["peak_dv"][0] == runs[0].result().metrics()["peak_dv"]
+
+
 def test_compute_chunk_equals_per_run_results():
     """The sweep's (and tune's) task against each run simulated alone and its
     Result.metrics(), on random starts of a tune problem's base: every metric equal."""

@@ -164,7 +164,11 @@ def _group_metrics(runs, threshold):
         # faster than v_max allows (encircle.metrics.unsolved)
         clean = np.array([not unsolved(r.info) for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
-        clean &= np.isfinite(np.hypot(VT[..., 0], VT[..., 1])).all(axis=1)
+        # the target's speed |v_t| overflows only where a component exceeds 1e153: hypot
+        # there alone (it is 1.5 % of a sweep's time on every sample)
+        big = ~(np.abs(VT).max(axis=(1, 2)) <= 1e153)
+        if big.any():
+            clean[big] &= np.isfinite(np.hypot(VT[big, :, 0], VT[big, :, 1])).all(axis=1)
         clean &= np.isfinite(err).all(axis=(1, 2))
         vals = _clean_metrics(runs, t, Y, U, lam, err, threshold) if clean.any() else None
     out = {k: np.full(R, np.nan) for k in METRICS}
