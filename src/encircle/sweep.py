@@ -882,7 +882,7 @@ class _Store:
         pq_path, csv_path = self.out / "summary.parquet", self.out / "summary.csv"
         _atomic_write(pq_path, lambda p: write_parquet(table, p))
         text = csv_text(table)
-        _atomic_write(csv_path, lambda p: p.write_text(text))
+        _atomic_write(csv_path, lambda p: p.write_text(text, encoding="utf-8"))
         return table
 
     def _read_chunk(self, f: Path) -> dict:
@@ -1013,9 +1013,10 @@ def _worker_init():
             libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
             # glibc's malloc: keep the freed memory of a chunk's arrays (tens of MB) for the
             # next chunk, instead of handing it back to the kernel and faulting it in again
-            # (M_MMAP_THRESHOLD 256 MB, M_TRIM_THRESHOLD 1 GB: half the sweep's system time)
-            libc.mallopt(-3, 1 << 28)
-            libc.mallopt(-1, 1 << 30)
+            # (half the sweep's system time)
+            m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's <malloc.h>
+            libc.mallopt(m_mmap_threshold, 1 << 28)  # 256 MB
+            libc.mallopt(m_trim_threshold, 1 << 30)  # 1 GB
 
 
 def _run_local(sweep, chunks, stored, workers, progress, n_done):
