@@ -55,13 +55,20 @@ def _choose() -> tuple[str, int]:
         features = llvm.get_host_cpu_features().flatten()
     for isa, lanes, need in (("e", 8, "+avx512f"), ("d", 4, "+avx2")):
         if need in features.split(",") and all(
-                llvm.address_of_symbol(f"_ZGV{isa}N{lanes}{v}_{f}") for f, v in _FUNCS.items()):
+                llvm.address_of_symbol(_symbol(f, isa, lanes)) for f in _FUNCS):
             return isa, lanes
     return "", 1
 
 
 #: the libmvec functions used, with their vector-ABI argument codes
 _FUNCS = {"log": "v", "exp": "v"}
+
+
+def _symbol(name: str, isa: str, lanes: int) -> str:
+    """libmvec's symbol of the vector ``name`` (x86-64 vector function ABI)."""
+    return f"_ZGV{isa}N{lanes}{_FUNCS[name]}_{name}"
+
+
 _ISA, WIDTH = _choose()
 #: how :func:`spow` and :func:`vdecay` are compiled on this machine (part of the kernel
 #: fingerprint)
@@ -73,6 +80,12 @@ def _declare(mod, name, fnty):
     ``declare_intrinsic`` knows no vector types)."""
     fn = mod.globals.get(name)
     return fn if fn is not None else ir.Function(mod, fnty, name)
+
+
+def _mvec(mod, name, vt):
+    """libmvec's vector ``name`` (one vector argument per code of :data:`_FUNCS`) in the
+    module, for this machine's vectors ``vt``."""
+    return _declare(mod, _symbol(name, _ISA, WIDTH), ir.FunctionType(vt, [vt] * len(_FUNCS[name])))
 
 
 def _vector_call(kind):
@@ -89,7 +102,7 @@ def _vector_call(kind):
     def codegen(context, builder, signature, args):
         vt = ir.VectorType(ir.DoubleType(), WIDTH)
         mod = builder.module
-        exp = _declare(mod, f"_ZGV{_ISA}N{WIDTH}v_exp", ir.FunctionType(vt, [vt]))
+        exp = _mvec(mod, "exp", vt)
         arr = context.make_array(signature.args[0])(context, builder, args[0])
         ptr = vt.as_pointer()
         x = builder.load(builder.bitcast(builder.gep(arr.data, [args[1]]), ptr), align=8)
@@ -104,7 +117,7 @@ def _vector_call(kind):
             fabs = _declare(mod, f"llvm.fabs.v{WIDTH}f64", ir.FunctionType(vt, [vt]))
             ax = builder.select(zero, ir.Constant(vt, [1.0] * WIDTH), builder.call(fabs, [x]))
             copysign = _declare(mod, f"llvm.copysign.v{WIDTH}f64", ir.FunctionType(vt, [vt, vt]))
-            log = _declare(mod, f"_ZGV{_ISA}N{WIDTH}v_log", ir.FunctionType(vt, [vt]))
+            log = _mvec(mod, "log", vt)
             p = builder.call(exp, [builder.fmul(scalars[0], builder.call(log, [ax]))])
             res = builder.select(zero, x, builder.call(copysign, [p, x]))
         else:  # (-sigma x) / R, in the scalar formula's order (the same rounding)
