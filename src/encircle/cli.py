@@ -186,7 +186,6 @@ def console():
     import gc
 
     status = main()
-    sys.stdout.flush()
     gc.freeze()
     sys.exit(status)
 
