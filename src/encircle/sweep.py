@@ -869,10 +869,12 @@ class _Store:
                 cols = self._read_chunk(self.chunks / name)
             parts.append(cols)
         N = self.sweep.n_runs
-        if not parts or not len(parts[0]["run"]):
+        if not parts:
             raise SweepError(f"{self.out}: no finished runs")
         names = list(parts[0])
         got = {k: np.concatenate([p[k] for p in parts]) for k in names}
+        if not len(got["run"]):
+            raise SweepError(f"{self.out}: no finished runs")
         # each run once (the first chunk that holds it), in run order
         runs, first = np.unique(got["run"], return_index=True)
         if len(runs) != N or not np.array_equal(runs, np.arange(N)):
