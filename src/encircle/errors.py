@@ -10,17 +10,19 @@ from __future__ import annotations
 import math
 import os
 import numbers
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 __all__ = [
     "ValidationError",
+    "ValidationErrors",
     "FileFormatError",
     "check_real",
     "check_array",
     "check_choice",
     "check_int",
+    "show_value",
 ]
 
 
@@ -31,7 +33,19 @@ class ValidationError(ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field} = {_show(value)} is out of range: must be {allowed}")
+        super().__init__(f"{field} = {show_value(value)} is out of range: must be {allowed}")
+
+
+class ValidationErrors(ValidationError):
+    """Several :class:`ValidationError` of one input at once, so that a file's reader can
+    report each (``encircle validate`` lists them all): ``errors`` holds them, the fields
+    ``field``, ``value`` and ``allowed`` are the first's, the message joins all."""
+
+    def __init__(self, errors: "Iterable[ValidationError]"):
+        self.errors = list(errors)
+        first = self.errors[0]
+        super().__init__(first.field, first.value, first.allowed)
+        self.args = ("; ".join(str(e) for e in self.errors),)
 
 
 class FileFormatError(ValueError):
@@ -44,7 +58,9 @@ class FileFormatError(ValueError):
         super().__init__(f"{self.file}: {self.message}")
 
 
-def _show(value) -> str:
+def show_value(value: object) -> str:
+    """``value`` as an error message shows it: its ``repr``, numpy scalars as Python numbers,
+    a small array by its values, a large one by its shape."""
     if isinstance(value, np.ndarray):
         if value.size > 6:
             return f"array of shape {value.shape}"

@@ -4,7 +4,8 @@ numba's own on-disk cache checks only the source file of the function it compile
 edit to a compiled helper in another module (inlined into the right-hand side) would go
 unnoticed and old machine code would keep running. Here every kernel of the package is
 cached in a folder named by a fingerprint of *all* the package's numeric sources (every
-module that uses numba or declares parameters, ``schema.py``, ``engine/`` and ``laws/``): editing any of
+module that uses numba or declares parameters, ``numerics/``, ``engine/``, ``model/laws/``,
+``model/parameters.py`` and ``model/registry.py``): editing any of
 them changes the folder, and the kernels recompile by themselves.
 
 The cache root is ``$ENCIRCLE_CACHE_DIR`` if set, else ``__pycache__/numba`` inside the
@@ -36,7 +37,9 @@ def _numeric_sources() -> list[Path]:
             continue
         data = p.read_bytes()
         rel = p.relative_to(_PKG).parts
-        if rel[0] in ("engine", "laws") or p.name == "schema.py" or any(m in data for m in _MARKERS):
+        if (rel[0] in ("numerics", "engine") or rel[:2] == ("model", "laws")
+                or rel in (("model", "parameters.py"), ("model", "registry.py"))
+                or any(m in data for m in _MARKERS)):
             out.append(p)
     return out
 
@@ -45,7 +48,7 @@ def _numeric_sources() -> list[Path]:
 def kernel_fingerprint() -> str:
     """Hash of every numeric source file of the package (names and contents) and of how
     :mod:`.vecmath` compiles on this machine."""
-    from .vecmath import KEY
+    from encircle.numerics.vecmath import KEY
 
     h = hashlib.sha256(KEY.encode())
     for p in _numeric_sources():

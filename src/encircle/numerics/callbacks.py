@@ -35,6 +35,8 @@ from numba.core.ccallback import CFunc
 from numba.core import cgutils, sigutils
 from numba.extending import intrinsic
 
+from encircle.numerics.pair_buffer import BLOCKS, DP, DV, F
+
 __all__ = ["LawCode", "compile_law", "call_block", "call_one"]
 
 #: the type of a law's code as the engine receives it: ``(block address, one address)``
@@ -79,8 +81,6 @@ class _LawCache(FunctionCache):
 
 
 def _block_of(pairs):
-    from .pairs import BLOCKS
-
     def block(Pp, S, m, lpp, nlp):
         P = carray(Pp, (BLOCKS * S,))
         lp = carray(lpp, (nlp,))
@@ -89,8 +89,6 @@ def _block_of(pairs):
 
 
 def _block_pair_by_pair(pair):
-    from .pairs import BLOCKS, DP, DV, F
-
     def block(Pp, S, m, lpp, nlp):
         P = carray(Pp, (BLOCKS * S,))
         lp = carray(lpp, (nlp,))

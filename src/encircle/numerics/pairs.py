@@ -1,10 +1,10 @@
 """Pair terms a block at a time: the buffer the dense law fills with every linked pair's
 differences, and how a law evaluates it.
 
-A law's :attr:`~encircle.laws.base.ControlLaw.pair` gives the term of one pair. A law may
+A law's :attr:`~encircle.model.laws.base.ControlLaw.pair` gives the term of one pair. A law may
 also give ``pairs``, the same term for a block of pairs at once, which can use vector maths
 (the fractional law's signed powers, :func:`.vecmath.spow`); the law's block callback
-(:mod:`encircle.engine.callbacks`) calls it if the law has one and otherwise calls ``pair``
+(:mod:`encircle.numerics.callbacks`) calls it if the law has one and otherwise calls ``pair``
 on each pair, so ``pairs`` is only ever a speed-up (``tests/test_vecmath.py`` checks a
 law's block against its pair term).
 
@@ -23,13 +23,11 @@ from __future__ import annotations
 
 from numba import njit
 
-from .callbacks import call_block
+from encircle.numerics.callbacks import call_block
+from encircle.numerics.pair_buffer import AW, BLOCKS, DP, DV, F, T0
 
 __all__ = ["DP", "DV", "F", "T0", "AW", "BLOCKS", "pad", "queue_pair", "apply_pair_terms"]
 
-DP, DV, F, T0, AW = 0, 1, 2, 3, 5
-#: blocks of the buffer (two of scratch from T0, then the weights)
-BLOCKS = 6
 
 
 @njit(cache=True, inline="always")
@@ -54,7 +52,7 @@ def queue_pair(P, S, qi, qj, m, i, j, w, dpx, dpy, dvx, dvy):
 @njit(cache=True, inline="always")
 def apply_pair_terms(law, lp, P, S, m, qi, qj, c, n):
     """Evaluate the ``m`` pairs ``(qi[k], qj[k])`` of ``P`` as one block by the law's block
-    callback (``law``: :data:`encircle.engine.callbacks.LawCode`) and apply each term to
+    callback (``law``: :data:`encircle.numerics.callbacks.LawCode`) and apply each term to
     both ends with its weight ``a = P[AW*S + k]``: ``c_i -= a f``, ``c_j += a f`` (each
     unordered pair once: the pair term is odd; ``j = n`` is the target, nothing applied)."""
     for k in range(2 * m, pad(2 * m)):  # padding: never read back
