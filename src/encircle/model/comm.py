@@ -35,8 +35,9 @@ each UAV is steered by the target alone if it is within range (or the target lin
 ``broadcast``), else it flies straight on.
 
 ``period = 0`` (the default) is the ideal: every UAV knows its neighbours' current states
-(then ``latency``, ``jitter`` and ``loss`` must be 0). The comm model needs the dense path
-(``n <= engine.swarm.DENSE_MAX_N``).
+(then ``latency``, ``jitter`` and ``loss`` must be 0). Both of the engine's paths take it:
+the large-swarm one keeps each UAV's inbox on its neighbour list
+(:mod:`encircle.engine.swarm_conditions`).
 """
 
 from __future__ import annotations
@@ -47,8 +48,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import ValidationError
-from .schema import Component, param
+from encircle.errors import ValidationError
+from encircle.model.limits import MAX_T_END, SEED_MAX
+from encircle.model.parameters import Component, param
 
 __all__ = ["Comm", "HOLD_MODES", "link_uniform", "delivered", "ring_size"]
 
@@ -63,28 +65,32 @@ class Comm(Component):
     ----------
     period : float
         Broadcast period, s, ``>= 0`` (0: ideal, every UAV knows its neighbours' current
-        states).
+        states) and ``<= 1e5``.
     latency : float
-        Delay of every message, s, ``>= 0``.
+        Delay of every message, s, ``>= 0`` and ``<= 1e5``.
     jitter : float
-        Extra delay, uniform on ``[0, jitter)``, per link and message, s, ``>= 0``.
+        Extra delay, uniform on ``[0, jitter)``, per link and message, s, ``>= 0`` and
+        ``<= 1e5``.
     loss : float
         Probability that a message is lost, per link and message, in ``[0, 1]``.
     seed : int
-        Seed of the loss and jitter draws, ``>= 0``.
+        Seed of the loss and jitter draws, ``>= 0`` and ``<= 2**31 - 1``.
     hold : {"hold", "extrapolate"}
         How a UAV uses a neighbour's last message between messages.
     """
 
     section = "comm"
-    period: float = param(0.0, unit="s", ge=0, engine="C_PERIOD",
+    # a time beyond the longest horizon (MAX_T_END) means nothing for a run, and keeps the
+    # ring's count (jitter + latency) / period finite
+    period: float = param(0.0, unit="s", ge=0, le=MAX_T_END, engine="C_PERIOD",
                           doc="broadcast period (0: ideal, current states known)")
-    latency: float = param(0.0, unit="s", ge=0, engine="C_LATENCY", doc="delay of every message")
-    jitter: float = param(0.0, unit="s", ge=0, engine="C_JITTER",
+    latency: float = param(0.0, unit="s", ge=0, le=MAX_T_END, engine="C_LATENCY",
+                           doc="delay of every message")
+    jitter: float = param(0.0, unit="s", ge=0, le=MAX_T_END, engine="C_JITTER",
                           doc="extra delay, uniform on [0, jitter), per link and message")
     loss: float = param(0.0, ge=0, le=1, engine="C_LOSS",
                         doc="probability a message is lost, per link and message")
-    seed: int = param(0, "int", ge=0, le=2**31 - 1, engine="C_SEED",
+    seed: int = param(0, "int", ge=0, le=SEED_MAX, engine="C_SEED",
                       doc="seed of the loss and jitter draws")
     hold: str = param("hold", "choice", choices=HOLD_MODES, engine="C_HOLD",
                       doc="between messages: hold the last one, or extrapolate it")
@@ -102,6 +108,19 @@ class Comm(Component):
         """True when messages are modelled (``period > 0``)."""
         return self.period > 0.0
 
+    def ring_slots(self, t_end: float = math.inf) -> float:
+        """Broadcasts a sender keeps, as a float (nothing allocated; ``inf`` if unbounded):
+        enough for every message still in flight, ``ceil(jitter / period) + floor(latency
+        / period) + 2``, and never more than every broadcast of a run to ``t_end`` plus
+        one (then no slot is ever reused, so the ring reads as the longer one would: the
+        reads look back at most to broadcast 0)."""
+        if not self.active:
+            return 1.0
+        p = self.period
+        # numpy's ceil and floor: a float, inf for a huge ratio (math's would raise)
+        flight = float(np.ceil(self.jitter / p)) + float(np.floor(self.latency / p)) + 2.0
+        return min(flight, float(np.floor(t_end / p + 1e-9)) + 2.0)
+
     def check_grid(self, dt: float) -> None:
         """Broadcast and read instants on a fixed-step grid ``dt`` (ValidationError if not)."""
         if not self.active:
@@ -115,11 +134,10 @@ class Comm(Component):
                                       "meet the broadcast and read instants)")
 
 
-def ring_size(comm: Comm) -> int:
-    """Broadcasts a sender keeps: enough for every message still in flight."""
-    if not comm.active:
-        return 1
-    return int(math.ceil(comm.jitter / comm.period)) + int(math.floor(comm.latency / comm.period)) + 2
+def ring_size(comm: Comm, t_end: float = math.inf) -> int:
+    """Broadcasts a sender keeps over ``[0, t_end]``: :meth:`Comm.ring_slots` as an int
+    (after :func:`encircle.model.limits.check_run`, which bounds it)."""
+    return int(comm.ring_slots(t_end))
 
 
 _GOLD = np.uint64(0x9E3779B97F4A7C15)

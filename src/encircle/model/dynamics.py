@@ -16,8 +16,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
-from .errors import ValidationError
-from .schema import Component, param
+from encircle.errors import ValidationError
+from encircle.model.limits import ACCEL_MAX, SPEED_MAX, TURN_RATE_MAX
+from encircle.model.parameters import Component, param
 
 __all__ = ["UAVModel", "accel_matrix", "saturate_input"]
 
@@ -32,23 +33,27 @@ class UAVModel(Component):
     Parameters
     ----------
     v_min, v_max : float
-        Speed bounds in m/s, ``0 < v_min < v_max``.
+        Speed bounds in m/s, ``0 < v_min < v_max <= 1e4``.
     max_accel : float
-        Limit on ``|v'|`` in m/s^2, ``> 0`` (``inf``: none, the paper's setting).
+        Limit on ``|v'|`` in m/s^2, ``> 0`` and ``<= 1e6`` (``inf``: none, the paper's
+        setting).
     max_turn_rate : float
-        Limit on ``|phi'|`` in rad/s, ``> 0`` (``inf``: none).
+        Limit on ``|phi'|`` in rad/s, ``> 0`` and ``<= 1e4`` (``inf``: none).
     safety_radius : float
         Separation in metres below which two UAVs are in a close approach, ``>= 0``
         (default 10 m, a typical minimum for small fixed-wing UAVs; 0: no close-approach
-        events). It only reports (:mod:`encircle.safety`): the model has no collisions.
+        events). It only reports (:mod:`encircle.measure.separation`): the model has no collisions.
     """
 
     section = "uav"
     v_min: float = param(5.0, unit="m/s", gt=0, engine="VMIN", doc="lowest speed")
-    v_max: float = param(25.0, unit="m/s", gt=0, engine="VMAX", doc="highest speed")
-    max_accel: float = param(math.inf, unit="m/s^2", gt=0, inf_ok=True, engine="MAXACC",
+    v_max: float = param(25.0, unit="m/s", gt=0, le=SPEED_MAX, engine="VMAX",
+                         doc="highest speed")
+    max_accel: float = param(math.inf, unit="m/s^2", gt=0, le=ACCEL_MAX, inf_ok=True,
+                             engine="MAXACC",
                              doc="limit on |v'|")
-    max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, inf_ok=True, engine="MAXTURN",
+    max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
+                                 engine="MAXTURN",
                                  doc="limit on |phi'|")
     safety_radius: float = param(10.0, unit="m", ge=0,
                                  doc="close-approach separation (reported only; 0: off)")

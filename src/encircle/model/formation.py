@@ -7,6 +7,12 @@ For large swarms, :meth:`Formation.rings` (concentric rings) and :meth:`Formatio
 graph stays connected however many UAVs there are (a single polygon of n UAVs at spacing
 ``s`` has radius ``n s / (2 pi)``: kilometres for hundreds of UAVs, beyond every UAV's range
 of the target).
+
+Slots must be distinct: two slots closer than :data:`COINCIDE_RTOL` times the formation's
+size (its largest ``|P_i|``) coincide, and such a formation is refused, naming what made
+them coincide (explicit ``offsets``, ``angles`` equal modulo ``2 pi``, or a ``delta`` or
+``spacing`` so small that the slots round to one point). Two UAVs sent to one point could
+never both reach it, and the formation error would never vanish.
 """
 
 from __future__ import annotations
@@ -15,10 +21,42 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ValidationError, check_array, check_int, check_real
-from .limits import MAX_UAVS
+from encircle.errors import ValidationError, check_array, check_int, check_real
+from encircle.model.limits import ANGLE_MAX, DISTANCE_MAX, MAX_UAVS, POSITION_MAX, check_magnitude
 
-__all__ = ["Formation"]
+__all__ = ["Formation", "COINCIDE_RTOL", "coinciding"]
+
+#: two slots closer than this fraction of the formation's size coincide: far below any
+#: spacing a mission uses, far above the rounding of ``delta [cos psi, sin psi]``
+COINCIDE_RTOL = 1e-9
+
+
+def coinciding(offsets: np.ndarray) -> tuple[int, int] | None:
+    """The first pair ``(i, j)``, ``i < j``, of slots (rows of ``offsets (n, 2)``) closer
+    than :data:`COINCIDE_RTOL` times the formation's size, or None when all are distinct."""
+    off = np.asarray(offsets, dtype=float)
+    n = off.shape[0]
+    if n < 2:
+        return None
+    tol = COINCIDE_RTOL * float(np.max(np.hypot(off[:, 0], off[:, 1])))
+    if n <= 64:  # all pairs at once: cheaper than a tree for the formations of the paper
+        d = np.hypot(off[:, None, 0] - off[None, :, 0], off[:, None, 1] - off[None, :, 1])
+        i, j = np.triu_indices(n, 1)
+        close = np.flatnonzero(d[i, j] <= tol)
+        return (int(i[close[0]]), int(j[close[0]])) if close.size else None
+    from scipy.spatial import cKDTree  # a large swarm: O(n log n)
+
+    pairs = cKDTree(off).query_pairs(tol)
+    return tuple(int(x) for x in min(pairs)) if pairs else None
+
+
+def _distinct(field: str, value, offsets: np.ndarray, what: str) -> None:
+    """Raise naming ``field`` when two of ``offsets`` coincide (``what``: why they do)."""
+    pair = coinciding(offsets)
+    if pair is not None:
+        i, j = pair
+        raise ValidationError(field, value, f"{what} (slots {i} and {j} coincide: closer than "
+                                            f"{COINCIDE_RTOL:g} of the formation's size)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -28,13 +66,16 @@ class Formation:
     Parameters
     ----------
     n : int
-        Number of UAVs, ``>= 1``.
+        Number of UAVs, ``>= 1`` and ``<= 16384``.
     delta : float
-        Radius of the polygon in metres, ``> 0`` (ignored when ``offsets`` is given).
+        Radius of the polygon in metres, ``> 0`` and ``<= 1e7`` (ignored when ``offsets``
+        is given).
     angles : array (n,), optional
-        Desired angles ``psi_i`` in radians; default ``2 pi i / n`` for ``i = 1..n``.
+        Desired angles ``psi_i`` in radians, each at most ``1e4`` in magnitude; default
+        ``2 pi i / n`` for ``i = 1..n``.
     offsets : array (n, 2), optional
-        Explicit desired offsets ``P_i`` in metres (any shape, not only polygons).
+        Explicit desired offsets ``P_i`` in metres (any shape, not only polygons), each
+        coordinate at most ``1e7`` in magnitude.
     """
 
     n: int
@@ -50,10 +91,17 @@ class Formation:
                 raise ValidationError("formation.angles", self.angles,
                                       "omitted when formation.offsets is given")
             off = check_array("formation.offsets", self.offsets, (n, 2))
+            check_magnitude("formation.offsets", off, POSITION_MAX, " m")
+            delta = float(np.mean(np.hypot(off[:, 0], off[:, 1])))
+            # the mean radius of offsets within POSITION_MAX can exceed DISTANCE_MAX (by up
+            # to sqrt 2): bounded as a given delta is
+            check_magnitude("formation.delta", delta, DISTANCE_MAX, " m")
+            _distinct("formation.offsets", self.offsets, off, "one distinct [x, y] per UAV")
             object.__setattr__(self, "offsets", off)
-            object.__setattr__(self, "delta", float(np.mean(np.hypot(off[:, 0], off[:, 1]))))
+            object.__setattr__(self, "delta", delta)
             return
         delta = check_real("formation.delta", self.delta, gt=0)
+        check_magnitude("formation.delta", delta, DISTANCE_MAX, " m")
         object.__setattr__(self, "delta", delta)
         if self.angles is None:
             ang = 2.0 * np.pi * np.arange(1, n + 1) / n
@@ -62,8 +110,13 @@ class Formation:
             if ang.shape[0] != n:
                 raise ValidationError("formation.angles", self.angles,
                                       f"a list of n = {n} angles (one per UAV)")
+            check_magnitude("formation.angles", ang, ANGLE_MAX, " rad")
+            _distinct("formation.angles", self.angles, np.stack([np.cos(ang), np.sin(ang)], -1),
+                      f"n = {n} angles distinct modulo 2 pi")
         object.__setattr__(self, "angles", ang)
         off = delta * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        # distinct angles, and still one point: a delta that rounds the polygon away
+        _distinct("formation.delta", delta, off, "large enough for distinct slots")
         object.__setattr__(self, "offsets", off)
 
     @classmethod
@@ -106,7 +159,9 @@ class Formation:
             a = ph + 2.0 * np.pi * np.arange(m) / m
             off.extend(np.stack([r * np.cos(a), r * np.sin(a)], axis=-1))
             k += 1
-        return cls(n=n, offsets=np.asarray(off))
+        off = np.asarray(off)
+        _distinct("formation.spacing", spacing, off, "large enough for distinct slots")
+        return cls(n=n, offsets=off)
 
     @classmethod
     def lattice(cls, n: int, spacing: float) -> "Formation":
@@ -139,6 +194,7 @@ class Formation:
         keep = r2 > 0
         order = np.lexsort((ang[keep], r2[keep]))[:n]
         off = spacing * np.stack([x[keep][order], y[keep][order]], axis=-1)
+        _distinct("formation.spacing", spacing, off, "large enough for distinct slots")
         return cls(n=n, offsets=off)
 
     def __eq__(self, other):

@@ -20,8 +20,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
-from .engine.vecmath import vdecay
-from .schema import Component, param
+from encircle.numerics.vecmath import vdecay
+from encircle.model.limits import DISTANCE_MAX, SIGMA_MAX
+from encircle.model.parameters import Component, param
 
 __all__ = [
     "Graph",
@@ -42,9 +43,10 @@ class Graph(Component):
     Parameters
     ----------
     R : float
-        Communication range in metres, ``> 0``.
+        Communication range in metres, ``> 0`` and ``<= 1e7``.
     sigma : float
-        Decay rate of link quality over distance, ``>= 0`` (0: unit weights in range).
+        Decay rate of link quality over distance, ``>= 0`` (0: unit weights in range) and
+        ``<= 100`` (the weight at the range edge is ``exp(-sigma)``).
     target_link : {"range", "broadcast"}
         ``"range"`` (the paper's, reading decision 4): the target is a neighbour only within
         ``R``, so a UAV beyond it must reach the target through a chain of UAV links:
@@ -56,8 +58,9 @@ class Graph(Component):
     """
 
     section = "graph"
-    R: float = param(300.0, unit="m", gt=0, engine="RANGE", doc="communication range")
-    sigma: float = param(10.0, ge=0, engine="SIGMA",
+    R: float = param(300.0, unit="m", gt=0, le=DISTANCE_MAX, engine="RANGE",
+                     doc="communication range")
+    sigma: float = param(10.0, ge=0, le=SIGMA_MAX, engine="SIGMA",
                          doc="decay of link quality with distance (0: unit weights in range)")
     target_link: str = param("range", "choice", choices=("range", "broadcast"), engine="TLINK",
                              doc="how UAVs learn about the target: within R only (the "
@@ -88,8 +91,8 @@ def edge_weight(r: float, R: float, sigma: float) -> float:
 def edge_weights(buf, src, dst, count, R, sigma):
     """:func:`edge_weight` of the distances ``buf[src:src+count]`` into
     ``buf[dst:dst+count]`` (disjoint ranges, ``count`` a multiple of the machine's vector,
-    :func:`encircle.engine.vecmath.lanes`), the exponentials as vectors
-    (:func:`encircle.engine.vecmath.vdecay`)."""
+    :func:`encircle.numerics.vecmath.lanes`), the exponentials as vectors
+    (:func:`encircle.numerics.vecmath.vdecay`)."""
     vdecay(buf, src, dst, count, R, sigma)
 
 

@@ -1,6 +1,7 @@
 """Integrator choices as small classes: each knows its settings (declared parameters, section
-``integrator``), the target-table spacing it needs, and which compiled batch loop runs it.
-Adding a method means adding a class here and a compiled loop beside the others."""
+``integrator``) and the target-table spacing it needs; the compiled loop that runs it is the
+engine's (:func:`encircle.engine.batch.run_method`, keyed by the method's ``name``). Adding a
+method means adding a class here and a compiled loop in the engine."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..errors import ValidationError
-from ..schema import Component, param
-from .kernels import PAIRS
+from encircle.errors import ValidationError
+from encircle.model.limits import ATOL_MAX, MAX_STEPS, TOL_MIN
+from encircle.model.parameters import Component, param
+from encircle.numerics.kernels import PAIRS
 
 __all__ = ["RK4", "Adaptive", "make_method", "METHODS"]
 
@@ -34,17 +36,11 @@ class RK4(Component):
         if Ts is not None:
             k = Ts / self.dt
             if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
-                raise ValidationError("dt", self.dt, f"a divisor of controller.sample_period = {Ts:g}")
+                raise ValidationError("integrator.dt", self.dt,
+                                      f"a divisor of controller.sample_period = {Ts:g}")
 
     def settings(self) -> dict:
         return {"method": self.name, "dt": self.dt}
-
-    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
-        from . import batch
-        from .swarm import kind_marker
-
-        kind = kind_marker(y0.shape[1]) if kind is None else kind
-        batch.batch_rk4(parallel, y0, model, law, kind, self.dt, t_end, ts, out, done)
 
 
 @dataclass(frozen=True)
@@ -60,7 +56,7 @@ class Adaptive(Component):
     at ``tau = -0.43``, where the chattering after convergence sets the step; the model
     page's "What tau < 0 costs").
     Both run in the same compiled loop (the tableau is an argument,
-    :data:`encircle.engine.kernels.PAIRS`).
+    :data:`encircle.numerics.kernels.PAIRS`).
 
     ``atol`` is one number for every state, or a triple ``(position m, speed m/s,
     heading rad)``.
@@ -69,14 +65,14 @@ class Adaptive(Component):
     section: ClassVar[str] = "integrator"
     name: ClassVar[str] = "adaptive"
     order: ClassVar[int] = 5
-    rtol: float = param(1e-9, gt=0, lt=1, doc="adaptive: relative tolerance")
-    atol: float | tuple = param(1e-9, gt=0, length=3,
+    rtol: float = param(1e-9, ge=TOL_MIN, lt=1, doc="adaptive: relative tolerance")
+    atol: float | tuple = param(1e-9, ge=TOL_MIN, le=ATOL_MAX, length=3,
                                 doc="adaptive: absolute tolerance, or (position m, speed m/s, "
                                     "heading rad)")
     h0: float = param(0.01, unit="s", gt=0, doc="adaptive: first step")
     h_min: float = param(1e-7, unit="s", gt=0, doc="adaptive: smallest step (then accepted)")
     h_max: float = param(1.0, unit="s", gt=0, doc="adaptive: largest step")
-    max_steps: int = param(200_000, "int", ge=10,
+    max_steps: int = param(200_000, "int", ge=10, le=MAX_STEPS,
                            doc="adaptive: step budget; then fixed steps, flagged limited")
     observer_dt: float = param(0.002, unit="s", gt=0,
                                doc="adaptive: RK4 sub-step of the observer riding the plant")
@@ -86,7 +82,8 @@ class Adaptive(Component):
 
     def _check(self):
         if not self.h_max > self.h_min:
-            raise ValidationError("h_max", self.h_max, f"> h_min = {self.h_min:g}")
+            raise ValidationError("integrator.h_max", self.h_max,
+                                  f"> integrator.h_min = {self.h_min:g}")
 
     def atol_vector(self) -> np.ndarray:
         """Absolute tolerance of each state column ``x, y, v, phi``."""
@@ -104,15 +101,6 @@ class Adaptive(Component):
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt,
                 "pair": self.pair}
-
-    def run(self, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
-        from . import batch
-        from .swarm import kind_marker
-
-        kind = kind_marker(y0.shape[1]) if kind is None else kind
-        opts = (self.rtol, self.atol_vector(), self.h0, self.h_min, self.h_max,
-                self.max_steps, self.observer_dt, PAIRS[self.pair])
-        batch.batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out, done)
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}

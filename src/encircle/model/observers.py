@@ -29,11 +29,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
-from encircle.engine.cache import stable_identity
-from encircle.engine.kernels import sig as sig_scalar
+from encircle.numerics.cache import stable_identity
+from encircle.numerics.kernels import sig as sig_scalar
 from encircle.errors import ValidationError, check_array, check_choice, check_real
-from encircle.fixed_step import rk4
-from encircle.schema import Component, param
+from encircle.numerics.fixed_step import rk4
+from encircle.model.limits import GAIN_MAX, GAIN_MIN, MAX_STEPS, check_count
+from encircle.model.parameters import Component, param
 
 __all__ = [
     "Observer",
@@ -67,7 +68,7 @@ class Observer(Component):
     tau_o : float
         Homogeneity degree, ``-0.5 < tau_o <= 0`` (keeps ``1 + 2 tau_o > 0``).
     l1, l2 : float
-        Injection gains, finite and ``> 0``.
+        Injection gains, in ``[1e-6, 1e6]``.
     name : str, optional
         Label; default ``"linear"`` for ``tau_o = 0``, ``"fractional"`` for
         ``tau_o = -0.4``, else ``"tau_o=<value>"``.
@@ -76,8 +77,10 @@ class Observer(Component):
     section = "observer"
     tau_o: float = param(gt=-0.5, le=0.0, engine="OTAU",
                          doc="homogeneity degree (0: linear, -0.4: the paper's)")
-    l1: float = param(1.0, gt=0.0, engine="L1", doc="injection gain on the output error")
-    l2: float = param(1.0, gt=0.0, engine="L2", doc="injection gain of the speed estimate")
+    l1: float = param(1.0, ge=GAIN_MIN, le=GAIN_MAX, engine="L1",
+                      doc="injection gain on the output error")
+    l2: float = param(1.0, ge=GAIN_MIN, le=GAIN_MAX, engine="L2",
+                      doc="injection gain of the speed estimate")
     name: str = param("", "str", sweep=False, doc="label")
 
     def _check(self):
@@ -313,8 +316,6 @@ def observer_example(kind: str, t_end: float = 20.0, dt: float = 1e-3) -> Observ
         obs = make_observer(kind)
     t_end = check_real("t_end", t_end, gt=0.0)
     dt = check_real("dt", dt, gt=0.0, le=t_end)
-    from .limits import MAX_STEPS, check_count
-
     check_count("dt", dt, t_end / dt, MAX_STEPS, "steps (t_end / dt)", "raise dt or shorten t_end")
     n = max(1, int(math.ceil(t_end / dt - 1e-9)))
     h = t_end / n

@@ -11,13 +11,14 @@ needs it, the slot it takes in the engine's parameter vector::
 
 Everything else is derived from these declarations, so adding a field to a component is the
 only edit needed for it to be validated (:meth:`Component.__post_init__`), read from scenario
-files and swept (:mod:`encircle.config`, :mod:`encircle.sweep`), changed by
-:meth:`Scenario.replace <encircle.scenario.Scenario.replace>`, written into results and their
-NetCDF attributes (:func:`scenario_params`), documented (:func:`parameter_table`), and packed
-for the engine (:mod:`encircle.engine.layout`, :func:`pack_engine_params`).
+files and swept (:mod:`encircle.io.config`, :mod:`encircle.studies.sweep`), changed by
+:meth:`Scenario.replace <encircle.model.scenario.Scenario.replace>`, written into results and their
+NetCDF attributes (:func:`~encircle.model.registry.scenario_params`), documented
+(:func:`~encircle.model.registry.parameter_table`), and packed for the engine
+(:mod:`encircle.engine.layout`, :func:`~encircle.model.registry.pack_engine_params`).
 
 The sections, in engine order, are ``graph``, ``uav``, ``controller`` (one class per control
-law, :mod:`encircle.laws`), ``observer``, ``noise``, ``wind``, ``comm`` and ``integrator``.
+law, :mod:`encircle.model.laws`), ``observer``, ``noise``, ``wind``, ``comm`` and ``integrator``.
 """
 
 from __future__ import annotations
@@ -30,11 +31,9 @@ from typing import Any, ClassVar, Iterator
 
 import numpy as np
 
-from .errors import ValidationError, check_choice, check_int, check_real
+from encircle.errors import ValidationError, check_choice, check_int, check_real
 
-__all__ = ["Param", "param", "Component", "params_of", "sections", "component_classes",
-           "engine_slots", "pack_engine_params", "scenario_params", "parameter_table",
-           "sweep_keys"]
+__all__ = ["Param", "param", "Component", "params_of"]
 
 
 @dataclass(frozen=True)
@@ -64,8 +63,10 @@ class Param:
             return f"{one}, or a list of {self.length} such numbers"
         if self.kind == "str":
             return "a string"
-        parts = [f"{op} {b:g}" for op, b in ((">", self.gt), (">=", self.ge), ("<", self.lt),
-                                             ("<=", self.le)) if b is not None]
+        # an integer's bounds in full, as check_int's messages write them (2147483647)
+        show = (lambda b: str(int(b))) if self.kind == "int" else (lambda b: f"{b:g}")
+        parts = [f"{op} {show(b)}" for op, b in ((">", self.gt), (">=", self.ge),
+                                                 ("<", self.lt), ("<=", self.le)) if b is not None]
         if self.inf_ok:
             return (" and ".join(parts) or "a number") + " (inf: no limit)"
         base = "an integer" if self.kind == "int" else "a finite number"
@@ -160,120 +161,3 @@ class Component:
     def values(self) -> dict:
         """``{name: value}`` of the declared parameters."""
         return {name: getattr(self, name) for name, _ in params_of(self)}
-
-
-# ---------------------------------------------------------------------------- registry
-def sections() -> dict[str, list[type]]:
-    """Section name -> the component classes that can fill it, in engine order."""
-    from .dynamics import UAVModel
-    from .engine.methods import METHODS
-    from .graph import Graph
-    from .laws import LAWS
-    from .observers import Observer
-    from .sensing import MeasurementNoise
-    from .comm import Comm
-    from .wind import Wind
-
-    return {"graph": [Graph], "uav": [UAVModel], "controller": list(LAWS.values()),
-            "observer": [Observer], "noise": [MeasurementNoise], "wind": [Wind],
-            "comm": [Comm], "integrator": list(METHODS.values())}
-
-
-def component_classes() -> Iterator[tuple[str, type]]:
-    """``(section, class)`` for every component class, in engine order."""
-    for sec, classes in sections().items():
-        for cls in classes:
-            yield sec, cls
-
-
-def engine_slots() -> dict[str, int]:
-    """Slot name -> index in the engine's per-run parameter vector, from the declarations
-    (one slot per distinct ``engine`` name, in section and field order), then the engine's
-    own slots ``OBS`` (an observer runs), ``TAB_H`` (target-table spacing), ``COND`` (the
-    real-conditions law runs: :mod:`encircle.engine.conditions`) and ``WIND`` (wind acts)."""
-    slots: dict[str, int] = {}
-    for sec, cls in component_classes():
-        if sec == "controller":
-            continue  # a law's own parameters travel in its own vector (laws.ControlLaw.pack)
-        for _, p in params_of(cls):
-            if p.engine and p.engine not in slots:
-                slots[p.engine] = len(slots)
-    from .laws.base import ControlLaw
-
-    for _, p in params_of(ControlLaw):
-        if p.engine and p.engine not in slots:
-            slots[p.engine] = len(slots)
-    for extra in ("OBS", "TAB_H", "COND", "WIND"):
-        slots[extra] = len(slots)
-    return slots
-
-
-def pack_engine_params(scenario, slots: dict[str, int], tab_h: float) -> np.ndarray:
-    """The engine's parameter vector of one scenario (see :func:`engine_slots`)."""
-    par = np.zeros(len(slots))
-    for comp in (scenario.graph, scenario.uav, scenario.controller, scenario.observer,
-                 scenario.noise, scenario.wind, scenario.comm):
-        if comp is None:
-            continue
-        for name, p in params_of(comp):
-            if p.engine:
-                par[slots[p.engine]] = p.pack(getattr(comp, name))
-    par[slots["OBS"]] = 1.0 if scenario.observer is not None else 0.0
-    par[slots["TAB_H"]] = tab_h
-    par[slots["COND"]] = 1.0 if scenario.conditioned else 0.0
-    par[slots["WIND"]] = 1.0 if scenario.wind.active else 0.0
-    return par
-
-
-def scenario_params(scenario) -> dict:
-    """Every declared parameter of a scenario, as results carry it and NetCDF attributes
-    record it: the scalar parameters of ``graph``, ``uav`` and ``controller`` by name (plus
-    ``law`` and the law's derived quantities), ``observer`` and ``noise`` as tables, and
-    ``name``, ``n``, ``delta`` and the target's kind."""
-    c = scenario.controller
-    out: dict = {"name": scenario.name, "n": scenario.n, "law": c.law}
-    for sec in ("controller", "graph", "uav"):
-        for name, value in getattr(scenario, sec).values().items():
-            if isinstance(value, float) and math.isinf(value):
-                value = None  # no limit; JSON has no inf
-            out[name] = 0.0 if (name == "sample_period" and value is None) else value
-    out.update(c.derived())
-    out["delta"] = scenario.formation.delta
-    tgt = scenario.target
-    out["target"] = type(tgt).__name__ + (f"({tgt.reading})" if hasattr(tgt, "reading") else "")
-    obs = scenario.observer
-    out["observer"] = None if obs is None else {k: v for k, v in obs.values().items()
-                                               if k != "name"}
-    out["noise"] = scenario.noise.values()
-    out["wind"] = {k: list(v) if isinstance(v, tuple) else v
-                   for k, v in scenario.wind.values().items()}  # as JSON reads it back
-    out["comm"] = scenario.comm.values()
-    out["faults"] = [{"uav": f.uav, "t": f.t, "kind": f.kind} for f in scenario.faults.faults]
-    out["reslot"] = scenario.faults.reslot
-    return out
-
-
-def sweep_keys(section: str) -> tuple[str, ...]:
-    """The declared, sweepable parameter names of a section (all its classes)."""
-    names: list[str] = []
-    for cls in sections()[section]:
-        for name, p in params_of(cls):
-            if p.sweep and name not in names:
-                names.append(name)
-    return tuple(names)
-
-
-def parameter_table() -> list[dict]:
-    """One row per declared parameter: ``key, type, unit, default, allowed, doc`` (and
-    ``class``), for the documentation and ``encircle.schema`` users."""
-    rows = []
-    for sec, cls in component_classes():
-        for f in dataclasses.fields(cls):
-            p = f.metadata.get("param")
-            if p is None:
-                continue
-            default = f.default if f.default is not dataclasses.MISSING else None
-            rows.append({"key": f"{sec}.{f.name}", "class": cls.__name__, "type": p.kind,
-                         "unit": p.unit, "default": default, "allowed": p.allowed(),
-                         "doc": p.doc})
-    return rows

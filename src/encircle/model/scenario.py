@@ -10,17 +10,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .laws import ControlLaw, FractionalPower
-from .schema import params_of
-from .dynamics import UAVModel
-from .errors import ValidationError, check_array
-from .formation import Formation
-from .graph import Graph
-from .sensing import MeasurementNoise
-from .comm import Comm
-from .faults import Faults
-from .wind import Wind
-from .targets import PaperManeuver, TargetMotion
+from encircle.model.laws import ControlLaw, FractionalPower
+from encircle.model.parameters import params_of
+from encircle.model.dynamics import UAVModel
+from encircle.errors import ValidationError, check_array
+from encircle.model.formation import Formation
+from encircle.model.graph import Graph
+from encircle.model.limits import ANGLE_MAX, POSITION_MAX, SPEED_MAX, check_magnitude
+from encircle.model.sensing import MeasurementNoise
+from encircle.model.comm import Comm
+from encircle.model.faults import Faults
+from encircle.model.wind import Wind
+from encircle.model.targets import PaperManeuver, TargetMotion
 
 __all__ = ["Scenario"]
 
@@ -32,7 +33,9 @@ class Scenario:
     Parameters
     ----------
     initial : array (n, 4)
-        Initial UAV states ``[x (m), y (m), v (m/s), phi (rad)]`` (``eqn:model``).
+        Initial UAV states ``[x (m), y (m), v (m/s), phi (rad)]`` (``eqn:model``): positions
+        at most ``1e7`` m and headings at most ``1e4`` rad in magnitude, speeds within
+        ``[uav.v_min, uav.v_max]``.
     formation : Formation
         Desired offsets ``P_i`` from the target; ``formation.n`` must equal n.
     target : TargetMotion
@@ -40,24 +43,24 @@ class Scenario:
     graph : Graph
         Communication model ``R``, ``sigma`` (``eqn:adj``).
     controller : ControlLaw
-        The control law (:mod:`encircle.laws`; default the paper's
-        :class:`~encircle.laws.FractionalPower`) with its gains, neighbour-acceleration mode
+        The control law (:mod:`encircle.model.laws`; default the paper's
+        :class:`~encircle.model.laws.FractionalPower`) with its gains, neighbour-acceleration mode
         and control timing.
     uav : UAVModel
         Speed bounds and actuator limits.
     observer : Observer or None
-        Speed observer run alongside the simulation (see :mod:`encircle.observers`).
+        Speed observer run alongside the simulation (see :mod:`encircle.model.observers`).
     observer_initial_speed : array (n,) or None
-        Initial speed estimates in m/s; default ``(v_min + v_max) / 2`` for every UAV (the
-        observer knows nothing of the speed but its bounds). The position-like observer state
-        ``zh`` starts at its measured value.
+        Initial speed estimates in m/s, at most ``1e4`` in magnitude; default
+        ``(v_min + v_max) / 2`` for every UAV (the observer knows nothing of the speed but its
+        bounds). The position-like observer state ``zh`` starts at its measured value.
     wind : Wind
-        Constant wind and gusts added to the kinematics (:mod:`encircle.wind`; default none).
+        Constant wind and gusts added to the kinematics (:mod:`encircle.model.wind`; default none).
     comm : Comm
         Broadcast period, latency, jitter and loss of the UAVs' messages
-        (:mod:`encircle.comm`; default ideal: current states known).
+        (:mod:`encircle.model.comm`; default ideal: current states known).
     faults : Faults
-        UAV faults (drop, silent, stuck) and the reslot policy (:mod:`encircle.faults`).
+        UAV faults (drop, silent, stuck) and the reslot policy (:mod:`encircle.model.faults`).
     noise : MeasurementNoise
         Noise on the observer's measurements (the controller uses the true state).
     name : str
@@ -83,6 +86,9 @@ class Scenario:
         n = init.shape[0]
         if n < 1:
             raise ValidationError("initial", "no UAV", "at least one row [x, y, v, phi]")
+        check_magnitude("initial.x", init[:, 0], POSITION_MAX, " m")
+        check_magnitude("initial.y", init[:, 1], POSITION_MAX, " m")
+        check_magnitude("initial.phi", init[:, 3], ANGLE_MAX, " rad")
         object.__setattr__(self, "initial", init)
         for fname, cls in (("graph", Graph), ("controller", ControlLaw), ("uav", UAVModel),
                            ("noise", MeasurementNoise), ("wind", Wind), ("comm", Comm),
@@ -105,26 +111,16 @@ class Scenario:
             i = int(bad[0])
             raise ValidationError(f"initial[{i}].v", float(v[i]),
                                   f"within [uav.v_min, uav.v_max] = [{self.uav.v_min:g}, {self.uav.v_max:g}]")
-        from .observers import make_observer
+        from encircle.model.observers import make_observer
 
         object.__setattr__(self, "observer", make_observer(self.observer))
         self.faults.check(n)
         if self.controller.speed_source == "observer" and self.observer is None:
             raise ValidationError("controller.speed_source", "observer",
                                   "'true' when the scenario has no observer (set observer)")
-        from .engine.sparse_law import DENSE_MAX_N
-
-        if n > DENSE_MAX_N:
-            for key, on in (("controller.speed_source", self.controller.speed_source == "observer"),
-                            ("comm.period", self.comm.active), ("faults", bool(self.faults))):
-                if on:
-                    raise ValidationError(key, getattr(self.comm, "period") if key == "comm.period"
-                                          else ("observer" if key.startswith("controller")
-                                                else "faults"),
-                                          f"its default with n = {n} UAVs: real conditions "
-                                          f"need n <= {DENSE_MAX_N} (the dense path)")
         if self.observer_initial_speed is not None:
             vh = check_array("observer_initial_speed", self.observer_initial_speed, (n,))
+            check_magnitude("observer_initial_speed", vh, SPEED_MAX, " m/s")
             object.__setattr__(self, "observer_initial_speed", vh)
 
     @property
@@ -149,27 +145,35 @@ class Scenario:
         """A copy with some fields changed (validated again).
 
         Keys are Scenario fields, declared parameters by name where the name is unique
-        (``tau``, ``k1``, ``R``, ``sigma``, ``v_min``, ``l1``, ...: :mod:`encircle.schema`),
+        (``tau``, ``k1``, ``R``, ``sigma``, ``v_min``, ``l1``, ...: :mod:`encircle.model.parameters`),
         or dotted ``section_name`` keys as in files, passed as ``**{"graph.R": 250.0}``;
         ``law`` switches the control law (shared parameters carry over); ``delta`` rebuilds
         the polygon.
-        """
-        from .laws import LAWS
 
+        The copy's name says what changed: the old name and the changed keys with their
+        values, ``"A tau=-0.1 [R=250, controller=bounded]"`` (a change of a copy joins its
+        bracket; a key set to the value it has is not named), unless ``name=`` is given.
+        """
+        from encircle.model.registry import law_class
+
+        if "name" not in changes:
+            said = [_change_text(k, v) for k, v in changes.items() if not self._has(k, v)]
+            if said:
+                changes["name"] = _changed_name(self.name, said)
         subs = {sec: getattr(self, sec) for sec in _SECTIONS}
         edits: dict = {sec: {} for sec in _SECTIONS}
         law = changes.pop("law", changes.pop("controller.law", None))
-        if law is not None:
-            from .errors import check_choice
-
-            check_choice("controller.law", law, tuple(LAWS))
+        law_cls = None if law is None else law_class(law)
+        fields = {f.name for f in dataclasses.fields(self)}
         for key in list(changes):
             if "." in key:
                 sec, name = key.split(".", 1)
+            elif key in fields:  # a Scenario field (name, ...), not an observer's name
+                continue
             else:
                 owners = [sec for sec, comp in subs.items()
                           if comp is not None and key in comp.values()]
-                if law is not None and key in {n for n, _ in params_of(LAWS[law])}:
+                if law is not None and key in {n for n, _ in params_of(law_cls)}:
                     owners = ["controller"]
                 if len(owners) != 1:
                     continue
@@ -185,8 +189,8 @@ class Scenario:
                 out[sec] = comp
             if sec == "controller" and law is not None and law != comp.law:
                 keep = {k: v for k, v in comp.values().items()
-                        if k in {n for n, _ in params_of(LAWS[law])}}
-                out[sec] = LAWS[law](**{**keep, **kw})
+                        if k in {n for n, _ in params_of(law_cls)}}
+                out[sec] = law_cls(**{**keep, **kw})
             elif kw:
                 if comp is None:
                     raise ValidationError(f"{sec}.{next(iter(kw))}", kw[next(iter(kw))],
@@ -207,6 +211,88 @@ class Scenario:
         out.update(changes)
         return dataclasses.replace(self, **out)
 
+    def _has(self, key: str, value) -> bool:
+        """Whether ``replace(key=value)`` would leave this scenario's ``key`` as it is (then
+        the copy's name does not mention it)."""
+        import numbers
+
+        sec, _, name = key.rpartition(".")
+        try:
+            if key in ("law", "controller.law"):
+                from encircle.model.registry import law_name
+
+                return value == law_name(self.controller)
+            if key == "delta":
+                return float(value) == float(self.formation.delta)
+            if sec:
+                old = getattr(getattr(self, sec), name)
+            elif key in {f.name for f in dataclasses.fields(self)}:
+                old = getattr(self, key)
+            else:
+                owners = [getattr(self, s) for s in _SECTIONS if getattr(self, s) is not None
+                          and key in getattr(self, s).values()]
+                if len(owners) != 1:
+                    return False
+                old = getattr(owners[0], key)
+            if isinstance(old, np.ndarray) or isinstance(value, np.ndarray):
+                return bool(np.array_equal(old, value))
+            if all(isinstance(x, numbers.Real) and not isinstance(x, bool) for x in (old, value)):
+                return float(old) == float(value)
+            return type(old) is type(value) and bool(old == value)
+        except Exception:  # noqa: BLE001 - not comparable: say it changed
+            return False
+
 
 #: sections whose parameters ``Scenario.replace`` reaches into
 _SECTIONS = ("graph", "uav", "controller", "observer", "noise", "wind", "comm")
+
+
+def _change_text(key: str, value) -> str:
+    """One change as a name says it: ``R=250``, ``controller=bounded``, ``initial``."""
+    import numbers
+
+    if value is None or isinstance(value, (bool, str)):
+        text = f"{key}={value}"
+    elif isinstance(value, numbers.Real):
+        text = f"{key}={float(value):g}"
+    elif (isinstance(value, (tuple, list)) and 0 < len(value) <= 4
+          and all(isinstance(v, numbers.Real) for v in value)):
+        text = f"{key}=(" + ", ".join(f"{float(v):g}" for v in value) + ")"
+    elif isinstance(value, ControlLaw):
+        from encircle.model.registry import law_name
+
+        text = f"{key}={law_name(value)}"
+    elif isinstance(value, TargetMotion):
+        text = f"{key}={type(value).__name__}" + (f"({value.reading})"
+                                                  if hasattr(value, "reading") else "")
+    elif isinstance(getattr(value, "name", None), str) and value.name:
+        text = f"{key}={value.name}"  # an observer
+    else:
+        text = key  # arrays, tables: that it changed
+    return text.replace("\0", "")
+
+
+def _split_changes(text: str) -> list[str]:
+    """The entries of a name's bracket, split at the commas outside parentheses."""
+    out, depth, cur = [], 0, ""
+    for c in text:
+        depth += (c == "(") - (c == ")")
+        if c == "," and depth == 0:
+            out.append(cur.strip())
+            cur = ""
+        else:
+            cur += c
+    return [e for e in out + [cur.strip()] if e]
+
+
+def _changed_name(old: str, said: list[str]) -> str:
+    """``old`` with the changes ``said`` in its bracket (an entry of the same key replaced)."""
+    base, entries = old, []
+    if old.endswith("]") and " [" in old:
+        head, _, inner = old[:-1].rpartition(" [")
+        if "[" not in inner and "]" not in inner:
+            base, entries = head, _split_changes(inner)
+    keys = {e.partition("=")[0] for e in said}
+    entries = [e for e in entries if e.partition("=")[0] not in keys] + said
+    return f"{base} [{', '.join(entries)}]"
+

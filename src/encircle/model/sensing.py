@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .schema import Component, param
+from encircle.model.limits import MAX_T_END, NOISE_HEADING_MAX, NOISE_POSITION_MAX, SEED_MAX
+from encircle.model.parameters import Component, param
 
 __all__ = ["MeasurementNoise"]
 
@@ -23,20 +24,26 @@ class MeasurementNoise(Component):
     Parameters
     ----------
     position_std : float
-        Standard deviation of the noise on x and y, metres, ``>= 0``.
+        Standard deviation of the noise on x and y, metres, ``>= 0`` and ``<= 1e4``.
     heading_std : float
-        Standard deviation of the noise on phi, radians, ``>= 0``.
+        Standard deviation of the noise on phi, radians, ``>= 0`` and ``<= 100``.
     period : float
-        Sensor period in seconds, ``> 0``.
+        Sensor period in seconds, ``> 0`` and ``<= 1e5`` (the table's ``t_end / period``
+        rows per UAV are bounded by :func:`~encircle.model.limits.check_run`).
     seed : int
-        Seed of the generator, ``>= 0``.
+        Seed of the generator, ``>= 0`` and ``<= 2**31 - 1``.
     """
 
     section = "noise"
-    position_std: float = param(0.0, unit="m", ge=0, doc="noise on measured x and y")
-    heading_std: float = param(0.0, unit="rad", ge=0, doc="noise on measured phi")
-    period: float = param(0.01, unit="s", gt=0, engine="NOISE_PERIOD", doc="sensor period")
-    seed: int = param(0, "int", ge=0, doc="seed of the noise generator")
+    position_std: float = param(0.0, unit="m", ge=0, le=NOISE_POSITION_MAX,
+                                doc="noise on measured x and y")
+    heading_std: float = param(0.0, unit="rad", ge=0, le=NOISE_HEADING_MAX,
+                               doc="noise on measured phi")
+    # a period beyond the longest horizon (MAX_T_END) means nothing for a run; the table's
+    # rows, t_end / period x UAVs, are bounded by check_run
+    period: float = param(0.01, unit="s", gt=0, le=MAX_T_END, engine="NOISE_PERIOD",
+                          doc="sensor period")
+    seed: int = param(0, "int", ge=0, le=SEED_MAX, doc="seed of the noise generator")
 
     @property
     def active(self) -> bool:

@@ -6,17 +6,40 @@ compiled loop runs: position, velocity and acceleration on a fine grid, interpol
 Each motion is a class with one method, ``sample(t) -> (p, v, a)`` for ``t: (K,)`` giving
 three ``(K, 2)`` arrays. A new motion is a new class here; the engine does not know which
 one it runs.
+
+A motion checks its own parameters when it is built, and its path over a run's horizon in
+:meth:`TargetMotion.check_bounds` (which :func:`encircle.model.limits.check_run` calls): the
+speed, acceleration and extent of the path within the bounds of :mod:`encircle.model.limits`,
+from closed-form bounds where the class gives them (:meth:`TargetMotion.closed_form_bounds`),
+else from the motion sampled at 2001 times, and a periodic motion's period
+(:meth:`TargetMotion.periodicity`) long enough for the engine's target table. A user's own
+subclass gets the sampled check without writing anything.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import ValidationError, check_array, check_choice, check_real
+from encircle.errors import ValidationError, check_array, check_choice, check_real
+from encircle.model.limits import (
+    ACCEL_MAX,
+    ANGLE_MAX,
+    DISTANCE_MAX,
+    MAX_TABLE_ROWS,
+    MAX_TARGET_PERIODS,
+    MIN_PERIOD_STEPS,
+    POSITION_MAX,
+    SPEED_MAX,
+    TARGET_EXTENT_MAX,
+    check_count,
+    check_magnitude,
+    format_bound,
+)
 
 __all__ = [
     "TargetMotion",
@@ -30,12 +53,79 @@ __all__ = [
 ]
 
 
+#: times at which a motion without closed-form bounds is sampled by its check
+_CHECK_SAMPLES = 2001
+
+
 class TargetMotion:
     """Base class: a target trajectory known in advance."""
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return position, velocity, acceleration ``(K, 2)`` each at times ``t: (K,)``."""
         raise NotImplementedError
+
+    def closed_form_bounds(self, t_end: float) -> tuple[float, float, float] | None:
+        """Upper bounds of ``|position|`` (per axis), speed and acceleration over
+        ``[0, t_end]``, or ``None`` (the default) to have :meth:`check_bounds` sample the
+        motion instead."""
+        return None
+
+    def periodicity(self) -> tuple[float, str, object] | None:
+        """``(period in s, the key that sets it, its value)`` of a periodic motion, whose
+        period must span the engine's target table; ``None`` (the default): not periodic."""
+        return None
+
+    def check_bounds(self, t_end: float, h: float | None = None) -> None:
+        """Raise a :class:`~encircle.errors.ValidationError` unless the motion over
+        ``[0, t_end]`` is within the bounds of :mod:`encircle.model.limits`.
+
+        ``h``: the step of the engine's target table, which a periodic motion's period must
+        span :data:`~encircle.model.limits.MIN_PERIOD_STEPS` times (else its interpolant is
+        not the motion); ``None``: no table. Cheap: a motion without
+        :meth:`closed_form_bounds` is sampled at 2001 times.
+        """
+        if h is not None:
+            found = self.periodicity()
+            if found is not None and not found[0] >= MIN_PERIOD_STEPS * h:
+                period, name, shown = found
+                raise ValidationError(name, shown, f"a motion whose period spans at least "
+                                      f"{MIN_PERIOD_STEPS} steps of the target table "
+                                      f"({MIN_PERIOD_STEPS * h:g} s; it is {period:.3g} s)")
+        with np.errstate(all="ignore"):  # overflow here is what the checks below report
+            bounds = self.closed_form_bounds(t_end)
+            if bounds is None:
+                bounds = self._sampled_bounds(t_end)
+        pmax, vmax, amax = bounds
+        if not all(math.isfinite(b) for b in bounds):
+            raise ValidationError("target", "non-finite trajectory", "a motion with finite "
+                                  "position, velocity and acceleration on [0, t_end]")
+        if not vmax <= SPEED_MAX:
+            raise ValidationError("target", f"speed up to {format_bound(vmax)} m/s", f"a motion "
+                                  f"with speed <= {format_bound(SPEED_MAX)} m/s on [0, t_end]")
+        if not amax <= ACCEL_MAX:
+            raise ValidationError("target", f"acceleration up to {format_bound(amax)} m/s^2",
+                                  f"a motion with acceleration <= {format_bound(ACCEL_MAX)} "
+                                  "m/s^2 on [0, t_end]")
+        if not pmax <= TARGET_EXTENT_MAX:
+            raise ValidationError("target", f"|position| up to {format_bound(pmax)} m",
+                                  f"a motion within {format_bound(TARGET_EXTENT_MAX)} m of the "
+                                  "origin on [0, t_end]")
+
+    def _sampled_bounds(self, t_end: float) -> tuple[float, float, float]:
+        """The bounds of :meth:`closed_form_bounds`, from the motion sampled on ``[0, t_end]``
+        (``inf`` for a non-finite sample)."""
+        t = np.linspace(0.0, t_end, _CHECK_SAMPLES)
+        try:
+            p, v, a = (np.asarray(x, dtype=float) for x in self.sample(t))
+        except ValidationError:
+            raise
+        except (ArithmeticError, ValueError, TypeError) as e:
+            raise ValidationError("target", f"{type(self).__name__} ({type(e).__name__})",
+                                  "a motion that can be evaluated on [0, t_end]") from None
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
+            return math.inf, math.inf, math.inf
+        return (float(np.max(np.abs(p))), float(np.max(np.hypot(v[:, 0], v[:, 1]))),
+                float(np.max(np.hypot(a[:, 0], a[:, 1]))))
 
 
 @dataclass(frozen=True)
@@ -58,9 +148,32 @@ class PaperManeuver(TargetMotion):
     def __post_init__(self):
         check_choice("target.reading", self.reading, ("cartesian", "unicycle"))
         check_real("target.speed", self.speed, ge=0)
+        check_magnitude("target.speed", self.speed, SPEED_MAX, " m/s")
         check_real("target.heading", self.heading)
+        check_magnitude("target.heading", self.heading, ANGLE_MAX, " rad")
         check_real("target.amplitude", self.amplitude)
+        check_magnitude("target.amplitude", self.amplitude, ACCEL_MAX, " m/s^2")
         check_real("target.period", self.period, gt=0)
+
+    def check_bounds(self, t_end: float, h: float | None = None) -> None:
+        if self.reading == "unicycle":  # its position is integrated numerically, period by period
+            check_count("target.period", self.period, t_end / self.period, MAX_TARGET_PERIODS,
+                        "periods of the unicycle manoeuvre in t_end (t_end / target.period)",
+                        "raise target.period or shorten t_end")
+        super().check_bounds(t_end, h)
+
+    def closed_form_bounds(self, t_end: float) -> tuple[float, float, float]:
+        w = 2.0 * math.pi / self.period
+        A = abs(self.amplitude)
+        if self.reading == "cartesian":  # lateral |v| <= min(2 A / w, A t), |a| <= A
+            v = self.speed + min(2.0 * A / w, A * t_end)
+            return self.speed * t_end + min(A / w * t_end + A / (w * w), A * t_end**2 / 2), v, A
+        return self.speed * t_end, self.speed, self.speed * A  # unicycle: constant speed
+
+    def periodicity(self) -> tuple[float, str, object] | None:
+        if self.amplitude == 0:
+            return None  # a straight line
+        return self.period, "target.period", self.period
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -120,7 +233,13 @@ class ConstantVelocity(TargetMotion):
 
     def __post_init__(self):
         check_array("target.velocity", self.velocity, (2,))
+        check_magnitude("target.velocity", self.velocity, SPEED_MAX, " m/s")
         check_array("target.start", self.start, (2,))
+        check_magnitude("target.start", self.start, POSITION_MAX, " m")
+
+    def closed_form_bounds(self, t_end: float) -> tuple[float, float, float]:
+        v = float(np.hypot(*self.velocity))
+        return float(np.max(np.abs(self.start))) + v * t_end, v, 0.0
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)[:, None]
@@ -141,9 +260,22 @@ class Circle(TargetMotion):
 
     def __post_init__(self):
         check_array("target.center", self.center, (2,))
+        check_magnitude("target.center", self.center, POSITION_MAX, " m")
         check_real("target.radius", self.radius, gt=0)
+        check_magnitude("target.radius", self.radius, DISTANCE_MAX, " m")
         check_real("target.speed", self.speed)
+        check_magnitude("target.speed", self.speed, SPEED_MAX, " m/s")
         check_real("target.phase", self.phase)
+        check_magnitude("target.phase", self.phase, ANGLE_MAX, " rad")
+
+    def closed_form_bounds(self, t_end: float) -> tuple[float, float, float]:
+        v = abs(self.speed)
+        return float(np.max(np.abs(self.center))) + self.radius, v, v * v / self.radius
+
+    def periodicity(self) -> tuple[float, str, object] | None:
+        if self.speed == 0:
+            return None  # at rest
+        return 2.0 * math.pi * self.radius / abs(self.speed), "target.speed", self.speed
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)
@@ -187,9 +319,11 @@ class Waypoints(_Spline):
 
     def __init__(self, points: ArrayLike, speed: float | None = 10.0, times: ArrayLike | None = None):
         pts = check_array("target.points", points, (None, 2))
+        check_magnitude("target.points", pts, POSITION_MAX, " m")
         field = "target.times" if times is not None else "target.speed"
         if times is None:
             speed = check_real("target.speed", speed, gt=0)
+            check_magnitude("target.speed", speed, SPEED_MAX, " m/s")
             seg = np.hypot(*np.diff(pts, axis=0).T)
             if np.any(seg <= 0):
                 raise ValidationError("target.points", "repeated point", "distinct consecutive waypoints")
@@ -207,6 +341,7 @@ class Recorded(_Spline):
 
     def __init__(self, times: ArrayLike, positions: ArrayLike):
         pos = check_array("target.positions", positions, (None, 2))
+        check_magnitude("target.positions", pos, POSITION_MAX, " m")
         times = check_array("target.times", times, (pos.shape[0],))
         self.times, self.positions = times, pos
         self._build(times, pos, "target.times")
@@ -231,8 +366,6 @@ class FromCallable(TargetMotion):
         from scipy.interpolate import CubicSpline
 
         lo, hi = float(t.min()) - 2 * self.h, float(t.max()) + 2 * self.h
-        from .limits import MAX_TABLE_ROWS, check_count
-
         check_count("target.h", self.h, (hi - lo) / self.h + 2, MAX_TABLE_ROWS,
                     "samples of fn for its spline ((t_end + 4 h) / h)", "raise target.h")
         grid = np.arange(lo, hi + self.h, self.h)

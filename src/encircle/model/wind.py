@@ -37,9 +37,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .errors import ValidationError
-from .schema import Component, param
+from encircle.errors import ValidationError
+from encircle.model.limits import MAX_T_END, SEED_MAX, SPEED_MAX
+from encircle.model.parameters import Component, param
 
 __all__ = ["Wind", "steady_state_offset"]
 
@@ -51,26 +53,30 @@ class Wind(Component):
     Parameters
     ----------
     velocity : (float, float)
-        Constant wind ``[w_x, w_y]`` in m/s.
+        Constant wind ``[w_x, w_y]`` in m/s, each within ``[-1e4, 1e4]``.
     gust_std : float
-        Stationary standard deviation of each gust component, m/s, ``>= 0`` (0: no gusts).
+        Stationary standard deviation of each gust component, m/s, ``>= 0`` (0: no gusts)
+        and ``<= 1e4``.
     gust_tau : float
-        Correlation time of the gusts, s, ``> 0``.
+        Correlation time of the gusts, s, ``> 0`` and ``<= 1e5``.
     gust_period : float
-        Spacing of the tabulated gust samples, s, ``> 0``.
+        Spacing of the tabulated gust samples, s, ``> 0`` and ``<= 1e5`` (the table's
+        ``t_end / gust_period`` rows are bounded by :func:`~encircle.model.limits.check_run`).
     seed : int
-        Seed of the gust generator, ``>= 0``.
+        Seed of the gust generator, ``>= 0`` and ``<= 2**31 - 1``.
     """
 
     section = "wind"
-    velocity: tuple = param((0.0, 0.0), unit="m/s", length=2, sweep=True,
-                            doc="constant wind [w_x, w_y]")
-    gust_std: float = param(0.0, unit="m/s", ge=0, doc="gust standard deviation per component")
-    gust_tau: float = param(2.0, unit="s", gt=0, doc="gust correlation time")
-    gust_period: float = param(0.1, unit="s", gt=0, engine="WIND_PERIOD",
+    velocity: tuple = param((0.0, 0.0), unit="m/s", ge=-SPEED_MAX, le=SPEED_MAX, length=2,
+                            sweep=True, doc="constant wind [w_x, w_y]")
+    gust_std: float = param(0.0, unit="m/s", ge=0, le=SPEED_MAX,
+                            doc="gust standard deviation per component")
+    # times beyond the longest horizon (MAX_T_END) mean nothing for a run; the table's
+    # rows, t_end / gust_period, are bounded by check_run
+    gust_tau: float = param(2.0, unit="s", gt=0, le=MAX_T_END, doc="gust correlation time")
+    gust_period: float = param(0.1, unit="s", gt=0, le=MAX_T_END, engine="WIND_PERIOD",
                                doc="spacing of the tabulated gusts")
-    seed: int = param(0, "int", ge=0, doc="seed of the gust generator")
-
+    seed: int = param(0, "int", ge=0, le=SEED_MAX, doc="seed of the gust generator")
 
     def _check(self):
         if not isinstance(self.velocity, tuple):
@@ -95,11 +101,20 @@ class Wind(Component):
         z = rng.standard_normal((K, 2))
         a = math.exp(-self.gust_period / self.gust_tau)
         b = self.gust_std * math.sqrt(1.0 - a * a)
-        g = np.empty((K, 2))
-        g[0] = self.gust_std * z[0]
-        for k in range(1, K):
-            g[k] = a * g[k - 1] + b * z[k]
-        return w[None, :] + g
+        return w[None, :] + _ou_path(z, a, b, self.gust_std)
+
+
+@njit(cache=True)
+def _ou_path(z, a, b, std):
+    """``g_0 = std z_0``, ``g_k = a g_{k-1} + b z_k`` row by row (compiled: a table has up
+    to ``MAX_TABLE_ROWS`` rows; the same operations, so the same numbers, as numpy's)."""
+    g = np.empty_like(z)
+    for c in range(z.shape[1]):
+        g[0, c] = std * z[0, c]
+    for k in range(1, z.shape[0]):
+        for c in range(z.shape[1]):
+            g[k, c] = a * g[k - 1, c] + b * z[k, c]
+    return g
 
 
 def steady_state_offset(wind, k1: float, k2: float, tau: float) -> np.ndarray:

@@ -51,12 +51,12 @@ loop through the speed observer (output feedback): each UAV's own speed and its 
 velocities come from the observers' estimates (:mod:`encircle.engine.conditions`).
 
 Writing a law: subclass :class:`ControlLaw` as a frozen dataclass in a new module of
-:mod:`encircle.laws`, declare its parameters with :func:`encircle.schema.param`, give it a
+:mod:`encircle.model.laws`, declare its parameters with :func:`encircle.model.parameters.param`, give it a
 ``law`` name, a compiled ``pair`` and a ``pack``, and add one line to ``LAWS`` in
 ``encircle/laws/__init__.py``. Optionally give ``pairs``, the same term for a block of pairs
-at once (vector maths; :mod:`encircle.engine.pairs`): the dense and the large-swarm laws
+at once (vector maths; :mod:`encircle.numerics.pairs`): the dense and the large-swarm laws
 then call it instead of ``pair`` pair by pair. The engine calls a law through two compiled
-C callbacks (:meth:`ControlLaw.code`, :mod:`encircle.engine.callbacks`), so the engine is
+C callbacks (:meth:`ControlLaw.code`, :mod:`encircle.numerics.callbacks`), so the engine is
 compiled once for every law and a new law compiles alone, in about a second.
 """
 
@@ -67,7 +67,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..schema import Component, param
+from encircle.model.parameters import Component, param
 
 __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
 
@@ -89,7 +89,7 @@ class ControlLaw(Component):
     #: the compiled pair term (a numba ``njit`` function), see the module docstring
     pair: ClassVar[object] = None
     #: optionally, the same term for a block of pairs at once (a speed-up only, see
-    #: :mod:`encircle.engine.pairs`); ``None``: the engine calls ``pair`` on each pair
+    #: :mod:`encircle.numerics.pairs`); ``None``: the engine calls ``pair`` on each pair
     pairs: ClassVar[object] = None
 
     neighbour_accel: str = param("exact", "choice", kw_only=True, choices=NEIGHBOUR_MODES,
@@ -105,17 +105,17 @@ class ControlLaw(Component):
     speed_source: str = param("true", "choice", kw_only=True, choices=SPEED_SOURCES,
                               engine="SPEED_SRC",
                               doc="speeds the law uses: the true ones, or each UAV's observer "
-                                  "estimate (needs an observer; n <= 56)")
+                                  "estimate (needs an observer)")
 
     @classmethod
     def code(cls) -> tuple[int, int]:
         """The law's compiled code as the engine receives it: the addresses of its two C
-        callbacks (:mod:`encircle.engine.callbacks`), compiled or loaded from the cache on
+        callbacks (:mod:`encircle.numerics.callbacks`), compiled or loaded from the cache on
         first use, about a second for a new law (the engine itself is the same for every
         law)."""
         got = _CODE.get(cls)
         if got is None:
-            from ..engine.callbacks import compile_law
+            from encircle.numerics.callbacks import compile_law
 
             callbacks = compile_law(cls.pair, cls.pairs)  # kept alive here
             got = _CODE[cls] = (callbacks, (callbacks[0].address, callbacks[1].address))

@@ -17,8 +17,9 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from ..schema import param
-from .base import ControlLaw
+from encircle.model.limits import GAIN_MAX, GAIN_MIN
+from encircle.model.parameters import param
+from encircle.model.laws.base import ControlLaw
 
 __all__ = ["BoundedConsensus"]
 
@@ -37,22 +38,26 @@ class BoundedConsensus(ControlLaw):
     Parameters
     ----------
     k1, k2 : float
-        Position and velocity gains near agreement, ``> 0``.
+        Position and velocity gains near agreement, in ``[1e-6, 1e6]``.
     s_p : float
-        Position scale in metres, ``> 0``: differences beyond it saturate.
+        Position scale in metres, ``> 0`` and ``<= 1e6``: differences beyond it saturate.
     s_v : float
-        Velocity scale in m/s, ``> 0``.
+        Velocity scale in m/s, ``> 0`` and ``<= 1e6``.
     neighbour_accel, sample_period : keyword only
-        As for every law (:mod:`encircle.laws.base`).
+        As for every law (:mod:`encircle.model.laws.base`).
     """
 
     law: ClassVar[str] = "bounded"
     pair: ClassVar[object] = _pair
 
-    k1: float = param(1.0, unit="s-2", gt=0, doc="gain on position differences near agreement")
-    k2: float = param(1.6, unit="s-1", gt=0, doc="gain on velocity differences near agreement")
-    s_p: float = param(20.0, unit="m", gt=0, doc="position scale: larger differences saturate")
-    s_v: float = param(5.0, unit="m/s", gt=0, doc="velocity scale: larger differences saturate")
+    k1: float = param(1.0, unit="s-2", ge=GAIN_MIN, le=GAIN_MAX,
+                      doc="gain on position differences near agreement")
+    k2: float = param(1.6, unit="s-1", ge=GAIN_MIN, le=GAIN_MAX,
+                      doc="gain on velocity differences near agreement")
+    s_p: float = param(20.0, unit="m", gt=0, le=GAIN_MAX,
+                       doc="position scale: larger differences saturate")
+    s_v: float = param(5.0, unit="m/s", gt=0, le=GAIN_MAX,
+                       doc="velocity scale: larger differences saturate")
 
     def pack(self) -> np.ndarray:
         return np.array([self.k1 * self.s_p, 1.0 / self.s_p, self.k2 * self.s_v, 1.0 / self.s_v])

@@ -16,11 +16,12 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from ..engine.kernels import sig
-from ..engine.pairs import DP, DV, F, T0
-from ..engine.vecmath import lanes, spow
-from ..schema import param
-from .base import ControlLaw
+from encircle.numerics.kernels import sig
+from encircle.numerics.pairs import DP, DV, F, T0
+from encircle.numerics.vecmath import lanes, spow
+from encircle.model.limits import GAIN_MAX, GAIN_MIN, TAU_MAX
+from encircle.model.parameters import param
+from encircle.model.laws.base import ControlLaw
 
 __all__ = ["FractionalPower"]
 
@@ -34,7 +35,7 @@ def _pair(dpx, dpy, dvx, dvy, lp):
 
 @njit(cache=True, error_model="numpy")
 def _pairs(P, S, m, lp):
-    # the same for a block of pairs (encircle.engine.pairs), the signed powers as vectors:
+    # the same for a block of pairs (encircle.numerics.pairs), the signed powers as vectors:
     # sig(dp)^alpha1 into block T0, sig(dv)^alpha2 into T0 + 1 (as many entries as the
     # machine's vectors need: the padding up to pad(2 m) holds 1)
     cnt = lanes(2 * m)
@@ -51,11 +52,12 @@ class FractionalPower(ControlLaw):
     Parameters
     ----------
     tau : float
-        Power parameter, ``> -0.5`` (0: linear, ``eqn:controlIP``; ``< 0``: finite-time).
+        Power parameter, ``> -0.5`` (0: linear, ``eqn:controlIP``; ``< 0``: finite-time)
+        and ``<= 5``.
     k1, k2 : float
-        Position and velocity gains, ``> 0``.
+        Position and velocity gains, in ``[1e-6, 1e6]``.
     neighbour_accel : {"exact", "previous", "target"}, keyword only
-        How neighbours' accelerations enter (:mod:`encircle.laws.base`).
+        How neighbours' accelerations enter (:mod:`encircle.model.laws.base`).
     sample_period : float or None, keyword only
         Zero-order-hold period in seconds; ``None``: continuous control.
     """
@@ -64,9 +66,12 @@ class FractionalPower(ControlLaw):
     pair: ClassVar[object] = _pair
     pairs: ClassVar[object] = _pairs
 
-    tau: float = param(0.0, gt=-0.5, doc="power parameter (0: linear law, < 0: finite time)")
-    k1: float = param(1.0, unit="s-2", gt=0, doc="gain on position differences")
-    k2: float = param(1.6, unit="s-1", gt=0, doc="gain on velocity differences")
+    tau: float = param(0.0, gt=-0.5, le=TAU_MAX,
+                       doc="power parameter (0: linear law, < 0: finite time)")
+    k1: float = param(1.0, unit="s-2", ge=GAIN_MIN, le=GAIN_MAX,
+                      doc="gain on position differences")
+    k2: float = param(1.6, unit="s-1", ge=GAIN_MIN, le=GAIN_MAX,
+                      doc="gain on velocity differences")
 
     @property
     def alpha1(self) -> float:

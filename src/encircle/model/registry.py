@@ -1,0 +1,235 @@
+"""The registries of the model's components, built above the components they list.
+
+A component never imports this module; the scenario files, sweeps, the engine's parameter
+layout, the documentation's parameter table and the command line read it. It holds:
+
+* the **sections** of a scenario and the component classes that fill each
+  (:func:`sections`, :func:`component_classes`), from which the engine's parameter slots
+  (:func:`engine_slots`), the parameters a result carries (:func:`scenario_params`), the
+  sweepable keys (:func:`sweep_keys`) and the documentation's table (:func:`parameter_table`)
+  derive;
+* the **control laws** by name (:func:`laws`, :func:`law_class`, :func:`make_law`): the
+  built-in ones, any law a user's module names as ``"package.module:Class"``, and any law an
+  installed distribution registers in the entry-point group ``encircle.laws``;
+* the **integrator** choices (:data:`METHODS`).
+
+A law from outside the package is one class in the user's own module, a subclass of
+:class:`~encircle.model.laws.base.ControlLaw`; ``law = "mylaws:Saturated"`` in a scenario,
+sweep, robust or tune file names it, and a saved result records that name, so it loads back
+wherever ``mylaws`` is importable (the error says which module it needs when it is not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+from importlib import metadata
+from typing import TYPE_CHECKING, Iterator
+
+import numpy as np
+
+from encircle.errors import ValidationError
+from encircle.model.comm import Comm
+from encircle.model.dynamics import UAVModel
+from encircle.model.graph import Graph
+from encircle.model.integrator import METHODS
+from encircle.model.laws.base import ControlLaw
+from encircle.model.laws.bounded import BoundedConsensus
+from encircle.model.laws.fractional import FractionalPower
+from encircle.model.observers import Observer
+from encircle.model.parameters import params_of
+from encircle.model.sensing import MeasurementNoise
+from encircle.model.wind import Wind
+
+if TYPE_CHECKING:  # annotations only (the scenario is built above the registry)
+    from encircle.model.scenario import Scenario
+
+__all__ = ["LAWS", "METHODS", "ENTRY_POINT_GROUP", "laws", "law_class", "law_name", "make_law",
+           "sections", "component_classes", "engine_slots", "pack_engine_params",
+           "scenario_params", "parameter_table", "sweep_keys"]
+
+#: the built-in laws: name (``controller.law`` in files) -> class
+LAWS: dict[str, type[ControlLaw]] = {
+    FractionalPower.law: FractionalPower,
+    BoundedConsensus.law: BoundedConsensus,
+}
+#: the entry-point group in which an installed distribution can register laws
+ENTRY_POINT_GROUP = "encircle.laws"
+#: laws found outside the package so far: name -> class
+_EXTERNAL: dict[str, type[ControlLaw]] = {}
+
+
+def _entry_point_laws() -> dict[str, type[ControlLaw]]:
+    found = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        found[ep.name] = ep
+    return found
+
+
+def _allowed() -> str:
+    names = ", ".join(repr(n) for n in (*LAWS, *_EXTERNAL))
+    return (f"one of {names}, or 'package.module:Class' naming a ControlLaw subclass in an "
+            f"importable module")
+
+
+def law_class(name: str) -> type[ControlLaw]:
+    """The law class called ``name``: a built-in name, ``"module:Class"`` of a user's module,
+    or an entry point of the group ``encircle.laws``. A :class:`ValidationError` naming
+    ``controller.law`` says what is wrong (and which module is missing)."""
+    if not isinstance(name, str):
+        raise ValidationError("controller.law", name, _allowed())
+    if name in LAWS:
+        return LAWS[name]
+    if name in _EXTERNAL:
+        return _EXTERNAL[name]
+    if ":" in name:
+        modname, _, qual = name.partition(":")
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as e:
+            raise ValidationError("controller.law", name,
+                                  f"a law in an importable module (module {e.name!r} is not "
+                                  f"importable: is it installed, or on PYTHONPATH?)") from None
+        obj = mod
+        for part in qual.split("."):
+            obj = getattr(obj, part, None)
+        cls = obj
+    else:
+        eps = _entry_point_laws()
+        if name not in eps:
+            raise ValidationError("controller.law", name, _allowed())
+        cls = eps[name].load()
+    if not (isinstance(cls, type) and issubclass(cls, ControlLaw)):
+        raise ValidationError("controller.law", name, "a subclass of "
+                              "encircle.ControlLaw (" + _allowed() + ")")
+    _EXTERNAL[name] = cls
+    return cls
+
+
+def law_name(law: "type[ControlLaw] | ControlLaw") -> str:
+    """The name a file gives the law (a class or an instance): a built-in law's name, the
+    name an outside law was found by, else ``"module:Class"`` of its defining module (so
+    that a scenario file or a saved result of it loads back wherever that module is
+    importable)."""
+    cls = law if isinstance(law, type) else type(law)
+    for table in (LAWS, _EXTERNAL):
+        for name, known in table.items():
+            if known is cls:
+                return name
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def laws() -> dict[str, type[ControlLaw]]:
+    """Every law known so far: the built-in ones, then those named from outside."""
+    return {**LAWS, **_EXTERNAL}
+
+
+def make_law(name: str = "fractional", **params) -> ControlLaw:
+    """The law called ``name`` (see :func:`law_class`) with ``params``."""
+    return law_class(name)(**params)
+
+
+def sections() -> dict[str, list[type]]:
+    """Section name -> the component classes that can fill it, in engine order."""
+    return {"graph": [Graph], "uav": [UAVModel], "controller": list(laws().values()),
+            "observer": [Observer], "noise": [MeasurementNoise], "wind": [Wind],
+            "comm": [Comm], "integrator": list(METHODS.values())}
+
+
+def component_classes() -> Iterator[tuple[str, type]]:
+    """``(section, class)`` for every component class, in engine order."""
+    for sec, classes in sections().items():
+        for cls in classes:
+            yield sec, cls
+
+
+def engine_slots() -> dict[str, int]:
+    """Slot name -> index in the engine's per-run parameter vector, from the declarations
+    (one slot per distinct ``engine`` name, in section and field order), then the engine's
+    own slots ``OBS`` (an observer runs), ``TAB_H`` (target-table spacing), ``COND`` (the
+    real-conditions law runs: :mod:`encircle.engine.conditions`) and ``WIND`` (wind acts)."""
+    slots: dict[str, int] = {}
+    for sec, cls in component_classes():
+        if sec == "controller":
+            continue  # a law's own parameters travel in its own vector (laws.ControlLaw.pack)
+        for _, p in params_of(cls):
+            if p.engine and p.engine not in slots:
+                slots[p.engine] = len(slots)
+    for _, p in params_of(ControlLaw):
+        if p.engine and p.engine not in slots:
+            slots[p.engine] = len(slots)
+    for extra in ("OBS", "TAB_H", "COND", "WIND"):
+        slots[extra] = len(slots)
+    return slots
+
+
+def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float) -> np.ndarray:
+    """The engine's parameter vector of one scenario (see :func:`engine_slots`)."""
+    par = np.zeros(len(slots))
+    for comp in (scenario.graph, scenario.uav, scenario.controller, scenario.observer,
+                 scenario.noise, scenario.wind, scenario.comm):
+        if comp is None:
+            continue
+        for name, p in params_of(comp):
+            if p.engine:
+                par[slots[p.engine]] = p.pack(getattr(comp, name))
+    par[slots["OBS"]] = 1.0 if scenario.observer is not None else 0.0
+    par[slots["TAB_H"]] = tab_h
+    par[slots["COND"]] = 1.0 if scenario.conditioned else 0.0
+    par[slots["WIND"]] = 1.0 if scenario.wind.active else 0.0
+    return par
+
+
+def scenario_params(scenario: "Scenario") -> dict:
+    """Every declared parameter of a scenario, as results carry it and NetCDF attributes
+    record it: the scalar parameters of ``graph``, ``uav`` and ``controller`` by name (plus
+    ``law`` and the law's derived quantities), ``observer`` and ``noise`` as tables, and
+    ``name``, ``n``, ``delta`` and the target's kind."""
+    c = scenario.controller
+    out: dict = {"name": scenario.name, "n": scenario.n, "law": law_name(c)}
+    for sec in ("controller", "graph", "uav"):
+        for name, value in getattr(scenario, sec).values().items():
+            if isinstance(value, float) and math.isinf(value):
+                value = None  # no limit; JSON has no inf
+            out[name] = 0.0 if (name == "sample_period" and value is None) else value
+    out.update(c.derived())
+    out["delta"] = scenario.formation.delta
+    tgt = scenario.target
+    out["target"] = type(tgt).__name__ + (f"({tgt.reading})" if hasattr(tgt, "reading") else "")
+    obs = scenario.observer
+    out["observer"] = None if obs is None else {k: v for k, v in obs.values().items()
+                                               if k != "name"}
+    out["noise"] = scenario.noise.values()
+    out["wind"] = {k: list(v) if isinstance(v, tuple) else v
+                   for k, v in scenario.wind.values().items()}  # as JSON reads it back
+    out["comm"] = scenario.comm.values()
+    out["faults"] = [{"uav": f.uav, "t": f.t, "kind": f.kind} for f in scenario.faults.faults]
+    out["reslot"] = scenario.faults.reslot
+    return out
+
+
+def sweep_keys(section: str) -> tuple[str, ...]:
+    """The declared, sweepable parameter names of a section (all its classes)."""
+    names: list[str] = []
+    for cls in sections()[section]:
+        for name, p in params_of(cls):
+            if p.sweep and name not in names:
+                names.append(name)
+    return tuple(names)
+
+
+def parameter_table() -> list[dict]:
+    """One row per declared parameter: ``key, type, unit, default, allowed, doc`` (and
+    ``class``), for the documentation and ``encircle.model.parameters`` users."""
+    rows = []
+    for sec, cls in component_classes():
+        for f in dataclasses.fields(cls):
+            p = f.metadata.get("param")
+            if p is None:
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else None
+            rows.append({"key": f"{sec}.{f.name}", "class": cls.__name__, "type": p.kind,
+                         "unit": p.unit, "default": default, "allowed": p.allowed(),
+                         "doc": p.doc})
+    return rows
