@@ -6,6 +6,13 @@ meaning are data, in :data:`METRICS`; files are written from it (``metrics.json`
 
 A run whose states became non-finite (``Result.integrator["diverged"]``) has no figures of
 merit: every metric is NaN, and it is never "converged".
+
+Rounding: an eigenvalue solver returns a zero ``lambda_2`` (a disconnected graph) as a few
+``1e-17`` of either sign, so the connectivity metrics ``lambda2_min`` and ``lambda2_final``,
+which cannot be negative, are 0 when within ``1e-12 (n + 1)`` of it
+(:func:`clamp_connectivity`); every other metric is the number computed. Displays (the
+repr and the notebook card of a result) show any value within :data:`ROUNDING_ZERO` of 0 as
+0 (:func:`format_value`).
 """
 
 from __future__ import annotations
@@ -16,13 +23,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import check_real
+from encircle.errors import check_real
 
 if TYPE_CHECKING:  # annotations only
-    from .result import Result
+    from encircle.run.result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record",
-           "is_finite_run", "formation_error_alive"]
+           "is_finite_run", "formation_error_alive", "alive_error", "all_dropped", "unsolved",
+           "ROUNDING_ZERO", "clamp_connectivity", "format_value"]
 
 
 @dataclass(frozen=True)
@@ -62,8 +70,12 @@ METRICS: dict[str, Metric] = {
     "smoothness": Metric("m s-2", "total variation of the applied acceleration, sum_i sum_k "
                                   "|p''_i(t_k+1) - p''_i(t_k)| (lower is smoother: fewer and "
                                   "smaller ripples)"),
-    "lambda2_min": Metric("1", "minimum algebraic connectivity lambda_2 of the graph"),
-    "lambda2_final": Metric("1", "algebraic connectivity lambda_2 at the end of the run"),
+    "lambda2_min": Metric("1", "minimum algebraic connectivity lambda_2 of the graph (0: "
+                               "disconnected at some time; within 1e-12 (n + 1) of 0, the "
+                               "rounding of the eigenvalue solver, it is 0)"),
+    "lambda2_final": Metric("1", "algebraic connectivity lambda_2 at the end of the run (0: "
+                                 "disconnected; within 1e-12 (n + 1) of 0, the rounding of "
+                                 "the eigenvalue solver, it is 0)"),
     "lambda2_tv": Metric("1", "total variation of lambda_2(t) (lower: gentler rises and "
                               "valleys)"),
     "lambda2_max_rate": Metric("s-1", "largest |d lambda_2 / dt| (stiffness of the rises and "
@@ -172,8 +184,8 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
         "effort_dv": _trapz(np.abs(u[..., 0]).sum(axis=1), t),
         "effort_dphi": _trapz(np.abs(u[..., 1]).sum(axis=1), t),
         "smoothness": float(np.linalg.norm(np.diff(acc, axis=0), axis=-1).sum()),
-        "lambda2_min": float(lam.min()),
-        "lambda2_final": float(lam[-1]),
+        "lambda2_min": float(clamp_connectivity(lam.min(), result.n + 1)),
+        "lambda2_final": float(clamp_connectivity(lam[-1], result.n + 1)),
         "lambda2_tv": float(np.abs(np.diff(lam)).sum()),
         "lambda2_max_rate": float(np.max(np.abs(np.diff(lam)) / dt)) if len(t) > 1 else 0.0,
         "time_on_bound": float(on_time.sum()),
@@ -186,22 +198,40 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
 
 def formation_error_alive(result: Result) -> np.ndarray:
     """``result.formation_error`` with the UAVs a ``"drop"`` fault removed counted as 0
-    from their drop on (their error is NaN there: they left the formation)."""
-    err = result.formation_error
-    drops = [f for f in result.params.get("faults") or () if f.get("kind") == "drop"]
+    from their drop on (their error is NaN there: they left the formation); see
+    :func:`alive_error`."""
+    return alive_error(result.formation_error, result.t, result.params.get("faults"))
+
+
+def alive_error(err: np.ndarray, t: np.ndarray, faults: list[dict] | None) -> np.ndarray:
+    """The formation errors ``err (T, n)`` that the metrics count: a UAV that a ``"drop"``
+    fault removed counts 0 from its drop on (``t >= t_drop``, the rule of
+    :func:`encircle.model.faults.formation_error`).
+
+    The one definition for both :func:`metrics` (from a Result) and the batch path
+    (:mod:`encircle.run.batch_metrics`, from the engine's arrays). ``faults`` is the
+    scenario's fault record, ``params["faults"]``: a list of ``{"uav" (1-based), "t",
+    "kind"}`` (None or empty: ``err`` itself, not copied)."""
+    drops = [f for f in faults or () if f.get("kind") == "drop"]
     if not drops:
         return err
-    err = err.copy()
+    err = np.array(err, dtype=float)
     for f in drops:
-        err[result.t >= f["t"], int(f["uav"]) - 1] = 0.0
+        err[t >= f["t"], int(f["uav"]) - 1] = 0.0
     return err
 
 
 def _all_dropped(result: Result) -> bool:
     """Whether every UAV was removed by a ``"drop"`` fault by the end of the run."""
-    drops = {int(f["uav"]) for f in result.params.get("faults") or ()
-             if f.get("kind") == "drop" and f["t"] <= result.t[-1]}
-    return len(drops) >= result.n
+    return all_dropped(result.params.get("faults"), result.n, float(result.t[-1]))
+
+
+def all_dropped(faults: list[dict] | None, n: int, t_end: float) -> bool:
+    """Whether every one of the ``n`` UAVs was removed by a ``"drop"`` of the fault record
+    ``faults`` (as in :func:`alive_error`) by ``t_end``: there is no formation left, so
+    ``convergence_time`` and ``final_error`` are NaN."""
+    drops = {int(f["uav"]) for f in faults or () if f.get("kind") == "drop" and f["t"] <= t_end}
+    return len(drops) >= n
 
 
 def unsolved(info: dict) -> bool:
@@ -222,7 +252,7 @@ def is_finite_run(result: Result) -> bool:
 
 
 def _safety_metrics(result) -> dict:
-    from .safety import separation
+    from encircle.measure.separation import separation
 
     radius = float(result.params.get("safety_radius", 0.0) or 0.0)
     return {**separation(result.t, result.positions[:, :-1], radius),
@@ -238,3 +268,38 @@ def _observer_metrics(result) -> dict:
     st = result.observer_stats()
     return {"speed_est_time": convergence_time(result.t, np.abs(err), 1e-3),
             "speed_est_rms": st["rms_all"], "speed_est_max": st["max_abs_all"]}
+
+
+# ---------------------------------------------------------------------- rounding and display
+#: a value within this of 0 (times its scale) is rounding: displays show it as 0
+ROUNDING_ZERO = 1e-12
+
+
+def clamp_connectivity(value: float, scale: float = 1.0) -> float:
+    """A connectivity (``lambda_2``, never negative) with its rounding removed: 0 where
+    ``|value| < ROUNDING_ZERO * scale``, else ``value`` itself.
+
+    An eigenvalue solver's error is about ``eps`` times the Laplacian's norm, which grows
+    with the number of nodes: ``scale`` is that number (``n + 1``, the UAVs and the
+    target). A float gives a float, an array an array.
+    """
+    v = np.asarray(value, dtype=float)
+    out = np.where(np.abs(v) < ROUNDING_ZERO * max(float(scale), 1.0), 0.0, v)
+    return float(out) if out.ndim == 0 else out
+
+
+def format_value(value: object, digits: int = 4, scale: float = 1.0) -> str:
+    """A number as a display shows it: ``digits`` significant digits, ``"0"`` within
+    ``ROUNDING_ZERO * scale`` of 0 (rounding, not a value: ``-4e-17`` is shown as 0),
+    ``"nan"``, ``"inf"`` as such, None as ``"None"``; booleans and strings as they are."""
+    if value is None:
+        return "None"
+    if isinstance(value, (bool, str)):
+        return str(value)
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if math.isfinite(f) and abs(f) < ROUNDING_ZERO * scale:
+        return "0"
+    return f"{f:.{int(digits)}g}"

@@ -1,8 +1,8 @@
 """The figures of merit of a batch of clean runs in one compiled pass (for
-:mod:`encircle.batch_metrics`).
+:mod:`encircle.run.batch_metrics`).
 
 Each metric is computed with the arithmetic of the numpy expression of
-:func:`encircle.metrics.metrics` it stands for, operation by operation, so the values are the
+:func:`encircle.measure.metrics.metrics` it stands for, operation by operation, so the values are the
 same bit for bit (``tests/test_batch_metrics.py`` compares with ``==``):
 
 - a sum over a contiguous series (over time) is numpy's ``add.reduce``, its pairwise sum
@@ -105,7 +105,7 @@ def _pairwise(a, lo, n):
 
 @njit(cache=True, error_model="numpy")
 def _converged_at(t, e, threshold, T):
-    """:func:`encircle.metrics.convergence_time` of the series ``e[:T]`` (already the
+    """:func:`encircle.measure.metrics.convergence_time` of the series ``e[:T]`` (already the
     largest over UAVs)."""
     last = -1
     for k in range(T):
@@ -236,7 +236,7 @@ def clean_metrics(t, Y, U, lam, err, c, s, vmin, vmax, threshold, radius, has_ob
                     q += 1
             closest[k] = best
         if n < 2:
-            out[r, 14], out[r, 15] = np.nan, np.nan  # undefined (encircle.safety)
+            out[r, 14], out[r, 15] = np.nan, np.nan  # undefined (encircle.measure.separation)
         else:
             kb = 0
             for k in range(1, T):

@@ -80,7 +80,7 @@ def time_below(t, positions, radius: float, near=None) -> float:
 
 def separation(t, positions, radius: float) -> dict:
     """The run's ``min_separation``, ``min_separation_time`` and ``time_below_safety``
-    (:data:`encircle.metrics.METRICS`), the closest-pair series computed once."""
+    (:data:`encircle.measure.metrics.METRICS`), the closest-pair series computed once."""
     near = closest(positions)
     d, when = min_separation(t, positions, near)
     return {"min_separation": d, "min_separation_time": when,

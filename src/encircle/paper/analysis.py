@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 from numba import njit
 
-from encircle.engine.cache import stable_identity
-from encircle.engine.kernels import sig as sig_scalar  # the one compiled signed power
+from encircle.numerics.cache import stable_identity
+from encircle.numerics.kernels import sig as sig_scalar  # the one compiled signed power
 from encircle.errors import ValidationError, check_array, check_real
-from encircle.fixed_step import rk4
+from encircle.numerics.fixed_step import rk4
 
 __all__ = [
     "sig",

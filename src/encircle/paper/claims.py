@@ -11,7 +11,7 @@ at the price of
 
 4. slower convergence.
 
-Each claim is decided by metrics of :func:`encircle.metrics.metrics` (see
+Each claim is decided by metrics of :func:`encircle.measure.metrics.metrics` (see
 :data:`CLAIMS`), with one rule, stated in :data:`RULE`: per initial set, the mean of a
 deciding metric over ``tau in {-0.2, -0.1}`` must beat its mean over ``tau in {0.1, 0.2}``
 by a relative margin (default 5 %), in the claimed direction; a claim holds when that is
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .metrics import METRIC_DOCS
+from encircle.measure.metrics import METRIC_DOCS
 
 __all__ = [
     "Claim",
@@ -70,7 +70,7 @@ class Claim:
     statement : str
         The claim, as the paper words it (Discussion).
     deciding : tuple of str
-        Metrics (keys of :data:`~encircle.metrics.METRIC_DOCS`) that must all agree.
+        Metrics (keys of :data:`~encircle.measure.metrics.METRIC_DOCS`) that must all agree.
     direction : {"lower", "higher"}
         What the claim says of ``tau < 0`` against ``tau > 0`` for the deciding metrics.
     supporting : tuple of str
@@ -321,7 +321,7 @@ F_FLOOR = 1e-3
 def residual_terms(result, f_floor=F_FLOOR) -> dict:
     """Proof terms of Theorem 1 along a run (``eqn:errDynmFin``, ``eqn:NLerrSP``).
 
-    Wraps :func:`encircle.analysis.proof_terms_series` for a Result: ``ph_f = p_i - P_i``,
+    Wraps :func:`encircle.paper.analysis.proof_terms_series` for a Result: ``ph_f = p_i - P_i``,
     ``ph_t = p_t``, velocities from speeds and headings, ``A_n``, ``b_n`` from the graph
     weights (``eqn:adj``, ``eqn:LaplSep``).
 
@@ -333,8 +333,8 @@ def residual_terms(result, f_floor=F_FLOOR) -> dict:
         ``F_norm > f_floor * max F_norm`` else NaN, ``inv_norm`` (T,) =
         ``||(L_n+B_n)^-1||_2``, ``paper_bound`` = 1.0, ``alpha1``, ``alpha2``.
     """
-    from .analysis import proof_terms_series
-    from .graph import weights
+    from encircle.paper.analysis import proof_terms_series
+    from encircle.model.graph import weights
 
     p = result.params
     n = result.n

@@ -7,7 +7,7 @@ numbered ``align`` or ``eqnarray`` display gets a number unless it is marked unn
 ``equation`` gets one, starred displays get none. A label placed on an unnumbered line of a
 display takes the number printed on that display.
 
->>> from encircle.equations import cite, equation_number
+>>> from encircle.paper.equations import cite, equation_number
 >>> equation_number("eqn:controllerCJ")
 '(14)'
 >>> cite("eqn:model")
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ValidationError
+from encircle.errors import ValidationError
 
 __all__ = ["Equation", "EQUATIONS", "PAPER", "equation_number", "cite", "paper_citation"]
 
@@ -140,7 +140,7 @@ def _get(label: str) -> Equation:
         return EQUATIONS[label]
     except KeyError:
         raise ValidationError("label", label, "a label of the paper's equations, e.g. "
-                              "'eqn:controllerCJ' (see encircle.equations.EQUATIONS)") from None
+                              "'eqn:controllerCJ' (see encircle.paper.equations.EQUATIONS)") from None
 
 
 def equation_number(label: str) -> str:

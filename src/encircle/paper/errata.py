@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .equations import cite
-from .errors import ValidationError
+from encircle.paper.equations import cite
+from encircle.errors import ValidationError
 
 __all__ = ["Option", "Decision", "DECISIONS", "decision"]
 
@@ -57,7 +57,7 @@ class Decision:
     title : str
         One line.
     equations : tuple of str
-        Labels of the paper's equations concerned (see :mod:`encircle.equations`).
+        Labels of the paper's equations concerned (see :mod:`encircle.paper.equations`).
     paper : str
         What the paper prints or says.
     problem : str
@@ -179,12 +179,19 @@ DECISIONS: tuple[Decision, ...] = (
                 "The graph definition says a link exists only within range `R`.",
         decision="The target is node `n+1` of the same range-limited graph: a UAV uses the "
                  "target's state only while the target is within `R` (with weight "
-                 "`exp(-sigma r / R)`). There is no switch for an always-heard target; a "
-                 "larger `R` widens every link, the target's included.",
+                 "`exp(-sigma r / R)`). An always-heard target is the option "
+                 "`target_link = \"broadcast\"`; a larger `R` instead widens every link, "
+                 "the target's included.",
         options=(
             Option("within range", "The target is a neighbour of UAV `i` only when "
                    "`|p_i - p_t| <= R`.", "`Graph(R=300.0, sigma=10.0)`",
                    "`[graph] R = 300.0`", default=True),
+            Option("broadcast", "Every UAV always hears the target: within `R` with the "
+                   "weight `exp(-sigma r / R)`, beyond it with `exp(-sigma)` (that of a link "
+                   "at `r = R`). Every UAV is then rooted, so Theorem 1's spanning-tree "
+                   "condition always holds, at the price of a link the range model does not "
+                   "have.", "`Graph(R=300.0, sigma=10.0, target_link=\"broadcast\")`",
+                   "`[graph] target_link = \"broadcast\"`"),
         ),
     ),
     Decision(

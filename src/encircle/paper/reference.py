@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:  # annotations only
-    from .scenario import Scenario
+    from encircle.model.scenario import Scenario
 
 __all__ = ["ReferenceModel"]
 

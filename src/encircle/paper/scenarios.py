@@ -15,13 +15,13 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from .laws import FractionalPower as Controller
-from .dynamics import UAVModel
-from .errors import ValidationError, check_choice
-from .formation import Formation
-from .graph import Graph
-from .scenario import Scenario
-from .targets import PaperManeuver
+from encircle.model.laws import FractionalPower as Controller
+from encircle.model.dynamics import UAVModel
+from encircle.errors import ValidationError, check_choice
+from encircle.model.formation import Formation
+from encircle.model.graph import Graph
+from encircle.model.scenario import Scenario
+from encircle.model.targets import PaperManeuver
 
 __all__ = ["CITATION", "EQUATION_NUMBERS", "eq", "INITIAL_SETS", "PAPER_TAUS",
            "paper_scenario", "paper_scenarios"]
