@@ -1,11 +1,11 @@
 """Figures of merit of a batch of runs straight from the engine's arrays, without Results.
 
-A tune (and any caller that needs only :func:`encircle.metrics.metrics` of many runs) does
-not need a :class:`~encircle.result.Result` per run: :func:`simulate_metrics` runs
+A tune (and any caller that needs only :func:`encircle.measure.metrics.metrics` of many runs) does
+not need a :class:`~encircle.run.result.Result` per run: :func:`simulate_metrics` runs
 :func:`encircle.simulate_many`'s engine pass keeping of each run only an :class:`EngineRun`
 (the engine's arrays, as views into the batch's, nothing copied or derived) and :func:`batch_metrics` computes
-every metric of :data:`encircle.metrics.METRICS` over the whole batch: up to 7 UAVs in one
-compiled pass (:mod:`encircle.metrics_kernel`, 3x faster than the whole-array numpy it
+every metric of :data:`encircle.measure.metrics.METRICS` over the whole batch: up to 7 UAVs in one
+compiled pass (:mod:`encircle.measure.metrics_kernel`, 3x faster than the whole-array numpy it
 replaced on the Monte Carlo sweep's runs), beyond in whole-array numpy.
 
 The values are those of ``metrics(Result.from_engine(...))``, bit for bit: every
@@ -16,6 +16,14 @@ test_batch_metrics.py`` checks equality with ``==`` against the per-run path on 
 an observer, a safety radius, close approaches, disconnections and runs on the speed
 bounds. A run that is not clean (diverged, an engine error, a non-finite target sample) is
 handed to the per-run path itself, so its NaN rules stay in one place.
+
+Real conditions change only what the engine records (states, inputs, ``lambda_2`` of the UAVs
+still flying, the events of the survivors), which both paths read alike, and the formation
+error, which both take from the same functions: a run with faults measures each UAV against
+the slot it holds at that time (``formation.reslot``) and a dropped UAV not at all
+(:func:`encircle.model.faults.formation_error`, then
+:func:`encircle.measure.metrics.alive_error` and :func:`~encircle.measure.metrics.all_dropped`).
+``tests/test_metrics_conditions.py`` checks both paths agree under every condition.
 """
 
 from __future__ import annotations
@@ -24,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import check_real
-from .metrics import METRICS, metrics, unsolved
+from encircle.errors import check_real
+from encircle.measure.metrics import METRICS, clamp_connectivity, metrics, unsolved
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
@@ -63,8 +71,8 @@ class EngineRun:
         return cls(scenario, t, states, inputs, lambda2, events, info)
 
     def result(self):
-        """The full :class:`~encircle.result.Result` of this run."""
-        from .result import Result
+        """The full :class:`~encircle.run.result.Result` of this run."""
+        from encircle.run.result import Result
 
         return Result.from_engine(self.scenario, self.t, self.states, self.inputs,
                                   self.lambda2, self.events, self.info)
@@ -76,7 +84,7 @@ def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
     Returns
     -------
     metrics : dict
-        ``{name: float64 (k,)}`` for every metric of :data:`~encircle.metrics.METRICS`, runs
+        ``{name: float64 (k,)}`` for every metric of :data:`~encircle.measure.metrics.METRICS`, runs
         in the order of ``scenarios``.
     runs : list of EngineRun
         Each run's engine record (``runs[i].info`` holds the integrator statistics).
@@ -87,17 +95,17 @@ def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
 
 def simulate_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, rtol=None,
                  atol=None, t_sample=None, observer=None, parallel: bool = True,
-                 lambda2_every: int = 1) -> list:
+                 lambda2_every: int = 1, path: str = "auto") -> list:
     """:func:`encircle.simulate_many` (same arguments and defaults), returning EngineRun."""
-    from .simulation import _simulate_many
+    from encircle.run.simulation import simulate_batch
 
-    return _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
-                          parallel, lambda2_every, assemble=EngineRun.from_engine)
+    return simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
+                          parallel, lambda2_every, assemble=EngineRun.from_engine, path=path)
 
 
 def batch_metrics(runs, threshold: float = 1.0) -> dict:
     """Every metric of each of ``runs`` (EngineRun): ``{name: float64 (k,)}``, in the order
-    of :data:`~encircle.metrics.METRICS`; equal to :func:`encircle.metrics.metrics` of each
+    of :data:`~encircle.measure.metrics.METRICS`; equal to :func:`encircle.measure.metrics.metrics` of each
     run's Result."""
     threshold = check_real("threshold", threshold, gt=0)
     runs = list(runs)
@@ -137,7 +145,7 @@ def _trapz(y, t):
 
 
 def _convergence(t, e, threshold):
-    """:func:`encircle.metrics.convergence_time` of each row of ``e (R, T, n)``."""
+    """:func:`encircle.measure.metrics.convergence_time` of each row of ``e (R, T, n)``."""
     above = ~(np.max(e, axis=-1) < threshold)  # (R, T); NaN counts as above
     T = t.shape[0]
     any_above = above.any(axis=1)
@@ -160,8 +168,9 @@ def _group_metrics(runs, threshold):
         dx = Y[..., 0] - P[:, :, None, 0] - off[:, None, :, 0]
         dy = Y[..., 1] - P[:, :, None, 1] - off[:, None, :, 1]
         err = np.sqrt(dx * dx + dy * dy)
+        gone = _fault_errors(runs, t, Y, P, err)
         # not unsolved: simulate_many found every state, input and lambda_2 finite and no UAV
-        # faster than v_max allows (encircle.metrics.unsolved)
+        # faster than v_max allows (encircle.measure.metrics.unsolved)
         clean = np.array([not unsolved(r.info) for r in runs])
         clean &= np.isfinite(P).all(axis=(1, 2)) & np.isfinite(VT).all(axis=(1, 2))
         # the target's speed |v_t| overflows only where a component exceeds 1e153: hypot
@@ -175,6 +184,11 @@ def _group_metrics(runs, threshold):
     if vals is not None:
         for k in METRICS:
             out[k][clean] = vals[k][clean]
+        for k in ("lambda2_min", "lambda2_final"):  # as metrics: rounding of 0 is 0
+            out[k] = clamp_connectivity(out[k], Y.shape[2] + 1)
+    # every UAV dropped out: no formation left to converge (measure.metrics.metrics)
+    out["convergence_time"][gone] = np.nan
+    out["final_error"][gone] = np.nan
     for r in np.flatnonzero(~clean):  # diverged or otherwise unclean: the per-run rules
         with np.errstate(all="ignore"):  # as simulate_many builds a diverged run's Result
             m = metrics(runs[r].result(), threshold=threshold)
@@ -183,11 +197,34 @@ def _group_metrics(runs, threshold):
     return out
 
 
+def _fault_errors(runs, t, Y, P, err) -> np.ndarray:
+    """Replace, in ``err (R, T, n)``, the formation errors of the runs with faults by those
+    the Result path counts: :func:`encircle.model.faults.formation_error` (the slots a
+    reslot moved, NaN for a dropped UAV; the function :meth:`Result.from_engine` calls),
+    then :func:`encircle.measure.metrics.alive_error` (a dropped UAV counts 0), with the
+    fault record of the run's ``params``. Returns which runs lost every UAV by the end
+    (:func:`encircle.measure.metrics.all_dropped`)."""
+    from encircle.measure.metrics import alive_error, all_dropped
+    from encircle.model.faults import formation_error
+    from encircle.model.registry import scenario_params
+
+    gone = np.zeros(len(runs), dtype=bool)
+    for r, run in enumerate(runs):
+        s = run.scenario
+        if not s.faults:  # no fault: the plain errors above are the Result's
+            continue
+        record = scenario_params(s)["faults"]  # Result.params["faults"]
+        e = formation_error(s.faults, t, Y[r, :, :, :2], P[r], s.formation.offsets)
+        err[r] = alive_error(e, t, record)
+        gone[r] = all_dropped(record, Y.shape[2], float(t[-1]))
+    return gone
+
+
 def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
-    """Every metric of every run of the group, as :func:`encircle.metrics.metrics` computes
+    """Every metric of every run of the group, as :func:`encircle.measure.metrics.metrics` computes
     them: up to :data:`.metrics_kernel.MAX_N` UAVs in one compiled pass, beyond in numpy
     (:func:`_numpy_metrics`)."""
-    from .metrics_kernel import COLUMNS, MAX_N, clean_metrics
+    from encircle.measure.metrics_kernel import COLUMNS, MAX_N, clean_metrics
 
     if Y.shape[2] > MAX_N:
         return _numpy_metrics(runs, t, Y, U, lam, err, threshold)
@@ -251,7 +288,7 @@ def _numpy_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
 
 
 def _safety(runs, t, Y) -> dict:
-    """:func:`encircle.safety.min_separation`, ``time_below`` and the count of
+    """:func:`encircle.measure.separation.min_separation`, ``time_below`` and the count of
     ``close_approaches`` episodes, over UAV pairs in ``triu_indices`` order."""
     R, T, n = Y.shape[0], Y.shape[1], Y.shape[2]
     radius = np.array([float(r.scenario.uav.safety_radius or 0.0) for r in runs])
@@ -261,7 +298,7 @@ def _safety(runs, t, Y) -> dict:
         return {"min_separation": sep, "min_separation_time": when,
                 "time_below_safety": below_t, "close_approaches": episodes}
     if n >= _PAIRS_PER_RUN_N:  # (R, T, pairs) would not fit: run by run, as the Result path
-        from .safety import close_approaches, separation
+        from encircle.measure.separation import close_approaches, separation
 
         for r in range(R):
             pr = Y[r, :, :, :2]

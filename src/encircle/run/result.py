@@ -7,34 +7,56 @@ Shapes (``T`` output times, ``n`` UAVs; agent axis = the n UAVs, then ``"target"
 ``formation_error (T, n)`` = ``|p_i - p_t - P_i|``, ``speed_estimates (T, n)`` or None.
 
 In a notebook a result shows itself as a short summary (``repr``) or an HTML card with its
-key parameters, metrics and a small trajectory plot. :meth:`Result.save` writes NetCDF-4
-following the CF conventions (see :meth:`Result.to_xarray`); :meth:`Result.load` reads it
-back.
+law, key parameters, the conditions that were not ideal (messages, faults, wind, the
+observer in the loop, noise: :func:`encircle.run.describe.conditions`, read from ``params``
+so that a loaded result shows them too), metrics and a small trajectory plot; a metric
+within rounding of 0 is shown as 0 (:func:`encircle.measure.metrics.format_value`).
+
+:meth:`Result.save` writes NetCDF-4 following the CF conventions (see
+:meth:`Result.to_xarray`), each numeric variable with the SHA-256 checksum of its values;
+:meth:`Result.load` reads it back and verifies them, so that a file altered after it was
+written is refused, not read as data.
 """
 
 from __future__ import annotations
 
+import hashlib
 import html
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import __version__
-from .schema import scenario_params
+from encircle._version import __version__
+from encircle.errors import FileFormatError
+from encircle.measure.metrics import METRICS, format_value
+from encircle.measure.metrics import metrics as run_metrics
+from encircle.measure.separation import close_approaches
+from encircle.model.faults import formation_error
+from encircle.model.observers import estimation_stats
+from encircle.model.registry import scenario_params
+from encircle.paper.equations import paper_citation
+from encircle.run.describe import conditions, law_text
 
 if TYPE_CHECKING:  # annotations only
     import matplotlib.figure
-    from .scenario import Scenario
+    from encircle.model.scenario import Scenario
     import pandas
     import xarray
 
-__all__ = ["Result", "TARGET"]
+__all__ = ["Result", "TARGET", "CHECKSUM_ATTR", "checksum"]
 
 #: name of the target on the agent axis
 TARGET = "target"
+#: the attribute of each numeric variable of a saved result that holds its checksum
+CHECKSUM_ATTR = "encircle_sha256"
+#: the global attribute that says a file's variables carry checksums
+_CHECKSUMS = "encircle_checksums"
+#: the global attributes a result's own file has (their absence is said, not guessed)
+_RECORDS = ("params", "integrator", "events")
 
 
 @dataclass(eq=False)
@@ -47,14 +69,15 @@ class Result:
     positions : (T, n+1, 2) metres; the target is the last agent, named ``"target"``
     speeds, headings : (T, n+1) m/s and rad
     inputs : (T, n, 2) applied ``[v' (m/s^2), phi' (rad/s)]``
-    lambda2 : (T,) algebraic connectivity of the (n+1)-agent graph
+    lambda2 : (T,) algebraic connectivity of the graph of the UAVs still flying and the
+        target (a dropped UAV leaves it; 0 once every UAV dropped out)
     formation_error : (T, n) metres, ``|p_i - p_t - P_i|``
     speed_estimates : (T, n) m/s or None (no observer)
     offsets : (n, 2) desired offsets ``P_i``
     events : list of dict ``{"time", "uav", "event", ...}`` in time order: ``"lost"`` |
         ``"regained"``, a UAV losing or regaining a path to the target (while lost, its group
         holds speed and heading); ``"close_approach"`` (with ``"other"``, ``"until"``,
-        ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.safety`)
+        ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.measure.separation`)
     integrator : dict: method, step or tolerances, step counts (``steps``, ``rejected``,
         ``forced`` at ``h_min``, ``rhs_evaluations``; adaptive: ``bound_events``, the steps
         ended at a UAV's arrival on a speed bound), version, and the honesty
@@ -118,14 +141,10 @@ class Result:
         off = scenario.formation.offsets
         err = np.linalg.norm(states[:, :, :2] - p_t[:, None, :] - off[None], axis=-1)
         if scenario.faults:  # slots moved by a reslot; dropped UAVs leave the formation
-            from .faults import formation_error
-
             err = formation_error(scenario.faults, t, states[:, :, :2], p_t, off)
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
-        from .safety import close_approaches
-
         evs = sorted(evs + scenario.faults.records()
                      + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius),
                      key=lambda e: e["time"])
@@ -138,10 +157,8 @@ class Result:
 
     # ------------------------------------------------------------------ analysis
     def metrics(self, threshold: float = 1.0) -> dict:
-        """Scalar figures of merit; see :func:`encircle.metrics.metrics`."""
-        from .metrics import metrics
-
-        return metrics(self, threshold=threshold)
+        """Scalar figures of merit; see :func:`encircle.measure.metrics.metrics`."""
+        return run_metrics(self, threshold=threshold)
 
     def speed_estimation_error(self) -> np.ndarray | None:
         """``speeds - speed_estimates`` of the UAVs, ``(T, n)`` (None without an observer)."""
@@ -152,19 +169,17 @@ class Result:
     def observer_stats(self, t_from: float | None = None) -> dict | None:
         """Speed-estimation error statistics for ``t >= t_from`` (default: the second half
         of the run, after any transient): mean, rms and max-abs per UAV and pooled; see
-        :func:`encircle.observers.estimation_stats`. None without an observer."""
+        :func:`encircle.model.observers.estimation_stats`. None without an observer."""
         if self.speed_estimates is None:
             return None
-        from .observers import estimation_stats
-
         if t_from is None:
             t_from = 0.5 * float(self.t[-1])
         return estimation_stats(self.speeds[:, :-1], self.speed_estimates, self.t, t_from)
 
     def plot(self, **kwargs) -> "matplotlib.figure.Figure":
         """The four-panel figure of the run (trajectories, inputs, speed and heading,
-        errors), as :func:`encircle.plots.fig_run`; returns a matplotlib Figure."""
-        from .plots import fig_run
+        errors), as :func:`encircle.outputs.run_figures.fig_run`; returns a matplotlib Figure."""
+        from encircle.outputs.run_figures import fig_run
 
         return fig_run(self, **kwargs)
 
@@ -186,22 +201,32 @@ class Result:
         how = f"{method}" + (f", {steps} steps" if steps is not None else "")
         name = self.params.get("name")
         head = f"Result({name!r}, " if name else "Result("
+        law = self.params.get("law")
+        law = f"{law} law, " if law else ""
         met = ", ".join(f"{k}={_fmt(v)}" for k, v in self._key_metrics().items())
-        text = (f"{head}n={self.n}, t=[{_fmt(self.t[0])}, {_fmt(self.t[-1])}] s, "
-                f"{len(self.t)} samples, {how}" + (f"; {met}" if met else "") + ")")
-        return text if len(text) < 500 else text[:496] + "...)"
+        cond = conditions(self.params)
+
+        def text(detail: bool) -> str:
+            said = ", ".join(f"{w} ({t})" if detail else w for w, t in cond)
+            return (f"{head}n={self.n}, {law}t=[{_fmt(self.t[0])}, {_fmt(self.t[-1])}] s, "
+                    f"{len(self.t)} samples, {how}" + (f"; conditions: {said}" if said else "")
+                    + (f"; {met}" if met else "") + ")")
+
+        out = text(True)
+        if len(out) >= 500:  # the conditions by name only, so that the metrics still show
+            out = text(False)
+        return out if len(out) < 500 else out[:496] + "...)"
 
     def _repr_html_(self) -> str:
-        """An HTML card for notebooks: key parameters, key metrics (with units) and a small
-        SVG plot of the trajectories."""
-        from .metrics import METRICS
-
+        """An HTML card for notebooks: the law, key parameters, the conditions that were not
+        ideal, key metrics (with units) and a small SVG plot of the trajectories."""
         esc = html.escape
         p = self.params
         rows = [("UAVs", self.n), ("horizon", f"{_fmt(self.t[-1])} s ({len(self.t)} samples)")]
-        for key, label, unit in (("tau", "tau", ""), ("k1", "k1", ""), ("k2", "k2", ""),
-                                 ("neighbour_accel", "neighbour accelerations", ""),
-                                 ("R", "range R", "m"), ("sigma", "sigma", ""),
+        law = law_text(p)
+        if law:
+            rows.append(("control law", law))
+        for key, label, unit in (("R", "range R", "m"), ("sigma", "sigma", ""),
                                  ("delta", "radius delta", "m"), ("v_min", "v_min", "m/s"),
                                  ("v_max", "v_max", "m/s"), ("target", "target", "")):
             if key in p and p[key] is not None:
@@ -216,6 +241,12 @@ class Result:
                          + (f", {integ['steps']} steps" if "steps" in integ else "")))
         par = "".join(f"<tr><th style='text-align:left'>{esc(str(k))}</th>"
                       f"<td style='text-align:left'>{esc(str(v))}</td></tr>" for k, v in rows)
+        cond = conditions(p)
+        if cond:  # what made the run less than ideal, under its own heading
+            par += ("<tr><th colspan='2' style='text-align:left;padding-top:0.6em'>"
+                    "conditions (not ideal)</th></tr>")
+            par += "".join(f"<tr><th style='text-align:left'>{esc(w)}</th>"
+                           f"<td style='text-align:left'>{esc(t)}</td></tr>" for w, t in cond)
         met = "".join(
             f"<tr><th style='text-align:left' title='{esc(METRICS[k].description)}'>{esc(k)}</th>"
             f"<td style='text-align:right'>{esc(_fmt(v))}</td>"
@@ -286,13 +317,12 @@ class Result:
 
         With ``metrics=True`` each metric of :meth:`metrics` is also a scalar variable
         ``metric_<name>`` whose ``units`` and ``long_name`` come from
-        :data:`encircle.metrics.METRICS` (NaN where undefined). The global attributes hold
+        :data:`encircle.measure.metrics.METRICS` (NaN where undefined). The global attributes hold
         the integrator, the parameters and the events as strict JSON strings.
         """
         import xarray as xr
 
-        from . import jsonio
-        from .equations import paper_citation
+        from encircle.io import jsonio
 
         names = self.agent_names
         data = {
@@ -314,8 +344,6 @@ class Result:
             data["speed_estimate"] = (("time", "uav"), self.speed_estimates, "m s-1",
                                       "observer's speed estimate")
         if metrics:
-            from .metrics import METRICS
-
             for k, v in self.metrics().items():
                 m = METRICS.get(k)
                 data[f"metric_{k}"] = ((), np.float64(v), m.unit if m else "1",
@@ -383,27 +411,33 @@ class Result:
     def save(self, path: str | os.PathLike) -> None:
         """Write as NetCDF-4 (h5netcdf), CF conventions: the dataset of :meth:`to_xarray`,
         plus the resolved scenario as the strict-JSON attribute ``scenario`` (a scenario-file
-        table, :mod:`encircle.scenario_table`) when the result has one that a file can
-        express, so that :meth:`load` rebuilds it."""
+        table, :mod:`encircle.io.scenario_table`) when the result has one that a file can
+        express, so that :meth:`load` rebuilds it.
+
+        Every numeric variable (coordinates included) carries the SHA-256 checksum of its
+        values, :func:`checksum`, as the attribute ``encircle_sha256``; the global attribute
+        ``encircle_checksums = "sha256"`` says so. :meth:`load` verifies them."""
         ds = self.to_xarray()
+        for name, var in ds.variables.items():
+            if var.dtype.kind in "fiub":
+                var.attrs[CHECKSUM_ATTR] = checksum(var.values)
+        ds.attrs[_CHECKSUMS] = "sha256"
         if self.scenario is not None:
-            from .config import ConfigError
-            from .scenario_table import NotRepresentable, scenario_json
+            from encircle.io.checking import ConfigError
+            from encircle.io.scenario_table import NotRepresentable, scenario_json
 
             try:  # validated at this run's horizon, as it was simulated
                 ds.attrs["scenario"] = scenario_json(self.scenario, t_end=float(self.t[-1]))
             except NotRepresentable:  # e.g. a target given as a Python function
                 pass
             except ConfigError as e:  # a file could not set it up so: save the arrays
-                import warnings
-
                 warnings.warn(f"{path}: the scenario is not saved, no scenario file reads it "
                               f"back ({' '.join(str(e).split())}); load gives scenario = None",
                               stacklevel=2)
         ds.to_netcdf(path, engine="h5netcdf")
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Result":
+    def load(cls, path: str | os.PathLike, verify: bool = True) -> "Result":
         """Read a file written by :meth:`save` (by this version or 0.1.0).
 
         Arrays, parameters, integrator record and events come back as saved, and
@@ -412,44 +446,63 @@ class Result:
         attribute (an older file, or a scenario no file can express) loads
         with ``scenario = None``; the parameters are still in ``params``. A ``scenario``
         attribute this version cannot build (a newer file's) gives a warning naming the
-        file and the reason, and ``scenario = None``. Raises
-        :class:`~encircle.errors.FileFormatError` (one line naming the file) for a missing,
-        foreign or damaged file.
+        file and the reason, and ``scenario = None``. A file without the parameters,
+        integrator record or events (its attributes stripped) loads with what it has, and
+        a warning naming the file and what is missing.
+
+        Parameters
+        ----------
+        path : str or PathLike
+        verify : bool
+            Check each variable against the checksum :meth:`save` stored with it (a file
+            written before checksums has none, and loads as it is). False reads a file
+            that fails the check anyway: its values are then not those that were saved.
+
+        Raises
+        ------
+        FileFormatError
+            One line naming the file: missing, foreign or damaged, or (with ``verify``) a
+            variable, named, whose values do not match their checksum.
         """
         import xarray as xr
 
-        from .errors import FileFormatError
-
-        try:
-            with xr.open_dataset(path, engine="h5netcdf") as ds:
-                ds = ds.load()
-        except FileNotFoundError:
-            raise FileFormatError(path, "file not found") from None
-        except Exception as e:  # noqa: BLE001 - h5py/h5netcdf/xarray raise many types
-            raise FileFormatError(path, f"not a result file written by encircle run (not "
-                                        f"NetCDF-4: {type(e).__name__})") from None
+        ds = _read_dataset(path, xr)
         for var in ("position", "speed", "heading", "lambda2", "formation_error",
                     "offset", "time"):
             if var not in ds.variables:
                 raise FileFormatError(path, f"not a result file written by encircle run (no "
                                             f"variable {var!r})")
+        if verify:
+            _verify(path, ds)
         try:
             res = cls.from_xarray(ds)
         except (KeyError, ValueError, TypeError, IndexError) as e:
             raise FileFormatError(path, f"not a result file written by encircle run "
                                         f"({type(e).__name__})") from None
         if "scenario" in ds.attrs:
-            from .scenario_table import scenario_from_json
+            from encircle.io.scenario_table import scenario_from_json
 
             try:
                 res.scenario = scenario_from_json(str(ds.attrs["scenario"]),
                                                   file=f"{path}: attribute scenario")
             except Exception as e:  # noqa: BLE001 - JSON or ConfigError: one line either way
-                import warnings       # the arrays are sound: load them, say what is missing
-
+                # the arrays are sound: load them, say what is missing
                 warnings.warn(f"{path}: its scenario attribute does not build a scenario "
                               f"({' '.join(str(e).split())}); loaded with scenario = None",
                               stacklevel=2)
+        missing = [k for k in _RECORDS if k not in ds.attrs]
+        if missing:
+            if "params" in missing and res.scenario is not None:
+                res.params = scenario_params(res.scenario)  # the scenario says them all
+            said = {"params": "no parameters (no name, law or conditions)",
+                    "integrator": "no integrator record", "events": "no events"}
+            got = [said[k] for k in missing if k != "params" or res.scenario is None]
+            if "params" in missing and res.scenario is not None:
+                got.insert(0, "the parameters of its scenario")
+            if res.scenario is None:
+                got.insert(0, "scenario = None")
+            warnings.warn(f"{path}: has no attribute {', '.join(missing)} (stripped, or not "
+                          f"written by encircle): loaded with {', '.join(got)}", stacklevel=2)
         return res
 
     @classmethod
@@ -477,26 +530,84 @@ class Result:
                    params=json.loads(ds.attrs.get("params", "{}")))
 
 
+def checksum(values: np.ndarray) -> str:
+    """``"sha256:<hex>"`` of an array's values: its dtype, shape and bytes (little-endian,
+    C order, every NaN the same), so that equal values give one checksum however they were
+    written and read."""
+    a = np.asarray(values)
+    a = np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<"))
+    if a.dtype.kind == "f":  # NaN payloads and signs differ between machines and writers
+        a = np.where(np.isnan(a), np.array(np.nan, a.dtype), a)
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(a.tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+def _verify(path, ds) -> None:
+    """Raise FileFormatError naming ``path`` and the first variable of ``ds`` whose values do
+    not match their stored checksum (or, in a file that declares checksums, that has
+    none)."""
+    declared = ds.attrs.get(_CHECKSUMS) == "sha256"
+    for name, var in ds.variables.items():
+        want = var.attrs.get(CHECKSUM_ATTR)
+        if want is None:
+            if declared and var.dtype.kind in "fiub":
+                raise FileFormatError(path, f"variable {name!r} has no checksum, while the "
+                                            "file says each has one (damaged or edited); "
+                                            "Result.load(path, verify=False) reads it anyway")
+            continue
+        if checksum(var.values) != str(want):
+            raise FileFormatError(path, f"variable {name!r} does not match its checksum: the "
+                                        "file was altered or damaged after it was written; "
+                                        "Result.load(path, verify=False) reads it anyway")
+
+
+def _read_dataset(path, xr):
+    """The dataset of ``path``, loaded into memory and the file closed; a FileFormatError
+    naming ``path`` for a missing or unreadable file.
+
+    A damaged file can fail half-way through h5netcdf's opening and leave a file object
+    whose finaliser fails in turn (``'File' object has no attribute '_writable'``), which
+    Python prints to stderr as "Exception ignored in ..." after the clean message. While
+    the file is read, such failures of h5netcdf's and h5py's finalisers are dropped, and
+    the garbage of a failed opening is collected at once; any other goes to the hook.
+    """
+    import gc
+    import sys
+
+    hook = sys.unraisablehook
+
+    def quiet(unraisable):
+        where = getattr(unraisable.object, "__module__", None) or ""
+        if not where.startswith(("h5netcdf", "h5py")):
+            hook(unraisable)
+
+    sys.unraisablehook = quiet
+    try:
+        try:
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                return ds.load()
+        except FileNotFoundError:
+            err = FileFormatError(path, "file not found")
+        except Exception as e:  # noqa: BLE001 - h5py/h5netcdf/xarray raise many types
+            err = FileFormatError(path, f"not a result file written by encircle run (not "
+                                        f"NetCDF-4: {type(e).__name__})")
+        gc.collect()  # a half-opened file's finaliser runs now, under the quiet hook
+    finally:
+        sys.unraisablehook = hook
+    raise err
+
+
 def _palette() -> tuple:
     """The UAV colours of the figures, so that the HTML view matches them."""
-    try:
-        from .style import UAV_COLORS  # the one palette of figures, report and animation
-    except ImportError:
-        from .plots import UAV_COLORS
+    from encircle.outputs.style import UAV_COLORS  # the one palette of figures, report and animation
     return tuple(UAV_COLORS)
 
 
 def _fmt(v) -> str:
-    """A number in 4 significant digits (NaN and None shown as such); others as str."""
-    if v is None:
-        return "None"
-    if isinstance(v, (bool, str)):
-        return str(v)
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    return f"{f:.4g}"
+    """A number in 4 significant digits, 0 within rounding of it (NaN and None shown as
+    such); others as str (:func:`encircle.measure.metrics.format_value`)."""
+    return format_value(v)
 
 
 def _unit(u: str) -> str:

@@ -1,5 +1,5 @@
 """``simulate`` and ``simulate_many``: pack scenarios into arrays, run the compiled engine
-once for the whole batch, unpack into :class:`~encircle.result.Result` objects.
+once for the whole batch, unpack into :class:`~encircle.run.result.Result` objects.
 
 Runs are independent inside the engine, so a batched run equals the same runs done one at
 a time, bit for bit.
@@ -15,21 +15,25 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .engine import fingerprint
-from .engine import swarm
-from .engine import layout as L
-from .engine.methods import make_method
-from .errors import ValidationError, check_array, check_real
-from .limits import MAX_OUTPUT_SAMPLES, check_batch_bytes, check_count, check_run
-from .result import Result
-from .scenario import Scenario
-from .schema import pack_engine_params
-from .targets import tabulate
+from encircle.engine import fingerprint
+from encircle.engine import swarm
+from encircle.engine.batch import run_method
+from encircle.engine import layout as L
+from encircle.model.integrator import make_method
+from encircle.errors import ValidationError, check_array, check_choice, check_real
+from encircle.model.limits import (MAX_OUTPUT_BYTES, MAX_OUTPUT_SAMPLES, MAX_RING_MESSAGES,
+                                   MAX_T_END, MAX_TABLE_BYTES, MAX_TABLE_ROWS, check_batch_bytes,
+                                   check_count, check_run, check_tables)
+from encircle.run.result import Result
+from encircle.model.scenario import Scenario
+from encircle.model.registry import pack_engine_params
+from encircle.model.targets import tabulate
 
 if TYPE_CHECKING:  # annotations only
-    from .observers import Observer
+    from encircle.model.observers import Observer
 
-__all__ = ["simulate", "simulate_many", "DEFAULT_METHOD", "sample_times", "evaluate_rhs"]
+__all__ = ["simulate", "simulate_many", "simulate_batch", "DEFAULT_METHOD", "PATHS",
+           "sample_times", "evaluate_rhs"]
 
 #: the default integrator (the faster of the two at the accuracy of the paper's runs)
 DEFAULT_METHOD = "adaptive"
@@ -62,7 +66,7 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
              dt: float | None = None, rtol: float | None = None,
              atol: float | tuple[float, float, float] | None = None,
              t_sample: float | ArrayLike | None = None, observer: str | Observer | None = None,
-             parallel: bool = True, lambda2_every: int = 1) -> Result:
+             parallel: bool = True, lambda2_every: int = 1, path: str = "auto") -> Result:
     """Simulate one scenario's closed loop.
 
     Parameters
@@ -84,6 +88,12 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
         For large swarms (more than ``engine.swarm.DENSE_MAX_N`` UAVs), compute ``lambda_2``
         at every this many samples (held in between; the last sample always); smaller
         swarms compute it at every sample in the loop.
+    path : {"auto", "dense", "sparse"}, optional
+        The engine's path (:mod:`encircle.engine.swarm`): ``"auto"`` (default) takes the
+        dense all-pairs law up to ``DENSE_MAX_N`` UAVs and the large-swarm neighbour lists
+        beyond; ``"dense"`` or ``"sparse"`` forces one at any n. Both give the same run, to
+        the tolerance of the large-swarm path's exact solve (``controller.solve_tol``), under
+        every real condition: for checking one path against the other and for benchmarks.
 
     Returns
     -------
@@ -91,7 +101,7 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
     """
     return simulate_many([scenario], t_end=t_end, method=method, dt=dt, rtol=rtol, atol=atol,
                          t_sample=t_sample, observer=observer, parallel=parallel,
-                         lambda2_every=lambda2_every)[0]
+                         lambda2_every=lambda2_every, path=path)[0]
 
 
 def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
@@ -100,22 +110,40 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
                   atol: float | tuple[float, float, float] | None = None,
                   t_sample: float | ArrayLike | None = None,
                   observer: str | Observer | None = None, parallel: bool = True,
-                  lambda2_every: int = 1) -> list[Result]:
+                  lambda2_every: int = 1, path: str = "auto") -> list[Result]:
     """Simulate many scenarios in one batched, compiled pass (parallel over runs).
 
     Scenarios may differ in everything, including the number of UAVs (runs are grouped by
     n). Arguments as in :func:`simulate`; returns one Result per scenario, in order.
     """
-    return _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
-                          parallel, lambda2_every)
+    return simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
+                          parallel, lambda2_every, path=path)
 
 
-def _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel,
-                   lambda2_every, assemble=None):
-    """:func:`simulate_many`; ``assemble``, if given, replaces :meth:`Result.from_engine`
-    (same arguments, the engine's arrays of one run as views into the batch's) and what it
-    returns is returned instead of each Result (the metrics-only path of
-    :mod:`encircle.batch_metrics`)."""
+#: the engine's paths :func:`simulate`'s ``path`` takes
+PATHS = ("auto", "dense", "sparse")
+
+
+def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel,
+                   lambda2_every, assemble=None, path="auto"):
+    """:func:`simulate_many` with every argument given in order, and one more.
+
+    Parameters
+    ----------
+    scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel, lambda2_every
+        As in :func:`simulate_many` (no defaults).
+    assemble : callable, optional
+        Replaces :meth:`Result.from_engine` (same arguments, the engine's arrays of one run
+        as views into the batch's); what it returns is returned instead of each Result (the
+        metrics-only path of :mod:`encircle.run.batch_metrics`).
+    path : {"auto", "dense", "sparse"}
+        As in :func:`simulate`.
+
+    Returns
+    -------
+    list
+        One Result (or what ``assemble`` returns) per scenario, in order.
+    """
     if isinstance(scenarios, Scenario) or not isinstance(scenarios, Iterable):
         raise ValidationError("scenarios", scenarios, "a sequence of Scenario (one scenario: "
                                                       "simulate)")
@@ -125,27 +153,107 @@ def _simulate_many(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
             raise ValidationError(f"scenarios[{k}]", s, "a Scenario")
     t_end = check_real("t_end", t_end, gt=0)
     meth = make_method(method, dt, rtol, atol)
-    from .errors import check_int
+    from encircle.errors import check_int
 
     every = check_int("lambda2_every", lambda2_every, ge=1)
+    path = check_choice("path", path, PATHS)
     ts = sample_times(t_end, t_sample)
     if observer is not None:
-        scenarios = [s.replace(observer=observer) for s in scenarios]
+        # an observer alongside leaves the run as it is: the scenario keeps its name
+        scenarios = [s.replace(observer=observer, name=s.name) for s in scenarios]
     checked: set = set()
-    for s in scenarios:
-        meth.check_sample_period(s.controller.sample_period)
-        if getattr(meth, "name", "") == "rk4":
-            s.comm.check_grid(meth.dt)
+    for s in scenarios:  # every size and grid the run implies, before anything is allocated
         check_run(s, t_end, meth, ts, checked)
     results: list[Result | None] = [None] * len(scenarios)
     by_n: dict[tuple, list[int]] = {}  # one compiled pass per (n, law)
     for k, s in enumerate(scenarios):
         by_n.setdefault((s.n, type(s.controller)), []).append(k)
     for (n, _), idx in by_n.items():
-        group = [scenarios[k] for k in idx]
-        for k, res in zip(idx, _run_group(group, n, t_end, meth, ts, parallel, every, assemble)):
-            results[k] = res
+        for part in _table_parts([scenarios[k] for k in idx], n, t_end, meth.table_step(),
+                                 ts.shape[0]):
+            group = [scenarios[idx[k]] for k in part]
+            for k, res in zip(part, _run_group(group, n, t_end, meth, ts, parallel, every,
+                                               assemble, path)):
+                results[idx[k]] = res
     return results
+
+
+def _table_parts(group: list[Scenario], n: int, t_end: float, tab_h: float,
+                 times: int = 0) -> list[list[int]]:
+    """The runs of one group in consecutive parts whose shared tables and message rings fit
+    in :data:`~encircle.model.limits.MAX_TABLE_BYTES` and whose outputs (``times`` output
+    times) in :data:`~encircle.model.limits.MAX_OUTPUT_BYTES` (runs are independent: a
+    part's results are those of the whole batch, bit for bit). One run's are bounded by
+    :func:`~encircle.model.limits.check_run`, but a batch of many runs (a sweep's chunk),
+    each with its own gusts, noise or target (a sweep over their seeds), multiplies them."""
+    per_run = float(times) * n * 8 * 8  # outputs: 6 states and 2 inputs per UAV and time
+    parts: list[list[int]] = [[]]
+    tables = _Tables(n, t_end, tab_h)
+    for r, s in enumerate(group):
+        fits = (tables.bytes_with(s) <= MAX_TABLE_BYTES
+                and (len(parts[-1]) + 1) * per_run <= MAX_OUTPUT_BYTES)
+        if parts[-1] and not fits:  # r starts a new part
+            parts.append([])
+            tables = _Tables(n, t_end, tab_h)
+        tables.add(s)
+        parts[-1].append(r)
+    return parts
+
+
+class _Tables:
+    """The bytes of the tables and rings :func:`_run_group` allocates for some runs of ``n``
+    UAVs: one target table per distinct target, one gust and noise table per distinct wind
+    and noise (padded to the longest, plus row 0 of none), one message ring per run (as
+    long as the longest)."""
+
+    def __init__(self, n: int, t_end: float, tab_h: float):
+        self.n, self.t_end = n, t_end
+        self.target_bytes = (t_end / tab_h + 3) * 6 * 8  # rows of px, py, vx, vy, ax, ay
+        self.runs = 0
+        self.targets: set = set()
+        self.winds: set = set()
+        self.noises: set = set()
+        self.gust_rows = self.noise_rows = 1.0
+        self.ring_slots = 0.0
+
+    @staticmethod
+    def _key(x):
+        try:  # as _run_group shares them: equal frozen components count once
+            return hash(x), x
+        except TypeError:
+            return id(x), None
+
+    def _of(self, s: Scenario) -> tuple:
+        """What run ``s`` adds: (target key, wind or None, its rows, noise or None, its rows,
+        ring slots: 0 without messages, as no ring is allocated)."""
+        w, nz = s.wind, s.noise
+        noisy = s.observer is not None and nz.active
+        return (self._key(s.target),
+                w if w.active else None, self.t_end / w.gust_period + 3 if w.gust_std > 0 else 1.0,
+                nz if noisy else None, self.t_end / nz.period + 3 if noisy else 1.0,
+                s.comm.ring_slots(self.t_end) if s.comm.active else 0.0)
+
+    def bytes_with(self, s: Scenario) -> float:
+        """The bytes with run ``s`` added (a float: nothing is allocated)."""
+        tk, w, kw, nz, kn, m = self._of(s)
+        targets = len(self.targets) + (tk not in self.targets)
+        winds = len(self.winds) + (w is not None and w not in self.winds) + 1
+        noises = len(self.noises) + (nz is not None and nz not in self.noises) + 1
+        return (targets * self.target_bytes + winds * max(kw, self.gust_rows) * 2 * 8
+                + noises * max(kn, self.noise_rows) * self.n * 3 * 8
+                + (self.runs + 1) * max(m, self.ring_slots) * self.n * 10 * 8)
+
+    def add(self, s: Scenario) -> None:
+        tk, w, kw, nz, kn, m = self._of(s)
+        self.runs += 1
+        self.targets.add(tk)
+        if w is not None:
+            self.winds.add(w)
+        if nz is not None:
+            self.noises.add(nz)
+        self.gust_rows = max(self.gust_rows, kw)
+        self.noise_rows = max(self.noise_rows, kn)
+        self.ring_slots = max(self.ring_slots, m)
 
 
 def _pack_params(s: Scenario, tab_h: float) -> np.ndarray:
@@ -168,7 +276,7 @@ def _initial_state(s: Scenario) -> np.ndarray:
 def _list_capacity(y0, par) -> int:
     """Neighbour slots per UAV for the large-swarm path: 1.5x the most crowded UAV of any
     run's start (lists that overflow later are grown and the batch rerun)."""
-    from .engine.neighbours import build_lists
+    from encircle.engine.neighbours import build_lists
 
     most = 1
     for r in range(y0.shape[0]):
@@ -182,16 +290,26 @@ def _list_capacity(y0, par) -> int:
 
 def _sparse_lambda2(group, ts, out_y, out_lam, every: int):
     """``lambda_2`` of large-swarm runs from their samples by a sparse eigensolver, every
-    ``every`` samples (held in between; the first and last always)."""
-    from .engine.connectivity import lambda2_positions
+    ``every`` samples (held in between; the first and last always): of the UAVs still flying
+    and the target (a UAV leaves at its drop, ``t >= t_drop``, as the dense path's
+    :func:`~encircle.engine.conditions.lambda2_flying`; 0 once none is left)."""
+    from encircle.engine.connectivity import lambda2_positions
 
     T = ts.shape[0]
     idx = sorted(set(range(0, T, max(1, every))) | {T - 1})
     for r, s in enumerate(group):
         p_t = s.target.sample(ts[idx])[0]
+        drops = [(f.uav - 1, f.t) for f in s.faults.faults if f.kind == "drop"]
         vals = []
         for k, i in enumerate(idx):
-            pos = np.vstack([out_y[r, i, :, :2], p_t[k][None]])
+            alive = np.ones(out_y.shape[2], dtype=bool)
+            for j, t0 in drops:
+                if ts[i] >= t0:
+                    alive[j] = False
+            if not alive.any():
+                vals.append(0.0)
+                continue
+            pos = np.vstack([out_y[r, i, alive, :2], p_t[k][None]])
             if not np.all(np.isfinite(pos)):
                 vals.append(np.nan)
                 continue
@@ -200,12 +318,18 @@ def _sparse_lambda2(group, ts, out_y, out_lam, every: int):
         out_lam[r] = np.asarray(vals)[held]
 
 
-def _conditions_env(group: list[Scenario], n: int, t_end: float) -> tuple:
+def _conditions_env(group: list[Scenario], n: int, t_end: float, cap: int | None = None) -> tuple:
     """The batch's real-conditions tables and state (:func:`.engine.conditions.env_of`):
-    shared wind tables (row 0: no wind) and per-run fault tables, link masks, message rings
-    and views, comm counters and perceived-state work (sized to nothing when unused)."""
-    from .comm import ring_size
-    from .faults import FT_RESLOT, FT_T, fault_table
+    shared wind tables (row 0: no wind) and per-run fault tables and slot moves, link masks,
+    message rings and views, comm counters, perceived-state work and the large-swarm path's
+    reverse list slots and scratch (sized to nothing when unused). ``cap``: the large-swarm
+    path's neighbour slots per UAV (None: the dense path). There a UAV's inbox holds one
+    message per list slot, ``(n, cap)``, not ``(n, n)``, and its ring keeps up to
+    :data:`~encircle.engine.swarm_conditions.INBOX_HISTORY` broadcasts more
+    (:mod:`encircle.engine.swarm_conditions`)."""
+    from encircle.engine.swarm_conditions import INBOX_HISTORY
+    from encircle.model.comm import ring_size
+    from encircle.model.faults import FT_COLUMNS, FT_T, fault_table, slot_moves
 
     R = len(group)
     if not any(s.wind.active or s.conditioned for s in group):
@@ -223,27 +347,49 @@ def _conditions_env(group: list[Scenario], n: int, t_end: float) -> tuple:
         wind[k, :a.shape[0]] = a
         wind[k, a.shape[0]:] = a[-1]  # a constant wind stays constant (one row: constant)
     F = max(len(s.faults.faults) for s in group)
-    ft = np.zeros((R, F, FT_RESLOT + 1 + 2 * n))
+    ft = np.zeros((R, F, FT_COLUMNS))
     ft[:, :, FT_T] = np.inf  # padding rows never strike
+    moves = []
+    for r, s in enumerate(group):
+        if s.faults:  # the slot moves of its drops, rows FT_MV0:FT_MV1 of its faults
+            steps = s.faults.reslot_steps(s.formation.offsets)
+            ft[r, :len(s.faults.faults)] = fault_table(s.faults, s.formation.offsets, steps)
+            moves.append(slot_moves(s.faults, s.formation.offsets, steps))
+    mv = np.zeros((R, max([m.shape[0] for m in moves], default=0), 3))
+    k = 0
     for r, s in enumerate(group):
         if s.faults:
-            ft[r, :len(s.faults.faults)] = fault_table(s.faults, s.formation.offsets)
+            mv[r, :moves[k].shape[0]] = moves[k]
+            k += 1
     lk = np.ones((R, 2, n + 1))
     comm = any(s.comm.active for s in group)
-    M = max(ring_size(s.comm) for s in group)
-    ring = np.zeros((R, M, n if comm else 0, 10))
+    M = max(ring_size(s.comm, t_end) for s in group)  # bounded by check_run
+    Ms = M
+    if cap is not None and comm:  # the history a UAV entering a list reads its message from
+        every = max(math.floor(t_end / s.comm.period + 1e-9) + 2 for s in group
+                    if s.comm.active)
+        Ms = max(M, min(M + INBOX_HISTORY, every, MAX_RING_MESSAGES // n))
+    ring = np.zeros((R, Ms, n if comm else 0, 10))
     ring[..., 7] = -1.0  # no broadcast yet
-    view = np.zeros((R, n if comm else 0, n if comm else 0, 10))
+    inbox = n if cap is None else cap  # messages a UAV holds: one per UAV, or per list slot
+    view = np.zeros((R, n if comm else 0, inbox if comm else 0, 10))
     view[..., 6] = -np.inf  # no message yet
     view[..., 7] = -1.0
     cint = np.zeros((R, 4), dtype=np.int64)
-    cint[:, 2] = M
+    cint[:, 2] = M  # the reads' window: the dense ring's
     pv = np.zeros((R, n, 8))
-    return (wind, widx, ft, lk, ring, view, cint, pv)
+    lists = cap is not None and any(s.conditioned for s in group)
+    rev = np.zeros((R, n if lists else 0, cap if lists else 0), dtype=np.int32)
+    iscr = np.zeros((R, 2, n + 1), dtype=np.int64)
+    return (wind, widx, ft, mv, lk, ring, view, cint, pv, rev, iscr)
+
+
+#: where the batch's comm counters are in :func:`_conditions_env`'s tuple
+_ENV_CINT = 7
 
 
 def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel,
-               lambda2_every: int = 1, assemble=None):
+               lambda2_every: int = 1, assemble=None, path: str = "auto"):
     R = len(group)
     tab_h = meth.table_step()
     # shared tables: one per distinct target (equal frozen targets count as one) and noise
@@ -274,7 +420,6 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     y0 = np.stack([_initial_state(s) for s in group])
     par = np.stack([_pack_params(s, tab_h) for s in group])
     lp = np.stack([s.controller.pack() for s in group])
-    off = np.stack([s.formation.offsets for s in group])
     T = ts.shape[0]
     check_batch_bytes(R, T, n)
     out_y = np.zeros((R, T, n, L.NSTATE))
@@ -283,16 +428,25 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     events = np.zeros((R, L.MAX_EVENTS, 3))
     n_events = np.zeros(R, dtype=np.int64)
     stats = np.zeros((R, L.NSTAT), dtype=np.int64)
-    model = (par, lp, off, ttab, tidx, noise, nidx, _conditions_env(group, n, t_end))
     out = (out_y, out_u, out_lam, events, n_events, stats)
     failed = None
-    sparse = swarm.use_sparse(n)
+    sparse = path == "sparse" or (path == "auto" and swarm.use_sparse(n))
     kind = swarm.kind_marker(n, _list_capacity(y0, par) if sparse else 0, sparse)
+
+    def fresh_model():
+        # the offsets and the conditions' state change as the run goes (faults strike, slots
+        # move, messages arrive): each pass of the batch starts from new ones
+        off = np.stack([s.formation.offsets for s in group])
+        env = _conditions_env(group, n, t_end, kind.shape[0] if sparse else None)
+        return (par, lp, off, ttab, tidx, noise, nidx, env)
+
+    model = fresh_model()
     settings = dict(meth.settings(), engine=fingerprint())
     if sparse:
         settings["path"] = "sparse"
     assemble = assemble or Result.from_engine
     results = [None] * R
+    wind_speed: dict = {}  # the largest wind speed of each distinct active wind
 
     def build(r):
         s = group[r]
@@ -301,8 +455,13 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
                         list_rebuilds=int(stats[r, L.ST_REBUILDS]),
                         coarse_fallbacks=int(stats[r, L.ST_COARSE]))
-        # the wind adds to the ground speed (eqn:model plus wind)
-        v_ground = s.uav.v_max + (s.wind.max_speed(t_end) if s.wind.active else 0.0)
+            if s.comm.active:  # links whose message was older than the ring (swarm_conditions)
+                info["inbox_misses"] = int(model[7][_ENV_CINT][r, 3])
+        # the wind adds to the ground speed (eqn:model plus wind); once per distinct wind,
+        # as its table is drawn (up to MAX_TABLE_ROWS rows)
+        if s.wind.active and s.wind not in wind_speed:
+            wind_speed[s.wind] = s.wind.max_speed(t_end)
+        v_ground = s.uav.v_max + wind_speed.get(s.wind, 0.0)
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, v_ground)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
@@ -332,20 +491,21 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
 
     try:
         while True:
-            meth.run(bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
+            run_method(meth, bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
                      ts, out, kind=kind, done=None if sparse else done)
             need = int(stats[:, L.ST_OVERFLOW].max())
             if need <= kind.shape[0]:
                 break
             # a neighbour list overflowed: rerun the batch with room for 1.5x the crowd
             kind = swarm.kind_marker(n, int(1.5 * need) + 1, sparse)
+            model = fresh_model()
             stats[:] = 0
             n_events[:] = 0
     except ArithmeticError as e:  # the compiled loop stopped (e.g. a singular consensus solve)
         if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
             return [res for s in group
                     for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every,
-                                          assemble)]
+                                          assemble, path)]
         failed = type(e).__name__
         for a in (out_y, out_u, out_lam):
             a[:] = np.nan
@@ -416,23 +576,30 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     inputs : array (n, 2)
         Applied ``[v', phi']``.
     """
-    from .engine.swarm import evaluate, new_work
-    from .errors import check_choice
+    from encircle.engine.swarm import evaluate, new_work
 
-    check_choice("path", path, ("auto", "dense", "sparse"))
+    check_choice("path", path, PATHS)
+    if not isinstance(scenario, Scenario):
+        raise ValidationError("scenario", scenario, "a Scenario")
+    t = check_real("t", t, ge=0, le=MAX_T_END)
+    tab_h = check_real("tab_h", tab_h, gt=0)
+    # the tables below cover [0, t + 1]: bounded before they are allocated, as a run's are
+    check_count("tab_h", tab_h, (t + 2 * tab_h) / tab_h + 2, MAX_TABLE_ROWS,
+                "target-table rows ((t + 2 tab_h) / tab_h)", "raise tab_h or lower t")
+    check_tables(scenario, t + 1.0)
     n = scenario.n
     y = np.zeros((n, L.NSTATE))
     st = np.asarray(states, dtype=float)
     y[:, : st.shape[1]] = st
     par = _pack_params(scenario, tab_h)
-    env = _conditions_env([scenario], n, t + 1.0)
+    if path == "auto":
+        path = "sparse" if swarm.use_sparse(n) else "dense"
+    kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
+    env = _conditions_env([scenario], n, t + 1.0, None if path == "dense" else kind.shape[0])
     if env:  # run 0's tables and state (engine.conditions.env_of)
         env = (env[0][env[1][0]],) + tuple(a[0] for a in env[2:])
     model = (par, scenario.controller.pack(), np.ascontiguousarray(scenario.formation.offsets),
              tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)), env)
-    if path == "auto":
-        path = "sparse" if swarm.use_sparse(n) else "dense"
-    kind = np.zeros(1) if path == "dense" else np.zeros((_list_capacity(y[None], par[None]), 1))
     work = new_work(n, kind)
     dy = np.zeros_like(y)
     evaluate(t, y, model, work, scenario.controller.code(), dy)

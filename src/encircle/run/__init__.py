@@ -1,0 +1,7 @@
+"""Layer 6, running: :func:`~.simulation.simulate` and the :class:`~.result.Result` it returns.
+
+Also the batch path that measures many runs without building Results
+(:mod:`.batch_metrics`) and the progress bar (:mod:`.progress`).
+"""
+
+__all__: list[str] = []
