@@ -1,16 +1,18 @@
-"""A :class:`~encircle.scenario.Scenario` as the table of a scenario file, and back.
+"""A :class:`~encircle.model.scenario.Scenario` as the table of a scenario file, and back.
 
 :func:`scenario_to_table` writes the *resolved* scenario: the initial states as explicit rows,
 the formation's offsets (or radius and angles for a polygon), the target by kind with its
-parameters (a recorded or waypoint target with its times inline), and every declared
-parameter of ``graph``, ``uav``, ``controller``, ``observer`` and ``noise``. Reading that table
-with :func:`encircle.config.scenario_from_dict` builds an equal scenario, so a run saved with
-it (:meth:`encircle.result.Result.save`, attribute ``scenario``) can be simulated again.
+parameters (a recorded or waypoint target with its times inline; a motion class of a user's
+module, a dataclass, as ``kind = "module:Class"`` and its fields), and every declared
+parameter of ``graph``, ``uav``, ``controller``, ``observer`` and ``noise``. Reading that
+table with :func:`encircle.io.scenario_file.scenario_from_dict` builds an equal scenario, so
+a run saved with it (:meth:`encircle.run.result.Result.save`, attribute ``scenario``) can be
+simulated again (a user's motion: wherever its module is importable).
 
 The table is made of JSON types only (strict JSON: a parameter without limit, ``inf``, is
 written ``null`` and read back as ``inf``). A scenario that no table can express (a target
-given as a Python function, a field this module does not know) raises
-:class:`NotRepresentable`.
+given as a Python function, or of a class defined in a script or a function, a field this
+module does not know) raises :class:`NotRepresentable`.
 """
 
 from __future__ import annotations
@@ -20,6 +22,12 @@ import json
 import math
 
 import numpy as np
+
+from encircle.io import jsonio
+from encircle.io.scenario_file import scenario_from_dict
+from encircle.model import targets as T
+from encircle.model.parameters import Component, params_of
+from encircle.model.registry import law_class, law_name, sections
 
 __all__ = ["NotRepresentable", "scenario_to_table", "scenario_from_table", "scenario_json",
            "scenario_from_json", "same_scenario"]
@@ -55,8 +63,6 @@ def _component(comp) -> dict:
 
 
 def _target(tgt) -> dict:
-    from . import targets as T
-
     if isinstance(tgt, T.PaperManeuver):
         return {"kind": "paper", "reading": tgt.reading, "speed": float(tgt.speed),
                 "heading": float(tgt.heading), "amplitude": float(tgt.amplitude),
@@ -72,7 +78,30 @@ def _target(tgt) -> dict:
     if isinstance(tgt, T.Recorded):
         return {"kind": "recorded", "times": _floats(tgt.times),
                 "positions": _floats(tgt.positions)}
+    cls = type(tgt)
+    if isinstance(tgt, T.TargetMotion) and dataclasses.is_dataclass(tgt) \
+            and cls.__module__ != "__main__" and "<locals>" not in cls.__qualname__:
+        # a user's motion, named as a file names it (encircle.io.target_table): it loads
+        # back wherever its module is importable
+        out = {"kind": f"{cls.__module__}:{cls.__qualname__}"}
+        for f in dataclasses.fields(tgt):
+            if f.init:
+                out[f.name] = _plain(getattr(tgt, f.name))
+        return out
     raise NotRepresentable(f"a {type(tgt).__name__} target has no scenario-file form")
+
+
+def _plain(v):
+    """A dataclass field's value as TOML and JSON types (tuples and arrays as lists)."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    return v
 
 
 def scenario_to_table(scenario) -> dict:
@@ -83,8 +112,6 @@ def scenario_to_table(scenario) -> dict:
     NotRepresentable
         For a part no scenario file can express.
     """
-    from .schema import Component
-
     s = scenario
     f = s.formation
     if f.angles is not None:     # a polygon: radius and angles rebuild the same offsets
@@ -93,7 +120,7 @@ def scenario_to_table(scenario) -> dict:
         form = {"offsets": _floats(f.offsets)}
     out = {"name": s.name, "initial": _floats(s.initial), "formation": form,
            "target": _target(s.target), "graph": _component(s.graph),
-           "controller": {"law": s.controller.law, **_component(s.controller)},
+           "controller": {"law": law_name(s.controller), **_component(s.controller)},
            "uav": _component(s.uav), "noise": _component(s.noise)}
     if s.observer is not None:
         obs = _component(s.observer)
@@ -104,7 +131,7 @@ def scenario_to_table(scenario) -> dict:
         if fld.name in _KNOWN:
             continue
         v = getattr(s, fld.name)
-        if fld.name == "faults":  # [[faults]] entries and formation.reslot (encircle.faults)
+        if fld.name == "faults":  # [[faults]] entries and formation.reslot (encircle.model.faults)
             if v.faults:
                 out["faults"] = [{"uav": f.uav, "t": float(f.t), "kind": f.kind}
                                  for f in v.faults]
@@ -122,15 +149,12 @@ def scenario_to_table(scenario) -> dict:
 def _restore_inf(table: dict) -> dict:
     """``None`` -> ``inf`` for the parameters that allow ``inf`` (the inverse of
     :func:`_component`)."""
-    from .laws import LAWS
-    from .schema import params_of, sections
-
     out = dict(table)
     for sec, classes in sections().items():
         if not isinstance(out.get(sec), dict):
             continue
         if sec == "controller":
-            classes = [LAWS.get(out[sec].get("law", "fractional"), classes[0])]
+            classes = [law_class(out[sec].get("law", "fractional"))]
         decl = {k: p for cls in classes for k, p in params_of(cls)}
         d = dict(out[sec])
         for k, v in list(d.items()):
@@ -144,11 +168,10 @@ def _restore_inf(table: dict) -> dict:
 
 
 def scenario_from_table(table: dict, file: str = "<scenario>"):
-    """The :class:`~encircle.scenario.Scenario` of a table written by
-    :func:`scenario_to_table` (validated by :func:`encircle.config.scenario_from_dict`;
-    a bad table raises its :class:`~encircle.config.ConfigError`)."""
-    from .config import scenario_from_dict
-
+    """The :class:`~encircle.model.scenario.Scenario` of a table written by
+    :func:`scenario_to_table` (validated by
+    :func:`encircle.io.scenario_file.scenario_from_dict`; a bad table raises its
+    :class:`~encircle.io.checking.ConfigError`)."""
     return scenario_from_dict(_restore_inf(table), file=file).scenario
 
 
@@ -157,8 +180,6 @@ def scenario_json(scenario, t_end: float | None = None) -> str:
     scenario equal to ``scenario`` (:func:`same_scenario`), else :class:`NotRepresentable`.
     ``t_end``, if given, is written as the table's horizon, the one it is validated at
     (a target's motion is bounded over the horizon; the default is 150 s)."""
-    from . import jsonio
-
     table = scenario_to_table(scenario)
     if t_end is not None:
         table["t_end"] = float(t_end)
