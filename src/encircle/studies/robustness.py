@@ -3,17 +3,21 @@ at a time departs from the ideal run (late or lost messages, the observer in the
 measurement noise, wind, ...), for each ``tau``, over random starts.
 
 ``encircle robust FILE --out DIR`` runs a study file; :func:`run_study` does the same in
-Python. Every value of a condition axis is one sweep (:mod:`encircle.sweep`): the study's
+Python. Every value of a condition axis is one sweep (:mod:`encircle.studies.sweep`): the study's
 scenario with that value, a grid over the study's ``tau``, every point meeting the same
 random starts (common random numbers); its store under ``DIR/<axis>/<k>/`` never loses
-finished work (rerun the command to resume). The outputs are computed from the stores' summaries:
+finished work (rerun the command to resume). The sweeps run on this machine, or with
+``--scheduler ADDRESS`` as tasks on a Dask cluster (one connection for every sweep of the
+study), with the sweeps' guarantees: results identical bit for bit either way, and a lost
+scheduler or a killed worker loses no finished chunk. The outputs are computed from the
+stores' summaries:
 
 - ``runs.csv``: one row per run: ``axis, value, tau, sample`` and every metric;
 - ``stats.csv``: per axis, value and tau: the fraction of starts that converged, and the
   mean and 95th percentile (the nearest start at or above it) of each metric over the
   starts;
 - ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
-  :mod:`encircle.claims` applied to the means over the starts, comparing the study's
+  :mod:`encircle.paper.claims` applied to the means over the starts, comparing the study's
   ``tau < 0`` with its ``tau > 0`` (a start that never converged makes its ``tau``'s
   convergence time infinite; a claim is ``undecided``, and so does not hold, when the study
   has no ``tau`` of one sign or a deciding metric is infinite for both signs);
@@ -30,7 +34,7 @@ Study file
     name = "robustness"             # label (default: the file's stem)
     base = "paper-A.toml"           # scenario file, relative to this file
     taus = [-0.2, -0.1, 0.0, 0.1, 0.2]
-    margin = 0.05                   # the claims' relative margin (encircle.claims.RULE)
+    margin = 0.05                   # the claims' relative margin (encircle.paper.claims.RULE)
     convergence_threshold = 1.0     # m
     chunk_size = 25                 # runs per checkpoint file
 
@@ -66,8 +70,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .claims import CLAIMS, evaluate
-from .config import SCENARIO_KEYS, ConfigError, deep_merge, read_toml
+from encircle.paper.claims import CLAIMS, evaluate
+from encircle.io.checking import ConfigError, Context
+from encircle.io.overrides import deep_merge
+from encircle.io.scenario_file import SCENARIO_KEYS, expand_dotted
+from encircle.io.tomlio import read_toml
 
 if TYPE_CHECKING:  # annotations only
     import pandas
@@ -87,7 +94,7 @@ _TOP_KEYS = ("study", "scenario", "random", "axes")
 
 @dataclass(frozen=True)
 class Study:
-    """A validated study file: one :class:`~encircle.sweep.Sweep` per axis.
+    """A validated study file: one :class:`~encircle.studies.sweep.Sweep` per axis.
 
     Attributes
     ----------
@@ -116,85 +123,158 @@ def _slug(key: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", key)
 
 
+def _as_study(e) -> str:
+    """A sweep's error about a study's shared part, spelled with the study file's keys:
+    ``sweep.base`` is ``study.base``, the tau grid is ``study.taus``."""
+    msg, key = e.message, e.key or ""
+    if key.startswith("sweep.") and msg.startswith(key):
+        return "study." + msg[len("sweep."):]
+    tau = 'grid."controller.tau"'
+    if msg.startswith(tau):
+        return "study.taus" + msg[len(tau):]
+    return msg
+
+
 def load_study(path: str | os.PathLike) -> Study:
     """Read and validate a study file (errors name the file and the key, all at once).
 
     Raises
     ------
-    encircle.config.ConfigError
+    encircle.io.checking.ConfigError
     """
-    from .sweep import _set_path, sweep_from_dict
+    from encircle.studies.sweep.file import sweep_from_dict
+    from encircle.studies.sweep.plan import set_path
+
+    from encircle.io.checking import show_file_value
 
     path = Path(path)
     file = str(path)
     data = read_toml(path)
-    errs = []
+    errs: list = []  # every problem of the file, each a ConfigError naming its key
+
+    def bad(key, message):
+        errs.append(ConfigError(file, message, key))
+
+    def raise_all():
+        first = errs[0]
+        first.errors = list(errs)
+        raise first
+
     for k in data:
         if k not in _TOP_KEYS:
-            errs.append(f"unknown key {k}: allowed here: {', '.join(_TOP_KEYS)}")
+            bad(k, f"unknown key {k}: allowed here: {', '.join(_TOP_KEYS)}")
     st = data.get("study", {})
     if not isinstance(st, dict):
-        raise ConfigError(file, "study: must be a table")
+        bad("study", f"study = {show_file_value(st)} has the wrong type: must be a table "
+                     "(name, base, taus, ...)")
+        st = {}
     for k in st:
         if k not in _STUDY_KEYS:
-            errs.append(f"unknown key study.{k}: allowed here: {', '.join(_STUDY_KEYS)}")
+            bad(f"study.{k}", f"unknown key study.{k}: allowed here: {', '.join(_STUDY_KEYS)}")
     name = st.get("name", path.stem)
     if not isinstance(name, str):
-        errs.append(f"study.name = {name!r} has the wrong type: must be a string")
+        bad("study.name", f"study.name = {name!r} has the wrong type: must be a string")
         name = path.stem
     taus = st.get("taus", [-0.2, -0.1, 0.0, 0.1, 0.2])
     if (not isinstance(taus, list) or not taus
             or not all(isinstance(t, (int, float)) and not isinstance(t, bool) and t > -0.5
                        for t in taus)):
-        errs.append(f"study.taus = {taus!r} is out of range: must be a list of numbers > -0.5")
+        bad("study.taus", f"study.taus = {taus!r} is out of range: must be a list of numbers > -0.5")
         taus = []
     margin = st.get("margin", 0.05)
     if not isinstance(margin, (int, float)) or isinstance(margin, bool) or not margin >= 0:
-        errs.append(f"study.margin = {margin!r} is out of range: must be a number >= 0")
+        bad("study.margin", f"study.margin = {margin!r} is out of range: must be a number >= 0")
+    scenario = data.get("scenario", {})
+    if not isinstance(scenario, dict):
+        bad("scenario", f"scenario = {show_file_value(scenario)} has the wrong type: must be a "
+                        "table of scenario keys")
+        scenario = {}
+    try:  # quoted dotted keys as paths, as in [axes], before an axis value goes on top
+        scenario = expand_dotted(Context(file), scenario, "scenario.")
+    except ConfigError as e:
+        bad(e.key, e.message)
+        scenario = {}
+    rnd = data.get("random")
+    if rnd is not None and not isinstance(rnd, dict):
+        bad("random", f"random = {show_file_value(rnd)} has the wrong type: must be a table "
+                      "(count, seed, x, y, v, ...)")
+        rnd = None
+    if "base" not in st and "initial" not in scenario and not (rnd and "n" in rnd) \
+            and isinstance(data.get("study", {}), dict):
+        # without a base scenario the sweeps would only say that random.n is missing: name
+        # what the file lacks, the base (and the [study] table when there is none)
+        bad("study.base", "study.base is missing" + ("" if "study" in data else
+                                                     " (the file has no [study] table)")
+            + ": give [study] base = \"scenario.toml\", the scenario every run starts from "
+              "(or the UAVs' initial states under [scenario])")
     axes = data.get("axes")
-    if not isinstance(axes, dict) or not axes:
-        errs.append("axes: must be a table of at least one key = [values]")
-        axes = {}
+    if axes is None:
+        bad("axes", "axes is missing: give an [axes] table of condition key = [values], the "
+                    "first value of each the ideal")
+    elif not isinstance(axes, dict):
+        bad("axes", f"axes = {show_file_value(axes)} has the wrong type: must be a table of "
+                    "condition key = [values]")
+    elif not axes:
+        bad("axes", "axes is empty: give at least one condition key = [values], the first "
+                    "value the ideal")
+    axes = axes if isinstance(axes, dict) else {}
     for key, vals in axes.items():
         if key in ("controller.tau", "tau"):
-            errs.append(f"axes.{key}: tau is swept by study.taus, not an axis")
+            bad(f"axes.{key}", f"axes.{key}: tau is swept by study.taus, not an axis")
         elif not isinstance(vals, list) or len(vals) < 2:
-            errs.append(f"axes.\"{key}\" = {vals!r}: must be a list of at least two values "
-                        "(the first one the ideal)")
+            bad(f"axes.{key}", f"axes.\"{key}\" = {vals!r}: must be a list of at least two values "
+                               "(the first one the ideal)")
     if errs:
-        raise ConfigError(file, "; ".join(errs))
+        raise_all()
     sweep = {k: st[k] for k in ("base", "chunk_size") if k in st}
     if "convergence_threshold" in st:
         sweep["convergence_threshold"] = st["convergence_threshold"]
-    scenario = data.get("scenario", {})
+    grid = {"grid": {"controller.tau": [float(t) for t in taus]}}
+    # the part every axis shares (base, [scenario], [random], the taus) once, named as this
+    # file spells it: not as an axis value's problem, and not as a sweep file's keys
+    try:
+        sweep_from_dict({"sweep": dict(sweep, name=name), "scenario": scenario, **grid,
+                         **({"random": rnd} if rnd is not None else {})}, path)
+    except ConfigError as e:
+        for one in e.errors:
+            bad(one.key, _as_study(one))
+        raise_all()
     axes_out = {}
     for key, vals in axes.items():
         combined = key.split(".")[0] not in SCENARIO_KEYS
         points = []
         for k, v in enumerate(vals):
             if combined and not isinstance(v, dict):
-                raise ConfigError(file, f"axes.\"{key}\"[{k}] = {v!r}: an axis that is not a "
-                                  "scenario key is a list of tables of scenario keys (e.g. "
-                                  "{\"controller.speed_source\" = \"observer\"}, {} for the ideal)")
+                bad(f"axes.{key}", f"axes.\"{key}\"[{k}] = {v!r}: an axis that is not a "
+                                   "scenario key is a list of tables of scenario keys (e.g. "
+                                   "{\"controller.speed_source\" = \"observer\"}, {} for the ideal)")
+                continue
             over: dict = {}
+            sets_tau = False
             for dotted, x in (v.items() if combined else [(key, v)]):
                 if dotted in ("controller.tau", "tau") or (
                         dotted == "controller" and isinstance(x, dict) and "tau" in x):
-                    raise ConfigError(file, f"axes.\"{key}\"[{k}] sets tau: tau is swept by "
-                                            "study.taus, not an axis")
-                _set_path(over, tuple(dotted.split(".")), x)
+                    sets_tau = True
+                    continue
+                set_path(over, tuple(dotted.split(".")), x)
+            if sets_tau:
+                bad(f"axes.{key}", f"axes.\"{key}\"[{k}] sets tau: tau is swept by study.taus, "
+                                   "not an axis")
+                continue
             d = {"sweep": dict(sweep, name=f"{name}-{_slug(key)}-{k}"),
-                 "scenario": deep_merge(scenario, over),
-                 "grid": {"controller.tau": [float(t) for t in taus]}}
-            if "random" in data:
-                d["random"] = data["random"]
+                 "scenario": deep_merge(scenario, over), **grid}
+            if rnd is not None:
+                d["random"] = rnd
             try:
                 sw = sweep_from_dict(d, path)
             except ConfigError as e:
-                raise ConfigError(file, f"axes.\"{key}\"[{k}] = {_label(v)}: {e.message}") from None
+                bad(f"axes.{key}", f"axes.\"{key}\"[{k}] = {_label(v)}: {e.message}")
+                continue
             points.append((_combined_label(v) if combined or isinstance(v, dict) else _label(v),
                            sw))
         axes_out[key] = points
+    if errs:
+        raise_all()
     return Study(file=file, name=name, taus=tuple(float(t) for t in taus), margin=float(margin),
                  axes=axes_out)
 
@@ -202,7 +282,7 @@ def load_study(path: str | os.PathLike) -> Study:
 def study_tables(study: Study, summaries: dict) -> tuple:
     """``(runs, stats, verdicts)`` DataFrames (module docstring) from the sweeps' summaries
     (``summaries[axis] = [(value label, summary DataFrame), ...]``, each as
-    :func:`encircle.sweep.run_sweep` returns)."""
+    :func:`encircle.studies.sweep.run_sweep` returns)."""
     import pandas as pd
 
     names = _metric_names()
@@ -248,7 +328,7 @@ def study_tables(study: Study, summaries: dict) -> tuple:
 
 
 def _metric_names():
-    from .metrics import METRIC_DOCS
+    from encircle.measure.metrics import METRIC_DOCS
 
     return METRIC_DOCS
 
@@ -259,7 +339,10 @@ def _combined_label(v: dict) -> str:
 
 
 def _label(v) -> str:
-    """A condition value as a short label (tables as compact JSON)."""
+    """A condition value as a short label (booleans as TOML spells them, tables as compact
+    JSON)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
     if isinstance(v, float) and float(v).is_integer():
         return f"{v:g}"
     if isinstance(v, (dict, list)):
@@ -268,33 +351,69 @@ def _label(v) -> str:
 
 
 def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = None,
-              progress: bool = True, overwrite: bool = False) -> dict:
+              progress: bool = True, overwrite: bool = False, scheduler: str | None = None,
+              client=None, retries: int = 3, connect_timeout: float = 10.0) -> dict:
     """Run (or resume) every axis's sweep into ``out/<axis>/``, then write the tables, the
     figures and ``index.html`` into ``out``. Returns ``{"runs", "stats", "verdicts"}``
-    DataFrames."""
-    from .sweep import run_sweep
+    DataFrames.
+
+    Parameters
+    ----------
+    study : Study
+    out : path
+        Output directory; the sweeps' stores under it are resumed.
+    workers : int, optional
+        Local worker processes per sweep (:func:`encircle.studies.sweep.run_sweep`).
+    progress : bool
+        Progress bars on stderr (when it is a terminal).
+    overwrite : bool
+        Discard what the stores hold first.
+    scheduler : str, optional
+        A Dask distributed scheduler address: every sweep's chunks are tasks there (one
+        connection for the whole study).
+    client : dask.distributed.Client, optional
+        An existing client instead of ``scheduler`` (not closed here).
+    retries, connect_timeout
+        Dask task retries, seconds to wait for the scheduler.
+    """
+    from encircle.studies.sweep import SweepError, run_sweep
+    from encircle.studies.sweep.executor import dask_connect
+    from encircle.studies.sweep.store import atomic_write
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summaries = {}
-    for key, points in study.axes.items():
-        summaries[key] = [(label, run_sweep(sw, out / _slug(key) / str(k), workers=workers,
-                                            progress=progress, overwrite=overwrite))
-                          for k, (label, sw) in enumerate(points)]
+    own = client is None and scheduler is not None
+    if own:
+        client = dask_connect(scheduler, connect_timeout, SweepError)
+    try:
+        summaries = {}
+        for key, points in study.axes.items():
+            summaries[key] = [(label, run_sweep(sw, out / _slug(key) / str(k), workers=workers,
+                                                progress=progress, overwrite=overwrite,
+                                                scheduler=scheduler if client is None else None,
+                                                client=client, retries=retries))
+                              for k, (label, sw) in enumerate(points)]
+    finally:
+        if own:
+            import contextlib
+
+            with contextlib.suppress(Exception):  # a scheduler already gone
+                client.close()
     runs, stats, verdicts = study_tables(study, summaries)
-    runs.to_csv(out / "runs.csv", index=False)
-    stats.to_csv(out / "stats.csv", index=False)
-    verdicts.to_csv(out / "verdicts.csv", index=False)
+    # every file whole or not at all (a killed study leaves no half table)
+    for name, table in (("runs.csv", runs), ("stats.csv", stats), ("verdicts.csv", verdicts)):
+        atomic_write(out / name, lambda p, t=table: t.to_csv(p, index=False))
     figures = {key: _figure(study, key, stats, out / f"{_slug(key)}.png") for key in study.axes}
-    (out / "index.html").write_text(_page(study, stats, verdicts, figures), encoding="utf-8")
+    page = _page(study, stats, verdicts, figures)
+    atomic_write(out / "index.html", lambda p: p.write_text(page, encoding="utf-8"))
     return {"runs": runs, "stats": stats, "verdicts": verdicts}
 
 
 def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> str:
     """Draw ``<axis>.png`` (a :class:`matplotlib.figure.Figure` in the project's style, as
-    :mod:`encircle.plots` draws: no pyplot, no global backend) and return its file name."""
-    from .plots import _figure as new_figure, _styled
-    from .style import tau_color, tau_label
+    :mod:`encircle.outputs.figure` draws: no pyplot, no global backend) and return its file name."""
+    from encircle.outputs.figure import new_figure, styled as _styled
+    from encircle.outputs.style import tau_color, tau_label
 
     sub = stats[stats["axis"] == key]
     values = list(dict.fromkeys(sub["value"]))
@@ -329,7 +448,9 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
         fig.suptitle(f"{study.name}: against {key} (first value: the ideal run); mean over "
                      f"{runs} starts (convergence time: no point if a start never converged)",
                      fontsize=10)
-        fig.savefig(path, dpi=120)
+        from encircle.studies.sweep.store import atomic_write
+
+        atomic_write(path, lambda p: fig.savefig(p, dpi=120, format="png"))
 
     draw()
     return path.name
