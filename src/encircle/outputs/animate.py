@@ -1,7 +1,9 @@
-"""Animation of one run: the UAVs and the target moving, the communication graph's live
-edges shaded by their weight ``a_ij`` (``eqn:adj``, Eq. (3)), and ``lambda_2(t)`` beside it.
+"""Animation of one run: the UAVs and the target moving, the desired slots ``p_t + P_i``
+moving with the target (small hollow markers, in each UAV's colour: a formation that trails
+its target is seen behind its slots), the communication graph's live edges shaded by their
+weight ``a_ij`` (``eqn:adj``, Eq. (3)), and ``lambda_2(t)`` beside it.
 
-The animation speaks the static figures' language (:mod:`encircle.style`): each UAV keeps
+The animation speaks the static figures' language (:mod:`encircle.outputs.style`): each UAV keeps
 its colour and its name (``uav1``, ..., ``target``) for the whole animation, the GIF's
 palette is fixed before the first frame and holds those colours exactly.
 
@@ -15,28 +17,41 @@ palette is fixed before the first frame and holds those colours exactly.
 - **Many UAVs**: above :data:`MAX_LEGEND_UAVS` no per-UAV legend and thinner, smaller marks;
   above :data:`MAX_LINK_UAVS` UAVs (a swarm) the links are not drawn (counted in the
   caption), each UAV is coloured by its formation error (one colour bar, the colours of the
-  report's large-swarm figures, :mod:`encircle.swarm_plots`), the dots are sized by the
+  report's large-swarm figures, :mod:`encircle.outputs.swarm_plots`), the dots are sized by the
   slots' spacing on screen so that neighbours never merge, a panel of the formation errors
   (median and maximum) runs under ``lambda_2``, and the ``lambda_2`` axis spans its data;
   above :data:`MAX_TRAIL_UAVS` UAVs there are no trails.
 
 GIF through Pillow (always available); MP4 through ffmpeg, only where an ``ffmpeg`` binary
-exists.
+exists. :func:`animation` gives a notebook an animation object that shows itself as an
+HTML player and, never drawn on a screen, is dropped without a warning.
 """
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ValidationError, check_choice, check_int, check_real
-from .graph import weights
-from .style import (LINK_CMAP, RC, SWARM_ERROR_CMAP, TARGET_COLOR, UAV_COLORS, WARNING_COLOR,
-                    agent_colors, agent_names)
+from encircle.errors import ValidationError, check_choice, check_int, check_real
+from encircle.model.faults import Fault, Faults
+from encircle.model.graph import weights
+from encircle.outputs.style import (
+    LINK_CMAP,
+    RC,
+    SWARM_ERROR_CMAP,
+    SWARM_UAVS,
+    TARGET_COLOR,
+    UAV_COLORS,
+    WARNING_COLOR,
+    agent_colors,
+    agent_names,
+)
+from encircle.outputs.time_axes import split_time_axis, transient_end
 
 __all__ = ["animate", "animation", "AnimationError", "frame_indices", "change_measure",
-           "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS",
+           "slot_offsets", "camera", "gif_palette", "VIEWS", "WARPS", "MAX_LEGEND_UAVS", "MAX_LINK_UAVS",
            "MAX_TRAIL_UAVS"]
 
 #: camera modes of :func:`animate`
@@ -46,8 +61,8 @@ WARPS = ("change", "linear")
 #: above this many UAVs: no per-UAV legend, smaller markers
 MAX_LEGEND_UAVS = 12
 #: above this many UAVs the links are not drawn (their number grows like n^2) and the UAVs
-#: are coloured by their formation error
-MAX_LINK_UAVS = 64
+#: are coloured by their formation error (the static figures' swarm threshold)
+MAX_LINK_UAVS = SWARM_UAVS
 #: above this many UAVs no trails (at a swarm's scale they are noise over the formation)
 MAX_TRAIL_UAVS = 256
 #: the formation error drawn at the bottom of the colour scale (m)
@@ -112,6 +127,36 @@ def change_measure(result, floor: float = 1e-2) -> np.ndarray:
     dt = np.diff(t) / (t[-1] - t[0])
     d = (1.0 - _UNIFORM_SHARE) * 0.5 * (parts[0] + parts[1]) + _UNIFORM_SHARE * dt
     return np.concatenate(([0.0], np.cumsum(d))) / d.sum()
+
+
+def slot_offsets(result) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """The desired offsets over a run: ``[(t, offsets (n, 2), flying (n,) bool)]``, each
+    entry holding from its time on (the first at 0).
+
+    A ``"drop"`` fault removes its UAV's slot from its time on, and ``reslot =
+    "redistribute"`` moves the survivors' slots then (:meth:`encircle.Faults.offsets_over_time`,
+    rebuilt from ``result.params``, so a loaded result is drawn as the one simulated).
+    """
+    off = np.asarray(result.offsets, float)
+    n = off.shape[0]
+    p = result.params
+    try:
+        faults = Faults([Fault(int(f["uav"]), float(f["t"]), f.get("kind", "drop"))
+                         for f in p.get("faults") or ()], reslot=p.get("reslot") or "none")
+    except (KeyError, TypeError, ValueError):  # a record this version cannot read: as given
+        return [(0.0, off, np.ones(n, dtype=bool))]
+    drops = sorted((f.t, f.uav - 1) for f in faults.faults if f.kind == "drop")
+    times = sorted({0.0} | {t for t, _ in drops})
+    steps = faults.offsets_over_time(off) if faults.reslot != "none" else [(0.0, off)]
+    out = []
+    for t in times:
+        cur = [o for t0, o in steps if t0 <= t][-1]
+        flying = np.ones(n, dtype=bool)
+        for td, i in drops:
+            if td <= t:
+                flying[i] = False
+        out.append((t, cur, flying))
+    return out
 
 
 def _smooth(x, w):
@@ -182,8 +227,6 @@ class _Scene:
         from matplotlib.figure import Figure
         from matplotlib.lines import Line2D
 
-        from .plots import split_time_axis, transient_end
-
         try:
             R, sigma = float(result.params["R"]), float(result.params["sigma"])
         except (KeyError, TypeError, ValueError):
@@ -196,7 +239,13 @@ class _Scene:
         self.t, self.pos, self.lam, self.n = t, pos, lam, n
         measure = change_measure(result) if warp == "change" else None
         self.idx = frame_indices(len(t), frames, measure)
-        self.centre, self.half = camera(pos[self.idx], view)
+        self.slot_steps = slot_offsets(result)
+        framed = pos[self.idx]
+        if n <= MAX_LINK_UAVS:  # the camera frames the slots too: a trailing formation shows
+            slots = np.stack([self._slots(f) for f in range(len(self.idx))])
+            slots = np.where(np.isfinite(slots), slots, framed[:, :n])  # a dropped UAV's
+            framed = np.concatenate([framed[:, :n], slots, framed[:, n:]], axis=1)
+        self.centre, self.half = camera(framed, view)
         self.links = n <= MAX_LINK_UAVS
         if self.links:
             self.iu, self.ju = np.triu_indices(n + 1, 1)
@@ -249,7 +298,9 @@ class _Scene:
             if swarm:
                 from matplotlib.colors import LogNorm as _Log
 
-                from .swarm_plots import marker_area, slot_spacing
+                # here, not at the top: swarm_plots imports matplotlib.figure, which the
+                # command line's error path (AnimationError) should not wait for
+                from encircle.outputs.swarm_plots import marker_area, slot_spacing
 
                 # the axes are about 0.45 of the 10-inch width: slots this many points apart
                 ax_pt = 0.45 * 10.0 * 72.0
@@ -268,6 +319,14 @@ class _Scene:
                 self.dots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1], c=colors[:n], s=size,
                                        zorder=3, marker="o", edgecolors="white",
                                        linewidths=0.5 if not many else 0.0)
+            # the desired slots p_t + P_i, hollow and under the dots: a UAV in place covers
+            # its slot, one trailing its target is seen behind it
+            slot_size = (size * 2.6 if swarm else size * 1.9)
+            self.slots = ax.scatter(pos[0, :n, 0], pos[0, :n, 1], s=slot_size,
+                                    facecolors="none", zorder=2.5, marker="o",
+                                    edgecolors="0.6" if swarm else colors[:n],
+                                    linewidths=0.4 if many else 0.9)
+            self._draw_slots(0)
             # a swarm's dark dots: a larger star with a white halo stays visible among them
             self.star = ax.scatter([pos[0, n, 0]], [pos[0, n, 1]], c=[TARGET_COLOR],
                                    s=220 if swarm else 120, marker="*", zorder=4,
@@ -276,8 +335,11 @@ class _Scene:
             if not many:
                 handles = [Line2D([], [], ls="", marker="o", color=c, ms=6) for c in colors[:n]]
                 handles.append(Line2D([], [], ls="", marker="*", color=TARGET_COLOR, ms=9))
-                ax.legend(handles, names, fontsize=7, loc="upper left", ncols=2,
-                          framealpha=0.8, frameon=True)
+                handles.append(Line2D([], [], ls="", marker="o", mfc="none", mec="0.4", ms=7,
+                                      mew=0.9))
+                # below the panels: inside the moving view it would hide agents or slots
+                fig.legend(handles, names + ["desired slot"], fontsize=7,
+                           loc="outside lower center", ncols=min(len(handles), 14))
             self.ax, self.axl, self.axe = ax, axl, axe
             self.label = ax.set_title("", loc="left", fontsize=9)
             axl.plot(t, lam, color=TARGET_COLOR, lw=1.0)
@@ -317,9 +379,25 @@ class _Scene:
             warp_text = ("frames dense where things change" if warp == "change"
                          else "frames even in time")
             colour_text = "; colour: formation error" if swarm else ""
-            fig.suptitle(f"{result.params.get('name', '') or 'run'}: {n} UAVs; {view_text}; "
-                         f"{warp_text}{colour_text}", fontsize=9)
+            # here, not at the top, for the same reason as swarm_plots above
+            from encircle.outputs.figure import run_title
+
+            # the run (its name, the law that ran, conditions not ideal), then the view
+            fig.suptitle(f"{run_title(result, width=140, detail=False) or 'run'}\n{n} UAVs; {view_text}; "
+                         f"{warp_text}{colour_text}", fontsize=8.5)
         self.fig = fig
+
+    def _slots(self, f):
+        """The desired slots at frame ``f``, ``(n, 2)``: the target's position plus the
+        offsets in force then; NaN for a dropped UAV's (not drawn)."""
+        k = self.idx[f]
+        _, off, flying = [s for s in self.slot_steps if s[0] <= self.t[k]][-1]
+        xy = self.pos[k, self.n] + off
+        xy[~flying] = np.nan
+        return xy
+
+    def _draw_slots(self, f):
+        self.slots.set_offsets(self._slots(f))
 
     def draw(self, f):
         k = self.idx[f]
@@ -340,6 +418,7 @@ class _Scene:
                 seg = np.concatenate([seg, p[None]])
             self.trails.set_segments(list(np.swapaxes(seg, 0, 1)))
         self.dots.set_offsets(p[:self.n])
+        self._draw_slots(f)
         if self.swarm:
             self.dots.set_array(np.maximum(self.err[k], _ERROR_FLOOR))
             self.ecursor.set_xdata([t[k], t[k]])
@@ -349,7 +428,7 @@ class _Scene:
         links = f"live links: {nlive}" if self.links else f"links not drawn (> {MAX_LINK_UAVS} UAVs)"
         self.label.set_text(f"t = {t[k]:6.1f} s   {links}   λ₂ = {self.lam[k]:.3g}   "
                             f"view ±{h:.0f} m")
-        artists = [self.dots, self.star, self.label, self.cursor, self.mark]
+        artists = [self.dots, self.slots, self.star, self.label, self.cursor, self.mark]
         artists += [a for a in (self.trails, self.ecursor) if a is not None]
         return artists + ([self.edges] if self.links else [])
 
@@ -365,15 +444,43 @@ def _check_options(fps, frames, dpi, trail, view, warp):
 
 def animation(result, frames: int = 150, interval: float = 66.0, dpi: int = 80,
               trail: float = 20.0, view: str = "fit", warp: str = "change"):
-    """A :class:`matplotlib.animation.FuncAnimation` of ``result`` (for notebooks;
-    :func:`animate` writes files). Options as in :func:`animate`."""
-    import matplotlib.animation as manim
+    """A :class:`matplotlib.animation.FuncAnimation` of ``result`` for notebooks
+    (:func:`animate` writes files). Options as in :func:`animate`.
 
+    In a notebook it shows itself as an HTML player (``to_jshtml``, or an HTML5 video
+    when ``rcParams["animation.html"] = "html5"``); ``save`` writes it. Its figure is
+    never on a screen, so an animation dropped without being shown is no mistake, and
+    gives no warning (matplotlib's "Animation was deleted without rendering anything",
+    meant for pyplot windows).
+    """
     _check_options(15, frames, dpi, trail, view, warp)
     check_real("interval", interval, gt=0.0)
     sc = _Scene(result, frames, dpi, trail, view, warp)
-    return manim.FuncAnimation(sc.fig, sc.draw, frames=len(sc.idx), interval=interval,
-                               blit=False)
+    return _notebook_animation()(sc.fig, sc.draw, frames=len(sc.idx), interval=interval,
+                                 blit=False)
+
+
+@functools.cache
+def _notebook_animation():
+    """The FuncAnimation of :func:`animation` (a class made on first use: matplotlib's
+    animation module is imported only when an animation is)."""
+    import matplotlib
+    import matplotlib.animation as manim
+
+    class NotebookAnimation(manim.FuncAnimation):
+        """A FuncAnimation of a figure that is never on a screen (module docstring)."""
+
+        def _repr_html_(self):
+            if matplotlib.rcParams["animation.html"] == "html5":
+                return self.to_html5_video()
+            return self.to_jshtml()
+
+        def __del__(self):
+            # matplotlib warns when an animation it never drew dies: right for a pyplot
+            # window whose animation lost its last reference, not for this figure
+            pass
+
+    return NotebookAnimation
 
 
 def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail: float = 20.0,

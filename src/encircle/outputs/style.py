@@ -1,13 +1,13 @@
 """The one palette and the one naming of every figure, the report and the animation.
 
 A UAV keeps its colour and its name everywhere: ``uav1``, ``uav2``, ... (the agent names of
-:attr:`encircle.result.Result.agent_names` and of the NetCDF files) and ``target`` for the
+:attr:`encircle.run.result.Result.agent_names` and of the NetCDF files) and ``target`` for the
 target, which is black. ``tau`` has a diverging map (negative blue, 0 grey, positive red)
 whose five paper values ``-0.2, -0.1, 0, 0.1, 0.2`` are exact anchors. The UAV colours are
 chosen away from that map's blue-grey-red, so that a UAV is never mistaken for a ``tau``.
 
-:mod:`encircle.plots`, :mod:`encircle.animate` and the report import from here; nothing else
-defines a colour or an agent's name.
+The figures of :mod:`encircle.outputs`, the animation (:mod:`encircle.outputs.animate`) and the
+report import from here; nothing else defines a colour or an agent's name.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ __all__ = [
     "SWARM_ERROR_CMAP",
     "SIZE_CMAP",
     "size_colors",
+    "SWARM_UAVS",
     "RC",
     "uav_name",
     "agent_names",
@@ -85,6 +86,9 @@ SWARM_ERROR_CMAP = ListedColormap(colormaps["plasma"](np.linspace(0.0, 0.82, 256
                                   name="encircle_error")
 #: one colour per swarm size n in studies over n (light = few UAVs, dark = many)
 SIZE_CMAP = "viridis"
+#: above this many UAVs a run is drawn as a swarm: statistics and colour as data
+#: (:mod:`encircle.outputs.swarm_plots`), not one line per UAV; the animation's threshold too
+SWARM_UAVS = 64
 
 #: matplotlib rc settings of every figure and of the animation
 RC = {

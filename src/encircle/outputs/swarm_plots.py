@@ -4,7 +4,8 @@ With a thousand UAVs one line or one colour per UAV says nothing, so these figur
 swarm by *statistics* and by *colour as data*: a snapshot colours each UAV by its formation
 error, the errors over time are a median, a 5-95 % band and the maximum, and studies over
 the number of UAVs ``n`` colour each ``n`` on one sequential map
-(:func:`encircle.style.size_colors`). Like :mod:`encircle.plots`, every function takes data and returns a
+(:func:`encircle.outputs.style.size_colors`). Like the figures of the paper's runs
+(:mod:`encircle.outputs.run_figures`), every function takes data and returns a
 :class:`matplotlib.figure.Figure`; none simulates.
 
 =========================  ===========================================================
@@ -23,9 +24,11 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
-from .plots import (_figure, _log_ticks, _panel_title, _styled, _suptitle, _time_axis,
-                    mark_convergence)
-from .style import SWARM_ERROR_CMAP, TARGET_COLOR, WARNING_COLOR, size_colors
+from encircle.outputs.figure import new_figure, panel_title, styled, suptitle
+from encircle.outputs.run_panels import mark_convergence
+from encircle.outputs.style import SWARM_ERROR_CMAP, TARGET_COLOR, WARNING_COLOR, size_colors
+from encircle.outputs.ticks import log_ticks
+from encircle.outputs.time_axes import time_axis
 
 __all__ = ["fig_swarm_snapshot", "fig_swarm_run", "fig_scaling", "fig_rounds", "marker_area",
            "slot_spacing"]
@@ -61,7 +64,7 @@ def _frame(ax, result, j):
     return pos[:-1] - c, result.offsets
 
 
-@_styled
+@styled
 def fig_swarm_snapshot(result, times, *, threshold=1.0, floor=1e-3, label=None,
                        title=None) -> Figure:
     """Snapshots of a large swarm, centred on the target.
@@ -82,7 +85,7 @@ def fig_swarm_snapshot(result, times, *, threshold=1.0, floor=1e-3, label=None,
     n = result.n
     R = float(result.params.get("R", np.nan))
     panel_in = 3.9
-    fig = _figure((panel_in * len(times) + 0.9, 4.6))
+    fig = new_figure((panel_in * len(times) + 0.9, 4.6))
     axes = fig.subplots(1, len(times), squeeze=False)[0]
     off = result.offsets
     spacing = slot_spacing(off)
@@ -114,8 +117,8 @@ def fig_swarm_snapshot(result, times, *, threshold=1.0, floor=1e-3, label=None,
             ax.set_ylabel("y − yₜ (m)")
         e = result.formation_error[j]
         below = int(np.sum(e < threshold))
-        _panel_title(ax, "abcdefgh"[k], f"t = {result.t[j]:g} s: max error {e.max():.3g} m,\n"
-                                        f"{below} of {n} within {threshold:g} m")
+        panel_title(ax, "abcdefgh"[k], f"t = {result.t[j]:g} s: max error {e.max():.3g} m,\n"
+                                       f"{below} of {n} within {threshold:g} m")
     cb = fig.colorbar(sc, ax=list(axes), shrink=0.85, pad=0.02)
     cb.set_label("formation error |pᵢ − pₜ − Pᵢ| (m)")
     cb.ax.axhline(threshold, color=WARNING_COLOR, lw=1.2)
@@ -126,18 +129,18 @@ def fig_swarm_snapshot(result, times, *, threshold=1.0, floor=1e-3, label=None,
     labels = ["desired slot Pᵢ", "target", f"target's range R = {R:g} m",
               f"threshold {threshold:g} m (colour bar)"]
     fig.legend(handles, labels, loc="outside lower center", ncols=4)
-    _suptitle(fig, label, title or f"{n} UAVs around the target")
+    suptitle(fig, label, title or f"{n} UAVs around the target")
     return fig
 
 
-@_styled
+@styled
 def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=None,
                   label=None, title=None) -> Figure:
     """(a) The formation errors of all UAVs over time as statistics: median, the 5-95 %
     band and the maximum (log axis), with the threshold and the convergence time; (b)
     ``lambda_2(t)`` with an optional reference level (the ideal formation's)."""
     t, err = result.t, result.formation_error
-    fig = _figure((9.6, 3.9))
+    fig = new_figure((9.6, 3.9))
     ax, bx = fig.subplots(1, 2)
     clip = lambda a: np.maximum(a, floor)  # noqa: E731
     q05, q50, q95 = np.percentile(err, [5, 50, 95], axis=1)
@@ -146,21 +149,21 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
     ax.plot(t, clip(err.max(axis=1)), color=WARNING_COLOR, lw=1.3, label="maximum")
     mark_convergence(ax, t, err, threshold, "all within {threshold:g} m from {tc:g} s")
     ax.set_yscale("log")
-    _log_ticks(ax)
+    log_ticks(ax)
     low = float(np.min(clip(q05)))
     ax.set_ylim(max(floor, 0.3 * low) if low > floor else floor * 0.5,
                 max(float(err.max()) * 3.0, 10 * threshold))
-    _time_axis(ax, t, t_split=t_split)
+    time_axis(ax, t, t_split=t_split)
     if t_split is None:
         ax.set_xlabel("t (s)")
     ax.set_ylabel("|pᵢ − pₜ − Pᵢ| (m)")
     ax.legend(loc="lower left")
-    _panel_title(ax, "a", f"formation errors of the {result.n} UAVs")
+    panel_title(ax, "a", f"formation errors of the {result.n} UAVs")
     bx.plot(t, result.lambda2, color=TARGET_COLOR, lw=1.4, label="λ₂(t)")
     if reference is not None:
         bx.axhline(reference, color="0.45", lw=0.9, ls=(0, (5, 3)),
                    label=f"ideal formation, λ₂ = {reference:.3g}")
-    _time_axis(bx, t, t_split=t_split)
+    time_axis(bx, t, t_split=t_split)
     if t_split is None:
         bx.set_xlabel("t (s)")
     bx.set_ylabel("λ₂ (algebraic connectivity)")
@@ -170,12 +173,12 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
     pad = 0.15 * (hi - lo) if hi > lo else 0.1 * abs(hi) + 1e-12
     bx.set_ylim(lo - pad, hi + 2 * pad)
     bx.legend(loc="upper right")
-    _panel_title(bx, "b", "connectivity")
-    _suptitle(fig, label, title or f"{result.n} UAVs: errors and connectivity")
+    panel_title(bx, "b", "connectivity")
+    suptitle(fig, label, title or f"{result.n} UAVs: errors and connectivity")
     return fig
 
 
-@_styled
+@styled
 def fig_scaling(ds, *, label=None, title=None) -> Figure:
     """Against the number of UAVs ``n`` (``ds`` over dimension ``n``): (a) convergence time
     (``convergence_time``); (b) ``lambda2_final`` (dots) beside ``lambda2_ideal`` (line) and
@@ -183,7 +186,7 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
     through the largest run and, if the attribute ``dense_max_n`` is set, where the engine
     switches from all pairs to neighbour lists."""
     n = np.asarray(ds["n"].values, float)
-    fig = _figure((11.0, 3.7))
+    fig = new_figure((11.0, 3.7))
     ax, bx, cx = fig.subplots(1, 3)
     for a in (ax, bx, cx):
         a.set_xscale("log", base=2)
@@ -200,22 +203,22 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
         ax.legend()
     ax.set_ylim(0, 1.25 * np.nanmax(np.where(np.isfinite(tc), tc, 0.0)) + 1e-9)
     ax.set_ylabel(f"convergence time (s), threshold {ds.attrs.get('threshold', 1.0):g} m")
-    _panel_title(ax, "a", "time to formation")
+    panel_title(ax, "a", "time to formation")
     bx.plot(n, ds["lambda2_ideal"].values, "-", color="0.5", label="ideal formation")
     bx.plot(n, ds["lambda2_final"].values, "o", color=TARGET_COLOR, label="end of run")
     bx.plot(n, ds["lambda2_min"].values, "o", mfc="white", mec=TARGET_COLOR,
             label="minimum over the run")
     bx.set_yscale("log")
-    _log_ticks(bx)
+    log_ticks(bx)
     bx.set_ylabel("λ₂")
     bx.legend(loc="upper right")
-    _panel_title(bx, "b", "algebraic connectivity")
+    panel_title(bx, "b", "algebraic connectivity")
     cpu = ds["cpu_seconds"].values
     cx.plot(n, cpu, "o-", color=TARGET_COLOR, label="measured")
     k = int(np.nanargmax(n))
     cx.plot(n, cpu[k] * n / n[k], ":", color="0.5", label="∝ n")
     cx.set_yscale("log")
-    _log_ticks(cx)
+    log_ticks(cx)
     dense = ds.attrs.get("dense_max_n")
     if dense is not None and n.min() <= dense < n.max():
         cx.axvline(dense + 0.5, color="0.6", lw=0.9, ls="--")
@@ -223,12 +226,12 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
                 color="0.35", transform=cx.get_xaxis_transform(), va="bottom")
     cx.set_ylabel("CPU time per run (s)")
     cx.legend(loc="upper left")
-    _panel_title(cx, "c", f"cost of {ds.attrs.get('t_end', float('nan')):g} s of flight")
-    _suptitle(fig, label, title or "Hexagonal-lattice swarms of growing size")
+    panel_title(cx, "c", f"cost of {ds.attrs.get('t_end', float('nan')):g} s of flight")
+    suptitle(fig, label, title or "Hexagonal-lattice swarms of growing size")
     return fig
 
 
-@_styled
+@styled
 def fig_rounds(ds, *, threshold=1.0, floor=1e-6, label=None, title=None) -> Figure:
     """The ``"rounds"`` neighbour-acceleration mode: (a) final formation error and (b)
     convergence time against the rounds ``m`` (``ds`` over ``n`` and ``m``), one colour per
@@ -238,7 +241,7 @@ def fig_rounds(ds, *, threshold=1.0, floor=1e-6, label=None, title=None) -> Figu
     ns = [int(v) for v in ds["n"].values]
     ms = np.asarray(ds["m"].values, float)
     cols = size_colors(ns)
-    fig = _figure((9.6, 4.1))
+    fig = new_figure((9.6, 4.1))
     ax, bx = fig.subplots(1, 2)
     fe, tc = ds["final_error"].values, ds["convergence_time"].values
     tmax = float(ds.attrs.get("t_end", np.nanmax(np.where(np.isfinite(tc), tc, 0.0))))
@@ -261,19 +264,19 @@ def fig_rounds(ds, *, threshold=1.0, floor=1e-6, label=None, title=None) -> Figu
         a.set_xlabel("message rounds m per control update")
     ax.axhline(threshold, color="0.4", lw=0.8, ls=":")
     ax.set_yscale("log")
-    _log_ticks(ax)
+    log_ticks(ax)
     ax.set_ylabel(f"final formation error (m), at t = {tmax:g} s")
-    _panel_title(ax, "a", "error at the end of the run")
+    panel_title(ax, "a", "error at the end of the run")
     top = 1.06 + 0.035 * len(ns)
     bx.set_ylim(0, (top + 0.04) * tmax)
     bx.axhline(tmax, color="0.8", lw=0.8)
     bx.text(0.99, (top - 0.005) * tmax, "not converged (×)", fontsize=7.5, color="0.35",
             va="bottom", ha="right", transform=bx.get_yaxis_transform())
     bx.set_ylabel(f"convergence time (s), threshold {threshold:g} m")
-    _panel_title(bx, "b", "time to formation")
+    panel_title(bx, "b", "time to formation")
     handles, labels = ax.get_legend_handles_labels()
     handles.append(Line2D([], [], color="0.3", lw=0.9, ls=(0, (5, 3))))
     labels.append("exact solve (same colour)")
     fig.legend(handles, labels, loc="outside lower center", ncols=len(labels))
-    _suptitle(fig, label, title or "m rounds of neighbour messages against the exact solve")
+    suptitle(fig, label, title or "m rounds of neighbour messages against the exact solve")
     return fig

@@ -30,12 +30,22 @@ The package, one concern per module:
 
 from __future__ import annotations
 
-from .build import reproduce
-from .data import (ONE_D_K1, ONE_D_TAUS, SNAPSHOT_TIMES, data_1d_convergence, data_formation,
-                   data_lemma1, data_observer_example, data_proof_terms, ideal_lambda2,
-                   results_dataset, table_dataset)
-from .errata import ERRATA, READING_DECISIONS
-from .specs import FigureSpec, figure_specs
+from encircle.outputs.report.build import reproduce
+from encircle.outputs.report.data import (
+    ONE_D_K1,
+    ONE_D_TAUS,
+    SNAPSHOT_TIMES,
+    data_1d_convergence,
+    data_formation,
+    data_lemma1,
+    data_observer_example,
+    data_proof_terms,
+    ideal_lambda2,
+    results_dataset,
+    table_dataset,
+)
+from encircle.outputs.report.errata import ERRATA, READING_DECISIONS
+from encircle.outputs.report.specs import FigureSpec, figure_specs
 
 __all__ = [
     "reproduce",

@@ -1,7 +1,7 @@
 """The report's "beyond the paper" section: the controller on swarms of hundreds to
 thousands of UAVs.
 
-Three studies on a hexagonal-lattice disc (:meth:`encircle.formation.Formation.lattice`)
+Three studies on a hexagonal-lattice disc (:meth:`encircle.model.formation.Formation.lattice`)
 around the paper's target, each UAV starting near its own slot (the large-swarm benchmark's
 W3 scenario, ``examples/lattice-1024.toml``):
 
@@ -10,11 +10,11 @@ W3 scenario, ``examples/lattice-1024.toml``):
 2. the same scenario for each ``n`` of :attr:`BeyondSettings.ns`: convergence time,
    ``lambda_2`` and the cost of a run against ``n`` (Figure B3);
 3. the decentralised ``"rounds"`` neighbour-acceleration mode (``m`` Jacobi rounds of
-   neighbour-to-neighbour messages per control update, :mod:`encircle.laws.base`) for each
+   neighbour-to-neighbour messages per control update, :mod:`encircle.model.laws.base`) for each
    ``n`` of :attr:`BeyondSettings.rounds_ns` and ``m`` of :attr:`BeyondSettings.rounds_ms`,
    against the exact solve (Figure B4).
 
-Every run is kept in ``out/beyond/`` as it finishes (:class:`~encircle.report.store.RunStore`),
+Every run is kept in ``out/beyond/`` as it finishes (:class:`~encircle.outputs.report.store.RunStore`),
 so rerunning ``encircle reproduce`` after a crash, or to redraw, simulates only what is
 missing. ``encircle reproduce --no-beyond`` skips the section.
 """
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..paper import eq
-from .specs import FigureSpec, num
+from encircle.paper.scenarios import eq
+from encircle.outputs.report.specs import FigureSpec, num
 
 __all__ = ["BeyondSettings", "Beyond", "lattice_table", "lattice_scenario", "run_beyond",
            "beyond_specs", "jacobi_radius", "ideal_lambda2", "settled_time", "SETTLED_SHARE"]
@@ -83,8 +83,8 @@ def lattice_table(n: int, seed: int = 0, mode: str = "exact", rounds: int | None
 
 
 def lattice_scenario(n: int, seed: int = 0, mode: str = "exact", rounds: int | None = None):
-    """The :class:`~encircle.scenario.Scenario` of :func:`lattice_table`."""
-    from ..config import scenario_from_dict
+    """The :class:`~encircle.model.scenario.Scenario` of :func:`lattice_table`."""
+    from encircle.io.scenario_file import scenario_from_dict
 
     return scenario_from_dict(lattice_table(n, seed, mode, rounds), file="<beyond>").scenario
 
@@ -92,7 +92,7 @@ def lattice_scenario(n: int, seed: int = 0, mode: str = "exact", rounds: int | N
 def ideal_lambda2(offsets, R: float, sigma: float) -> float:
     """``lambda_2`` of the ideal formation (UAVs exactly at ``P_i`` around the target), by
     the engine's sparse eigensolver (:func:`encircle.engine.connectivity.lambda2_positions`)."""
-    from ..engine.connectivity import lambda2_positions
+    from encircle.engine.connectivity import lambda2_positions
 
     P = np.vstack([np.asarray(offsets, float), [[0.0, 0.0]]])
     return float(lambda2_positions(P, float(R), float(sigma))[0])
@@ -102,7 +102,7 @@ def jacobi_radius(offsets, R: float, sigma: float) -> float:
     """Spectral radius of the Jacobi matrix ``D^-1 A`` of the exact solve (UAV-UAV weights
     ``A``, ``D`` = row sums of the weights including the target's) at the formation, the
     target at the origin: the factor by which one round of messages shrinks the error."""
-    from ..graph import weights
+    from encircle.model.graph import weights
 
     P = np.vstack([np.asarray(offsets, float), [[0.0, 0.0]]])
     W = weights(P, R, sigma)
@@ -143,7 +143,7 @@ class Beyond:
 
 
 def _dense_max_n() -> int:
-    from ..engine.sparse_law import DENSE_MAX_N
+    from encircle.model.limits import DENSE_MAX_N
 
     return int(DENSE_MAX_N)
 
@@ -154,9 +154,9 @@ SETTLED_SHARE = 0.1
 
 
 def settled_time(res, threshold: float) -> float:
-    """:func:`encircle.metrics.convergence_time`, NaN unless the errors then stay below the
+    """:func:`encircle.measure.metrics.convergence_time`, NaN unless the errors then stay below the
     threshold for at least :data:`SETTLED_SHARE` of the run."""
-    from ..metrics import convergence_time
+    from encircle.measure.metrics import convergence_time
 
     tc = convergence_time(res.t, res.formation_error, threshold)
     t0, t1 = float(res.t[0]), float(res.t[-1])
@@ -174,11 +174,11 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
                progress=None) -> Beyond:
     """Simulate (or load from ``store_dir``) every run of the section and gather its data.
 
-    ``progress``: an :class:`encircle.progress.Progress` to describe each stage on.
+    ``progress``: an :class:`encircle.run.progress.Progress` to describe each stage on.
     """
     import xarray as xr
 
-    from .store import RunStore
+    from encircle.outputs.report.store import RunStore
 
     s = settings or BeyondSettings()
     t0 = time.perf_counter()
@@ -260,7 +260,7 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
 def _warm(s):
     """One output step of a small (dense) and a large (sparse) swarm, so that the cost
     measured for the first run of each path is not the loading of its kernels."""
-    from ..simulation import simulate
+    from encircle.run.simulation import simulate
 
     for n in (16, _dense_max_n() + 8):
         simulate(lattice_scenario(n, s.seed), t_end=s.t_sample, t_sample=s.t_sample,
@@ -286,7 +286,7 @@ def _first_m(ds, i, threshold):
 
 def beyond_specs(bx: Beyond) -> list[FigureSpec]:
     """Figures B1-B4 of the section (``section = "beyond"``)."""
-    from ..swarm_plots import slot_spacing
+    from encircle.outputs.swarm_plots import slot_spacing
 
     s, thr, big = bx.settings, bx.threshold, bx.big
     n = big.n

@@ -5,11 +5,16 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..progress import Progress
-from .data import (data_1d_convergence, data_lemma1, data_observer_example, data_proof_terms,
-                   ideal_lambda2)
-from .drawing import draw_all, start_pool
-from .page import code_version, page_context, render_claims_md, render_html
+from encircle.run.progress import Progress
+from encircle.outputs.report.data import (
+    data_1d_convergence,
+    data_lemma1,
+    data_observer_example,
+    data_proof_terms,
+    ideal_lambda2,
+)
+from encircle.outputs.report.drawing import draw_all, start_pool
+from encircle.outputs.report.page import code_version, page_context, render_claims_md, render_html
 
 __all__ = ["reproduce"]
 
@@ -36,15 +41,15 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
     threshold : float
         Convergence threshold (m) of the metrics.
     margin : float
-        Relative margin of the claims' rule (:func:`encircle.claims.evaluate`).
+        Relative margin of the claims' rule (:func:`encircle.paper.claims.evaluate`).
     workers : int, optional
         Processes drawing the figures in parallel (default ``min(2, cpu count)``; 0 draws
         them in this process). A script calling this with workers needs the
-        ``if __name__ == "__main__":`` guard (see :mod:`encircle.report.drawing`).
+        ``if __name__ == "__main__":`` guard (see :mod:`encircle.outputs.report.drawing`).
     beyond : bool or BeyondSettings
-        The "beyond the paper" section (:mod:`encircle.report.beyond`): True for its default
+        The "beyond the paper" section (:mod:`encircle.outputs.report.beyond`): True for its default
         settings (a 1024-UAV run and two studies, about a minute on two cores), a
-        :class:`~encircle.report.beyond.BeyondSettings` for others, False to skip it. Its
+        :class:`~encircle.outputs.report.beyond.BeyondSettings` for others, False to skip it. Its
         runs are kept in ``out/beyond/`` as they finish and reused by the next call.
 
     Returns
@@ -52,13 +57,12 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
     Path
         ``out/report.html``.
     """
-    from .. import claims as C
-    from .. import plots as P
-    from ..metrics import METRIC_DOCS
-    from ..paper import CITATION, PAPER_TAUS, paper_scenario, paper_scenarios
-    from ..simulation import simulate_many
-    from ..targets import PaperManeuver
-    from .specs import figure_specs
+    from encircle.paper import claims as C
+    from encircle.measure.metrics import METRIC_DOCS
+    from encircle.paper.scenarios import CITATION, PAPER_TAUS, paper_scenario, paper_scenarios
+    from encircle.run.simulation import simulate_many
+    from encircle.model.targets import PaperManeuver
+    from encircle.outputs.report.specs import figure_specs
 
     formats = tuple(formats)
     if "png" not in formats:
@@ -91,7 +95,9 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         t0 = time.perf_counter()
         obs_kinds = ("fractional", "linear")
         obs_runs = dict(zip(obs_kinds, simulate_many(
-            [paper_scenario("A", -0.1, observer=k) for k in obs_kinds], t_end=t_end)))
+            # one run of set A per observer; the figure names the observers, the run its set
+            [paper_scenario("A", -0.1, observer=k, name=paper_scenario("A", -0.1).name)
+             for k in obs_kinds], t_end=t_end)))
         timings["observer runs"] = time.perf_counter() - t0
         prog.advance(1, "1-D system, observer example, Lemma 1, proof terms, claims")
         t0 = time.perf_counter()
@@ -110,12 +116,12 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         timings["analysis"] = time.perf_counter() - t0
         prog.advance(1, "beyond the paper: large swarms")
 
-        specs = figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma,
+        specs = figure_specs(by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma,
                              ds_proof, table, verdicts, lam_sq, PAPER_TAUS, t_end, C.F_FLOOR,
                              threshold)
         bx = None
         if beyond is not False and beyond is not None:
-            from .beyond import BeyondSettings, beyond_specs, run_beyond
+            from encircle.outputs.report.beyond import BeyondSettings, beyond_specs, run_beyond
 
             settings = beyond if isinstance(beyond, BeyondSettings) else BeyondSettings()
             t0 = time.perf_counter()

@@ -1,5 +1,5 @@
 """The data behind the report's figures: each builder returns an ``xarray.Dataset``, and the
-figures of :mod:`encircle.plots` are drawn from exactly those (so the NetCDF files written
+figure functions of :mod:`encircle.outputs` draw exactly those (so the NetCDF files written
 beside the figures are what is drawn)."""
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ ONE_D_K1 = 0.3
 
 def ideal_lambda2(offsets, R, sigma) -> float:
     """``lambda_2`` of the ideal formation: UAVs exactly at ``P_i`` around the target."""
-    from ..graph import algebraic_connectivity, laplacian, weights
+    from encircle.model.graph import algebraic_connectivity, laplacian, weights
 
     off = np.asarray(offsets, float)
     pos = np.vstack([off, np.zeros((1, 2))])
@@ -73,15 +73,20 @@ def data_1d_convergence(taus=ONE_D_TAUS, k1=ONE_D_K1, t_end=12.0, dt=1e-3, t_out
                         t_end_example=6.0):
     """Fig. 3: the 1-D system ``eqn:SysDyn1D`` from ``(1, -1)``.
 
-    Simulated by fixed-step RK4 (:func:`encircle.analysis.simulate_1d`) with the project's
+    Simulated by fixed-step RK4 (:func:`encircle.paper.analysis.simulate_1d`) with the project's
     gains ``k1``, ``k2 = k1 + 1 + tau`` for each ``tau``, beside the closed form
     ``eqn:soln1D``; and the worked example (``tau = -0.4``) with both gain readings of
-    :data:`encircle.analysis.GAIN_READINGS_1D`.
+    :data:`encircle.paper.analysis.GAIN_READINGS_1D`.
     """
     import xarray as xr
 
-    from ..analysis import (GAIN_READINGS_1D, gains_1d, settling_time_1d, simulate_1d,
-                           special_solution_1d)
+    from encircle.paper.analysis import (
+        GAIN_READINGS_1D,
+        gains_1d,
+        settling_time_1d,
+        simulate_1d,
+        special_solution_1d,
+    )
 
     t = np.round(np.arange(0.0, t_end + 0.5 * t_out, t_out), 10)
     x1, x2, e1, e2 = [], [], [], []
@@ -125,7 +130,7 @@ def data_observer_example(t_end=20.0, dt=1e-3, every=10):
     """
     import xarray as xr
 
-    from ..observers import observer_example
+    from encircle.model.observers import observer_example
 
     examples = {}
     for kind in ("linear", "fractional"):
@@ -152,7 +157,7 @@ def data_lemma1(taus=(-0.2, -0.1), r_min=1e-2, r_max=1e2, n_r=801):
     ``alpha = 1 - log2(1 + eps)``."""
     import xarray as xr
 
-    from ..analysis import alpha_for_eps, powers, residual_bound, residual_function
+    from encircle.paper.analysis import alpha_for_eps, powers, residual_bound, residual_function
 
     r = np.geomspace(r_min, r_max, n_r)
     alphas, ts, which = [], [], []
@@ -172,7 +177,7 @@ def data_lemma1(taus=(-0.2, -0.1), r_min=1e-2, r_max=1e2, n_r=801):
 
 
 def data_proof_terms(results, sets, f_floor=None):
-    """The proof terms of every run (:func:`encircle.claims.residual_terms`) on one grid.
+    """The proof terms of every run (:func:`encircle.paper.claims.residual_terms`) on one grid.
 
     Returns
     -------
@@ -180,11 +185,11 @@ def data_proof_terms(results, sets, f_floor=None):
         ``F_norm``, ``r_s_norm``, ``ratio``, ``inv_norm`` over (``run``, ``time``),
         coords ``set``, ``tau`` on ``run``.
     terms : list of dict
-        The per-run dicts of :func:`~encircle.claims.residual_terms`.
+        The per-run dicts of :func:`~encircle.paper.claims.residual_terms`.
     """
     import xarray as xr
 
-    from ..claims import F_FLOOR, residual_terms
+    from encircle.paper.claims import F_FLOOR, residual_terms
 
     f_floor = F_FLOOR if f_floor is None else f_floor
     terms = [residual_terms(r, f_floor=f_floor) for r in results]

@@ -3,7 +3,7 @@
 A :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method: fresh
 interpreters, nothing forked from a process whose compiled kernels run threads. Like any
 ``spawn`` pool, it re-imports the calling script in each worker, so a script calling
-:func:`encircle.report.reproduce` needs the usual ``if __name__ == "__main__":`` guard
+:func:`encircle.outputs.report.reproduce` needs the usual ``if __name__ == "__main__":`` guard
 (the ``encircle`` command has it).
 """
 
@@ -17,36 +17,41 @@ from pathlib import Path
 __all__ = ["render", "start_pool", "draw_all", "COST", "plot_function"]
 
 #: relative cost of the figure kinds: the slowest are submitted first
-COST = {"fig_run": 4, "fig_proof_terms": 3, "fig_claims": 3, "fig_1d_convergence": 2,
-        "fig_scenario": 2, "fig_observer_example": 2, "fig_lemma1": 2,
-        "swarm_plots.fig_swarm_snapshot": 4, "swarm_plots.fig_swarm_run": 3}
+COST = {"run_figures.fig_run": 4, "proof_figures.fig_proof_terms": 3,
+        "claims_figure.fig_claims": 3, "paper_figures.fig_1d_convergence": 2,
+        "paper_figures.fig_scenario": 2, "paper_figures.fig_observer_example": 2,
+        "proof_figures.fig_lemma1": 2, "swarm_plots.fig_swarm_snapshot": 4,
+        "swarm_plots.fig_swarm_run": 3}
 
 
 def plot_function(name: str):
-    """The figure function ``name``: ``"fig_run"`` in :mod:`encircle.plots`, or
-    ``"module.function"`` in another module of encircle (``"swarm_plots.fig_rounds"``)."""
+    """The figure function ``name``, ``"module.function"`` of a module of
+    :mod:`encircle.outputs` (``"run_figures.fig_run"``, ``"swarm_plots.fig_rounds"``)."""
     import importlib
 
     mod, _, fn = name.rpartition(".")
-    return getattr(importlib.import_module(f"encircle.{mod or 'plots'}"), fn)
+    if not mod:
+        raise ValueError(f"figure function {name!r}: expected 'module.function' of a module "
+                         "of encircle.outputs")
+    return getattr(importlib.import_module(f"encircle.outputs.{mod}"), fn)
 
 
 def render(draw, stem, formats, dpi) -> list[str]:
-    """Draw one figure (``draw = (plots function name, args, kwargs)``) and save it as
+    """Draw one figure (``draw = (figure function name, args, kwargs)``) and save it as
     ``stem.<format>``; returns the paths written."""
     import matplotlib
 
     matplotlib.use("Agg")
-    from .. import plots
+    from encircle.outputs.figure import save_figure
 
     name, args, kwargs = draw
     fig = plot_function(name)(*args, **kwargs)
-    return [str(p) for p in plots.save_figure(fig, Path(stem), formats=formats, dpi=dpi)]
+    return [str(p) for p in save_figure(fig, Path(stem), formats=formats, dpi=dpi)]
 
 
 def _warm() -> int:
     """Import the plotting code in a worker while the parent simulates."""
-    from .. import plots  # noqa: F401
+    from encircle.outputs import claims_figure, paper_figures, proof_figures, run_figures  # noqa: F401
 
     return os.getpid()
 

@@ -3,13 +3,13 @@
 :data:`ERRATA` is the short summary that opens the report (one line each: what is printed,
 what holds); :data:`READING_DECISIONS` is the table of every reading the project had to
 choose, with the alternatives and how to select them. Equations are named by the paper's
-number and LaTeX label (:func:`encircle.paper.eq`). Numbers that are measured (the inverse
+number and LaTeX label (:func:`encircle.paper.scenarios.eq`). Numbers that are measured (the inverse
 norm at the final square, for one) are filled in by the report from its own runs.
 """
 
 from __future__ import annotations
 
-from ..paper import eq
+from encircle.paper.scenarios import eq
 
 __all__ = ["ERRATA", "READING_DECISIONS"]
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..paper import CITATION, eq
-from .errata import ERRATA, READING_DECISIONS
-from .specs import num, tau_str
+from encircle._version import __version__
+from encircle.paper.scenarios import CITATION, eq
+from encircle.outputs.report.errata import ERRATA, READING_DECISIONS
+from encircle.outputs.report.specs import num, tau_str
 
 __all__ = ["render_html", "render_claims_md", "page_context", "code_version", "versions",
            "inv_norm_square", "fmt", "pct"]
@@ -62,7 +62,7 @@ def _env():
 def code_version() -> dict:
     """``{"version", "commit"}``: the package version and the git commit of the source
     tree it runs from (``"unknown"`` outside a git checkout; ``+dirty`` with local changes)."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     commit = "unknown"
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
@@ -142,7 +142,7 @@ def _figure(spec, written, out):
 
 
 def _run_label(r) -> str:
-    from ..claims import run_label
+    from encircle.paper.claims import run_label
 
     return f"set {run_label(r)}, τ = {num(r.params['tau'])}"
 
@@ -151,7 +151,7 @@ def page_context(C, specs, written, out, runs, alt_runs, alt_table, alt_verdicts
                  table, verdicts, resid, ds_1d, ds_obs_ex, lam_sq, margin, threshold, timings,
                  t_end) -> dict:
     """Everything the templates show, as plain data."""
-    from ..metrics import METRIC_DOCS
+    from encircle.measure.metrics import METRIC_DOCS
 
     r0 = runs[0]
     p = r0.params

@@ -1,6 +1,6 @@
 """The report's figures: what each one draws, from which data, and its caption.
 
-A :class:`FigureSpec` names a figure function of :mod:`encircle.plots` with picklable
+A :class:`FigureSpec` names a figure function of :mod:`encircle.outputs` with picklable
 arguments (so that it can be drawn in a worker process) and the builder of the data written
 beside it. Every number in a caption is computed here from the runs and datasets (nothing
 is typed in), and every equation is named by the paper's number and label.
@@ -14,8 +14,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..paper import eq
-from .data import SNAPSHOT_TIMES, results_dataset, table_dataset
+from encircle.paper.scenarios import eq
+from encircle.outputs.report.data import SNAPSHOT_TIMES, results_dataset, table_dataset
 
 __all__ = ["FigureSpec", "figure_specs", "OBSERVER_THRESHOLD", "num", "tau_str"]
 
@@ -27,10 +27,11 @@ OBSERVER_THRESHOLD = 1e-3
 class FigureSpec:
     """One figure of the report.
 
-    ``draw = (name, args, kwargs)`` names a figure function of :mod:`encircle.plots` (or
-    ``"module.function"`` of another encircle module, :func:`.drawing.plot_function`) and
-    its (picklable) arguments, so that figures can be drawn in worker processes; ``data``
-    builds the ``xarray.Dataset`` written beside the figure; ``section`` is one of
+    ``draw = (name, args, kwargs)`` names a figure function, ``"module.function"`` of a
+    module of :mod:`encircle.outputs` (``"run_figures.fig_run"``,
+    :func:`.drawing.plot_function`), and its (picklable) arguments, so that figures can be
+    drawn in worker processes; ``data`` builds the ``xarray.Dataset`` written beside the
+    figure; ``section`` is one of
     ``"paper"``, ``"claims"``, ``"proof"``, ``"alternative"``, ``"beyond"``.
     """
 
@@ -44,7 +45,7 @@ class FigureSpec:
 
     def figure(self):
         """Draw the figure in this process."""
-        from .drawing import plot_function
+        from encircle.outputs.report.drawing import plot_function
 
         name, args, kwargs = self.draw
         return plot_function(name)(*args, **kwargs)
@@ -84,7 +85,7 @@ def _metric_line(m):
 
 
 def _split_note(t_split, t_end):
-    from ..plots import SPLIT_SHARE, split_factor
+    from encircle.outputs.time_axes import SPLIT_SHARE, split_factor
 
     if t_split is None:
         return ""
@@ -93,21 +94,24 @@ def _split_note(t_split, t_end):
             f"{SPLIT_SHARE:.0%} of the width), then compressed ×{k:.0f}.")
 
 
-def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, ds_proof,
+def figure_specs(by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, ds_proof,
                  table, verdicts, lam_sq, taus, t_end, f_floor, threshold):
     """The report's figures, in order (Figures 1-12, then C1, L1, P1, U1, U2)."""
-    from ..analysis import GAIN_READINGS_1D
-    from ..metrics import convergence_time
+    from encircle.paper.analysis import GAIN_READINGS_1D
+    from encircle.measure.metrics import convergence_time
+    from encircle.outputs.run_figures import run_input_limits
+    from encircle.outputs.style import tau_label
+    from encircle.outputs.time_axes import transient_end
 
     specs = []
     a01 = by[("A", -0.1)]
     p = a01.params
     runs_A = [by[("A", t)] for t in taus]
     all_runs = list(by.values())
-    t_split = P.transient_end(all_runs, threshold)
+    t_split = transient_end(all_runs, threshold)
 
     def snapshot_data():
-        from ..graph import weights
+        from encircle.model.graph import weights
 
         ds = a01.to_xarray()
         idx = [int(np.argmin(np.abs(a01.t - t))) for t in SNAPSHOT_TIMES]
@@ -125,7 +129,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"aᵢⱼ ({eq('eqn:adj')}). λ₂ starts at {num(a01.lambda2[0])} (the final square: "
         f"{num(lam_sq)}) and peaks at {num(a01.lambda2[k_peak])} at t = "
         f"{num(a01.t[k_peak])} s, while the UAVs pass close to each other.",
-        _call("fig_scenario", a01, SNAPSHOT_TIMES), snapshot_data))
+        _call("paper_figures.fig_scenario", a01, SNAPSHOT_TIMES), snapshot_data))
 
     n, delta = a01.n, float(p["delta"])
     printed = np.degrees(2 * np.pi * np.arange(1, n + 1) / 3) % 360
@@ -137,7 +141,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"(a) The formation used: Pᵢ = δ[cos ψᵢ, sin ψᵢ], ψᵢ = 2πi/n ({eq('eqn:obj')}, "
         f"reading decision 1), δ = {num(delta)} m. (b) As printed in the paper, "
         f"ψᵢ = 2πi/3: {clash}, so it cannot be meant; it is not used.",
-        _call("fig_formation", n, delta), lambda: _formation_data(n, delta)))
+        _call("paper_figures.fig_formation", n, delta), lambda: _formation_data(n, delta)))
 
     taus_1d = [float(x) for x in ds_1d["tau"].values]
     g_pap, g_pro = GAIN_READINGS_1D["paper"], GAIN_READINGS_1D["project"]
@@ -155,7 +159,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"({_frac(-1 / tau_ex)}) until it reaches 0 at {num(ds_1d.attrs['ex_settling_time'])} s, "
         f"then leaves the origin (unstable); the project's k1 = {num(g_pro['k1'])}, "
         f"k2 = {num(g_pro['k2'])} stays at 0.",
-        _call("fig_1d_convergence", ds_1d), lambda: ds_1d))
+        _call("paper_figures.fig_1d_convergence", ds_1d), lambda: ds_1d))
 
     thr = OBSERVER_THRESHOLD
     tt = {k: examples[k].time_to(thr) for k in examples}
@@ -174,7 +178,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"observer's error chatters at about {chat:.0e}: its right-hand side is not "
         f"Lipschitz at zero error, so it settles to the level of the integration step, while "
         f"the linear observer's error keeps decaying exponentially.",
-        _call("fig_observer_example", examples, thr), lambda: ds_obs_ex))
+        _call("paper_figures.fig_observer_example", examples, thr), lambda: ds_obs_ex))
 
     def speed_error(r):
         return np.abs(r.speeds[:, :r.n] - r.speed_estimates).max(axis=1)
@@ -194,30 +198,30 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"t = {num(ot['linear'])} s. The fractional error then stays near {fchat:.0e} m/s, "
         f"the level of the observer's fixed step "
         f"({num(rf_.integrator.get('observer_dt', float('nan')))} s).",
-        _call("fig_observer_run", obs_runs, thr),
+        _call("paper_figures.fig_observer_run", obs_runs, thr),
         lambda: results_dataset(list(obs_runs.values()), "observer", list(obs_runs))))
 
-    lim = P.run_input_limits(runs_A)
+    lim = run_input_limits(runs_A)
     first = 6
 
     def run_figure(r, title):
         # Figures 6-10 and U1: the same input limits and time axes, to compare by eye
-        return _call("fig_run", r, input_limits=lim, threshold=threshold, t_split=t_split,
-                     title=title)
+        return _call("run_figures.fig_run", r, input_limits=lim, threshold=threshold,
+                     t_split=t_split, title=title)
 
     for k, tau in enumerate(taus):
         r = by[("A", tau)]
         specs.append(FigureSpec(
             f"fig{first + k:02d}_run_A_tau{tau_str(tau)}", f"Figure {first + k}",
-            f"Results of the formation controller with {P.tau_label(tau)}",
-            f"Set A, {P.tau_label(tau)} (α₁ = {num(r.params['alpha1'])}, α₂ = "
+            f"Results of the formation controller with {tau_label(tau)}",
+            f"Set A, {tau_label(tau)} (α₁ = {num(r.params['alpha1'])}, α₂ = "
             f"{num(r.params['alpha2'])}, {eq('eqn:controllerCJ')}): (a) trajectories, (b) "
             f"control inputs on symmetric-log axes with the same limits in Figures "
             f"{first}-{first + len(taus) - 1}, (c) speed and heading (unwrapped), (d) "
             f"position errors |pᵢ − pₜ − Pᵢ| (log axis) with the {num(threshold)} m "
             f"threshold. {_metric_line(r.metrics(threshold))}."
             + _split_note(t_split, t_end),
-            run_figure(r, f"set A, {P.tau_label(tau)} (α₁ = {r.params['alpha1']:.3g}, "
+            run_figure(r, f"set A, {tau_label(tau)} (α₁ = {r.params['alpha1']:.3g}, "
                           f"α₂ = {r.params['alpha2']:.3g})"),
             (lambda r=r: r.to_xarray())))
 
@@ -233,7 +237,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
             f"(λ₂(0) = {num(lam0, 4)}) and every run ends within "
             f"{num(max(abs(r.lambda2[-1] - lam_sq) for r in rs), 2)} of it."
             + _split_note(t_split, t_end),
-            _call("fig_lambda2", rs, reference=lam_sq, t_split=t_split,
+            _call("run_figures.fig_lambda2", rs, reference=lam_sq, t_split=t_split,
                   title=f"connectivity profiles, initial set {s}"),
             (lambda rs=rs: results_dataset(rs, "tau", list(taus)))))
 
@@ -242,7 +246,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         "The metrics that decide the claims (Result.metrics(), meanings in the table above) "
         "against τ; circles: set A, squares: set B. Titles give the verdict of the rule "
         "stated with the table.",
-        _call("fig_claims", table, verdicts),
+        _call("claims_figure.fig_claims", table, verdicts),
         lambda: table_dataset(table),
         section="claims"))
     pw_text = "; ".join(
@@ -260,7 +264,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"{num(float(ds_lemma['f_max'].max()))}, against bounds up to "
         f"{num(float(ds_lemma['bound'].max()))}). The bound holds but is not tight; it is "
         f"about one ratio of distances in 1-D, not about the residual r_s itself.",
-        _call("fig_lemma1", ds_lemma), lambda: ds_lemma, section="proof"))
+        _call("proof_figures.fig_lemma1", ds_lemma), lambda: ds_lemma, section="proof"))
     t_proof = float(t_split) if t_split is not None else 30.0
     specs.append(FigureSpec(
         "figP1_proof_terms", "Figure P1", "The residual r_s against F along every run",
@@ -270,7 +274,8 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"vanish). Bottom: the true ‖(Lₙ + Bₙ)⁻¹‖₂ = 1/λ_min(Lₙ + Bₙ) against the paper's "
         f"bound {num(ds_proof.attrs['paper_bound'])} ({eq('eqn:normMat')}). First "
         f"{num(t_proof)} s (afterwards nothing changes).",
-        _call("fig_proof_terms", ds_proof, t_max=t_proof), lambda: ds_proof, section="proof"))
+        _call("proof_figures.fig_proof_terms", ds_proof, t_max=t_proof), lambda: ds_proof,
+        section="proof"))
 
     a_alt = alt_by[("A", -0.1)]
     tgt = a_alt.scenario.target if a_alt.scenario is not None else None
@@ -296,7 +301,7 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
         f"ALTERNATIVE READING (reading decision 2): λ₂(t) for the {len(alt_rs)} values of τ "
         f"of set A when the target flies the unicycle reading of the manoeuvre."
         + _split_note(t_split, t_end),
-        _call("fig_lambda2", alt_rs, reference=lam_sq, t_split=t_split,
+        _call("run_figures.fig_lambda2", alt_rs, reference=lam_sq, t_split=t_split,
               title="Alternative (unicycle) manoeuvre: connectivity, set A"),
         lambda: results_dataset(alt_rs, "tau", list(taus)), section="alternative"))
     for spec in specs:                  # every figure's title starts with its label
@@ -306,6 +311,6 @@ def figure_specs(P, by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, 
 
 
 def _formation_data(n, delta):
-    from .data import data_formation
+    from encircle.outputs.report.data import data_formation
 
     return data_formation(n, delta)

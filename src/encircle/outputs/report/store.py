@@ -1,10 +1,10 @@
 """A directory of finished runs, so that no finished run is lost when a long job dies.
 
-Each run is saved as ``<key>.nc`` (:meth:`encircle.result.Result.save`, which records the
+Each run is saved as ``<key>.nc`` (:meth:`encircle.run.result.Result.save`, which records the
 scenario) the moment it finishes, written to a temporary name and moved into place, so a
 file in the store is always complete. Asked for the same run again, the store loads it
 instead of simulating, but only if the file's scenario equals the one asked for
-(:func:`encircle.scenario_table.same_scenario`) and it was simulated with the same horizon,
+(:func:`encircle.io.scenario_table.same_scenario`) and it was simulated with the same horizon,
 output grid and integrator settings by the same numeric code (the engine's fingerprint); otherwise the run is simulated again and replaced. The
 CPU and wall time of each simulation are kept in ``timings.json`` beside the runs.
 """
@@ -57,8 +57,8 @@ class RunStore:
         os.replace(tmp, self._timings_path())
 
     def _matches(self, res, scenario) -> bool:
-        from ..scenario_table import same_scenario
-        from ..simulation import sample_times
+        from encircle.io.scenario_table import same_scenario
+        from encircle.run.simulation import sample_times
 
         if res.scenario is None or not same_scenario(res.scenario, scenario):
             return False
@@ -66,7 +66,7 @@ class RunStore:
         if res.t.shape != np.shape(ts) or not np.allclose(res.t, ts, rtol=0, atol=1e-9):
             return False
         integ = res.integrator
-        from ..engine import fingerprint
+        from encircle.engine import fingerprint
 
         if integ.get("engine") != fingerprint():   # simulated by other numeric code
             return False
@@ -78,9 +78,9 @@ class RunStore:
     def get(self, key: str, scenario):
         """The run ``key`` of ``scenario``: loaded when stored and matching, else simulated
         (and stored at once)."""
-        from ..errors import FileFormatError
-        from ..result import Result
-        from ..simulation import simulate
+        from encircle.errors import FileFormatError
+        from encircle.run.result import Result
+        from encircle.run.simulation import simulate
 
         path = self.dir / f"{key}.nc"
         if path.is_file():
