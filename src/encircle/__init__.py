@@ -2,14 +2,21 @@
 
 Implements, verifies and extends Dutta, Qian, Sun & Pack, "A Generic Formation Controller
 and State Observer for Multiple Unmanned Systems". Where the paper is wrong or open, the
-reading taken and its alternatives are in :mod:`encircle.errata` (cited in the code as
-"reading decision N"); :mod:`encircle.equations` maps the paper's equation labels to their
-numbers.
+reading taken and its alternatives are in :mod:`encircle.paper.errata` (cited in the code as
+"reading decision N"); :mod:`encircle.paper.equations` maps the paper's equation labels to
+their numbers.
+
+Everything a user needs is importable from here: the scenario and its components, the real
+conditions, the targets, the control laws, :func:`simulate` and :class:`Result`, the
+metrics, the file loaders, and the studies (:func:`run_sweep`, :func:`tune`,
+:func:`run_study`). The subpackages are the layers of the implementation, bottom to top:
+``numerics``, ``model``, ``engine``, ``measure``, ``paper``, ``run``, ``io``, ``outputs``,
+``studies``, then ``explore`` and ``cli`` (``docs/architecture.md``).
 """
 
-__version__ = "0.1.0"
+import gc as _gc
 
-import gc as _gc  # noqa: E402
+from encircle._version import __version__
 
 # The imports below (numpy, numba, the package) make some 10^5 long-lived objects and no
 # garbage; the cyclic collector, paused while they run, would walk them again and again:
@@ -17,29 +24,83 @@ import gc as _gc  # noqa: E402
 _collecting = _gc.isenabled()
 _gc.disable()
 try:
-    from . import engine  # noqa: E402,F401  (first: installs the fingerprint-keyed kernel cache)
-
-    from .laws import BoundedConsensus, ControlLaw, FractionalPower  # noqa: E402
-    from .laws import FractionalPower as Controller  # noqa: E402  (the paper's law; the 0.1 name)
-    from .dynamics import UAVModel  # noqa: E402
-    from .errors import ValidationError  # noqa: E402
-    from .formation import Formation  # noqa: E402
-    from .graph import Graph  # noqa: E402
-    from .observers import Observer, observer_example  # noqa: E402
-    from .paper import PAPER_TAUS, paper_scenario, paper_scenarios  # noqa: E402
-    from .result import Result  # noqa: E402
-    from .scenario import Scenario  # noqa: E402
-    from .sensing import MeasurementNoise  # noqa: E402
-    from .simulation import simulate, simulate_many  # noqa: E402
-    from .tune import tune  # noqa: E402  (the function; the module stays encircle.tune)
-    from . import targets  # noqa: E402
+    # numerics first: it installs the fingerprint-keyed kernel cache before any kernel exists
+    from encircle import numerics as _numerics  # noqa: F401
+    from encircle.errors import FileFormatError, ValidationError
+    from encircle.model.comm import Comm
+    from encircle.model.dynamics import UAVModel
+    from encircle.model.faults import Fault, Faults
+    from encircle.model.formation import Formation
+    from encircle.model.graph import Graph
+    from encircle.model.integrator import RK4, Adaptive
+    from encircle.model.laws import BoundedConsensus, ControlLaw, FractionalPower
+    from encircle.model.laws import FractionalPower as Controller  # the paper's law
+    from encircle.model.observers import Observer, observer_example
+    from encircle.model.registry import law_class
+    from encircle.model.scenario import Scenario
+    from encircle.model.sensing import MeasurementNoise
+    from encircle.model.targets import (
+        Circle, ConstantVelocity, FromCallable, PaperManeuver, Recorded, TargetMotion,
+        Waypoints,
+    )
+    from encircle.model.wind import Wind
+    from encircle.model import targets
+    from encircle.measure.metrics import METRICS, metrics
+    from encircle.paper.scenarios import PAPER_TAUS, paper_scenario, paper_scenarios
+    from encircle.run.result import Result
+    from encircle.run.simulation import simulate, simulate_many
 finally:
     if _collecting:
         _gc.enable()
     del _collecting
 
+# the file loaders and the studies import more (optuna, dask, matplotlib): on first use
+_LAZY = {
+    "load_scenario": ("encircle.io.scenario_file", "load_scenario"),
+    "ConfigError": ("encircle.io.checking", "ConfigError"),
+    "load_sweep": ("encircle.studies.sweep", "load_sweep"),
+    "run_sweep": ("encircle.studies.sweep", "run_sweep"),
+    "tune": ("encircle.studies.tune", "tune"),
+    "load_tune": ("encircle.studies.tune", "load_tune"),
+    "load_study": ("encircle.studies.robustness", "load_study"),
+    "run_study": ("encircle.studies.robustness", "run_study"),
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        mod, attr = _LAZY[name]
+        value = getattr(importlib.import_module(mod), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'encircle' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)
+
+
 __all__ = [
-    "BoundedConsensus", "ControlLaw", "Controller", "FractionalPower", "Formation", "Graph", "MeasurementNoise", "Observer", "PAPER_TAUS", "Result",
-    "Scenario", "UAVModel", "ValidationError", "observer_example", "paper_scenario",
-    "paper_scenarios", "simulate", "simulate_many", "targets", "tune", "__version__",
+    # the scenario and its components
+    "Scenario", "Formation", "Graph", "UAVModel", "Observer", "MeasurementNoise",
+    "RK4", "Adaptive",
+    # real conditions
+    "Comm", "Wind", "Fault", "Faults",
+    # targets
+    "TargetMotion", "PaperManeuver", "ConstantVelocity", "Circle", "Waypoints", "Recorded",
+    "FromCallable", "targets",
+    # control laws
+    "ControlLaw", "FractionalPower", "BoundedConsensus", "Controller", "law_class",
+    # running and results
+    "simulate", "simulate_many", "Result", "metrics", "METRICS",
+    # the paper
+    "PAPER_TAUS", "paper_scenario", "paper_scenarios", "observer_example",
+    # files and studies
+    "load_scenario", "load_sweep", "run_sweep", "tune", "load_tune", "load_study",
+    "run_study",
+    # errors
+    "ValidationError", "FileFormatError", "ConfigError",
+    "__version__",
 ]

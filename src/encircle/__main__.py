@@ -1,6 +1,6 @@
 """``python -m encircle``: the same command line as ``encircle`` (:func:`encircle.cli.console`)."""
 
-from .cli import console
+from encircle.cli import console
 
 __all__: list[str] = []
 

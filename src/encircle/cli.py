@@ -2,7 +2,10 @@
 
 Every error a user can cause (a missing or malformed file, a bad value, a bad option, a
 store that belongs to another sweep, an unreachable scheduler) is printed as one line on
-stderr, with exit status 2 and no traceback. ``--traceback`` shows the traceback instead.
+stderr, with exit status 2 and no traceback. ``--traceback`` (anywhere on the command
+line, as ``--version``) shows the traceback instead; a usage error (an unknown command or
+option, a missing argument, a bad choice) is always one line, naming the problem and the
+help to read (``see 'encircle COMMAND --help'``).
 """
 
 from __future__ import annotations
@@ -12,28 +15,88 @@ import sys
 import warnings
 from pathlib import Path
 
-from . import __version__
+from encircle._version import __version__
 
-__all__ = ["main", "console", "build_parser", "standard_plots", "CLIError"]
+__all__ = ["main", "console", "build_parser", "standard_plots", "CLIError", "GLOBAL_OPTIONS"]
 
 
 class CLIError(Exception):
     """A user-facing failure of a command: printed as one line, exit status 2."""
 
 
+def _usage_error(prog: str, message: str) -> CLIError:
+    """A usage error as one line: ``prog: message (see 'prog --help')``."""
+    return CLIError(f"{prog}: {message} (see '{prog} --help')")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (``prog: message (see prog --help)``), status 2."""
+    """argparse with one-line errors (``prog: message (see 'prog --help')``), status 2.
+
+    argparse prints its usage block and exits; here every usage error is a
+    :class:`CLIError`, one line naming the problem and the help of the (sub)command it is
+    about. An unrecognized argument names the subcommand, not ``encircle`` (argparse hands
+    a subcommand's leftovers up to the top parser, which would name itself).
+    """
 
     def error(self, message):
-        raise CLIError(f"{self.prog}: {message} (see {self.prog} --help)")
+        raise _usage_error(self.prog, message)
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extra = self.parse_known_args(args, namespace)
+        if extra:
+            cmd = getattr(ns, "command", None)
+            prog = f"{self.prog} {cmd}" if cmd else self.prog
+            raise _usage_error(prog, "unrecognized arguments: " + " ".join(extra))
+        return ns
+
+
+class _CommandParser(_Parser):
+    """A subcommand's parser: options may also come between its positional arguments.
+
+    argparse's plain parsing stops a positional list at the first option, so that
+    ``encircle validate a.toml --traceback b.toml`` (or ``-q`` there) would leave ``b.toml``
+    unrecognized; intermixed parsing reads the options first, then the positionals.
+    """
+
+    _inner = False  # parse_known_intermixed_args calls parse_known_args itself (twice)
+
+    def parse_known_args(self, args=None, namespace=None):
+        if self._inner:
+            return super().parse_known_args(args, namespace)
+        self._inner = True
+        try:
+            return self.parse_known_intermixed_args(args, namespace)
+        finally:
+            self._inner = False
 
 
 _FMT = argparse.RawDescriptionHelpFormatter
 
+#: the options of ``encircle`` itself, accepted anywhere on the line: before or after the
+#: subcommand and its arguments (argparse alone takes a top parser's options only before
+#: the subcommand, and ``encircle validate X --traceback`` would be a usage error)
+GLOBAL_OPTIONS = ("--traceback", "--version")
+
+
+def _global_options() -> argparse.ArgumentParser:
+    """The parent parser of the top parser and every subcommand: :data:`GLOBAL_OPTIONS`.
+
+    ``--traceback`` defaults to SUPPRESS so that a subcommand's parser, which does not see
+    a flag given before the subcommand, does not reset it to False.
+    """
+    g = argparse.ArgumentParser(add_help=False)
+    opts = g.add_argument_group("global options (anywhere on the command line)")
+    opts.add_argument("--version", action="version", version=f"encircle {__version__}",
+                      help="print the version and exit")
+    opts.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS,
+                      help="show the traceback of an error instead of its one line")
+    return g
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of the ``encircle`` command and its subcommands."""
-    p = _Parser(prog="encircle", formatter_class=_FMT,
+    glob = _global_options()
+    p = _Parser(prog="encircle", formatter_class=_FMT, parents=[glob],
                 description="Decentralized multi-UAV encirclement of a moving target: run "
                             "scenario files, parameter sweeps and Monte Carlo batches, and "
                             "reproduce the paper.",
@@ -45,18 +108,23 @@ def build_parser() -> argparse.ArgumentParser:
                        "  encircle animate out/paper-A/result.nc --out paper-A.gif\n"
                        "  encircle reproduce --out out\n"
                        "run 'encircle COMMAND --help' for a command's options")
-    p.add_argument("--version", action="version", version=f"encircle {__version__}")
-    p.add_argument("--traceback", action="store_true", help="show tracebacks of errors")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_CommandParser)
 
     def add(name, help, epilog):
         return sub.add_parser(name, help=help, description=help, epilog="example:\n" + epilog,
-                              formatter_class=_FMT)
+                              formatter_class=_FMT, parents=[glob])
 
     sets = dict(action="append", default=[], metavar="KEY=VALUE",
                 help="override a key of FILE (a TOML key and value), e.g. --set t_end=20 "
                      "in a scenario file, --set scenario.t_end=20 or --set random.count=10 in "
-                     "a sweep file; repeatable")
+                     "a sweep file; tables merge key by key (a new controller.law, "
+                     "integrator.method or formation.kind drops the keys it does not take); "
+                     "repeatable")
+    unsets = dict(action="append", default=[], metavar="KEY",
+                  help="take KEY out of FILE before the --set changes, e.g. --unset "
+                       "integrator.rtol; in a sweep file --unset scenario.KEY takes KEY out "
+                       "of the base scenario too; replace a table: --unset integrator --set "
+                       "'integrator={method=\"rk4\", dt=0.02}'; repeatable")
 
     r = add("run", "Simulate one scenario file: write result.nc (NetCDF), metrics.json and the "
                    "standard plots.",
@@ -64,6 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file", metavar="FILE", help="scenario file (TOML)")
     r.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
     r.add_argument("--set", dest="overrides", **sets)
+    r.add_argument("--unset", dest="unset", **unsets)
     r.add_argument("--no-plots", action="store_true", help="skip the plots")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors and warnings")
 
@@ -84,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true",
                    help="discard what DIR holds (also a store of a different sweep) first")
     s.add_argument("--set", dest="overrides", **sets)
+    s.add_argument("--unset", dest="unset", **unsets)
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary line")
 
     t = add("tune", "Choose tau and the gains (any scenario keys) for a mission's requirements: "
@@ -99,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "over the cores; N >= 2: a pool of N processes)")
     t.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
     t.add_argument("--set", dest="overrides", **sets)
+    t.add_argument("--unset", dest="unset", **unsets)
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
 
     b = add("robust", "Robustness study: the formation and the paper's claims when one "
@@ -108,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
             "rerunning the same command after a crash resumes it")
     b.add_argument("file", metavar="FILE", help="study file (TOML)")
     b.add_argument("-o", "--out", metavar="DIR", help="output directory (default: out/<FILE stem>)")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask distributed scheduler address (default: this machine's cores)")
     b.add_argument("-j", "--workers", type=int, metavar="N",
                    help="local worker processes (default: one per core; 1: this process)")
     b.add_argument("--overwrite", action="store_true", help="discard what DIR holds first")
@@ -117,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
             "  encircle validate examples/*.toml")
     v.add_argument("files", nargs="+", metavar="FILE", help="scenario, sweep, tune or study files (TOML)")
     v.add_argument("--set", dest="overrides", **sets)
+    v.add_argument("--unset", dest="unset", **unsets)
     v.add_argument("-q", "--quiet", action="store_true",
                    help="print only the errors (one line each, every error of every file)")
 
@@ -161,15 +235,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``encircle`` console script; returns (and exits with) the status."""
+    """Entry point of the ``encircle`` console script; returns (and exits with) the status.
+
+    A usage error is one line on stderr and status 2, with or without ``--traceback``
+    (the flag is about errors of the command, not of its command line).
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    tb = "--traceback" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        if args.command is None:
+            raise _usage_error("encircle", "a COMMAND is required")
+    except SystemExit as e:  # --help / --version
+        return e.code if isinstance(e.code, int) else 0
+    except CLIError as e:  # the line as it is: no module of a command is imported for it
+        print(" ".join(str(e).split()), file=sys.stderr)
+        return 2
+    tb = getattr(args, "traceback", False)
     shown = warnings.formatwarning
     if not tb:  # a warning is one line, as an error is (not a file:line and its source)
         warnings.formatwarning = _warning_line
     try:
-        return _main(parser, argv, tb)
+        return _main(args, tb)
     finally:
         warnings.formatwarning = shown
 
@@ -190,22 +276,26 @@ def console():
     sys.exit(status)
 
 
-def _main(parser, argv, tb) -> int:
+def _main(args, tb) -> int:
     try:
-        args = parser.parse_args(argv)
-        if args.command is None:
-            raise CLIError("encircle: a COMMAND is required (see encircle --help)")
         status = _COMMANDS[args.command](args)
-    except SystemExit as e:  # --help / --version
+    except SystemExit as e:
         return e.code if isinstance(e.code, int) else 0
     except KeyboardInterrupt:
         print("encircle: interrupted (finished sweep chunks are kept; rerun to resume)", file=sys.stderr)
         return 130
     except Exception as e:  # noqa: BLE001 - every error becomes one line
-        if tb:
-            raise
-        print(_one_line(e), file=sys.stderr)
-        return 2 if _is_user_error(e) else 1
+        try:
+            line, status = _one_line(e), 2 if _is_user_error(e) else 1
+        except Exception:  # noqa: BLE001 - e.g. an ImportError of the printer's own imports:
+            line, status = _internal_line(e), 1  # still one line, not two tracebacks
+        if tb:  # the traceback instead of the line; the status is the same
+            import traceback
+
+            traceback.print_exc()
+        else:
+            print(line, file=sys.stderr)
+        return status
     return status or 0
 
 
@@ -214,20 +304,20 @@ def _warning_line(message, category, filename, lineno, line=None) -> str:
 
 
 def _is_user_error(e) -> bool:
-    from .animate import AnimationError
-    from .config import ConfigError
-    from .errors import FileFormatError, ValidationError
-    from .sweep import SweepError
+    from encircle.outputs.animate import AnimationError
+    from encircle.io.checking import ConfigError
+    from encircle.errors import FileFormatError, ValidationError
+    from encircle.studies.sweep import SweepError
 
     return isinstance(e, (CLIError, ConfigError, SweepError, ValidationError, AnimationError,
                           FileFormatError, OSError))
 
 
 def _one_line(e) -> str:
-    from .animate import AnimationError
-    from .config import ConfigError
-    from .errors import FileFormatError
-    from .sweep import SweepError
+    from encircle.outputs.animate import AnimationError
+    from encircle.io.checking import ConfigError
+    from encircle.errors import FileFormatError
+    from encircle.studies.sweep import SweepError
 
     if isinstance(e, ConfigError) and len(e.errors) > 1:
         msg = f"{e} (and {len(e.errors) - 1} more: encircle validate {e.file} lists them all)"
@@ -237,10 +327,16 @@ def _one_line(e) -> str:
         msg = f"encircle animate: {e}"
     elif isinstance(e, OSError) and e.filename:
         msg = f"encircle: {e.filename}: {e.strerror or e}"
-    else:
+    elif _is_user_error(e):
         msg = f"encircle: {type(e).__name__}: {e}"
-        if not _is_user_error(e):
-            msg += " (internal error; rerun with --traceback and report it)"
+    else:
+        return _internal_line(e)
+    return " ".join(msg.split())
+
+
+def _internal_line(e) -> str:
+    msg = (f"encircle: {type(e).__name__}: {e} (internal error; rerun with --traceback "
+           "anywhere on the command line and report it)")
     return " ".join(msg.split())
 
 
@@ -250,17 +346,17 @@ def _default_out(file) -> Path:
 
 # ---------------------------------------------------------------------------- commands
 def cmd_run(args) -> int:
-    from .config import load_scenario
+    from encircle.io.scenario_file import load_scenario
 
-    spec = load_scenario(args.file, args.overrides)
+    spec = load_scenario(args.file, args.overrides, args.unset)
     out = Path(args.out) if args.out else _default_out(args.file)
     out.mkdir(parents=True, exist_ok=True)
     res = spec.simulate()
     res.save(out / "result.nc")
     m = res.metrics()
     info = res.integrator
-    from . import jsonio
-    from .metrics import metrics_record
+    from encircle.io import jsonio
+    from encircle.measure.metrics import metrics_record
 
     rec = metrics_record(m)  # strict JSON: an undefined metric is null, units from METRICS
     (out / "metrics.json").write_text(jsonio.dumps(
@@ -294,14 +390,14 @@ def cmd_run(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import load_sweep, run_sweep
+    from encircle.studies.sweep import load_sweep, run_sweep
 
     if args.chunk_size is not None and args.chunk_size < 1:
         raise CLIError(f"encircle sweep: --chunk-size {args.chunk_size} must be >= 1")
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"encircle sweep: --workers {args.workers} must be >= 1")
     sw = load_sweep(args.file, args.overrides, chunk_size=args.chunk_size,
-                    save_results=args.save_results)
+                    save_results=args.save_results, unset=args.unset)
     out = Path(args.out) if args.out else _default_out(args.file)
     table = run_sweep(sw, out, scheduler=args.scheduler, workers=args.workers,
                       progress=not args.quiet,
@@ -317,20 +413,20 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from .tune import cli_tune
+    from encircle.studies.tune.driver import cli_tune
 
     return cli_tune(args)
 
 
 def cmd_robust(args) -> int:
-    from .robustness import load_study, run_study
+    from encircle.studies.robustness import load_study, run_study
 
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"encircle robust: --workers {args.workers} must be >= 1")
     study = load_study(args.file)
     out = Path(args.out) if args.out else _default_out(args.file)
     tables = run_study(study, out, workers=args.workers, progress=not args.quiet,
-                       overwrite=args.overwrite)
+                       overwrite=args.overwrite, scheduler=args.scheduler)
     if not args.quiet:
         v = tables["verdicts"]
         print(f"{study.name}: {len(tables['runs'])} runs, {int(v['holds'].sum())} of {len(v)} "
@@ -339,28 +435,33 @@ def cmd_robust(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .config import ConfigError, is_sweep_data, load_scenario, read_toml
-    from .sweep import load_sweep
+    from encircle.io.checking import ConfigError
+    from encircle.io.scenario_file import is_sweep_data, load_scenario
+    from encircle.io.tomlio import read_toml
+    from encircle.studies.sweep import load_sweep
 
     bad = 0
     for f in args.files:  # every file, every problem in it: one line each on stderr
         try:
             data = read_toml(f)
-            if "space" in data and "base" in data:  # a tune file
-                from .tune import load_tune
+            # a file is told by any table of its own kind, so that one missing its other
+            # tables gets its own loader's message ("axes is missing"), not a scenario's
+            if any(k in data for k in _TUNE_TABLES):  # a tune file
+                from encircle.studies.tune import load_tune
 
-                line = f"{f}: ok ({load_tune(f, args.overrides).describe()})"
-            elif "axes" in data and "study" in data:  # a robustness study
-                from .robustness import load_study
+                line = f"{f}: ok ({load_tune(f, args.overrides, args.unset).describe()})"
+            elif any(k in data for k in _STUDY_TABLES):  # a robustness study
+                from encircle.studies.robustness import load_study
 
-                if args.overrides:
-                    raise CLIError(f"encircle validate: {f}: --set does not apply to a study file")
+                if args.overrides or args.unset:
+                    opt = "--set" if args.overrides else "--unset"
+                    raise CLIError(f"encircle validate: {f}: {opt} does not apply to a study file")
                 line = f"{f}: ok ({load_study(f).describe()})"
             elif is_sweep_data(data):
-                sw = load_sweep(f, args.overrides)
+                sw = load_sweep(f, args.overrides, unset=args.unset)
                 line = f"{f}: ok ({sw.describe()})"
             else:
-                spec = load_scenario(f, args.overrides)
+                spec = load_scenario(f, args.overrides, args.unset)
                 s = spec.scenario
                 line = (f"{f}: ok (scenario {s.name!r}: {s.n} UAVs, t_end {spec.t_end:g} s, "
                         f"{s.controller.law} law, {type(s.target).__name__} target, "
@@ -371,12 +472,21 @@ def cmd_validate(args) -> int:
             for err in e.errors:
                 print(" ".join(str(err).split()), file=sys.stderr)
             bad += 1
+        except CLIError as e:  # the other files are still checked
+            print(" ".join(str(e).split()), file=sys.stderr)
+            bad += 1
     return 2 if bad else 0
+
+
+#: the top-level tables only a tune file has, and only a robustness study file has (a
+#: sweep's are sweep, grid, random, scenario; a scenario file has scenario keys)
+_TUNE_TABLES = ("space", "base", "objectives", "constraints", "tune")
+_STUDY_TABLES = ("study", "axes")
 
 
 def cmd_reproduce(args) -> int:
     try:
-        from .report import reproduce
+        from encircle.outputs.report import reproduce
     except ImportError as e:
         raise CLIError("encircle reproduce: the report module is not available in this version "
                        f"of encircle ({e})") from None
@@ -390,9 +500,9 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animate import animate
-    from .metrics import is_finite_run
-    from .result import Result
+    from encircle.outputs.animate import animate
+    from encircle.measure.metrics import is_finite_run
+    from encircle.run.result import Result
 
     src = Path(args.result)
     if not src.is_file():
@@ -402,7 +512,7 @@ def cmd_animate(args) -> int:
     if not is_finite_run(res):
         raise CLIError(f"{src}: the run diverged (non-finite states): nothing to animate")
     out = Path(args.out) if args.out else src.with_suffix(".gif")
-    from .errors import ValidationError
+    from encircle.errors import ValidationError
 
     try:
         path = animate(res, out, fps=args.fps, frames=args.frames, dpi=args.dpi,
@@ -433,7 +543,7 @@ def cmd_explore(args) -> int:
             raise CLIError(f"encircle explore: --port {args.port}: cannot listen on "
                            f"127.0.0.1:{args.port} ({e.strerror or e}): choose another port, "
                            "or 0 for any free one") from None
-    from .explore import make_app, serve
+    from encircle.explore import make_app, serve
 
     app = make_app(args.file, warm=True)
     try:
@@ -458,13 +568,13 @@ _COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "tune": cmd_tune, "robust": cmd
 def standard_plots(result, out_dir) -> list[Path]:
     """The standard plots of one run, as PNG files in ``out_dir``; returns their paths.
 
-    Uses ``encircle.plots.plot_run(result, out_dir)`` when that exists; otherwise draws the
-    paper's four panels (trajectories, inputs, speed and heading, position errors, as in
-    figs. 6-10) and ``lambda_2(t)`` (figs. 11-12) here.
+    Uses ``encircle.outputs.run_figures.plot_run(result, out_dir)`` when that exists;
+    otherwise draws the paper's four panels (trajectories, inputs, speed and heading,
+    position errors, as in figs. 6-10) and ``lambda_2(t)`` (figs. 11-12) here.
     """
     out_dir = Path(out_dir)
     try:
-        from .plots import plot_run
+        from encircle.outputs.run_figures import plot_run
     except ImportError:
         plot_run = None
     if plot_run is not None:
