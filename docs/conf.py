@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -23,6 +24,7 @@ extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # MathJax 3 copied into _static/mathjax: readable offline
     "sphinx.ext.viewcode",
     "numpydoc",
     "encircle_docs",
@@ -32,6 +34,10 @@ source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
 templates_path = ["_templates"]
+
+# equations: MathJax from the site's own files (sphinx-mathjax-offline copies them into
+# _static/mathjax at the end of the build), never from a CDN, so the pages read offline
+mathjax_path = "mathjax/tex-chtml.js"
 
 # Markdown pages: $...$ and $$...$$ math, ::: fences, anchors for headings
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -43,6 +49,10 @@ autosummary_generate = True
 autosummary_ignore_module_all = False
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_typehints = "signature"
+# numpy's ArrayLike is a long Union; with `from __future__ import annotations` (every module)
+# the alias is kept by its name (numpy.typing.ArrayLike), so signatures read
+# `positions: ArrayLike`
+autodoc_type_aliases = {"ArrayLike": "ArrayLike"}
 autodoc_member_order = "bysource"
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
@@ -58,7 +68,21 @@ html_theme_options = {
     "footer_end": ["sphinx-version"],
 }
 html_show_sourcelink = False
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["encircle.css"]  # long code lines wrap instead of scrolling
+
+
+def _sidebars() -> dict[str, list[str]]:
+    """The left sidebar ("Section Navigation") lists the pages of the current section, so a
+    page of the top level with no toctree of its own (getting-started, results, model, ...)
+    would show it empty: those pages have none, and their text takes the width. Pages in a
+    section (formats/, howto/, api/) keep it."""
+    toctree = re.compile(r"^(```|:::)\{toctree\}|^\.\. toctree::", re.M)
+    return {p.stem: [] for p in sorted(HERE.glob("*.md"))
+            if p.stem == root_doc or not toctree.search(p.read_text(encoding="utf-8"))}
+
+
+html_sidebars = _sidebars()
 
 # the build must not depend on the network or on a display
 os.environ.setdefault("MPLBACKEND", "Agg")

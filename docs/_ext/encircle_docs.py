@@ -2,18 +2,20 @@
 
 Directives
 ----------
-``.. encircle-schema:: scenario``
-    The scenario-file keys. From ``encircle.schema.parameter_table()`` when that exists
-    (rows with ``key, type, unit, default, allowed, doc``), else from the ``encircle.config``
-    module docstring, so the build works either way.
-``.. encircle-schema:: sweep``
-    The sweep-file layout, from the ``encircle.sweep`` module docstring.
+``.. encircle-parameters:: [SECTION]``
+    The declared parameters (of one scenario-file section), from
+    ``encircle.model.registry.parameter_table()``: key, type, unit, default, allowed values
+    and meaning, as validation applies them.
 ``.. encircle-errata::``
-    Every reading decision of ``encircle.errata.DECISIONS`` as a section with its options.
+    Every reading decision of ``encircle.paper.errata.DECISIONS`` as a section with its options.
 ``.. encircle-equations::``
-    The paper's equations: label, number, section (``encircle.equations.EQUATIONS``).
+    The paper's equations: label, number, section (``encircle.paper.equations.EQUATIONS``).
 ``.. encircle-metrics::``
-    The metrics with their units (``encircle.metrics.METRICS``).
+    The metrics with their units (``encircle.measure.metrics.METRICS``).
+``.. encircle-module-map::``
+    The package's layers bottom to top (in the order ``tests/test_architecture.py``
+    enforces), each with its ``__init__`` docstring's first paragraph and every module with
+    its docstring's summary, read from ``src/encircle`` at build time.
 
 On the API pages, every ``eqn:...`` label in a docstring is followed by the paper's
 equation number, so a reader of the printed paper can find it.
@@ -35,7 +37,8 @@ from docutils.parsers.rst import Directive
 from docutils.statemachine import StringList
 from sphinx.util.nodes import nested_parse_with_titles
 
-__all__ = ["setup", "write_api_index", "inline", "widen_simple_tables"]
+__all__ = ["setup", "write_api_index", "inline", "widen_simple_tables", "architecture_rules",
+           "first_paragraph", "summary", "unplaced_modules"]
 
 _CODE = re.compile(r"`([^`]+)`")
 
@@ -112,52 +115,41 @@ def _docstring_sections(doc: str, wanted: list[str]) -> str:
     return "\n\n".join(keep)
 
 
-class SchemaDirective(Directive):
-    """``.. encircle-schema:: scenario|sweep``"""
+class ParametersDirective(Directive):
+    """``.. encircle-parameters:: [SECTION]``: the declared parameters (of one section), from
+    ``encircle.model.registry.parameter_table()``, so the tables cannot drift from the code."""
 
-    required_arguments = 1
+    optional_arguments = 1
 
     def run(self):
-        kind = self.arguments[0]
-        if kind == "scenario":
-            try:
-                schema = importlib.import_module("encircle.schema")
-                table = schema.parameter_table
-            except (ImportError, AttributeError):
-                import encircle.config as config
-
-                text = _docstring_sections(config.__doc__ or "",
-                                           ["Scenario file", "Random initial states"])
-                note = _para("The keys of a scenario file, as documented in "
-                             "`encircle.config`:")
-                return [note] + _parse_rst(self, text)
-            cells = []
-            for r in table():
-                key = [nodes.paragraph("", "", nodes.literal(r["key"], r["key"]))]
-                if r.get("class"):
-                    key.append(nodes.paragraph("", r["class"], classes=["sd-text-muted"]))
-                kind = ", ".join(x for x in (r.get("type") or "",
-                                             (r.get("unit") or "").replace(" ", "\u00a0")) if x)
-                default = r.get("default")
-                kind_cell = [_para(kind)] + ([_para(f"default `{default}`")]
-                                             if default not in (None, "") else [])
-                cells.append([key, kind_cell, r.get("allowed", "") or "", r.get("doc", "") or ""])
-            return [_table(["key", "type, unit, default", "allowed", "meaning"], cells,
-                           [26, 16, 22, 36])]
-        if kind == "sweep":
-            import encircle.sweep as sweep
-
-            text = _docstring_sections(sweep.__doc__ or "", ["Sweep file", "Runs and seeds",
-                                                             "Store (``--out DIR``)"])
-            return _parse_rst(self, text)
-        raise self.error(f"encircle-schema: unknown kind {kind!r} (scenario or sweep)")
+        registry = importlib.import_module("encircle.model.registry")
+        section = self.arguments[0] if self.arguments else None
+        cells = []
+        for r in registry.parameter_table():
+            sec, _, name = r["key"].partition(".")
+            if section is not None and sec != section:
+                continue
+            shown = r["key"] if section is None else name
+            key = [nodes.paragraph("", "", nodes.literal(shown, shown))]
+            if r.get("class"):
+                key.append(nodes.paragraph("", r["class"], classes=["sd-text-muted"]))
+            kind = ", ".join(x for x in (r.get("type") or "",
+                                         (r.get("unit") or "").replace(" ", "\u00a0")) if x)
+            default = r.get("default")
+            kind_cell = [_para(kind)] + ([_para(f"default `{default}`")]
+                                         if default not in (None, "") else [])
+            cells.append([key, kind_cell, r.get("allowed", "") or "", r.get("doc", "") or ""])
+        if not cells:
+            raise self.error(f"encircle-parameters: no parameter in section {section!r}")
+        return [_table(["key", "type, unit, default", "allowed", "meaning"], cells,
+                       [26, 16, 22, 36])]
 
 
 class ErrataDirective(Directive):
     """``.. encircle-errata::``: one section per decision."""
 
     def run(self):
-        from encircle.errata import DECISIONS
+        from encircle.paper.errata import DECISIONS
 
         doc = self.state.document
         out = []
@@ -203,7 +195,7 @@ class EquationsDirective(Directive):
     """``.. encircle-equations::``: the label -> number table."""
 
     def run(self):
-        from encircle.equations import EQUATIONS
+        from encircle.paper.equations import EQUATIONS
 
         rows = [[e.numbers, f"`{e.label}`", e.section, e.what] for e in EQUATIONS.values()]
         return [_table(["number", "label", "section", "what it states"], rows, [8, 20, 24, 48])]
@@ -213,7 +205,7 @@ class MetricsDirective(Directive):
     """``.. encircle-metrics::``: name, unit, meaning, when undefined."""
 
     def run(self):
-        from encircle.metrics import METRICS
+        from encircle.measure.metrics import METRICS
 
         rows = [[f"`{k}`", m.unit.replace(" ", "\u00a0"), m.description, m.undefined or "-"]
                 for k, m in METRICS.items()]
@@ -274,17 +266,16 @@ def _repair_docstring(app, what, name, obj, options, lines):
 
 
 # ---------------------------------------------------------------------------- API index
-_GROUPS = [
-    ("Scenarios and simulation", ["scenario", "simulation", "paper", "formation", "graph",
-                                  "dynamics", "control", "laws", "targets", "observers",
-                                  "sensing", "wind", "comm", "faults"]),
-    ("Results", ["result", "metrics", "jsonio"]),
-    ("Files, sweeps and the command line", ["config", "schema", "sweep", "tables", "tune",
-                                            "robustness", "cli", "errors", "progress"]),
-    ("The paper: equations, errata, analysis", ["equations", "errata", "analysis", "reference",
-                                                "claims"]),
-    ("Figures and reports", ["style", "plots", "animate", "report"]),
-    ("Engine", ["engine", "fixed_step"]),
+_GROUPS = [  # by layer (``docs/architecture.md``), the layers users meet first
+    ("Scenarios and their components (model)", ["model"]),
+    ("Running and results (run, measure)", ["run", "measure"]),
+    ("Files (io)", ["io"]),
+    ("Sweeps, tuning and robustness studies (studies)", ["studies"]),
+    ("The paper: scenarios, equations, errata, analysis (paper)", ["paper"]),
+    ("Figures, animations and the report (outputs)", ["outputs"]),
+    ("The command line and the explorer", ["cli", "warmup", "explore"]),
+    ("Errors", ["errors"]),
+    ("The compiled engine and its numerics (engine, numerics)", ["engine", "numerics"]),
 ]
 
 
@@ -360,7 +351,7 @@ def _number_equation_labels(app, doctree):
     """On API pages, follow each ``eqn:...`` label with the paper's equation number."""
     if not app.env.docname.startswith("api/"):
         return
-    from encircle.equations import EQUATIONS
+    from encircle.paper.equations import EQUATIONS
 
     for lit in list(doctree.findall(nodes.literal)):
         eq = EQUATIONS.get(lit.astext())
@@ -369,11 +360,176 @@ def _number_equation_labels(app, doctree):
                               nodes.inline("", f" {eq.numbers}", classes=["encircle-eqnum"]))
 
 
+# ---------------------------------------------------------------------------- module map
+#: where the layer order is enforced; the map reads it from there, so the two cannot differ
+_ARCH_TEST = Path(__file__).resolve().parents[2] / "tests" / "test_architecture.py"
+_PKG = Path(__file__).resolve().parents[2] / "src" / "encircle"
+
+
+def architecture_rules(test_file: Path = _ARCH_TEST) -> tuple[list[set[str]], set[tuple[str, str]]]:
+    """``LAYERS`` (bottom to top) and ``EXCEPTIONS`` as ``tests/test_architecture.py`` states
+    them, read without importing the test."""
+    import ast
+
+    found = {}
+    for node in ast.parse(test_file.read_text()).body:
+        target = node.target if isinstance(node, ast.AnnAssign) else (
+            node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
+        if isinstance(target, ast.Name) and target.id in ("LAYERS", "EXCEPTIONS"):
+            found[target.id] = ast.literal_eval(node.value)
+    missing = {"LAYERS", "EXCEPTIONS"} - set(found)
+    if missing:
+        raise ValueError(f"{test_file}: no literal {', '.join(sorted(missing))}")
+    return [set(x) for x in found["LAYERS"]], set(found["EXCEPTIONS"])
+
+
+def _docstring(path: Path) -> str:
+    import ast
+
+    return inspect.cleandoc(ast.get_docstring(ast.parse(path.read_text())) or "")
+
+
+def first_paragraph(doc: str) -> str:
+    """A docstring's first paragraph, on one line."""
+    return " ".join(doc.strip().split("\n\n", 1)[0].split()) if doc.strip() else ""
+
+
+_SENTENCE_END = re.compile(r"(?<!\be\.g)(?<!\bi\.e)(?<!\bEq)(?<!\bEqs)(?<!\bcf)\.\s+(?=[A-Z(`*:])")
+
+
+def summary(doc: str) -> str:
+    """A docstring's summary: the first sentence of its first paragraph, on one line."""
+    para = first_paragraph(doc)
+    m = _SENTENCE_END.search(para)
+    return _closed(para[:m.start() + 1] if m else para)
+
+
+def _closed(text: str) -> str:
+    """A paragraph that introduced a display (``...::``, ``...:``) ends with a full stop."""
+    return text.rstrip(":") + "." if text.endswith(":") else text
+
+
+def _layer_modules(pkg: Path, names: set[str]) -> list[tuple[str, Path, bool]]:
+    """``(dotted name, file, is a package)`` of a layer's top-level members, packages first."""
+    out = []
+    for name in sorted(names, key=lambda x: (x != "", x)):
+        if name == "":
+            out.append(("encircle", pkg / "__init__.py", False))
+        elif (pkg / name / "__init__.py").is_file():
+            out.append((f"encircle.{name}", pkg / name / "__init__.py", True))
+        elif (pkg / f"{name}.py").is_file():
+            out.append((f"encircle.{name}", pkg / f"{name}.py", False))
+    return out
+
+
+def _members(folder: Path, dotted: str) -> list[tuple[str, Path, bool]]:
+    """A package's modules and subpackages (``__init__`` excluded), by name."""
+    out = []
+    for p in sorted(folder.iterdir()):
+        if p.is_dir() and (p / "__init__.py").is_file():
+            out.append((f"{dotted}.{p.name}", p / "__init__.py", True))
+        elif p.suffix == ".py" and p.name != "__init__.py":
+            out.append((f"{dotted}.{p.stem}", p, False))
+    return out
+
+
+def _mod_ref(dotted: str) -> str:
+    """An rst reference to a module's API page (private modules have none: a literal)."""
+    if dotted == "encircle":  # the public API: the reference's index page lists it
+        return ":doc:`encircle </api/index>`"
+    if any(part.startswith("_") for part in dotted.split(".")[1:]):
+        return f"``{dotted}``"
+    return f":mod:`{dotted}`"
+
+
+def unplaced_modules(pkg: Path, layers: list[set[str]]) -> list[str]:
+    """The package's top-level modules and folders that no layer names."""
+    placed = set().union(*layers)
+    found = {p.stem if p.suffix == ".py" else p.name for p in pkg.iterdir()
+             if (p.suffix == ".py" or (p / "__init__.py").is_file())}
+    found = {"" if f == "__init__" else f for f in found}
+    return sorted(found - placed)
+
+
+class ModuleMapDirective(Directive):
+    """``.. encircle-module-map::``: the layers bottom to top, each with its modules.
+
+    Walks ``src/encircle`` (reading docstrings, importing nothing) in the layer order of
+    ``tests/test_architecture.py``. A module or folder in no layer is a build warning (an
+    error under ``-W``), as it is a test failure.
+    """
+
+    def run(self):
+        reporter = self.state.document.reporter
+        try:
+            layers, exceptions = architecture_rules()
+        except (OSError, SyntaxError, ValueError) as e:
+            return [reporter.warning(f"encircle-module-map: cannot read the layers: {e}",
+                                     line=self.lineno)]
+        out = []
+        stray = unplaced_modules(_PKG, layers)
+        if stray:
+            out.append(reporter.warning(
+                "encircle-module-map: in no layer of tests/test_architecture.py: "
+                + ", ".join(f"encircle.{s}" if s else "encircle" for s in stray),
+                line=self.lineno))
+        doc = self.state.document
+        for i, names in enumerate(layers):
+            members = _layer_modules(_PKG, names)
+            if not members:
+                continue
+            title = ", ".join(d for d, _, _ in members)
+            sec = _section(doc, f"{i}. {title}", f"layer-{i}")
+            if len(members) == 1 and members[0][2]:  # a layer folder: its own description
+                dotted, path, _ = members[0]
+                sec.extend(self._in_module(dotted, _closed(first_paragraph(_docstring(path)))))
+                sec += self._list(_members(path.parent, dotted))
+            else:
+                sec += self._list(members)
+            ups = sorted(f"{_mod_ref(m)} (layer ``{layer}``)" for m, layer in exceptions
+                         if m.split(".")[1:2] and m.split(".")[1] in names)
+            if ups:
+                sec.extend(self._in_module(None, "Allowed to import from above, inside "
+                                                 "functions only: " + "; ".join(ups) + "."))
+            out.append(sec)
+        return out
+
+    def _in_module(self, module: str | None, text: str) -> list[nodes.Node]:
+        """rst ``text`` parsed as if inside ``module``: a docstring's references to its own
+        names (``:class:`ControlLaw```, ``:mod:`.pairs```) resolve as on its API page."""
+        env = getattr(self.state.document.settings, "env", None)
+        ctx = env.ref_context if env is not None else {}
+        old = ctx.get("py:module")
+        if module is None:
+            ctx.pop("py:module", None)
+        else:
+            ctx["py:module"] = module
+        try:
+            return _parse_rst(self, text)
+        finally:
+            if old is None:
+                ctx.pop("py:module", None)
+            else:
+                ctx["py:module"] = old
+
+    def _list(self, entries: list[tuple[str, Path, bool]]) -> nodes.bullet_list:
+        """One item per module (its summary), a package's members nested under it."""
+        items = nodes.bullet_list(bullet="-")
+        for dotted, path, ispkg in entries:
+            item = nodes.list_item()
+            item.extend(self._in_module(dotted, f"{_mod_ref(dotted)}: {summary(_docstring(path))}"))
+            if ispkg:
+                item += self._list(_members(path.parent, dotted))
+            items += item
+        return items
+
+
 def setup(app):
-    app.add_directive("encircle-schema", SchemaDirective)
+    app.add_directive("encircle-parameters", ParametersDirective)
     app.add_directive("encircle-errata", ErrataDirective)
     app.add_directive("encircle-equations", EquationsDirective)
     app.add_directive("encircle-metrics", MetricsDirective)
+    app.add_directive("encircle-module-map", ModuleMapDirective)
     app.connect("autodoc-process-docstring", _repair_docstring)
     app.connect("doctree-read", _number_equation_labels)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
