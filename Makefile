@@ -19,7 +19,7 @@ $(VENV)/.ready: pyproject.toml
 	@# PYTHONDONTWRITEBYTECODE is set, every process would otherwise compile the sources
 	@# again (0.17 s of each command's start here)
 	$(PY) -m compileall -q src
-	$(PY) -m encircle.engine.warmup
+	$(PY) -m encircle.warmup
 	touch $@
 
 reproduce: setup
