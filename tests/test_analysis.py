@@ -1,4 +1,4 @@
-"""Tests of encircle.analysis against independent references.
+"""Tests of encircle.paper.analysis against independent references.
 
 References: the closed form eqn:soln1D checked on the ODE by finite differences, a
 hand-written loop over agents solving the closed loop eqn:dynmEnhanced for the
@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from encircle.analysis import (
+from encircle.paper.analysis import (
     GAIN_READINGS_1D,
     PAPER_INVERSE_NORM_BOUND,
     alpha_for_eps,

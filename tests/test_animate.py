@@ -9,12 +9,21 @@ import pytest
 from PIL import Image
 
 import encircle
-from encircle.animate import (MAX_LINK_UAVS, AnimationError, _Scene, animate, animation, camera,
-                              change_measure, frame_indices, gif_palette)
+from encircle.outputs.animate import (
+    MAX_LINK_UAVS,
+    AnimationError,
+    _Scene,
+    animate,
+    animation,
+    camera,
+    change_measure,
+    frame_indices,
+    gif_palette,
+)
 from encircle.cli import main
 from encircle.errors import ValidationError
-from encircle.result import Result
-from encircle.style import UAV_COLORS, agent_names
+from encircle.run.result import Result
+from encircle.outputs.style import UAV_COLORS, agent_names
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +211,7 @@ def _lattice(n, T=21, t_end=4.0):
 
 
 def test_a_swarm_is_coloured_by_its_formation_error():
-    from encircle.animate import MAX_TRAIL_UAVS, _ERROR_FLOOR
+    from encircle.outputs.animate import MAX_TRAIL_UAVS, _ERROR_FLOOR
 
     res = _lattice(MAX_TRAIL_UAVS + 44)
     sc = _Scene(res, frames=6, dpi=40, trail=20.0, view="target")
@@ -227,7 +236,7 @@ def test_a_swarm_is_coloured_by_its_formation_error():
 def test_palette_holds_the_swarm_error_colours():
     from matplotlib.colors import to_rgb
 
-    from encircle.style import SWARM_ERROR_CMAP
+    from encircle.outputs.style import SWARM_ERROR_CMAP
 
     pal = np.array(gif_palette()).reshape(-1, 3)
     for x in (0.0, 1.0):

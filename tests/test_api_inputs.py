@@ -6,14 +6,14 @@ import pytest
 
 import encircle
 from encircle import Formation, Graph, Scenario, ValidationError
-from encircle.config import ConfigError
-from encircle.engine.methods import RK4, Adaptive
-from encircle.faults import Faults
-from encircle.metrics import METRICS
-from encircle.observers import observer_example
-from encircle.sweep import SweepError, load_sweep
-from encircle.targets import Circle, FromCallable, PaperManeuver, Recorded, Waypoints
-from encircle.wind import Wind
+from encircle.io.checking import ConfigError
+from encircle.model.integrator import RK4, Adaptive
+from encircle.model.faults import Faults
+from encircle.measure.metrics import METRICS
+from encircle.model.observers import observer_example
+from encircle.studies.sweep import SweepError, load_sweep
+from encircle.model.targets import Circle, FromCallable, PaperManeuver, Recorded, Waypoints
+from encircle.model.wind import Wind
 
 S = encircle.paper_scenario("A")
 
@@ -126,7 +126,9 @@ def test_a_run_whose_every_uav_dropped_out_has_not_converged():
     faults = Faults(faults=[{"uav": i, "t": 1.0} for i in range(1, 5)])
     m = encircle.simulate(S.replace(faults=faults), t_end=2.0).metrics()
     assert np.isnan(m["convergence_time"]) and np.isnan(m["final_error"])
-    assert m["disconnections"] == 4.0
+    # a drop is no disconnection: the UAV left the graph (lambda_2 and the events are the
+    # survivors')
+    assert m["disconnections"] == 0.0
     for k in ("convergence_time", "final_error"):
         assert "dropped" in METRICS[k].undefined
 

@@ -8,11 +8,12 @@ import pytest
 
 import encircle
 from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate_many
-from encircle.batch_metrics import EngineRun, batch_metrics, simulate_metrics
-from encircle.metrics import METRICS
-from encircle.sweep import _plan_for, compute_chunk
-from encircle.targets import ConstantVelocity
-from encircle.tune import load_tune
+from encircle.run.batch_metrics import EngineRun, batch_metrics, simulate_metrics
+from encircle.measure.metrics import METRICS
+from encircle.studies.sweep import compute_chunk
+from encircle.studies.sweep.plan import plan_for
+from encircle.model.targets import ConstantVelocity
+from encircle.studies.tune import load_tune
 
 
 def _cases():
@@ -82,7 +83,7 @@ def test_unclean_run_takes_the_per_run_rules(cases):
 def test_a_target_speed_that_overflows_sends_its_run_down_the_per_run_path(cases, monkeypatch):
     """Finite target velocities whose norm overflows (components beyond 1e154) make a run
     unclean; the cheap bound in front of hypot must still catch them."""
-    import encircle.batch_metrics as bm
+    import encircle.run.batch_metrics as bm
 
     _, runs = simulate_metrics(cases[:2], t_end=5.0)
     sampled = bm._target_samples
@@ -104,7 +105,7 @@ def test_a_target_speed_that_overflows_sends_its_run_down_the_per_run_path(cases
 def test_compute_chunk_equals_per_run_results():
     """The sweep's (and tune's) task against each run simulated alone and its
     Result.metrics(), on random starts of a tune problem's base: every metric equal."""
-    p = load_tune({"base": {"scenario": {"t_end": 30.0, "initial": encircle.paper.INITIAL_SETS["A"].tolist(),
+    p = load_tune({"base": {"scenario": {"t_end": 30.0, "initial": encircle.paper.scenarios.INITIAL_SETS["A"].tolist(),
                                          "integrator": {"rtol": 1e-5, "atol": 1e-5, "t_sample": 0.1}},
                             "random": {"count": 5, "seed": 3, "x": [-120.0, 120.0], "y": [-120.0, 120.0]}},
                    "space": {"controller.tau": [-0.3, 0.3]},
@@ -112,7 +113,7 @@ def test_compute_chunk_equals_per_run_results():
     d = p.definition({"controller.tau": -0.25})
     ids = [4, 0, 2]
     b = compute_chunk(d, ids, False, True, None)
-    plan = _plan_for(d)
+    plan = plan_for(d)
     for row, run in enumerate(ids):
         spec = plan.run_spec(run)
         want = encircle.simulate(spec.scenario, **spec.simulate_kwargs()).metrics(
@@ -126,7 +127,7 @@ def test_compute_chunk_equals_per_run_results():
 def test_batch_of_a_larger_swarm_takes_safety_run_by_run():
     """From _PAIRS_PER_RUN_N UAVs on the safety metrics are taken run by run: still equal to
     Result.metrics() (two UAVs start within the safety radius)."""
-    from encircle.batch_metrics import _PAIRS_PER_RUN_N
+    from encircle.run.batch_metrics import _PAIRS_PER_RUN_N
 
     n = _PAIRS_PER_RUN_N + 4
     rng = np.random.default_rng(2)
@@ -150,7 +151,7 @@ def test_the_kernels_pairwise_sum_is_numpys():
     import sys
 
     code = ("import numpy as np\n"
-            "from encircle.metrics_kernel import _pairwise\n"
+            "from encircle.measure.metrics_kernel import _pairwise\n"
             "rng = np.random.default_rng(1)\n"
             "bad = 0\n"
             "for n in list(range(0, 300)) + [1000, 1001, 4000, 12345]:\n"
@@ -171,7 +172,7 @@ def test_the_kernel_equals_the_numpy_batch_on_random_arrays(n):
     speeds on and off the bounds at random, pairs below the safety radius, an observer."""
     from types import SimpleNamespace
 
-    from encircle.batch_metrics import _clean_metrics, _numpy_metrics
+    from encircle.run.batch_metrics import _clean_metrics, _numpy_metrics
 
     rng = np.random.default_rng(n)
     R, T = 5, 2000

@@ -4,12 +4,18 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.config import load_scenario
-from encircle.report.beyond import (BeyondSettings, beyond_specs, jacobi_radius,
-                                    lattice_scenario, run_beyond, settled_time)
-from encircle.report.store import RunStore
-from encircle.scenario_table import same_scenario
-from encircle.swarm_plots import marker_area, slot_spacing
+from encircle.io.scenario_file import load_scenario
+from encircle.outputs.report.beyond import (
+    BeyondSettings,
+    beyond_specs,
+    jacobi_radius,
+    lattice_scenario,
+    run_beyond,
+    settled_time,
+)
+from encircle.outputs.report.store import RunStore
+from encircle.io.scenario_table import same_scenario
+from encircle.outputs.swarm_plots import marker_area, slot_spacing
 
 
 def test_the_section_runs_the_example_file_scenario():
@@ -27,7 +33,7 @@ def test_one_round_of_messages_is_the_previous_mode():
 def test_jacobi_radius_against_power_iteration():
     """rho(D^-1 A) by numpy's eigenvalues against the decay rate of the Jacobi iteration
     itself (x <- D^-1 A x), written out here."""
-    from encircle.graph import weights
+    from encircle.model.graph import weights
 
     off = encircle.Formation.lattice(30, 120.0).offsets
     rho = jacobi_radius(off, 300.0, 10.0)
@@ -121,8 +127,8 @@ def test_rerun_loads_everything(quick):
 def test_ideal_lambda2_against_networkx():
     import networkx as nx
 
-    from encircle.graph import weights
-    from encircle.report.beyond import ideal_lambda2
+    from encircle.model.graph import weights
+    from encircle.outputs.report.beyond import ideal_lambda2
 
     off = encircle.Formation.lattice(40, 120.0).offsets
     W = weights(np.vstack([off, [[0.0, 0.0]]]), 300.0, 10.0)

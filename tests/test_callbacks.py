@@ -1,5 +1,5 @@
 """A law enters the engine as the addresses of its compiled callbacks
-(``encircle.engine.callbacks``): one engine for every law, a new law compiles alone, and a law
+(``encircle.numerics.callbacks``): one engine for every law, a new law compiles alone, and a law
 outside the package recompiles when its file changes."""
 
 import subprocess
@@ -13,8 +13,8 @@ from numba import njit
 
 import encircle
 from encircle.engine import batch
-from encircle.engine.callbacks import LawCode, call_one
-from encircle.laws import LAWS
+from encircle.numerics.callbacks import LawCode, call_one
+from encircle.model.registry import LAWS
 
 
 @njit(cache=False)
@@ -50,8 +50,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 import numpy as np
 from numba import njit
-from encircle.laws.base import ControlLaw
-from encircle.schema import param
+from encircle.model.laws.base import ControlLaw
+from encircle.model.parameters import param
 
 @njit(inline="always")
 def _pair(dpx, dpy, dvx, dvy, lp):
@@ -70,8 +70,8 @@ class Mine(ControlLaw):
 _RUN = """
 import numpy as np, encircle
 from numba import njit
-from encircle.engine.callbacks import call_one
-from encircle.laws.base import _CODE
+from encircle.numerics.callbacks import call_one
+from encircle.model.laws.base import _CODE
 from mine import Mine
 
 @njit
@@ -105,7 +105,7 @@ def test_a_law_outside_the_package_is_cached_and_recompiles_when_edited(tmp_path
 
 def test_warmup_all_paths_take_the_paths_they_name():
     from encircle.engine import swarm
-    from encircle.engine.warmup import PATHS
+    from encircle.warmup import PATHS
 
     cond, big = PATHS["conditions"](), PATHS["swarm"]()
     assert cond.conditioned and not swarm.use_sparse(cond.n)

@@ -1,4 +1,4 @@
-"""The paper's claims as measured verdicts (encircle.claims)."""
+"""The paper's claims as measured verdicts (encircle.paper.claims)."""
 
 import math
 
@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 import encircle
-from encircle import claims as C
-from encircle.paper import PAPER_TAUS
+from encircle.paper import claims as C
+from encircle.paper.scenarios import PAPER_TAUS
 
 
 def _table(values, metric="smoothness", sets=("A", "B")):
@@ -70,7 +70,7 @@ def test_all_pairs_is_stricter_than_the_mean_rule():
 
 
 def test_claims_name_metrics_that_exist():
-    from encircle.metrics import METRIC_DOCS
+    from encircle.measure.metrics import METRIC_DOCS
 
     assert [c.number for c in C.CLAIMS] == [1, 2, 3, 4]
     for c in C.CLAIMS:
@@ -144,7 +144,7 @@ def test_never_converging_on_both_sides_decides_nothing():
     is slower."""
     import math
 
-    from encircle.claims import MetricComparison
+    from encircle.paper.claims import MetricComparison
 
     def cmp(neg, pos):
         return MetricComparison("convergence_time", "A", neg, pos, (neg,), (pos,), "higher",

@@ -10,7 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from encircle.cli import main
+from encircle.cli import GLOBAL_OPTIONS, main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ENCIRCLE = str(Path(sys.executable).with_name("encircle"))
@@ -44,7 +44,8 @@ BAD_FILES = [
     ("formation.angles", B + "[formation]\nangles = [0.0, 1.0, 2.0]\n",
      "formation.angles = [0.0, 1.0, 2.0] is out of range: must be a list of n = 2 angles (one per UAV)"),
     ("target.kind", B + '[target]\nkind = "teleport"\n', "target.kind = 'teleport' is out of range: must be one of "
-     "'paper', 'constant_velocity', 'circle', 'waypoints', 'recorded'"),
+     "'paper', 'constant_velocity', 'circle', 'waypoints', 'recorded', or 'module:Class' naming a "
+     "TargetMotion subclass in an importable module"),
     ("target.reading", B + '[target]\nreading = "polar"\n',
      "target.reading = 'polar' is out of range: must be one of 'cartesian', 'unicycle'"),
     ("target.speed", B + "[target]\nspeed = -1.0\n", "target.speed = -1.0 is out of range: must be a finite number >= 0"),
@@ -55,36 +56,36 @@ BAD_FILES = [
      "target.points = [[0.0, 0.0]] is out of range: must be at least 2 waypoints [[x, y], ...]"),
     ("target.file", B + '[target]\nkind = "recorded"\nfile = "nope.csv"\n',
      "target.file = 'nope.csv' is out of range: must be an existing CSV file ({dir}/nope.csv not found)"),
-    ("graph.R", B + "[graph]\nR = 0.0\n", "graph.R = 0.0 is out of range: must be a finite number > 0"),
-    ("graph.sigma", B + "[graph]\nsigma = -1.0\n", "graph.sigma = -1.0 is out of range: must be a finite number >= 0"),
-    ("controller.tau", B + "[controller]\ntau = -0.6\n", "controller.tau = -0.6 is out of range: must be a finite number > -0.5"),
-    ("controller.k1", B + "[controller]\nk1 = 0.0\n", "controller.k1 = 0.0 is out of range: must be a finite number > 0"),
-    ("controller.k2", B + "[controller]\nk2 = -1.6\n", "controller.k2 = -1.6 is out of range: must be a finite number > 0"),
+    ("graph.R", B + "[graph]\nR = 0.0\n", "graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07"),
+    ("graph.sigma", B + "[graph]\nsigma = -1.0\n", "graph.sigma = -1.0 is out of range: must be a finite number >= 0 and <= 100"),
+    ("controller.tau", B + "[controller]\ntau = -0.6\n", "controller.tau = -0.6 is out of range: must be a finite number > -0.5 and <= 5"),
+    ("controller.k1", B + "[controller]\nk1 = 0.0\n", "controller.k1 = 0.0 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
+    ("controller.k2", B + "[controller]\nk2 = -1.6\n", "controller.k2 = -1.6 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
     ("controller.neighbour_accel", B + '[controller]\nneighbour_accel = "psychic"\n',
      "controller.neighbour_accel = 'psychic' is out of range: must be one of 'exact', 'previous', 'target', 'rounds'"),
     ("controller.sample_period", B + "[controller]\nsample_period = 0.0\n",
      "controller.sample_period = 0.0 is out of range: must be a finite number > 0 (or omitted)"),
     ("uav.v_min", B + "[uav]\nv_min = 0.0\n", "uav.v_min = 0.0 is out of range: must be a finite number > 0"),
     ("uav.v_max", B + "[uav]\nv_max = 4.0\n", "uav.v_min = 5.0 is out of range: must be < uav.v_max = 4"),
-    ("uav.max_accel", B + "[uav]\nmax_accel = 0.0\n", "uav.max_accel = 0.0 is out of range: must be > 0 (inf: no limit)"),
+    ("uav.max_accel", B + "[uav]\nmax_accel = 0.0\n", "uav.max_accel = 0.0 is out of range: must be > 0 and <= 1e+06 (inf: no limit)"),
     ("uav.max_turn_rate", B + "[uav]\nmax_turn_rate = -1.0\n",
-     "uav.max_turn_rate = -1.0 is out of range: must be > 0 (inf: no limit)"),
+     "uav.max_turn_rate = -1.0 is out of range: must be > 0 and <= 10000 (inf: no limit)"),
     ("observer", 'observer = "kalman"\n' + B,
      "observer = 'kalman' is out of range: must be one of 'linear', 'fractional', 'none', or a table"),
     ("observer.tau_o", B + "[observer]\ntau_o = 0.3\n",
      "observer.tau_o = 0.3 is out of range: must be a finite number > -0.5 and <= 0"),
-    ("observer.l1", B + '[observer]\nkind = "linear"\nl1 = 0.0\n', "observer.l1 = 0.0 is out of range: must be a finite number > 0"),
+    ("observer.l1", B + '[observer]\nkind = "linear"\nl1 = 0.0\n', "observer.l1 = 0.0 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
     ("observer.initial_speed", B + '[observer]\nkind = "linear"\ninitial_speed = [5.0]\n',
      "observer.initial_speed = [5.0] is out of range: must be an array of shape (2)"),
     ("noise.position_std", B + "[noise]\nposition_std = -1.0\n",
-     "noise.position_std = -1.0 is out of range: must be a finite number >= 0"),
-    ("noise.period", B + "[noise]\nperiod = 0.0\n", "noise.period = 0.0 is out of range: must be a finite number > 0"),
-    ("noise.seed", B + "[noise]\nseed = -1\n", "noise.seed = -1 is out of range: must be an integer >= 0"),
+     "noise.position_std = -1.0 is out of range: must be a finite number >= 0 and <= 10000"),
+    ("noise.period", B + "[noise]\nperiod = 0.0\n", "noise.period = 0.0 is out of range: must be a finite number > 0 and <= 100000"),
+    ("noise.seed", B + "[noise]\nseed = -1\n", "noise.seed = -1 is out of range: must be an integer >= 0 and <= 2147483647"),
     ("integrator.method", B + '[integrator]\nmethod = "euler"\n',
      "integrator.method = 'euler' is out of range: must be one of 'rk4', 'adaptive'"),
     ("integrator.rtol", B + "[integrator]\nrtol = 2.0\n",
-     "integrator.rtol = 2.0 is out of range: must be a finite number > 0 and < 1"),
-    ("integrator.atol", B + "[integrator]\natol = 0.0\n", "integrator.atol = 0.0 is out of range: must be a finite number > 0, or a list of 3 such numbers"),
+     "integrator.rtol = 2.0 is out of range: must be a finite number >= 1e-13 and < 1"),
+    ("integrator.atol", B + "[integrator]\natol = 0.0\n", "integrator.atol = 0.0 is out of range: must be a finite number >= 1e-13 and <= 1000, or a list of 3 such numbers"),
     ("integrator.dt", B + '[integrator]\nmethod = "rk4"\ndt = 0.0\n',
      "integrator.dt = 0.0 is out of range: must be a finite number > 0"),
     ("integrator.t_sample", B + "[integrator]\nt_sample = 0.0\n",
@@ -110,7 +111,7 @@ BAD_FILES = [
      'unknown key grid."controller.tua": a grid key is a scenario key path such as controller.tau, graph.R, '
      'uav.v_max, formation.delta, t_end, n'),
     ("grid value out of range", SW + '[grid]\n"controller.tau" = [0.0, -0.6]\n',
-     'grid."controller.tau"[1] = -0.6: controller.tau = -0.6 is out of range: must be a finite number > -0.5'),
+     'grid."controller.tau"[1] = -0.6: controller.tau = -0.6 is out of range: must be a finite number > -0.5 and <= 5'),
     ("grid value of wrong type", SW + '[grid]\n"graph.R" = [300.0, "far"]\n',
      "grid.\"graph.R\"[1] = 'far': graph.R = 'far' has the wrong type: must be a number"),
     ("grid combination", SW.replace(B, B8) + '[grid]\n"uav.v_min" = [5.0, 8.0]\n"uav.v_max" = [25.0, 8.0]\n',
@@ -157,19 +158,144 @@ def test_bad_input_table(tmp_path, capsys, what, text, message):
      "[sweep], [grid] or [random] table): use encircle sweep"),
     (["sweep", str(EXAMPLES / "paper-A.toml")], f"{EXAMPLES / 'paper-A.toml'}: is a scenario file, not a sweep "
      "(a sweep has a [sweep], [grid] or [random] table): use encircle run"),
-    (["run"], "encircle run: the following arguments are required: FILE (see encircle run --help)"),
+    (["run"], "encircle run: the following arguments are required: FILE (see 'encircle run --help')"),
     (["frobnicate"], "encircle: argument COMMAND: invalid choice: 'frobnicate' (choose from 'run', 'sweep', "
-     "'tune', 'robust', 'validate', 'reproduce', 'animate', 'explore') (see encircle --help)"),
+     "'tune', 'robust', 'validate', 'reproduce', 'animate', 'explore') (see 'encircle --help')"),
     (["sweep", "x.toml", "--chunk-size", "x"],
-     "encircle sweep: argument --chunk-size: invalid int value: 'x' (see encircle sweep --help)"),
+     "encircle sweep: argument --chunk-size: invalid int value: 'x' (see 'encircle sweep --help')"),
     (["sweep", str(EXAMPLES / "tau-sweep.toml"), "--workers", "0"], "encircle sweep: --workers 0 must be >= 1"),
-    (["run", "a.toml", "--bogus"], "encircle: unrecognized arguments: --bogus (see encircle --help)"),
+    (["run", "a.toml", "--bogus"], "encircle run: unrecognized arguments: --bogus (see 'encircle run --help')"),
     (["run", str(EXAMPLES / "paper-A.toml"), "--set", "t_end"], "--set: 't_end' is not KEY=VALUE"),
-    ([], "encircle: a COMMAND is required (see encircle --help)"),
+    ([], "encircle: a COMMAND is required (see 'encircle --help')"),
 ])
 def test_bad_usage_is_one_line_status_2(capsys, argv, message):
     code, out, err = run_cli(capsys, *argv)
     assert (code, out, err) == (2, "", message + "\n")
+
+
+# ----------------------------------------------------------------------- the command line
+#: a command line of every subcommand, by its arguments (an option with its value is one);
+#: the arguments parse, none of the files exists
+COMMAND_ARGS = {
+    "run": ["run", "a.toml", "--out o", "--set t_end=3"],
+    "sweep": ["sweep", "a.toml", "-j 2", "--chunk-size 4"],
+    "tune": ["tune", "a.toml", "--trials 3", "-q"],
+    "robust": ["robust", "a.toml", "--overwrite"],
+    "validate": ["validate", "a.toml", "b.toml", "-q", "--set t_end=3"],
+    "reproduce": ["reproduce", "--out o", "--no-beyond"],
+    "animate": ["animate", "r.nc", "--view world", "--fps 5"],
+    "explore": ["explore", "a.toml", "--port 0"],
+}
+COMMAND_LINES = {c: " ".join(a).split() for c, a in COMMAND_ARGS.items()}
+
+
+def test_every_subcommand_has_a_command_line():
+    from encircle.cli import _COMMANDS
+
+    assert set(COMMAND_LINES) == set(_COMMANDS)
+
+
+def _positions(args, flag):
+    """``flag`` first, right after the subcommand, between every two of its arguments, last."""
+    return [tuple(" ".join(args[:i] + [flag] + args[i:]).split()) for i in range(len(args) + 1)]
+
+
+GLOBAL_CASES = [(cmd, flag, argv) for cmd, args in COMMAND_ARGS.items()
+                for flag in GLOBAL_OPTIONS for argv in _positions(args, flag)]
+
+
+def test_the_global_options_are_the_parsers():
+    from encircle.cli import build_parser
+
+    top = {o for a in build_parser()._actions for o in a.option_strings if o.startswith("--")}
+    assert set(GLOBAL_OPTIONS) == top - {"--help"}
+
+
+@pytest.mark.parametrize("cmd,flag,argv", GLOBAL_CASES,
+                         ids=[f"{c}-{f[2:]}-{' '.join(a)}" for c, f, a in GLOBAL_CASES])
+def test_a_global_option_is_accepted_anywhere_on_the_line(capsys, cmd, flag, argv):
+    from encircle.cli import build_parser
+
+    if flag == "--version":  # prints the version wherever it is, runs nothing
+        code, out, err = run_cli(capsys, *argv)
+        assert (code, err) == (0, "") and out.startswith("encircle ") and len(out.splitlines()) == 1
+        return
+    assert flag == "--traceback", f"a new global option {flag} needs its check here"
+    args = build_parser().parse_args(list(argv))
+    plain = build_parser().parse_args(COMMAND_LINES[cmd])
+    assert args.traceback is True and getattr(plain, "traceback", False) is False
+    assert {k: v for k, v in vars(args).items() if k != "traceback"} == vars(plain)
+
+
+@pytest.mark.parametrize("argv", [["validate", "X", "--traceback"], ["--traceback", "validate", "X"],
+                                  ["validate", "--traceback", "X"]])
+def test_validate_with_traceback_reports_the_file_not_a_usage_traceback(capsys, argv):
+    """Issue 29: ``encircle validate X --traceback`` printed a traceback of a usage error, exit 1."""
+    code, out, err = run_cli(capsys, *argv)
+    assert (code, out, err) == (2, "", "X: file not found\n")
+
+
+#: (what, argv, the one stderr line): each usage error, wherever its flags are
+USAGE_ERRORS = [
+    ("unknown command", ["frobnicate"], "encircle: argument COMMAND: invalid choice: 'frobnicate' "
+     "(choose from 'run', 'sweep', 'tune', 'robust', 'validate', 'reproduce', 'animate', 'explore') "
+     "(see 'encircle --help')"),
+    ("unknown command, --traceback", ["--traceback", "frobnicate"], "encircle: argument COMMAND: invalid "
+     "choice: 'frobnicate' (choose from 'run', 'sweep', 'tune', 'robust', 'validate', 'reproduce', "
+     "'animate', 'explore') (see 'encircle --help')"),
+    ("no command", [], "encircle: a COMMAND is required (see 'encircle --help')"),
+    ("no command, --traceback", ["--traceback"], "encircle: a COMMAND is required (see 'encircle --help')"),
+    ("unknown option", ["validate", "a.toml", "--bogus"],
+     "encircle validate: unrecognized arguments: --bogus (see 'encircle validate --help')"),
+    ("unknown option before the command", ["--bogus", "run", "a.toml"],
+     "encircle run: unrecognized arguments: --bogus (see 'encircle run --help')"),
+    ("unknown option, --traceback", ["sweep", "a.toml", "--bogus", "--traceback"],
+     "encircle sweep: unrecognized arguments: --bogus (see 'encircle sweep --help')"),
+    ("extra argument", ["run", "a.toml", "b.toml"],
+     "encircle run: unrecognized arguments: b.toml (see 'encircle run --help')"),
+    ("missing argument", ["validate"],
+     "encircle validate: the following arguments are required: FILE (see 'encircle validate --help')"),
+    ("missing argument, --traceback", ["animate", "--traceback"],
+     "encircle animate: the following arguments are required: RESULT (see 'encircle animate --help')"),
+    ("missing option value", ["run", "a.toml", "--out"],
+     "encircle run: argument -o/--out: expected one argument (see 'encircle run --help')"),
+    ("bad choice", ["animate", "r.nc", "--view", "side"], "encircle animate: argument --view: invalid "
+     "choice: 'side' (choose from 'fit', 'target', 'world') (see 'encircle animate --help')"),
+    ("bad choice, --traceback", ["animate", "r.nc", "--traceback", "--warp", "log"], "encircle animate: "
+     "argument --warp: invalid choice: 'log' (choose from 'change', 'linear') (see 'encircle animate --help')"),
+    ("bad number", ["tune", "a.toml", "--trials", "many"],
+     "encircle tune: argument --trials: invalid int value: 'many' (see 'encircle tune --help')"),
+    ("bad number, --traceback", ["--traceback", "explore", "--port", "http"],
+     "encircle explore: argument --port: invalid int value: 'http' (see 'encircle explore --help')"),
+]
+
+
+@pytest.mark.parametrize("what,argv,line", USAGE_ERRORS, ids=[u[0] for u in USAGE_ERRORS])
+def test_a_usage_error_is_one_line_and_status_2(capsys, what, argv, line):
+    code, out, err = run_cli(capsys, *argv)
+    assert (code, out, err) == (2, "", line + "\n")
+
+
+def test_usage_errors_of_the_real_command_print_no_usage_block():
+    for argv in (["validate", "X", "--traceback", "--bogus"], ["frobnicate"], ["animate"]):
+        r = subprocess.run([ENCIRCLE, *argv], capture_output=True, text=True)
+        assert r.returncode == 2 and r.stdout == "" and len(r.stderr.splitlines()) == 1, r.stderr
+        assert "usage:" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_internal_error_hint_says_where_traceback_goes(capsys, monkeypatch):
+    import encircle.cli as cli
+
+    def boom(args):
+        raise RuntimeError("boom")
+
+    monkeypatch.setitem(cli._COMMANDS, "validate", boom)
+    code, out, err = run_cli(capsys, "validate", "a.toml")
+    assert code == 1 and err == ("encircle: RuntimeError: boom (internal error; rerun with --traceback "
+                                 "anywhere on the command line and report it)\n")
+    code, out, err = run_cli(capsys, "validate", "a.toml", "--traceback")
+    assert code == 1 and err.startswith("Traceback (most recent call last):") \
+        and err.endswith("RuntimeError: boom\n")
 
 
 def test_real_command_prints_no_traceback(tmp_path):
@@ -177,7 +303,7 @@ def test_real_command_prints_no_traceback(tmp_path):
     f.write_text(B + "[controller]\ntau = -0.6\n")
     r = subprocess.run([ENCIRCLE, "run", str(f)], capture_output=True, text=True)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == f"{f}: controller.tau = -0.6 is out of range: must be a finite number > -0.5\n"
+    assert r.stderr == f"{f}: controller.tau = -0.6 is out of range: must be a finite number > -0.5 and <= 5\n"
     r = subprocess.run([ENCIRCLE, "sweep", "--bogus"], capture_output=True, text=True)
     assert r.returncode == 2 and len(r.stderr.splitlines()) == 1 and "Traceback" not in r.stderr
 
@@ -222,7 +348,7 @@ def test_standard_plots_fallback_without_plots_module(tmp_path, monkeypatch):
     from encircle.cli import standard_plots
 
     res = encircle.simulate(encircle.paper_scenario("A", -0.1), t_end=2.0)
-    monkeypatch.setitem(sys.modules, "encircle.plots", None)  # import fails
+    monkeypatch.setitem(sys.modules, "encircle.outputs.run_figures", None)  # import fails
     paths = standard_plots(res, tmp_path)
     assert sorted(p.name for p in paths) == ["errors.png", "inputs.png", "lambda2.png",
                                              "speed_heading.png", "trajectories.png"]
@@ -244,14 +370,14 @@ def test_sweep_command_writes_tables(tmp_path, capsys):
 
 
 def test_reproduce_calls_report_or_fails_in_one_line(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "encircle.report", None)
+    monkeypatch.setitem(sys.modules, "encircle.outputs.report", None)
     code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path))
     assert code == 2 and err.startswith("encircle reproduce: the report module is not available") \
         and err.count("\n") == 1
     calls = []
-    fake = types.ModuleType("encircle.report")
+    fake = types.ModuleType("encircle.outputs.report")
     fake.reproduce = lambda out="out", progress=True: calls.append((out, progress)) or Path(out) / "report.html"
-    monkeypatch.setitem(sys.modules, "encircle.report", fake)
+    monkeypatch.setitem(sys.modules, "encircle.outputs.report", fake)
     code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "--quiet")
     assert code == 0 and calls == [(str(tmp_path), False)]
     fake.reproduce = lambda out="out", progress=True, **kw: calls.append(kw) or Path(out)
@@ -265,5 +391,5 @@ def test_validate_checks_every_file(tmp_path, capsys):
     good = str(EXAMPLES / "paper-A.toml")
     code, out, err = run_cli(capsys, "validate", str(bad), good, str(tmp_path / "none.toml"))
     assert code == 2 and out.startswith(f"{good}: ok (scenario")
-    assert err.splitlines() == [f"{bad}: graph.R = 0.0 is out of range: must be a finite number > 0",
+    assert err.splitlines() == [f"{bad}: graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07",
                                 f"{tmp_path / 'none.toml'}: file not found"]

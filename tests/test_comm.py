@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.comm import Comm, delivered, link_uniform
-from encircle.engine.methods import RK4
+from encircle.model.comm import Comm, delivered, link_uniform
+from encircle.model.integrator import RK4
 
 
 def _gap(s, comm, dt=0.005, t_end=20.0):
@@ -67,7 +67,7 @@ def test_total_loss_is_disconnection_handled_never_nan():
     # target and holds speed and heading; the others are steered by the target alone
     init = np.array([[0.0, 50.0, 10.0, 0.0], [50.0, 0.0, 12.0, 1.0],
                      [900.0, 900.0, 15.0, 2.0], [-60.0, 20.0, 11.0, -1.0]])
-    s = encircle.Scenario(initial=init, target=encircle.targets.ConstantVelocity(
+    s = encircle.Scenario(initial=init, target=encircle.model.targets.ConstantVelocity(
         velocity=(10.0, 0.0)), comm=Comm(period=0.1, loss=1.0))
     r = encircle.simulate(s, t_end=60.0)
     assert np.isfinite(r.positions).all() and np.isfinite(r.inputs).all()
@@ -87,14 +87,16 @@ def test_comm_validated():
     s = encircle.paper_scenario("A", -0.1).replace(comm=Comm(period=0.015))
     with pytest.raises(encircle.ValidationError, match="comm.period"):
         encircle.simulate(s, t_end=1.0, method=RK4(dt=0.01))
+    # beyond the dense path's size the large-swarm path takes messages too
+    # (tests/test_swarm_conditions.py)
     big = np.column_stack([np.arange(60) * 20.0, np.zeros(60), np.full(60, 10.0), np.zeros(60)])
-    with pytest.raises(encircle.ValidationError, match="comm.period.*n <= 56"):
-        encircle.Scenario(initial=big, comm=Comm(period=0.1))
+    assert encircle.Scenario(initial=big, comm=Comm(period=0.1)).comm.active
 
 
 def test_comm_from_file_and_sweep_keys(tmp_path):
-    from encircle.config import ConfigError, load_scenario
-    from encircle.schema import sweep_keys
+    from encircle.io.checking import ConfigError
+    from encircle.io.scenario_file import load_scenario
+    from encircle.model.registry import sweep_keys
 
     f = tmp_path / "c.toml"
     head = "initial = [[0.0, 0.0, 10.0, 0.0], [10.0, 0.0, 10.0, 0.0]]\n"

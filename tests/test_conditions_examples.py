@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from encircle.sweep import load_sweep
+from encircle.studies.sweep import load_sweep
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -29,7 +29,7 @@ def test_robustness_sweeps_load(name):
 
 
 def test_robustness_study_of_the_conditions_loads():
-    from encircle.robustness import load_study
+    from encircle.studies.robustness import load_study
 
     st = load_study(EX / "robust-study.toml")
     assert list(st.axes) == ["late messages", "lost messages", "observer in the loop", "wind"]
@@ -46,10 +46,10 @@ def test_robustness_study_of_the_conditions_loads():
 
 def test_real_conditions_survive_the_scenario_table():
     import encircle
-    from encircle.comm import Comm
-    from encircle.faults import Fault, Faults
-    from encircle.scenario_table import same_scenario, scenario_from_table, scenario_to_table
-    from encircle.wind import Wind
+    from encircle.model.comm import Comm
+    from encircle.model.faults import Fault, Faults
+    from encircle.io.scenario_table import same_scenario, scenario_from_table, scenario_to_table
+    from encircle.model.wind import Wind
 
     s = encircle.paper_scenario("A", -0.1).replace(
         faults=Faults(faults=(Fault(uav=2, t=3.0, kind="silent"),), reslot="redistribute"),

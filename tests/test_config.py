@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import targets as T
-from encircle.config import (ConfigError, InitialSpec, deep_merge, draw_initial, load_scenario,
-                             parse_overrides, read_toml, scenario_from_dict)
-from encircle.dynamics import UAVModel
+from encircle.model import targets as T
+from encircle.io.checking import ConfigError
+from encircle.io.initial import InitialSpec, draw_initial
+from encircle.io.overrides import deep_merge, parse_overrides
+from encircle.io.scenario_file import load_scenario, scenario_from_dict
+from encircle.io.tomlio import read_toml
+from encircle.model.dynamics import UAVModel
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -147,7 +150,7 @@ t_sample = [0.0, 1.0, 12.5]
 def test_errors_name_file_key_value_and_range(tmp_path):
     base = "initial = [[0.0, 50.0, 8.0, 0.0]]\n"
     cases = {
-        "[controller]\ntau = -0.7\n": "controller.tau = -0.7 is out of range: must be a finite number > -0.5",
+        "[controller]\ntau = -0.7\n": "controller.tau = -0.7 is out of range: must be a finite number > -0.5 and <= 5",
         "[controller]\ntau = \"fast\"\n": "controller.tau = 'fast' has the wrong type: must be a number",
         "[controller]\ntua = 1.0\n": "unknown key controller.tua: allowed here: k1, k2, law, neighbour_accel, "
                                      "rounds, sample_period, solve_tol, speed_source, tau",
@@ -202,4 +205,5 @@ def test_scenario_from_dict_prefix_for_sweeps():
     with pytest.raises(ConfigError) as e:
         scenario_from_dict({"initial": [[0, 0, 8, 0]], "graph": {"R": -1.0}}, file="x.toml",
                            prefix="scenario.")
-    assert str(e.value) == "x.toml: scenario.graph.R = -1.0 is out of range: must be a finite number > 0"
+    assert str(e.value) == ("x.toml: scenario.graph.R = -1.0 is out of range: must be a finite number "
+                            "> 0 and <= 1e+07")

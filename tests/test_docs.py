@@ -44,14 +44,15 @@ def _text(path):
 
 
 def test_pages_exist(site):
-    for page in ("index", "getting-started", "results", "files", "model", "errata", "equations",
+    for page in ("index", "getting-started", "results", "formats/index", "formats/scenario",
+                 "formats/sweep", "formats/tune", "formats/robust", "model", "errata", "equations",
                  "citing", "changelog", "howto/index", "howto/control-law", "howto/target",
-                 "howto/dask", "howto/tuning", "api/index", "api/generated/encircle.result"):
+                 "howto/dask", "howto/tuning", "api/index", "api/generated/encircle.run.result"):
         assert (site / f"{page}.html").exists(), page
 
 
 def test_errata_page_has_every_decision_and_option(site):
-    from encircle.errata import DECISIONS
+    from encircle.paper.errata import DECISIONS
 
     text = _text(site / "errata.html")
     for d in DECISIONS:
@@ -71,18 +72,20 @@ def test_equation_numbers_are_shown_with_labels(site):
 
 
 def test_metrics_and_schema_are_rendered_from_the_package(site):
-    from encircle.metrics import METRICS
+    from encircle.measure.metrics import METRICS
 
     text = _text(site / "results.html")
     for k, m in METRICS.items():
         assert k in text
-    files = _text(site / "files.html")
-    assert "neighbour_accel" in files and "chunk_size" in files
+    assert "neighbour_accel" in _text(site / "formats" / "scenario.html")
+    assert "chunk_size" in _text(site / "formats" / "sweep.html")
 
 
 #: modules whose text still cites a file outside the project; they are being rewritten by
 #: their owners (strict xfail: fixing one makes its entry here fail, so it gets removed)
 _STILL_CITING_OUTSIDE = ()
+#: the notes file outside the project, as a source would cite it
+_NOTES = re.compile(r"\bNOTES\b")
 
 
 def _page_module(page):
@@ -106,8 +109,8 @@ def test_nothing_outside_the_project_is_referred_to(site):
     import encircle  # the sources themselves (comments included), as the source pages show them
 
     pkg = Path(encircle.__file__).parent
-    for f in pkg.rglob("*.py"):
-        if "NOTES" in f.read_text(encoding="utf-8"):
+    for f in pkg.rglob("*.py"):  # the word, not a name that contains it (_SECTION_NOTES)
+        if _NOTES.search(f.read_text(encoding="utf-8")):
             offenders.add(".".join(("encircle",) + f.relative_to(pkg).with_suffix("").parts))
     assert offenders <= set(_STILL_CITING_OUTSIDE), sorted(offenders - set(_STILL_CITING_OUTSIDE))
 
@@ -119,7 +122,7 @@ def test_module_no_longer_cites_outside(module):
     import inspect
 
     src = inspect.getsource(importlib.import_module(module))
-    assert "NOTES" not in src
+    assert not _NOTES.search(src)
 
 
 # ---------------------------------------------------------------- the extension's pieces
@@ -127,30 +130,20 @@ def _render(rst):
     from docutils.core import publish_doctree
     from docutils.parsers.rst import directives
 
-    directives.register_directive("encircle-schema", encircle_docs.SchemaDirective)
+    directives.register_directive("encircle-parameters", encircle_docs.ParametersDirective)
     return publish_doctree(rst, settings_overrides={"report_level": 5})
 
 
-def test_schema_table_comes_from_parameter_table_when_it_exists(monkeypatch):
-    import types
+def test_parameter_tables_come_from_the_registry():
+    from encircle.model.registry import parameter_table
 
-    fake = types.ModuleType("encircle.schema")
-    fake.parameter_table = lambda: [
-        {"key": "controller.tau", "type": "float", "unit": "", "default": -0.1,
-         "allowed": "> -0.5", "doc": "power parameter"},
-        {"key": "graph.R", "type": "float", "unit": "m", "default": 300.0, "allowed": "> 0",
-         "doc": "range"}]
-    monkeypatch.setitem(sys.modules, "encircle.schema", fake)
-    tree = _render(".. encircle-schema:: scenario\n")
-    text = tree.astext()
-    assert "controller.tau" in text and "power parameter" in text and "graph.R" in text
-    assert len(list(tree.findall(lambda n: n.tagname == "row"))) == 3  # header + 2 rows
-
-
-def test_schema_falls_back_to_the_config_docstring(monkeypatch):
-    monkeypatch.setitem(sys.modules, "encircle.schema", None)  # import fails
-    text = _render(".. encircle-schema:: scenario\n").astext()
-    assert "neighbour_accel" in text and "Random initial states" in text
+    text = _render(".. encircle-parameters:: graph\n").astext()
+    graph = [r for r in parameter_table() if r["key"].startswith("graph.")]
+    for r in graph:
+        assert r["key"].split(".")[1] in text and r["allowed"] in text
+    assert "controller.tau" not in text and "tau" not in text.split()
+    tree = _render(".. encircle-parameters::\n")
+    assert len(list(tree.findall(lambda n: n.tagname == "row"))) == 1 + len(parameter_table())
 
 
 def test_widen_simple_tables_repairs_an_overflowing_first_column():
@@ -168,14 +161,20 @@ def _python_blocks(page):
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
-@pytest.mark.parametrize("page,skip", [("getting-started.md", ("run.nc",)),
-                                       ("howto/target.md", ()),
+# getting-started.md and results.md run in full in tests/test_docs_output.py, their printed
+# output compared with the page's
+@pytest.mark.parametrize("page,skip", [("howto/target.md", ()),
                                        ("howto/control-law.md", ())])
 def test_code_on_the_page_runs(page, skip, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.syspath_prepend(str(tmp_path))
     ns = {}
     for block in _python_blocks(page):
+        module = re.match(r"# (\w+)\.py\n", block)
+        if module:  # a module of the reader's own, which the next blocks import
+            (tmp_path / f"{module.group(1)}.py").write_text(block)
+            continue
         block = block.replace("t_end=150.0", "t_end=10.0").replace("t_end=120.0", "t_end=10.0")
         block = block.replace("t_end=100.0", "t_end=10.0")
         exec(compile(block, page, "exec"), ns)
@@ -183,5 +182,38 @@ def test_code_on_the_page_runs(page, skip, tmp_path, monkeypatch):
 
 
 def test_api_pages_give_the_paper_number_after_each_label(site):
-    text = _text(site / "api" / "generated" / "encircle.graph.html")
+    text = _text(site / "api" / "generated" / "encircle.model.graph.html")
     assert "eqn:adj (3)" in text
+
+
+# ---------------------------------------------------------------- the site's layout
+def test_no_page_shows_an_empty_section_navigation(site):
+    """The left sidebar lists the current section's pages: every page that shows it lists
+    some, and the top-level pages without a section of their own show none."""
+    nav = re.compile(r'<nav class="bd-docs-nav bd-links".*?</nav>', re.S)
+    empty = []
+    for page in site.rglob("*.html"):
+        if "_modules" in page.parts or page.name in ("search.html", "genindex.html"):
+            continue
+        for block in nav.findall(page.read_text(encoding="utf-8")):
+            if 'class="reference internal"' not in block:
+                empty.append(str(page.relative_to(site)))
+    assert empty == [], empty
+    for page in ("getting-started", "results", "model", "errata"):
+        assert "Section Navigation" not in (site / f"{page}.html").read_text(encoding="utf-8")
+    for page in ("howto/real-conditions", "formats/scenario", "api/generated/encircle.model.graph"):
+        assert "Section Navigation" in (site / f"{page}.html").read_text(encoding="utf-8")
+
+
+def test_signatures_name_array_like_not_its_union(site):
+    pages = {p.name: p.read_text(encoding="utf-8") for p in (site / "api" / "generated").glob("*.html")}
+    expanded = sorted(n for n, t in pages.items() if "_SupportsArray" in t or "_NestedSequence" in t)
+    assert expanded == [], expanded
+    sig = _text(site / "api" / "generated" / "encircle.model.graph.html")
+    assert "weights ( positions : ArrayLike , R : float , sigma : float )" in sig
+
+
+def test_the_sites_stylesheet_wraps_long_code_lines(site):
+    css = (site / "_static" / "encircle.css").read_text(encoding="utf-8")
+    assert "pre-wrap" in css
+    assert "_static/encircle.css" in (site / "getting-started.html").read_text(encoding="utf-8")

@@ -10,8 +10,8 @@ import re
 import pytest
 
 import encircle
-from encircle import equations, errata
-from encircle.equations import EQUATIONS, cite, equation_number
+from encircle.paper import equations, errata
+from encircle.paper.equations import EQUATIONS, cite, equation_number
 from encircle.errors import ValidationError
 
 
@@ -66,13 +66,13 @@ def test_errata_refer_to_nothing_outside_the_project():
 
 
 def test_options_name_real_choices():
-    from encircle.laws import NEIGHBOUR_MODES
+    from encircle.model.laws import NEIGHBOUR_MODES
     opts = {o.name for o in errata.decision("neighbour-accel").options}
     assert opts == set(NEIGHBOUR_MODES)
     readings = {o.name for o in errata.decision("manoeuvre").options} - {"other motions"}
     for r in readings:
-        encircle.targets.PaperManeuver(r)  # each reading is accepted
-    from encircle.analysis import GAIN_READINGS_1D
+        encircle.model.targets.PaperManeuver(r)  # each reading is accepted
+    from encircle.paper.analysis import GAIN_READINGS_1D
     assert {o.name for o in errata.decision("gains-1d").options} - {"any"} == set(GAIN_READINGS_1D)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from encircle.cli import main
-from encircle.result import Result
+from encircle.run.result import Result
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENARIOS = ["constant-velocity", "waypoints", "recorded", "circle-6uav"]

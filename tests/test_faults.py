@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.engine.methods import RK4
-from encircle.faults import Fault, Faults, redistribute
-from encircle.targets import ConstantVelocity
+from encircle.model.integrator import RK4
+from encircle.model.faults import Fault, Faults, redistribute
+from encircle.model.targets import ConstantVelocity
 
 
 def _run(faults=(), reslot="none", t_end=80.0, n=5, method=None, tau=0.0):
@@ -88,11 +88,12 @@ def test_faults_validated():
 
 
 def test_fault_never_striking_equals_ideal():
-    # a fault beyond the horizon runs the real-conditions law (ordered pairs, masks) with
-    # nothing changed: the ideal law to rounding under fixed steps; under error control the
-    # rounding only moves step choices, at the tolerance's level
+    # a fault at the horizon (one beyond it is refused) runs the real-conditions law
+    # (ordered pairs, masks) with nothing changed before it: the ideal law to rounding under
+    # fixed steps; under error control the rounding only moves step choices, at the
+    # tolerance's level
     s = encircle.paper_scenario("B", -0.1)
-    late = s.replace(faults=Faults(faults=(Fault(uav=1, t=1e9),)))
+    late = s.replace(faults=Faults(faults=(Fault(uav=1, t=20.0),)))
     a = encircle.simulate(s, t_end=20.0, method=RK4(dt=0.01))
     b = encircle.simulate(late, t_end=20.0, method=RK4(dt=0.01))
     assert np.abs(a.positions - b.positions).max() < 1e-9
@@ -102,7 +103,8 @@ def test_fault_never_striking_equals_ideal():
 
 
 def test_faults_from_file(tmp_path):
-    from encircle.config import ConfigError, load_scenario
+    from encircle.io.checking import ConfigError
+    from encircle.io.scenario_file import load_scenario
 
     f = tmp_path / "f.toml"
     head = "initial = [[0.0, 0.0, 10.0, 0.0], [10.0, 0.0, 10.0, 0.0], [0.0, 10.0, 10.0, 0.0]]\n"

@@ -4,7 +4,7 @@ fourth-order convergence, and output times that are not multiples of the step.""
 import numpy as np
 from numba import njit
 
-from encircle.fixed_step import rk4
+from encircle.numerics.fixed_step import rk4
 
 
 @njit

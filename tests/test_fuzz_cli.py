@@ -36,8 +36,8 @@ FUZZ_SWEEP = settings(FUZZ, max_examples=_N or 25)
 
 
 # ---------------------------------------------------------------------------- TOML text
-from encircle.tomlio import key as toml_key  # noqa: E402  (the project's TOML writer)
-from encircle.tomlio import value as toml_value  # noqa: E402
+from encircle.io.tomlio import key as toml_key  # noqa: E402  (the project's TOML writer)
+from encircle.io.tomlio import value as toml_value  # noqa: E402
 
 
 def toml_doc(d: dict) -> str:
@@ -309,7 +309,7 @@ def test_fuzz_sweep_files(tmp_path_factory, text):
         check_failure_or_warnings(code, out, err)
         return
     COUNTS["sweep"][1] += 1
-    sw = encircle.sweep.load_sweep(f)
+    sw = encircle.studies.sweep.load_sweep(f)
     if sw.n_runs > 12:
         return
     code, out, err = cli("sweep", f, "-o", d / "o", "-q", "-j", "1", "--set", "scenario.t_end=0.2")

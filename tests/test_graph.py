@@ -6,8 +6,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from encircle.graph import (Graph, algebraic_connectivity, connected_components, fiedler_vector,
-                            laplacian, reaches_target, weights)
+from encircle.model.graph import (
+    Graph,
+    algebraic_connectivity,
+    connected_components,
+    fiedler_vector,
+    laplacian,
+    reaches_target,
+    weights,
+)
 
 
 def _nx_graph(A):

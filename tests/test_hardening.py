@@ -5,6 +5,7 @@ in the docstrings and in examples/ executed."""
 
 import dataclasses
 import json
+import re
 import shutil
 import warnings
 from pathlib import Path
@@ -14,14 +15,25 @@ import pandas as pd
 import pytest
 
 import encircle
-from encircle import config, limits, sweep as sweep_mod
+from encircle.io import scenario_file
+from encircle.model import limits
+from encircle.studies.sweep import store as sweep_store
 from encircle.cli import main
-from encircle.config import ConfigError
-from encircle.engine import methods
+from encircle.io.checking import ConfigError
+from encircle.model import integrator as methods
 from encircle.errors import FileFormatError, ValidationError, check_array, check_real
-from encircle.metrics import METRIC_DOCS, convergence_time
-from encircle.simulation import _check_outputs
-from encircle.sweep import SweepError, load_sweep, run_sweep
+from encircle.measure.metrics import METRIC_DOCS, convergence_time
+from encircle.run import simulation
+from encircle.run.simulation import _check_outputs
+from encircle.studies.sweep import SweepError, load_sweep, run_sweep
+from encircle.studies.sweep.store import TIMING_COLUMNS
+
+
+def assert_same_runs(a, b):
+    """Two sweep summaries equal but for their timings (each run's seconds)."""
+    pd.testing.assert_frame_equal(a.drop(columns=list(TIMING_COLUMNS)),
+                                  b.drop(columns=list(TIMING_COLUMNS)))
+
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 B = "initial = [[18.2, 71.5, 8.0, 0.0], [-11.7, 97.7, 8.5, 0.8]]\n"
@@ -58,17 +70,17 @@ BAD_SIZES = [
      "controller.sample_period = 1e-06 is out of range: must be at most 1e+07 control samples "
      "(t_end / sample_period) (it gives 1e+08: raise controller.sample_period or shorten t_end)"),
     ("random n", "[initial]\nn = 1000000000\n", "initial.n = 1000000000 is out of range: must be an integer >= 1 and <= 16384"),
-    ("huge gain", B + "[controller]\nk1 = 1e300\n", "controller.k1 = 1e+300 is out of range: must be at most 1e+06 in magnitude"),
-    ("tiny gain", B + "[controller]\nk2 = 1e-300\n", "controller.k2 = 1e-300 is out of range: must be at least 1e-06"),
-    ("huge tau", B + "[controller]\ntau = 10.0\n", "controller.tau = 10.0 is out of range: must be > -0.5 and <= 5"),
+    ("huge gain", B + "[controller]\nk1 = 1e300\n", "controller.k1 = 1e+300 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
+    ("tiny gain", B + "[controller]\nk2 = 1e-300\n", "controller.k2 = 1e-300 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
+    ("huge tau", B + "[controller]\ntau = 10.0\n", "controller.tau = 10.0 is out of range: must be a finite number > -0.5 and <= 5"),
     ("huge radius", B + "[formation]\ndelta = 1e300\n", "formation.delta = 1e+300 is out of range: must be at most 1e+07 m in magnitude"),
-    ("huge range", B + "[graph]\nR = 1e300\n", "graph.R = 1e+300 is out of range: must be at most 1e+07 m in magnitude"),
-    ("huge sigma", B + "[graph]\nsigma = 1e300\n", "graph.sigma = 1e+300 is out of range: must be at most 100 in magnitude"),
+    ("huge range", B + "[graph]\nR = 1e300\n", "graph.R = 1e+300 is out of range: must be a finite number > 0 and <= 1e+07"),
+    ("huge sigma", B + "[graph]\nsigma = 1e300\n", "graph.sigma = 1e+300 is out of range: must be a finite number >= 0 and <= 100"),
     ("huge position", "initial = [[1e300, 0.0, 8.0, 0.0]]\n", "initial.x = [1e+300] is out of range: must be at most 1e+07 m in magnitude"),
     ("huge heading", "initial = [[0.0, 0.0, 8.0, 1e300]]\n", "initial.phi = [1e+300] is out of range: must be at most 1e+04 rad in magnitude"),
-    ("huge v_max", B + "[uav]\nv_max = 1e300\n", "uav.v_max = 1e+300 is out of range: must be at most 1e+04 m/s in magnitude"),
+    ("huge v_max", B + "[uav]\nv_max = 1e300\n", "uav.v_max = 1e+300 is out of range: must be a finite number > 0 and <= 10000"),
     ("huge max_accel", B + "[uav]\nmax_accel = 1e300\n",
-     "uav.max_accel = 1e+300 is out of range: must be at most 1e+06 m/s^2 (inf: no limit) in magnitude"),
+     "uav.max_accel = 1e+300 is out of range: must be > 0 and <= 1e+06 (inf: no limit)"),
     ("huge target speed", B + "[target]\nspeed = 1e300\n", "target.speed = 1e+300 is out of range: must be at most 1e+04 m/s in magnitude"),
     ("unicycle periods", B + "[target]\nreading = \"unicycle\"\nperiod = 1e-6\n",
      "target.period = 1e-06 is out of range: must be at most 1e+03 periods of the unicycle manoeuvre in t_end "
@@ -81,15 +93,17 @@ BAD_SIZES = [
     ("overflowing waypoints", B + "[target]\nkind = \"waypoints\"\npoints = [[0.0, 0.0], [1e6, 0.0]]\ntimes = [0.0, 1e-3]\n",
      "target = 'speed up to 1e+09 m/s' is out of range: must be a motion with speed <= 1e+04 m/s on [0, t_end]"),
     ("huge observer gain", B + "[observer]\nkind = \"linear\"\nl1 = 1e300\n",
-     "observer.l1 = 1e+300 is out of range: must be at most 1e+06 in magnitude"),
+     "observer.l1 = 1e+300 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
     ("huge noise", B + "observer = \"linear\"\n[noise]\nposition_std = 1e300\n",
-     "noise.position_std = 1e+300 is out of range: must be at most 1e+04 m in magnitude"),
-    ("tiny rtol", B + "[integrator]\nrtol = 1e-300\n", "integrator.rtol = 1e-300 is out of range: must be at least 1e-13"),
-    ("huge atol", B + "[integrator]\natol = 1e300\n", "integrator.atol = 1e+300 is out of range: must be at most 1e+03 in magnitude"),
+     "noise.position_std = 1e+300 is out of range: must be a finite number >= 0 and <= 10000"),
+    ("tiny rtol", B + "[integrator]\nrtol = 1e-300\n", "integrator.rtol = 1e-300 is out of range: must be a finite number >= 1e-13 and < 1"),
+    ("huge atol", B + "[integrator]\natol = 1e300\n", "integrator.atol = 1e+300 is out of range: must be a finite number >= 1e-13 and <= 1000, "
+     "or a list of 3 such numbers"),
     ("bad per-kind atol", B + "[integrator]\natol = [1e-6, 1e-6]\n",
      "integrator.atol = [1e-06, 1e-06] is out of range: must be a list of 3 numbers"),
     ("per-kind atol with a zero", B + "[integrator]\natol = [1e-6, 0.0, 1e-3]\n",
-     "integrator.atol = [1e-06, 0.0, 0.001] is out of range: must be a finite number > 0 (each of the 3)"),
+     "integrator.atol = [1e-06, 0.0, 0.001] is out of range: must be a finite number >= 1e-13 and <= 1000 "
+     "(each of the 3)"),
 ]
 
 
@@ -122,7 +136,8 @@ BAD_SWEEPS = [
     ("duplicate key, subtable", '[grid]\n"graph.R" = [200.0]\n[grid.graph]\nR = [300.0]\n',
      'grid.graph.R repeats grid."graph.R" (one key written twice): give each grid key once'),
     ("grid value too big", '[grid]\n"controller.k1" = [1.0, 1e300]\n',
-     'grid."controller.k1"[1] = 1e+300: controller.k1 = 1e+300 is out of range: must be at most 1e+06 in magnitude'),
+     'grid."controller.k1"[1] = 1e+300: controller.k1 = 1e+300 is out of range: must be a finite number '
+     '>= 1e-06 and <= 1e+06'),
 ]
 
 
@@ -200,6 +215,19 @@ def test_check_outputs_against_a_plain_oracle():
     assert _check_outputs(y, u, lam2, ts, 25.0)[0] == float(ts[4])
 
 
+@pytest.fixture(autouse=True)
+def _fault_injection(monkeypatch):
+    """The engine runs a method's compiled loop through ``run.simulation.run_method``: a test
+    method with an ``inject`` hook (below) gets the real loop to wrap."""
+    real = simulation.run_method
+
+    def dispatch(method, *args, **kw):
+        inject = getattr(method, "inject", None)
+        return real(method, *args, **kw) if inject is None else inject(real, *args, **kw)
+
+    monkeypatch.setattr(simulation, "run_method", dispatch)
+
+
 @dataclasses.dataclass(frozen=True)
 class _Faulty(methods.RK4):
     """Fault injection: RK4, then damage the first run's outputs from sample ``at`` on."""
@@ -207,7 +235,7 @@ class _Faulty(methods.RK4):
     at: int = 12
     fault: str = "nan"
 
-    def run(self, parallel, y0, model, pair, t_end, ts, out, done=None, **kw):
+    def inject(self, real, parallel, y0, model, pair, t_end, ts, out, done=None, **kw):
         def damaged(runs):  # before the caller reads the runs (done: as each chunk ends)
             if 0 in runs:
                 oy = out[0]
@@ -218,7 +246,7 @@ class _Faulty(methods.RK4):
             if done is not None:
                 done(runs)
 
-        super().run(parallel, y0, model, pair, t_end, ts, out, done=damaged, **kw)
+        real(self, parallel, y0, model, pair, t_end, ts, out, done=damaged, **kw)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,11 +272,11 @@ class _Raising(methods.RK4):
     """Fault injection: the compiled loop stops with ZeroDivisionError (as numba does on a
     singular solve) whenever the batch holds a run with k1 = 7."""
 
-    def run(self, parallel, y0, model, *rest, **kw):
+    def inject(self, real, parallel, y0, model, *rest, **kw):
         lp = model[1]  # the fractional law's kernel parameters: alpha1, alpha2, k1, k2
         if np.any(lp[:, 2] == 7.0):
             raise ZeroDivisionError("division by zero")
-        super().run(parallel, y0, model, *rest, **kw)
+        real(self, parallel, y0, model, *rest, **kw)
 
 
 def test_engine_error_in_a_batch_flags_only_its_run():
@@ -398,7 +426,7 @@ def test_damaged_chunk_is_recomputed_with_a_warning(stored, capsys, damage):
     assert seen == [6]  # only the damaged chunk's 2 runs
     assert err == (f"encircle: warning: {f}: damaged (its checksum differs from manifest.json): "
                    f"recomputing the runs of {f.name}\n")
-    pd.testing.assert_frame_equal(again, table)
+    assert_same_runs(again, table)
     _, seen, err = _rerun(sw, out, capsys)
     assert seen == [] and err == ""
 
@@ -416,7 +444,7 @@ def test_damaged_result_file_is_recomputed_with_a_warning(tmp_path, capsys):
     assert seen == [6]  # the chunk holding run 3 (runs 2 and 3) again
     assert err == (f"encircle: warning: {f}: damaged (its checksum differs from manifest.json): "
                    "recomputing the runs of chunk-0000002-0000003.parquet\n")
-    pd.testing.assert_frame_equal(again, table)
+    assert_same_runs(again, table)
     r = encircle.Result.load(f)
     assert r.metrics()["final_error"] == table.loc[3, "final_error"]
 
@@ -431,7 +459,7 @@ def test_missing_manifest_never_adopts_chunks(stored, tmp_path, capsys):
     fresh, seen, _ = _rerun(other, out, capsys, overwrite=True)
     assert seen == [2, 4, 6]
     ref = run_sweep(other, tmp_path / "ref", workers=1, progress=False)
-    pd.testing.assert_frame_equal(fresh, ref)
+    assert_same_runs(fresh, ref)
     assert not fresh["final_error"].equals(table["final_error"])
 
 
@@ -460,7 +488,7 @@ def test_crash_between_manifest_and_move_resumes(tmp_path, capsys, monkeypatch):
     sw = _sweep(tmp_path)
     out = tmp_path / "store"
     ref = run_sweep(sw, tmp_path / "ref", workers=1, progress=False)
-    real = sweep_mod.os.replace
+    real = sweep_store.os.replace
     state = {"n": 0}
 
     def crashing_replace(src, dst):
@@ -470,15 +498,15 @@ def test_crash_between_manifest_and_move_resumes(tmp_path, capsys, monkeypatch):
                 raise KeyboardInterrupt  # killed after vouching for chunk 2, before moving it
         return real(src, dst)
 
-    monkeypatch.setattr(sweep_mod.os, "replace", crashing_replace)
+    monkeypatch.setattr(sweep_store.os, "replace", crashing_replace)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(sw, out, workers=1, progress=False)
-    monkeypatch.setattr(sweep_mod.os, "replace", real)
+    monkeypatch.setattr(sweep_store.os, "replace", real)
     man = json.loads((out / "manifest.json").read_text())
     assert len(man["chunks"]) == 2 and len(list((out / "chunks").glob("chunk-*.parquet"))) == 1
     table, seen, err = _rerun(sw, out, capsys)
     assert seen == [4, 6] and err == ""
-    pd.testing.assert_frame_equal(table, ref)
+    assert_same_runs(table, ref)
 
 
 def test_killed_after_a_chunk_resumes(tmp_path, capsys):
@@ -492,13 +520,13 @@ def test_killed_after_a_chunk_resumes(tmp_path, capsys):
         run_sweep(sw, out, workers=1, progress=False, on_chunk=die)
     table, seen, err = _rerun(sw, out, capsys)
     assert seen == [4, 6] and err == ""
-    pd.testing.assert_frame_equal(table, run_sweep(sw, tmp_path / "ref", workers=1, progress=False))
+    assert_same_runs(table, run_sweep(sw, tmp_path / "ref", workers=1, progress=False))
 
 
 def test_unreadable_chunk_error_names_the_file(stored, monkeypatch):
     sw, out, _ = stored
     f = sorted((out / "chunks").glob("chunk-*.parquet"))[0]
-    store = sweep_mod._Store(out, sw)
+    store = sweep_store.Store(out, sw)
     store.open(False)
     f.write_bytes(b"garbage")  # damaged after the check, before the summary
     with pytest.raises(SweepError) as e:
@@ -524,60 +552,49 @@ def test_sweep_table_counts_diverged_and_limited(tmp_path, capsys, monkeypatch):
 
 
 # ---------------------------------------------------------------------------- definitions, examples
-def _literal_blocks(doc: str) -> list[str]:
-    """The reST literal blocks (after ``::``) of a docstring, dedented."""
-    lines, blocks, i = doc.splitlines(), [], 0
-    while i < len(lines):
-        if lines[i].rstrip().endswith("::"):
-            j = i + 1
-            while j < len(lines) and not lines[j].strip():
-                j += 1
-            ind = len(lines[j]) - len(lines[j].lstrip())
-            block = []
-            while j < len(lines) and (not lines[j].strip() or len(lines[j]) - len(lines[j].lstrip()) >= ind):
-                block.append(lines[j][ind:])
-                j += 1
-            blocks.append("\n".join(block).strip() + "\n")
-            i = j
-        else:
-            i += 1
-    return blocks
-
-
-#: literal blocks that are not TOML files (an error message)
-NOT_TOML = ("paper-A.toml: controller.tau = -0.7",)
+FORMATS = Path(__file__).resolve().parents[1] / "docs" / "formats"
 
 
 def _doc_examples():
+    """The complete files of the file-format pages: their TOML blocks that start with
+    ``# Complete`` (the other blocks are fragments of a file)."""
     out = []
-    for mod in (config, sweep_mod):
-        for k, block in enumerate(_literal_blocks(mod.__doc__)):
-            if not block.startswith(NOT_TOML):
-                out.append(pytest.param(block, id=f"{mod.__name__}-{k}"))
+    for page in sorted(FORMATS.glob("*.md")):
+        blocks = re.findall(r"```toml\n(.*?)```", page.read_text(encoding="utf-8"), flags=re.S)
+        for k, block in enumerate(b for b in blocks if b.startswith("# Complete")):
+            out.append(pytest.param(block, id=f"{page.stem}-{k}"))
     return out
 
 
 DOC_EXAMPLES = _doc_examples()
 
 
-def test_every_docstring_block_is_accounted_for():
-    assert len(DOC_EXAMPLES) == 3  # config: scenario file, random initial states; sweep file
+def test_every_format_page_has_a_complete_example():
+    pages = [p.id.rsplit("-", 1)[0] for p in DOC_EXAMPLES]
+    assert sorted(pages) == ["robust", "scenario", "scenario", "sweep", "tune"]
 
 
 @pytest.mark.parametrize("text", DOC_EXAMPLES)
-def test_docstring_examples_validate_and_run(tmp_path, capsys, text):
-    shutil.copy(EXAMPLES / "paper-A.toml", tmp_path / "paper-A.toml")  # a sweep's base
+def test_format_page_examples_validate_and_run(tmp_path, capsys, text):
+    shutil.copy(EXAMPLES / "paper-A.toml", tmp_path / "paper-A.toml")  # their base
     f = tmp_path / "example.toml"
     f.write_text(text)
     code, out, err = run_cli(capsys, "validate", f)
     assert code == 0 and err == "" and out.startswith(f"{f}: ok (")
+    if "[space]" in text or "[axes]" in text:  # tune and robustness: run by their own tests
+        return
     if "[sweep]" in text:
         code, _, err = run_cli(capsys, "sweep", f, "-o", tmp_path / "o", "-q", "-j", "1",
                                "--set", "random.count=1", "--set", "scenario.t_end=0.5")
         assert (code, err) == (0, "")
-        assert len(pd.read_parquet(tmp_path / "o" / "summary.parquet")) == 10
+        n = load_sweep(f, ["random.count=1"]).n_runs
+        assert len(pd.read_parquet(tmp_path / "o" / "summary.parquet")) == n == 10
     else:
-        code, _, err = run_cli(capsys, "run", f, "-o", tmp_path / "o", "-q", "--no-plots", "--set", "t_end=0.5")
+        faults = []  # a fault strikes within the run: the shortened one
+        if "[[faults]]" in text:
+            faults = ["--set", 'faults=[{uav = 4, t = 0.25, kind = "drop"}]']
+        code, _, err = run_cli(capsys, "run", f, "-o", tmp_path / "o", "-q", "--no-plots", "--set",
+                               "t_end=0.5", *faults)
         assert (code, err) == (0, "")
         assert np.isfinite(encircle.Result.load(tmp_path / "o" / "result.nc").positions).all()
 
@@ -614,7 +631,7 @@ def test_grid_over_target_kinds_as_the_docstring_says(tmp_path):
 def test_per_kind_atol_in_files(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(B + "t_end = 1.0\n[integrator]\natol = [1e-6, 1e-5, 1e-4]\nrtol = 1e-6\n")
-    spec = config.load_scenario(f)
+    spec = scenario_file.load_scenario(f)
     r = spec.simulate()
     assert r.integrator["atol"] == [1e-6, 1e-5, 1e-4] or r.integrator["atol"] == (1e-6, 1e-5, 1e-4)
     api = encircle.simulate(spec.scenario, t_end=1.0, rtol=1e-6, atol=(1e-6, 1e-5, 1e-4))
@@ -635,10 +652,10 @@ def test_validate_reports_every_error_of_a_file(tmp_path, capsys):
     assert err.splitlines() == [
         f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, graph, initial, "
         "integrator, name, noise, observer, t_end, target, uav, wind",
-        f"{f}: graph.R = 0.0 is out of range: must be a finite number > 0",
+        f"{f}: graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07",
         f"{f}: controller.tau = 'x' has the wrong type: must be a number",
         f"{f}: t_end = -3.0 is out of range: must be a finite number > 0",
-        f"{f}: integrator.rtol = 2.0 is out of range: must be a finite number > 0 and < 1"]
+        f"{f}: integrator.rtol = 2.0 is out of range: must be a finite number >= 1e-13 and < 1"]
     code, out, err = run_cli(capsys, "run", f)  # one line, pointing at validate
     assert code == 2 and err == (f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, "
                                  "graph, initial, integrator, name, noise, observer, t_end, target, uav, wind "
@@ -650,7 +667,7 @@ def test_validate_reports_every_error_of_a_file(tmp_path, capsys):
     assert code == 2 and out == ""
     assert err.splitlines() == [
         f"{s}: sweep.chunk_size = 0 is out of range: must be an integer >= 1",
-        f"{s}: scenario.graph.R = -1.0 is out of range: must be a finite number > 0",
+        f"{s}: scenario.graph.R = -1.0 is out of range: must be a finite number > 0 and <= 1e+07",
         f'{s}: unknown key grid."controller.tua": a grid key is a scenario key path such as controller.tau, '
         "graph.R, uav.v_max, formation.delta, t_end, n",
         f'{s}: grid."graph.sigma" = [] has no values: a grid key needs at least one']

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from encircle import jsonio
+from encircle.io import jsonio
 
 
 def _strict_loads(text):

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.comm import Comm
-from encircle.engine.kernels import JACOBI_MAX, jacobi_eigenvalues, least_eigenvalue
+from encircle.model.comm import Comm
+from encircle.numerics.kernels import JACOBI_MAX, jacobi_eigenvalues, least_eigenvalue
 from encircle.engine.rhs import lambda2, lambda2_space
-from encircle.graph import weights
+from encircle.model.graph import weights
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 6, JACOBI_MAX - 1, JACOBI_MAX, 9])

@@ -6,10 +6,11 @@ import pytest
 
 import encircle
 from encircle import BoundedConsensus, FractionalPower, Formation, Graph, Scenario
-from encircle.laws import LAWS, ControlLaw
-from encircle.reference import ReferenceModel
-from encircle.simulation import evaluate_rhs
-from encircle.targets import Circle
+from encircle.model.registry import LAWS
+from encircle.model.laws import ControlLaw
+from encircle.paper.reference import ReferenceModel
+from encircle.run.simulation import evaluate_rhs
+from encircle.model.targets import Circle
 
 
 def _bounded_term(k1, k2, s_p, s_v):
@@ -60,7 +61,8 @@ def test_transcription_check_can_fail():
 def test_bounded_law_tends_to_the_linear_law_for_large_scales():
     s = encircle.paper_scenario("A", 0.0)
     _, u_lin = evaluate_rhs(s, 2.0, s.initial)
-    big = s.replace(controller=BoundedConsensus(k1=1.0, k2=1.6, s_p=1e7, s_v=1e7))
+    # the largest scales declared (controller.s_p, s_v <= 1e6)
+    big = s.replace(controller=BoundedConsensus(k1=1.0, k2=1.6, s_p=1e6, s_v=1e6))
     _, u_b = evaluate_rhs(big, 2.0, big.initial)
     np.testing.assert_allclose(u_b, u_lin, rtol=1e-6, atol=1e-9)
 
@@ -111,7 +113,8 @@ def test_laws_mixed_in_one_batch_equal_single_runs():
 
 
 def test_law_from_files_and_errors(tmp_path):
-    from encircle.config import ConfigError, load_scenario
+    from encircle.io.checking import ConfigError
+    from encircle.io.scenario_file import load_scenario
 
     f = tmp_path / "b.toml"
     f.write_text('initial = [[0.0, 0.0, 10.0, 0.0]]\n[controller]\nlaw = "bounded"\ns_p = 30.0\n')

@@ -1,4 +1,4 @@
-"""Tests of encircle.observers against independent references.
+"""Tests of encircle.model.observers against independent references.
 
 References: the matrix exponential of the linear error dynamics, a finely integrated
 unicycle trajectory (scipy, tight tolerances) differentiated by central differences, and
@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from encircle.errors import ValidationError
-from encircle.observers import (
+from encircle.model.observers import (
     FRACTIONAL_TAU_O,
     Observer,
     ObserverExample,

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.engine.kernels import PAIRS
-from encircle.engine.methods import Adaptive
+from encircle.numerics.kernels import PAIRS
+from encircle.model.integrator import Adaptive
 
 
 def _full(pair):
@@ -88,7 +88,7 @@ def test_tsitouras_default_agrees_with_dormand_prince_at_a_tight_tolerance():
 
 
 def test_dormand_prince_agrees_with_scipy_rk45_on_the_same_tableau():
-    from encircle.reference import ReferenceModel
+    from encircle.paper.reference import ReferenceModel
 
     s = encircle.paper_scenario("B", 0.2)
     ts = np.linspace(0.0, 20.0, 201)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from encircle.paper import CITATION, EQUATION_NUMBERS, eq
+from encircle.paper.scenarios import CITATION, EQUATION_NUMBERS, eq
 
 SOURCE = Path(os.environ.get("ENCIRCLE_PAPER_TEX", "paper.tex"))
 _NESTED = ("pmatrix", "bmatrix", "matrix", "array", "cases", "vmatrix", "aligned", "split")

@@ -1,4 +1,4 @@
-"""Figures (encircle.plots): palette, every figure kind, plot_run."""
+"""Figures (the figure modules of encircle.outputs): palette, every figure kind, plot_run."""
 
 import io
 
@@ -8,10 +8,19 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 
 import encircle
-from encircle import claims as C
-from encircle import plots as P
-from encircle import report as R
-from encircle.paper import PAPER_TAUS
+from encircle.paper import claims as C
+from encircle.outputs import (
+    claims_figure,
+    figure,
+    paper_figures,
+    proof_figures,
+    run_figures,
+    run_panels,
+    style,
+    time_axes,
+)
+from encircle.outputs import report as R
+from encircle.paper.scenarios import PAPER_TAUS
 
 
 def _png_stats(fig):
@@ -36,7 +45,7 @@ def _check(fig, min_axes=1):
 # ------------------------------------------------------------------ palette
 
 def test_tau_colours_diverge_and_are_distinct():
-    cols = [to_rgb(P.tau_color(t)) for t in PAPER_TAUS]
+    cols = [to_rgb(style.tau_color(t)) for t in PAPER_TAUS]
     assert len(set(cols)) == 5
     for t, (r, g, b) in zip(PAPER_TAUS, cols):
         if t < 0:
@@ -45,19 +54,19 @@ def test_tau_colours_diverge_and_are_distinct():
             assert r > b
         else:
             assert abs(r - b) < 0.05 and abs(r - g) < 0.05      # grey
-    assert P.tau_color(-0.2) == P.PAPER_TAU_COLORS[-0.2]
-    assert P.tau_color(0.3) not in P.PAPER_TAU_COLORS.values()   # interpolated
+    assert style.tau_color(-0.2) == style.PAPER_TAU_COLORS[-0.2]
+    assert style.tau_color(0.3) not in style.PAPER_TAU_COLORS.values()   # interpolated
 
 
 def test_uav_colours_distinct_and_not_the_target():
-    cols = [P.uav_color(i) for i in range(4)]
-    assert len(set(cols)) == 4 and P.TARGET_COLOR not in cols
-    assert P.uav_color(len(P.UAV_COLORS)) == P.uav_color(0)
+    cols = [style.uav_color(i) for i in range(4)]
+    assert len(set(cols)) == 4 and style.TARGET_COLOR not in cols
+    assert style.uav_color(len(style.UAV_COLORS)) == style.uav_color(0)
 
 
 def test_tau_label_uses_a_true_minus():
-    assert "\u2212" in P.tau_label(-0.1) and "-" not in P.tau_label(-0.1)
-    assert P.tau_label(0.0).endswith("= 0")
+    assert "\u2212" in style.tau_label(-0.1) and "-" not in style.tau_label(-0.1)
+    assert style.tau_label(0.0).endswith("= 0")
 
 
 # ------------------------------------------------------------------ figures
@@ -75,63 +84,63 @@ def obs_runs():
 
 
 def test_fig_run_and_lambda2(runs):
-    lim = P.run_input_limits(runs[:5])
+    lim = run_figures.run_input_limits(runs[:5])
     assert lim[0][0] < 0 < lim[0][1]
-    _check(P.fig_run(runs[0], input_limits=lim), min_axes=6)
-    _check(P.fig_lambda2(runs[:5], reference=0.056, t_max=20.0, title="set A"))
+    _check(run_figures.fig_run(runs[0], input_limits=lim), min_axes=6)
+    _check(run_figures.fig_lambda2(runs[:5], reference=0.056, t_max=20.0, title="set A"))
 
 
 def test_fig_scenario_and_formation(runs):
-    _check(P.fig_scenario(runs[1], times=(0.0, 25.0)), min_axes=2)
-    _check(P.fig_formation(4, 100.0), min_axes=2)
-    _check(P.fig_formation(3, 50.0, printed=False), min_axes=1)
+    _check(paper_figures.fig_scenario(runs[1], times=(0.0, 25.0)), min_axes=2)
+    _check(paper_figures.fig_formation(4, 100.0), min_axes=2)
+    _check(paper_figures.fig_formation(3, 50.0, printed=False), min_axes=1)
 
 
 def test_fig_observers(obs_runs):
     ex, _ = R.data_observer_example(t_end=10.0, dt=1e-2, every=1)
-    _check(P.fig_observer_example(ex), min_axes=3)
-    _check(P.fig_observer_run(obs_runs), min_axes=3)
+    _check(paper_figures.fig_observer_example(ex), min_axes=3)
+    _check(paper_figures.fig_observer_run(obs_runs), min_axes=3)
 
 
 def test_fig_1d_lemma_proof_claims(runs):
     ds = R.data_1d_convergence(taus=(-0.4, 0.2), t_end=4.0, dt=1e-2, t_end_example=4.0)
-    _check(P.fig_1d_convergence(ds), min_axes=3)
-    _check(P.fig_lemma1(R.data_lemma1(n_r=101)), min_axes=2)
+    _check(paper_figures.fig_1d_convergence(ds), min_axes=3)
+    _check(proof_figures.fig_lemma1(R.data_lemma1(n_r=101)), min_axes=2)
     sets = [C.run_label(r) for r in runs]
     dsp, _ = R.data_proof_terms(runs, sets)
-    _check(P.fig_proof_terms(dsp), min_axes=6)
+    _check(proof_figures.fig_proof_terms(dsp), min_axes=6)
     table = C.metrics_table(runs)
-    _check(P.fig_claims(table, C.evaluate(table)), min_axes=6)
+    _check(claims_figure.fig_claims(table, C.evaluate(table)), min_axes=6)
 
 
 def test_figures_do_not_touch_pyplot(runs):
     import matplotlib.pyplot as plt
 
     before = plt.get_fignums()
-    P.fig_run(runs[0])
+    run_figures.fig_run(runs[0])
     assert plt.get_fignums() == before
 
 
 def test_plot_run_writes_the_standard_plots(runs, obs_runs, tmp_path):
-    paths = P.plot_run(runs[0], tmp_path / "run")
+    paths = run_figures.plot_run(runs[0], tmp_path / "run")
     names = sorted(p.stem for p in paths)
-    assert names == sorted(P.RUN_PLOTS)
+    assert names == sorted(run_figures.RUN_PLOTS)
     for p in paths:
         assert p.exists() and p.stat().st_size > 5000 and p.suffix == ".png"
-    paths = P.plot_run(obs_runs["fractional"], tmp_path / "obs", formats=("png", "pdf"))
-    assert {p.stem for p in paths} == set(P.RUN_PLOTS) | {"speed_estimates"}
-    assert sum(p.suffix == ".pdf" for p in paths) == len(P.RUN_PLOTS) + 1
+    paths = run_figures.plot_run(obs_runs["fractional"], tmp_path / "obs", formats=("png", "pdf"))
+    assert {p.stem for p in paths} == set(run_figures.RUN_PLOTS) | {"speed_estimates"}
+    assert sum(p.suffix == ".pdf" for p in paths) == len(run_figures.RUN_PLOTS) + 1
 
 
 def test_plot_speed_estimates_needs_an_observer(runs):
     fig = Figure()
     with pytest.raises(ValueError, match="observer"):
-        P.plot_speed_estimates(fig.subplots(), runs[0])
+        run_panels.plot_speed_estimates(fig.subplots(), runs[0])
 
 
 def test_save_figure_formats(runs, tmp_path):
-    fig = P.fig_lambda2(runs[:2])
-    paths = P.save_figure(fig, tmp_path / "x" / "lam", formats=("png", "pdf", "svg"), dpi=50)
+    fig = run_figures.fig_lambda2(runs[:2])
+    paths = figure.save_figure(fig, tmp_path / "x" / "lam", formats=("png", "pdf", "svg"), dpi=50)
     assert [p.suffix for p in paths] == [".png", ".pdf", ".svg"]
     assert paths[1].read_bytes().startswith(b"%PDF")
 
@@ -142,43 +151,45 @@ def test_split_time_axis_gives_the_transient_its_share(runs):
     fig = Figure()
     ax = fig.subplots()
     ax.plot([0, 30], [0, 1])
-    P.split_time_axis(ax, 0.0, 10.0, 30.0, share=0.6)
+    time_axes.split_time_axis(ax, 0.0, 10.0, 30.0, share=0.6)
     to_axes = lambda t: ax.transAxes.inverted().transform(ax.transData.transform((t, 0)))[0]  # noqa: E731
     assert to_axes(0.0) == pytest.approx(0.0)
     assert to_axes(10.0) == pytest.approx(0.6)
     assert to_axes(20.0) == pytest.approx(0.8)            # linear in each piece
     assert to_axes(30.0) == pytest.approx(1.0)
-    assert "compressed ×3" in ax.get_xlabel() and P.split_factor(0.0, 10.0, 30.0) == pytest.approx(3.0)
+    assert "compressed ×3" in ax.get_xlabel()
+    assert time_axes.split_factor(0.0, 10.0, 30.0) == pytest.approx(3.0)
 
 
 def test_transient_end_from_the_convergence_time(runs):
-    from encircle.metrics import convergence_time
+    from encircle.measure.metrics import convergence_time
 
     tc = max(convergence_time(r.t, r.formation_error) for r in runs)
     # these 30 s runs are mostly transient: no split
-    assert 1.5 * tc > 0.5 * runs[0].t[-1] and P.transient_end(runs) is None
+    assert 1.5 * tc > 0.5 * runs[0].t[-1] and time_axes.transient_end(runs) is None
     from types import SimpleNamespace
 
     t = np.linspace(0.0, 150.0, 1501)
     err = np.maximum(100.0 * (1 - t / 12.0), 0.0)[:, None] * np.ones((1, 3))  # < 1 m from 11.88 s
     fake = SimpleNamespace(t=t, formation_error=err)
-    assert P.transient_end(fake) == 20.0                 # 1.5 x 11.9 s, rounded up
-    assert P.transient_end(fake, factor=3.0) == 50.0
-    assert P.transient_end(SimpleNamespace(t=t, formation_error=err + 2.0)) is None  # never
-    assert P._nice_ceil(18.3) == 20 and P._nice_ceil(21.9) == 25 and P._nice_ceil(0.7) == 1
+    assert time_axes.transient_end(fake) == 20.0                 # 1.5 x 11.9 s, rounded up
+    assert time_axes.transient_end(fake, factor=3.0) == 50.0
+    assert time_axes.transient_end(SimpleNamespace(t=t, formation_error=err + 2.0)) is None  # never
+    nice_ceil = time_axes._nice_ceil
+    assert nice_ceil(18.3) == 20 and nice_ceil(21.9) == 25 and nice_ceil(0.7) == 1
 
 
 def test_heading_axis_says_unwrapped(runs):
     fig = Figure()
     a, b = fig.subplots(2, 1)
-    P.plot_speed_heading(a, b, runs[0])
+    run_panels.plot_speed_heading(a, b, runs[0])
     assert "unwrapped" in b.get_ylabel() and "mod" not in b.get_ylabel()
     assert any("π" in t.get_text() for t in b.get_yticklabels())
 
 
 @pytest.mark.parametrize("kind", ["inputs", "speed_heading", "errors"])
 def test_legends_do_not_collide_with_the_notes(runs, kind):
-    fig = P._single(kind, runs[1])
+    fig = run_figures._single(kind, runs[1])
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     canvas = FigureCanvasAgg(fig)

@@ -6,7 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate
-from encircle.targets import Circle, ConstantVelocity, PaperManeuver
+from encircle.model.targets import Circle, ConstantVelocity, PaperManeuver
 
 targets = st.sampled_from([PaperManeuver(), PaperManeuver("unicycle"), ConstantVelocity((8.0, 3.0)),
                            Circle(radius=250.0, speed=9.0)])

@@ -15,10 +15,10 @@ import xarray as xr
 from PIL import Image
 
 import encircle
-from encircle import claims as C
-from encircle.paper import PAPER_TAUS
-from encircle.report import reproduce
-from encircle.report.beyond import BeyondSettings
+from encircle.paper import claims as C
+from encircle.paper.scenarios import PAPER_TAUS
+from encircle.outputs.report import reproduce
+from encircle.outputs.report.beyond import BeyondSettings
 
 PAPER_FIGURES = [f"fig{k:02d}" for k in range(1, 13)]
 
@@ -152,12 +152,12 @@ def test_proof_checks(out):
 
 
 def test_pool_draws_and_reports_errors(tmp_path):
-    from encircle.progress import Progress
-    from encircle.report import FigureSpec
-    from encircle.report.drawing import draw_all, start_pool
+    from encircle.run.progress import Progress
+    from encircle.outputs.report import FigureSpec
+    from encircle.outputs.report.drawing import draw_all, start_pool
 
     pool = start_pool(1)
-    ok = FigureSpec("f2", "F", "t", "c", ("fig_formation", (4, 100.0), {}),
+    ok = FigureSpec("f2", "F", "t", "c", ("paper_figures.fig_formation", (4, 100.0), {}),
                     lambda: xr.Dataset({"x": ("i", [1.0])}))
     bad = FigureSpec("bad", "B", "t", "c", ("no_such_figure", (), {}),
                      lambda: xr.Dataset({"x": ("i", [1.0])}))
@@ -173,7 +173,7 @@ def test_pool_draws_and_reports_errors(tmp_path):
 
 
 def test_report_opens_with_the_errata_and_cites_the_paper(html):
-    from encircle.paper import CITATION
+    from encircle.paper.scenarios import CITATION
 
     body = html[html.index("<body>"):]
     assert body.index('id="errata"') < body.index('id="claims"') < body.index('id="figures"')
@@ -189,7 +189,7 @@ def test_captions_carry_the_papers_equation_numbers_and_measured_numbers(out, ht
     assert "Eq. (3) eqn:adj" in html and "Eq. (35) eqn:normMat" in html
     assert not re.search(r"(?<!\) )eqn:[A-Za-z]+\)", html.replace("Eq. (", "Eq.("))
     r = encircle.Result.load(out / "data" / "fig07_run_A_tau-0.1.nc")
-    from encircle.report.specs import num
+    from encircle.outputs.report.specs import num
 
     assert f"λ₂ starts at {num(r.lambda2[0])}" in html        # Figure 1, from the run
     md = (out / "claims.md").read_text(encoding="utf-8")

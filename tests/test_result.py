@@ -5,7 +5,7 @@ import pytest
 
 import encircle
 from encircle import Result, simulate
-from encircle.metrics import METRIC_DOCS, convergence_time
+from encircle.measure.metrics import METRIC_DOCS, convergence_time
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def test_shapes_and_names(res):
     assert res.speed_estimates.shape == (T, 4)
     assert res.agent_names[-1] == "target" and res.agent_names[0] == "uav1"
     np.testing.assert_allclose(res.t[:3], [0.0, 0.1, 0.2])
-    p_t = encircle.targets.PaperManeuver().sample(res.t)[0]
+    p_t = encircle.model.targets.PaperManeuver().sample(res.t)[0]
     np.testing.assert_allclose(res.target_position, p_t)
     err = np.linalg.norm(res.positions[:, :4] - res.positions[:, 4:] - res.offsets, axis=-1)
     np.testing.assert_allclose(res.formation_error, err)
@@ -84,7 +84,7 @@ def test_convergence_time_rules():
 def test_lambda2_from_the_engine_equals_the_graph_module(res):
     """The engine computes lambda_2 at each sample; numpy's batched eigvalsh on the sampled
     positions is the independent path."""
-    from encircle.graph import Graph
+    from encircle.model.graph import Graph
 
     want = Graph(300.0, 10.0).lambda2(res.positions)
     np.testing.assert_allclose(res.lambda2, want, rtol=1e-12, atol=1e-14)
@@ -116,7 +116,7 @@ def test_netcdf_follows_cf_one_unit_per_variable(res, tmp_path):
         np.testing.assert_array_equal(ds["accel"].values, res.inputs[..., 0])
         np.testing.assert_array_equal(ds["turn_rate"].values, res.inputs[..., 1])
         assert "inputs" not in ds
-        from encircle.metrics import METRICS
+        from encircle.measure.metrics import METRICS
         m = res.metrics()
         for k, meta in METRICS.items():
             v = ds[f"metric_{k}"]
@@ -186,7 +186,7 @@ def test_html_repr_is_well_formed_with_table_and_plot(res):
 
 
 def test_metric_table_covers_every_metric_with_a_unit(res):
-    from encircle.metrics import METRICS, metrics_record
+    from encircle.measure.metrics import METRICS, metrics_record
 
     assert list(res.metrics()) == list(METRICS)
     for k, m in METRICS.items():

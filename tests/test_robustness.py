@@ -1,4 +1,4 @@
-"""The robustness study (encircle.robustness, ``encircle robust``)."""
+"""The robustness study (encircle.studies.robustness, ``encircle robust``)."""
 
 import math
 import subprocess
@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 import encircle
-from encircle.config import ConfigError
-from encircle.robustness import load_study, run_study
+from encircle.cli import main as cli_main
+from encircle.io.checking import ConfigError
+from encircle.studies.robustness import load_study, run_study
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -147,3 +148,75 @@ def test_bad_study_files_name_the_key(tmp_path, text, key):
                         str(tmp_path / "o")], capture_output=True, text=True)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "Traceback" not in p.stderr
     assert key in p.stderr
+
+
+# ---------------------------------------------------------------------------- Dask
+SMALL = """
+[study]
+name = "small"
+base = "{base}"
+taus = [-0.1, 0.1]
+chunk_size = 1
+
+[scenario]
+t_end = 4.0
+integrator = {{rtol = 1e-6, atol = 1e-6, t_sample = 0.1}}
+
+[random]
+count = 2
+seed = 3
+x = [-100.0, 100.0]
+y = [0.0, 150.0]
+v = [5.0, 10.0]
+
+[axes]
+"graph.R" = [300.0, 200.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("dask.distributed")
+    # threads of this process (an in-process transport: nothing listens on a port)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cl, \
+            distributed.Client(cl) as client:
+        yield cl, client
+
+
+def _tables(out):
+    return {name: (Path(out) / name).read_text() for name in ("runs.csv", "stats.csv", "verdicts.csv")}
+
+
+def test_a_study_on_dask_equals_a_local_one_and_resumes(cluster, tmp_path, capsys):
+    """``--scheduler``: the same stores and tables as a local study, bit for bit, and a
+    study interrupted on the cluster resumes from its stores there."""
+    cl, client = cluster
+    f = _write(tmp_path, SMALL.format(base=(EXAMPLES / "paper-A.toml").as_posix()))
+    study = load_study(f)
+    local = tmp_path / "local"
+    run_study(study, local, workers=1, progress=False)
+    out = tmp_path / "dask"
+    code = cli_main(["robust", str(f), "--out", str(out), "--scheduler",
+                              cl.scheduler_address])
+    assert code == 0, capsys.readouterr().err
+    assert capsys.readouterr().out.startswith("small: 8 runs, ")
+    assert _tables(out) == _tables(local)
+    # interrupted: two chunks of a store and the tables gone; the rerun computes just those
+    chunks = sorted((out / "graph.R" / "1" / "chunks").glob("chunk-*.parquet"))
+    for c in chunks[:2]:
+        c.unlink()
+    for name in ("runs.csv", "stats.csv", "verdicts.csv"):
+        (out / name).unlink()
+    run_study(study, out, client=client, progress=False)
+    assert _tables(out) == _tables(local)
+    assert len(list((out / "graph.R" / "1" / "chunks").glob("chunk-*.parquet"))) == len(chunks)
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
+    f = _write(tmp_path, SMALL.format(base=(EXAMPLES / "paper-A.toml").as_posix()))
+    code = cli_main(["robust", str(f), "--out", str(tmp_path / "o"), "--scheduler",
+                              "tcp://127.0.0.1:9"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("cannot connect to the Dask scheduler at tcp://127.0.0.1:9")
+    assert len(err.splitlines()) == 1

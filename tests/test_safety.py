@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.safety import close_approaches, min_separation, time_below
+from encircle.measure.separation import close_approaches, min_separation, time_below
 
 
 def brute_min(t, p):
@@ -69,7 +69,7 @@ def test_safety_radius_validated():
 def test_large_swarms_use_a_kd_tree_with_the_brute_force_answer():
     """Beyond KDTREE_MIN_N UAVs the pairs come from a k-d tree: same closest distances and
     the same close approaches as all pairs by brute force (numpy, here)."""
-    from encircle.safety import KDTREE_MIN_N, close_approaches, closest
+    from encircle.measure.separation import KDTREE_MIN_N, close_approaches, closest
 
     rng = np.random.default_rng(7)
     T, n = 12, KDTREE_MIN_N + 22

@@ -8,10 +8,16 @@ import pytest
 
 import encircle
 from encircle import Result, simulate
-from encircle.config import is_sweep_data, load_scenario, read_toml
-from encircle.scenario_table import (NotRepresentable, same_scenario, scenario_from_json,
-                                     scenario_json, scenario_to_table)
-from encircle.targets import FromCallable
+from encircle.io.scenario_file import is_sweep_data, load_scenario
+from encircle.io.tomlio import read_toml
+from encircle.io.scenario_table import (
+    NotRepresentable,
+    same_scenario,
+    scenario_from_json,
+    scenario_json,
+    scenario_to_table,
+)
+from encircle.model.targets import FromCallable
 
 SCENARIO_FILES = [f for f in sorted(glob.glob("examples/*.toml"))
                   if not is_sweep_data(read_toml(f)) and "space" not in read_toml(f)]

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import schema
+from encircle.model import parameters as schema
+from encircle.model import registry
 from encircle.engine import layout as L
 
 PKG = Path(encircle.__file__).resolve().parent
@@ -35,7 +36,7 @@ def _run(src: Path, code: str, tmp_path) -> dict:
 
 def test_a_new_field_is_configurable_sweepable_saved_documented_and_packed(tmp_path):
     src = _copy_package(tmp_path)
-    dyn = src / "encircle" / "dynamics.py"
+    dyn = src / "encircle" / "model" / "dynamics.py"
     text = dyn.read_text()
     anchor = "    def _check(self):"
     assert anchor in text
@@ -47,9 +48,11 @@ def test_a_new_field_is_configurable_sweepable_saved_documented_and_packed(tmp_p
                                      '[grid]\n"uav.max_climb" = [2.0, 5.0]\n')
     got = _run(src, f"""
         import json
-        from encircle import schema, paper_scenario
-        from encircle.config import load_scenario, ConfigError
-        from encircle.sweep import load_sweep
+        from encircle import paper_scenario
+        from encircle.model import registry
+        from encircle.io.checking import ConfigError
+        from encircle.io.scenario_file import load_scenario
+        from encircle.studies.sweep import load_sweep
         from encircle.engine import layout
         s = load_scenario({str(tmp_path / "s.toml")!r}).scenario
         try:
@@ -58,11 +61,11 @@ def test_a_new_field_is_configurable_sweepable_saved_documented_and_packed(tmp_p
             bad = str(e)
         sw = load_sweep({str(tmp_path / "w.toml")!r})
         swept = [sw._plan.run_spec(r).scenario.uav.max_climb for r in range(sw.n_runs)]
-        row = [r for r in schema.parameter_table() if r["key"] == "uav.max_climb"]
-        par = schema.pack_engine_params(s, layout.SLOTS, 0.01)
+        row = [r for r in registry.parameter_table() if r["key"] == "uav.max_climb"]
+        par = registry.pack_engine_params(s, layout.SLOTS, 0.01)
         print(json.dumps({{"value": s.uav.max_climb, "bad": bad, "swept": swept,
                           "replaced": paper_scenario("A", 0.0).replace(max_climb=6.0).uav.max_climb,
-                          "saved": schema.scenario_params(s).get("max_climb"), "doc": row,
+                          "saved": registry.scenario_params(s).get("max_climb"), "doc": row,
                           "slot": layout.SLOTS.get("MAXCLIMB"),
                           "packed": par[layout.SLOTS["MAXCLIMB"]]}}))
     """, tmp_path)
@@ -82,14 +85,14 @@ def test_editing_a_compiled_helper_in_another_module_recompiles(tmp_path):
     code = """
         import json
         from encircle import FractionalPower
-        from encircle.engine import cache
+        from encircle.numerics import cache
         f = FractionalPower(tau=-0.2).pair_term([[3.0, -2.0]], [[1.0, 0.5]])
         print(json.dumps({"f": f.tolist(), "dir": str(cache.cache_dir())}))
     """
     first = _run(src, code, tmp_path)
     again = _run(src, code, tmp_path)  # loaded from the cache: same numbers, same folder
     assert again == first and any(Path(first["dir"]).rglob("*.nbi"))
-    kernels = src / "encircle" / "engine" / "kernels.py"
+    kernels = src / "encircle" / "numerics" / "kernels.py"
     text = kernels.read_text()
     assert "        return x ** a\n" in text
     kernels.write_text(text.replace("        return x ** a\n", "        return 2.0 * x ** a\n", 1))
@@ -103,21 +106,21 @@ def test_editing_a_compiled_helper_in_another_module_recompiles(tmp_path):
 
 
 def test_parameter_table_covers_every_component():
-    keys = {r["key"] for r in schema.parameter_table()}
+    keys = {r["key"] for r in registry.parameter_table()}
     for k in ("graph.R", "graph.sigma", "uav.v_min", "uav.max_turn_rate", "controller.tau",
               "controller.s_p", "controller.neighbour_accel", "controller.sample_period",
               "observer.tau_o", "noise.seed", "integrator.rtol", "integrator.dt"):
         assert k in keys, k
-    assert all(r["allowed"] for r in schema.parameter_table())
+    assert all(r["allowed"] for r in registry.parameter_table())
 
 
 def test_engine_slots_come_from_the_declarations():
-    declared = {p.engine for _, cls in schema.component_classes()
+    declared = {p.engine for _, cls in registry.component_classes()
                 for _, p in schema.params_of(cls) if p.engine}
     assert declared | {"OBS", "TAB_H", "COND", "WIND"} == set(L.SLOTS)
     assert sorted(L.SLOTS.values()) == list(range(L.NPAR))
     s = encircle.paper_scenario("A", 0.1).replace(R=250.0, observer="linear", v_max=30.0)
-    par = schema.pack_engine_params(s, L.SLOTS, 0.01)
+    par = registry.pack_engine_params(s, L.SLOTS, 0.01)
     assert par[L.RANGE] == 250.0 and par[L.VMAX] == 30.0 and par[L.OBS] == 1.0 and par[L.TAB_H] == 0.01
 
 
@@ -149,8 +152,8 @@ def test_a_fresh_process_loads_the_law_specialised_kernels_from_the_cache(tmp_pa
     code = """
         import json
         import encircle
-        from encircle.engine import cache
-        from encircle.simulation import evaluate_rhs
+        from encircle.numerics import cache
+        from encircle.run.simulation import evaluate_rhs
         s = encircle.paper_scenario("A", -0.1)
         d, u = evaluate_rhs(s, 1.0, s.initial)
         print(json.dumps({"u": u.tolist(), "dir": str(cache.cache_dir())}))

@@ -4,8 +4,8 @@ import numpy as np
 from matplotlib.colors import to_rgb
 
 import encircle
-from encircle import plots, style
-from encircle.result import Result
+from encircle.outputs import paper_figures, run_panels, style
+from encircle.run.result import Result
 
 
 def test_names_are_the_results_agent_names():
@@ -20,7 +20,7 @@ def test_uav_colours_are_distinct_and_kept_by_every_module():
     d = np.linalg.norm(rgb[:, None] - rgb[None], axis=-1) + np.eye(len(rgb))
     assert d.min() > 0.15                                  # no two UAVs look alike
     assert style.uav_color(len(style.UAV_COLORS)) == style.UAV_COLORS[0]   # cycles
-    assert plots.uav_color is style.uav_color and plots.UAV_COLORS is style.UAV_COLORS
+    assert run_panels.uav_color is style.uav_color is paper_figures.uav_color
     assert style.agent_colors(2) == [style.UAV_COLORS[0], style.UAV_COLORS[1], "#000000"]
     # away from the tau map: no UAV colour equals a paper tau colour
     assert not set(style.UAV_COLORS) & set(style.PAPER_TAU_COLORS.values())

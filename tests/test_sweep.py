@@ -14,8 +14,9 @@ import pandas as pd
 import pytest
 
 import encircle
-from encircle.config import ConfigError
-from encircle.sweep import SweepError, compute_chunk, load_sweep, run_sweep
+from encircle.io.checking import ConfigError
+from encircle.studies.sweep import SweepError, compute_chunk, load_sweep, run_sweep
+from encircle.studies.sweep.store import TIMING_COLUMNS
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ENCIRCLE = str(Path(sys.executable).with_name("encircle"))
@@ -77,10 +78,20 @@ def read_table(out):
     return pd.read_parquet(Path(out) / "summary.parquet"), (Path(out) / "summary.csv").read_text()
 
 
+def untimed_csv(text):
+    """A summary's CSV text without its timing columns (the last two: numbers, unquoted)."""
+    assert text.splitlines()[0].endswith("," + ",".join(TIMING_COLUMNS))
+    return "\n".join(line.rsplit(",", len(TIMING_COLUMNS))[0] for line in text.splitlines())
+
+
 def assert_same_tables(a_out, b_out):
+    """Equal summaries, byte for byte, but for the timing columns (each run's time)."""
     (a, acsv), (b, bcsv) = read_table(a_out), read_table(b_out)
-    pd.testing.assert_frame_equal(a, b, check_exact=True)
-    assert acsv == bcsv
+    assert list(a.columns[-2:]) == list(TIMING_COLUMNS)
+    assert (a[list(TIMING_COLUMNS)] > 0).all().all() and (b[list(TIMING_COLUMNS)] > 0).all().all()
+    pd.testing.assert_frame_equal(a.drop(columns=list(TIMING_COLUMNS)),
+                                  b.drop(columns=list(TIMING_COLUMNS)), check_exact=True)
+    assert untimed_csv(acsv) == untimed_csv(bcsv)
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +140,7 @@ def test_rows_equal_single_runs(small, reference):
         for k, v in m.items():
             np.testing.assert_equal(table.loc[run, k], v)
     assert table["limited"].dtype == bool and not table["limited"].any()
-    assert set(encircle.metrics.METRIC_DOCS) <= set(table.columns)
+    assert set(encircle.measure.metrics.METRIC_DOCS) <= set(table.columns)
 
 
 def test_chunking_and_execution_do_not_change_results(small, reference, tmp_path):
@@ -183,8 +194,9 @@ def test_compute_chunk_is_pure(small):
     np.testing.assert_array_equal(a["run"], [7, 2, 11])
     assert a["results"] is None
     for k in a:
-        if k != "results":
+        if k != "results" and k not in TIMING_COLUMNS:
             np.testing.assert_array_equal(a[k][1:2], b[k])
+    assert (a["wall_time"] > 0).all() and np.ptp(a["wall_time"]) == 0  # the chunk's, evenly
 
 
 def test_lock_keeps_two_writers_apart(small, tmp_path):
@@ -215,7 +227,11 @@ def test_killed_sweep_resumes_to_identical_table(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     done = len(list((out / "chunks").glob("chunk-*.parquet")))
-    assert 3 <= done < 16 and not (out / "summary.parquet").exists()
+    assert 3 <= done < 16
+    # the summary of the runs finished before the kill, with their grid values
+    part = pd.read_parquet(out / "summary.parquet")
+    assert 1 <= len(part) <= done and list(part["run"]) == sorted(part["run"])
+    assert part["controller.tau"].notna().all() and part["final_error"].notna().all()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     ref = tmp_path / "uninterrupted"
@@ -311,7 +327,7 @@ def test_grid_errors(tmp_path):
         '"controller.tau" = []': 'grid."controller.tau" = [] has no values: a grid key needs at least one',
         '"controller.tau" = -0.1': 'grid."controller.tau" = -0.1 has the wrong type: must be a list of values',
         '"controller.tau" = [0.0, -0.7]': 'grid."controller.tau"[1] = -0.7: controller.tau = -0.7 is out of '
-                                          'range: must be a finite number > -0.5',
+                                          'range: must be a finite number > -0.5 and <= 5',
         '"controller.tua" = [1.0]': 'unknown key grid."controller.tua": a grid key is a scenario key path',
         '"uav.v_max" = [9.0]': 'grid."uav.v_max"[0] = 9.0: random.v = [5.0, 10.0] is out of range: must be '
                                'within [uav.v_min, uav.v_max] = [5, 9]',
@@ -363,3 +379,32 @@ def test_progress_bar_on_a_terminal_only(small, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     run_sweep(small, tmp_path / "q", workers=1, progress=True)
     assert capsys.readouterr().err == ""
+
+
+def test_the_summary_is_rewritten_as_chunks_finish(small, reference, tmp_path, monkeypatch):
+    """An interrupted sweep has a usable summary: the rows of the runs finished so far, with
+    their grid values, each a prefix (in run order) of the finished sweep's; the chunk files
+    carry the grid values too."""
+    import encircle.studies.sweep.executor as ex
+
+    monkeypatch.setattr(ex, "SUMMARY_EVERY", 0.0)
+    monkeypatch.setattr(ex, "SUMMARY_SHARE", 1e9)  # after every chunk
+    out = tmp_path / "live"
+    seen = []
+
+    def look(done, total):
+        if done < total:
+            seen.append(pd.read_parquet(out / "summary.parquet"))
+
+    run_sweep(small, out, workers=1, progress=False, on_chunk=look)
+    final, _ = read_table(reference)
+    assert [len(t) for t in seen] == [3, 6, 9]
+    for t in seen:
+        want = final.iloc[:len(t)].drop(columns=list(TIMING_COLUMNS))
+        pd.testing.assert_frame_equal(t.drop(columns=list(TIMING_COLUMNS)), want, check_exact=True)
+    for c in sorted((out / "chunks").glob("chunk-*.parquet")):
+        t = pd.read_parquet(c)
+        rows = final.set_index("run").loc[t["run"]]
+        for col in ("point", "sample", "seed", "controller.tau", "n"):
+            np.testing.assert_array_equal(t[col].to_numpy(), rows[col].to_numpy())
+        assert (t["wall_time"] > 0).all() and (t["cpu_time"] > 0).all()

@@ -1,4 +1,4 @@
-"""Tables without pandas (encircle.tables) against pandas itself, and a sweep's parent
+"""Tables without pandas (encircle.io.tables) against pandas itself, and a sweep's parent
 process that never imports it."""
 
 import subprocess
@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from encircle.tables import arrow_table, csv_text, write_parquet
+from encircle.io.tables import arrow_table, csv_text, write_parquet
 
 
 def _table():

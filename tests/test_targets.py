@@ -4,8 +4,15 @@ Cartesian reading matches its closed form; tabulation is exact at nodes."""
 import numpy as np
 import pytest
 
-from encircle.targets import (Circle, ConstantVelocity, FromCallable, PaperManeuver, Recorded,
-                              Waypoints, tabulate)
+from encircle.model.targets import (
+    Circle,
+    ConstantVelocity,
+    FromCallable,
+    PaperManeuver,
+    Recorded,
+    Waypoints,
+    tabulate,
+)
 
 MOTIONS = [
     PaperManeuver("cartesian"), PaperManeuver("unicycle"), ConstantVelocity((3.0, -4.0), (10.0, 5.0)),
@@ -53,3 +60,47 @@ def test_tabulate_is_exact_at_nodes():
     p, v, a = m.sample(t)
     np.testing.assert_array_equal(tab, np.concatenate([p, v, a], axis=1))
     assert t[-1] >= 10.0
+
+
+@pytest.mark.parametrize("motion", [m for m in MOTIONS if m.closed_form_bounds(150.0) is not None],
+                         ids=lambda m: type(m).__name__ + getattr(m, "reading", ""))
+def test_closed_form_bounds_bound_the_motion(motion):
+    # what check_bounds uses instead of sampling must be an upper bound of the sampled motion
+    pmax, vmax, amax = motion.closed_form_bounds(150.0)
+    p, v, a = motion.sample(np.linspace(0.0, 150.0, 20001))
+    assert np.abs(p).max() <= pmax * (1 + 1e-9) + 1e-9
+    assert np.hypot(*v.T).max() <= vmax * (1 + 1e-9) + 1e-9
+    assert np.hypot(*a.T).max() <= amax * (1 + 1e-9) + 1e-9
+
+
+def test_a_users_motion_gets_the_sampled_check():
+    from encircle.errors import ValidationError
+    from encircle.model.targets import TargetMotion
+
+    class Sprint(TargetMotion):  # no bounds of its own: check_bounds samples it
+        def __init__(self, speed):
+            self.speed = speed
+
+        def sample(self, t):
+            t = np.asarray(t, dtype=float)
+            p = np.stack([self.speed * t, 0 * t], -1)
+            return p, np.stack([self.speed + 0 * t, 0 * t], -1), np.zeros_like(p)
+
+    Sprint(20.0).check_bounds(150.0, 0.01)
+    with pytest.raises(ValidationError) as e:
+        Sprint(2e4).check_bounds(150.0, 0.01)
+    assert str(e.value) == ("target = 'speed up to 2e+04 m/s' is out of range: must be a motion "
+                            "with speed <= 1e+04 m/s on [0, t_end]")
+
+
+def test_a_period_shorter_than_the_table_is_refused_naming_its_key():
+    from encircle.errors import ValidationError
+
+    PaperManeuver(period=0.2).check_bounds(10.0, None)  # no table: no period rule
+    with pytest.raises(ValidationError) as e:
+        PaperManeuver(period=0.1).check_bounds(10.0, 0.01)
+    assert e.value.field == "target.period" and "20 steps of the target table (0.2 s" in str(e.value)
+    PaperManeuver(period=0.1, amplitude=0.0).check_bounds(10.0, 0.01)  # a straight line
+    with pytest.raises(ValidationError) as e:
+        Circle(radius=1.0, speed=1e3).check_bounds(10.0, 0.01)
+    assert e.value.field == "target.speed"

@@ -13,9 +13,12 @@ import pytest
 
 from encircle import simulate
 from encircle.cli import main
-from encircle.config import ConfigError, load_scenario
-from encircle.sweep import load_sweep
-from encircle.tune import (_Executor, Param, load_tune, pareto_mask, statistic, toml_text, tune)
+from encircle.io.checking import ConfigError
+from encircle.io.scenario_file import load_scenario
+from encircle.studies.sweep import load_sweep
+from encircle.studies.tune import Param, load_tune, pareto_mask, statistic, tune
+from encircle.studies.tune.evaluation import Executor, evaluate
+from encircle.studies.tune.outputs import toml_text
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ROWS = [[18.2249, 71.4778, 8.0, 0.0], [-11.6509, 97.6854, 8.5, 0.7854],
@@ -194,10 +197,9 @@ def test_finds_known_optimum_formation_radius():
             "objectives": [{"metric": "final_error", "statistic": "max"}],
             "tune": {"trials": 40, "seed": 0, "sampler": "tpe", "reference": False}}
     p = load_tune(prob)
-    ex = _Executor(p, workers=1)
-    from encircle.tune import _evaluate
+    ex = Executor(p, workers=1)
     for d in (60.0, 130.0):  # the objective is |delta - 100| to within the 0.2 s drift
-        v = _evaluate(p, ex, {"formation.delta": d}, "t")["stats"]["final_error.max"]
+        v = evaluate(p, ex, {"formation.delta": d}, "t")["stats"]["final_error.max"]
         assert v == pytest.approx(abs(d - 100.0), rel=2e-3)
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
@@ -278,7 +280,7 @@ def test_resume_after_interruptions_gives_the_same_tables(small_run, tmp_path, m
     ref_out, _ = small_run
     out = tmp_path / "resumed"
     calls = {"n": 0}
-    real = _Executor.evaluate
+    real = Executor.evaluate
 
     def dying(self, definition, tag, runs=None):  # the process "dies" in the middle of trial 5
         calls["n"] += 1
@@ -286,10 +288,10 @@ def test_resume_after_interruptions_gives_the_same_tables(small_run, tmp_path, m
             raise KeyboardInterrupt
         return real(self, definition, tag, runs)
 
-    monkeypatch.setattr(_Executor, "evaluate", dying)
+    monkeypatch.setattr(Executor, "evaluate", dying)
     with pytest.raises(KeyboardInterrupt):
         tune(small_problem(), out, workers=1, progress=False)
-    monkeypatch.setattr(_Executor, "evaluate", real)
+    monkeypatch.setattr(Executor, "evaluate", real)
 
     real_suggest = Param.suggest
     state = {"n": 0}
@@ -316,7 +318,7 @@ def test_more_trials_continue_the_study_and_other_problems_are_refused(small_run
     tune(small_problem(), out, trials=10, workers=1, progress=False)
     tune(small_problem(), out, workers=1, progress=False)  # to the file's 16
     assert _read(out) == _read(ref_out)
-    from encircle.tune import TuneError
+    from encircle.studies.tune import TuneError
     other = small_problem(seed=5)
     with pytest.raises(TuneError, match="different tune problem"):
         tune(other, out, workers=1, progress=False)
@@ -350,7 +352,7 @@ def test_cli_tune_runs_and_prints_the_answer(tmp_path, capsys):
 
 @pytest.mark.parametrize("garbage", [b"not json at all\n", b"\xff\xfe\x00garbage\n"])
 def test_a_damaged_journal_is_a_tune_error_naming_it(tmp_path, garbage):
-    from encircle.tune import TuneError
+    from encircle.studies.tune import TuneError
 
     out = tmp_path / "t"
     tune(small_problem(trials=2), out, workers=1, progress=False)
@@ -363,8 +365,7 @@ def test_a_damaged_journal_is_a_tune_error_naming_it(tmp_path, garbage):
 def test_a_point_whose_runs_have_no_metrics_is_an_error_not_a_nan():
     # a run that diverged or moved impossibly has NaN metrics: the trial fails with a reason
     # (optuna refuses a NaN constraint)
-    from encircle.metrics import METRIC_DOCS
-    from encircle.tune import _evaluate, load_tune
+    from encircle.measure.metrics import METRIC_DOCS
 
     problem = load_tune(small_problem(prune=False))
 
@@ -376,5 +377,5 @@ def test_a_point_whose_runs_have_no_metrics_is_an_error_not_a_nan():
             return out
 
     values = {p.key: p.choices[0] if p.choices else p.low for p in problem.space}
-    res = _evaluate(problem, Stub(), values, "0")
+    res = evaluate(problem, Stub(), values, "0")
     assert "no metrics" in res["error"] and res["error"].startswith("1 of ")

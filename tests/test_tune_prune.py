@@ -11,8 +11,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from encircle.tune import (Constraint, _Executor, _evaluate, _proven_violated, _run_order,
-                           _stages, load_tune, tune)
+from encircle.studies.tune import Constraint, load_tune, tune
+from encircle.studies.tune.evaluation import (
+    Executor,
+    _proven_violated,
+    _run_order,
+    _stages,
+    evaluate,
+)
 
 SMALL = """
 [base.scenario]
@@ -104,7 +110,7 @@ def test_proven_violated_only_for_monotone_statistics():
 def test_stopped_trials_are_infeasible_and_the_others_complete(studies):
     (trials, _), (full, _) = studies
     p = load_tune(_problem())
-    ex = _Executor(p, workers=1)
+    ex = Executor(p, workers=1)
     stopped = trials[trials["pruned"]]
     assert 3 <= len(stopped) < len(trials)  # the test exercises stopping
     assert (stopped["runs"] < p.n_runs).all() and not stopped["feasible"].any()
@@ -112,7 +118,7 @@ def test_stopped_trials_are_infeasible_and_the_others_complete(studies):
     assert (full["runs"] == p.n_runs).all() and not full["pruned"].any()
     for _, row in trials.iterrows():
         values = {k: row[k] for k in p.keys}
-        whole = _evaluate(p, ex, values, "check", prune=False)
+        whole = evaluate(p, ex, values, "check", prune=False)
         if row["pruned"]:  # infeasible for the full set of runs too
             assert not whole["feasible"] and whole["stats"]["peak_dv.max"] > 60.0
             assert whole["stats"]["peak_dv.max"] >= row["peak_dv.max"]

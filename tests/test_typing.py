@@ -9,9 +9,14 @@ import inspect
 
 import pytest
 
-MODULES = ["analysis", "config", "dynamics", "equations", "errata", "errors", "formation",
-           "graph", "jsonio", "laws", "laws.bounded", "laws.fractional", "metrics", "observers",
-           "paper", "reference", "result", "scenario", "sensing", "sweep", "targets"]
+MODULES = ["paper.analysis", "io.canonical", "io.checking", "io.initial", "io.overrides",
+           "io.scenario_file", "io.sections", "io.target_table", "io.tomlio", "model.dynamics",
+           "paper.equations", "paper.errata",
+           "errors", "model.formation", "model.graph", "io.jsonio", "model.laws",
+           "model.laws.bounded", "model.laws.fractional", "model.registry", "measure.metrics",
+           "model.observers", "paper.scenarios", "paper.reference", "run.result",
+           "model.scenario", "model.sensing", "studies.sweep.file", "studies.sweep.plan",
+           "studies.sweep.store", "studies.sweep.executor", "model.targets"]
 
 
 def _functions(mod):

@@ -6,11 +6,19 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import (Controller, Formation, Graph, MeasurementNoise, Scenario, UAVModel,
-                      ValidationError, simulate)
-from encircle.targets import Circle, ConstantVelocity, Waypoints
+from encircle import (
+    Controller,
+    Formation,
+    Graph,
+    MeasurementNoise,
+    Scenario,
+    UAVModel,
+    ValidationError,
+    simulate,
+)
+from encircle.model.targets import Circle, ConstantVelocity, Waypoints
 
-A = encircle.paper.INITIAL_SETS["A"]
+A = encircle.paper.scenarios.INITIAL_SETS["A"]
 
 
 def _bad(fn, field, allowed):
@@ -26,8 +34,8 @@ def _bad(fn, field, allowed):
     (lambda: Controller(tau=-0.5), "controller.tau", "> -0.5"),
     (lambda: Controller(tau=-0.7), "controller.tau", "> -0.5"),
     (lambda: Controller(tau=math.nan), "controller.tau", "finite"),
-    (lambda: Controller(k1=0.0), "controller.k1", "> 0"),
-    (lambda: Controller(k2=-1.0), "controller.k2", "> 0"),
+    (lambda: Controller(k1=0.0), "controller.k1", ">= 1e-06 and <= 1e+06"),
+    (lambda: Controller(k2=-1.0), "controller.k2", ">= 1e-06 and <= 1e+06"),
     (lambda: Controller(k1=math.inf), "controller.k1", "finite"),
     (lambda: Controller(neighbour_accel="psychic"), "controller.neighbour_accel", "'exact'"),
     (lambda: Controller(sample_period=0.0), "controller.sample_period", "> 0"),
@@ -73,8 +81,8 @@ S = encircle.paper_scenario("A", 0.0)
     ({"method": "euler"}, "method", "'rk4'"),
     ({"method": "adaptive", "dt": 0.01}, "dt", "omitted"),
     ({"method": "rk4", "rtol": 1e-6}, "rtol", "omitted"),
-    ({"rtol": 0.0}, "rtol", "> 0"),
-    ({"atol": -1.0}, "atol", "> 0"),
+    ({"rtol": 0.0}, "rtol", ">= 1e-13"),
+    ({"atol": -1.0}, "atol", ">= 1e-13"),
     ({"t_sample": 0.0}, "t_sample", "> 0"),
     ({"t_sample": [0.0, 2.0, 1.0]}, "t_sample", "increasing"),
     ({"observer": "nope"}, "observer", "'fractional'"),

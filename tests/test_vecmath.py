@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from numba import njit
 
-from encircle.engine import vecmath
-from encircle.engine.callbacks import call_block
-from encircle.engine.pairs import BLOCKS, DP, DV, F, pad
-from encircle.engine.vecmath import spow, vdecay
-from encircle.graph import weights
-from encircle.laws import LAWS
+from encircle.numerics import vecmath
+from encircle.numerics.callbacks import call_block
+from encircle.numerics.pairs import BLOCKS, DP, DV, F, pad
+from encircle.numerics.vecmath import spow, vdecay
+from encircle.model.graph import weights
+from encircle.model.registry import LAWS
 
 
 @njit(cache=False)
@@ -94,7 +94,7 @@ def test_power_one_is_exact():
 def test_scalar_fallback_agrees():
     # ENCIRCLE_VECMATH=0: the scalar loop, compiled in its own cache folder
     code = "\n".join([
-        "import numpy as np", "from numba import njit", "from encircle.engine import vecmath",
+        "import numpy as np", "from numba import njit", "from encircle.numerics import vecmath",
         "@njit", "def f(buf, a):", "    vecmath.spow(buf, 0, 32, 32, a)",
         "x = np.random.default_rng(3).normal(0, 50, 32)", "buf = np.concatenate([x, x])",
         "f(buf, 0.6)", "print(vecmath.KEY, float(np.abs(buf[32:] - np.sign(x) * np.abs(x) ** 0.6).max()))"])

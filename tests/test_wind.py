@@ -1,5 +1,5 @@
 """Wind in the kinematics: the steady-state formation error against the hand-derived
-estimate (encircle.wind), gust statistics, seeding, and the no-wind limit."""
+estimate (encircle.model.wind), gust statistics, seeding, and the no-wind limit."""
 
 import math
 
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.targets import ConstantVelocity
-from encircle.wind import Wind, steady_state_offset
+from encircle.model.targets import ConstantVelocity
+from encircle.model.wind import Wind, steady_state_offset
 
 
 def _scenario(tau, wind, **kw):
@@ -59,7 +59,8 @@ def test_gusty_run_reproducible_and_finite():
 
 
 def test_wind_from_file_and_validation(tmp_path):
-    from encircle.config import ConfigError, load_scenario
+    from encircle.io.checking import ConfigError
+    from encircle.io.scenario_file import load_scenario
 
     f = tmp_path / "w.toml"
     f.write_text('initial = [[0.0, 0.0, 10.0, 0.0]]\n[wind]\nvelocity = [1.0, 2.0]\n'
