@@ -7,6 +7,7 @@ file and the error messages, ``tomllib`` for the TOML writer, brute force for de
 The real-browser test is in ``test_explore_browser.py``.
 """
 
+import contextlib
 import json
 import math
 import tomllib
@@ -20,7 +21,7 @@ pytest.importorskip("plotly")
 
 from encircle import Result, paper_scenario, simulate  # noqa: E402
 from encircle.cli import main  # noqa: E402
-from encircle.config import load_scenario, scenario_from_dict  # noqa: E402
+from encircle.io.scenario_file import load_scenario, scenario_from_dict  # noqa: E402
 from encircle.explore import make_app, settings as S  # noqa: E402
 from encircle.explore.app import Server  # noqa: E402
 from encircle.explore.callbacks import compute, update_request  # noqa: E402
@@ -122,8 +123,13 @@ def test_compare_mode_runs_b_with_its_controller(values, runner):
     assert b["controller"]["k2"] == 2.0 and a["controller"]["k2"] == 1.6
     ref = simulate(paper_scenario("A", 0.2, k2=2.0), t_end=60.0, **TOL).metrics()
     assert all(_same(v, ref[k]) for k, v in _metrics(page, 1).items())
-    dashed = [tr for tr in page.figs["traj"]["data"] if tr["line"].get("dash") == "dash"]
+    traj = page.figs["traj"]["data"]
+    dashed = [tr for tr in traj if tr["line"].get("dash") == "dash"
+              and tr.get("legendgroup", "").startswith("uav")]
     assert len(dashed) == 4  # B's four UAVs
+    # one legend entry per UAV (A's and B's lines in its group), the target, the two styles
+    shown = [tr["name"] for tr in traj if tr.get("showlegend", True)]
+    assert shown == ["uav1", "uav2", "uav3", "uav4", "target", "A: solid", "B: dashed"]
     assert len(page.scrub["runs"]) == 2 and page.scrub["compare"]
 
 
@@ -216,18 +222,18 @@ def test_bad_input_gives_the_cli_message_next_to_the_control(knob, value, overri
 def test_every_bad_control_gets_its_message(values, runner):
     page = compute(dict(values, tau=-0.7, R=0, n=0, initial="random"), False, S.PAPER_BASE, runner)
     assert page.errors == {
-        "tau": "controller.tau = -0.7 is out of range: must be a finite number > -0.5",
-        "R": "graph.R = 0.0 is out of range: must be a finite number > 0",
+        "tau": "controller.tau = -0.7 is out of range: must be a finite number > -0.5 and <= 5",
+        "R": "graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07",
         "n": "initial.n = 0 is out of range: must be an integer >= 1"}
     page = compute(dict(values, tau_b=-0.9), True, S.PAPER_BASE, runner)
     assert page.errors == {"tau_b": "controller.tau = -0.9 is out of range: must be a finite "
-                                    "number > -0.5"}
+                                    "number > -0.5 and <= 5"}
 
 
 def test_a_run_too_long_to_draw_is_refused_not_attempted(values, runner):
     n = runner.simulations
     page = compute(dict(values, t_end=1e6), False, S.PAPER_BASE, runner)
-    # refused before anything runs: beyond the horizon limit (encircle.limits)
+    # refused before anything runs: beyond the horizon limit (encircle.model.limits)
     assert page.errors["t_end"].startswith("t_end = 1000000.0 is out of range")
     assert runner.simulations == n
 
@@ -238,7 +244,7 @@ def test_http_round_trip_and_the_server_survives_bad_input(app, values):
     assert bad.status_code == 200
     resp = bad.get_json()["response"]
     assert resp['{"knob":"tau","type":"msg"}']["children"] == \
-        "controller.tau = -0.7 is out of range: must be a finite number > -0.5"
+        "controller.tau = -0.7 is out of range: must be a finite number > -0.5 and <= 5"
     assert "figs" not in resp  # the last good views stay
     good = client.post("/_dash-update-component", json=update_request(app, dict(values, tau=0.3)))
     resp = good.get_json()["response"]
@@ -247,11 +253,116 @@ def test_http_round_trip_and_the_server_survives_bad_input(app, values):
     assert resp["status"]["className"] == "status"
 
 
-def test_real_conditions_slot_carries_a_new_knob_to_validation(values, runner, monkeypatch):
-    knob = S.Knob("latency", "latency (s)", "comms.latency", "number", section="real conditions")
-    monkeypatch.setattr(S, "REAL_CONDITIONS_KNOBS", (knob,))
-    page = compute(dict(values, latency=0.1), False, S.PAPER_BASE, runner)
-    assert page.errors["latency"].startswith("unknown key comms: allowed here:")
+#: a value out of the allowed range, for every knob that is not a drop-down (a new knob
+#: must add its own: test_every_knob_has_an_out_of_range_case)
+OUT_OF_RANGE = {"tau": -0.7, "k1": -1.0, "k2": 0.0, "R": 0.0, "sigma": -1.0, "seed": -1,
+                "n": 0, "t_end": -5.0, "position_std": -1.0, "heading_std": -1.0,
+                "lambda2_every": 0, "comm_period": -0.1, "latency": -1.0, "jitter": -0.5,
+                "loss": 1.5, "comm_seed": -1, "wind_x": 2e4, "wind_y": -2e4, "gust_std": -1.0,
+                "gust_tau": 0.0, "wind_seed": -1,
+                "tau_b": -0.9, "k1_b": 0.0, "k2_b": -1.0}
+#: bad texts of the text knobs (the fault list): its form, then values the scenario refuses
+BAD_TEXTS = {"faults": [("a boolean", True), ("a number", 3.0), ("a list", ["1@2 drop"]),
+                        ("malformed", "3@"), ("non-numeric", "x@y drop"),
+                        ("out of range", "0@10 drop"), ("a negative time", "1@-5 drop"),
+                        ("unknown kind", "1@5 boom"), ("beyond n", "9@5 drop"),
+                        ("twice a UAV", "1@5 drop; 1@8 stuck"), ("after t_end", "1@99 drop")]}
+
+
+def _bad_cases():
+    """(knob, kind of bad value, value) for every knob of the registry."""
+    cases = []
+    for k in S.all_knobs():
+        if k.kind == "text":
+            cases += [(k.id, what, v) for what, v in BAD_TEXTS[k.id]]
+        elif k.kind == "choice":
+            cases += [(k.id, "unknown choice", "bogus"), (k.id, "empty", None),
+                      (k.id, "empty string", ""), (k.id, "a table", {"kind": "linear"}),
+                      (k.id, "a list", [k.options[0][0]])]
+            # a number where a name belongs; for the tolerance, a number it does not offer
+            # and a text that is not a number (the 500 of issue 29)
+            cases += [(k.id, "out of range", 2.0), (k.id, "non-numeric", "1e-6x")] \
+                if k.id == "tolerance" else [(k.id, "non-numeric", 3.0)]
+        else:
+            cases += [(k.id, "non-numeric", "abc"), (k.id, "empty", None),
+                      (k.id, "a boolean", True), (k.id, "a list", [1.0])]
+            if k.id in OUT_OF_RANGE:
+                cases.append((k.id, "out of range", OUT_OF_RANGE[k.id]))
+    return cases
+
+
+BAD_CASES = _bad_cases()
+
+
+def _context(knob):
+    """What makes ``knob`` count: random states for seed and n, compare mode for B's."""
+    ctx = {"initial": "random"} if knob in ("seed", "n") else {}
+    return ctx, knob in {k.id for k in S.COMPARE_KNOBS}
+
+
+def test_every_knob_has_an_out_of_range_case():
+    assert {k.id for k in S.all_knobs() if k.kind not in ("choice", "text")} == set(OUT_OF_RANGE)
+    assert {k.id for k in S.all_knobs() if k.kind == "text"} == set(BAD_TEXTS)
+
+
+@pytest.mark.parametrize("knob,kind,value", BAD_CASES, ids=[f"{k}-{w}" for k, w, _ in BAD_CASES])
+def test_every_bad_knob_value_is_answered_beside_its_field_and_nothing_runs(
+        knob, kind, value, values, runner, app):
+    ctx, compare = _context(knob)
+    n = runner.simulations
+    page = compute(dict(values, **ctx, **{knob: value}), compare, S.PAPER_BASE, runner)
+    assert set(page.errors) == {knob}, page.errors  # beside that field, and only there
+    msg = page.errors[knob]
+    name = next(k for k in S.all_knobs() if k.id == knob).key.split(".")[-1].split("[")[0]
+    assert name in msg and ("out of range" in msg or "wrong type" in msg or "is empty" in msg)
+    assert page.figs is None and page.results == [] and runner.simulations == n
+    # the same through the page's HTTP callback: 200, the message in the field's element
+    resp = app.server.test_client().post(
+        "/_dash-update-component", json=update_request(app, dict(values, **ctx, **{knob: value}),
+                                                       compare, changed=(knob,)))
+    assert resp.status_code == 200
+    out = resp.get_json()["response"]
+    shown = {json.loads(i)["knob"]: v["children"] for i, v in out.items() if '"msg"' in i}
+    assert shown[knob] == msg and not any(v for k, v in shown.items() if k != knob)
+    assert "figs" not in out and out["status"]["className"] == "status bad"
+
+
+def test_a_bad_choice_is_never_replaced_by_a_default(values):
+    """Issue 29: an unknown initial state or target ran set A and the paper's target."""
+    for knob in ("initial", "target", "tolerance", "observer", "neighbour_accel"):
+        # the controls scenario_dict reads itself raise; the others are the file's keys,
+        # which scenario_from_dict reports (and check_choices before it, on the page)
+        with pytest.raises(ValueError) if knob in ("initial", "target", "tolerance") \
+                else contextlib.nullcontext():
+            S.scenario_dict(dict(values, **{knob: "bogus"}))
+        assert set(S.check_choices(dict(values, **{knob: "bogus"}))) == {knob}
+    with pytest.raises(ValueError, match=r"initial = 'C' is out of range: must be one of 'A', "
+                                         r"'B', 'random'"):
+        S.scenario_dict(dict(values, initial="C"))
+    with pytest.raises(ValueError, match="tolerance = 'x' is out of range"):
+        S.scenario_dict(dict(values, tolerance="x"))
+    assert S.check_choices(dict(values, target="moon")) == {"target": (
+        "target = 'moon' is out of range: must be one of 'paper-cartesian', 'paper-unicycle', "
+        "'constant', 'circle'")}
+    # "file" is a choice only when the page explores a file
+    assert set(S.check_choices(dict(values, initial="file"))) == {"initial"}
+
+
+def test_a_files_choices_are_offered_and_accepted(tmp_path, runner):
+    """A file's tolerance that is not a preset is offered (and runs), "file" is a choice."""
+    f = tmp_path / "s.toml"
+    f.write_text((EXAMPLES / "paper-A.toml").read_text() + "\n")
+    base = S.base_from_file(f)
+    base = dict(base, t_end=5.0, integrator={"method": "adaptive", "rtol": 1e-10, "atol": 1e-10})
+    vals = S.knob_defaults(base, has_file=True)
+    assert vals["tolerance"] == 1e-10 and vals["initial"] == "file" and vals["target"] == "file"
+    tol = next(k for k in S.KNOBS if k.id == "tolerance")
+    assert (1e-10, "1e-10 (the file's)") in S.knob_choices(tol, 1e-10, True)
+    page = compute(vals, False, base, runner)
+    assert not page.errors, page.errors
+    assert page.tables[0]["integrator"]["rtol"] == 1e-10
+    page = compute(dict(vals, tolerance=1e-11), False, base, runner)
+    assert set(page.errors) == {"tolerance"}
 
 
 # ----------------------------------------------------------------------- CLI and server

@@ -34,21 +34,34 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 
 @pytest.fixture(scope="module")
-def page():
+def browser():
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+def _serve(*args):
+    """``encircle explore ARGS --port 0`` as a subprocess, and the address it serves on."""
     env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-m", "encircle.cli", "explore", "--port", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "encircle.cli", "explore", *args, "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    line = proc.stdout.readline()
+    m = re.search(r"serving on (http://127\.0\.0\.1:\d+/)", line)
+    if not m:
+        proc.kill()
+        raise AssertionError(f"encircle explore did not start: {line!r} "
+                             f"{proc.stderr.read()[-2000:]}")
+    return proc, m.group(1)
+
+
+@pytest.fixture(scope="module")
+def page(browser):
+    proc, url = _serve()
     try:
-        with sync_api.sync_playwright() as p:  # the browser starts while the server does
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            line = proc.stdout.readline()
-            m = re.search(r"serving on (http://127\.0\.0\.1:\d+/)", line)
-            if not m:
-                proc.kill()
-                raise AssertionError(f"encircle explore did not start: {line!r} "
-                                     f"{proc.stderr.read()[-2000:]}")
-            yield _open(browser, m.group(1))
-            browser.close()
+        pg = _open(browser, url)
+        yield pg
+        pg.close()
     finally:
         proc.terminate()
         proc.wait(timeout=10)
@@ -130,8 +143,8 @@ def test_slider_move_changes_plots_and_metrics(page):
 
 
 def test_time_cursor_draws_the_live_links_of_the_graph_model(page, tmp_path):
-    from encircle.config import load_scenario
-    from encircle.graph import weights
+    from encircle.io.scenario_file import load_scenario
+    from encircle.model.graph import weights
 
     before = page.inner_text("#cursor")
     _click_slider(page, "#time", 0.02)
@@ -157,7 +170,7 @@ def _export(page, kind, tmp_path):
 
 
 def test_exported_scenario_reproduces_the_shown_metrics(page, tmp_path):
-    from encircle.config import load_scenario
+    from encircle.io.scenario_file import load_scenario
 
     shown = _metrics(page)
     f = _export(page, "toml", tmp_path)
@@ -178,7 +191,7 @@ def test_bad_input_shows_the_cli_message_and_the_page_recovers(page):
     field.press("Enter")
     msg = page.locator("#knob-tau .msg")
     msg.wait_for(state="visible", timeout=30_000)
-    assert msg.inner_text() == "controller.tau = -0.7 is out of range: must be a finite number > -0.5"
+    assert msg.inner_text() == "controller.tau = -0.7 is out of range: must be a finite number > -0.5 and <= 5"
     assert "not run" in page.inner_text("#status")
     assert _metrics(page) == m0  # the last good run stays on screen
     field.fill("0.05")
@@ -201,3 +214,113 @@ def test_compare_mode_overlays_b(page):
                              ".filter(t => t.line && t.line.dash === 'dash' && t.mode === 'lines').length")
     assert n_dashed >= 4
     assert "A:" in page.inner_text("#cursor") and "B:" in page.inner_text("#cursor")
+
+
+def _boxes(pg):
+    """Per view: the toolbar's box, and the boxes of its title, subtitle and legend."""
+    return pg.evaluate("""() => Array.from(document.querySelectorAll('.js-plotly-plot')).map(g => {
+        const box = e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
+        return {id: g.closest('[id^=fig-]').id, modebar: box(g.querySelector('.modebar')),
+                text: Array.from(g.querySelectorAll('.gtitle, .gtitle-subtitle, .legend')).map(box),
+                plot: [g._fullLayout._size.t, g._fullLayout._size.h, g._fullLayout.height],
+                legendRight: g.querySelector('.legend') ? box(g.querySelector('.legend'))[0] : null,
+                plotRight: box(g.querySelector('.nsewdrag'))[2]};
+    })""")
+
+
+def _overlap(a, b):
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def test_titles_clear_the_toolbar_and_compare_keeps_the_plot_its_size(page):
+    """Issue 29: the titles ran into the plot toolbar; 16 legend entries squeezed the
+    trajectories in compare mode (now one entry per UAV, in a column at the right)."""
+    assert page.locator("#compare input[type=checkbox]").is_checked()  # left on by the test above
+    for fig in VIEWS:
+        page.hover(f"#{fig}")  # the toolbar shows on hover
+        page.wait_for_timeout(150)
+    boxes = _boxes(page)
+    assert {b["id"] for b in boxes} == set(VIEWS)
+    for b in boxes:
+        assert b["modebar"][2] > b["modebar"][0]
+        for t in b["text"]:
+            assert not _overlap(t, b["modebar"]), (b["id"], t, b["modebar"])
+    traj = next(b for b in boxes if b["id"] == "fig-traj")
+    top, height, total = traj["plot"]
+    assert height > 0.7 * total and top < 70  # nothing pushes the plot down
+    assert traj["legendRight"] >= traj["plotRight"]  # the legend is a column beside it
+    page.click("#compare input[type=checkbox]")  # back to one run
+    page.wait_for_function("() => !document.querySelector(\"td[data-run='B']\")", timeout=30_000)
+    single = next(b for b in _boxes(page) if b["id"] == "fig-traj")
+    assert single["plot"] == traj["plot"]  # the same plot area with and without B
+
+
+def test_a_real_condition_runs_and_a_bad_one_is_reported_beside_it(page):
+    m0 = _metrics(page)
+    field = page.locator("#knob-latency input[type=number]")
+    field.fill("0.2")
+    field.press("Enter")
+    msg = page.locator("#knob-latency .msg")
+    msg.wait_for(state="visible", timeout=30_000)
+    assert msg.inner_text() == ("comm.latency = 0.2 is out of range: must be 0 when comm.period "
+                                "= 0 (no broadcasts: set comm.period > 0)")
+    period = page.locator("#knob-comm_period input[type=number]")
+    period.fill("0.1")
+    period.press("Enter")
+    m1 = _wait_metrics_change(page, m0)
+    assert msg.inner_text() == "" and m1["effort"] != m0["effort"]
+    for f in (field, period):  # back to the ideal run
+        f.fill("0")
+        f.press("Enter")
+    _wait_metrics_change(page, m1)
+    assert not page.errors, page.errors
+
+
+@pytest.fixture(scope="module")
+def swarm_page(browser, tmp_path_factory):
+    f = tmp_path_factory.mktemp("swarm") / "swarm-70.toml"
+    f.write_text('name = "swarm-70"\nt_end = 5.0\n\n[initial]\nn = 70\nseed = 0\n'
+                 'relative_to = "target"\nx = [-150.0, 150.0]\ny = [-150.0, 150.0]\n'
+                 '\n[integrator]\nrtol = 1e-6\natol = 1e-6\n')
+    proc, url = _serve(str(f))
+    try:
+        pg = _open(browser, url)
+        pg.scenario_file = f
+        yield pg
+        pg.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_a_swarm_is_drawn_as_a_swarm(swarm_page):
+    """Above 64 UAVs: dots coloured by formation error, the statistics in time, no legend
+    entry per UAV, the links as one trace."""
+    pg = swarm_page
+    title = pg.evaluate("() => document.querySelector('#fig-traj .js-plotly-plot').layout.title.text")
+    assert title == "Swarm of 70 UAVs at the cursor"
+    legend = pg.evaluate("() => Array.from(document.querySelectorAll('.legend .traces')).length")
+    assert legend <= 4 * 5  # a few entries a view, never one per UAV
+    dots = pg.evaluate("""() => document.querySelector('#fig-traj .js-plotly-plot')._fullData
+        .filter(t => t.mode === 'markers' && Array.isArray(t.marker.color) && t.marker.color.length === 70).length""")
+    assert dots == 1
+    t, links = re.match(r"t = ([\d.]+) s · 70 UAVs, (\d+) links( \(\d+ drawn\))?, λ₂ = ",
+                        pg.inner_text("#cursor")).groups()[:2]
+    # the links the cursor found on its grid of cells are the graph model's (eqn:adj, numpy)
+    from encircle.io.scenario_file import load_scenario
+    from encircle.model.graph import weights
+
+    res = load_scenario(pg.scenario_file).simulate()
+    k = int(np.argmin(np.abs(res.t - float(t))))
+    A = weights(res.positions[k], res.params["R"], res.params["sigma"])
+    assert abs(int(links) - int(np.count_nonzero(np.triu(A, 1)))) <= 1  # float32 at the edge
+    for fig in VIEWS:
+        pg.hover(f"#{fig}")
+        pg.wait_for_timeout(150)
+    for b in _boxes(pg):
+        for t in b["text"]:
+            assert not _overlap(t, b["modebar"]), (b["id"], t, b["modebar"])
+    out = Path(__file__).resolve().parents[1] / "out"
+    if out.is_dir():
+        pg.screenshot(path=str(out / "explore-swarm.png"), full_page=True)
+    assert not pg.errors, pg.errors

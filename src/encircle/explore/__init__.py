@@ -2,10 +2,12 @@
 
 A local web page with the controls of a scenario (``tau``, the gains, the initial set, the
 target's motion, ``R``, ``sigma``, the neighbour-acceleration mode, the observer and its
-noise), the views of the run (trajectories with the live links at a scrubbed time, inputs,
-speeds and headings, errors on a log axis, ``lambda_2(t)``), its metrics, a compare mode
-overlaying a second setting, and exports (a scenario file ``encircle run`` accepts, the
-run's figure as PNG, the run as NetCDF).
+noise, the real conditions: speed source, messages, wind, faults), the views of the run
+(trajectories with the live links at a scrubbed time, inputs, speeds and headings, errors on
+a log axis, ``lambda_2(t)``; above 64 UAVs the swarm's statistics and its dots coloured by
+formation error), its metrics, a compare mode overlaying a second setting, and exports (a
+scenario file ``encircle run`` accepts, the run's figure as PNG, the run as NetCDF). Runs
+are simulated in worker processes, after a cost estimate: the page never stalls.
 
 Why Dash (over Panel/Bokeh, the other maintained Python options)
 ----------------------------------------------------------------
@@ -24,15 +26,16 @@ Why Dash (over Panel/Bokeh, the other maintained Python options)
 * Plotly figures accept compact typed arrays, so a decimated run (<= 400 points a trace)
   travels in a few tens of kB.
 
-Modules: :mod:`.settings` (knobs -> scenario table -> validation), :mod:`.figures`
-(runs -> plotly figures), :mod:`.runner` (cached, serialised simulation), :mod:`.callbacks`
-(the main callback and the wiring), :mod:`.layout` (the page), :mod:`.export` (TOML, PNG,
-NetCDF), :mod:`.app` (the app and its local server).
+Modules: :mod:`.settings` (knobs -> scenario table -> validation), :mod:`.cost` (a run's
+time, estimated before it runs), :mod:`.figures` (runs -> plotly figures), :mod:`.runner`
+(cached simulation in worker processes, cancellable) and :mod:`.worker` (the worker
+process), :mod:`.callbacks` (the main callback and the wiring), :mod:`.layout` (the page),
+:mod:`.export` (TOML, PNG, NetCDF), :mod:`.app` (the app and its local server).
 """
 
-from .app import HOST, Server, make_app, serve
-from .callbacks import compute
-from .settings import KNOBS, REAL_CONDITIONS_KNOBS, scenario_dict
+from encircle.explore.app import HOST, Server, make_app, serve
+from encircle.explore.callbacks import compute
+from encircle.explore.settings import KNOBS, REAL_CONDITIONS_KNOBS, scenario_dict
 
 __all__ = ["HOST", "KNOBS", "REAL_CONDITIONS_KNOBS", "Server", "compute", "make_app",
            "scenario_dict", "serve"]

@@ -1,26 +1,34 @@
 """The page's behaviour: what a change of the controls computes, and the Dash wiring.
 
 One server callback (:func:`compute`) turns the controls into runs and everything drawn from
-them; it is the round trip ``benchmarks/bench_explore.py`` times. The time cursor is a
-client-side callback (:data:`CURSOR_JS`): scrubbing redraws the agents, live links and time
-lines in the browser from data the server sent once, with no request. Exports are server
-callbacks that reuse the cached runs.
+them; it is the round trip ``benchmarks/bench_explore.py`` times. It validates the controls
+(messages beside them), estimates the runs' cost (:mod:`encircle.explore.cost`: beyond the
+page's budget a run is refused beside the control its cost comes from, or, asked to, runs in
+the background) and has the runner's worker process simulate them; a run still computing
+after a few seconds is *pending*: the page says so, shows a cancel button and asks again
+every :data:`POLL_MS` ms. The time cursor is a client-side callback (:data:`CURSOR_JS`):
+scrubbing redraws the agents, live links and time lines in the browser from data the server
+sent once, with no request. Exports are server callbacks that reuse the cached runs (the
+scenario file needs no run at all).
 """
 
 from __future__ import annotations
 
-import math
 import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import METRIC_DOCS
-from . import settings as S
-from .figures import FIGURE_KEYS, figures, scrub_data
+from encircle.measure.metrics import METRIC_DOCS
+from encircle.explore import cost as C
+from encircle.explore import settings as S
+from encircle.explore.figures import FIGURE_KEYS, figures, scrub_data
+from encircle.explore.runner import Cancelled, Pending, RunFailed
+from encircle.explore.layout import POLL_MS, fmt, metrics_table
 
-__all__ = ["Page", "MAX_SAMPLES", "compute", "metric_rows", "register", "update_request", "json_id", "CURSOR_JS",
-           "SYNC_JS", "fmt"]
+__all__ = ["Page", "MAX_SAMPLES", "POLL_MS", "check", "compute", "metric_rows", "register",
+           "update_request", "json_id", "CURSOR_JS", "SYNC_JS", "fmt"]
+
 
 _OBSERVER_METRICS = ("speed_est_time", "speed_est_rms", "speed_est_max")
 
@@ -31,6 +39,7 @@ class Page:
 
     ``errors``: ``{knob id: message}`` (``"_"``: not about one knob); when it is not empty,
     nothing ran and the figures are None (the page keeps showing the last good run).
+    ``pending``: the run is still computing (the page asks again, :data:`POLL_MS`).
     """
 
     figs: dict | None = None
@@ -38,16 +47,10 @@ class Page:
     metrics: list = field(default_factory=list)
     errors: dict = field(default_factory=dict)
     status: str = ""
+    pending: bool = False
     t_end: float | None = None
     results: list = field(default_factory=list)
     tables: list = field(default_factory=list)
-
-
-def fmt(v) -> str:
-    """A metric as shown: 6 significant digits; NaN as 'never' (a time) or '—'."""
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "—"
-    return f"{v:.6g}"
 
 
 def metric_rows(results) -> list[dict]:
@@ -65,23 +68,46 @@ def metric_rows(results) -> list[dict]:
 
 def _check_all(values: dict, base: dict, compare: bool) -> tuple[list, dict]:
     """Validate A (and B); on failure, also each knob alone (on the file's own values), so
-    that every bad control gets its message, not only the first."""
+    that every bad control gets its message, not only the first.
+
+    A choice the drop-down does not offer (an unknown initial state or target, a
+    tolerance that is not a number, an empty choice) is a message on its control first; the
+    rest of the controls are then checked with the starting value in its place, only to
+    find their own messages (nothing runs while there is a message).
+    """
+    has_file = base is not S.PAPER_BASE
+    good = S.knob_defaults(base, has_file=has_file)
+    own = S.KNOBS + S.REAL_CONDITIONS_KNOBS
+    errors = S.check_choices(values, own + (S.COMPARE_KNOBS if compare else ()), base, has_file)
+    errors.update(S.check_texts(values))
+    values = {k: good.get(k, v) if k in errors else v for k, v in values.items()}
     a = S.validate(S.scenario_dict(values, base))
-    checked, errors = [a], dict(a.errors)
+    checked = [a]
+    for k, msg in a.errors.items():
+        errors.setdefault(k, msg)
     if compare:
         b = S.validate(S.compare_dict(values, base), S.COMPARE_KNOBS)
         checked.append(b)
         for k, msg in b.errors.items():
             errors.setdefault(k, msg)
     if errors:
-        good = S.knob_defaults(base, has_file=base is not S.PAPER_BASE)
-        for k in S.KNOBS + S.REAL_CONDITIONS_KNOBS:
-            if k.id in errors or k.id not in values or values[k.id] == good.get(k.id):
+        for k in own:
+            if k.id in errors or k.id not in values or _same(values[k.id], good.get(k.id)):
                 continue
-            alone = S.validate(S.scenario_dict({**good, k.id: values[k.id]}, base))
-            for kid, msg in alone.errors.items():
+            alone = {**good, k.id: values[k.id]}
+            if k.key.startswith("initial."):  # seed and n count only with random states
+                alone["initial"] = values.get("initial", good["initial"])
+            for kid, msg in S.validate(S.scenario_dict(alone, base)).errors.items():
                 errors.setdefault(kid, msg)
     return checked, errors
+
+
+def _same(a, b) -> bool:
+    """``a == b``, False where comparing fails (a request can carry any JSON value)."""
+    try:
+        return bool(a == b)
+    except Exception:  # noqa: BLE001 - an odd value from a request is not the default
+        return False
 
 
 #: most output samples per run the page simulates and draws (a longer run: ``encircle run``)
@@ -89,7 +115,7 @@ MAX_SAMPLES = 50_000
 
 
 def _check_size(spec) -> dict:
-    from ..simulation import sample_times
+    from encircle.run.simulation import sample_times
 
     T = sample_times(spec.t_end, spec.t_sample).size
     if T > MAX_SAMPLES:
@@ -98,7 +124,74 @@ def _check_size(spec) -> dict:
     return {}
 
 
-def compute(values: dict, compare: bool, base: dict, runner) -> Page:
+def check(values: dict, compare: bool, base: dict) -> tuple[list, dict]:
+    """The validated tables of A (and B), or messages by knob id (nothing runs): what an
+    export of the scenario file needs, and the first half of :func:`compute`."""
+    try:
+        checked, errors = _check_all(values, base, compare)
+        if not errors:
+            errors = _check_size(checked[0].spec)
+    except Exception as e:  # noqa: BLE001 - a value no check foresaw: a message, never a 500
+        traceback.print_exc()
+        return [], {"_": f"cannot check these settings: {type(e).__name__}: {e} (please report it)"}
+    return checked, errors
+
+
+def _refusal(est, total: float, budget: float, factor: float, background: bool,
+             has_n: bool) -> dict:
+    """``{knob id: message}`` refusing a run estimated at ``total`` seconds (``est``: the
+    costliest run's estimate), beside the control the cost comes from most, with what would
+    fit and how to run it anyway; empty when it may run."""
+    if total <= budget or (background and total <= C.MAX_BACKGROUND):
+        return {}
+    f = est.feats
+    kid = C.culprit(est)
+    if kid == "n" and not has_n:
+        kid = "initial"  # the file's (or a set's) states: no n to turn down
+    what = (f"{f['n']} UAVs over {f['t_end']:g} s" + (", large-swarm path" if f["sparse"] else "")
+            + f", ≈{est.steps:.0f} steps")
+    limit = (f"the page's {budget:g} s a change" if total <= C.MAX_BACKGROUND else
+             f"the page's {budget:g} s a change and its {C.describe(C.MAX_BACKGROUND)} in the "
+             "background")
+    fit = C.fits(est, budget, factor)
+    options = []
+    every = C.lambda2_every_fit(est, budget, factor) if kid == "lambda2_every" else None
+    if every:
+        options.append(f"λ₂ at every k-th sample with k = {every}")
+    if 1 <= fit["n"] < f["n"]:
+        options.append(f"≤ {fit['n']} UAVs")
+    if fit["t_end"] >= 1:
+        options.append(f"t_end ≤ {fit['t_end']:.0f} s")
+    if f["method"] == "adaptive" and (f["rtol"] or 1e-6) < 1e-6 \
+            and C.seconds_with(est, factor, rtol=1e-6) <= budget:
+        options.append("rtol = atol = 1e-6 (integrator)")
+    hint = {"speed_source": " The observer in the loop (fractional) takes many small steps: "
+                            "the true speeds or a linear observer take far fewer.",
+            "comm_period": " Each broadcast and read cuts the integrator's steps: a longer "
+                           "period takes fewer.",
+            "gust_std": " Gusts cut the steps at every sample of their table."}.get(kid, "")
+    msg = (f"estimated {C.describe(total)} to simulate ({what}), more than {limit}."
+           + hint + (f" Fits: {', '.join(options)}." if options else "")
+           + (" Or tick \"long runs in the background\", or" if total <= C.MAX_BACKGROUND
+              else " Or") + " export the scenario for encircle run.")
+    return {kid: msg}
+
+
+def _pending_status(p: Pending, lane: str, estimate: float) -> str:
+    """What the page says about a run still computing (:class:`~encircle.explore.runner.Pending`)."""
+    so_far = C.describe(p.seconds)
+    if p.waiting:
+        return f"waiting for another run to finish ({so_far} so far): cancel it, or wait"
+    what = "in the background" if lane == "background" else ""
+    msg = f"computing{' ' + what if what else ''}: {so_far} of an estimated {C.describe(estimate)}"
+    if p.first:
+        msg += (" (a fresh worker's first run of this kind also loads the engine's code for it, "
+                "or compiles it when the on-disk cache is cold: up to a few minutes)")
+    return msg
+
+
+def compute(values: dict, compare: bool, base: dict, runner, background: bool = False,
+            poll: bool = False, budget: float = C.BUDGET) -> Page:
     """Controls -> runs -> figures, cursor data and metrics (the main callback).
 
     Parameters
@@ -110,19 +203,50 @@ def compute(values: dict, compare: bool, base: dict, runner) -> Page:
     base : dict
         The scenario table the knobs apply to (a file's, or ``PAPER_BASE``).
     runner : Runner
+    background : bool
+        Run what is estimated beyond ``budget`` in the background worker (up to
+        :data:`encircle.explore.cost.MAX_BACKGROUND`) instead of refusing it.
+    poll : bool
+        The page asks again about a run in progress: wait for it only briefly.
+    budget : float
+        Seconds a run may take at once (:data:`encircle.explore.cost.BUDGET`): a run
+        estimated beyond is refused beside the control its cost comes from most.
     """
-    checked, errors = _check_all(values, base, compare)
-    if not errors:
-        errors = _check_size(checked[0].spec)
+    checked, errors = check(values, compare, base)
     if errors:
         return Page(errors=errors, status="not run: " + "; ".join(
             f"{msg}" for msg in dict.fromkeys(errors.values())))
-    try:
-        results = runner.run(checked)
-    except Exception as e:  # noqa: BLE001 - the server must not die; say what happened
-        traceback.print_exc()
-        return Page(errors={"_": f"simulation failed: {type(e).__name__}: {e}"},
-                    status=f"simulation failed: {type(e).__name__}: {e}")
+    results = runner.cached(checked)
+    total, fresh = 0.0, results is None
+    if fresh:
+        try:
+            factor = C.machine_factor(runner.timings)
+            ests = [C.estimate(c.spec, factor) for c in checked]
+        except Exception as e:  # noqa: BLE001 - the estimate must not take the page down
+            traceback.print_exc()
+            return Page(errors={"_": f"cannot estimate this run: {type(e).__name__}: {e}"},
+                        status=f"not run: cannot estimate this run: {e}")
+        total = sum(e.seconds for e in ests)
+        worst = max(ests, key=lambda e: e.seconds)
+        errors = _refusal(worst, total, budget, factor, background,
+                          has_n=values.get("initial") == "random")
+        if errors:
+            return Page(errors=errors, status="not run: " + next(iter(errors.values())))
+        lane = "background" if total > budget else "interactive"
+        try:
+            results = runner.run(checked, wait=0.5 if poll else None, lane=lane,
+                                 estimate=total, path=C.engine_path(checked[0].spec))
+        except Pending as p:
+            return Page(pending=True, status=_pending_status(p, lane, total))
+        except Cancelled:
+            return Page(errors={"_": "cancelled: change a control to run again"},
+                        status="cancelled: change a control to run again")
+        except RunFailed as e:
+            return Page(errors={"_": f"simulation failed: {e}"}, status=f"simulation failed: {e}")
+        except Exception as e:  # noqa: BLE001 - the server must not die; say what happened
+            traceback.print_exc()
+            return Page(errors={"_": f"simulation failed: {type(e).__name__}: {e}"},
+                        status=f"simulation failed: {type(e).__name__}: {e}")
     bad = [r for r in results if not (np.all(np.isfinite(r.positions)) and np.all(np.isfinite(r.inputs)))]
     if bad:  # never draw NaN as a result
         msg = "the run diverged (non-finite states); try a tighter tolerance or other gains"
@@ -132,8 +256,8 @@ def compute(values: dict, compare: bool, base: dict, runner) -> Page:
     tol = f"rtol {info['rtol']:g}" if "rtol" in info else f"dt {info.get('dt', '?')}"
     status = (f"{spec.scenario.n} UAVs, {spec.t_end:g} s, {info.get('method')} ({tol}, "
               f"{info.get('steps')} steps)" + (" · compare A (solid) vs B (dashed)" if compare else "")
-              + (f" · simulated in {1e3 * runner.last_seconds:.0f} ms" if runner.last_seconds
-                 else " · from the cache"))
+              + (f" · simulated in {C.describe(runner.last_seconds)} (estimated "
+                 f"{C.describe(total)})" if fresh and runner.last_seconds else " · from the cache"))
     warn = [f"{'AB'[i]}: the integrator hit its step limit" for i, r in enumerate(results)
             if r.integrator.get("limited")]
     if warn:
@@ -160,15 +284,25 @@ function(slider, field, lo, hi) {
 """
 
 #: the time cursor: agents, live links (eqn:adj, shaded by weight), desired slots and time
-#: lines at the scrubbed time, drawn in the browser
+#: lines at the scrubbed time, drawn in the browser. A swarm (``scrub.swarm``) is drawn
+#: relative to the target, each UAV a dot coloured by its formation error, the links (found
+#: on a grid of cells of side R: O(n d), not O(n^2)) as one trace of at most
+#: ``scrub.max_links`` of them (every k-th), the cursor's line giving all of their count.
+#: Decoded arrays are kept while the data stays the same (scrubbing decodes nothing).
 CURSOR_JS = """
 function(figs, scrub, t) {
     const nu = window.dash_clientside.no_update;
     if (!figs || !scrub) { return [nu, nu, nu, nu, nu, nu]; }
+    const memo = window.encircleScrub = (window.encircleScrub && window.encircleScrub.scrub === scrub)
+        ? window.encircleScrub : {scrub: scrub, arrays: new Map()};
     const dec = function(o) {
+        if (memo.arrays.has(o)) { return memo.arrays.get(o); }
         const s = atob(o.bdata), b = new Uint8Array(s.length);
         for (let i = 0; i < s.length; i++) { b[i] = s.charCodeAt(i); }
-        return o.dtype === 'f8' ? new Float64Array(b.buffer) : new Float32Array(b.buffer);
+        const a = o.dtype === 'u1' ? b : o.dtype === 'f8' ? new Float64Array(b.buffer)
+            : new Float32Array(b.buffer);
+        memo.arrays.set(o, a);
+        return a;
     };
     const ts = dec(scrub.t);
     let k = 0;
@@ -179,45 +313,113 @@ function(figs, scrub, t) {
     const traj = Object.assign({}, figs.traj);
     traj.data = figs.traj.data.slice();
     const info = [];
-    scrub.runs.forEach(function(run) {
-        const pos = dec(run.pos), lam = dec(run.lambda2), m = run.m, n = m - 1, o = k * m * 2;
-        const X = function(i) { return pos[o + 2 * i]; }, Y = function(i) { return pos[o + 2 * i + 1]; };
-        const bins = [[[], []], [[], []], [[], []], [[], []]];
-        let links = 0;
-        for (let i = 0; i < m; i++) {
-            for (let j = i + 1; j < m; j++) {
-                const r = Math.hypot(X(i) - X(j), Y(i) - Y(j));
-                if (r <= run.R) {
-                    const b = Math.min(3, Math.floor(4 * (1 - r / run.R)));
-                    bins[b][0].push(X(i), X(j), null);
-                    bins[b][1].push(Y(i), Y(j), null);
-                    links++;
+    if (scrub.swarm) {
+        const lo = scrub.lo, hi = scrub.hi;
+        scrub.runs.forEach(function(run, ri) {
+            const rel = dec(run.rel), err = dec(run.err), off = dec(run.offsets),
+                  lam = dec(run.lambda2), n = run.n, o = k * n * 2, oe = k * n, R = run.R;
+            // agents 0..n-1 the UAVs drawn, n the target (at the origin): links as eqn:adj
+            const x = new Array(n + 1), y = new Array(n + 1), c = new Array(n), cells = new Map();
+            let alive = 0;
+            for (let i = 0; i <= n; i++) {
+                const e = i < n ? err[oe + i] : 0;
+                if (e === 255) { x[i] = null; y[i] = null; c[i] = null; continue; }
+                x[i] = i < n ? rel[o + 2 * i] : 0; y[i] = i < n ? rel[o + 2 * i + 1] : 0;
+                if (i < n) { c[i] = lo + (hi - lo) * e / 254; alive++; }
+                const key = Math.floor(x[i] / R) + ',' + Math.floor(y[i] / R);
+                if (!cells.has(key)) { cells.set(key, []); }
+                cells.get(key).push(i);
+            }
+            const pairs = function(visit) {
+                for (let i = 0; i <= n; i++) {
+                    if (x[i] === null) { continue; }
+                    const cx = Math.floor(x[i] / R), cy = Math.floor(y[i] / R);
+                    for (let dx = -1; dx <= 1; dx++) {
+                        for (let dy = -1; dy <= 1; dy++) {
+                            const cell = cells.get((cx + dx) + ',' + (cy + dy));
+                            if (!cell) { continue; }
+                            for (const j of cell) {
+                                if (j > i && Math.hypot(x[i] - x[j], y[i] - y[j]) <= R) { visit(i, j); }
+                            }
+                        }
+                    }
+                }
+            };
+            let links = 0;
+            pairs(function() { links++; });
+            const every = Math.max(1, Math.ceil(links / scrub.max_links));
+            const lx = [], ly = [];
+            let m = 0;
+            pairs(function(i, j) {
+                if (m++ % every === 0) { lx.push(x[i], x[j], null); ly.push(y[i], y[j], null); }
+            });
+            traj.data.push({type: 'scatter', mode: 'lines', x: lx, y: ly, hoverinfo: 'skip',
+                showlegend: false, line: {color: 'rgba(40,100,200,0.4)', width: 0.7, dash: run.dash}});
+            const size = n <= 256 ? 6 : n <= 1024 ? 4.5 : 3;
+            if (ri === 0) {
+                const sx = [], sy = [];
+                for (let i = 0; i < n; i++) { sx.push(off[2 * i]); sy.push(off[2 * i + 1]); }
+                traj.data.push({type: 'scatter', mode: 'markers', x: sx, y: sy, showlegend: false,
+                    hoverinfo: 'skip', marker: {symbol: 'circle-open', size: size + 2,
+                    color: '#c8c8c8', line: {width: 0.8}}});
+            }
+            traj.data.push({type: 'scatter', mode: 'markers', x: x.slice(0, n), y: y.slice(0, n),
+                showlegend: false, name: run.label, hoverinfo: 'x+y+name', marker: {size: size, color: c,
+                cmin: lo, cmax: hi, colorscale: scrub.colorscale,
+                symbol: run.dash === 'solid' ? 'circle' : 'square'}});
+            info.push((scrub.compare ? run.label + ': ' : '') + alive + ' UAVs'
+                      + (run.n_all > n ? ' drawn of ' + run.n_all : '') + ', ' + links + ' links'
+                      + (run.n_all > n ? ' among them' : '')
+                      + (every > 1 ? ' (' + Math.ceil(links / every) + ' drawn)' : '')
+                      + ', λ₂ = ' + lam[k].toPrecision(4));
+        });
+        traj.data.push({type: 'scatter', mode: 'markers', x: [0], y: [0], name: 'target',
+            showlegend: false, marker: {symbol: 'star', size: 14, color: 'black'}});
+    } else {
+        scrub.runs.forEach(function(run) {
+            const pos = dec(run.pos), lam = dec(run.lambda2), m = run.m, n = m - 1, o = k * m * 2;
+            const X = function(i) { return pos[o + 2 * i]; }, Y = function(i) { return pos[o + 2 * i + 1]; };
+            // a dropped UAV is no longer part of the graph: neither it nor its links drawn
+            const gone = function(i) { return i < n && run.drop && run.drop[i] !== null && tk >= run.drop[i]; };
+            const bins = [[[], []], [[], []], [[], []], [[], []]];
+            let links = 0;
+            for (let i = 0; i < m; i++) {
+                if (gone(i)) { continue; }
+                for (let j = i + 1; j < m; j++) {
+                    if (gone(j)) { continue; }
+                    const r = Math.hypot(X(i) - X(j), Y(i) - Y(j));
+                    if (r <= run.R) {
+                        const b = Math.min(3, Math.floor(4 * (1 - r / run.R)));
+                        bins[b][0].push(X(i), X(j), null);
+                        bins[b][1].push(Y(i), Y(j), null);
+                        links++;
+                    }
                 }
             }
-        }
-        bins.forEach(function(bn, b) {
-            traj.data.push({type: 'scatter', mode: 'lines', x: bn[0], y: bn[1], hoverinfo: 'skip',
-                showlegend: false, line: {color: 'rgba(40,100,200,' + (0.2 + 0.25 * b) + ')',
-                width: 0.8 + 0.7 * b, dash: run.dash}});
+            bins.forEach(function(bn, b) {
+                traj.data.push({type: 'scatter', mode: 'lines', x: bn[0], y: bn[1], hoverinfo: 'skip',
+                    showlegend: false, line: {color: 'rgba(40,100,200,' + (0.2 + 0.25 * b) + ')',
+                    width: 0.8 + 0.7 * b, dash: run.dash}});
+            });
+            const sx = [], sy = [], ux = [], uy = [];
+            for (let i = 0; i < n; i++) {
+                sx.push(X(n) + run.offsets[i][0]); sy.push(Y(n) + run.offsets[i][1]);
+                ux.push(gone(i) ? null : X(i)); uy.push(gone(i) ? null : Y(i));
+            }
+            traj.data.push({type: 'scatter', mode: 'markers', x: sx, y: sy, showlegend: false,
+                hoverinfo: 'skip', marker: {symbol: 'circle-open', size: 11, color: run.colors,
+                line: {width: 1.2}}});
+            traj.data.push({type: 'scatter', mode: 'markers', x: ux, y: uy, showlegend: false,
+                name: run.label, hoverinfo: 'x+y+name', marker: {size: 9, color: run.colors,
+                symbol: run.dash === 'solid' ? 'circle' : 'square', line: {color: 'white', width: 1}}});
+            if (run === scrub.runs[0]) {
+                traj.data.push({type: 'scatter', mode: 'markers', x: [X(n)], y: [Y(n)], name: 'target',
+                    showlegend: false, marker: {symbol: 'star', size: 14, color: 'black'}});
+            }
+            info.push((scrub.compare ? run.label + ': ' : '') + links + ' links, λ₂ = '
+                      + lam[k].toPrecision(4));
         });
-        const sx = [], sy = [], ux = [], uy = [];
-        for (let i = 0; i < n; i++) {
-            sx.push(X(n) + run.offsets[i][0]); sy.push(Y(n) + run.offsets[i][1]);
-            ux.push(X(i)); uy.push(Y(i));
-        }
-        traj.data.push({type: 'scatter', mode: 'markers', x: sx, y: sy, showlegend: false,
-            hoverinfo: 'skip', marker: {symbol: 'circle-open', size: 11, color: run.colors,
-            line: {width: 1.2}}});
-        traj.data.push({type: 'scatter', mode: 'markers', x: ux, y: uy, showlegend: false,
-            name: run.label, hoverinfo: 'x+y+name', marker: {size: 9, color: run.colors,
-            symbol: run.dash === 'solid' ? 'circle' : 'square', line: {color: 'white', width: 1}}});
-        if (run === scrub.runs[0]) {
-            traj.data.push({type: 'scatter', mode: 'markers', x: [X(n)], y: [Y(n)], name: 'target',
-                showlegend: false, marker: {symbol: 'star', size: 14, color: 'black'}});
-        }
-        info.push((scrub.compare ? run.label + ': ' : '') + links + ' links, λ₂ = '
-                  + lam[k].toPrecision(4));
-    });
+    }
     const vline = {type: 'line', xref: 'x', yref: 'paper', x0: tk, x1: tk, y0: 0, y1: 1,
                    line: {color: '#666', width: 1, dash: 'dot'}};
     const withLine = function(f) {
@@ -232,12 +434,12 @@ function(figs, scrub, t) {
 
 
 # ------------------------------------------------------------------------ wiring
-def register(app, base: dict, runner) -> None:
-    """Attach the callbacks to ``app`` (built by :func:`encircle.explore.layout.layout`)."""
+def register(app, base: dict, runner, budget: float = C.BUDGET) -> None:
+    """Attach the callbacks to ``app`` (built by :func:`encircle.explore.layout.layout`);
+    ``budget``: seconds a run may take at once (:func:`compute`)."""
     from dash import ALL, MATCH, Input, Output, State, ctx, dcc, no_update
 
-    from .export import figure_png, result_netcdf, scenario_toml
-    from .layout import metrics_table
+    from encircle.explore.export import figure_png, result_netcdf, scenario_toml
 
     knob = {"type": "knob", "knob": ALL}
 
@@ -266,52 +468,66 @@ def register(app, base: dict, runner) -> None:
         Output("figs", "data"), Output("scrub", "data"), Output("metrics", "children"),
         Output({"type": "msg", "knob": ALL}, "children"), Output("status", "children"),
         Output("status", "className"), Output("time", "max"), Output("time", "marks"),
-        Input(knob, "value"), Input("compare", "value"))
-    def update(vals, compare):
+        Output("poll", "disabled"), Output("cancel", "style"),
+        Input(knob, "value"), Input("compare", "value"), Input("background", "value"),
+        Input("poll", "n_intervals"))
+    def update(vals, compare, background, _ticks):
         values = {i["id"]["knob"]: i.get("value") for i in ctx.inputs_list[0]}
         msg_ids = [o["id"]["knob"] for o in ctx.outputs_list[3]]
-        page = compute(values, bool(compare), base, runner)
+        page = compute(values, bool(compare), base, runner, background=bool(background),
+                       poll=ctx.triggered_id == "poll", budget=budget)
         msgs = [page.errors.get(k, "") for k in msg_ids]
+        if page.pending:  # ask again in a second; the cancel button shows
+            return (no_update, no_update, no_update, msgs, page.status, "status busy",
+                    no_update, no_update, False, {})
         if page.errors:
             return (no_update, no_update, no_update, msgs, page.status, "status bad",
-                    no_update, no_update)
+                    no_update, no_update, True, {"display": "none"})
         te = page.t_end
-        marks = {float(x): f"{x:g} s" for x in np.linspace(0, te, 7)}
+        marks = {float(x): f"{x:.3g} s" for x in np.linspace(0, te, 7)}
         return (page.figs, page.scrub, metrics_table(page.metrics, bool(compare)), msgs,
-                page.status, "status", te, marks)
+                page.status, "status", te, marks, True, {"display": "none"})
+
+    @app.callback(Output("cancel-note", "children"), Input("cancel", "n_clicks"),
+                  prevent_initial_call=True)
+    def cancel(n):
+        return "cancelling…" if n and runner.cancel() else ""
 
     app.clientside_callback(
         CURSOR_JS,
         *[Output(f"fig-{k}", "figure") for k in FIGURE_KEYS], Output("cursor", "children"),
         Input("figs", "data"), Input("scrub", "data"), Input("time", "value"))
 
-    def _export(which, compare, kind):
+    def _export(which, compare, background, kind):
         values = _values()
-        page = compute(values, bool(compare) or which == "B", base, runner)
-        if page.errors:
+        both = bool(compare) or which == "B"
+        i = 1 if which == "B" else 0
+        stem = f"explore-{'AB'[i]}"
+        if kind == "toml":  # the table alone: a run the page refuses exports too
+            checked, errors = check(values, both, base)
+            if errors:
+                return no_update, "cannot export: " + "; ".join(dict.fromkeys(errors.values()))
+            return dcc.send_string(scenario_toml(checked[i].data), f"{stem}.toml"), ""
+        page = compute(values, both, base, runner, background=bool(background), budget=budget)
+        if page.errors or page.pending:
             return no_update, "cannot export: " + page.status
-        i = 1 if which == "B" and len(page.results) > 1 else 0
-        label = "AB"[i]
-        stem = f"explore-{label}"
-        if kind == "toml":
-            return dcc.send_string(scenario_toml(page.tables[i]), f"{stem}.toml"), ""
         if kind == "png":
             return dcc.send_bytes(figure_png(page.results[i]), f"{stem}.png"), ""
         return dcc.send_bytes(result_netcdf(page.results[i]), f"{stem}.nc"), ""
 
     for kind in ("toml", "png", "nc"):
-        def cb(n, which, compare, *_states, kind=kind):
+        def cb(n, which, compare, background, *_states, kind=kind):
             if not n:
                 return no_update, no_update
             try:
-                return _export(which, compare, kind)
+                return _export(which, compare, background, kind)
             except Exception as e:  # noqa: BLE001 - the server must not die
                 traceback.print_exc()
                 return no_update, f"export failed: {type(e).__name__}: {e}"
 
         app.callback(Output(f"download-{kind}", "data"), Output(f"export-msg-{kind}", "children"),
                      Input(f"export-{kind}", "n_clicks"), State("export-which", "value"),
-                     State("compare", "value"), State(knob, "value"),
+                     State("compare", "value"), State("background", "value"), State(knob, "value"),
                      prevent_initial_call=True)(cb)
 
 
@@ -320,7 +536,8 @@ def _ids(app, kind: str) -> list:
             if isinstance(getattr(c, "id", None), dict) and c.id.get("type") == kind]
 
 
-def update_request(app, values: dict, compare: bool = False, changed=("tau",)) -> dict:
+def update_request(app, values: dict, compare: bool = False, changed=("tau",),
+                   background: bool = False, poll: bool = False) -> dict:
     """The JSON body a browser POSTs to ``/_dash-update-component`` for the main callback
     when the knobs hold ``values`` (the tests and the benchmark send it as the page does).
 
@@ -333,6 +550,11 @@ def update_request(app, values: dict, compare: bool = False, changed=("tau",)) -
     compare : bool
     changed : sequence of str
         The knobs the request reports as changed.
+    background : bool
+        "long runs in the background" ticked.
+    poll : bool
+        The request is the page asking again about a run in progress (``changed`` is
+        then ignored).
     """
     output = next(k for k in app.callback_map if k.startswith("..figs.data..."))
     msgs = [{"id": i, "property": "children"} for i in _ids(app, "msg")]
@@ -340,11 +562,16 @@ def update_request(app, values: dict, compare: bool = False, changed=("tau",)) -
     outs = [{"id": "figs", "property": "data"}, {"id": "scrub", "property": "data"},
             {"id": "metrics", "property": "children"}, msgs,
             {"id": "status", "property": "children"}, {"id": "status", "property": "className"},
-            {"id": "time", "property": "max"}, {"id": "time", "property": "marks"}]
-    changed_ids = [json_id({"type": "knob", "knob": c}) + ".value" for c in changed]
+            {"id": "time", "property": "max"}, {"id": "time", "property": "marks"},
+            {"id": "poll", "property": "disabled"}, {"id": "cancel", "property": "style"}]
+    changed_ids = ["poll.n_intervals"] if poll else \
+        [json_id({"type": "knob", "knob": c}) + ".value" for c in changed]
     return {"output": output, "outputs": outs,
             "inputs": [knobs, {"id": "compare", "property": "value",
-                               "value": ["on"] if compare else []}],
+                               "value": ["on"] if compare else []},
+                       {"id": "background", "property": "value",
+                        "value": ["on"] if background else []},
+                       {"id": "poll", "property": "n_intervals", "value": 1 if poll else 0}],
             "changedPropIds": changed_ids, "state": []}
 
 

@@ -5,21 +5,19 @@ The scenario file is written from the very table the page ran (see
 :mod:`encircle.explore.settings`), by :func:`to_toml`, a small writer of the TOML subset
 scenario tables use (tables, inline tables, arrays, strings, numbers, booleans). The text is
 parsed back and compared with the table before it is offered, and the table is checked with
-:func:`encircle.config.scenario_from_dict`, so ``encircle run`` accepts the file and runs the
-same scenario.
+:func:`encircle.io.scenario_file.scenario_from_dict`, so ``encircle run`` accepts the file
+and runs the same scenario.
 """
 
 from __future__ import annotations
 
 import io
-import json
-import math
 import tempfile
 import tomllib
 from pathlib import Path
 
-from ..config import scenario_from_dict
-from ..tomlio import to_toml
+from encircle.io.scenario_file import scenario_from_dict
+from encircle.io.tomlio import to_toml
 
 __all__ = ["to_toml", "scenario_toml", "figure_png", "result_netcdf"]
 

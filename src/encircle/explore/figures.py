@@ -9,25 +9,55 @@ paths are sampled on a uniform grid of at most :data:`MAX_POINTS` times, the sam
 time cursor scrubs (:func:`scrub_data`).
 
 The UAVs' colours are those of the trajectories' legend in every view (the time views list
-only their special traces). Views (``figures`` keys): ``traj`` (paths in the plane; the cursor adds the agents, the live
-links ``eqn:adj`` and the desired slots at the scrubbed time), ``inputs`` (``[v', phi']``),
-``speeds`` (speed and heading, observer estimates dashed), ``errors`` (``|p_i - p_t - P_i|``,
-log axis), ``lambda2`` (algebraic connectivity).
+only their special traces; in compare mode one entry per UAV groups A's and B's lines, the
+line styles listed once, in a column beside the plot). Views (``figures`` keys): ``traj``
+(paths in the plane; the cursor adds the agents, the live links ``eqn:adj`` and the desired
+slots at the scrubbed time), ``inputs`` (``[v', phi']``), ``speeds`` (speed and heading,
+observer estimates dotted), ``errors`` (``|p_i - p_t - P_i|``, log axis), ``lambda2``
+(algebraic connectivity).
+
+Above :data:`~encircle.outputs.style.SWARM_UAVS` UAVs (:func:`is_swarm`) the views are the
+swarm's (:func:`swarm_figures`): the median, 5-95 % band and extremes over the UAVs in time,
+and the swarm at the cursor relative to the target, each UAV a dot coloured by its formation
+error; the cursor's data then holds float32 positions and one byte of error a UAV a frame,
+on as many frames as :data:`SWARM_SCRUB_BYTES` allows, so that what a change sends is bounded
+whatever n.
+
+Titles are short and start at the left; a second, smaller line carries the rest, so that
+neither runs into the plot's toolbar at the top right (:data:`MODEBAR_REMOVE` keeps it short).
 """
 
 from __future__ import annotations
 
 import base64
+import warnings
 
 import numpy as np
+from matplotlib.colors import to_hex
 
-from ..plots import uav_color
+from encircle.outputs.style import SWARM_ERROR_CMAP, SWARM_UAVS, uav_color
 
-__all__ = ["MAX_POINTS", "FIGURE_KEYS", "encode", "decode", "minmax_indices", "uniform_indices",
-           "figures", "scrub_data", "RUN_STYLES"]
+__all__ = ["MAX_POINTS", "TITLE_MAX", "SUBTITLE_MAX", "MODEBAR_REMOVE", "SWARM_SCRUB_BYTES",
+           "SWARM_MAX_LINKS", "SWARM_MAX_DRAWN", "SWARM_RUN_COLORS", "FIGURE_KEYS", "encode", "decode",
+           "minmax_indices", "uniform_indices", "is_swarm", "figures", "swarm_figures",
+           "swarm_colorscale", "scrub_data", "RUN_STYLES"]
 
 #: most points per trace sent to the browser
 MAX_POINTS = 400
+#: longest view title and subtitle (characters): they stay clear of the plot's toolbar
+TITLE_MAX, SUBTITLE_MAX = 40, 64
+#: the buttons the views' toolbar leaves out (selection tools draw nothing here), so that it
+#: is short (the titles' band is the rest of the top margin)
+MODEBAR_REMOVE = ("select2d", "lasso2d", "autoScale2d", "toggleSpikelines",
+                  "hoverClosestCartesian", "hoverCompareCartesian")
+#: bytes the time cursor's data of a swarm may take per change (raw; base64 adds a third):
+#: the number of frames follows
+SWARM_SCRUB_BYTES = 1_000_000
+#: most links the cursor draws in a swarm view (one trace; the count is of all)
+SWARM_MAX_LINKS = 1500
+#: most UAVs the cursor draws of all runs (beyond: an evenly spread subset of each run's,
+#: so that the frames stay many and the bytes bounded whatever n)
+SWARM_MAX_DRAWN = 4096
 #: the views, in page order
 FIGURE_KEYS = ("traj", "inputs", "speeds", "errors", "lambda2")
 #: line style and name of run A and B (compare mode)
@@ -38,14 +68,16 @@ _ERROR_FLOOR = 1e-6
 
 def encode(a, dtype="f4") -> dict:
     """A plotly typed array ``{"dtype", "bdata"}`` of ``a`` (little-endian)."""
-    a = np.ascontiguousarray(np.asarray(a, dtype="<" + dtype).ravel())
+    a = np.ascontiguousarray(np.asarray(a, dtype=dtype if dtype in ("u1", "i1") else "<" + dtype)
+                             .ravel())
     return {"dtype": dtype, "bdata": base64.b64encode(a.tobytes()).decode("ascii")}
 
 
 def decode(x) -> np.ndarray:
     """The numbers of a typed array from :func:`encode` (or of a plain list)."""
     if isinstance(x, dict):
-        return np.frombuffer(base64.b64decode(x["bdata"]), dtype="<" + x["dtype"]).astype(float)
+        dt = x["dtype"] if x["dtype"] in ("u1", "i1") else "<" + x["dtype"]
+        return np.frombuffer(base64.b64decode(x["bdata"]), dtype=dt).astype(float)
     return np.asarray(x, dtype=float)
 
 
@@ -82,10 +114,19 @@ def _axis(title, **kw) -> dict:
                 zeroline=False, linecolor="#999", ticks="outside", tickfont=dict(size=10), **kw)
 
 
-def _layout(title, **kw) -> dict:
-    lay = dict(title=dict(text=title, x=0.01, xanchor="left", y=0.985, yanchor="top",
-                          yref="container", font=dict(size=13)),
-               margin=dict(l=60, r=12, t=58, b=42), paper_bgcolor="white", plot_bgcolor="white",
+def _layout(title, subtitle: str = "", **kw) -> dict:
+    """A view's layout: its title (and a smaller grey line under it) at the top left, in a
+    band of the top margin the plot's toolbar (top right) leaves free (titles are short:
+    :data:`TITLE_MAX` characters, subtitles :data:`SUBTITLE_MAX`), a legend of one row
+    just above the plot."""
+    head = dict(text=title, x=0.01, xanchor="left", y=0.985, yanchor="top", yref="container",
+                font=dict(size=13))
+    if subtitle:
+        head["subtitle"] = dict(text=subtitle, font=dict(size=10.5, color="#666"))
+    lay = dict(title=head,
+               # the title's line, the subtitle's, then the legend's row above the plot
+               margin=dict(l=60, r=12, t=82 if subtitle else 62, b=42),
+               paper_bgcolor="white", plot_bgcolor="white",
                showlegend=True, legend=dict(font=dict(size=10), orientation="h", x=0, xanchor="left",
                                            y=1.01, yanchor="bottom"),
                uirevision="keep", hovermode="closest", font=dict(family="sans-serif"))
@@ -93,9 +134,9 @@ def _layout(title, **kw) -> dict:
     return lay
 
 
-def _two_rows(title, top, bottom, t_end) -> dict:
+def _two_rows(title, subtitle, top, bottom, t_end) -> dict:
     return _layout(
-        title,
+        title, subtitle,
         xaxis=_axis("", anchor="y", matches="x2", showticklabels=False, range=[0, t_end]),
         yaxis=_axis(top, domain=[0.54, 1.0]),
         xaxis2=_axis("t (s)", anchor="y2", range=[0, t_end]),
@@ -119,8 +160,16 @@ def _name(k: int, run: int, compare: bool) -> str:
     return f"uav{k + 1}" + (f" {RUN_STYLES[run]['label']}" if compare else "")
 
 
+def is_swarm(results) -> bool:
+    """Draw these runs as a swarm (more than :data:`~encircle.outputs.style.SWARM_UAVS`
+    UAVs in one): statistics and colour as data, no line and no legend entry per UAV."""
+    return max(r.n for r in results) > SWARM_UAVS
+
+
 def figures(results, labels=None) -> dict:
-    """The views of runs ``results`` (one, or two to compare: A solid, B dashed).
+    """The views of runs ``results`` (one, or two to compare: A solid, B dashed): one line
+    per UAV up to :data:`~encircle.outputs.style.SWARM_UAVS` UAVs, else the swarm's
+    statistics (:func:`swarm_figures`).
 
     Parameters
     ----------
@@ -134,6 +183,8 @@ def figures(results, labels=None) -> dict:
     dict
         ``{key: figure dict}`` for the keys of :data:`FIGURE_KEYS`.
     """
+    if is_swarm(results):
+        return swarm_figures(results, labels)
     compare = len(results) > 1
     labels = labels or [s["label"] for s in RUN_STYLES[:len(results)]]
     t_end = float(results[0].t[-1])
@@ -146,8 +197,11 @@ def figures(results, labels=None) -> dict:
         heads_t = np.unwrap(res.headings[:, -1])  # the target's heading comes from atan2
         for k in range(res.n):
             nm = _name(k, r, compare)
-            grp = dict(legendgroup=nm)
-            traj.append(dict(type="scatter", mode="lines", name=nm, line=line(k),
+            # one legend entry per UAV: A's and B's lines of a UAV in one group (a click
+            # hides both), the line styles once below (16 entries squeezed the view)
+            grp = dict(legendgroup=f"uav{k + 1}")
+            traj.append(dict(type="scatter", mode="lines", name=nm if r else f"uav{k + 1}",
+                             line=line(k), showlegend=r == 0,
                              x=encode(res.positions[idx, k, 0]), y=encode(res.positions[idx, k, 1]),
                              hoverinfo="name", **grp))
             inputs.append(_series(t, res.inputs[:, k, 0], name=nm, line=line(k), showlegend=False,
@@ -157,7 +211,8 @@ def figures(results, labels=None) -> dict:
             speeds.append(_series(t, res.speeds[:, k], name=nm, line=line(k), showlegend=False,
                                   **grp))
             # continuous headings, shifted by whole turns to end next to the target's (as
-            # encircle.plots does): a UAV that turned once more is not drawn 2 pi away
+            # encircle.outputs.run_panels does): a UAV that turned once more is not drawn
+            # 2 pi away
             h = res.headings[:, k]
             h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))
             speeds.append(_series(t, h, name=nm, line=line(k),
@@ -165,7 +220,8 @@ def figures(results, labels=None) -> dict:
             if res.speed_estimates is not None:
                 speeds.append(_series(t, res.speed_estimates[:, k], name="v̂ (observer)",
                                       line=dict(color=uav_color(k), dash="dot", width=1.0),
-                                      opacity=0.8, showlegend=(k == 0), **grp))
+                                      opacity=0.8, showlegend=(k == 0 and r == 0),
+                                      legendgroup="observer"))
             errors.append(_series(t, np.maximum(res.formation_error[:, k], _ERROR_FLOOR),
                                   name=nm, line=line(k), showlegend=False, **grp))
         lam.append(_series(t, res.lambda2, name=f"λ₂ {labels[r]}" if compare else "λ₂",
@@ -178,39 +234,239 @@ def figures(results, labels=None) -> dict:
     traj.append(dict(type="scatter", mode="lines", name="target", line=tgt,
                      x=encode(res.target_position[idx, 0]), y=encode(res.target_position[idx, 1]),
                      hoverinfo="name"))
+    if compare:
+        traj += [_legend_only(f"{labels[r]}: {RUN_STYLES[r]['dash'].replace('dash', 'dashed')}",
+                              dict(color="#555", dash=RUN_STYLES[r]["dash"], width=1.6))
+                 for r in range(len(results))]
     speeds.append(_series(res.t, res.speeds[:, -1], name="target", line=tgt))
     # the UAVs' headings are continuous states; the target's comes from atan2: unwrap it
     speeds.append(_series(res.t, np.unwrap(res.headings[:, -1]), name="target", line=tgt,
                           xaxis="x2", yaxis="y2", showlegend=False))
-    errors.append(dict(type="scatter", mode="lines", name="1 m threshold", x=[0, t_end], y=[1, 1],
-                       line=dict(color="#888", dash="dash", width=1), hoverinfo="skip"))
-    inputs_layout = _two_rows("Control inputs u = [v′, φ′]", "v′ (m/s²)", "φ′ (rad/s)", t_end)
-    clipped = False
-    for j, ax in enumerate(("yaxis", "yaxis2")):
-        rng, cut = _robust_range([r.inputs[..., j] for r in results])
-        if cut:
-            inputs_layout[ax]["range"] = rng
-            clipped = True
-    if clipped:
-        inputs_layout["title"]["text"] += " · peaks beyond the axes (see peak_dv, peak_dphi; " \
-                                          "double-click: all)"
+    errors.append(_threshold(t_end))
+    inputs_layout = _inputs_layout(results, t_end, lambda r: r.inputs)
     inputs_layout["showlegend"] = False
     return {
         "traj": dict(data=traj, layout=_layout(
-            "Trajectories (links and agents at the cursor time)",
-            xaxis=_axis("x (m)"), yaxis=_axis("y (m)", scaleanchor="x", scaleratio=1))),
+            "Trajectories", "links, agents and slots at the cursor time",
+            xaxis=_axis("x (m)"), yaxis=_axis("y (m)", scaleanchor="x", scaleratio=1),
+            # a column at the right: one entry per UAV never squeezes the plot from above
+            legend=dict(font=dict(size=10), orientation="v", x=1.02, xanchor="left", y=1.0,
+                        yanchor="top", tracegroupgap=0), margin=dict(l=60, r=12, t=62, b=42))),
         "inputs": dict(data=inputs, layout=inputs_layout),
         "speeds": dict(data=speeds, layout=_two_rows(
-            "Speed and heading" + (" (observer estimates dotted)" if any(
-                r.speed_estimates is not None for r in results) else ""),
-            "v (m/s)", "φ (rad, mod 2π)", t_end)),
+            "Speed and heading", "observer estimates dotted" if any(
+                r.speed_estimates is not None for r in results) else "", "v (m/s)",
+            "φ (rad, mod 2π)", t_end)),
         "errors": dict(data=errors, layout=_layout(
-            "Position errors |pᵢ − pₜ − Pᵢ| (log axis)",
+            "Position errors |pᵢ − pₜ − Pᵢ|", "log axis",
             xaxis=_axis("t (s)", range=[0, t_end]), yaxis=_axis("error (m)", type="log"))),
-        "lambda2": dict(data=lam, layout=_layout(
-            "Algebraic connectivity λ₂(t)", xaxis=_axis("t (s)", range=[0, t_end]),
-            yaxis=_axis("λ₂", rangemode="tozero"))),
+        "lambda2": dict(data=lam, layout=_lambda2_layout(t_end)),
     }
+
+
+def _legend_only(name: str, line: dict, **kw) -> dict:
+    """A legend entry with nothing drawn (a line style's key)."""
+    return dict(type="scatter", mode="lines", name=name, x=[None], y=[None], line=line,
+                hoverinfo="skip", **kw)
+
+
+def _threshold(t_end: float) -> dict:
+    return dict(type="scatter", mode="lines", name="1 m threshold", x=[0, t_end], y=[1, 1],
+                line=dict(color="#888", dash="dash", width=1), hoverinfo="skip")
+
+
+def _lambda2_layout(t_end: float) -> dict:
+    return _layout("Algebraic connectivity λ₂(t)", xaxis=_axis("t (s)", range=[0, t_end]),
+                   yaxis=_axis("λ₂", rangemode="tozero"))
+
+
+def _inputs_layout(results, t_end: float, of) -> dict:
+    """The inputs view's layout; ``of(result)`` the ``(T, n, 2)`` values its axes range
+    over (robustly: a finite-time law's brief initial peaks would squash the rest)."""
+    lay = _two_rows("Control inputs u = [v′, φ′]", "", "v′ (m/s²)", "φ′ (rad/s)", t_end)
+    clipped = False
+    for j, ax in enumerate(("yaxis", "yaxis2")):
+        rng, cut = _robust_range([of(r)[..., j] for r in results])
+        if cut:
+            lay[ax]["range"] = rng
+            clipped = True
+    if clipped:
+        lay["title"]["subtitle"] = dict(text="peaks beyond the axes: see peak_dv, peak_dphi; "
+                                             "double-click: all",
+                                        font=dict(size=10.5, color="#666"))
+        lay["margin"]["t"] = 82
+    return lay
+
+
+# ------------------------------------------------------------------------ swarms
+#: line colour of run A and B in a swarm's statistics
+SWARM_RUN_COLORS = ("#1f5fa8", "#c0392b")
+
+
+def _rgba(hex_color: str, alpha: float) -> str:
+    h = hex_color.lstrip("#")
+    return f"rgba({int(h[0:2], 16)},{int(h[2:4], 16)},{int(h[4:6], 16)},{alpha})"
+
+
+def _quantiles(y: np.ndarray) -> dict:
+    """Per time, over the UAVs (columns; NaN: a dropped UAV): 5 %, median, 95 %, min, max
+    (NaN where no UAV is left)."""
+    y = np.asarray(y, float)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN times: NaN, as meant
+        if np.isnan(y).any():
+            q5, q50, q95 = np.nanpercentile(y, [5, 50, 95], axis=1)
+            lo, hi = np.nanmin(y, axis=1), np.nanmax(y, axis=1)
+        else:
+            q5, q50, q95 = np.percentile(y, [5, 50, 95], axis=1)
+            lo, hi = y.min(axis=1), y.max(axis=1)
+    return {"q5": q5, "q50": q50, "q95": q95, "min": lo, "max": hi}
+
+
+def _band(t, q: dict, r: int, label: str, compare: bool, envelope=("min", "max"), **axes) -> list:
+    """The traces of one statistic of run ``r``: the 5-95 % band, the median and the
+    envelope lines (``envelope``: min and max, or max alone), decimated (the band on the
+    uniform grid its two edges share, the lines keeping their peaks)."""
+    color, st = SWARM_RUN_COLORS[r], RUN_STYLES[r]
+    suffix = f" {label}" if compare else ""
+    first = not axes  # the legend lists the top axes' traces only
+    idx = uniform_indices(len(t))
+    out = [dict(type="scatter", mode="lines", x=encode(t[idx]), y=encode(q["q5"][idx]),
+                line=dict(width=0, color=color), hoverinfo="skip", showlegend=False,
+                legendgroup=f"band{r}", **axes),
+           dict(type="scatter", mode="lines", x=encode(t[idx]), y=encode(q["q95"][idx]),
+                fill="tonexty", fillcolor=_rgba(color, 0.18), line=dict(width=0, color=color),
+                name="5–95 %" + suffix, showlegend=first, legendgroup=f"band{r}", **axes),
+           _series(t, q["q50"], name="median" + suffix, showlegend=first,
+                   line=dict(color=color, dash=st["dash"], width=1.6), legendgroup=f"med{r}",
+                   **axes)]
+    for e in envelope:
+        out.append(_series(t, q[e], name=("min / max" if len(envelope) > 1 else e) + suffix,
+                           showlegend=first and e == envelope[-1], legendgroup=f"env{r}",
+                           line=dict(color=color, dash="dot", width=0.9), **axes))
+    return out
+
+
+def swarm_figures(results, labels=None) -> dict:
+    """The views of large swarms (one run, or two to compare), as
+    :mod:`encircle.outputs.swarm_plots` draws them statically: over the UAVs, the median, the
+    5-95 % band and the extremes of the inputs, speeds, headings and formation errors in
+    time; the plane view is the swarm at the cursor time, relative to the target, each UAV a
+    dot coloured by its formation error (the cursor draws it, :func:`scrub_data`). No
+    legend entry per UAV."""
+    compare = len(results) > 1
+    labels = labels or [s["label"] for s in RUN_STYLES[:len(results)]]
+    res0 = results[0]
+    t_end = float(res0.t[-1])
+    inputs, speeds, errors, lam = [], [], [], []
+    for r, res in enumerate(results):
+        t = res.t
+        lab = labels[r]
+        inputs += _band(t, _quantiles(res.inputs[:, :, 0]), r, lab, compare)
+        inputs += _band(t, _quantiles(res.inputs[:, :, 1]), r, lab, compare, xaxis="x2",
+                        yaxis="y2")
+        speeds += _band(t, _quantiles(res.speeds[:, :-1]), r, lab, compare)
+        heads_t = np.unwrap(res.headings[:, -1])
+        h = res.headings[:, :-1]
+        h = h - 2 * np.pi * np.round((h[-1] - heads_t[-1]) / (2 * np.pi))[None, :]
+        speeds += _band(t, _quantiles(h), r, lab, compare, xaxis="x2", yaxis="y2")
+        err = np.maximum(res.formation_error, _ERROR_FLOOR)
+        errors += _band(t, _quantiles(err), r, lab, compare, envelope=("max",))
+        lam.append(_series(t, res.lambda2, name=f"λ₂ {lab}" if compare else "λ₂",
+                           line=dict(color="#222" if r == 0 else "#d62728",
+                                     dash=RUN_STYLES[r]["dash"], width=1.6)))
+    tgt = dict(color="black", dash="dot", width=1.4)
+    speeds.append(_series(res0.t, res0.speeds[:, -1], name="target", line=tgt))
+    speeds.append(_series(res0.t, np.unwrap(res0.headings[:, -1]), name="target", line=tgt,
+                          xaxis="x2", yaxis="y2", showlegend=False))
+    errors.append(_threshold(t_end))
+    sizes = sorted({r.n for r in results})
+    lo, hi = _error_range(results)
+    traj = [dict(type="scatter", mode="markers", x=[None], y=[None], hoverinfo="skip",
+                 showlegend=False, name="error scale",
+                 marker=dict(color=[lo], cmin=lo, cmax=hi, colorscale=swarm_colorscale(),
+                             showscale=True, colorbar=_error_colorbar(lo, hi)))]
+    R = float(res0.params["R"])
+    ang = np.linspace(0, 2 * np.pi, 97)
+    traj.append(dict(type="scatter", mode="lines", name=f"R = {R:g} m of the target",
+                     x=(R * np.cos(ang)).tolist(), y=(R * np.sin(ang)).tolist(),
+                     line=dict(color="#999", dash="dash", width=1), hoverinfo="skip",
+                     showlegend=False))
+    inputs_layout = _inputs_layout(results, t_end, lambda r: r.inputs)
+    return {
+        "traj": dict(data=traj, layout=_layout(
+            f"Swarm of {sizes[0]} UAVs at the cursor" if len(sizes) == 1 else "Swarms at the cursor",
+            f"relative to the target (dashed: R = {R:g} m); colour: error",
+            xaxis=_axis("x − xₜ (m)"), yaxis=_axis("y − yₜ (m)", scaleanchor="x", scaleratio=1),
+            showlegend=False, margin=dict(l=60, r=12, t=62, b=42))),
+        "inputs": dict(data=inputs, layout=inputs_layout),
+        "speeds": dict(data=speeds, layout=_two_rows(
+            "Speed and heading", "over the UAVs: median, 5–95 %, min / max", "v (m/s)",
+            "φ (rad, mod 2π)", t_end)),
+        "errors": dict(data=errors, layout=_layout(
+            "Position errors |pᵢ − pₜ − Pᵢ|", "over the UAVs: median, 5–95 %, max (log axis)",
+            xaxis=_axis("t (s)", range=[0, t_end]), yaxis=_axis("error (m)", type="log"))),
+        "lambda2": dict(data=lam, layout=_lambda2_layout(t_end)),
+    }
+
+
+def swarm_colorscale() -> list:
+    """:data:`~encircle.outputs.style.SWARM_ERROR_CMAP` as a plotly colour scale."""
+    xs = np.linspace(0.0, 1.0, 11)
+    return [[float(x), to_hex(SWARM_ERROR_CMAP(float(x)))] for x in xs]
+
+
+def _error_range(results) -> tuple[int, int]:
+    """Whole decades ``(lo, hi)`` of log10 formation error the swarm's colours span."""
+    e = np.concatenate([np.ravel(r.formation_error) for r in results])
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return -3, 2
+    lo = int(np.floor(np.log10(max(np.percentile(e, 1), _ERROR_FLOOR))))
+    hi = int(np.ceil(np.log10(max(e.max(), 10.0 ** (lo + 1)))))
+    return lo, max(hi, lo + 1)
+
+
+def _error_colorbar(lo: int, hi: int) -> dict:
+    vals = list(range(lo, hi + 1))
+    return dict(title=dict(text="error (m)", side="right", font=dict(size=10)), thickness=12,
+                len=0.9, tickvals=vals, ticktext=[f"{10.0 ** v:g}" for v in vals],
+                tickfont=dict(size=9))
+
+
+def _frames(T: int, m: int, runs: int) -> np.ndarray:
+    """The cursor's sample indices of a swarm of ``m`` UAVs drawn a run: as many as
+    :data:`SWARM_SCRUB_BYTES` hold beside the slots (8 bytes a UAV a run), 9 bytes a UAV a
+    frame (its position relative to the target, float32, and its error's colour, one
+    byte), between 24 and :data:`MAX_POINTS`."""
+    k = int((SWARM_SCRUB_BYTES - 8 * m * runs) // max(1, 9 * m * runs))
+    return uniform_indices(T, max(24, min(MAX_POINTS, k)))
+
+
+def _drawn(n: int, runs: int) -> np.ndarray:
+    """The UAVs the cursor draws of a run of ``n``: all, or an evenly spread subset when
+    the runs hold more than :data:`SWARM_MAX_DRAWN`."""
+    m = min(n, SWARM_MAX_DRAWN // runs)
+    return np.arange(n) if m == n else np.unique(np.linspace(0, n - 1, m).round().astype(np.int64))
+
+
+def _error_codes(err: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """Formation errors as bytes: 0..254 over log10 in [lo, hi], 255 for none (dropped)."""
+    with np.errstate(all="ignore"):
+        x = (np.log10(np.maximum(err, _ERROR_FLOOR)) - lo) / (hi - lo)
+    code = np.clip(np.round(254 * x), 0, 254)
+    code[~np.isfinite(err)] = 255
+    return code.astype(np.uint8)
+
+
+def _drop_times(res) -> list:
+    """Per UAV, the time it drops out (``"drop"`` faults), else None: from then on the
+    cursor draws neither it nor its links (it is no longer part of the graph)."""
+    out: list = [None] * res.n
+    for f in (getattr(res, "params", {}) or {}).get("faults", []) or []:
+        if f.get("kind") == "drop" and 1 <= f.get("uav", 0) <= res.n:
+            out[f["uav"] - 1] = float(f["t"])
+    return out
 
 
 def scrub_data(results) -> dict:
@@ -221,16 +477,38 @@ def scrub_data(results) -> dict:
     dict
         ``t`` (K,), and per run in ``runs``: ``pos`` (K, m, 2) flattened (f8), ``m`` agents
         (the UAVs, then the target), ``offsets`` (n, 2), ``lambda2`` (K,), ``R``, ``sigma``,
-        ``colors`` of the UAVs, ``dash`` and ``label``.
+        ``colors`` of the UAVs, ``drop`` (each UAV's drop time or None), ``dash`` and
+        ``label``. A swarm (:func:`is_swarm`) has
+        ``swarm`` true and, per run, ``rel`` (K, n, 2) float32 positions relative to the
+        target, ``err`` (K, n) its formation errors as bytes (0..254 over log10 in
+        ``[lo, hi]``, 255: dropped), ``n`` (the UAVs drawn: all, or an even subset of the
+        ``n_all`` beyond :data:`SWARM_MAX_DRAWN`) and ``offsets`` (float32), on at most as
+        many frames as :data:`SWARM_SCRUB_BYTES` holds.
     """
     res0 = results[0]
-    idx = uniform_indices(len(res0.t))
+    swarm = is_swarm(results)
+    T = len(res0.t)
+    runs_n = len(results)
+    idx = _frames(T, max(_drawn(r.n, runs_n).size for r in results), runs_n) if swarm \
+        else uniform_indices(T)
     runs = []
+    lo, hi = _error_range(results) if swarm else (0, 1)
     for r, res in enumerate(results):
-        runs.append(dict(
-            pos=encode(res.positions[idx], "f8"), m=int(res.positions.shape[1]),
-            offsets=res.offsets.tolist(), lambda2=encode(res.lambda2[idx], "f8"),
-            R=float(res.params["R"]), sigma=float(res.params["sigma"]),
-            colors=[uav_color(k) for k in range(res.n)], dash=RUN_STYLES[r]["dash"],
-            label=RUN_STYLES[r]["label"]))
-    return dict(t=encode(res0.t[idx], "f8"), runs=runs, compare=len(results) > 1)
+        run = dict(lambda2=encode(res.lambda2[idx], "f8"), R=float(res.params["R"]),
+                   sigma=float(res.params["sigma"]), dash=RUN_STYLES[r]["dash"],
+                   label=RUN_STYLES[r]["label"])
+        if swarm:
+            who = _drawn(res.n, runs_n)
+            rel = res.positions[idx][:, who, :] - res.positions[idx, -1:, :]
+            run.update(n=int(who.size), n_all=int(res.n), rel=encode(rel, "f4"),
+                       err=encode(_error_codes(res.formation_error[idx][:, who], lo, hi), "u1"),
+                       offsets=encode(res.offsets[who], "f4"))
+        else:
+            run.update(pos=encode(res.positions[idx], "f8"), m=int(res.positions.shape[1]),
+                       offsets=res.offsets.tolist(), colors=[uav_color(k) for k in range(res.n)],
+                       drop=_drop_times(res))
+        runs.append(run)
+    out = dict(t=encode(res0.t[idx], "f8"), runs=runs, compare=len(results) > 1, swarm=swarm)
+    if swarm:
+        out.update(lo=lo, hi=hi, colorscale=swarm_colorscale(), max_links=SWARM_MAX_LINKS)
+    return out

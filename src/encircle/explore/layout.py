@@ -9,12 +9,16 @@ exact value in ``data-value``).
 
 from __future__ import annotations
 
-from ..metrics import METRIC_DOCS
-from . import settings as S
-from .callbacks import fmt
-from .figures import FIGURE_KEYS
+import math
 
-__all__ = ["layout", "metrics_table", "CSS", "index_string"]
+from encircle.measure.metrics import METRIC_DOCS
+from encircle.explore import settings as S
+from encircle.explore.figures import MODEBAR_REMOVE
+
+#: how often the page asks again about a run still computing (ms)
+POLL_MS = 1000
+
+__all__ = ["layout", "metrics_table", "fmt", "CSS", "index_string", "POLL_MS"]
 
 CSS = """
 body { margin: 0; font-family: system-ui, -apple-system, "Segoe UI", sans-serif; font-size: 13px;
@@ -28,7 +32,6 @@ body { margin: 0; font-family: system-ui, -apple-system, "Segoe UI", sans-serif;
 .section { margin-top: 10px; border-top: 1px solid #eee; padding-top: 4px; }
 .section h2 { font-size: 11.5px; text-transform: uppercase; letter-spacing: .05em; color: #557;
               margin: 4px 0 2px; }
-.section.placeholder { color: #888; font-size: 11.5px; }
 .knob { margin: 5px 0 6px; }
 .knob label { display: block; font-weight: 600; font-size: 12px; margin-bottom: 2px; }
 .knob input[type=number] { width: 96px; padding: 2px 4px; border: 1px solid #bbb;
@@ -37,8 +40,16 @@ body { margin: 0; font-family: system-ui, -apple-system, "Segoe UI", sans-serif;
 .msg { color: #b00020; font-size: 11.5px; line-height: 1.25; }
 .msg:empty { display: none; }
 .main { flex: 1; padding: 8px 12px; min-width: 0; }
-.status { font-size: 12px; color: #333; padding: 4px 6px; background: #e9f2e9; border-radius: 3px; }
+.statusbar { display: flex; gap: 6px; align-items: center; }
+.status { flex: 1; font-size: 12px; color: #333; padding: 4px 6px; background: #e9f2e9;
+          border-radius: 3px; }
 .status.bad { background: #fde8ea; color: #b00020; }
+.status.busy { background: #fff4d6; color: #6b4e00; }
+.status[data-dash-is-loading="true"]::after { content: " · computing…"; color: #6b4e00; }
+.statusbar button { font-size: 12px; padding: 3px 10px; border: 1px solid #b08800;
+                    background: #fff8e1; border-radius: 3px; cursor: pointer; }
+.knob input.text { width: 100%; box-sizing: border-box; padding: 2px 4px; border: 1px solid #bbb;
+                   border-radius: 3px; font-size: 12.5px; }
 .timebar { background: white; border: 1px solid #ddd; border-radius: 4px; padding: 6px 10px 0;
            margin: 6px 0; position: sticky; top: 0; z-index: 5; }
 .timebar .cursor { font-size: 12px; color: #333; margin-bottom: 2px; }
@@ -72,6 +83,13 @@ index_string = """<!DOCTYPE html>
 </html>"""
 
 
+def fmt(v) -> str:
+    """A metric as shown: 6 significant digits; NaN as 'never' (a time) or '—'."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "—"
+    return f"{v:.6g}"
+
+
 def _slider_kwargs():
     from dash import dcc
 
@@ -79,14 +97,18 @@ def _slider_kwargs():
     return {"allow_direct_input": False} if "allow_direct_input" in dcc.Slider()._prop_names else {}
 
 
-def _knob(k: S.Knob, value, extra_options=()):
+def _knob(k: S.Knob, value, has_file: bool = False):
     from dash import dcc, html
 
     kid = {"type": "knob", "knob": k.id}
     label = html.Label(k.label, title=k.help or k.key)
     if k.kind == "choice":
-        opts = [{"label": lab, "value": v} for v, lab in tuple(extra_options) + tuple(k.options)]
+        # what validation accepts (settings.check_choices), nothing more, nothing less
+        opts = [{"label": lab, "value": v} for v, lab in S.knob_choices(k, value, has_file)]
         ctrl = dcc.Dropdown(id=kid, options=opts, value=value, clearable=False, searchable=False)
+    elif k.kind == "text":
+        ctrl = dcc.Input(id=kid, type="text", value=value, debounce=True,
+                         placeholder="e.g. 3@40 drop; 1@20 stuck", className="text")
     else:
         field = dcc.Input(id=kid, type="number", value=value, debounce=True, step="any",
                           inputMode="decimal")
@@ -105,25 +127,36 @@ def _knob(k: S.Knob, value, extra_options=()):
 
 _SECTIONS = (("controller", "Controller (eqn:controllerCJ)"), ("graph", "Communication graph"),
              ("scenario", "Scenario"), ("observer", "Speed observer and measurement noise"),
-             ("integrator", "Integrator"))
+             ("comm", "Real conditions: messages"), ("wind", "Real conditions: wind"),
+             ("faults", "Real conditions: faults"), ("integrator", "Integrator"))
+#: a line under a section's heading
+_SECTION_NOTES = {
+    "comm": "each UAV broadcasts every period; period 0 is the ideal (current states known)",
+    "faults": "UAV@TIME KIND, KIND one of drop, silent, stuck",
+}
 
 
-def layout(values: dict, has_file: bool = False, file_name: str = ""):
-    """The page's component tree with the knobs at ``values``."""
+def layout(values: dict, has_file: bool = False, file_name: str = "", budget: float = 1.0):
+    """The page's component tree with the knobs at ``values`` (``budget``: the seconds a
+    change runs at once, :data:`encircle.explore.cost.BUDGET`)."""
     from dash import dcc, html
 
-    extra = {"initial": (("file", "from the file"),), "target": (("file", "from the file"),)} \
-        if has_file else {}
     knobs = S.KNOBS + S.REAL_CONDITIONS_KNOBS
     sections = []
-    for sec, title in _SECTIONS + tuple((k.section, k.section) for k in S.REAL_CONDITIONS_KNOBS):
-        items = [_knob(k, values.get(k.id), extra.get(k.id, ())) for k in knobs if k.section == sec]
+    for sec, title in _SECTIONS + tuple((k.section, k.section) for k in knobs):
+        items = [_knob(k, values.get(k.id), has_file) for k in knobs if k.section == sec]
         if items and not any(s.id == f"sec-{sec}" for s in sections):
-            sections.append(html.Div([html.H2(title)] + items, className="section", id=f"sec-{sec}"))
-    if not S.REAL_CONDITIONS_KNOBS:
-        sections.append(html.Div([html.H2("Real conditions"), html.Div(
-            "latency, packet loss and speed source: not in this version yet")],
-            className="section placeholder", id="sec-real-conditions"))
+            note = [html.Div(_SECTION_NOTES[sec], className="sub")] if sec in _SECTION_NOTES else []
+            sections.append(html.Div([html.H2(title)] + note + items, className="section",
+                                     id=f"sec-{sec}"))
+    runs = html.Div([
+        html.H2("Runs"),
+        dcc.Checklist(id="background", options=[{"label": " long runs in the background",
+                                                 "value": "on"}], value=[]),
+        html.Div(f"a change runs at once what is estimated at {budget:g} s or less; a longer "
+                 "run is refused beside the control its cost comes from, or, ticked, runs in "
+                 "the background (cancel beside the status)", className="sub"),
+    ], className="section", id="sec-runs")
     compare = html.Div([
         html.H2("Compare"),
         dcc.Checklist(id="compare", options=[{"label": " overlay setting B (dashed)",
@@ -150,9 +183,10 @@ def layout(values: dict, has_file: bool = False, file_name: str = ""):
         html.H1("encircle explore"),
         html.Div(f"scenario file: {file_name}" if file_name else
                  "the paper's scenario (set A), 60 s", className="sub"),
-        general, *sections, compare, export,
+        general, *sections, runs, compare, export,
     ], className="controls")
-    graph_cfg = {"displaylogo": False, "toImageButtonOptions": {"scale": 2}}
+    graph_cfg = {"displaylogo": False, "toImageButtonOptions": {"scale": 2},
+                 "modeBarButtonsToRemove": list(MODEBAR_REMOVE)}
 
     def card(key, height):
         return html.Div(dcc.Graph(id=f"fig-{key}", config=graph_cfg, style={"height": f"{height}px"}),
@@ -160,7 +194,13 @@ def layout(values: dict, has_file: bool = False, file_name: str = ""):
 
     t_end = values.get("t_end") if isinstance(values.get("t_end"), (int, float)) else 60.0
     main = html.Div([
-        html.Div("starting…", id="status", className="status"),
+        html.Div([
+            html.Div("starting…", id="status", className="status"),
+            html.Button("cancel", id="cancel", style={"display": "none"},
+                        title="stop the run computing now (its worker process is killed)"),
+            html.Span(id="cancel-note", className="sub"),
+            dcc.Interval(id="poll", interval=POLL_MS, disabled=True),
+        ], className="statusbar"),
         html.Div([
             html.Div("t = 0 s", id="cursor", className="cursor"),
             dcc.Slider(id="time", min=0, max=t_end, step=0.1, value=min(15.0, t_end),

@@ -3,35 +3,60 @@
 Every control of the page is a :class:`Knob` that names the scenario-file key it sets
 (``controller.tau``, ``graph.R``, ...). The page's values become a scenario table, the same
 dict a scenario file parses to, which goes through
-:func:`encircle.config.scenario_from_dict`; so the page can run nothing a file could not
-express, its error messages are the file's (the CLI's), and "export" writes that very
-table. Data flow::
+:func:`encircle.io.scenario_file.scenario_from_dict`; so the page can run nothing a file
+could not express, its error messages are the file's (the CLI's), and "export" writes that
+very table. Data flow::
 
     knob values (dict id -> value) --scenario_dict--> scenario table
         --scenario_from_dict--> RunSpec --simulate--> Result
 
 A few controls are not a single key: ``initial`` (paper set A or B, random states, or the
-file's), ``target`` (a motion preset or the file's) and ``tolerance`` (rtol and atol).
+file's), ``target`` (a motion preset or the file's), ``tolerance`` (rtol and atol), the wind's
+two components (one knob each, the list ``wind.velocity``) and ``faults`` (a text
+``UAV@TIME KIND; ...`` for the ``[[faults]]`` tables, :func:`parse_faults`).
+
+The real-conditions knobs (:data:`REAL_CONDITIONS_KNOBS`: the speed source, the messages'
+period, latency, jitter, loss, hold mode and seed, the wind and its gusts, the faults and the
+reslot policy) take their units, documentation, bounds and choices from the model's
+declarations (:func:`declared`, i.e. :func:`encircle.model.parameters.params_of` of the
+section's classes, the rows of :func:`encircle.model.registry.parameter_table`). A key the
+base table does not hold is written only when its knob leaves the API's default, so an
+ideal run's table and exported file look as before.
+
+A choice control takes only what its drop-down offers (:func:`knob_choices`): anything else
+(an unknown choice, an empty one, a number where a name belongs) is reported on the control
+by :func:`check_choices`, never replaced by a default.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import re
 from dataclasses import dataclass, field
 
-from ..config import ConfigError, resolve_scenario_dict, scenario_from_dict
-from ..laws import NEIGHBOUR_MODES
-from ..laws import FractionalPower as Controller
-from ..dynamics import UAVModel
-from ..graph import Graph
-from ..paper import INITIAL_SETS
-from ..sensing import MeasurementNoise
+from encircle.errors import ValidationError
+from encircle.io.checking import ConfigError, show_file_value
+from encircle.io.scenario_file import resolve_scenario_dict, scenario_from_dict
+from encircle.model.laws import NEIGHBOUR_MODES
+from encircle.model.laws import FractionalPower as Controller
+from encircle.model.dynamics import UAVModel
+from encircle.model.faults import FAULT_KINDS, RESLOT
+from encircle.model.graph import Graph
+from encircle.model.parameters import Param, params_of
+from encircle.model.registry import sections
+from encircle.model.sensing import MeasurementNoise
+from encircle.paper.scenarios import INITIAL_SETS
 
 __all__ = [
     "Knob", "KNOBS", "COMPARE_KNOBS", "REAL_CONDITIONS_KNOBS", "PAPER_BASE", "TARGET_PRESETS",
     "RANDOM_TEMPLATE", "all_knobs", "knob_defaults", "scenario_dict", "compare_dict", "validate",
-    "PAGE_FILE", "Checked", "base_from_file",
+    "PAGE_FILE", "Checked", "base_from_file", "knob_choices", "check_choices", "FILE_CHOICE",
+    "declared", "FAULTS_HELP", "LIST_PARTS", "parse_faults", "format_faults",
 ]
+
+#: the choice of ``initial`` and ``target`` that keeps the scenario file's own
+FILE_CHOICE = "file"
 
 #: the "file name" the page's messages would carry (the page shows them without it)
 PAGE_FILE = "<page>"
@@ -50,10 +75,10 @@ class Knob:
     key : str
         The scenario-file key it sets (dotted), or a special name (``initial``, ``target``,
         ``tolerance``) handled by :func:`scenario_dict`.
-    kind : {"slider", "number", "choice"}
+    kind : {"slider", "number", "choice", "text"}
         ``slider``: a slider plus a number field (the field accepts anything, so bad values
         reach the same validation as a file); ``number``: a number field; ``choice``: a
-        drop-down of ``options``.
+        drop-down of ``options``; ``text``: a text field (the fault list).
     lo, hi, step : float
         Slider range and step (not a validation range: that is the API's).
     options : tuple of (value, label)
@@ -112,17 +137,96 @@ KNOBS: tuple[Knob, ...] = (
     Knob("tolerance", "integrator rtol = atol", "tolerance", "choice", section="integrator",
          options=(("default", "engine default"), (1e-5, "1e-5"), (1e-6, "1e-6 (interactive)"),
                   (1e-7, "1e-7"), (1e-8, "1e-8"), (1e-9, "1e-9"))),
+    Knob("lambda2_every", "λ₂ at every k-th sample (n > 56)", "integrator.lambda2_every",
+         "number", section="integrator", integer=True,
+         help="integrator.lambda2_every: a swarm of more than 56 UAVs computes λ₂ after the "
+              "run, by a sparse eigensolver at every k-th output sample (held in between); "
+              "smaller swarms at every sample"),
 )
 
-# ---------------------------------------------------------------------------------------
-# REAL-CONDITIONS KNOBS: latency, packet loss, speed source (measured / observer estimate).
-# To be filled in by the real-conditions work: append a Knob per parameter, with the
-# scenario key the engine reads (e.g. Knob("latency", "latency (s)", "comms.latency",
-# "number", section="real conditions")), and its default to PAPER_BASE. The page lists the
-# knobs under their section, validation and export pick them up, and nothing else here
-# needs to change (a key that scenario_from_dict does not know is reported on the control).
-REAL_CONDITIONS_KNOBS: tuple[Knob, ...] = ()
-# ---------------------------------------------------------------------------------------
+#: keys a knob writes only when it leaves the API's default or the base table holds them (an
+#: ideal run's table stays as it was): key -> the default
+_OPTIONAL_KEYS = {"integrator.lambda2_every": 1}
+
+def declared(key: str) -> Param:
+    """The model's declaration of the scenario-file key ``key`` (``comm.latency``, ``wind.velocity``,
+    ``controller.speed_source``): the :class:`~encircle.model.parameters.Param` of the first
+    component class of its section that declares it (:func:`encircle.model.registry.sections`)."""
+    section, _, name = key.partition(".")
+    for cls in sections().get(section, ()):
+        for n, p in params_of(cls):
+            if n == name:
+                return p
+    raise KeyError(f"no component of section {section!r} declares {name!r}")
+
+
+def _declared_default(key: str):
+    """The API's default of ``key`` (its field's default in the first class declaring it)."""
+    section, _, name = key.partition(".")
+    for cls in sections().get(section, ()):
+        for f in dataclasses.fields(cls):
+            if f.name == name and "param" in f.metadata:
+                return f.default
+    raise KeyError(key)
+
+
+def _conditions_knob(kid: str, key: str, label: str, kind: str = "number", section: str = "comm",
+                     view: tuple | None = None, component: int | None = None) -> Knob:
+    """A real-conditions knob built from the model's declaration of ``key``: its unit in the
+    label, its documentation and allowed values in the tooltip, a choice's options, an
+    integer's kind, and a slider's range within the declared bounds (``view``: the part of
+    that range a slider spans, clipped to it)."""
+    p = declared(key)
+    if component is not None:  # one number of a list parameter (wind.velocity's w_x)
+        p = dataclasses.replace(p, length=None)
+    unit = f" ({p.unit})" if p.unit else ""
+    shown = f"{key}[{component}]" if component is not None else key
+    lo = hi = step = None
+    if kind == "slider":
+        lo, hi, step = view
+        lower = p.ge if p.ge is not None else p.gt
+        upper = p.le if p.le is not None else p.lt
+        lo = lo if lower is None else max(lo, lower)
+        hi = hi if upper is None else min(hi, upper)
+    return Knob(kid, label + unit, shown, kind, lo, hi, step,
+                options=tuple((c, c) for c in p.choices), section=section,
+                integer=p.kind == "int",
+                marks=(lo, (lo + hi) / 2, hi) if kind == "slider" else (),
+                help=f"{shown}: {p.doc}; allowed: {p.allowed()}")
+
+
+#: the text knob of the fault list: ``UAV@TIME KIND`` entries separated by ``;``
+FAULTS_HELP = ("faults: UAV@TIME KIND entries separated by ';', e.g. '3@40 drop; 1@20 stuck' "
+               "(UAV 1-based, TIME in s, KIND " + " | ".join(FAULT_KINDS) + ", default drop); "
+               "empty: no fault")
+
+#: the real-conditions controls: output feedback, messages, wind, faults; each key's
+#: bounds, units, choices and documentation come from the model's declarations
+#: (:func:`declared`, :data:`encircle.model.faults.FAULT_KINDS` and ``RESLOT``)
+REAL_CONDITIONS_KNOBS: tuple[Knob, ...] = (
+    _conditions_knob("speed_source", "controller.speed_source",
+                     "controller's speed (observer in the loop)", "choice", section="observer"),
+    _conditions_knob("comm_period", "comm.period", "broadcast period"),
+    _conditions_knob("latency", "comm.latency", "latency"),
+    _conditions_knob("jitter", "comm.jitter", "jitter"),
+    _conditions_knob("loss", "comm.loss", "loss (probability)", "slider", view=(0.0, 1.0, 0.01)),
+    _conditions_knob("hold", "comm.hold", "between messages", "choice"),
+    _conditions_knob("comm_seed", "comm.seed", "seed of loss and jitter"),
+    _conditions_knob("wind_x", "wind.velocity", "wind, x component", section="wind", component=0),
+    _conditions_knob("wind_y", "wind.velocity", "wind, y component", section="wind", component=1),
+    _conditions_knob("gust_std", "wind.gust_std", "gusts: std", section="wind"),
+    _conditions_knob("gust_tau", "wind.gust_tau", "gusts: correlation time", section="wind"),
+    _conditions_knob("wind_seed", "wind.seed", "seed of the gusts", section="wind"),
+    Knob("faults", "faults (UAV@TIME KIND; …)", "faults", "text", section="faults",
+         help=FAULTS_HELP),
+    Knob("reslot", "after a drop", "formation.reslot", "choice", section="faults",
+         options=tuple((r, r) for r in RESLOT),
+         help="formation.reslot: none keeps every slot; redistribute closes the formation up"),
+)
+
+#: the real-conditions knobs that are one number of a list key: knob id -> (key, index)
+LIST_PARTS = {k.id: (k.key.partition("[")[0], int(k.key[k.key.index("[") + 1:-1]))
+              for k in REAL_CONDITIONS_KNOBS if "[" in k.key}
 
 #: the controls of setting B in compare mode: B is A with these controller keys changed
 COMPARE_KNOBS: tuple[Knob, ...] = (
@@ -170,7 +274,15 @@ _API_DEFAULTS = {
     "noise.position_std": MeasurementNoise().position_std,
     "noise.heading_std": MeasurementNoise().heading_std, "observer": "none",
     "uav.v_min": UAVModel().v_min, "uav.v_max": UAVModel().v_max,
+    "integrator.lambda2_every": 1,
 }
+#: the API's defaults of the real-conditions knobs, by knob id, from the declarations (what
+#: a file that omits the key gets: the ideal run)
+_CONDITIONS_DEFAULTS = {
+    k.id: ("" if k.key == "faults" else "none" if k.key == "formation.reslot"
+           else _declared_default(LIST_PARTS[k.id][0])[LIST_PARTS[k.id][1]] if k.id in LIST_PARTS
+           else _declared_default(k.key))
+    for k in REAL_CONDITIONS_KNOBS}
 
 
 def all_knobs() -> tuple[Knob, ...]:
@@ -207,15 +319,25 @@ def knob_defaults(base: dict, has_file: bool = False) -> dict:
     """The knob values that reproduce ``base`` (a scenario table): ``{knob id: value}``.
 
     With ``has_file``, ``initial`` and ``target`` default to the file's own (choice
-    ``"file"``) and a key the file omits takes the API's default, as :func:`encircle.config.
-    scenario_from_dict` would.
+    ``"file"``) and a key the file omits takes the API's default, as
+    :func:`encircle.io.scenario_file.scenario_from_dict` would.
     """
     vals = {}
-    for k in KNOBS + REAL_CONDITIONS_KNOBS:
+    for k in KNOBS:
         if k.key == "observer":
             vals[k.id] = _observer_kind(base.get("observer", "none"))
         elif "." in k.key or k.key == "t_end":
             vals[k.id] = _get(base, k.key, _API_DEFAULTS.get(k.key))
+    for k in REAL_CONDITIONS_KNOBS:
+        if k.id in LIST_PARTS:
+            key, i = LIST_PARTS[k.id]
+            given = _get(base, key)
+            vals[k.id] = given[i] if isinstance(given, list) and len(given) > i \
+                else _CONDITIONS_DEFAULTS[k.id]
+        elif k.key == "faults":
+            vals[k.id] = format_faults(base.get("faults", []))
+        else:
+            vals[k.id] = _get(base, k.key, _CONDITIONS_DEFAULTS[k.id])
     init = base.get("initial")
     rnd = init if isinstance(init, dict) else RANDOM_TEMPLATE
     vals["seed"], vals["n"] = rnd.get("seed", 0), rnd.get("n", 4)
@@ -239,6 +361,76 @@ def knob_defaults(base: dict, has_file: bool = False) -> dict:
     return vals
 
 
+def _same_choice(v, option) -> bool:
+    """``v`` is ``option`` (a number is not a boolean; a table or a list is no option)."""
+    if isinstance(v, bool) != isinstance(option, bool) or isinstance(v, (dict, list)):
+        return False
+    try:
+        return bool(v == option)
+    except Exception:  # noqa: BLE001 - an odd value from a request is simply not an option
+        return False
+
+
+def knob_choices(knob: Knob, start=None, has_file: bool = False) -> tuple:
+    """The ``(value, label)`` options the drop-down of choice ``knob`` offers.
+
+    Its :attr:`Knob.options`, then ``"file"`` (:data:`FILE_CHOICE`) for ``initial`` and
+    ``target`` when the page explores a file, then ``start`` (the knob's starting value,
+    e.g. a file's ``rtol = atol = 1e-10``) when it is not one of those already: the page
+    starts on what the file says, and offers it again.
+    """
+    opts = tuple(knob.options)
+    if has_file and knob.key in ("initial", "target"):
+        opts = ((FILE_CHOICE, "from the file"),) + opts
+    if start is not None and start != "" and not any(_same_choice(start, v) for v, _ in opts):
+        shown = f"{start:g}" if isinstance(start, float) else str(start)
+        opts += ((start, f"{shown} (the file's)"),)
+    return opts
+
+
+def _choice_problems(values: dict, knobs, base, has_file) -> dict:
+    """``{knob id: (name, value, allowed)}`` of the choices in ``values`` not offered."""
+    base = PAPER_BASE if base is None else base
+    has_file = base is not PAPER_BASE if has_file is None else has_file
+    knobs = KNOBS + REAL_CONDITIONS_KNOBS if knobs is None else knobs
+    start = knob_defaults(base, has_file=has_file)
+    out = {}
+    for k in knobs:
+        if k.kind != "choice" or k.id not in values:
+            continue
+        v = values[k.id]
+        offered = [o for o, _ in knob_choices(k, start.get(k.id), has_file)]
+        if not any(_same_choice(v, o) for o in offered):
+            # named by its file key (controller.neighbour_accel), or by the knob's id for
+            # the controls that are not one key (initial, target, tolerance)
+            name = k.key if "." in k.key or k.key == "observer" else k.id
+            out[k.id] = (name, v, "one of " + ", ".join(show_file_value(o) for o in offered))
+    return out
+
+
+def check_choices(values: dict, knobs=None, base: dict | None = None,
+                  has_file: bool | None = None) -> dict:
+    """``{knob id: message}`` for each choice knob of ``knobs`` whose value in ``values``
+    is not one its drop-down offers (:func:`knob_choices`), e.g.
+    ``initial = 'C' is out of range: must be one of 'A', 'B', 'random'``.
+
+    Parameters
+    ----------
+    values : dict
+        ``{knob id: value}``; a knob missing from it is not checked (the API's partial
+        dicts keep the base's setting).
+    knobs : sequence of Knob
+        Default: setting A's and the real-conditions knobs.
+    base : dict
+        The scenario table the page explores (default :data:`PAPER_BASE`).
+    has_file : bool
+        Whether ``"file"`` is a choice (default: ``base`` is not :data:`PAPER_BASE`).
+    """
+    return {kid: (f"{name} is empty: must be {allowed}" if v is None or v == "" else
+                  f"{name} = {show_file_value(v)} is out of range: must be {allowed}")
+            for kid, (name, v, allowed) in _choice_problems(values, knobs, base, has_file).items()}
+
+
 def _value(knob: Knob, v):
     """A page value as the TOML value a file would hold (an empty field stays visible:
     ``''`` is reported as a file's ``tau = ""`` would be)."""
@@ -255,15 +447,29 @@ def scenario_dict(values: dict, base: dict = PAPER_BASE) -> dict:
     """The scenario table of setting A: ``base`` with the knobs' ``values`` applied.
 
     ``base`` is a scenario file's table (a recorded target's CSV already inlined, see
-    :func:`encircle.config.resolve_scenario_dict`) or :data:`PAPER_BASE`.
+    :func:`encircle.io.scenario_file.resolve_scenario_dict`) or :data:`PAPER_BASE`.
+
+    Raises
+    ------
+    encircle.errors.ValidationError
+        A choice its knob does not offer for ``initial``, ``target`` or ``tolerance``, the
+        controls this function reads itself (:func:`check_choices` says it per knob).
     """
+    special = tuple(k for k in KNOBS if k.key in ("initial", "target", "tolerance"))
+    for name, v, allowed in _choice_problems(values, special, base, None).values():
+        raise ValidationError(name, v, allowed)  # never a silent set A or paper target
     d = copy.deepcopy(base)
     d.pop("sample", None)
-    for k in KNOBS + REAL_CONDITIONS_KNOBS:
+    for k in KNOBS:
         if k.id not in values or k.key in ("initial", "target", "tolerance") \
                 or k.key.startswith("initial."):
             continue
-        _set(d, k.key, _value(k, values[k.id]))
+        v = _value(k, values[k.id])
+        if k.key in _OPTIONAL_KEYS and _get(base, k.key, _MISSING) is _MISSING \
+                and _is_default(v, _OPTIONAL_KEYS[k.key]):
+            continue
+        _set(d, k.key, v)
+    _apply_conditions(d, values, base)
     old_n = _count(base)
     choice = values.get("initial", "A")
     if choice in INITIAL_SETS:
@@ -302,6 +508,118 @@ def scenario_dict(values: dict, base: dict = PAPER_BASE) -> dict:
         else:
             integ["rtol"] = integ["atol"] = float(tol)
     return d
+
+
+def _is_default(v, default) -> bool:
+    """``v`` is the API's default ``default`` (a boolean is never a number's default: it is
+    reported, not dropped)."""
+    if isinstance(v, bool) or isinstance(default, bool):
+        return False
+    if isinstance(v, (int, float)) and isinstance(default, (int, float)):
+        return float(v) == float(default)
+    return isinstance(v, str) and v == default
+
+
+_MISSING = object()
+
+
+def _apply_conditions(d: dict, values: dict, base: dict) -> None:
+    """Set the real-conditions keys of ``values`` in the table ``d`` (a copy of ``base``).
+
+    A key ``base`` does not hold is written only when its knob departs from the API's
+    default, so that an ideal run's table (and its exported file) holds no ``[comm]``,
+    ``[wind]`` or ``[[faults]]`` it does not need.
+    """
+    lists: dict = {}
+    for k in REAL_CONDITIONS_KNOBS:
+        if k.id not in values:
+            continue
+        v = _value(k, values[k.id])
+        if k.id in LIST_PARTS:
+            key, i = LIST_PARTS[k.id]
+            lists.setdefault(key, {})[i] = (k, v)
+        elif k.key == "faults":
+            faults = parse_faults(values[k.id])
+            if faults:
+                d["faults"] = faults
+            else:
+                d.pop("faults", None)
+        elif _get(base, k.key, _MISSING) is not _MISSING or not _is_default(v, _CONDITIONS_DEFAULTS[k.id]):
+            _set(d, k.key, v)
+    for key, parts in lists.items():
+        given = _get(base, key, _MISSING)
+        current = list(given) if isinstance(given, list) else list(_declared_default(key))
+        for i, (_, v) in parts.items():
+            current[i] = v
+        if given is not _MISSING or not all(_is_default(v, _CONDITIONS_DEFAULTS[k.id])
+                                            for k, v in parts.values()):
+            _set(d, key, current)
+
+
+#: what the faults knob accepts (its messages say it)
+_FAULTS_ALLOWED = ("UAV@TIME KIND entries separated by ';' (KIND: " + ", ".join(FAULT_KINDS)
+                   + "; e.g. '3@40 drop; 1@20 stuck'), or empty for none")
+_FAULT_ENTRY = re.compile(r"^\s*([^@\s]+)\s*@\s*([^@\s]+)(?:\s+(\S+))?\s*$")
+
+
+def _number(tok: str):
+    """A number as a file would hold it (``3`` an int, ``40.5`` a float), or None."""
+    try:
+        return int(tok)
+    except ValueError:
+        try:
+            return float(tok)
+        except ValueError:
+            return None
+
+
+def parse_faults(text) -> list[dict]:
+    """The ``[[faults]]`` tables the faults knob's text stands for (:data:`FAULTS_HELP`).
+
+    Only the text's form is checked here (a :class:`~encircle.errors.ValidationError`
+    naming ``faults``); the values are the scenario's to check, so that a UAV out of range
+    or an unknown kind gets the file's message (``faults[0].uav = 9 is out of range: must
+    be <= n = 4``), numbered in the text's order.
+    """
+    if text is None:
+        return []
+    if not isinstance(text, str):
+        raise ValidationError("faults", text, "a text of " + _FAULTS_ALLOWED)
+    out = []
+    for part in re.split(r"[;,\n]", text):
+        if not part.strip():
+            continue
+        m = _FAULT_ENTRY.match(part)
+        uav, t = (_number(m.group(1)), _number(m.group(2))) if m else (None, None)
+        if uav is None or t is None:
+            raise ValidationError("faults", text, _FAULTS_ALLOWED)
+        out.append({"uav": uav, "t": float(t), "kind": m.group(3) or "drop"})
+    return out
+
+
+def format_faults(faults) -> str:
+    """The faults knob's text of a file's ``[[faults]]`` tables (read back by
+    :func:`parse_faults` to the same faults)."""
+    def num(x):
+        return str(int(x)) if isinstance(x, (int, float)) and float(x).is_integer() else repr(x)
+
+    return "; ".join(f"{num(f.get('uav'))}@{num(f.get('t'))} {f.get('kind', 'drop')}"
+                     for f in faults if isinstance(f, dict))
+
+
+def check_texts(values: dict) -> dict:
+    """``{knob id: message}`` for each text knob of ``values`` whose text is not of its
+    form (the faults list, :func:`parse_faults`)."""
+    out = {}
+    for k in REAL_CONDITIONS_KNOBS:
+        if k.kind == "text" and k.id in values:
+            try:
+                parse_faults(values[k.id])
+            except ValidationError as e:
+                out[k.id] = str(e) if isinstance(values[k.id], str) else (
+                    f"faults = {show_file_value(values[k.id])} has the wrong type: must be "
+                    f"a text of {_FAULTS_ALLOWED}")
+    return out
 
 
 def compare_dict(values: dict, base: dict = PAPER_BASE) -> dict:
@@ -366,17 +684,35 @@ class Checked:
 
 def validate(data: dict, knobs=None) -> Checked:
     """Check a scenario table as ``encircle run`` would: a :class:`Checked` holding the
-    :class:`~encircle.config.RunSpec`, or the one-line message (``ConfigError.message``, the
-    CLI's line without its file name) under the id of the knob that sets the bad key
-    (``"_"`` when no knob does); ``knobs`` default: setting A's and the real-conditions
-    knobs."""
+    :class:`~encircle.io.scenario_file.RunSpec`, or the one-line message
+    (``ConfigError.message``, the CLI's line without its file name) under the id of the knob
+    that sets the bad key (``"_"`` when no knob does); ``knobs`` default: setting A's and the
+    real-conditions knobs."""
     knobs = KNOBS + REAL_CONDITIONS_KNOBS if knobs is None else knobs
     try:
         spec = scenario_from_dict(data, file=PAGE_FILE)
     except ConfigError as e:
-        kid = _knob_for_key(e.key, knobs) or "_"
+        kid = _list_part_for_key(e.key, data, knobs) or _knob_for_key(e.key, knobs) or "_"
         return Checked(data, None, {kid: e.message})
     return Checked(data, spec, {})
+
+
+def _list_part_for_key(key: str | None, data: dict, knobs) -> str | None:
+    """The knob of the bad number of a list key set by one knob per number
+    (``wind.velocity``: the first number its declaration refuses on its own; the first
+    knob when none does, e.g. a list of the wrong length from a file)."""
+    ids = [k.id for k in knobs if k.id in LIST_PARTS and LIST_PARTS[k.id][0] == key]
+    if not ids:
+        return None
+    one = dataclasses.replace(declared(key), length=None)
+    given = _get(data, key)
+    for kid in ids:
+        i = LIST_PARTS[kid][1]
+        try:
+            one.check(key, given[i])
+        except (ValidationError, TypeError, IndexError, KeyError):
+            return kid
+    return ids[0]
 
 
 def base_from_file(path) -> dict:
@@ -384,7 +720,8 @@ def base_from_file(path) -> dict:
     file does not depend on where it is saved)."""
     from pathlib import Path
 
-    from ..config import is_sweep_data, read_toml
+    from encircle.io.scenario_file import is_sweep_data
+    from encircle.io.tomlio import read_toml
 
     data = read_toml(path)
     if is_sweep_data(data):
