@@ -31,6 +31,8 @@ __all__ = ["trials_table", "pareto_table", "pareto_mask", "write_best", "toml_te
 
 
 def trials_table(study, problem: TuneProblem, n_trials: int):
+    """The first ``n_trials`` finished trials of ``study`` as a DataFrame (``trials.csv``): one
+    row per trial with its parameters (of ``problem``'s space), objectives and constraints."""
     import pandas as pd
     from optuna.trial import TrialState
 

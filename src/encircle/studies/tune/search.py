@@ -163,6 +163,10 @@ def _run_trial(study, trial, problem, ex, i):
 
 def optimise(study, problem: TuneProblem, ex: Executor, n_trials: int, bar, on_trial,
               sync=None):
+    """Run the optuna ``study`` until ``n_trials`` trials are finished, evaluating each
+    trial's point of ``problem``'s space with ``ex`` (stored trials are kept: a resumed
+    study continues where it stopped); ``bar`` shows progress, ``on_trial`` is called after
+    each trial, ``sync`` persists the study as trials finish."""
     from optuna.trial import Trial, TrialState
 
     trials = study.get_trials(deepcopy=False)
