@@ -74,6 +74,8 @@ def trials_table(study, problem: TuneProblem, n_trials: int):
 
 
 def pareto_table(table, problem: TuneProblem):
+    """The feasible, non-dominated rows of the trials ``table`` under ``problem``'s
+    objectives (``pareto.csv``), best first."""
     cols = [o.column for o in problem.objectives]
     if not len(table):
         return table.iloc[0:0]
@@ -122,6 +124,8 @@ def _cell(v) -> str:
 
 
 def write_best(out: Path, problem: TuneProblem, pareto) -> list[Path]:
+    """Write each Pareto point of ``pareto`` as a scenario file ``best/<k>.toml`` and the
+    sweep of its starts ``best/<k>-sweep.toml`` under ``out``; returns the files."""
     best = out / "best"
     best.mkdir(exist_ok=True)
     for f in best.glob("*.toml"):
@@ -228,6 +232,8 @@ def _xy(df, col, param: Param | None = None):
 
 
 def plot_pareto(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
+    """Draw every trial of ``table``, the Pareto front ``pareto`` and the reference points
+    ``refs`` in objective space into ``out/pareto.png``; returns its path."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
@@ -381,6 +387,8 @@ def answer_text(problem: TuneProblem, pareto) -> str:
 
 
 def summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
+    """Write ``out/summary.html``: the problem, the Pareto table, the references and the
+    figure, from the package's template; returns its path."""
     import base64
 
     import jinja2
