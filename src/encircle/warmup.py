@@ -1,11 +1,11 @@
 """Compile every engine kernel into the on-disk cache (run once by the set-up step), so that a
 fresh process's first ``simulate`` only loads machine code. Also removes the cached kernels
-of other code versions (:func:`encircle.engine.cache.prune`).
+of other code versions (:func:`encircle.numerics.cache.prune`).
 
-Usage: ``python -m encircle.engine.warmup [--all]``
+Usage: ``python -m encircle.warmup [--all]``
 
 The engine's kernels are the same for every law (a law enters as the addresses of its
-compiled callbacks, :mod:`encircle.engine.callbacks`), so each is compiled once, in this
+compiled callbacks, :mod:`encircle.numerics.callbacks`), so each is compiled once, in this
 process: the laws' callbacks (about a second each), then each integrator's kernels, which
 share most of theirs (the right-hand side, the output, the control memory), so they stay
 in one process (split over two, the integrators took no less wall time on two cores and
@@ -38,7 +38,7 @@ def _conditions():
 
 
 def _swarm():
-    from encircle.config import scenario_from_dict
+    from encircle.io.scenario_file import scenario_from_dict
 
     return scenario_from_dict({
         "initial": {"n": 60, "seed": 0, "x": [-30.0, 30.0], "y": [-30.0, 30.0],
@@ -56,7 +56,7 @@ def warmup(engine: bool = True, aside: bool = True) -> float:
     ``engine``: the laws' callbacks and each integrator's kernels, single (serial) with an
     observer and batched (parallel) without. ``aside``: the kernels that share nothing with
     those, the batch metrics' (on the arrays a batch of the engine gives them) and the
-    analysis' (:func:`~encircle.analysis.simulate_1d`, the observer example)."""
+    analysis' (:func:`~encircle.paper.analysis.simulate_1d`, the observer example)."""
     t0 = time.perf_counter()
     if engine:
         _engine()
@@ -67,7 +67,7 @@ def warmup(engine: bool = True, aside: bool = True) -> float:
 
 def _engine():
     import encircle
-    from encircle.laws import LAWS
+    from encircle.model.registry import LAWS
 
     for law in LAWS.values():
         law.code()
@@ -81,10 +81,10 @@ def _aside():
     import numpy as np
 
     import encircle
-    from encircle.analysis import simulate_1d
-    from encircle.batch_metrics import EngineRun, batch_metrics
+    from encircle.paper.analysis import simulate_1d
+    from encircle.run.batch_metrics import EngineRun, batch_metrics
     from encircle.engine.layout import NSTATE
-    from encircle.observers import observer_example
+    from encircle.model.observers import observer_example
 
     # the metrics of sweeps and tunes, on arrays of the types a batch of the engine gives
     s = encircle.paper_scenario("A", -0.1)
@@ -114,12 +114,12 @@ def warmup_all(paths=()) -> float:
     """Prune stale kernels, compile everything (:func:`warmup`: the kernels aside in a second
     process when there is a second core), then the ``paths`` of :data:`PATHS`, one process
     each, as many at a time as there are cores. Returns seconds."""
-    from encircle.engine import cache
+    from encircle.numerics import cache
 
     t0 = time.perf_counter()
     cache.prune()
     if _cores() > 1:
-        aside = subprocess.Popen([sys.executable, "-m", "encircle.engine.warmup", "--aside"])
+        aside = subprocess.Popen([sys.executable, "-m", "encircle.warmup", "--aside"])
         warmup(aside=False)
         if aside.wait() != 0:
             raise SystemExit("encircle: compiling the metrics' and analysis' kernels failed")
@@ -128,7 +128,7 @@ def warmup_all(paths=()) -> float:
     todo, running = list(paths), []
     while todo or running:
         while todo and len(running) < _cores():
-            running.append(subprocess.Popen([sys.executable, "-m", "encircle.engine.warmup",
+            running.append(subprocess.Popen([sys.executable, "-m", "encircle.warmup",
                                              "--path", todo.pop(0)]))
         done = running.pop(0)
         if done.wait() != 0:

@@ -1,8 +1,8 @@
 """The compiled engine: right-hand side, integrators, batching. Internal; the public entry
 points are :func:`encircle.simulate` and :func:`encircle.simulate_many`.
 
-Importing this package installs the fingerprint-keyed kernel cache (:mod:`.cache`) before any
-kernel is defined; it imports nothing else of encircle.
+Layer 3, above the model: it calls the components' compiled kernels and packs nothing itself
+(the run layer packs a scenario into its arrays).
 
 Compiler options. The kernels between an integrator's loop and the law (the right-hand
 side, the stages, the output, the control memory, the observer ride) allocate nothing and
@@ -13,7 +13,7 @@ eigensolver, the large-swarm law) say ``_nrt=True``, and every work array handed
 plain array (no container). All kernels use numpy's error model (no division checks).
 
 Laws. A control law enters the kernels as the addresses of its two compiled C callbacks
-(:mod:`encircle.engine.callbacks`), the same type for every law, so the kernels are
+(:mod:`encircle.numerics.callbacks`), the same type for every law, so the kernels are
 compiled once for all laws and a new law compiles only its callbacks.
 
 Vector maths. The laws' pair terms are evaluated a block of pairs at a time (:mod:`.pairs`),
@@ -29,15 +29,13 @@ import functools
 import hashlib
 from pathlib import Path
 
-from . import cache as _cache
-
-_cache.install()
+from encircle.numerics import cache as _cache
 
 __all__ = ["fingerprint"]
 
 # modules outside the kernels whose code also decides a run's numbers
-_RESULT_MODULES = ("simulation.py", "result.py", "metrics.py", "targets.py", "formation.py",
-                   "scenario.py")
+_RESULT_MODULES = ("run/simulation.py", "run/result.py", "measure/metrics.py",
+                   "model/targets.py", "model/formation.py", "model/scenario.py")
 
 
 @functools.lru_cache(maxsize=1)

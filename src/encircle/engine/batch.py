@@ -24,11 +24,13 @@ import os
 import numpy as np
 from numba import njit
 
-from .conditions import env_of
-from .dopri import run_dopri
-from .rk4 import run_rk4
+from encircle.engine.conditions import env_of
+from encircle.engine.dopri import run_dopri
+from encircle.engine.rk4 import run_rk4
+from encircle.engine.swarm import kind_marker
+from encircle.numerics.kernels import PAIRS
 
-__all__ = ["batch_rk4", "batch_dopri", "threads"]
+__all__ = ["batch_rk4", "batch_dopri", "run_method", "threads"]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -94,3 +96,17 @@ def batch_dopri(parallel, y0, model, law, kind, opts, t_end, t_sample, out, done
     ``done`` as in :func:`batch_rk4`."""
     _spread(_dopri_runs, parallel, y0.shape[0], y0, model, law, kind, opts, t_end, t_sample,
             out, done=done)
+
+
+def run_method(method, parallel, y0, model, law, t_end, ts, out, kind=None, done=None):
+    """Run a batch with the compiled loop of ``method`` (an
+    :mod:`encircle.model.integrator` class): its settings become the loop's arguments."""
+    kind = kind_marker(y0.shape[1]) if kind is None else kind
+    if method.name == "rk4":
+        batch_rk4(parallel, y0, model, law, kind, method.dt, t_end, ts, out, done)
+    elif method.name == "adaptive":
+        opts = (method.rtol, method.atol_vector(), method.h0, method.h_min, method.h_max,
+                method.max_steps, method.observer_dt, PAIRS[method.pair])
+        batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out, done)
+    else:
+        raise ValueError(f"integrator.method = {method.name!r} has no compiled loop")

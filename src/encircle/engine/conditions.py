@@ -5,24 +5,36 @@ pair term being odd. Under real conditions what UAV ``i`` knows of ``j`` is not 
 knows of ``i`` (a message, a mask, an estimate), so :func:`conditioned_law` visits ordered
 pairs: ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` (``eqn:controllerCJ``) with
 ``i``'s own perceived state and ``j`` as ``i`` knows it. It runs only when the run's
-``par[COND]`` is set (faults, ``[comm] period > 0`` or ``speed_source = "observer"``;
-dense path only). A batch with no real condition at all passes ``env = ()`` and its compiled
-loop contains none of this module's code (the entry points :func:`cond_control`,
-:func:`cond_wind`, :func:`step_start`, :func:`next_boundary` are then no-ops, chosen by type).
+``par[COND]`` is set (faults, ``[comm] period > 0`` or ``speed_source = "observer"``), on
+the dense path; the large-swarm path's law, on neighbour lists, is
+:mod:`.swarm_conditions`'s, with the same semantics. A batch with no real
+condition at all passes ``env = ()`` and its compiled loop contains none of this module's
+code (the entry points :func:`cond_control`, :func:`cond_wind`, :func:`next_boundary` and
+:func:`.swarm.step_start` are then no-ops, chosen by type).
 
-``model[5] = env = (wind (Kw, 2), ft (F, 7 + 2n), lk (2, n+1), ring (M, n, 10),
-view (n, n, 10), cint (4,), pv (n, 8))`` for one run:
+``model[5] = env = (wind (Kw, 2), ft (F, FT_COLUMNS), moves (Mv, 3), lk (2, n+1),
+ring (M, n, 10), view (n, n, 10), cint (4,), pv (n, 8), rev (n, cap), iscr (2, n+1))`` for
+one run, indexed by the ``E_*`` constants:
 
-* ``wind``: the wind table (:mod:`encircle.wind`), read when ``par[WIND]`` is set;
-* ``ft``: the fault table (:mod:`encircle.faults`, columns ``FT_*``), written as faults
-  strike; ``lk = [send, hear]`` the link masks they imply (0: that UAV stopped sending /
-  hearing; the target, index ``n``, always sends);
+* ``wind``: the wind table (:mod:`encircle.model.wind`), read when ``par[WIND]`` is set;
+* ``ft``: the fault table (:mod:`encircle.model.faults`, columns ``FT_*``), written as faults
+  strike; ``moves`` the slot moves of the drops under ``reslot``
+  (:func:`encircle.model.faults.slot_moves`); ``lk = [send, hear]`` the link masks the
+  faults imply (0: that UAV stopped sending / hearing; the target, index ``n``, always
+  sends);
 * ``ring[k % M, j] = [x, y, vx, vy, ax, ay, t_k, k, ax', ay']``: UAV ``j``'s broadcast
   ``k`` (desired ``p''`` in ``ax, ay``, applied in ``ax', ay'``);
-  ``view[i, j]`` the message ``i`` holds from ``j`` (``t_k = -inf``: none yet);
-  ``cint = [next broadcast k, next read m, M, 0]`` (:mod:`encircle.comm`);
+  ``view[i, j]`` the message ``i`` holds from ``j`` (``t_k = -inf``: none yet; on the
+  large-swarm path ``view[i, k]`` is the message from ``i``'s ``k``-th list neighbour);
+  ``cint = [next broadcast k, next read m, M, inbox misses]`` (:mod:`encircle.model.comm`);
 * ``pv[i] = [x, y, vx, vy, cos phi, sin phi, p''_x, p''_y]``: what UAV ``i`` perceives of
-  itself, and its desired acceleration (before the actuator limits).
+  itself, and its desired acceleration (before the actuator limits);
+* ``rev``, ``iscr``: the large-swarm path's reverse list slots and integer scratch
+  (:mod:`.swarm_conditions`; empty on the dense path).
+
+A dropped UAV leaves the graph (:func:`dropped`): the sampled ``lambda_2`` is that of the
+UAVs still flying and the target (:func:`lambda2_flying`, 0 with none left) and its path to
+the target is no longer tracked (:func:`forget_dropped`: no connectivity event of it).
 
 Output feedback (``speed_source = "observer"``): UAV ``i`` perceives its speed as its
 observer's estimate ``vh_i`` clipped to ``[v_min, v_max]`` (it knows its bounds; this keeps
@@ -37,26 +49,67 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
-from ..comm import delivered
-from ..dynamics import saturate_input
-from ..graph import edge_weight
-from .callbacks import call_one
-from .kernels import table_interval
-from .speed_bound import speed_bounds
-from .layout import (COND, C_HOLD, C_JITTER, C_LATENCY, C_LOSS, C_PERIOD, C_SEED, MAXACC, MAXTURN,
-                     MODE, MODE_EXACT, MODE_TARGET, NOISE_PERIOD,
-                     PHI, RANGE, ROUNDS, SIGMA, SPEED_SRC, TAB_H, TS, V, VH, VMAX, VMIN,
-                     WIND, WIND_PERIOD, X, Y)
-from .rhs import (DENSE_WORK, control_law, exact_accelerations, kinematics, rooted_by_rows,
-                  sweep_accelerations, target_at, target_floor)
+from encircle.model.comm import delivered
+from encircle.model.dynamics import saturate_input
+from encircle.model.graph import edge_weight
+from encircle.numerics.callbacks import call_one
+from encircle.numerics.kernels import JACOBI_MAX, table_interval
+from encircle.engine.speed_bound import speed_bounds
+from encircle.engine.layout import (
+    COND,
+    C_HOLD,
+    C_JITTER,
+    C_LATENCY,
+    C_LOSS,
+    C_PERIOD,
+    C_SEED,
+    MAXACC,
+    MAXTURN,
+    MODE,
+    MODE_EXACT,
+    MODE_TARGET,
+    NOISE_PERIOD,
+    PHI,
+    RANGE,
+    ROUNDS,
+    SIGMA,
+    SPEED_SRC,
+    TAB_H,
+    TS,
+    V,
+    VH,
+    VMAX,
+    VMIN,
+    WIND,
+    WIND_PERIOD,
+    X,
+    Y,
+)
+from encircle.engine.rhs import (
+    control_law,
+    exact_accelerations,
+    kinematics,
+    lambda2,
+    laplacian_lambda2,
+    rooted_by_rows,
+    sweep_accelerations,
+    target_at,
+    target_floor,
+)
 
-__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "add_wind", "wind_at", "step_start", "next_boundary",
-           "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT",
-           "KIND_DROP", "KIND_SILENT", "KIND_STUCK"]
+__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "perceive", "add_wind",
+           "wind_at", "conditioned_inputs", "dense_step_start", "next_boundary", "apply_moves",
+           "struck_due", "dropped", "lambda2_flying", "cond_lambda2", "forget_dropped",
+           "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT", "FT_MV0",
+           "FT_MV1", "KIND_DROP", "KIND_SILENT", "KIND_STUCK", "E_WIND", "E_FT", "E_MOVES",
+           "E_LK", "E_RING", "E_VIEW", "E_CINT", "E_PV", "E_REV", "E_ISCR", "ENV_SIZE"]
 
-# fault-table columns (encircle.faults builds the table)
-FT_T, FT_UAV, FT_KIND, FT_STRUCK, FT_U0, FT_U1, FT_RESLOT = range(7)
+# fault-table columns (encircle.model.faults builds the table)
+FT_T, FT_UAV, FT_KIND, FT_STRUCK, FT_U0, FT_U1, FT_RESLOT, FT_MV0, FT_MV1 = range(9)
 KIND_DROP, KIND_SILENT, KIND_STUCK = 0, 1, 2
+# one run's env entries (module docstring)
+E_WIND, E_FT, E_MOVES, E_LK, E_RING, E_VIEW, E_CINT, E_PV, E_REV, E_ISCR = range(10)
+ENV_SIZE = 10
 
 
 def _empty(env_type) -> bool:
@@ -65,9 +118,9 @@ def _empty(env_type) -> bool:
 
 def env_of(env, r):
     """Run ``r``'s ``env`` from the batch's ``(wind (Kw, K, 2), widx (R,), ft (R, F, C),
-    lk (R, 2, n+1), ring (R, M, n, 10), view (R, n', n', 10), cint (R, 4), pv (R, n, 8))``,
-    or ``()`` (a batch without any real condition: its compiled loop has none of this
-    module's code)."""
+    moves (R, Mv, 3), lk (R, 2, n+1), ring (R, M, n, 10), view (R, n', n'', 10), cint (R, 4),
+    pv (R, n, 8), rev (R, n', cap), iscr (R, 2, n+1))``, or ``()`` (a batch without any real
+    condition: its compiled loop has none of this module's code)."""
     raise NotImplementedError  # pragma: no cover - compiled: see overload
 
 
@@ -77,8 +130,9 @@ def _env_of(env, r):
         return lambda env, r: ()
 
     def impl(env, r):
-        wind, widx, ft, lk, ring, view, cint, pv = env
-        return (wind[widx[r]], ft[r], lk[r], ring[r], view[r], cint[r], pv[r])
+        wind, widx, ft, moves, lk, ring, view, cint, pv, rev, iscr = env
+        return (wind[widx[r]], ft[r], moves[r], lk[r], ring[r], view[r], cint[r], pv[r],
+                rev[r], iscr[r])
     return impl
 
 
@@ -114,13 +168,13 @@ def _cond_wind(t, par, model, dy):
 
     def impl(t, par, model, dy):
         if par[WIND] > 0.0:
-            add_wind(t, par, model[5][0], dy)
+            add_wind(t, par, model[5][E_WIND], dy)
     return impl
 
 
 @njit(cache=True, inline="always")
 def wind_at(t, wtab, period):
-    """The wind ``(w_x, w_y)`` at ``t`` from a :meth:`encircle.wind.Wind.table` (linear
+    """The wind ``(w_x, w_y)`` at ``t`` from a :meth:`encircle.model.wind.Wind.table` (linear
     between samples; a one-row table is constant)."""
     if wtab.shape[0] == 1:
         return wtab[0, 0], wtab[0, 1]
@@ -139,7 +193,7 @@ def add_wind(t, par, wtab, dy):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _perceive(t, y, par, noise, c, pv):
+def perceive(t, y, par, noise, c, pv):
     """``pv`` = each UAV's perceived ``[x, y, vx, vy, cos phi, sin phi]`` (module
     docstring); ``c[:, 2:6]`` holds the true kinematics."""
     n = y.shape[0]
@@ -179,7 +233,7 @@ def conditioned_law(t, y, model, work, law):
     ``rooted`` of ``work`` as :func:`.rhs.control_law` does. ``c[:, 2:6]`` must hold
     :func:`.rhs.kinematics` of ``y``."""
     par, lp, offsets, ttab, noise, env = model
-    ft, lk, view, pv = env[1], env[2], env[4], env[6]
+    ft, lk, view, pv = env[E_FT], env[E_LK], env[E_VIEW], env[E_PV]
     u, acc, acc_mem, u_hold, rooted, W, G, c, tgt = work[:9]
     n = y.shape[0]
     R, sgm = par[RANGE], par[SIGMA]
@@ -189,7 +243,7 @@ def conditioned_law(t, y, model, work, law):
     extrapolate = par[C_HOLD] > 0.0
     send, hear = lk[0], lk[1]
     target_at(t, ttab, par[TAB_H], tgt)
-    _perceive(t, y, par, noise, c, pv)
+    perceive(t, y, par, noise, c, pv)
 
     # weights (eqn:adj) of the links i hears and consensus terms over ordered pairs:
     # c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j), j as i knows it (eqn:controllerCJ)
@@ -266,9 +320,19 @@ def conditioned_law(t, y, model, work, law):
     else:  # "previous", "rounds", "target" as in the ideal law
         sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]))
 
-    # u_i = M_i^-1 p''_i (eqn:model) with the perceived M_i; limits; the speed bound on the
-    # true speed; the applied p'' from the true kinematics. The desired p''_i is kept for
-    # the messages (pv[:, 6:8])
+    conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+def conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted):
+    """The inputs from the desired accelerations ``acc (n, 2)`` under real conditions, into
+    ``u`` (and the applied ``p''`` into ``acc``): ``u_i = M_i^-1 p''_i`` (``eqn:model``) with
+    the perceived ``M_i`` (``pv``), the limits, the speed bound on the true speed, a stuck
+    UAV's frozen inputs (``ft``), the applied ``p''`` from the true kinematics (``c[:,
+    2:4]``). The desired ``p''_i`` is kept for the messages (``pv[:, 6:8]``); a UAV without a
+    path to the target holds speed and heading when ``hold_unrooted``. Both paths' laws end
+    here."""
+    n = y.shape[0]
     for i in range(n):
         pv[i, 6] = acc[i, 0]
         pv[i, 7] = acc[i, 1]
@@ -310,42 +374,55 @@ def _next_boundary(model):
     """The next instant a step must end at: a fault still to strike, a broadcast or an
     inbox read (inf: none)."""
     par, env = model[0], model[5]
-    tb = _next_fault(env[1])
+    tb = _next_fault(env[E_FT])
     P = par[C_PERIOD]
     if P > 0.0:
-        cint = env[5]
+        cint = env[E_CINT]
         tb = min(tb, cint[0] * P, cint[1] * P + par[C_LATENCY])
     return tb
 
 
+@njit(cache=True, inline="always")
+def struck_due(ft, k, t):
+    """Whether fault ``k`` of ``ft`` is still to strike and due at ``t``."""
+    return ft[k, FT_STRUCK] == 0.0 and t >= ft[k, FT_T] - 1e-12 * max(1.0, ft[k, FT_T])
+
+
+@njit(cache=True)
+def apply_moves(ft, k, moves, u, lk, offsets):
+    """Strike fault ``k`` of ``ft``, its law's inputs ``u`` just computed: a stuck UAV keeps
+    them (the held ones under a zero-order hold), a silent or dropped UAV's links go, and a
+    drop under ``reslot`` moves the slots of its rows of ``moves``
+    (:func:`encircle.model.faults.slot_moves`)."""
+    i = int(ft[k, FT_UAV])
+    ft[k, FT_STRUCK] = 1.0
+    ft[k, FT_U0] = u[i, 0]
+    ft[k, FT_U1] = u[i, 1]
+    kind = int(ft[k, FT_KIND])
+    if kind == KIND_DROP or kind == KIND_SILENT:
+        lk[0, i] = 0.0
+    if kind == KIND_DROP:
+        lk[1, i] = 0.0
+    if ft[k, FT_RESLOT] > 0.0:
+        for q in range(int(ft[k, FT_MV0]), int(ft[k, FT_MV1])):
+            j = int(moves[q, 0])
+            offsets[j, 0] = moves[q, 1]
+            offsets[j, 1] = moves[q, 2]
+
+
 @njit(cache=True)
 def _strike(t, y, model, work, law):
-    """Strike the faults due at ``t``: a stuck UAV keeps the inputs it had at ``t`` (the
-    held ones under a zero-order hold), a drop under ``reslot`` moves the slots."""
+    """Strike the faults due at ``t`` (:func:`apply_moves`, from the law's inputs at ``t``)."""
     par, offsets, env = model[0], model[2], model[5]
-    ft, lk = env[1], env[2]
+    ft, moves, lk = env[E_FT], env[E_MOVES], env[E_LK]
     from_law = True
-    n = y.shape[0]
     for k in range(ft.shape[0]):
-        if ft[k, FT_STRUCK] == 0.0 and t >= ft[k, FT_T] - 1e-12 * max(1.0, ft[k, FT_T]):
+        if struck_due(ft, k, t):
             if from_law:
                 kinematics(y, work[7])
                 conditioned_law(t, y, model, work, law)
                 from_law = False
-            i = int(ft[k, FT_UAV])
-            u = work[3] if par[TS] > 0.0 else work[0]
-            ft[k, FT_STRUCK] = 1.0
-            ft[k, FT_U0] = u[i, 0]
-            ft[k, FT_U1] = u[i, 1]
-            kind = int(ft[k, FT_KIND])
-            if kind == KIND_DROP or kind == KIND_SILENT:
-                lk[0, i] = 0.0
-            if kind == KIND_DROP:
-                lk[1, i] = 0.0
-            if ft[k, FT_RESLOT] > 0.0:
-                for j in range(n):
-                    offsets[j, 0] = ft[k, FT_RESLOT + 1 + 2 * j]
-                    offsets[j, 1] = ft[k, FT_RESLOT + 2 + 2 * j]
+            apply_moves(ft, k, moves, work[3] if par[TS] > 0.0 else work[0], lk, offsets)
     return not from_law
 
 
@@ -356,7 +433,7 @@ def _broadcast(t, y, model, work, law, k):
     before the actuator limits, as in the exact mode's system; computed with the inbox it
     held until ``t``)."""
     env = model[5]
-    ring, cint, pv = env[3], env[5], env[6]
+    ring, cint, pv = env[E_RING], env[E_CINT], env[E_PV]
     kinematics(y, work[7])
     conditioned_law(t, y, model, work, law)  # pv at t; acc with the inbox held until t
     s = k % cint[2]
@@ -375,7 +452,7 @@ def _broadcast(t, y, model, work, law, k):
 def _read(model, m):
     """Inbox read ``m`` of every UAV: per link, the newest message delivered by now."""
     par, env = model[0], model[5]
-    ring, view, cint = env[3], env[4], env[5]
+    ring, view, cint = env[E_RING], env[E_VIEW], env[E_CINT]
     n = view.shape[0]
     M = cint[2]
     seed, loss, jit, P = int(par[C_SEED]), par[C_LOSS], par[C_JITTER], par[C_PERIOD]
@@ -395,14 +472,15 @@ def _read(model, m):
 
 
 @njit(cache=True)
-def _step_start(t, y, model, work, law):
-    """At a step start: strike the faults due, broadcast and read messages due. Returns
-    True if the right-hand side changed."""
+def dense_step_start(t, y, model, work, law):
+    """At a step start of the dense path: strike the faults due, broadcast and read the
+    messages due. Returns True if the right-hand side changed (the entry point for both
+    paths is :func:`.swarm.step_start`)."""
     par, env = model[0], model[5]
     changed = _strike(t, y, model, work, law)
     P = par[C_PERIOD]
     if P > 0.0:
-        cint = env[5]
+        cint = env[E_CINT]
         tol = 1e-9 * P
         while t >= cint[0] * P - tol:
             _broadcast(t, y, model, work, law, cint[0])
@@ -413,19 +491,6 @@ def _step_start(t, y, model, work, law):
             cint[1] += 1
             changed = True
     return changed
-
-
-def step_start(t, y, model, work, law):
-    """At a step start: strike the faults due, broadcast and read the messages due; True if
-    the right-hand side changed (compiled: see overload)."""
-    raise NotImplementedError  # pragma: no cover
-
-
-@overload(step_start, jit_options={"cache": True}, inline="always")
-def _step_start_ov(t, y, model, work, law):
-    if _empty(model.types[5]) or len(work) != DENSE_WORK:  # no condition, or the sparse path
-        return lambda t, y, model, work, law: False
-    return lambda t, y, model, work, law: _step_start(t, y, model, work, law)
 
 
 def next_boundary(model):
@@ -439,3 +504,104 @@ def _next_boundary_ov(model):
     if _empty(model.types[5]):
         return lambda model: np.inf
     return lambda model: _next_boundary(model)
+
+
+# ---------------------------------------------------------------- a dropped UAV leaves the graph
+@njit(cache=True, error_model="numpy", inline="always")
+def dropped(ft, i, t):
+    """Whether UAV ``i`` has left the swarm by time ``t``: a drop of it at or before ``t``
+    in the fault table ``ft`` (the rule of :func:`encircle.model.faults.formation_error`,
+    ``t >= t_drop``, so the graph and the formation lose it at the same sample)."""
+    for k in range(ft.shape[0]):  # padding rows have t = inf: never
+        if int(ft[k, FT_KIND]) == KIND_DROP and int(ft[k, FT_UAV]) == i and t >= ft[k, FT_T]:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy", _nrt=True)
+def lambda2_flying(t, y, tgt, par, ft, L):
+    """``lambda_2`` at time ``t`` of the graph (``eqn:adj``, ``eqn:lapc``) of the UAVs still
+    flying (not :func:`dropped`) and the target at ``tgt[:2]``; 0 once every UAV dropped out
+    (the target alone). With no drop yet it is :func:`.rhs.lambda2` (warm-started, ``L``
+    its work space); after one, the survivors' Laplacian is built in ``L[:m, :m]`` and solved
+    from scratch (the agents changed under the carried eigenvector)."""
+    n = y.shape[0]
+    R, sgm, floor = par[RANGE], par[SIGMA], target_floor(par)
+    k = 0
+    for i in range(n):
+        if not dropped(ft, i, t):
+            k += 1
+    if k == n:
+        return lambda2(y, tgt, R, sgm, floor, L)
+    if k == 0:
+        return 0.0
+    alive = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        alive[i] = not dropped(ft, i, t)
+    m = k + 1  # survivors in index order, then the target
+    for a in range(m):
+        for b in range(m):
+            L[a, b] = 0.0
+    a = 0
+    for i in range(n):
+        if not alive[i]:
+            continue
+        b = a + 1
+        for j in range(i + 1, n + 1):
+            if j < n:
+                if not alive[j]:
+                    continue
+                dx, dy = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+            else:
+                dx, dy = y[i, X] - tgt[0], y[i, Y] - tgt[1]
+            w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sgm)
+            if j == n and w < floor:
+                w = floor
+            L[a, b] = -w
+            L[b, a] = -w
+            L[a, a] += w
+            L[b, b] += w
+            b += 1
+        a += 1
+    if m > JACOBI_MAX:
+        return np.linalg.eigvalsh(np.ascontiguousarray(L[:m, :m]))[1]
+    return laplacian_lambda2(L[:m], k)  # m rows: too few for the warm start, so cold
+
+
+def cond_lambda2(t, y, tgt, par, model, L):
+    """``lambda_2`` of the UAVs still flying and the target: :func:`lambda2_flying` with the
+    run's fault table, or :func:`.rhs.lambda2` in a batch without real conditions
+    (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(cond_lambda2, jit_options={"cache": True})
+def _cond_lambda2(t, y, tgt, par, model, L):
+    if _empty(model.types[5]):
+        return lambda t, y, tgt, par, model, L: lambda2(y, tgt, par[RANGE], par[SIGMA],
+                                                        target_floor(par), L)
+    return lambda t, y, tgt, par, model, L: lambda2_flying(t, y, tgt, par, model[5][E_FT], L)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _forget_dropped(ft, rooted, prev_rooted):
+    for k in range(ft.shape[0]):
+        if ft[k, FT_STRUCK] > 0.0 and int(ft[k, FT_KIND]) == KIND_DROP:
+            i = int(ft[k, FT_UAV])
+            prev_rooted[i] = rooted[i]
+
+
+def forget_dropped(model, rooted, prev_rooted):
+    """Stop tracking the path to the target of every UAV a drop has struck (its ``prev_rooted``
+    follows ``rooted``): it left the graph, so it neither loses nor regains a path and
+    :func:`.stepping.track_events` records no event of it; only the survivors' count
+    (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(forget_dropped, jit_options={"cache": True}, inline="always")
+def _forget_dropped_ov(model, rooted, prev_rooted):
+    if _empty(model.types[5]):
+        return lambda model, rooted, prev_rooted: None
+    return lambda model, rooted, prev_rooted: _forget_dropped(model[5][E_FT], rooted,
+                                                              prev_rooted)

@@ -9,15 +9,15 @@ definite, its sparse LU factorisation is cheap for the planar-like graphs of a s
 two eigenvalues nearest the shift are ``0`` and ``lambda_2``, found to machine precision in a
 few Lanczos steps. A graph with more than one component has ``lambda_2 = 0`` exactly; it is
 returned as 0 (from the component count, not from rounding). Node order: the n UAVs, then the
-target (node ``n``), as :mod:`encircle.graph`.
+target (node ``n``), as :mod:`encircle.model.graph`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ValidationError, check_int, check_real
-from .neighbours import NeighbourList
+from encircle.errors import ValidationError, check_int, check_real
+from encircle.engine.neighbours import NeighbourList
 
 __all__ = ["DENSE_EIG_MAX", "laplacian_csr", "lambda2_fiedler", "lambda2_positions",
            "lambda2_series"]
@@ -52,7 +52,7 @@ def lambda2_fiedler(adjacency, method: str = "auto") -> tuple[float, np.ndarray]
         Second-smallest eigenvalue of ``L``; exactly 0 when the graph is disconnected.
     fiedler : (m,) float
         Unit eigenvector of ``lambda_2``, sign fixed so that its first entry is ``>= 0`` (as
-        :func:`encircle.graph.fiedler_vector`). For a disconnected graph, the zero-mean unit
+        :func:`encircle.model.graph.fiedler_vector`). For a disconnected graph, the zero-mean unit
         vector constant on the last node's (the target's) component and on the rest.
     """
     import scipy.sparse as sp

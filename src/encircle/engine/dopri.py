@@ -34,15 +34,41 @@ Steps end at faults, broadcasts and inbox reads (:mod:`.conditions`).
 import numpy as np
 from numba import njit
 
-from .kernels import copy_into, dense_weights
-from .layout import (COND, NPLANT, OBS, SPEED_SRC, ST_BOUND, ST_FORCED, ST_LIMITED, ST_REJECTED,
-                     ST_RHS, ST_STEPS, TS, VH, ZH)
-from .conditions import next_boundary, step_start
-from .observer_ride import observer_advance, observer_work
-from .output import emit
-from .speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights, restore_bounds
-from .swarm import closed_loop, closed_loop_inline, finish, lambda_space, make_work
-from .stepping import project, refresh_memory, track_events
+from encircle.numerics.kernels import copy_into, dense_weights
+from encircle.engine.layout import (
+    COND,
+    NPLANT,
+    OBS,
+    SPEED_SRC,
+    ST_BOUND,
+    ST_FORCED,
+    ST_LIMITED,
+    ST_REJECTED,
+    ST_RHS,
+    ST_STEPS,
+    TS,
+    VH,
+    ZH,
+)
+from encircle.engine.conditions import forget_dropped, next_boundary
+from encircle.engine.observer_ride import observer_advance, observer_work
+from encircle.engine.output import emit
+from encircle.engine.speed_bound import (
+    bounded_copy,
+    first_crossing,
+    freeze_bounds,
+    quarter_weights,
+    restore_bounds,
+)
+from encircle.engine.swarm import (
+    closed_loop,
+    closed_loop_inline,
+    finish,
+    lambda_space,
+    make_work,
+    step_start,
+)
+from encircle.engine.stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri"]
 
@@ -171,6 +197,8 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
         if first:
             for i in range(n):
                 prev_rooted[i] = rooted[i]
+        if cond:  # a dropped UAV left the graph: no event of it
+            forget_dropped(pmodel, rooted, prev_rooted)
         n_events = track_events(t, rooted, prev_rooted, events, n_events)
         if first:
             while isamp < T and t_sample[isamp] <= 1e-12:

@@ -2,11 +2,11 @@
 
 Plain integer constants, imported by name (``from .layout import V, PHI``). The parameter
 slots are not listed here: they are derived from the parameter declarations
-(:func:`encircle.schema.engine_slots`), so a new engine parameter is declared once, on its
+(:func:`encircle.model.parameters.engine_slots`), so a new engine parameter is declared once, on its
 component. (The kernel cache is keyed by these sources too: :mod:`.cache`.)
 """
 
-from ..schema import engine_slots
+from encircle.model.registry import engine_slots
 
 # per-agent state: [x, y, v, phi, zh, vh]  (zh, vh: speed-observer states)
 X, Y, V, PHI, ZH, VH = range(6)

@@ -46,8 +46,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..errors import check_choice, check_int, check_real
-from ..graph import edge_weight
+from encircle.errors import check_choice, check_int, check_real
+from encircle.model.graph import edge_weight
 
 __all__ = ["TARGET_LINKS", "NeighbourList", "cell_list", "build_lists", "edge_weights",
            "target_weights", "rooted_bfs", "components_bfs", "to_csr", "max_displacement"]
@@ -226,7 +226,7 @@ def components_bfs(nbr, cnt, wgt, tw, labels):
     """Connected components of the (n+1)-node graph (UAVs, then the target as node ``n``).
 
     Writes ``labels (n+1,)`` int64, numbered in order of each component's smallest node (as
-    :func:`encircle.graph.connected_components`). Returns the number of components.
+    :func:`encircle.model.graph.connected_components`). Returns the number of components.
     """
     n = tw.shape[0]
     cap = nbr.shape[1]

@@ -8,9 +8,9 @@ plant step: its non-Lipschitz powers (1/5) never shrink the plant's step.
 import numpy as np
 from numba import njit
 
-from .kernels import dense_weights
-from .layout import PHI, V, X, Y
-from .rhs import observer_rhs
+from encircle.numerics.kernels import dense_weights
+from encircle.engine.layout import PHI, V, X, Y
+from encircle.engine.rhs import observer_rhs
 
 __all__ = ["observer_advance"]
 

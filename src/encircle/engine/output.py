@@ -10,11 +10,12 @@ large-swarm path (:mod:`.swarm`).
 import numpy as np
 from numba import njit
 
-from .kernels import copy_into
-from .layout import COND, RANGE, SIGMA, TAB_H, TS
-from .rhs import lambda2, laplacian_lambda2, laplacian_of, target_at, target_floor
-from .swarm import closed_loop_inline
-from .stepping import project
+from encircle.numerics.kernels import copy_into
+from encircle.engine.layout import COND, TAB_H, TS
+from encircle.engine.conditions import cond_lambda2
+from encircle.engine.rhs import laplacian_lambda2, laplacian_of, target_at
+from encircle.engine.swarm import closed_loop_inline
+from encircle.engine.stepping import project
 
 __all__ = ["emit"]
 
@@ -35,7 +36,8 @@ def emit(k, ts, y, model, work, law, dy, L, out):
         # the ideal law has just run at this state: its weights are the graph's
         laplacian_of(work[5], L)
         out_lam[k] = laplacian_lambda2(L, y.shape[0])
-    else:  # a held input, or real conditions (the weights each UAV used): the positions
+    else:  # a held input, or real conditions (the weights each UAV used): the positions,
+        # of the UAVs still flying (a dropped UAV left the graph)
         tgt = work[8]
         target_at(ts, model[3], par[TAB_H], tgt)  # under a hold the law did not run
-        out_lam[k] = lambda2(y, tgt, par[RANGE], par[SIGMA], target_floor(par), L)
+        out_lam[k] = cond_lambda2(ts, y, tgt, par, model, L)

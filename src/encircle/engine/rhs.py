@@ -1,6 +1,6 @@
 """The closed-loop right-hand side, compiled: the consensus structure of the paper's
 controllers (``eqn:controlIP``, ``eqn:controllerCJ``) around a law's pair term
-(:mod:`encircle.laws.base`), the UAV model (``eqn:model``) and the speed observer (reading
+(:mod:`encircle.model.laws.base`), the UAV model (``eqn:model``) and the speed observer (reading
 decision 5) for one run.
 
 Arguments are bundled: ``model = (par, lp, offsets, ttab, noise, env)`` — the run's engine
@@ -10,22 +10,49 @@ and ``work = (u, acc, acc_mem, u_hold, rooted, W, G, c, tgt, P, IJ)`` from
 :func:`work_arrays`.
 The closed loop over either the dense or the large-swarm path is :func:`.swarm.closed_loop`.
 ``law`` is the law's compiled code (its callbacks' addresses,
-:mod:`encircle.engine.callbacks`). States are ``y: (n, NSTATE)``.
+:mod:`encircle.numerics.callbacks`). States are ``y: (n, NSTATE)``.
 """
 
 import numpy as np
 from numba import njit
 
-from ..dynamics import saturate_input
-from ..graph import edge_weight, edge_weights
-from ..observers import observer_correction
-from .kernels import JACOBI_MAX, hermite_basis, jacobi_eigenvalues, least_eigenvalue, table_interval
-from .speed_bound import speed_bounds
-from .pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
-from .vecmath import lanes
-from .layout import (L1, L2, MAXACC, MAXTURN, MODE, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS,
-                     NOISE_PERIOD, OBS, OTAU, PHI, RANGE, ROUNDS, SIGMA, TAB_H, TLINK, V, VH,
-                     X, Y, ZH)
+from encircle.model.dynamics import saturate_input
+from encircle.model.graph import edge_weight, edge_weights
+from encircle.model.observers import observer_correction
+from encircle.numerics.kernels import (
+    JACOBI_MAX,
+    hermite_basis,
+    jacobi_eigenvalues,
+    least_eigenvalue,
+    table_interval,
+)
+from encircle.engine.speed_bound import speed_bounds
+from encircle.numerics.pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
+from encircle.numerics.vecmath import lanes
+from encircle.engine.layout import (
+    L1,
+    L2,
+    MAXACC,
+    MAXTURN,
+    MODE,
+    MODE_EXACT,
+    MODE_PREVIOUS,
+    MODE_ROUNDS,
+    NOISE_PERIOD,
+    OBS,
+    OTAU,
+    PHI,
+    RANGE,
+    ROUNDS,
+    SIGMA,
+    TAB_H,
+    TLINK,
+    V,
+    VH,
+    X,
+    Y,
+    ZH,
+)
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations",

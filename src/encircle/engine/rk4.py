@@ -3,12 +3,12 @@
 import numpy as np
 from numba import njit
 
-from .kernels import copy_into, hermite_basis, rk4_combine
-from .output import emit
-from .swarm import closed_loop, finish, lambda_space, make_work
-from .stepping import project, refresh_memory, track_events
-from .layout import COND, ST_RHS, ST_STEPS
-from .conditions import step_start
+from encircle.numerics.kernels import copy_into, hermite_basis, rk4_combine
+from encircle.engine.output import emit
+from encircle.engine.swarm import closed_loop, finish, lambda_space, make_work, step_start
+from encircle.engine.stepping import project, refresh_memory, track_events
+from encircle.engine.layout import COND, ST_RHS, ST_STEPS
+from encircle.engine.conditions import forget_dropped
 
 __all__ = ["run_rk4"]
 
@@ -56,6 +56,8 @@ def run_rk4(y0, model, law, kind, dt, t_end, t_sample, out):
         if s == 0:
             for i in range(n):
                 prev_rooted[i] = rooted[i]
+        if model[0][COND] > 0.0:  # a dropped UAV left the graph: no event of it
+            forget_dropped(model, rooted, prev_rooted)
         n_events = track_events(t, rooted, prev_rooted, events, n_events)
         # samples in (t_prev, t] from the Hermite cubic on [t_prev, t]
         while isamp < T and t_sample[isamp] <= t + 1e-9 * dt:

@@ -4,8 +4,8 @@ loop and a decentralised m-round approximation of it.
 
 This computes exactly what the dense :func:`encircle.engine.rhs.control_law` writes
 (``u``, ``acc``, ``rooted``), in O(n d) work per evaluation instead of O(n^2) pairs and an
-O(n^3) elimination. The law's pair term is a plug-in (:mod:`encircle.laws.base`), received
-as its compiled code ``law`` (:data:`encircle.engine.callbacks.LawCode`) with its
+O(n^3) elimination. The law's pair term is a plug-in (:mod:`encircle.model.laws.base`), received
+as its compiled code ``law`` (:data:`encircle.numerics.callbacks.LawCode`) with its
 parameters ``lp``: the *unweighted* consensus term ``f(dp, dv)`` of UAV i from neighbour
 j, ``dp = ph_i - ph_j`` (formation-corrected positions, ``ph_t = p_t``), ``dv = p'_i -
 p'_j``, odd in ``(dp, dv)``. The law then is ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i -
@@ -46,19 +46,30 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..graph import edge_weight
-from .callbacks import call_one
-from .kernels import copy_into
-from .pairs import BLOCKS, apply_pair_terms, pad, queue_pair
-from .layout import MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET, PHI, V, X, Y
-from .neighbours import rooted_bfs
-from .rhs import apply_input
-from .preconditioner import apply_two_level
+from encircle.model.graph import edge_weight
+from encircle.numerics.callbacks import call_one
+from encircle.numerics.kernels import copy_into
+from encircle.numerics.pairs import BLOCKS, apply_pair_terms, pad, queue_pair
+from encircle.engine.layout import (
+    MODE_EXACT,
+    MODE_PREVIOUS,
+    MODE_ROUNDS,
+    MODE_TARGET,
+    PHI,
+    V,
+    X,
+    Y,
+)
+from encircle.engine.neighbours import rooted_bfs
+from encircle.engine.rhs import apply_input
+from encircle.numerics.preconditioner import apply_two_level
+from encircle.model.limits import DENSE_MAX_N
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
            "consensus_terms", "consensus_terms_parallel",
            "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
-           "warm_guess", "warm_store", "new_work", "use_sparse"]
+           "warm_guess", "warm_store", "new_work", "use_sparse", "PAIR_CHUNK", "SKIN_FRACTION",
+           "MAX_CG_ITERATIONS"]
 
 
 
@@ -66,9 +77,12 @@ __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_M
 #: by ``benchmarks/bench_swarm.py`` (W3 lattice, exact mode, CPU time per evaluation of the
 #: whole RK4 run on the 2-core development machine): dense 0.067 ms vs sparse 0.087 ms at
 #: n = 48, dense 0.198 ms vs sparse 0.162 ms at n = 64; the crossover's midpoint
-DENSE_MAX_N = 56
 #: pairs evaluated per block by :func:`consensus_terms` (at least two neighbour lists' worth)
 PAIR_CHUNK = 256
+#: neighbour-list skin as a fraction of the range R (:mod:`.neighbours`)
+SKIN_FRACTION = 0.1
+#: CG iteration limit per solve
+MAX_CG_ITERATIONS = 2000
 
 
 def use_sparse(n: int) -> bool:
@@ -155,7 +169,7 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw
     tgt : (>=4,) target ``[px, py, vx, vy, ...]``
     nbr, cnt : the neighbour list (:mod:`.neighbours`)
     R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
-    law, lp : the law's compiled code (:data:`encircle.engine.callbacks.LawCode`) and its
+    law, lp : the law's compiled code (:data:`encircle.numerics.callbacks.LawCode`) and its
         parameters
     wgt : (n, cap) out, edge weights; ``tw (n,)`` out, target weights
     wsum : (n,) out, ``d_i = a_it + sum_j a_ij`` (diagonal of ``L_n + B_n``)
@@ -359,8 +373,8 @@ def cg_solve(nbr, cnt, wgt, wsum, rooted, b, x, tol, maxiter, work, agg, Lc, bw)
     maxiter : int, iteration limit (per call, both columns together)
     work : (>=5, n, 2) work array (rows 1-4 used; row 0 may hold ``b``)
     agg, Lc, bw : the two-level preconditioner from
-        :func:`~encircle.engine.preconditioner.build_two_level` (``Lc``: the band of its
-        factor, :func:`~encircle.engine.preconditioner.band_view`); ``Lc`` of shape ``(0, 0)``
+        :func:`~encircle.numerics.preconditioner.build_two_level` (``Lc``: the band of its
+        factor, :func:`~encircle.numerics.preconditioner.band_view`); ``Lc`` of shape ``(0, 0)``
         for Jacobi alone
 
     Returns
@@ -496,7 +510,7 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
     par : (NPAR,) the run's packed parameters (:mod:`encircle.engine.layout`; speed bounds and limits used)
     offsets : (n, 2) formation offsets (``eqn:obj``)
     tgt : (6,) target ``[px, py, vx, vy, ax, ay]`` at this time
-    law, lp : the law's compiled code (:data:`encircle.engine.callbacks.LawCode`) and its
+    law, lp : the law's compiled code (:data:`encircle.numerics.callbacks.LawCode`) and its
         parameters (module docstring)
     nbr, cnt : neighbour list with candidates within at least ``R`` (:mod:`.neighbours`)
     R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``

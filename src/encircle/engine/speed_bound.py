@@ -1,7 +1,7 @@
 """The speed bound as an event of the adaptive integrator.
 
 The model's speed bound (``v' = 0`` at ``v_min`` or ``v_max`` while the law pushes out,
-:func:`encircle.dynamics.saturate_input`) makes ``v'`` jump when a UAV reaches a bound. An
+:func:`encircle.model.dynamics.saturate_input`) makes ``v'`` jump when a UAV reaches a bound. An
 integrator that meets the jump inside a step sees a large error estimate, rejects, and
 halves its way down to a step small enough to step over it: on random starts of the paper's
 four UAVs, the ten or so bound arrivals of a 100 s run caused four fifths of its rejected
@@ -30,8 +30,8 @@ with the true bounds (:func:`restore_bounds` before each sample).
 import numpy as np
 from numba import njit
 
-from .kernels import dense_weights
-from .layout import NPAR, V, VMAX, VMIN
+from encircle.numerics.kernels import dense_weights
+from encircle.engine.layout import NPAR, V, VMAX, VMIN
 
 __all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
            "quarter_weights", "first_crossing"]

@@ -4,10 +4,20 @@ speed bound projected after every accepted step."""
 
 from numba import njit
 
-from .kernels import copy_into
-from .layout import MODE, MODE_PREVIOUS, MODE_ROUNDS, SPEED_SRC, TS, V, VH, VMAX, VMIN
-from .rhs import kinematics
-from .swarm import control
+from encircle.numerics.kernels import copy_into
+from encircle.engine.layout import (
+    MODE,
+    MODE_PREVIOUS,
+    MODE_ROUNDS,
+    SPEED_SRC,
+    TS,
+    V,
+    VH,
+    VMAX,
+    VMIN,
+)
+from encircle.engine.rhs import kinematics
+from encircle.engine.swarm import control
 
 __all__ = ["refresh_memory", "track_events", "project"]
 

@@ -19,6 +19,11 @@ carries no trace of the other. A list that overflows its capacity is recorded
 (``stats[ST_OVERFLOW]`` = the capacity needed); the caller reruns that run with larger lists.
 Under the sparse path ``lambda_2`` is not computed in the loop (its output is NaN) but
 afterwards from the samples by a sparse eigensolver (:mod:`.connectivity`).
+
+Real conditions (messages, faults, output feedback) take either path: the dense one's law is
+:mod:`.conditions`', the sparse one's :mod:`.swarm_conditions`', with the same semantics;
+:func:`control` and :func:`step_start` choose by the work's type, and wind acts on both
+(:func:`.conditions.cond_wind`).
 """
 
 from __future__ import annotations
@@ -27,22 +32,49 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
-from .layout import MODE, RANGE, ROUNDS, SIGMA, SOLVE_TOL, ST_CG, ST_COARSE, ST_OVERFLOW, ST_REBUILDS, TAB_H
-from .neighbours import build_lists, max_displacement
-from .preconditioner import band_view, build_two_level
-from .layout import TS
-from .conditions import cond_control, cond_wind
-from .rhs import DENSE_WORK, control_law, derivatives, held_input, kinematics, lambda2_space, target_at, target_floor, work_arrays
-from .sparse_law import DENSE_MAX_N, sparse_control_law, use_sparse, warm_guess, warm_store
+from encircle.engine.layout import (
+    MODE,
+    RANGE,
+    ROUNDS,
+    SIGMA,
+    SOLVE_TOL,
+    ST_CG,
+    ST_COARSE,
+    ST_OVERFLOW,
+    ST_REBUILDS,
+    TAB_H,
+)
+from encircle.engine.neighbours import build_lists, max_displacement
+from encircle.numerics.preconditioner import band_view, build_two_level
+from encircle.engine.layout import TS
+from encircle.engine.conditions import cond_control, cond_wind, dense_step_start
+from encircle.engine.rhs import (
+    DENSE_WORK,
+    control_law,
+    derivatives,
+    held_input,
+    kinematics,
+    lambda2_space,
+    target_at,
+    target_floor,
+    work_arrays,
+)
+from encircle.model.limits import DENSE_MAX_N
+from encircle.engine.layout import COND
+from encircle.engine.sparse_law import (
+    MAX_CG_ITERATIONS,
+    SKIN_FRACTION,
+    sparse_control_law,
+    use_sparse,
+    warm_guess,
+    warm_store,
+)
+from encircle.engine.swarm_conditions import sparse_cond_control, sparse_step_start
 
-__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work", "control", "closed_loop", "closed_loop_inline", "lambda_space",
-           "finish",
-           "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
+__all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work",
+           "control", "closed_loop", "closed_loop_inline", "lambda_space", "finish",
+           "step_start", "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
 
-#: neighbour-list skin as a fraction of the range R
-SKIN_FRACTION = 0.1
-#: CG iteration limit per solve
-MAX_CG_ITERATIONS = 2000
 #: room for the coarse factor's band, numbers per UAV (beyond it: Jacobi alone, counted in
 #: ``Result.integrator["coarse_fallbacks"]``); the W3 lattice (120 m, R = 300 m) needs about 0.06 n^1.5 (0.12 M for n = 16384)
 COARSE_PER_UAV = 16
@@ -133,9 +165,32 @@ def _control(t, y, model, work, law):
     if len(work) == DENSE_WORK:
         if len(model.types[5].types) == 0:  # no real condition in the batch: the ideal law
             return lambda t, y, model, work, law: control_law(t, y, model, work, law)
-        # real conditions (engine.conditions) are dense-path only
+        # real conditions: the dense path's law (engine.conditions)
         return lambda t, y, model, work, law: cond_control(t, y, model, work, law)
-    return lambda t, y, model, work, law: _sparse_control(t, y, model, work, law)
+    if len(model.types[5].types) == 0:
+        return lambda t, y, model, work, law: _sparse_control(t, y, model, work, law)
+
+    def conditioned(t, y, model, work, law):  # the large-swarm path's (engine.swarm_conditions)
+        if model[0][COND] > 0.0:
+            sparse_cond_control(t, y, model, work, law)
+        else:  # wind alone: the ideal law
+            _sparse_control(t, y, model, work, law)
+    return conditioned
+
+
+def step_start(t, y, model, work, law):
+    """At a step start: strike the faults due, broadcast and read the messages due, on
+    either path; True if the right-hand side changed (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(step_start, jit_options={"cache": True}, inline="always")
+def _step_start(t, y, model, work, law):
+    if len(model.types[5].types) == 0:  # no real condition in the batch
+        return lambda t, y, model, work, law: False
+    if len(work) == DENSE_WORK:
+        return lambda t, y, model, work, law: dense_step_start(t, y, model, work, law)
+    return lambda t, y, model, work, law: sparse_step_start(t, y, model, work, law)
 
 
 def lambda_space(n, kind):
