@@ -1,4 +1,4 @@
-"""The set-up's one-time compile (``python -m encircle.engine.warmup``) into a fresh cache,
+"""The set-up's one-time compile (``python -m encircle.warmup``) into a fresh cache,
 with every law, against the same compile with the paper's law alone, measured in the same
 run: what the plug-in laws add to the start-up.
 
@@ -22,9 +22,9 @@ import time
 
 TARGET_S = 45.0
 
-_ONE_LAW = ("import encircle.laws as L; L.LAWS = {'fractional': L.LAWS['fractional']}; "
-            "from encircle.engine.warmup import warmup_all; warmup_all()")
-_ALL = "from encircle.engine.warmup import warmup_all; warmup_all()"
+_ONE_LAW = ("import encircle.model.laws as L; L.LAWS = {'fractional': L.LAWS['fractional']}; "
+            "from encircle.warmup import warmup_all; warmup_all()")
+_ALL = "from encircle.warmup import warmup_all; warmup_all()"
 _FIRST = ("import time, encircle; s = encircle.paper_scenario('A', -0.1); "
           "t = time.perf_counter(); encircle.simulate(s, t_end=150.0); a = time.perf_counter() - t; "
           "t = time.perf_counter(); encircle.simulate(s.replace(law='bounded'), t_end=150.0); "
@@ -46,7 +46,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=1, help="alternated pairs (default 1)")
     args = ap.parse_args(argv)
-    print("the set-up's one-time compile, fresh cache (python -m encircle.engine.warmup)")
+    print("the set-up's one-time compile, fresh cache (python -m encircle.warmup)")
     rows = {"every law": [], "the paper's law alone": []}
     first = None
     for _ in range(args.repeats):

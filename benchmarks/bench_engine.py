@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 import encircle
-from encircle.engine.methods import Adaptive
-from encircle.reference import ReferenceModel
+from encircle.model.integrator import Adaptive
+from encircle.paper.reference import ReferenceModel
 
 T_END = 150.0
 

@@ -9,7 +9,7 @@ accelerations; UAVs start at their slot + U(-30, 30) m, speed 10 +- 2 m/s, headi
 U(-0.3, 0.3) rad; classical RK4, ``dt = 0.01 s``, 2 s of flight (800 right-hand-side
 evaluations). The sparse path runs a minimal compiled RK4 loop over
 :func:`encircle.engine.sparse_law.sparse_control_law` (serial; neighbour lists with a
-20 m skin; CG with the two-level preconditioner of :mod:`encircle.engine.preconditioner`,
+20 m skin; CG with the two-level preconditioner of :mod:`encircle.numerics.preconditioner`,
 refactored at list rebuilds, warm-started by extrapolating the last two solves, relative
 tolerance ``--tol``); the dense path is
 ``encircle.simulate(..., method="rk4")``, with output only at 0 and 2 s (so its per-sample
@@ -34,14 +34,22 @@ import encircle
 from encircle.engine import layout as L
 from encircle.engine.connectivity import lambda2_positions
 from encircle.engine.neighbours import NeighbourList, build_lists, max_displacement
-from encircle.engine.preconditioner import build_two_level
+from encircle.numerics.preconditioner import build_two_level
 from encircle.engine.rhs import target_at
-from encircle.engine.sparse_law import (DENSE_MAX_N, MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, new_work,
-                                        sparse_control_law, warm_guess,
-                                        warm_store, WarmStart)
-from encircle.graph import laplacian, weights
-from encircle.simulation import _pack_params
-from encircle.targets import tabulate
+from encircle.model.limits import DENSE_MAX_N
+from encircle.engine.sparse_law import (
+    MODE_EXACT,
+    MODE_PREVIOUS,
+    MODE_ROUNDS,
+    new_work,
+    sparse_control_law,
+    warm_guess,
+    warm_store,
+    WarmStart,
+)
+from encircle.model.graph import laplacian, weights
+from encircle.run.simulation import _pack_params
+from encircle.model.targets import tabulate
 
 DT, T_END = 0.01, 2.0
 SKIN = 20.0

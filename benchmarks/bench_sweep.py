@@ -49,8 +49,8 @@ def time_sweep(out: Path, extra=()) -> float:
 def baseline(sample: int):
     """scipy RK45 on the numpy reference model, one run at a time: (seconds per run, runs,
     their final formation errors)."""
-    from encircle.reference import ReferenceModel
-    from encircle.sweep import load_sweep
+    from encircle.paper.reference import ReferenceModel
+    from encircle.studies.sweep import load_sweep
 
     sw = load_sweep(FILE)
     runs = np.linspace(0, sw.n_runs - 1, sample).round().astype(int)

@@ -5,7 +5,7 @@ a time, all measured in the same benchmark run.
     python benchmarks/bench_tune.py [--trials 200] [--sample 12] [--set KEY=VALUE ...]
                                     [--workers N] [--no-unpruned]
 
-1. The tune is timed as a whole (``encircle.tune``: optuna, the staged metrics-only batches
+1. The tune is timed as a whole (``encircle.studies.tune``: optuna, the staged metrics-only batches
    on the engine's threads, the reference points, the outputs), after a warm-up of one trial
    that loads the kernels; wall and CPU seconds (this process and its threads and children;
    on a shared machine wall time also measures the other users, CPU time does not).
@@ -56,16 +56,18 @@ def main(argv=None):
     import dataclasses
     import importlib
 
-    T = importlib.import_module("encircle.tune")  # the module (encircle.tune is the function)
-    from encircle.batch_metrics import simulate_runs, batch_metrics
-    from encircle.simulation import simulate
-    from encircle.sweep import _plan_for
+    T = importlib.import_module("encircle.studies.tune")  # the package (encircle.tune is the function)
+    # the modules that evaluate trials (the search) and the reference points (the outputs)
+    callers = [importlib.import_module(f"encircle.studies.tune.{m}") for m in ("search", "outputs")]
+    from encircle.run.batch_metrics import simulate_runs, batch_metrics
+    from encircle.run.simulation import simulate
+    from encircle.studies.sweep.plan import plan_for
 
     problem = T.load_tune(FILE, args.overrides)
     n = problem.n_runs
     print(f"{problem.describe()}")
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start")
-    real_evaluate = T._evaluate
+    real_evaluate = callers[0].evaluate
     spent = {"wall": 0.0}
 
     def timed(*a, **k):  # the wall time the tune spends evaluating trials
@@ -83,7 +85,8 @@ def main(argv=None):
         return (time.perf_counter() - t0, _cpu() - cpu0, spent["wall"],
                 pd.read_csv(Path(tmp) / name / "trials.csv"))
 
-    T._evaluate = timed
+    for mod in callers:
+        mod.evaluate = timed
     try:
         with (contextlib.nullcontext(args.out) if args.out else tempfile.TemporaryDirectory()) as tmp:
             T.tune(problem, Path(tmp) / "warm", trials=1, progress=False, workers=args.workers,
@@ -93,7 +96,8 @@ def main(argv=None):
                 t_full, cpu_full, eval_full, full = run(dataclasses.replace(problem, prune=False),
                                                         "full")
     finally:
-        T._evaluate = real_evaluate
+        for mod in callers:
+            mod.evaluate = real_evaluate
     ok = trials[trials["state"] == "complete"]
     pick = ok.iloc[np.linspace(0, len(ok) - 1, min(args.sample, len(ok))).round().astype(int)]
 
@@ -104,7 +108,7 @@ def main(argv=None):
     for _, row in pick.iterrows():
         values = {k: row[k] for k in problem.keys}
         t0 = _clock()
-        plan = _plan_for(problem.definition(values))
+        plan = plan_for(problem.definition(values))
         specs = [plan.run_spec(r) for r in range(n)]
         t_plan += _clock() - t0
         kw = specs[0].simulate_kwargs()

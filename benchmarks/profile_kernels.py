@@ -99,7 +99,7 @@ def write_perf_map() -> int:
 
 
 def child(seconds: float):
-    from encircle import sweep
+    from encircle.studies import sweep
 
     sw = sweep.load_sweep(SWEEP)
     sweep.compute_chunk(sw.definition, list(range(50)), False, False, sw.hash)  # compile

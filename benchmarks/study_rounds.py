@@ -30,13 +30,12 @@ from pathlib import Path
 import numpy as np
 
 import encircle
-from encircle.laws import FractionalPower
+from encircle.model.laws import FractionalPower
 from encircle.engine.neighbours import NeighbourList
-from encircle.engine.sparse_law import (MODE_EXACT, MODE_ROUNDS, new_work,
-                                        sparse_control_law)
+from encircle.engine.sparse_law import MODE_EXACT, MODE_ROUNDS, new_work, sparse_control_law
 from encircle.engine.rhs import target_at
-from encircle.simulation import _pack_params
-from encircle.targets import tabulate
+from encircle.run.simulation import _pack_params
+from encircle.model.targets import tabulate
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_swarm import run_sparse  # noqa: E402
@@ -56,7 +55,7 @@ def polygon_scenario(n: int, mode: str = "exact", seed: int = 0, delta: float = 
 
 def jacobi_radius(offsets, R=300.0, sigma=10.0):
     """``rho(D^-1 A)`` and ``min beta_i = a_it / d_i`` at the formation (target at 0)."""
-    from encircle.graph import weights
+    from encircle.model.graph import weights
 
     P = np.vstack([offsets, [[0.0, 0.0]]])
     A = weights(P, R, sigma)

@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import (Controller, Formation, Graph, Scenario, UAVModel, simulate,
-                      simulate_many)
-from encircle.analysis import special_solution_1d
-from encircle.simulation import evaluate_rhs
-from encircle.engine.methods import RK4, Adaptive
-from encircle.reference import ReferenceModel
-from encircle.targets import Circle, ConstantVelocity
+from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate, simulate_many
+from encircle.paper.analysis import special_solution_1d
+from encircle.run.simulation import evaluate_rhs
+from encircle.model.integrator import RK4, Adaptive
+from encircle.paper.reference import ReferenceModel
+from encircle.model.targets import Circle, ConstantVelocity
 
 
 # --------------------------------------------------------------------------- eqn:soln1D
@@ -244,7 +243,7 @@ def test_actuator_limits_are_respected():
 
 # --------------------------------------------------------------------------- disconnection
 def test_disconnected_uav_holds_and_is_recorded():
-    init = encircle.paper.INITIAL_SETS["A"].copy()
+    init = encircle.paper.scenarios.INITIAL_SETS["A"].copy()
     init[3, :2] = [5000.0, 5000.0]  # far out of range of everyone
     s = encircle.paper_scenario("A", -0.1).replace(initial=init)
     for method in ("adaptive", "rk4"):

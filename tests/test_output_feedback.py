@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.engine.methods import RK4, Adaptive
+from encircle.model.integrator import RK4, Adaptive
 
 
 def _base(tau=-0.1, observer="linear", **kw):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.graph import algebraic_connectivity, laplacian, weights
+from encircle.model.graph import algebraic_connectivity, laplacian, weights
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,16 @@ import pytest
 
 import encircle
 from encircle import simulate
-from encircle.engine.kernels import PAIRS
+from encircle.numerics.kernels import PAIRS
 from encircle.engine.layout import NPAR, V, VMAX, VMIN
-from encircle.engine.methods import Adaptive
-from encircle.engine.speed_bound import bounded_copy, first_crossing, freeze_bounds, quarter_weights
-from encircle.reference import ReferenceModel
+from encircle.model.integrator import Adaptive
+from encircle.engine.speed_bound import (
+    bounded_copy,
+    first_crossing,
+    freeze_bounds,
+    quarter_weights,
+)
+from encircle.paper.reference import ReferenceModel
 
 
 def _par(vmin=5.0, vmax=25.0, n=2):

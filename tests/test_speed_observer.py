@@ -5,7 +5,7 @@ import pytest
 
 import encircle
 from encircle import MeasurementNoise, Observer, ValidationError, simulate
-from encircle.observers import estimation_stats, observer_coordinates
+from encircle.model.observers import estimation_stats, observer_coordinates
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,25 @@ import pytest
 from numba import njit
 
 import encircle
-from encircle.laws import FractionalPower
+from encircle.model.laws import FractionalPower
 from encircle.engine import layout as L
 from encircle.engine.neighbours import NeighbourList
-from encircle.engine.preconditioner import build_two_level
+from encircle.numerics.preconditioner import build_two_level
 from encircle.engine.rhs import control_law, kinematics, target_at, work_arrays
-from encircle.engine.sparse_law import (MODE_EXACT, MODE_PREVIOUS, MODE_ROUNDS, MODE_TARGET,
-                                        cg_solve, edge_list, edge_matvec, new_work,
-                                        sparse_control_law)
-from encircle.graph import laplacian, weights
-from encircle.simulation import _pack_params
-from encircle.targets import tabulate
+from encircle.engine.sparse_law import (
+    MODE_EXACT,
+    MODE_PREVIOUS,
+    MODE_ROUNDS,
+    MODE_TARGET,
+    cg_solve,
+    edge_list,
+    edge_matvec,
+    new_work,
+    sparse_control_law,
+)
+from encircle.model.graph import laplacian, weights
+from encircle.run.simulation import _pack_params
+from encircle.model.targets import tabulate
 
 NOPRE = np.zeros((0, 0))  # Jacobi alone
 NOAGG = np.zeros(0, dtype=np.int64)
@@ -404,7 +412,7 @@ def test_broadcast_target_link_roots_everyone_and_matches_a_numpy_oracle():
 def test_engine_sparse_path_equals_dense_path(seed):
     """The engine's two paths (:mod:`encircle.engine.swarm`) give the same right-hand side,
     with disconnected and partly rooted graphs among the cases."""
-    from encircle.simulation import evaluate_rhs
+    from encircle.run.simulation import evaluate_rhs
 
     rng = np.random.default_rng(500 + seed)
     n = int(rng.integers(8, 65))
