@@ -7,6 +7,8 @@ integer only (:mod:`encircle.io.checking`), and every count is bounded
 
 import copy
 
+import numpy as np
+
 import pytest
 
 from encircle.cli import main
@@ -140,3 +142,20 @@ def test_cli_counts_are_bounded(tmp_path, capsys):
         code = main([str(a) for a in args] + ["--out", str(tmp_path / "out"), "-q"])
         err = capsys.readouterr().err
         assert code == 2 and message in err and len(err.splitlines()) == 1, (args, err)
+
+
+@pytest.mark.parametrize("bad", [4.0, True, np.float64(4.0), np.bool_(True), 2.5, "4"])
+def test_api_integers_take_integers_only(bad):
+    """The Python API applies the files' rule: a whole float (``4.0``) or a bool is not an
+    integer count (issue 29), from a scenario's replace as from a component's constructor."""
+    from encircle import paper_scenario
+    from encircle.errors import ValidationError
+    from encircle.model.faults import Fault
+    from encircle.model.formation import Formation
+    with pytest.raises(ValidationError, match="integer"):
+        Formation(n=bad)
+    with pytest.raises(ValidationError, match="integer"):
+        Fault(uav=bad, t=1.0, kind="drop")
+    with pytest.raises(ValidationError, match="integer"):
+        paper_scenario("A").replace(**{"controller.rounds": bad})
+    assert Formation(n=np.int64(4)).n == 4  # numpy integers are integers

@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 __all__ = [
+    "ConnectivityWarning",
     "ValidationError",
     "ValidationErrors",
     "FileFormatError",
@@ -46,6 +47,11 @@ class ValidationErrors(ValidationError):
         first = self.errors[0]
         super().__init__(first.field, first.value, first.allowed)
         self.args = ("; ".join(str(e) for e in self.errors),)
+
+
+class ConnectivityWarning(UserWarning):
+    """A run starts with UAVs that have no path to the target (Theorem 1's spanning-tree
+    condition fails for them from t = 0): they follow their own group, not the target."""
 
 
 class FileFormatError(ValueError):
@@ -109,9 +115,10 @@ def check_int(field: str, value: object, *, ge: int | None = None, le: int | Non
     if le is not None:
         parts.append(f"<= {le}")
     allowed = "an integer" + (" " + " and ".join(parts) if parts else "")
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if not (isinstance(value, float) and value.is_integer()):
-            raise ValidationError(field, value, allowed)
+    # an int, not a float that happens to be whole (4.0) nor a bool: the TOML files' rule,
+    # applied to the Python API too
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValidationError(field, value, allowed)
     x = int(value)
     if (ge is not None and x < ge) or (le is not None and x > le):
         raise ValidationError(field, value, allowed)
