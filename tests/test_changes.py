@@ -183,16 +183,18 @@ def test_a_quoted_dotted_key_in_scenario_is_a_path(where, base, tmp_path):
 
 
 def test_every_keyword_of_simulate_that_shapes_a_run_is_a_file_key(base):
-    # parallel spreads a run over the cores and changes nothing in it: not a file's business
+    # parallel spreads a run over the cores and progress watches it; neither changes anything
+    # in it: not a file's business
     for fn in (simulate, simulate_many):
-        kw = set(inspect.signature(fn).parameters) - {"scenario", "scenarios", "parallel"}
+        kw = set(inspect.signature(fn).parameters) - {"scenario", "scenarios", "parallel",
+                                                      "progress"}
         file_keys = {"t_end", "observer"} | {"method", *INTEGRATOR_KEYS}
         assert kw <= file_keys, kw - file_keys
         assert {"t_end", "observer"} <= set(SCENARIO_KEYS)
     spec = load_scenario(base, ["integrator.lambda2_every=5", 'integrator.path="sparse"'])
     kw = spec.simulate_kwargs()
     assert kw["lambda2_every"] == 5 and kw["path"] == "sparse"
-    assert set(kw) | {"parallel", "dt", "rtol", "atol", "observer"} >= \
+    assert set(kw) | {"parallel", "progress", "dt", "rtol", "atol", "observer"} >= \
         set(inspect.signature(simulate).parameters) - {"scenario"}
     assert spec.group_key() != load_scenario(base).group_key()
     for bad, msg in [("integrator.path=\"fast\"", "integrator.path = 'fast' is out of range: "

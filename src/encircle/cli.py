@@ -11,6 +11,7 @@ help to read (``see 'encircle COMMAND --help'``).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -345,13 +346,49 @@ def _default_out(file) -> Path:
 
 
 # ---------------------------------------------------------------------------- commands
+#: ``encircle run`` says what a run is estimated to cost before it starts past this (s)
+ANNOUNCE_SECONDS = 30.0
+
+
+def _run_progress(spec, file):
+    """The progress callback of one long ``encircle run``: first, when the cost model
+    (:mod:`encircle.explore.cost`) estimates more than :data:`ANNOUNCE_SECONDS`, one line on
+    stderr with the estimate; then, on a terminal, a bar of simulated seconds with the rate
+    and the time left, drawn from the first report (half a second into the run: a short run
+    draws nothing)."""
+    from encircle.explore.cost import describe, estimate
+    from encircle.run.progress import Progress
+
+    try:
+        seconds = estimate(spec).seconds
+    except Exception:  # an estimate is a courtesy: never a reason for a run to fail
+        seconds = 0.0
+    if seconds > ANNOUNCE_SECONDS:
+        print(f"encircle: {file}: {spec.scenario.n} UAVs over {spec.t_end:g} s, estimated "
+              f"to take about {describe(seconds)}", file=sys.stderr)
+    state: dict = {}
+
+    def report(t: float) -> None:
+        bar = state.get("bar")
+        if bar is None:
+            if t >= spec.t_end:  # finished before the first report: no bar at all
+                return
+            bar = state["bar"] = Progress(max(1, math.ceil(spec.t_end)), label=spec.scenario.name,
+                                          unit="sim s", tty_only=True)
+        bar.advance_to(int(t))
+        if t >= spec.t_end:
+            bar.close()
+
+    return report
+
+
 def cmd_run(args) -> int:
     from encircle.io.scenario_file import load_scenario
 
     spec = load_scenario(args.file, args.overrides, args.unset)
     out = Path(args.out) if args.out else _default_out(args.file)
     out.mkdir(parents=True, exist_ok=True)
-    res = spec.simulate()
+    res = spec.simulate(progress=None if args.quiet else _run_progress(spec, args.file))
     res.save(out / "result.nc")
     m = res.metrics()
     info = res.integrator

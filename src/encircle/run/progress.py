@@ -68,8 +68,13 @@ class Progress:
         kw = {} if text is None else {"description": text}
         if self.unit:
             rate = (self.done - self.n0) / max(time.perf_counter() - self.t0, 1e-9)
-            kw["rate"] = f"{rate:,.0f} {self.unit}/s"
+            kw["rate"] = f"{rate:,.0f} {self.unit}/s" if rate >= 10 else f"{rate:.2g} {self.unit}/s"
         self.bar.update(self.task, advance=k, **kw)
+
+    def advance_to(self, done: int, text: str | None = None) -> None:
+        """Set the steps done to ``done`` (never backwards)."""
+        if self.bar is not None and done > self.done:
+            self.advance(done - self.done, text)
 
     def describe(self, text: str) -> None:
         """Replace the description (what is being done now)."""
