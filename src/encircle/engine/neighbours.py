@@ -89,6 +89,10 @@ def cell_list(pos, side):
         x1 = max(x1, pos[i, 0])
         y0 = min(y0, pos[i, 1])
         y1 = max(y1, pos[i, 1])
+    if not (np.isfinite(x1 - x0) and np.isfinite(y1 - y0)):
+        # a diverged state (an infinite or NaN position): the run stops here and is flagged
+        # diverged (run.simulation catches ArithmeticError), never a bogus grid size
+        raise FloatingPointError("non-finite UAV position in the neighbour search")
     h = side
     nx = int((x1 - x0) / h) + 1
     ny = int((y1 - y0) / h) + 1

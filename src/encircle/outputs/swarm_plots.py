@@ -138,7 +138,9 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
                   label=None, title=None) -> Figure:
     """(a) The formation errors of all UAVs over time as statistics: median, the 5-95 %
     band and the maximum (log axis), with the threshold and the convergence time; (b)
-    ``lambda_2(t)`` with an optional reference level (the ideal formation's)."""
+    ``lambda_2(t)`` with an optional reference level (the ideal formation's); when the graph
+    splits, also ``lambda_2`` of the target's group and the UAVs with a path to the target
+    (:meth:`~encircle.run.result.Result.reachability`)."""
     t, err = result.t, result.formation_error
     fig = new_figure((9.6, 3.9))
     ax, bx = fig.subplots(1, 2)
@@ -172,8 +174,31 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
     lo, hi = min([lo] + ref), max([hi] + ref)
     pad = 0.15 * (hi - lo) if hi > lo else 0.1 * abs(hi) + 1e-12
     bx.set_ylim(lo - pad, hi + 2 * pad)
-    bx.legend(loc="upper right")
-    panel_title(bx, "b", "connectivity")
+    reach = result.reachability()
+    split = bool((reach["groups"] > 1).any())
+    if split:  # some UAVs were cut off: lambda_2 of the target's group, and who hears it
+        bx.plot(t, reach["lambda2_target"], color=TARGET_COLOR, lw=1.1, ls=(0, (4, 2)),
+                label="λ₂ of the target's group")
+        lo = min(lo, float(np.nanmin(reach["lambda2_target"])))
+        hi = max(hi, float(np.nanmax(reach["lambda2_target"])))
+        pad = 0.15 * (hi - lo) if hi > lo else 0.1 * abs(hi) + 1e-12
+        bx.set_ylim(lo - pad, hi + 2 * pad)
+        cx = bx.twinx()
+        cx.step(t, reach["reachable"], where="post", color=WARNING_COLOR, lw=1.2,
+                label="UAVs with a path to the target")
+        cx.set_ylim(0, result.n * 1.08)
+        cx.set_ylabel("UAVs with a path to the target", color=WARNING_COLOR)
+        cx.tick_params(axis="y", colors=WARNING_COLOR)
+        h1, l1 = bx.get_legend_handles_labels()
+        h2, l2 = cx.get_legend_handles_labels()
+        bx.legend(h1 + h2, l1 + l2, loc="lower right")
+        g0, gmax = int(reach["groups"][0]), int(reach["groups"].max())
+        panel_title(bx, "b", f"connectivity ({result.n - int(reach['reachable'][0])} cut off "
+                             f"at t = 0; up to {gmax} groups)" if g0 > 1 else
+                    f"connectivity (up to {gmax} groups)")
+    else:
+        bx.legend(loc="upper right")
+        panel_title(bx, "b", "connectivity")
     suptitle(fig, label, title or f"{result.n} UAVs: errors and connectivity")
     return fig
 
