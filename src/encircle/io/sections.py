@@ -25,7 +25,7 @@ from encircle.io.checking import (
     read_str,
     read_vector,
 )
-from encircle.model.faults import Fault, Faults
+from encircle.model.faults import Fault, Faults, random_faults
 from encircle.model.formation import Formation
 from encircle.model.integrator import METHODS
 from encircle.model.laws.base import ControlLaw
@@ -37,7 +37,8 @@ from encircle.run.simulation import PATHS, sample_times
 
 __all__ = ["INTEGRATOR_KEYS", "INTEGRATOR_FIELDS", "RUN_KEYS", "FORMATION_KEYS",
            "OBSERVER_KEYS", "kind_keys", "read_param", "read_component", "read_controller",
-           "read_observer", "read_formation", "read_faults", "read_t_end", "read_method",
+           "read_observer", "read_formation", "read_faults", "RANDOM_FAULT_KEYS", "read_t_end",
+           "read_method",
            "read_integrator"]
 
 #: the keys of ``[integrator]`` that every method takes: the output times and the
@@ -196,8 +197,15 @@ def read_formation(ctx: Context, fd: object, n: int) -> Formation:
         ctx.from_validation(e)
 
 
-def read_faults(ctx: Context, entries: object, reslot: str) -> Faults:
-    """``[[faults]]`` entries (``uav``, ``t``, ``kind``) and ``formation.reslot``."""
+#: the keys of ``[random_faults]`` and their defaults (:func:`~encircle.model.faults.random_faults`)
+RANDOM_FAULT_KEYS = {"fraction": 0.0, "t": None, "kind": "drop", "seed": 0}
+
+
+def read_faults(ctx: Context, entries: object, reslot: str, random: object = None,
+                n: int | None = None) -> Faults:
+    """``[[faults]]`` entries (``uav``, ``t``, ``kind``), ``[random_faults]`` (``fraction``,
+    ``t = [t0, t1]``, ``kind``, ``seed``: drawn over the ``n`` UAVs, never one listed) and
+    ``formation.reslot``."""
     if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
         ctx.type_error("faults", entries, "a list of tables [[faults]] with uav, t, kind")
     out = []
@@ -215,6 +223,25 @@ def read_faults(ctx: Context, entries: object, reslot: str) -> Faults:
             ctx.from_validation(err, {"faults.uav": f"faults[{k}].uav",
                                       "faults.t": f"faults[{k}].t",
                                       "faults.kind": f"faults[{k}].kind"})
+    if random is not None and n is not None:
+        if not isinstance(random, dict):
+            ctx.type_error("random_faults", random, "a table with fraction, t, kind, seed")
+        check_keys(ctx, random, tuple(RANDOM_FAULT_KEYS), "random_faults")
+        r = dict(RANDOM_FAULT_KEYS, **random)
+        if r["t"] is None:
+            ctx.fail("random_faults.t", "random_faults.t is missing: [t0, t1], the window "
+                                        "(s) the fault times are drawn from")
+        seed = read_count(ctx, "random_faults.seed", r["seed"], 0, 2**31 - 1)
+        fraction = read_number(ctx, "random_faults.fraction", r["fraction"])
+        window = r["t"]
+        if not isinstance(window, list) or len(window) != 2:
+            ctx.type_error("random_faults.t", window, "[t0, t1], 0 <= t0 <= t1 (s)")
+        window = [read_number(ctx, "random_faults.t", w) for w in window]
+        try:
+            out.extend(random_faults(n, fraction, tuple(window), r["kind"], seed,
+                                     exclude=[f.uav for f in out]))
+        except ValidationError as err:
+            ctx.from_validation(err)
     try:
         return Faults(faults=tuple(out), reslot=reslot)
     except ValidationError as err:

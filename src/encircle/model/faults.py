@@ -61,7 +61,7 @@ import numpy as np
 
 from encircle.errors import ValidationError, check_choice, check_int, check_real
 
-__all__ = ["Fault", "Faults", "FAULT_KINDS", "RESLOT", "RESLOT_SHAPES", "redistribute",
+__all__ = ["Fault", "Faults", "random_faults", "FAULT_KINDS", "RESLOT", "RESLOT_SHAPES", "redistribute",
            "reslot_shape", "fault_table", "slot_moves", "formation_error", "FT_T", "FT_UAV",
            "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT", "FT_MV0", "FT_MV1",
            "FT_COLUMNS"]
@@ -89,6 +89,35 @@ class Fault:
         object.__setattr__(self, "uav", check_int("faults.uav", self.uav, ge=1))
         object.__setattr__(self, "t", check_real("faults.t", self.t, ge=0))
         object.__setattr__(self, "kind", check_choice("faults.kind", self.kind, FAULT_KINDS))
+
+
+def random_faults(n: int, fraction: float, t: tuple[float, float], kind: str = "drop",
+                  seed: int = 0, exclude: Iterable[int] = ()) -> tuple[Fault, ...]:
+    """``round(fraction n)`` faults of ``kind`` on distinct UAVs drawn at random, at times
+    uniform on ``t = (t0, t1)`` (``[random_faults]`` in files): "5 % of the UAVs fail
+    between 10 s and 60 s" without listing them.
+
+    The draw is a function of ``seed`` and ``n`` alone, so every run of a sweep meets the
+    same faults (common random numbers) and a larger ``fraction`` fails a superset of the
+    UAVs a smaller one fails, at the same times: a sweep over the fraction compares like with
+    like. UAVs in ``exclude`` (1-based: those with a listed ``[[faults]]`` entry) are never
+    drawn.
+    """
+    n = check_int("formation.n", n, ge=1)
+    fraction = check_real("random_faults.fraction", fraction, ge=0, le=1)
+    if not isinstance(t, (tuple, list)) or len(t) != 2:
+        raise ValidationError("random_faults.t", t, "[t0, t1], 0 <= t0 <= t1 (s)")
+    t0 = check_real("random_faults.t", t[0], ge=0)
+    t1 = check_real("random_faults.t", t[1], ge=t0)
+    kind = check_choice("random_faults.kind", kind, FAULT_KINDS)
+    seed = check_int("random_faults.seed", seed, ge=0, le=2**31 - 1)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n) + 1  # the UAVs in the order they fail as the fraction grows
+    times = t0 + (t1 - t0) * rng.random(n)  # the time of each UAV of `order`
+    skip = set(int(u) for u in exclude)
+    pool = [(int(u), float(tt)) for u, tt in zip(order, times) if int(u) not in skip]
+    k = min(int(round(fraction * n)), len(pool))
+    return tuple(Fault(uav=u, t=tt, kind=kind) for u, tt in pool[:k])
 
 
 def _fault(k: int, f) -> Fault:

@@ -46,7 +46,7 @@ from encircle.io.scenario_file import (
     resolve_scenario_dict,
     scenario_from_dict,
 )
-from encircle.io.sections import INTEGRATOR_KEYS
+from encircle.io.sections import INTEGRATOR_KEYS, RANDOM_FAULT_KEYS
 from encircle.io.target_table import TARGET_KEYS, is_plugin_kind, plugin_keys, target_class
 from encircle.io.tomlio import read_toml
 from encircle.model.limits import MAX_GRID_POINTS, MAX_RUNS
@@ -74,8 +74,10 @@ GRID_SECOND = {
     "noise": sweep_keys("noise"),
     "wind": sweep_keys("wind"),
     "comm": sweep_keys("comm"),
+    "safety": sweep_keys("safety"),
     "integrator": INTEGRATOR_KEYS,
     "initial": INITIAL_KEYS,
+    "random_faults": tuple(RANDOM_FAULT_KEYS),
 }
 
 
