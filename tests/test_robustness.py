@@ -220,3 +220,32 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("cannot connect to the Dask scheduler at tcp://127.0.0.1:9")
     assert len(err.splitlines()) == 1
+
+
+def test_paired_verdicts_beside_the_means_and_their_figures(tiny):
+    """verdicts.csv carries the paired verdict (encircle.paper.claims.evaluate_paired on
+    runs.csv, Holm across the study); with 2 starts no claim can hold (the exact one-sided
+    Wilcoxon p is at least 1/4)."""
+    from encircle.paper.claims import evaluate_paired
+    from encircle.studies.robustness import PAIRED_COLUMNS
+
+    study, tables, out = tiny
+    v = tables["verdicts"]
+    assert set(PAIRED_COLUMNS) <= set(v.columns)
+    assert not v["verdict"].str.startswith("holds").any() and (v["p"] >= 0.25).all()
+    assert v["starts"].isin([1, 2]).all()  # 1: a start that formed on neither side is out
+    ref = evaluate_paired(tables["runs"], negative=[-0.2, -0.1], positive=[0.1, 0.2],
+                          margin=study.margin, by=("axis", "value"), horizon=20.0)
+    got = {(r.axis, r.value, r.claim): r for r in v.itertuples()}
+    for x in ref:
+        row = got[x.group + (x.claim.number,)]
+        m, c = x.binding
+        assert row.metric == m and row.p_holm == x.p_holm
+        np.testing.assert_array_equal([row.ci_low, row.ci_high], [c.ci_low, c.ci_high])
+        assert row.formation == x.formation
+    for name in ("graph.R-starts.png", "graph.R-claims.png", "slower-claims.png"):
+        assert (out / name).stat().st_size > 0
+    page = (out / "index.html").read_text()
+    assert "graph.R-claims.png" in page and "p = " in page and "Holm" in page
+    back = pd.read_csv(out / "verdicts.csv", dtype={"value": str})
+    assert back["verdict"].tolist() == v["verdict"].tolist()

@@ -1,7 +1,8 @@
 """Layer 4, measuring: figures of merit of runs, from their arrays.
 
-:mod:`.metrics` (one run), :mod:`.metrics_kernel` (a batch, compiled) and :mod:`.separation`
-(the closest pairs and close approaches). Functions of arrays and the model; they never run a
+:mod:`.metrics` (one run), :mod:`.metrics_kernel` (a batch, compiled), :mod:`.separation`
+(the closest pairs and close approaches) and :mod:`.paired` (paired comparisons over common
+starts: interval, test, multiplicity, effect size). Functions of arrays and the model; they never run a
 simulation.
 """
 

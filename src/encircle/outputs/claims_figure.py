@@ -1,7 +1,10 @@
 """The paper's four claims against ``tau``, measured: :func:`fig_claims`.
 
 The metrics that decide each claim (:mod:`encircle.paper.claims`) against ``tau``, one
-panel per metric, with the means the claims' rule compares and the verdict in the title.
+panel per metric, with the means the claims' rule compares, the interval each side's runs
+span, and the verdict in the title; given paired verdicts over random starts
+(:func:`encircle.paper.claims.evaluate_paired`), each deciding panel also states the paired
+verdict, the median difference's interval and the Holm-adjusted p-value.
 """
 
 from __future__ import annotations
@@ -31,11 +34,12 @@ _CLAIM_AXES = {
 
 
 @styled
-def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
+def fig_claims(table, verdicts=None, *, panels=None, label=None, paired=None) -> Figure:
     """The metrics that decide the paper's four claims, against ``tau``, per set.
 
     Short horizontal bars mark the means over ``tau < 0`` and ``tau > 0`` that the rule of
-    :func:`encircle.paper.claims.evaluate` compares.
+    :func:`encircle.paper.claims.evaluate` compares, a shaded band the interval from the
+    side's lowest to its highest run.
 
     Parameters
     ----------
@@ -44,6 +48,10 @@ def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
         (:func:`encircle.paper.claims.metrics_table`).
     verdicts : list of Verdict, optional
         From :func:`encircle.paper.claims.evaluate`; each panel's title then says the verdict.
+    paired : list of PairedVerdict, optional
+        From :func:`encircle.paper.claims.evaluate_paired` over random starts: each deciding
+        panel then says the paired verdict, the relative median difference with its 95 %
+        interval and the Holm-adjusted p-value (the first group's verdict per claim).
     panels : sequence of (metric, claim number), optional
         Default: smoothness (1), effort (2), peak_dv (2), lambda2_tv (3),
         lambda2_max_rate (3), convergence_time (4).
@@ -51,6 +59,9 @@ def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
     panels = panels or (("smoothness", 1), ("effort", 2), ("peak_dv", 2), ("lambda2_tv", 3),
                         ("lambda2_max_rate", 3), ("convergence_time", 4))
     vmap = {v.number: v for v in (verdicts or [])}
+    pmap: dict = {}
+    for pv in paired or []:
+        pmap.setdefault(pv.claim.number, pv)
     fig = new_figure((11.0, 6.6))
     axes = fig.subplots(2, 3).ravel()
     for ax, (metric, num) in zip(axes, panels):
@@ -72,7 +83,12 @@ def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
                         mec="white" if s == "A" else "k", mew=0.6)
             c = comps.get(s)
             if c is not None:
-                for lo, hi, m in ((-0.22, -0.08, c.neg_mean), (0.08, 0.22, c.pos_mean)):
+                for lo, hi, m, vals in ((-0.22, -0.08, c.neg_mean, c.neg_values),
+                                        (0.08, 0.22, c.pos_mean, c.pos_values)):
+                    fin = [x for x in vals if np.isfinite(x)]
+                    if len(fin) > 1:  # the side's runs span this interval
+                        ax.fill_between([lo, hi], min(fin), max(fin), color="0.5", alpha=0.12,
+                                        lw=0, zorder=1)
                     if np.isfinite(m):
                         ax.plot([lo, hi], [m, m], color="k", lw=2.2, ls=sty["ls"], zorder=4,
                                 solid_capstyle="butt", alpha=0.75)
@@ -91,12 +107,24 @@ def fig_claims(table, verdicts=None, *, panels=None, label=None) -> Figure:
         color = "k"
         if deciding:
             color = HOLDS_COLOR if v.holds else FAILS_COLOR
-        ax.set_title(head, loc="left", color=color, fontsize=9)
+        pv = pmap.get(num)
+        if pv is not None:
+            comp = dict(pv.comparisons).get(metric)
+            if comp is not None:
+                rel = comp.relative
+                pct = (lambda x: "n/a" if not np.isfinite(x) else f"{100 * x:+.0f}")
+                head += (f"\n{comp.pairs} starts: {pv.verdict}, {pct(rel[0])} % "
+                         f"[{pct(rel[1])}, {pct(rel[2])}], p(Holm) {pv.p_holm:.1g}")
+        ax.set_title(head, loc="left", color=color, fontsize=8 if pv is not None else 9)
     handles = [Line2D([], [], color="0.35", ls=SET_STYLES[s]["ls"], marker=SET_STYLES[s]["marker"],
                       mfc="0.6", mec="white" if s == "A" else "k") for s in SET_STYLES]
     handles.append(Line2D([], [], color="k", lw=2.2, alpha=0.75))
+    from matplotlib.patches import Patch
+
+    handles.append(Patch(facecolor="0.5", alpha=0.25))
     fig.legend(handles, [f"set {s}" for s in SET_STYLES] +
-               ["mean over τ < 0 and over τ > 0 (the rule compares these)"],
-               loc="outside lower center", ncols=3)
+               ["mean over τ < 0 and over τ > 0 (the rule compares these)",
+                "lowest to highest run of that side"],
+               loc="outside lower center", ncols=4)
     suptitle(fig, label, "The paper's claims for τ < 0 (blue) against τ > 0 (red), measured")
     return fig

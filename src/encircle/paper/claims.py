@@ -18,6 +18,15 @@ by a relative margin (default 5 %), in the claimed direction; a claim holds when
 true for every deciding metric in every set. ``tau = 0`` (the linear law) is reported but
 does not decide. A NaN convergence time (never converged) counts as infinitely slow.
 
+Over random starts the verdict is paired and interval-valued (:func:`evaluate_paired`, rule
+:data:`PAIRED_RULE`): per start, the mean of a deciding metric over the ``tau < 0`` against
+its mean over the ``tau > 0``, the median of those paired differences with a bootstrap
+interval, a one-sided Wilcoxon signed-rank test beyond the margin, Holm's correction across
+the claims and conditions of one study, the rank-biserial effect size
+(:mod:`encircle.measure.paired`). A claim about effort or smoothness is guarded: beside it,
+whether both sides reach comparable formations (:data:`FORMATION_FACTOR`); when the
+``tau < 0`` side's is worse, the verdict is "holds, at a worse formation".
+
 The proof's key step is checked the same way (:func:`residual_terms`,
 :func:`residual_summary`): the size of the residual ``r_s`` against the homogeneous part
 ``F`` of the error dynamics (``eqn:NLerrSP``), which the paper asserts is negligible, and
@@ -33,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from encircle.measure.metrics import METRIC_DOCS
+from encircle.measure.paired import ALPHA, CONFIDENCE, holm, paired_comparison
 
 __all__ = [
     "Claim",
@@ -53,6 +63,15 @@ __all__ = [
     "verdicts_markdown",
     "residual_markdown",
     "claims_csv_frame",
+    "PAIRED_RULE",
+    "paired_rule_text",
+    "FORMATION_FACTOR",
+    "FORMATION_METRICS",
+    "PairedVerdict",
+    "side_values",
+    "formation_guard",
+    "evaluate_paired",
+    "paired_markdown",
 ]
 
 
@@ -83,16 +102,18 @@ class Claim:
     deciding: tuple
     direction: str
     supporting: tuple = ()
+    #: a claim about effort or smoothness: its verdict says whether the formations compare
+    guarded: bool = False
 
 
 CLAIMS = (
     Claim(1, "smoother trajectories",
           "tau < 0 generates smooth UAV trajectories causing less ripples in the multi-agent "
-          "dynamics", ("smoothness",), "lower"),
+          "dynamics", ("smoothness",), "lower", guarded=True),
     Claim(2, "less control effort",
           "tau < 0 requires low control effort to accomplish the formation task",
           ("effort",), "lower", ("peak_dv", "peak_dphi", "effort_dv", "effort_dphi",
-                                 "time_on_bound")),
+                                 "time_on_bound"), guarded=True),
     Claim(3, "less stiff lambda_2(t)",
           "tau < 0 reduces the stiffness of the rises and valleys in the time-varying "
           "connectivity profile", ("lambda2_tv", "lambda2_max_rate"), "lower",
@@ -305,6 +326,236 @@ def evaluate(table, claims=CLAIMS, negative=(-0.2, -0.1), positive=(0.1, 0.2),
         holds = bool(dec) and all(x.holds for x in dec)
         out.append(Verdict(claim=c, holds=holds, deciding=dec, supporting=sup, margin=margin))
     return out
+
+
+# --------------------------------------------------------------------------------------
+# Paired, interval-valued verdicts over random starts
+# --------------------------------------------------------------------------------------
+
+#: two sides reach comparable formations when, for each of :data:`FORMATION_METRICS`, the
+#: worse side's median over the starts is within this factor of the better side's (or both
+#: are below the convergence threshold)
+FORMATION_FACTOR = 1.5
+#: the formation qualities the guard compares
+FORMATION_METRICS = ("final_error", "window_rms_error")
+
+
+def paired_rule_text(margin=0.05, alpha=ALPHA, confidence=CONFIDENCE,
+                     factor=FORMATION_FACTOR) -> str:
+    """The decision rule of :func:`evaluate_paired`, in words."""
+    return ("Per condition and start, the mean of each deciding metric over the study's "
+            "tau < 0 is paired with its mean over its tau > 0 (a start that never converged "
+            "counts as converging at the horizon; a start that never converged on either "
+            "side is left out). The effect is the median of the paired differences, with a "
+            f"{confidence:.0%} bootstrap interval (percentile method); the practical margin "
+            f"is {margin:.0%} of the tau > 0 median. A deciding metric holds when its "
+            "interval lies wholly beyond the margin in the claimed direction, does not hold "
+            "when it lies wholly on the other side, and is undecided when it straddles it. "
+            "The p-value is the one-sided Wilcoxon signed-rank test of the differences "
+            "beyond the margin (the largest of the deciding metrics'), Holm-adjusted across "
+            "every claim and condition of the study; the rank-biserial correlation is the "
+            "effect size (+1: every start beyond the margin). A claim holds when every "
+            f"deciding metric holds and its adjusted p-value is below {alpha:g}; it does not "
+            "hold when one deciding metric does not; otherwise it is undecided. A claim on "
+            "effort or smoothness also compares the formations: comparable when the final "
+            "and the windowed formation errors' medians are within a factor "
+            f"{factor:g} of each other (or both below the convergence threshold); "
+            "otherwise a holding claim whose tau < 0 side forms worse is 'holds, at a worse "
+            "formation'.")
+
+
+#: the paired rule with the default margin
+PAIRED_RULE = paired_rule_text()
+
+
+@dataclass(frozen=True)
+class PairedVerdict:
+    """The paired verdict on one claim in one group (condition) of a study.
+
+    Attributes
+    ----------
+    claim : Claim
+    group : tuple
+        The group's key (e.g. ``(axis, value)``).
+    verdict : str
+        ``"holds"``, ``"holds, at a worse formation"``, ``"does not hold"`` or
+        ``"undecided"``.
+    comparisons : tuple of (metric, PairedComparison)
+        One per deciding metric.
+    p : float
+        The claim's p-value: the largest of its deciding metrics' (all must hold).
+    p_holm : float
+        ``p`` Holm-adjusted across the claims and groups evaluated together.
+    formation : str
+        ``"comparable"``, ``"tau<0 worse"``, ``"tau<0 better"``, or ``""`` (not a guarded
+        claim).
+    formation_ratio : float
+        The largest ratio, tau < 0 over tau > 0, of the :data:`FORMATION_METRICS` medians.
+    """
+
+    claim: Claim
+    group: tuple
+    verdict: str
+    comparisons: tuple
+    p: float
+    p_holm: float
+    formation: str = ""
+    formation_ratio: float = math.nan
+
+    @property
+    def binding(self) -> tuple:
+        """``(metric, PairedComparison)`` of the deciding metric with the largest p-value."""
+        return max(self.comparisons, key=lambda mc: -1.0 if math.isnan(mc[1].p) else mc[1].p)
+
+    @property
+    def holds(self) -> bool:
+        return self.verdict.startswith("holds")
+
+
+def side_values(sub, metric, taus, horizon=None):
+    """Per start, the mean of ``metric`` over ``taus``: ``(samples (k,), values (k,),
+    never (k,) bool)`` from a table with columns ``tau``, ``sample`` and ``metric``.
+
+    A start without a run at every one of ``taus`` is NaN. For ``convergence_time`` a NaN
+    (never converged) counts as ``horizon`` (inf if None), and ``never`` says that every tau
+    of the start never converged."""
+    import pandas as pd
+
+    cols = []
+    for tau in taus:
+        g = sub[np.isclose(sub["tau"], tau)]
+        cols.append(pd.Series(g[metric].to_numpy(float), index=g["sample"].to_numpy()))
+    if not cols:
+        return np.array([]), np.array([]), np.array([], dtype=bool)
+    wide = pd.concat(cols, axis=1, join="outer")
+    x = wide.to_numpy(float)
+    never = np.zeros(len(wide), dtype=bool)
+    if metric == "convergence_time":
+        missing = ~wide.notna().to_numpy() & np.stack(
+            [wide.index.isin(c.index) for c in cols], axis=1)
+        never = missing.all(axis=1)
+        x = np.where(missing, math.inf if horizon is None else float(horizon), x)
+    present = np.stack([wide.index.isin(c.index) for c in cols], axis=1).all(axis=1)
+    vals = np.where(present, x.mean(axis=1) if x.size else np.nan, np.nan)
+    return wide.index.to_numpy(), vals, never
+
+
+def _paired_sides(sub, metric, negative, positive, horizon):
+    """The paired per-start values of the two sides, over the common starts."""
+    sn, vn, nn = side_values(sub, metric, negative, horizon)
+    sp, vp, np_ = side_values(sub, metric, positive, horizon)
+    common = np.intersect1d(sn, sp)
+    a = vn[np.searchsorted(sn, common)] if common.size else np.array([])
+    b = vp[np.searchsorted(sp, common)] if common.size else np.array([])
+    both_never = (nn[np.searchsorted(sn, common)] & np_[np.searchsorted(sp, common)]
+                  if common.size else np.array([], dtype=bool))
+    a = np.where(both_never, np.nan, a)  # no side ever got there: no information
+    return a, b
+
+
+def formation_guard(sub, negative, positive, factor=FORMATION_FACTOR, threshold=1.0) -> tuple:
+    """``(formation, ratio)`` of two sides (:class:`PairedVerdict`): comparable when, for
+    each of :data:`FORMATION_METRICS` present, ``max <= factor * min`` of the two sides'
+    medians over the starts, or both below ``threshold``."""
+    verdict, worst = "comparable", math.nan
+    worse = better = False
+    for m in FORMATION_METRICS:
+        if m not in sub:
+            continue
+        a, b = _paired_sides(sub, m, negative, positive, None)
+        ok = ~(np.isnan(a) | np.isnan(b))
+        if not ok.any():
+            continue
+        qa, qb = float(np.median(a[ok])), float(np.median(b[ok]))
+        ratio = qa / qb if qb > 0 else (math.inf if qa > 0 else 1.0)
+        worst = ratio if math.isnan(worst) else max(worst, ratio)
+        if max(qa, qb) < threshold or max(qa, qb) <= factor * min(qa, qb):
+            continue
+        worse |= qa > qb
+        better |= qa < qb
+    if worse:
+        verdict = "tau<0 worse"
+    elif better:
+        verdict = "tau<0 better"
+    return verdict, worst
+
+
+def evaluate_paired(table, claims=CLAIMS, negative=(-0.2, -0.1), positive=(0.1, 0.2),
+                    margin=0.05, by=("set",), horizon=None, alpha=ALPHA,
+                    factor=FORMATION_FACTOR, threshold=1.0, **kwargs) -> list:
+    """Paired verdicts (:data:`PAIRED_RULE`) on ``claims`` for every group of ``table``.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        One row per run: the ``by`` columns, ``tau``, ``sample`` (the start, shared by the
+        taus) and the metrics.
+    negative, positive : sequence of float
+        The taus of the two sides.
+    margin : float
+        Relative practical margin, ``>= 0``.
+    by : sequence of str
+        The columns that name a group (a condition).
+    horizon : float or dict, optional
+        The runs' horizon, s: what a never-converged start counts as (a dict: group key ->
+        horizon; None: infinite, and such a start leaves its pair undecided).
+    alpha : float
+        Family-wise error rate of the Holm-adjusted p-values.
+    factor, threshold : float
+        The formation guard (:func:`formation_guard`).
+    **kwargs
+        Passed to :func:`encircle.measure.paired.paired_comparison` (``confidence``,
+        ``resamples``, ``seed``).
+
+    Returns
+    -------
+    list of PairedVerdict, group by group in the table's order, claims in ``claims`` order.
+    """
+    by = list(by)
+    pending = []
+    for key, sub in table.groupby(by, sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        for c in claims:
+            h = horizon.get(key) if isinstance(horizon, dict) else horizon
+            comps = tuple((m, paired_comparison(*_paired_sides(sub, m, negative, positive, h),
+                                                c.direction, margin, **kwargs))
+                          for m in c.deciding)
+            p = max((x.p for _, x in comps), default=math.nan)
+            if any(math.isnan(x.p) for _, x in comps):
+                p = math.nan
+            guard = formation_guard(sub, negative, positive, factor, threshold) if c.guarded                 else ("", math.nan)
+            pending.append((c, key, comps, p, guard))
+    adjusted = holm([x[3] for x in pending]) if pending else []
+    out = []
+    for (c, key, comps, p, guard), q in zip(pending, adjusted):
+        each = [x.interval for _, x in comps]
+        if "does not hold" in each:
+            verdict = "does not hold"
+        elif each and all(e == "holds" for e in each) and q < alpha:
+            verdict = "holds, at a worse formation" if guard[0] == "tau<0 worse" else "holds"
+        else:
+            verdict = "undecided"
+        out.append(PairedVerdict(claim=c, group=key, verdict=verdict, comparisons=comps, p=p,
+                                 p_holm=float(q), formation=guard[0],
+                                 formation_ratio=guard[1]))
+    return out
+
+
+def paired_markdown(verdicts, digits=3) -> str:
+    """Paired verdicts as a Markdown table: the interval and the p-values beside each."""
+    rows = []
+    for v in verdicts:
+        for m, x in v.comparisons:
+            rel = x.relative
+            rows.append([" / ".join(str(g) for g in v.group), f"{v.claim.number}. {v.claim.short}",
+                         f"**{v.verdict}**", m, x.pairs, _fmt(x.effect, digits),
+                         f"[{_fmt(x.ci_low, digits)}, {_fmt(x.ci_high, digits)}]",
+                         f"{_pct(rel[0])} [{_pct(rel[1])}, {_pct(rel[2])}]",
+                         _fmt(x.p, 2), _fmt(v.p_holm, 2), _fmt(x.rank_biserial, 2),
+                         v.formation or "-"])
+    head = ["condition", "claim", "verdict", "deciding metric", "starts", "median difference",
+            "95% interval", "relative", "p", "p (Holm)", "rank-biserial", "formations"]
+    return _md_table(head, rows)
 
 
 # --------------------------------------------------------------------------------------

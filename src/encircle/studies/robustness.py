@@ -16,15 +16,23 @@ stores' summaries:
 - ``stats.csv``: per axis, value and tau: the fraction of starts that converged, and the
   mean and 95th percentile (the nearest start at or above it) of each metric over the
   starts;
-- ``verdicts.csv``: per axis and value, each claim's verdict by the rule of
-  :mod:`encircle.paper.claims` applied to the means over the starts, comparing the study's
-  ``tau < 0`` with its ``tau > 0`` (a start that never converged makes its ``tau``'s
-  convergence time infinite; a claim is ``undecided``, and so does not hold, when the study
-  has no ``tau`` of one sign or a deciding metric is infinite for both signs);
+- ``verdicts.csv``: per axis and value, each claim's paired verdict
+  (:func:`encircle.paper.claims.evaluate_paired`: per-start paired differences of the study's
+  ``tau < 0`` against its ``tau > 0``, the median's bootstrap interval against the margin, a
+  one-sided Wilcoxon test Holm-adjusted across every claim and condition of the study, the
+  rank-biserial effect size, and for effort and smoothness whether the formations compare;
+  columns :data:`PAIRED_COLUMNS`, of the binding deciding metric), and beside it the older
+  rule on the means over the starts, ``holds`` and ``undecided`` (a start that never
+  converged makes its ``tau``'s convergence time infinite; ``undecided`` when the study has no
+  ``tau`` of one sign or a deciding metric is infinite for both signs), shown, not deciding;
 - ``<axis>.png``: convergence time, final formation error, effort, smoothness, minimum
   separation and minimum ``lambda_2`` against the axis's values, one line per ``tau`` (the
   mean over the starts);
-- ``index.html``: the verdict table and the figures.
+- ``<axis>-starts.png``: every start, per value and ``tau``, as boxes and dots
+  (:data:`START_METRICS`);
+- ``<axis>-claims.png``: each claim's effect with its interval, the margin and the verdict,
+  against the axis's values;
+- ``index.html``: the verdict table (verdict, interval, p-values) and the figures.
 
 Study file
 ----------
@@ -70,7 +78,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from encircle.paper.claims import CLAIMS, evaluate
+from encircle.paper.claims import CLAIMS, evaluate, evaluate_paired
 from encircle.io.checking import ConfigError, Context
 from encircle.io.overrides import deep_merge
 from encircle.io.scenario_file import SCENARIO_KEYS, expand_dotted
@@ -79,7 +87,8 @@ from encircle.io.tomlio import read_toml
 if TYPE_CHECKING:  # annotations only
     import pandas
 
-__all__ = ["Study", "load_study", "run_study", "STUDY_METRICS", "study_tables"]
+__all__ = ["Study", "load_study", "run_study", "STUDY_METRICS", "START_METRICS", "study_tables",
+           "PAIRED_COLUMNS"]
 
 #: the metrics drawn against each axis (and their labels)
 STUDY_METRICS = (("convergence_time", "convergence time (s)"),
@@ -298,6 +307,9 @@ def study_tables(study: Study, summaries: dict) -> tuple:
     metrics = [m for m in runs.columns if m in names]
 
     rows, verdicts = [], []
+    neg = [t for t in study.taus if t < 0]  # the claims compare the study's own taus
+    pos = [t for t in study.taus if t > 0]
+    paired = {(v.group, v.claim.number): v for v in _paired(study, runs, neg, pos)}
     for (key, value), sub in runs.groupby(["axis", "value"], sort=False):
         means = []
         for tau, g in sub.groupby("tau", sort=False):
@@ -313,18 +325,52 @@ def study_tables(study: Study, summaries: dict) -> tuple:
                 mean[m] = row[f"{m}_mean"]
             rows.append(row)
             means.append(mean)
-        neg = [t for t in study.taus if t < 0]  # the claims compare the study's own taus
-        pos = [t for t in study.taus if t > 0]
         for v in evaluate(pd.DataFrame(means), negative=neg, positive=pos, margin=study.margin):
             # undecided: no tau of one sign to compare, or a deciding metric infinite on both
             # sides (no tau ever gets there)
             undecided = not (neg and pos) or any(
                 math.isinf(c.neg_mean) and math.isinf(c.pos_mean) for c in v.deciding)
             verdicts.append({"axis": key, "value": value, "claim": v.claim.number,
-                             "holds": bool(v.holds), "undecided": bool(undecided)})
+                             "holds": bool(v.holds), "undecided": bool(undecided),
+                             **_paired_row(paired.get(((key, value), v.claim.number)))})
     stats = pd.DataFrame(rows)
     verd = pd.DataFrame(verdicts)
     return runs, stats, verd
+
+
+#: the columns of verdicts.csv from the paired verdict (encircle.paper.claims.evaluate_paired)
+PAIRED_COLUMNS = ("verdict", "metric", "starts", "effect", "ci_low", "ci_high", "relative",
+                  "relative_low", "relative_high", "margin_at", "p", "p_holm", "rank_biserial",
+                  "formation", "formation_ratio")
+
+
+def _paired(study: Study, runs, neg, pos) -> list:
+    """The paired verdicts of every condition, Holm-adjusted across all of the study's
+    claims and conditions (one family); a never-converged start counts as converging at its
+    sweep's horizon, the formation guard uses the sweeps' convergence threshold."""
+    if not (neg and pos):
+        return []
+    horizon = {(key, label): float(sw.run_spec(0).t_end)
+               for key, points in study.axes.items() for label, sw in points}
+    threshold = next(float(sw.definition["threshold"]) for points in study.axes.values()
+                     for _, sw in points)
+    return evaluate_paired(runs, negative=neg, positive=pos, margin=study.margin,
+                           by=("axis", "value"), horizon=horizon, threshold=threshold)
+
+
+def _paired_row(v) -> dict:
+    """A paired verdict as the :data:`PAIRED_COLUMNS` of one verdicts.csv row (the binding
+    deciding metric: the one with the largest p-value)."""
+    if v is None:
+        return {"verdict": "undecided", **{k: math.nan for k in PAIRED_COLUMNS[1:]},
+                "metric": "", "formation": ""}
+    m, x = v.binding
+    rel = x.relative
+    return {"verdict": v.verdict, "metric": m, "starts": x.pairs, "effect": x.effect,
+            "ci_low": x.ci_low, "ci_high": x.ci_high, "relative": rel[0],
+            "relative_low": rel[1], "relative_high": rel[2], "margin_at": x.threshold,
+            "p": v.p, "p_holm": v.p_holm, "rank_biserial": x.rank_biserial,
+            "formation": v.formation, "formation_ratio": v.formation_ratio}
 
 
 def _metric_names():
@@ -404,7 +450,11 @@ def run_study(study: Study, out: str | os.PathLike, *, workers: int | None = Non
     for name, table in (("runs.csv", runs), ("stats.csv", stats), ("verdicts.csv", verdicts)):
         atomic_write(out / name, lambda p, t=table: t.to_csv(p, index=False))
     figures = {key: _figure(study, key, stats, out / f"{_slug(key)}.png") for key in study.axes}
-    page = _page(study, stats, verdicts, figures)
+    starts = {key: _starts_figure(study, key, runs, out / f"{_slug(key)}-starts.png")
+              for key in study.axes}
+    intervals = {key: _claims_figure(study, key, verdicts, out / f"{_slug(key)}-claims.png")
+                 for key in study.axes}
+    page = _page(study, stats, verdicts, figures, starts, intervals)
     atomic_write(out / "index.html", lambda p: p.write_text(page, encoding="utf-8"))
     return {"runs": runs, "stats": stats, "verdicts": verdicts}
 
@@ -456,7 +506,163 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
     return path.name
 
 
-def _page(study: Study, stats, verdicts, figures: dict) -> str:
+#: the per-start panels of ``<axis>-starts.png``: the claims' deciding metrics and the
+#: formation qualities the guard compares
+START_METRICS = (("smoothness", "smoothness (m/s², lower is smoother)"),
+                 ("effort", "effort (m/s)"), ("lambda2_tv", "total variation of λ₂"),
+                 ("convergence_time", "convergence time (s; ▲ never)"),
+                 ("final_error", "final formation error (m)"),
+                 ("window_rms_error", "rms formation error, final window (m)"))
+
+
+def _starts_figure(study: Study, key: str, runs, path: Path) -> str:
+    """Draw ``<axis>-starts.png``: per condition value and tau, a box (quartiles, median) and
+    every start as a dot, for the :data:`START_METRICS`; return its file name."""
+    from encircle.outputs.figure import new_figure, styled as _styled
+    from encircle.outputs.style import tau_color, tau_label
+    from encircle.studies.sweep.store import atomic_write
+
+    sub = runs[runs["axis"] == key]
+    values = list(dict.fromkeys(sub["value"]))
+    taus = list(study.taus)
+    width = 0.8 / max(len(taus), 1)
+    rng = np.random.default_rng(0)  # the dots' jitter: the same picture on every rerun
+
+    @_styled
+    def draw():
+        fig = new_figure((13, 7.2))
+        axs = fig.subplots(2, 3, sharex=True)
+        for ax, (m, label) in zip(axs.flat, START_METRICS):
+            if m not in sub:
+                ax.set_visible(False)
+                continue
+            top = np.nanmax(sub[m].to_numpy(float)) if sub[m].notna().any() else 1.0
+            for i, value in enumerate(values):
+                for j, tau in enumerate(taus):
+                    g = sub[(sub["value"] == value) & np.isclose(sub["tau"], tau)]
+                    y = g[m].to_numpy(float)
+                    x0 = i + (j - (len(taus) - 1) / 2) * width
+                    fin = y[np.isfinite(y)]
+                    if fin.size:
+                        bp = ax.boxplot([fin], positions=[x0], widths=width * 0.8,
+                                        showfliers=False, patch_artist=True, manage_ticks=False)
+                        for box in bp["boxes"]:
+                            box.set(facecolor=tau_color(tau), alpha=0.25, edgecolor=tau_color(tau))
+                        for part in ("whiskers", "caps", "medians"):
+                            for ln in bp[part]:
+                                ln.set(color=tau_color(tau), lw=1.0)
+                    jit = x0 + rng.uniform(-0.3, 0.3, y.size) * width
+                    ax.plot(jit[np.isfinite(y)], fin, "o", ms=2.6, color=tau_color(tau),
+                            alpha=0.85, mew=0)
+                    if m == "convergence_time" and np.isnan(y).any():  # never converged
+                        k = int(np.isnan(y).sum())
+                        ax.plot([x0], [top * 1.04], "^", ms=5, color=tau_color(tau))
+                        ax.annotate(str(k), (x0, top * 1.04), textcoords="offset points",
+                                    xytext=(0, 4), ha="center", fontsize=6,
+                                    color=tau_color(tau))
+            if m in ("smoothness", "final_error", "window_rms_error") and \
+                    (sub[m] > 0).all() and sub[m].max() > 30 * sub[m].min():
+                from encircle.outputs.ticks import log_ticks
+
+                ax.set_yscale("log")
+                log_ticks(ax, plain=True)
+            ax.set_ylabel(label)
+            for i in range(1, len(values)):
+                ax.axvline(i - 0.5, color="0.85", lw=0.8)
+        for ax in axs[1]:
+            ax.set_xticks(range(len(values)))
+            long = max(len(v) for v in values) > 12
+            ax.set_xticklabels(values, rotation=20 if long else 0, ha="right" if long else "center",
+                               fontsize=7 if long else 8)
+            ax.set_xlabel(key)
+        from matplotlib.patches import Patch
+
+        handles = [Patch(facecolor=tau_color(t), alpha=0.5, edgecolor=tau_color(t)) for t in taus]
+        fig.legend(handles, [tau_label(t) for t in taus], loc="outside lower center",
+                   ncols=len(taus), fontsize=9, frameon=False)
+        n = int(sub.groupby(["value", "tau"]).size().max()) if len(sub) else 0
+        fig.suptitle(f"{study.name}: every start against {key} (first value: the ideal run); "
+                     f"{n} starts per box: median, quartiles, whiskers to 1.5 IQR, dots the "
+                     "starts", fontsize=10)
+        atomic_write(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+
+    draw()
+    return path.name
+
+
+def _claims_figure(study: Study, key: str, verdicts, path: Path) -> str:
+    """Draw ``<axis>-claims.png``: per claim, the relative median difference (tau < 0
+    against tau > 0) of its binding deciding metric with its bootstrap interval, against the
+    condition values, beside the practical margin; return its file name."""
+    from encircle.outputs.figure import new_figure, styled as _styled
+    from encircle.outputs.style import FAILS_COLOR, HOLDS_COLOR
+    from encircle.studies.sweep.store import atomic_write
+
+    sub = verdicts[verdicts["axis"] == key]
+    values = list(dict.fromkeys(sub["value"]))
+    colors = {"holds": HOLDS_COLOR, "holds, at a worse formation": "#C07A00",
+              "does not hold": FAILS_COLOR, "undecided": "0.45"}
+    claims = {c.number: c for c in CLAIMS}
+
+    @_styled
+    def draw():
+        fig = new_figure((13, 3.9))
+        axs = fig.subplots(1, len(claims), sharex=True)
+        for ax, (num, c) in zip(np.atleast_1d(axs), claims.items()):
+            g = sub[sub["claim"] == num].set_index("value").reindex(values)
+            sign = -1.0 if c.direction == "lower" else 1.0
+            ax.axhspan(sign * 100 * study.margin, sign * 1e3, color=HOLDS_COLOR, alpha=0.07, lw=0)
+            ax.axhline(sign * 100 * study.margin, color=HOLDS_COLOR, lw=0.9, ls="--")
+            ax.axhline(0.0, color="0.5", lw=0.8)
+            ys = []
+            for i, (value, r) in enumerate(g.iterrows()):
+                y, lo, hi = (100 * float(r[k]) for k in ("relative", "relative_low",
+                                                         "relative_high"))
+                if not np.isfinite(y):  # no common start, or an infinite difference
+                    ax.annotate("no interval\n(no start formed\non both sides)", (i, 0.0),
+                                textcoords="offset points", xytext=(0, 6), ha="center",
+                                fontsize=6.5, color="0.45")
+                    continue
+                col = colors.get(str(r["verdict"]), "0.45")
+                if not (np.isfinite(lo) and np.isfinite(hi)):  # one start: no interval
+                    lo = hi = y
+                ax.errorbar([i], [y], yerr=[[max(y - lo, 0)], [max(hi - y, 0)]], fmt="o",
+                            color=col, ms=5, capsize=3, lw=1.4)
+                ax.annotate(f"p={float(r['p_holm']):.1g}", (i, hi), textcoords="offset points",
+                            xytext=(0, 3), ha="center", fontsize=6.5, color=col)
+                ys += [lo, hi]
+            if ys:
+                span = max(ys) - min(ys)
+                ax.set_ylim(min(min(ys), sign * 100 * study.margin, 0) - 0.15 * span - 1,
+                            max(max(ys), sign * 100 * study.margin, 0) + 0.2 * span + 1)
+            metric = g["metric"].dropna()
+            metric = metric.iloc[0] if len(metric) else ""
+            ax.set_title(f"claim {num}: {c.short.replace('lambda_2', 'λ₂')}\n{metric}, τ<0 "
+                         f"{'below' if sign < 0 else 'above'} τ>0", fontsize=8.5, loc="left")
+            ax.set_ylabel("median paired difference (% of τ>0)")
+            ax.set_xlim(-0.5, len(values) - 0.5)
+            ax.set_xticks(range(len(values)))
+            long = max(len(v) for v in values) > 12
+            ax.set_xticklabels(values, rotation=20 if long else 0, ha="right" if long else "center",
+                               fontsize=7 if long else 8)
+            ax.set_xlabel(key)
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color=col, marker="o", ls="") for col in colors.values()]
+        handles.append(Line2D([], [], color=HOLDS_COLOR, ls="--"))
+        fig.legend(handles, list(colors) + [f"practical margin ({100 * study.margin:g} %)"],
+                   loc="outside lower center", ncols=5, fontsize=8.5, frameon=False)
+        fig.suptitle(f"{study.name}: the claims' effects with 95 % bootstrap intervals against "
+                     f"{key}; p: one-sided Wilcoxon beyond the margin, Holm-adjusted",
+                     fontsize=10)
+        atomic_write(path, lambda p: fig.savefig(p, dpi=120, format="png"))
+
+    draw()
+    return path.name
+
+
+def _page(study: Study, stats, verdicts, figures: dict, starts: dict | None = None,
+          intervals: dict | None = None) -> str:
     from jinja2 import Environment, PackageLoader, select_autoescape
 
     env = Environment(loader=PackageLoader("encircle", "templates/robustness"),
@@ -466,8 +672,32 @@ def _page(study: Study, stats, verdicts, figures: dict) -> str:
     for (key, value), g in verdicts.groupby(["axis", "value"], sort=False):
         s = stats[(stats["axis"] == key) & (stats["value"] == value)]
         rows.append({"axis": key, "value": value,
-                     "holds": {int(r.claim): bool(r.holds) for r in g.itertuples()},
-                     "undecided": {int(r.claim): bool(r.undecided) for r in g.itertuples()},
+                     "cells": {int(r.claim): _cell(r) for r in g.itertuples()},
                      "converged": float(s["converged"].mean())})
+    from encircle.paper.claims import paired_rule_text
+
     return env.get_template("index.html.j2").render(
-        study=study, claims=claims, rows=rows, figures=figures)
+        study=study, claims=claims, rows=rows, figures=figures, starts=starts or {},
+        intervals=intervals or {}, rule=paired_rule_text(study.margin))
+
+
+def _cell(r) -> dict:
+    """One verdict cell of the page: the paired verdict, its class, and the interval and
+    p-values in words (the binding deciding metric's)."""
+    verdict = str(r.verdict)
+    css = {"holds": "holds", "does not hold": "fails"}.get(verdict, "undecided")
+    if verdict == "holds, at a worse formation":
+        css = "worse"
+    detail = ""
+    if isinstance(r.metric, str) and r.metric:
+        def pct(x):
+            return "n/a" if not np.isfinite(x) else f"{100 * x:+.0f} %"
+        detail = (f"{r.metric}: {pct(r.relative)} [{pct(r.relative_low)}, "
+                  f"{pct(r.relative_high)}], p = {r.p:.2g} (Holm {r.p_holm:.2g}), "
+                  f"{int(r.starts)} starts")
+        if r.formation:
+            detail += f"; formations {r.formation}"
+            if np.isfinite(r.formation_ratio):
+                detail += f" (x{r.formation_ratio:.2g})"
+    return {"verdict": verdict, "css": css, "detail": detail,
+            "means": "holds" if r.holds else ("undecided" if r.undecided else "fails")}
