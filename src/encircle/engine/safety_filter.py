@@ -1,0 +1,349 @@
+"""The safety filter's compiled kernels (:mod:`encircle.model.safety`; issue 31).
+
+Called where a law's desired accelerations have become the applied ``[v', phi']``: by the
+dense :func:`.rhs.control_law` over all pairs (:func:`dense_filter`) and by the large-swarm
+:func:`.sparse_law.sparse_control_law` over its neighbour lists (:func:`list_filter`), the
+same kernel for one UAV in both (:func:`filter_uav`), so both paths give the same inputs.
+
+Each UAV's quadratic programme (S3 of :mod:`encircle.model.safety`) has two unknowns, the
+scaled input ``w = [v', v phi']``, and its constraints are half-planes ``g . w >= b`` (the
+pair rows (S2) with unit normals, the input box). Its optimum is exact, without a general
+solver: by the KKT conditions it is the nominal ``w_0`` if feasible; else it lies on the
+line of one active constraint with a positive multiplier, which ``w_0`` then violates (the
+projection of ``w_0`` onto that half-plane), or at a vertex of two active constraints, of
+which ``w_0`` violates at least one (if ``w_0`` satisfied every active constraint, the
+optimum of the problem restricted to them, the same point, would be ``w_0``). The kernel
+tries these candidates, ``O(m_v m^2)`` for ``m`` constraints of which ``m_v`` are violated
+at ``w_0``, and keeps the nearest feasible one. An empty polygon is relaxed: the pair rows'
+right-hand sides are lowered by the least slack ``s`` that makes them feasible within the
+hard input box (bisection on feasibility, to ``1e-9`` relative), and the slack returned.
+"""
+
+import numpy as np
+from numba import njit
+
+from encircle.engine.layout import (
+    MAXACC,
+    MAXTURN,
+    PHI,
+    SF_DIST,
+    SF_G1,
+    SF_G2,
+    SF_KIND,
+    SF_KP,
+    SF_RANGE,
+    SF_RHO,
+    SF_TURN,
+    V,
+    VMAX,
+    VMIN,
+    X,
+    Y,
+)
+from encircle.engine.speed_bound import speed_bounds
+from encircle.model.dynamics import saturate_input
+
+__all__ = ["FILTER_NONE", "FILTER_CBF", "FILTER_POTENTIAL", "pair_row", "input_box", "solve_qp",
+           "filter_uav", "dense_filter", "list_filter", "state_slack", "slack_events",
+           "FEAS_TOL"]
+
+#: ``safety.filter`` as the engine packs it (:data:`encircle.model.safety.FILTERS`)
+FILTER_NONE, FILTER_CBF, FILTER_POTENTIAL = 0, 1, 2
+#: a half-plane ``g . w >= b`` holds at ``w`` if ``g . w >= b - FEAS_TOL (1 + |b|)``
+FEAS_TOL = 1e-10
+#: bisection steps of the least slack (2^-60 of the first bracket)
+_SLACK_STEPS = 60
+#: the slack used beyond the least, relative (see :func:`_least_slack`)
+_SLACK_MARGIN = 1e-6
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _neighbour(i, k, nbr, dense):
+    """The ``k``-th neighbour of UAV ``i``: every other UAV (dense), or its list's."""
+    if dense:
+        return k + 1 if k >= i else k
+    return int(nbr[i, k])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def pair_row(px, py, vx, vy, ci, si, d2, g1, g2):
+    """UAV ``i``'s half of the pair condition (S2) for the relative position ``p_ij =
+    (px, py)`` and velocity ``v_ij = (vx, vy)``, as the half-plane ``g . w >= b`` in its
+    scaled input ``w = [v', v phi']`` with ``|g| = 1``: ``p''_i = R(phi_i) w`` so ``p_ij .
+    p''_i = (R^T p_ij) . w``; returns ``(gx, gy, b)``."""
+    r = np.sqrt(px * px + py * py)
+    h = px * px + py * py - d2                       # (S1)
+    hd = 2.0 * (px * vx + py * vy)                   # h'
+    # (S2) halved between i and j (Wang et al. 2017, eq. 13), divided by 2 |p_ij|
+    b = (-2.0 * (vx * vx + vy * vy) - (g1 + g2) * hd - g1 * g2 * h) / (4.0 * r)
+    return (px * ci + py * si) / r, (-px * si + py * ci) / r, b
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, shift):
+    """Constraint ``k`` of UAV ``i``'s programme: ``(gx, gy, b, used)``; ``k < m`` a
+    neighbour's pair row (unused beyond the range), then the input box ``w_1 <= hi``,
+    ``w_1 >= lo``, ``w_2 <= wt``, ``w_2 >= -wt`` (unused when infinite)."""
+    if k < m:
+        j = _neighbour(i, k, nbr, dense)
+        px, py = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+        r2 = px * px + py * py
+        if r2 > rng2 or r2 == 0.0:
+            return 0.0, 0.0, 0.0, False
+        gx, gy, b = pair_row(px, py, c[i, vc] - c[j, vc], c[i, vc + 1] - c[j, vc + 1],
+                             ci, si, d2, g1, g2)
+        return gx, gy, b - shift, True
+    q = k - m
+    if q == 0:
+        return -1.0, 0.0, -hi, hi < np.inf
+    if q == 1:
+        return 1.0, 0.0, lo, lo > -np.inf
+    if q == 2:
+        return 0.0, -1.0, -wt, wt < np.inf
+    return 0.0, 1.0, -wt, wt < np.inf
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
+              shift):
+    for k in range(m + 4):
+        gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
+                               hi, wt, shift)
+        if used and gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def input_box(v, lo_v, hi_v, max_accel, max_turn, k, turn0, budget):
+    """The box of ``w = [v', v phi']`` in which the filter chooses (``(lo, hi, wt)``:
+    ``lo <= w_1 <= hi``, ``|w_2| <= wt``): the actuator limits, and the speed bounds as a
+    first-order barrier ``-k (v - v_min) <= v' <= k (v_max - v)`` (``k = gamma_1``), which is
+    ``v' <= 0`` at ``v_max`` as :func:`~encircle.model.dynamics.saturate_input`'s rule but
+    continuous in the state, so that the filtered input does not chatter on a bound; the
+    turn rate within ``max_turn_rate`` and within the larger of the nominal's ``|turn0|``
+    and the filter's ``budget`` (``safety.turn_budget``): a pair row nearly along the
+    heading (head-on) would otherwise be met by an arbitrarily fast turn."""
+    lo = max(-max_accel, -k * (v - lo_v))
+    hi = min(max_accel, k * (hi_v - v))
+    if hi < lo:  # (a speed a rounding beyond its bound)
+        hi = lo
+    return lo, hi, v * min(max_turn, max(abs(turn0), budget))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pairs_hold(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2):
+    """True if ``w`` meets every pair row of UAV ``i`` (the input box aside)."""
+    for k in range(m):
+        gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, 0.0,
+                               0.0, 0.0, 0.0)
+        if used and gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
+             shift):
+    """UAV ``i``'s programme (S3) from the nominal ``w_0``, its pair rows lowered by
+    ``shift``: ``(wx, wy, found)``, exact (module docstring); ``found`` False when the
+    polygon is empty."""
+    if _feasible(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
+                 shift):
+        return w0x, w0y, True
+    best, bx, by = np.inf, w0x, w0y
+    K = m + 4
+    for k in range(K):
+        gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
+                               hi, wt, shift)
+        gap = b - (gx * w0x + gy * w0y)
+        if not used or gap <= FEAS_TOL * (1.0 + abs(b)):
+            continue  # only a violated constraint is active alone, or at a vertex with any
+        # projection onto the line g . w = b (|g| = 1)
+        wx, wy = w0x + gap * gx, w0y + gap * gy
+        dist = gap * gap
+        if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
+                                     rng2, lo, hi, wt, shift):
+            best, bx, by = dist, wx, wy
+        for q in range(K):
+            if q == k:
+                continue
+            hx, hy, e, used2 = _row(q, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
+                                    lo, hi, wt, shift)
+            if not used2:
+                continue
+            det = gx * hy - gy * hx
+            if abs(det) < 1e-12:
+                continue  # parallel lines meet nowhere (or everywhere: the projection above)
+            wx = (b * hy - gy * e) / det
+            wy = (gx * e - b * hx) / det
+            dist = (wx - w0x) ** 2 + (wy - w0y) ** 2
+            if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1,
+                                         g2, rng2, lo, hi, wt, shift):
+                best, bx, by = dist, wx, wy
+    return bx, by, best < np.inf
+
+
+@njit(cache=True, error_model="numpy")
+def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt):
+    """The least lowering ``s >= 0`` of the pair rows that makes UAV ``i``'s polygon
+    non-empty within the input box (``w_0`` inside the box: ``s`` = its worst violation
+    brackets it, from ``w_0`` clipped into the box); bisection on feasibility."""
+    top = 0.0
+    bx, by = min(max(w0x, lo), hi), min(max(w0y, -wt), wt)  # a point of the box
+    for k in range(m):
+        gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
+                               hi, wt, 0.0)
+        if used and b - (gx * bx + gy * by) > top:
+            top = b - (gx * bx + gy * by)
+    top = top * (1.0 + 1e-12) + 1e-300
+    bot = 0.0
+    for _ in range(_SLACK_STEPS):
+        mid = 0.5 * (bot + top)
+        _, _, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
+                            lo, hi, wt, mid)
+        if ok:
+            top = mid
+        else:
+            bot = mid
+        if top - bot <= 1e-9 * top:
+            break
+    # a margin beyond the least slack: at the least slack itself the polygon is a point or
+    # a thin wedge, whose nearest point to w_0 may lie arbitrarily far along it (a
+    # near-degenerate pair row: a head-on pair seen along the heading)
+    return top + _SLACK_MARGIN * (1.0 + top)
+
+
+@njit(cache=True, error_model="numpy")
+def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
+    """Filter UAV ``i``'s applied input ``u[i]`` (and ``acc[i] = M_i u_i``) in place, over
+    its ``m`` neighbours (``dense``: every other UAV; else ``nbr[i, :m]``); ``c[:, vc],
+    c[:, vc + 1]``: every UAV's velocity. Returns the slack used (0: every constraint
+    holds)."""
+    kind = int(par[SF_KIND])
+    v = y[i, V]
+    ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+    d = par[SF_DIST]
+    lo_v, hi_v = speed_bounds(par, i)
+    rng2 = par[SF_RANGE] * par[SF_RANGE]
+    slack = 0.0
+    if kind == FILTER_POTENTIAL:
+        # Khatib (1986, eq. 23) on the clearance eta = |p_ij| - d
+        kp, eta0 = par[SF_KP], par[SF_RHO]
+        ax, ay = acc[i, 0], acc[i, 1]
+        for k in range(m):
+            j = _neighbour(i, k, nbr, dense)
+            px, py = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+            r2 = px * px + py * py
+            if r2 > rng2 or r2 == 0.0:
+                continue
+            r = np.sqrt(r2)
+            eta = max(r - d, 1e-3 * d)
+            if eta < eta0:
+                f = kp * (1.0 / eta - 1.0 / eta0) / (eta * eta * r)
+                ax += f * px
+                ay += f * py
+        dv = ci * ax + si * ay
+        dphi = (-si * ax + ci * ay) / v
+    else:
+        d2, g1, g2 = d * d, par[SF_G1], par[SF_G2]
+        # the speed barrier on the true bounds (speed_bounds lifts a free UAV's within an
+        # adaptive step, .speed_bound; the barrier is continuous and needs no such care)
+        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN], g1,
+                               u[i, 1], par[SF_TURN])
+        w0x, w0y = u[i, 0], v * u[i, 1]
+        wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
+                              lo, hi, wt, 0.0)
+        if not ok:
+            slack = _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
+                                 rng2, lo, hi, wt)
+            wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
+                                  rng2, lo, hi, wt, slack)
+        dv, dphi = wx, wy / v
+    dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC], par[MAXTURN])
+    u[i, 0] = dv
+    u[i, 1] = dphi
+    acc[i, 0] = ci * dv - v * si * dphi
+    acc[i, 1] = si * dv + v * ci * dphi
+    return slack
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def dense_filter(y, par, c, u, acc):
+    """Every UAV's input filtered over all pairs (the dense path; ``c[:, 4:6]``: the
+    velocities, :func:`.rhs.kinematics`); returns the largest slack."""
+    n = y.shape[0]
+    worst = 0.0
+    for i in range(n):
+        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc)
+        if s > worst:
+            worst = s
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def list_filter(y, par, vel, nbr, cnt, u, acc):
+    """Every UAV's input filtered over its neighbour list ``nbr[i, :cnt[i]]`` (the
+    large-swarm path; ``vel (n, 2)``: the velocities); returns the largest slack."""
+    worst = 0.0
+    for i in range(y.shape[0]):
+        s = filter_uav(i, y, vel, 0, nbr, cnt[i], False, par, u, acc)
+        if s > worst:
+            worst = s
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def state_slack(y, par, out, turn=None):
+    """The least slack ``out (n,)`` each UAV's constraints need at state ``y (n, >=4)``
+    (all pairs; 0 where the constraints and the input limits can all hold), the turn rate
+    within the budget or ``|turn[i]|`` if given (the filter's own box takes the nominal's
+    turn rate, which the output does not hold: the applied one, never above it where it
+    exceeds the budget, makes this an upper bound). It depends on the state only (and
+    ``turn``), so the result finds the slack's times at the output samples."""
+    n = y.shape[0]
+    c = np.empty((n, 2))
+    for i in range(n):
+        c[i, 0] = y[i, V] * np.cos(y[i, PHI])
+        c[i, 1] = y[i, V] * np.sin(y[i, PHI])
+    u = np.zeros((1, 2))
+    for i in range(n):
+        v = y[i, V]
+        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN], par[SF_G1],
+                               0.0 if turn is None else turn[i], par[SF_TURN])
+        d = par[SF_DIST]
+        w0x = min(max(0.0, lo), hi)
+        _, _, ok = solve_qp(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si, d * d, par[SF_G1],
+                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0)
+        out[i] = 0.0 if ok else _least_slack(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si,
+                                             d * d, par[SF_G1], par[SF_G2],
+                                             par[SF_RANGE] ** 2, lo, hi, wt)
+
+
+def slack_events(scenario, t, states, inputs=None) -> list:
+    """The ``"safety_slack"`` events of a run (:mod:`encircle.model.safety`): one per UAV
+    and episode of output samples ``t (T,)`` at which its constraints need a slack, with
+    ``"time"``, ``"until"``, ``"uav"`` (1-based) and the largest ``"slack"`` (m/s^2),
+    from the sampled ``states (T, n, >=4)`` and applied ``inputs (T, n, 2)``
+    (:func:`state_slack`); none without a CBF filter."""
+    if scenario.safety.filter != "cbf":
+        return []
+    from encircle.engine.layout import SLOTS
+    from encircle.model.registry import pack_engine_params
+
+    par = pack_engine_params(scenario, SLOTS, 1.0)
+    T, n = states.shape[0], states.shape[1]
+    slack = np.zeros((T, n))
+    y = np.ascontiguousarray(states[:, :, :4], dtype=float)
+    turn = None if inputs is None else np.ascontiguousarray(inputs[:, :, 1], dtype=float)
+    for k in range(T):
+        state_slack(y[k], par, slack[k], None if turn is None else turn[k])
+    out = []
+    for i in range(n):
+        on = slack[:, i] > 0.0
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            out.append({"time": float(t[a]), "until": float(t[b - 1]), "uav": i + 1,
+                        "event": "safety_slack", "slack": float(slack[a:b, i].max())})
+    return out
