@@ -18,6 +18,13 @@ how m rounds of neighbour-to-neighbour messages converge to the exact mode.
 3. The m-round mode (``MODE_ROUNDS``: ``m`` Jacobi sweeps per refresh from the previous
    accelerations; ``rho`` becomes ``rho^m``): the static error against the exact solve, and
    the closed loop's final formation error against n and m.
+4. Rounds needed against n, Jacobi (``"rounds"``) against Chebyshev semi-iteration
+   (``"chebyshev"``, its bound the planned formation's ``rho``): on the lattice scenario of
+   ``examples/lattice-1024.toml`` at a 10 Hz control update (``sample_period = 0.1``), the
+   smallest power of two m whose run settles within 1 m no later than 10 % after the exact
+   mode's own run (same update rate). Prints the exact mode's time beside each, the
+   Chebyshev bound used and the fitted growth exponents; ``--needed-only`` runs this alone,
+   ``--ns`` picks the sizes (default 64 256 1024 4096: minutes of computing).
 """
 
 from __future__ import annotations
@@ -70,10 +77,98 @@ def final_error(r, s):
     return float(np.hypot(e[:, 0], e[:, 1]).max())
 
 
+#: the needed-rounds study's settings (section 4)
+NEEDED = dict(t_end=20.0, t_sample=0.25, rtol=1e-6, atol=1e-6)
+NEEDED_PERIOD = 0.1  # s: a 10 Hz control update
+NEEDED_SLACK = 1.1   # "within the exact mode's time": settled no later than 10 % after it
+NEEDED_MAX_M = 8192
+#: where the searches of a size start when it is the first one asked for (a smaller size's
+#: answer, measured: a size alone needs no rerun of the smaller ones)
+START = {1024: (32, 8), 4096: (512, 32)}
+
+
+def _settled(r, threshold=1.0):
+    from encircle.outputs.report.beyond import settled_time
+
+    return settled_time(r, threshold)
+
+
+def rounds_needed(n, mode, t_exact, start=1, threshold=1.0, max_m=NEEDED_MAX_M):
+    """The smallest power of two ``m >= start`` whose ``mode`` run of the lattice scenario
+    settles by ``NEEDED_SLACK * t_exact`` (None beyond ``max_m``), and its run's time and
+    ``rounds_short`` count: searched upwards from ``start`` (the previous size's answer),
+    then downwards while the smaller one still makes it."""
+    from encircle.outputs.report.beyond import lattice_scenario
+
+    def ok(m):
+        s = lattice_scenario(n, 0, mode, m).replace(sample_period=NEEDED_PERIOD)
+        r = encircle.simulate(s, **NEEDED)
+        tc = _settled(r, threshold)
+        return (np.isfinite(tc) and tc <= NEEDED_SLACK * t_exact), tc, r
+
+    m = max(1, int(start))
+    good, tc, r = ok(m)
+    while not good and m < max_m:
+        m *= 2
+        good, tc, r = ok(m)
+    if not good:
+        return None, float("nan"), None
+    while m > 1:
+        g2, tc2, r2 = ok(m // 2)
+        if not g2:
+            break
+        m, tc, r = m // 2, tc2, r2
+    return m, tc, r.integrator.get("rounds_short")
+
+
+def needed_study(ns, threshold=1.0):
+    """Section 4: rows ``(n, rho, t_exact, m_jacobi, t_jacobi, m_cheb, t_cheb)``, ``rho`` the
+    planned formation's (the Chebyshev mode caps it at ``1 / cosh(2 / m)``)."""
+    from encircle.model.rounds_bound import planned_jacobi_radius
+    from encircle.outputs.report.beyond import lattice_scenario
+
+    print("\n4. Rounds needed for formation within the exact mode's time (lattice W3, "
+          f"tau = -0.1, {NEEDED_PERIOD:g} s control update, settled within {threshold:g} m "
+          f"by {NEEDED_SLACK:g} x the exact mode's time)")
+    print(f"{'n':>6s} {'rho':>10s} {'1-rho':>9s} {'t_exact':>8s} {'m_jacobi':>9s} {'t':>6s}"
+          f" {'short':>6s} {'m_cheb':>7s} {'t':>6s} {'short':>6s} {'seconds':>8s}")
+    rows = []
+    mj, mc = START.get(ns[0], (1, 1))
+    for n in ns:
+        t0 = time.perf_counter()
+        se = lattice_scenario(n).replace(sample_period=NEEDED_PERIOD)
+        t_ex = _settled(encircle.simulate(se, **NEEDED), threshold)
+        sc = lattice_scenario(n, 0, "chebyshev", 1)
+        rho = planned_jacobi_radius(sc.formation.offsets, sc.graph.R, sc.graph.sigma)
+        mj_, tj, sj = rounds_needed(n, "rounds", t_ex, mj, threshold)
+        mc_, tcb, sc = rounds_needed(n, "chebyshev", t_ex, mc, threshold)
+        mj, mc = mj_ or mj, mc_ or mc
+        rows.append((n, rho, t_ex, mj_, tj, mc_, tcb))
+        fmt = lambda m, w: f"{m:>{w}d}" if m else f"{'>' + str(NEEDED_MAX_M):>{w}s}"  # noqa: E731
+        print(f"{n:6d} {rho:10.7f} {1 - rho:9.2e} {t_ex:8.2f} {fmt(mj_, 9)} {tj:6.2f} {sj!s:>6s}"
+              f" {fmt(mc_, 7)} {tcb:6.2f} {sc!s:>6s} {time.perf_counter() - t0:8.1f}",
+              flush=True)
+    nn = np.array([r[0] for r in rows], float)
+    for k, name in ((3, "Jacobi"), (5, "Chebyshev")):
+        m = np.array([r[k] or np.nan for r in rows], float)
+        ok = np.isfinite(m)
+        if ok.sum() >= 2:
+            slope = np.polyfit(np.log(nn[ok]), np.log(m[ok]), 1)[0]
+            print(f"   {name}: rounds needed grow like n^{slope:.2f}")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--needed-only", action="store_true",
+                    help="only section 4 (rounds needed against n)")
+    ap.add_argument("--ns", type=int, nargs="+", default=None,
+                    help="swarm sizes of section 4 (default 64 256 1024 4096)")
     args = ap.parse_args(argv)
+    if args.needed_only:
+        needed_study(args.ns or ([64, 256] if args.quick else [64, 256, 1024, 4096]))
+        return
     k1, k2 = 1.0, 1.6
     ns = [4, 8, 16, 32, 64] if not args.quick else [4, 16, 32]
 
@@ -155,6 +250,8 @@ def main(argv=None):
                 errs.append(err if np.isfinite(err) else np.inf)
             print(f"{n:6d} " + " ".join(f"{v:9.3g}" for v in errs)
                   + f" {time.perf_counter() - t0:8.1f}", flush=True)
+
+    needed_study(args.ns or ([64, 256] if args.quick else [64, 256, 1024, 4096]))
 
 
 if __name__ == "__main__":

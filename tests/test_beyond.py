@@ -103,7 +103,10 @@ def test_quick_section_data_and_captions_come_from_the_runs(quick):
     assert float(row["lambda2_final"]) == r16.lambda2[-1]
     assert bx.rounds["final_error"].shape == (len(s.rounds_ns), len(s.rounds_ms))
     specs = beyond_specs(bx)
-    assert [sp.label for sp in specs] == ["Figure B1", "Figure B2", "Figure B3", "Figure B4"]
+    assert [sp.label for sp in specs] == ["Figure B1", "Figure B2", "Figure B3", "Figure B4",
+                                          "Figure B5"]
+    assert bx.chebyshev["final_error"].shape == bx.rounds["final_error"].shape
+    assert "Chebyshev" in specs[4].caption
     assert all(sp.section == "beyond" for sp in specs)
     tc = settled_time(bx.big, 1.0)
     assert f"from t = {tc:g} s" in specs[0].caption
@@ -113,7 +116,8 @@ def test_quick_section_data_and_captions_come_from_the_runs(quick):
         fig = sp.figure()
         assert fig.axes and sp.data() is not None
     ctx = bx.context()
-    assert ctx["runs"] == len(set(s.ns) | {s.n}) + len(s.rounds_ns) * (len(s.rounds_ms) + 1)
+    assert ctx["runs"] == (len(set(s.ns) | {s.n}) + len(s.rounds_ns) * (len(s.rounds_ms) + 1)
+                           + len(s.rounds_ns) * len(s.rounds_ms))  # and the Chebyshev grid
     assert ctx["simulated"] == ctx["runs"]
 
 

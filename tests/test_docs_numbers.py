@@ -111,3 +111,26 @@ def test_jacobi_radius_of_the_lattices_and_polygons_as_the_page_gives_it():
            for n in (4, 16, 64)}
     assert (f"`rho` = {rho[4]:.2f} at n = 4, {rho[16]:.3f} at 16, {rho[64]:.3f} at 64"
             in page), rho
+
+
+def test_rounds_needed_for_formation_as_the_page_gives_them():
+    """The page's table of rounds needed (``benchmarks/study_rounds.py`` section 4), for the
+    sizes a test can afford: the smallest power of two m whose run settles within 1 m by
+    1.1 x the exact mode's time, at a 10 Hz control update; m/2 must not."""
+    from encircle.outputs.report.beyond import settled_time
+
+    kw = dict(t_end=20.0, t_sample=0.25, rtol=1e-6, atol=1e-6)
+    page = _page(SWARMS)
+    for n in (64, 256):
+        t_ex = settled_time(encircle.simulate(
+            lattice_scenario(n).replace(sample_period=0.1), **kw), 1.0)
+        row = [f"{t_ex:g}"]
+        for mode in ("rounds", "chebyshev"):
+            m = int(page.split(f"| {n} | {t_ex:g} | ")[1].split(" |")[0 if mode == "rounds" else 1])
+            for mm, want in ((m, True), (m // 2, False)):
+                r = encircle.simulate(lattice_scenario(n, 0, mode, mm).replace(sample_period=0.1),
+                                      **kw)
+                tc = settled_time(r, 1.0)
+                assert (bool(np.isfinite(tc)) and tc <= 1.1 * t_ex) == want, (n, mode, mm, tc)
+            row.append(str(m))
+        assert f"| {n} | " + " | ".join(row) + " |" in page, row

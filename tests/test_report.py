@@ -47,12 +47,12 @@ def test_every_promised_file(out):
     for prefix in PAPER_FIGURES:                    # Figures 1-12 of the paper
         assert any(s.startswith(prefix + "_") for s in stems), prefix
     for extra in ("figL1_", "figP1_", "figC1_", "figU1_", "figU2_", "figB1_", "figB2_",
-                  "figB3_", "figB4_"):
+                  "figB3_", "figB4_", "figB5_"):
         assert any(s.startswith(extra) for s in stems), extra
     for s in stems:
         assert (out / "figures" / f"{s}.pdf").exists(), s
         assert (out / "data" / f"{s}.nc").exists(), s
-    assert len(stems) == 21
+    assert len(stems) == 22
 
 
 def test_no_figure_is_empty(out):
@@ -95,7 +95,7 @@ def test_report_refers_to_and_embeds_every_figure(out, html):
 def test_report_is_self_contained(html):
     assert not re.search(r"""(src|href)=["']https?://""", html)
     assert "<script" not in html and "<link" not in html
-    assert html.count("data:image/png;base64,") == 21
+    assert html.count("data:image/png;base64,") == 22
 
 
 def test_report_has_verdicts_settings_and_decisions(html):

@@ -66,12 +66,16 @@ from encircle.engine.layout import (
     MAXACC,
     MAXTURN,
     MODE,
+    MODE_CHEBYSHEV,
     MODE_EXACT,
+    MODE_ROUNDS,
     MODE_TARGET,
     NOISE_PERIOD,
     PHI,
     RANGE,
+    RHO_BOUND,
     ROUNDS,
+    ROUNDS_TOL,
     SIGMA,
     SPEED_SRC,
     TAB_H,
@@ -87,6 +91,7 @@ from encircle.engine.layout import (
 )
 from encircle.engine.rhs import (
     control_law,
+    count_short,
     exact_accelerations,
     kinematics,
     lambda2,
@@ -317,8 +322,11 @@ def conditioned_law(t, y, model, work, law):
         # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c (reading decision 3), with
         # the links each UAV hears (rows: row-diagonally dominant, elimination is stable)
         exact_accelerations(n, W, rooted, c, tgt, G, acc)
-    else:  # "previous", "rounds", "target" as in the ideal law
-        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]))
+    else:  # "previous", "rounds", "chebyshev", "target" as in the ideal law
+        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]),
+                            par[RHO_BOUND])
+        if mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
+            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], work[10])
 
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
 

@@ -63,11 +63,14 @@ from encircle.engine.layout import (
     C_PERIOD,
     C_SEED,
     MODE,
+    MODE_CHEBYSHEV,
     MODE_EXACT,
     MODE_ROUNDS,
     MODE_TARGET,
     RANGE,
+    RHO_BOUND,
     ROUNDS,
+    ROUNDS_TOL,
     SIGMA,
     SOLVE_TOL,
     TAB_H,
@@ -82,7 +85,9 @@ from encircle.engine.sparse_law import (
     PAIR_CHUNK,
     SKIN_FRACTION,
     cg_solve,
+    chebyshev_rounds,
     jacobi_rounds,
+    rounds_residual,
     warm_guess,
     warm_store,
 )
@@ -393,9 +398,17 @@ def sparse_cond_control(t, y, model, work, law):
             else:
                 acc[i, 0] = 0.0
                 acc[i, 1] = 0.0
-    else:  # "previous" (one sweep from the last sample) or "rounds", on the directed weights
-        rounds = int(par[ROUNDS]) if mode == MODE_ROUNDS and n > 1 else 1
-        jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, rounds, acc, swork[6])
+    else:  # "previous" (one sweep from the last sample), "rounds" or "chebyshev", on the
+        # directed weights
+        rounds = int(par[ROUNDS]) if (mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV) and n > 1 else 1
+        if mode == MODE_CHEBYSHEV:
+            chebyshev_rounds(nbr, cnt, wgt, wsum, b, acc_mem, rounds, par[RHO_BOUND], acc,
+                             swork[6])
+        else:
+            jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, rounds, acc, swork[6])
+        if (mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV) and rounds_residual(
+                nbr, cnt, wgt, wsum, b, rooted, acc) > par[ROUNDS_TOL]:
+            sstat[6] += 1  # short of rounds (engine.layout.ST_SHORT)
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, mode == MODE_EXACT or comm)
 
 

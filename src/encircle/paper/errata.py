@@ -168,6 +168,12 @@ DECISIONS: tuple[Decision, ...] = (
                    "m = 1 is \"previous\", and it tends to \"exact\" as m grows.",
                    "`Controller(neighbour_accel=\"rounds\", rounds=8)`",
                    "`[controller] neighbour_accel = \"rounds\"`, `rounds = 8`"),
+            Option("chebyshev", "m rounds of the same neighbour messages combined by Chebyshev "
+                   "semi-iteration (Golub & Varga) with a bound rho on the spectral radius of "
+                   "D^-1 A (rho_bound; omitted: that of the planned formation): about the "
+                   "graph's diameter in rounds where Jacobi needs its square.",
+                   "`Controller(neighbour_accel=\"chebyshev\", rounds=8)`",
+                   "`[controller] neighbour_accel = \"chebyshev\"`, `rounds = 8`"),
         ),
     ),
     Decision(

@@ -37,6 +37,30 @@ The neighbours' accelerations ``p''_j`` form an algebraic loop (reading decision
     ``h < -ln(rho) k2 / k1``: ``rho`` tends to 1 as the range covers more of a growing swarm,
     which is why ``"previous"`` fails from about 16 UAVs; ``m`` rounds multiply the bound by
     ``m``.
+``"chebyshev"``
+    ``rounds`` rounds of the same neighbour messages combined by Chebyshev semi-iteration
+    on the same Jacobi splitting (Golub & Varga 1961; Saad, *Iterative Methods for Sparse
+    Linear Systems*, 2nd ed., Alg. 12.1): ``x_1 = J x_0 + f``, ``x_(k+1) = w_(k+1) (J x_k +
+    f - x_(k-1)) + x_(k-1)``, ``w_2 = 1 / (1 - rho^2 / 2)``, ``w_(k+1) = 1 / (1 - rho^2 w_k
+    / 4)``, ``J = D^-1 A``, ``f = D^-1 b``, ``x_0`` the previous sample's accelerations. Each
+    round is one message per UAV, as in ``"rounds"``; only the combination a UAV makes of
+    its own past estimates differs. The error after ``m`` rounds is ``T_m(J / rho) /
+    T_m(1 / rho)`` times the first (``T_m``: Chebyshev polynomial): where ``rho`` bounds the
+    spectrum, ``m`` of order ``1 / sqrt(1 - rho)`` rounds (the graph's diameter) do what
+    Jacobi needs ``1 / (1 - rho)`` for. ``rho`` is ``rho_bound``; omitted, it is the spectral
+    radius of ``D^-1 A`` at the planned formation (UAVs on their slots, the target at the
+    centre), a number each UAV computes before flight from the mission plan (the formation,
+    ``R``, ``sigma``) with no message, capped at ``1 / cosh(2 / m)``, the widest interval
+    ``m`` rounds can usefully cover (:mod:`encircle.model.rounds_bound`: no UAV can bound
+    ``rho`` below 1 from its own degree and weights). Any ``0 < rho < 1`` converges as the
+    rounds grow (``|T_m(x / rho) / T_m(1 / rho)| < 1`` for real ``|x| < 1``); a poor one only
+    converges slower.
+
+In both rounds modes each UAV checks its residual after the rounds (one more message:
+``r_i = a_it p''_t + c_i + sum_j a_ij x_j - d_i x_i``); a law evaluation whose relative
+residual ``||r|| / ||b||`` over the UAVs with a path to the target exceeds ``rounds_tol``
+is counted as *short of rounds* in the result (``Result.integrator["rounds_short"]``,
+beside ``rhs_evaluations``).
 
 For more than ``DENSE_MAX_N`` UAVs the engine walks neighbour lists and solves the exact
 system by conjugate gradients to the relative residual ``solve_tol``
@@ -72,7 +96,7 @@ from encircle.model.parameters import Component, param
 __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
 
 #: how neighbours' accelerations enter; the engine's mode codes are the indices
-NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds")
+NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds", "chebyshev")
 #: where a law's speeds come from: the true ones, or the speed observer's estimates
 #: (output feedback, :mod:`encircle.engine.conditions`)
 SPEED_SOURCES = ("true", "observer")
@@ -99,7 +123,14 @@ class ControlLaw(Component):
                                         engine="TS",
                                         doc="zero-order-hold period; omitted: continuous control")
     rounds: int = param(4, "int", kw_only=True, ge=1, le=100_000, engine="ROUNDS",
-                        doc="message rounds per update in the 'rounds' mode")
+                        doc="message rounds per update in the 'rounds' and 'chebyshev' modes")
+    rho_bound: float | None = param(None, kw_only=True, gt=0, lt=1, optional=True,
+                                    engine="RHO_BOUND",
+                                    doc="spectral-radius bound of D^-1 A in the 'chebyshev' mode; "
+                                        "omitted: that of the planned formation")
+    rounds_tol: float = param(1e-2, kw_only=True, gt=0, lt=1, engine="ROUNDS_TOL",
+                              doc="relative residual above which a rounds-mode update counts "
+                                  "as short of rounds")
     solve_tol: float = param(1e-10, kw_only=True, gt=0, lt=1, engine="SOLVE_TOL",
                              doc="relative residual of the sparse exact solve (large swarms)")
     speed_source: str = param("true", "choice", kw_only=True, choices=SPEED_SOURCES,

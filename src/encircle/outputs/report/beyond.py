@@ -12,7 +12,8 @@ W3 scenario, ``examples/lattice-1024.toml``):
 3. the decentralised ``"rounds"`` neighbour-acceleration mode (``m`` Jacobi rounds of
    neighbour-to-neighbour messages per control update, :mod:`encircle.model.laws.base`) for each
    ``n`` of :attr:`BeyondSettings.rounds_ns` and ``m`` of :attr:`BeyondSettings.rounds_ms`,
-   against the exact solve (Figure B4).
+   against the exact solve (Figure B4), and the ``"chebyshev"`` mode (the same messages
+   combined by Chebyshev semi-iteration) on the same grid (Figure B5).
 
 Every run is kept in ``out/beyond/`` as it finishes (:class:`~encircle.outputs.report.store.RunStore`),
 so rerunning ``encircle reproduce`` after a crash, or to redraw, simulates only what is
@@ -123,6 +124,7 @@ class Beyond:
     lambda2_ideal: float           # of the big run's ideal formation
     cost: list                     # rows {"stage", "runs", "simulated", "cpu", "wall"}
     seconds: float                 # wall time of the whole section
+    chebyshev: object = None       # xarray.Dataset over (n, m): the "chebyshev" mode
 
     def context(self) -> dict:
         """What the template shows."""
@@ -251,10 +253,27 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
                                                    r0.params["sigma"])
                                      for i in range(len(s.rounds_ns))],
                                {"units": "1", "long_name": "rho(D^-1 A) at the formation"})
+    # the same grid under Chebyshev semi-iteration of the same messages (Figure B5)
+    from encircle.model.rounds_bound import scenario_rho
+
+    citems = [(f"chebyshev-n{n}-m{m}-seed{s.seed}", lattice_scenario(n, s.seed, "chebyshev", m))
+              for n in s.rounds_ns for m in ms]
+    cr = stage(f"Chebyshev rounds, n = {', '.join(map(str, s.rounds_ns))}, m = "
+               f"{', '.join(map(str, ms))}, {num(s.rounds_t_end)} s", rstore, citems)
+    cgrid = [[_metrics_row(cr[i * len(ms) + j], threshold) for j in range(len(ms))]
+             for i in range(len(s.rounds_ns))]
+    cheb = rounds.copy()
+    for key in ("final_error", "convergence_time", "steps"):
+        cheb[key] = (("n", "m"), np.array([[c[key] for c in row] for row in cgrid], float),
+                     rounds[key].attrs)
+    cheb["rho_used"] = (("n", "m"), np.array([[scenario_rho(sc) for _, sc in
+                                               citems[i * len(ms):(i + 1) * len(ms)]]
+                                              for i in range(len(s.rounds_ns))]),
+                        {"units": "1", "long_name": "the semi-iteration's spectral bound"})
     big = by_n[int(s.n)]
     return Beyond(settings=s, threshold=threshold, big=big, scaling=scaling, rounds=rounds,
                   lambda2_ideal=float(scaling["lambda2_ideal"].sel(n=int(s.n))), cost=cost,
-                  seconds=time.perf_counter() - t0)
+                  seconds=time.perf_counter() - t0, chebyshev=cheb)
 
 
 def _warm(s):
@@ -285,7 +304,8 @@ def _first_m(ds, i, threshold):
 
 
 def beyond_specs(bx: Beyond) -> list[FigureSpec]:
-    """Figures B1-B4 of the section (``section = "beyond"``)."""
+    """Figures B1-B5 of the section (``section = "beyond"``; B5 when the data has the
+    ``"chebyshev"`` grid)."""
     from encircle.outputs.swarm_plots import slot_spacing
 
     s, thr, big = bx.settings, bx.threshold, bx.big
@@ -386,4 +406,26 @@ def beyond_specs(bx: Beyond) -> list[FigureSpec]:
         f"{SETTLED_SHARE:.0%} of the run); dashed: the exact solve.",
         _call("swarm_plots.fig_rounds", rd, threshold=thr, label="Figure B4"), lambda: rd,
         section="beyond"))
+    cd = bx.chebyshev
+    if cd is not None:
+        parts = []
+        for i, nv in enumerate(cd["n"].values):
+            mj, mc = _first_m(rd, i, thr), _first_m(cd, i, thr)
+            parts.append(f"n = {int(nv)}: " + (f"from m = {mc}" if mc is not None else
+                                              f"no m up to {int(cd['m'].values[-1])}")
+                         + " (Jacobi: " + (f"{mj}" if mj is not None else "none") + ")")
+        specs.append(FigureSpec(
+            "figB5_chebyshev_rounds", "Figure B5",
+            "Decentralised exactness: Chebyshev semi-iteration of the same messages",
+            f"The grid of Figure B4 with neighbour_accel = \"chebyshev\": the same m rounds of "
+            f"neighbour messages per control update, each UAV combining its own last two "
+            f"estimates by the Chebyshev recurrence (Golub & Varga; Saad, Alg. 12.1) with a "
+            f"bound ρ of the spectrum of D⁻¹A: the planned formation's, capped at "
+            f"1/cosh(2/m), the interval m rounds can damp. The rounds needed grow like the "
+            f"graph's diameter instead of its square. Converged (within {num(thr)} m for good): "
+            f"{'; '.join(parts)}. (a) Final formation error, (b) convergence time; dashed: the "
+            f"exact solve.",
+            _call("swarm_plots.fig_rounds", cd, threshold=thr, label="Figure B5",
+                  title="m rounds of Chebyshev semi-iteration against the exact solve"),
+            lambda: cd, section="beyond"))
     return specs
