@@ -15,8 +15,9 @@ seconds, once: a 4096-UAV run takes minutes), beside the ideal run of the same `
 in the same process, and the growth exponent of each case's cost from one ``n`` to the next
 (``log(t2 / t1) / log(n2 / n1)``). Messages every 0.1 s with 0.2 s latency and 20 % loss
 should cost at most 3x the ideal run, wind alone at most 2x. The final error is the largest
-formation error of the UAVs still flying at the end; steps, evaluations and arrivals on a
-speed bound (each ends an adaptive step) say where the time went.
+formation error of the UAVs still flying at the end; steps, evaluations and the steps with an arrival on a
+speed bound (handled inside the step on this path, :mod:`encircle.engine.speed_bound`) say
+where the time went.
 """
 
 from __future__ import annotations

@@ -1,6 +1,14 @@
 """W3 through the engine: how the cost of a run grows with the number of UAVs.
 
     python benchmarks/bench_scale.py [--max-n 4096] [--dense-max-n 512] [--out out/bench]
+    python benchmarks/bench_scale.py --bounds [4096 16384]
+
+``--bounds`` (issue 30, item 3: speed-bound arrivals at any n) runs instead
+``examples/lattice-1024.toml`` with n UAVs under its adaptive method (rtol = atol = 1e-6),
+20 s of flight at n = 4096 and 100 s at n = 16384, once each with the scenario's speed
+bounds ``[5, 25] m/s`` and once, as the same-run baseline, with the bounds widened to
+``[0.001, 1e4] m/s`` so that no UAV reaches one; targets: 4096 within 2x of its baseline,
+16384 faster than real time (wall < 100 s).
 
 Scenario (issue W3): ``Formation.lattice(n, 120 m)`` around the paper's target, ``R = 300``,
 ``sigma = 10``, ``tau = -0.1``, ``k1 = 1``, ``k2 = 1.6``, exact neighbour accelerations; UAVs
@@ -42,12 +50,63 @@ def run(n: int, dense: bool = False):
         swarm.use_sparse = orig
 
 
+LATTICE = Path(__file__).resolve().parents[1] / "examples" / "lattice-1024.toml"
+WIDE = ["uav.v_min=0.001", "uav.v_max=10000"]  # no UAV of the lattice reaches these
+
+
+def bound_run(n: int, t_end: float, wide: bool):
+    """``examples/lattice-1024.toml`` with ``n`` UAVs for ``t_end`` s (``wide``: the
+    bounds widened, :data:`WIDE`); returns wall and CPU seconds and the result."""
+    from encircle.io.scenario_file import load_scenario
+
+    spec = load_scenario(LATTICE, [f"initial.n={n}"] + (WIDE if wide else []))
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = encircle.simulate(spec.scenario, t_end=t_end, method=spec.integrator,
+                          t_sample=spec.t_sample, parallel=False)
+    return time.perf_counter() - t0, time.process_time() - c0, r
+
+
+def bench_bounds(ns):
+    """Speed-bound arrivals at scale against the same runs with no arrival (docstring)."""
+    bound_run(swarm.DENSE_MAX_N + 8, 0.5, False)  # compile the path before timing
+    print("speed-bound arrivals: examples/lattice-1024.toml with n UAVs, adaptive 1e-6, "
+          "one run each")
+    print(f"{'n':>6s} {'t_end':>6s} {'bounds':>14s} {'wall s':>8s} {'cpu s':>8s} "
+          f"{'steps':>6s} {'rhs':>6s} {'arrival steps':>13s} {'v range m/s':>15s}")
+    for n in ns:
+        t_end = 20.0 if n <= 4096 else 100.0
+        walls, cpus = {}, {}
+        for wide in (False, True):
+            wall, cpu, r = bound_run(n, t_end, wide)
+            walls[wide], cpus[wide] = wall, cpu
+            i = r.integrator
+            print(f"{n:6d} {t_end:6g} {'widened' if wide else '[5, 25]':>14s} {wall:8.2f} "
+                  f"{cpu:8.2f} {i['steps']:6d} {i['rhs_evaluations']:6d} "
+                  f"{i['bound_events']:13d} "
+                  f"{np.min(r.speeds):7.3f}-{np.max(r.speeds):7.3f}", flush=True)
+        # on a shared machine the CPU seconds are the fairer measure; both are printed
+        ratio, cratio = walls[False] / walls[True], cpus[False] / cpus[True]
+        if n <= 4096:
+            print(f"  n = {n}: {ratio:.2f}x wall, {cratio:.2f}x CPU the run whose bounds are "
+                  f"never reached (target <= 2x: {'met' if max(ratio, cratio) <= 2.0 else 'MISSED'})")
+        else:
+            print(f"  n = {n}: {walls[False]:.1f} s wall, {cpus[False]:.1f} s CPU for {t_end:g} s "
+                  f"of flight (target: faster than real time: "
+                  f"{'met' if walls[False] < t_end else 'MISSED'}); {ratio:.2f}x wall, "
+                  f"{cratio:.2f}x CPU the run whose bounds are never reached")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=4096)
     ap.add_argument("--dense-max-n", type=int, default=512)
     ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--bounds", type=int, nargs="*", default=None,
+                    help="speed-bound arrivals at these n instead (default 4096 16384)")
     args = ap.parse_args(argv)
+    if args.bounds is not None:
+        bench_bounds(args.bounds or [4096, 16384])
+        return
     run(swarm.DENSE_MAX_N + 8)  # compile both paths before timing
     run(8, dense=True)
     ns = [n for n in (4, 16, 64, 256, 1024, 2048, 4096) if n <= args.max_n]

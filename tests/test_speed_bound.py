@@ -2,6 +2,8 @@
 found on the dense output against a numpy transcription of it, and runs that reach the
 bounds against scipy's DOP853 at a tight tolerance."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,9 +14,12 @@ from encircle.engine.layout import NPAR, V, VMAX, VMIN
 from encircle.model.integrator import Adaptive
 from encircle.engine.speed_bound import (
     bounded_copy,
+    clip_free,
     first_crossing,
     freeze_bounds,
+    inside_crossings,
     quarter_weights,
+    unclip_free,
 )
 from encircle.paper.reference import ReferenceModel
 
@@ -128,3 +133,114 @@ def test_runs_reaching_the_bounds_agree_with_scipy(case, tau, pair):
     want = sol.y.T.reshape(len(ts), 4, 4)
     np.testing.assert_allclose(r.positions[:, :4], want[:, :, :2], rtol=0, atol=1e-4)
     np.testing.assert_allclose(v, want[:, :, 2], rtol=0, atol=1e-4)
+
+
+# --- arrivals inside the step on the large-swarm path (issue 30, item 3) ---------------------
+
+def _inside(h, y, ynew, K, par, pair="tsit5"):
+    P = PAIRS[pair][4]
+    wq = np.empty((3, 7))
+    quarter_weights(P, wq, np.empty(7))
+    return inside_crossings(P, h, y, ynew, K, par, np.empty(7), np.empty(7), wq)
+
+
+def test_an_arrival_that_stays_on_its_bound_needs_no_cut():
+    # v' = +1 at every stage from 24.5: crosses 25 at th = 1/4 and stays beyond, pushed out
+    y, K, ynew = _step([24.5, 10.0], np.full((2, 7), 1.0) * [[1], [0]], 2.0)
+    par = _par()
+    freeze_bounds(y, par)
+    assert _crossing(2.0, y, ynew, K, par)[1] == 0  # the dense path cuts at 1/4
+    th, who = _inside(2.0, y, ynew, K, par)
+    assert who == 0 and th == 1.0  # an arrival, inside the step
+    # the same arrival whose law turns by the step's end (v' < 0 there): cut, as before
+    K[6, 0, V] = -0.5
+    want = _crossing(2.0, y, ynew, K, par)
+    assert want[1] == 0 and want[0] < 1.0
+    assert _inside(2.0, y, ynew, K, par) == want
+
+
+@pytest.mark.parametrize("pair", sorted(PAIRS))
+def test_inside_crossings_match_a_transcription(pair):
+    """On random steps: the cut is the first crossing of the UAVs that do not stay beyond
+    their bound (numpy: the dense speed at th = 1/4, 1/2, 3/4 after the crossing and at the
+    end outside the same bound, and the end's v' pushing out), else (1, an arrival)."""
+    rng = np.random.default_rng(5)
+    kinds = {"cut": 0, "inside": 0}
+    for trial in range(300):
+        n, h = 3, float(rng.uniform(0.05, 2.0))
+        v0 = rng.uniform(5.2, 24.8, n)
+        Kv = rng.normal(0, 3.0, (n, 7)) + rng.normal(0, 4.0, (n, 1))
+        y, K, ynew = _step(v0, Kv, h, pair)
+        par = _par(n=n)
+        freeze_bounds(y, par)
+        cuts, stays = [], []
+        for i in range(n):  # each UAV's own first crossing (the others held on their bounds)
+            one = par.copy()
+            for j in range(n):
+                if j != i:
+                    one[NPAR + 2 * j], one[NPAR + 2 * j + 1] = 5.0, 25.0
+            th, who = _crossing(h, y, ynew, K, one, pair)
+            if who < 0:
+                continue
+            up = ynew[i, V] > 25.0
+            ok = (up and K[6, i, V] > 0) or (ynew[i, V] < 5.0 and K[6, i, V] < 0)
+            for q in (0.25, 0.5, 0.75):
+                if ok and q > th:
+                    v = _dense_speed(q, h, v0[i], K[:, i, V], pair)
+                    ok = v > 25.0 if up else v < 5.0
+            (stays if ok else cuts).append((th, i))
+        got = _inside(h, y, ynew, K, par, pair)
+        if cuts:
+            kinds["cut"] += 1
+            assert got == min(cuts), (trial, got, cuts)
+        elif stays:
+            kinds["inside"] += 1
+            assert got[0] == 1.0 and got[1] in [i for _, i in stays]
+        else:
+            assert got == (2.0, -1)
+    assert kinds["cut"] > 20 and kinds["inside"] > 20, kinds
+
+
+def test_clip_free_shows_the_dynamics_the_bound_and_gives_the_state_back():
+    y = np.zeros((3, 6))
+    y[:, V] = [26.0, 4.0, 25.5]
+    par = _par(n=3)
+    par[NPAR + 4], par[NPAR + 5] = 5.0, 25.0  # UAV 2 on its bound for the step: not free
+    for i in (0, 1):
+        par[NPAR + 2 * i], par[NPAR + 2 * i + 1] = -np.inf, np.inf
+    dy = np.full((3, 6), 7.0)
+    clip_free(y, par, dy)
+    assert list(y[:, V]) == [25.0, 5.0, 25.5]
+    unclip_free(y, par, dy)
+    assert list(y[:, V]) == [26.0, 4.0, 25.5]
+
+
+def _lattice(n, T):
+    from encircle.io.scenario_file import load_scenario
+
+    spec = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "lattice-1024.toml",
+                         [f"initial.n={n}", "uav.v_min=7.5", "uav.v_max=13",
+                          "initial.v=[8.5, 11.5]"])
+    return spec.scenario
+
+
+def test_large_swarm_arrivals_inside_the_step_keep_the_accuracy():
+    """57 UAVs (the large-swarm path) whose speeds reach both bounds: arrivals handled inside
+    the step against the dense path's cut at each arrival (event-exact) and a tight reference:
+    the same accuracy, fewer step ends, speeds on their bounds."""
+    s = _lattice(57, 8.0)
+    ts = np.linspace(0, 8.0, 33)
+    m = Adaptive(rtol=1e-9, atol=1e-9)
+    sp = simulate(s, t_end=8.0, t_sample=ts, method=m, path="sparse")
+    de = simulate(s, t_end=8.0, t_sample=ts, method=m, path="dense")
+    ref = simulate(s, t_end=8.0, t_sample=ts, method=Adaptive(rtol=1e-12, atol=1e-12),
+                   path="dense")
+    assert de.integrator["bound_events"] >= 10  # arrivals, each a cut on the dense path
+    assert sp.integrator["bound_events"] < de.integrator["bound_events"]
+    assert sp.integrator["steps"] < de.integrator["steps"] + de.integrator["bound_events"]
+    e_sp = np.abs(sp.positions - ref.positions).max()
+    e_de = np.abs(de.positions - ref.positions).max()
+    assert e_sp <= max(3.0 * e_de, 1e-6) and e_sp < 2e-5, (e_sp, e_de)
+    assert np.abs(sp.speeds - ref.speeds).max() < 2e-5
+    assert sp.speeds.min() >= 7.5 and sp.speeds.max() <= 13.0
+    assert np.isclose(sp.speeds, 13.0, atol=1e-12).any()  # some UAV flew on a bound

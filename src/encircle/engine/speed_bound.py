@@ -20,6 +20,36 @@ So the adaptive integrator (:mod:`.dopri`) treats an arrival as an event:
    UAV's speed put on its bound, so from then on it is on the bound. The next step starts
    with a fresh evaluation (the first-same-as-last stage belongs to the uncut step).
 
+Arrivals inside the step (the large-swarm path). A cut ends the step for every UAV, so on
+the large-swarm path the cuts grew with n: a 4096-UAV lattice (``examples/lattice-1024.toml``,
+20 s) took 1,225 steps of which 1,154 ended at an arrival, against 76 with no arrival. But the
+saturation acts on one UAV's speed state alone, so there an arrival is handled inside the
+step, for the UAV concerned:
+
+a. Every evaluation shows the dynamics (the kinematics ``p' = v [cos phi, sin phi]``, the
+   law, its input ``u = M^-1 p''``) each free UAV's speed clipped to the true bounds
+   (:func:`clip_free`), while its speed *state* integrates the law's ``v'`` unsaturated
+   (its bounds are lifted, as in 1): the state is the free continuation ``w`` with ``w' =
+   u``, smooth, and the speed everyone sees is ``min(v_max, max(v_min, w))``. After the
+   crossing at ``th`` this is exactly the bounded model's speed (``v = v_max``, ``v' = 0``)
+   for as long as the law pushes out: ``w`` then stays beyond the bound. The right-hand
+   side of the others is continuous through the arrival (the kink is in their derivatives),
+   which the error estimate sees and controls like any other error.
+b. After the step, :func:`inside_crossings` keeps the step whole if every free UAV that
+   crossed stays beyond the same bound at the dense output's later checked points and at
+   the step's end, its law still pushing out there (``K[6]``); the projection after the step
+   then puts its speed on the bound, from where it keeps its bounds as in 1. A UAV that
+   crosses and comes back, or whose law turns, is cut as in 3 (the exact event).
+
+With the observer in the loop (``speed_source = "observer"``) the law reads the speed
+estimate, which integrates the applied ``v'``: there an arrival stays the exact event (3).
+
+So the arrivals cost no step ends, only the error control's due for the kinks they make,
+and their cost grows with the number of UAVs that arrive, not with its product with the
+steps (``benchmarks/bench_scale.py --bounds``). The dense path keeps the cut (bit for bit);
+``tests/test_speed_bound.py`` compares the two ways on the same 57-UAV swarm against a tight
+reference.
+
 Bounds travel in a run's working copy of the parameter vector, ``2 n`` slots past
 :data:`.layout.NPAR` (``[v_min_i, v_max_i]`` per UAV, :func:`bounded_copy`); every saturation
 reads them through :func:`speed_bounds`, which falls back to the global bounds on a vector
@@ -31,10 +61,10 @@ import numpy as np
 from numba import njit
 
 from encircle.numerics.kernels import dense_weights
-from encircle.engine.layout import NPAR, V, VMAX, VMIN
+from encircle.engine.layout import NPAR, SPEED_SRC, V, VMAX, VMIN
 
 __all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
-           "quarter_weights", "first_crossing"]
+           "quarter_weights", "first_crossing", "inside_crossings", "clip_free", "unclip_free"]
 
 #: a UAV within this much of a bound at a step start (relative to ``max(1, |bound|)``) keeps
 #: its bounds for the step: a speed that just left a bound and returns to it is not an event
@@ -112,6 +142,49 @@ def quarter_weights(P, wq, dw):
         dense_weights(P, 0.25 * (q + 1), wq[q], dw)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _uav_crossing(P, h, y, ynew, K, i, lo, hi, w, dw, wq, best):
+    """The first ``th`` in ``(0, 1]`` where UAV ``i``'s speed on the step's dense output
+    leaves ``[lo, hi]``, if before ``best``; else 2.0. The ends and ``th = 1/4, 1/2, 3/4``
+    are checked, then the crossing is bracketed and found by the Illinois method."""
+    # bracket: the first of th = 1/4, 1/2, 3/4, 1 outside
+    a, b = 0.0, -1.0
+    fa = max(lo - y[i, V], y[i, V] - hi)
+    fb = 0.0
+    for q in range(1, 5):
+        if a >= best:
+            break  # a crossing after this one's start cannot come first
+        th = 0.25 * q
+        f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess_with(
+            wq[q - 1], h, y, K, i, lo, hi)
+        if f > 0.0:
+            b, fb = th, f
+            break
+        a, fa = th, f
+    if b < 0.0:
+        return 2.0
+    # Illinois: fa < 0 < fb; stop at 1e-13 of the step
+    side = 0
+    for it in range(80):
+        if b - a <= 1e-13:
+            break
+        c = (a * fb - b * fa) / (fb - fa)
+        if not (c > a and c < b):
+            c = 0.5 * (a + b)
+        fc = _excess(P, c, h, y, K, i, w, dw, lo, hi)
+        if fc > 0.0:
+            b, fb = c, fc
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            a, fa = c, fc
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    return b
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def first_crossing(P, h, y, ynew, K, par, w, dw, wq):
     """The first ``th`` in ``(0, 1]`` where a free UAV's speed leaves its bounds on the
@@ -122,41 +195,74 @@ def first_crossing(P, h, y, ynew, K, par, w, dw, wq):
     for i in range(y.shape[0]):
         if par[NPAR + 2 * i] != -np.inf:
             continue  # on a bound for this step
-        # bracket: the first of th = 1/4, 1/2, 3/4, 1 outside
-        a, b = 0.0, -1.0
-        fa = max(lo - y[i, V], y[i, V] - hi)
-        fb = 0.0
-        for q in range(1, 5):
-            if a >= best:
-                break  # a crossing after this one's start cannot come first
-            th = 0.25 * q
-            f = max(lo - ynew[i, V], ynew[i, V] - hi) if q == 4 else _excess_with(
-                wq[q - 1], h, y, K, i, lo, hi)
-            if f > 0.0:
-                b, fb = th, f
-                break
-            a, fa = th, f
-        if b < 0.0:
-            continue
-        # Illinois: fa < 0 < fb; stop at 1e-13 of the step
-        side = 0
-        for it in range(80):
-            if b - a <= 1e-13:
-                break
-            c = (a * fb - b * fa) / (fb - fa)
-            if not (c > a and c < b):
-                c = 0.5 * (a + b)
-            fc = _excess(P, c, h, y, K, i, w, dw, lo, hi)
-            if fc > 0.0:
-                b, fb = c, fc
-                if side == 1:
-                    fa *= 0.5
-                side = 1
-            else:
-                a, fa = c, fc
-                if side == -1:
-                    fb *= 0.5
-                side = -1
+        b = _uav_crossing(P, h, y, ynew, K, i, lo, hi, w, dw, wq, best)
         if b < best:
             best, who = b, i
     return best, who
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def inside_crossings(P, h, y, ynew, K, par, w, dw, wq):
+    """The large-swarm path's arrivals (module docstring, "Arrivals inside the step"): each
+    free UAV whose speed crosses a bound at ``th`` and stays beyond it to the step's end, its
+    law still pushing out there (``K[6]``), arrived inside the step: it needs no cut. Returns
+    the first crossing ``th`` of any other (a speed that crosses and comes back, or whose
+    law turns: the step is cut there, as :func:`first_crossing`) and its UAV; else ``(1.0,
+    i)`` with ``i`` a UAV that arrived inside the step; else ``(2.0, -1)``. Arguments as
+    :func:`first_crossing`."""
+    if par[SPEED_SRC] > 0.0:  # the observer in the loop: the exact event (clip_free)
+        return first_crossing(P, h, y, ynew, K, par, w, dw, wq)
+    lo, hi = par[VMIN], par[VMAX]
+    cut, who = 2.0, -1
+    arrived = -1
+    for i in range(y.shape[0]):
+        if par[NPAR + 2 * i] != -np.inf:
+            continue  # on a bound for this step
+        th = _uav_crossing(P, h, y, ynew, K, i, lo, hi, w, dw, wq, cut)
+        if th > 1.0:
+            continue
+        # beyond the same bound at every checked point after th and at the end, pushed out
+        up = ynew[i, V] > hi
+        stays = (up and K[6, i, V] > 0.0) or (ynew[i, V] < lo and K[6, i, V] < 0.0)
+        for q in range(1, 4):
+            if stays and 0.25 * q > th:
+                s = 0.0
+                for r in range(7):
+                    s += K[r, i, V] * wq[q - 1, r]
+                v = y[i, V] + h * s
+                stays = v > hi if up else v < lo
+        if stays:
+            arrived = i
+        elif th < cut:
+            cut, who = th, i
+    if who >= 0:
+        return cut, who
+    if arrived >= 0:
+        return 1.0, arrived
+    return 2.0, -1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def clip_free(y, par, dy):
+    """Before an evaluation on the large-swarm path: each free UAV's speed seen by the
+    dynamics is its state clipped to the true bounds (the state itself stays the free
+    continuation, :func:`inside_crossings`); the states are kept in ``dy[:, V]`` for
+    :func:`unclip_free`. Not with the observer in the loop (``speed_source = "observer"``):
+    the law then reads the speed estimate, which integrates the applied ``v'``, so an
+    arrival there stays the exact event (:func:`inside_crossings`)."""
+    if par.shape[0] > NPAR and par[SPEED_SRC] == 0.0:
+        lo, hi = par[VMIN], par[VMAX]
+        for i in range(y.shape[0]):
+            if par[NPAR + 2 * i] == -np.inf:
+                v = y[i, V]
+                dy[i, V] = v
+                y[i, V] = min(max(v, lo), hi)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def unclip_free(y, par, dy):
+    """The free UAVs' speed states back from ``dy[:, V]`` (:func:`clip_free`)."""
+    if par.shape[0] > NPAR and par[SPEED_SRC] == 0.0:
+        for i in range(y.shape[0]):
+            if par[NPAR + 2 * i] == -np.inf:
+                y[i, V] = dy[i, V]

@@ -34,14 +34,18 @@ from numba.extending import overload
 
 from encircle.engine.layout import (
     MODE,
+    MODE_CHEBYSHEV,
+    MODE_ROUNDS,
     RANGE,
     ROUNDS,
+    ROUNDS_TOL,
     SIGMA,
     SOLVE_TOL,
     ST_CG,
     ST_COARSE,
     ST_OVERFLOW,
     ST_REBUILDS,
+    ST_SHORT,
     TAB_H,
 )
 from encircle.engine.neighbours import build_lists, max_displacement
@@ -70,10 +74,11 @@ from encircle.engine.sparse_law import (
     warm_store,
 )
 from encircle.engine.swarm_conditions import sparse_cond_control, sparse_step_start
+from encircle.engine.speed_bound import clip_free, first_crossing, inside_crossings, unclip_free
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work",
            "control", "closed_loop", "closed_loop_inline", "lambda_space", "finish",
-           "step_start", "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
+           "step_start", "bound_arrival", "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
 
 #: room for the coarse factor's band, numbers per UAV (beyond it: Jacobi alone, counted in
 #: ``Result.integrator["coarse_fallbacks"]``); the W3 lattice (120 m, R = 300 m) needs about 0.06 n^1.5 (0.12 M for n = 16384)
@@ -97,7 +102,7 @@ def _sparse_work(n, cap):
             np.zeros(n, dtype=np.int64), np.zeros((n, 6)), np.zeros(6), np.zeros((n, cap)),
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
             np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
-            np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(6, dtype=np.int64),
+            np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(7, dtype=np.int64),
             np.zeros((2, n, 2)), np.full(2, -np.inf))
 
 
@@ -147,6 +152,8 @@ def _sparse_control(t, y, model, work, law):
                                   wsum, swork, agg, band_view(coarse, sstat[4], sstat[3]),
                                   sstat[3], False)
     sstat[0] += its
+    if (int(par[MODE]) == MODE_ROUNDS or int(par[MODE]) == MODE_CHEBYSHEV) and rel > par[ROUNDS_TOL]:
+        sstat[6] += 1  # short of rounds: rel is the residual after the rounds (ST_SHORT)
     if exact:
         warm_store(t, guess, hist, th)
     if rebuilt and exact:
@@ -213,8 +220,8 @@ def finish(work, stats):
 @overload(finish, jit_options={"cache": True})
 def _finish(work, stats):
     if len(work) == DENSE_WORK:
-        def dense(work, stats):
-            return None
+        def dense(work, stats):  # the rounds modes' count (rhs.count_short)
+            stats[ST_SHORT] += work[10][0, work[10].shape[1] - 1]
         return dense
 
     def sparse(work, stats):
@@ -223,7 +230,50 @@ def _finish(work, stats):
         stats[ST_REBUILDS] += sstat[1]
         stats[ST_OVERFLOW] = sstat[2]
         stats[ST_COARSE] += sstat[5]
+        stats[ST_SHORT] += sstat[6]
     return sparse
+
+
+def bound_arrival(P, h, y, ynew, K, par, w, dw, wq, work):
+    """After an accepted adaptive step: where the step ends at a speed-bound arrival
+    (:mod:`.speed_bound`): :func:`~.speed_bound.first_crossing` on the dense path,
+    :func:`~.speed_bound.inside_crossings` on the large-swarm path, whose arrivals need no
+    step end (compiled: see overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(bound_arrival, jit_options={"cache": True, "error_model": "numpy", "_nrt": False},
+          inline="always")
+def _bound_arrival(P, h, y, ynew, K, par, w, dw, wq, work):
+    if len(work) == DENSE_WORK:
+        return lambda P, h, y, ynew, K, par, w, dw, wq, work: first_crossing(
+            P, h, y, ynew, K, par, w, dw, wq)
+    return lambda P, h, y, ynew, K, par, w, dw, wq, work: inside_crossings(
+        P, h, y, ynew, K, par, w, dw, wq)
+
+
+def _seen_speeds(y, par, dy, work):
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(_seen_speeds, jit_options={"cache": True, "error_model": "numpy", "_nrt": False},
+          inline="always")
+def _seen_speeds_impl(y, par, dy, work):
+    if len(work) == DENSE_WORK:  # the dense path cuts the step at each arrival instead
+        return lambda y, par, dy, work: None
+    return lambda y, par, dy, work: clip_free(y, par, dy)
+
+
+def _state_speeds(y, par, dy, work):
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(_state_speeds, jit_options={"cache": True, "error_model": "numpy", "_nrt": False},
+          inline="always")
+def _state_speeds_impl(y, par, dy, work):
+    if len(work) == DENSE_WORK:
+        return lambda y, par, dy, work: None
+    return lambda y, par, dy, work: unclip_free(y, par, dy)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -242,11 +292,13 @@ def closed_loop_inline(t, y, model, work, law, dy):
     typed-IR inliner) took 4-7 % off W1 but the set-up's compile from 34 s to 90 s."""
     par, noise = model[0], model[4]
     u, u_hold, c = work[0], work[3], work[7]
+    _seen_speeds(y, par, dy, work)  # large swarms: free speeds clipped (.speed_bound)
     kinematics(y, c)
     if par[TS] > 0.0:
         held_input(y, par, u_hold, u)
     else:
         control(t, y, model, work, law)
+    _state_speeds(y, par, dy, work)
     derivatives(t, y, u, par, noise, c, dy)
     cond_wind(t, par, model, dy)
 
