@@ -50,13 +50,20 @@ def main(argv=None):
 
     print("W1: 10 paper runs x 150 s, output every 0.1 s")
     ref = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(rtol=1e-12, atol=1e-12, h_min=1e-9,
-                                                                     max_steps=5_000_000))
+                                                                     max_steps=5_000_000,
+                                                                     sliding_band=0.0))
     ref_pos = np.stack([r.positions[:, :4] for r in ref])
 
     encircle.simulate_many(scen, t_end=T_END)  # load the compiled kernels
     t_enc, res = best_of(lambda: encircle.simulate_many(scen, t_end=T_END), 5)
     err_enc = np.abs(np.stack([r.positions[:, :4] for r in res]) - ref_pos).max()
     t_ser, _ = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, parallel=False), 3)
+    # the same with the sliding band (integrator.sliding_band = 1e-5 m; default 0: every
+    # state's error against rtol and atol, also after finite-time convergence)
+    slid = Adaptive(sliding_band=1e-5)
+    encircle.simulate_many(scen, t_end=T_END, method=slid)
+    t_slid, res_slid = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, method=slid), 5)
+    err_slid = np.abs(np.stack([r.positions[:, :4] for r in res_slid]) - ref_pos).max()
 
     # numpy per-agent loop, fixed RK4 dt = 0.01: one run (set A, tau = -0.1), scaled by ten
     m = ReferenceModel(encircle.paper_scenario("A", -0.1))
@@ -78,6 +85,7 @@ def main(argv=None):
     rows = [
         (f"encircle ({info['method']}, rtol=atol={info['rtol']:g}), 2 cores", t_enc, err_enc),
         ("encircle, same, one core", t_ser, err_enc),
+        ("encircle, sliding_band = 1e-5 m (sliding-regime control), 2 cores", t_slid, err_slid),
         (f"numpy per-agent loop, RK4 dt=0.01 ({'15 s' if args.quick else '1 run'} scaled)", t_np, err_np),
         ("scipy solve_ivp RK45 rtol=atol=1e-6, numpy rhs", t_sp, err_sp),
     ]
@@ -87,6 +95,15 @@ def main(argv=None):
     print(f"targets: encircle <= 0.12 s warm ({'met' if t_enc <= 0.12 else 'MISSED'}); "
           f">= 20x faster than solve_ivp ({t_sp / t_enc:.0f}x: {'met' if t_sp / t_enc >= 20 else 'MISSED'}); "
           f"positions within 1e-4 m of the reference ({'met' if err_enc <= 1e-4 else 'MISSED'})")
+    steps = [r.integrator["steps"] for r in res]
+    steps_slid = [r.integrator["steps"] for r in res_slid]
+    evals = sum(r.integrator["rhs_evaluations"] for r in res)
+    evals_slid = sum(r.integrator["rhs_evaluations"] for r in res_slid)
+    print(f"steps per run: {steps} (sliding_band = 1e-5: {steps_slid}); evaluations {evals} "
+          f"against {evals_slid}")
+    for name, t, e in (("defaults", t_enc, err_enc), ("sliding_band = 1e-5", t_slid, err_slid)):
+        print(f"target (issue 30): W1 <= 0.045 s at <= 1e-4 m, {name}: {t:.3f} s, {e:.1e} m "
+              f"({'met' if t <= 0.045 and e <= 1e-4 else 'MISSED'})")
     imp, first = fresh_process_first_simulate()
     print(f"fresh process: import encircle {imp:.2f} s, first simulate {first:.2f} s "
           f"(target: first simulate < 1 s: {'met' if first < 1 else 'MISSED'})")

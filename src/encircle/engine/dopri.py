@@ -25,6 +25,14 @@ evaluations (200 runs; 266 steps and 34 rejections per run against 368 and 21) a
 paper's ten runs from 284k to 209k, their worst position error against a tight reference
 from 5.7e-5 to 7.3e-5 m (the benchmarks' budget: 1e-4 m).
 
+After a finite-time law's convergence the chatter of ``sig(x)^a``, ``a < 1``, sets the
+step through the speed and heading error estimates, though the position error there is the
+formation error the integrator leaves (the true one is 0). With ``integrator.sliding_band =
+b > 0`` (default 0: off) a UAV within the band over a step (:func:`sliding_room`; the
+observer in the loop alike, :func:`observer_room`) has those errors counted by the position
+error they make within the step, against its room in the band; its tail error is then
+about ``b`` (docs/performance.md, "After finite-time convergence").
+
 The speed observer, if any, rides apart (:mod:`.observer_ride`), unless the controller uses
 its estimates (``speed_source = "observer"``): then it is integrated with the plant, its
 columns in the error norm (``zh`` with the position's ``atol``, ``vh`` with the speed's).
@@ -38,6 +46,7 @@ from encircle.numerics.kernels import copy_into, dense_weights
 from encircle.engine.layout import (
     COND,
     NPLANT,
+    PHI,
     OBS,
     SPEED_SRC,
     ST_BOUND,
@@ -46,21 +55,26 @@ from encircle.engine.layout import (
     ST_REJECTED,
     ST_RHS,
     ST_STEPS,
+    TAB_H,
     TS,
+    V,
     VH,
+    X,
+    Y,
     ZH,
 )
 from encircle.engine.conditions import forget_dropped, next_boundary
+from encircle.engine.rhs import target_at
 from encircle.engine.observer_ride import observer_advance, observer_work
 from encircle.engine.output import emit
 from encircle.engine.speed_bound import (
     bounded_copy,
-    first_crossing,
     freeze_bounds,
     quarter_weights,
     restore_bounds,
 )
 from encircle.engine.swarm import (
+    bound_arrival,
     closed_loop,
     closed_loop_inline,
     finish,
@@ -70,7 +84,7 @@ from encircle.engine.swarm import (
 )
 from encircle.engine.stepping import project, refresh_memory, track_events
 
-__all__ = ["run_dopri"]
+__all__ = ["run_dopri", "sliding_room", "observer_room"]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -99,10 +113,80 @@ def _stages(t, h, y, K, yt, ynew, model, work, law, ncols, pair):
                            model, work, law, K[st])
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _band_excess(y, i, off, tg, h):
+    """``|e_i| + h |e_i'|`` of UAV ``i`` at state ``y`` with the target's state ``tg``
+    (:func:`.rhs.target_at`): its formation error ``e_i = p_i - o_i - p_t`` and how far its
+    velocity error could carry it within a step ``h``."""
+    ex = y[i, X] - off[i, 0] - tg[0]
+    ey = y[i, Y] - off[i, 1] - tg[1]
+    dx = y[i, V] * np.cos(y[i, PHI]) - tg[2]
+    dy = y[i, V] * np.sin(y[i, PHI]) - tg[3]
+    return np.sqrt(ex * ex + ey * ey) + h * np.sqrt(dx * dx + dy * dy)
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _error_norm(h, y, ynew, K, rtol, atol, ncols, E):
+def sliding_room(t, h, y, ynew, model, band, tg, room):
+    """``room[i] = band - max(x_i(t), x_i(t + h))`` with ``x_i = |e_i| + h |e_i'|``
+    (:func:`_band_excess`) for each UAV in the sliding band over the step ``[t, t + h]``,
+    0 for the others (``x_i >= band`` at either end) and for all if ``band == 0`` (the
+    option off): the position error the step may still make without taking it out of the
+    band. Returns the least room relative to the band of the UAVs that have any (1.0 if
+    none)."""
+    n = y.shape[0]
+    for i in range(n):
+        room[i] = 0.0
+    if band <= 0.0:
+        return 1.0
+    par, off, ttab = model[0], model[2], model[3]
+    target_at(t, ttab, par[TAB_H], tg)
+    for i in range(n):
+        room[i] = band - _band_excess(y, i, off, tg, h)
+    target_at(t + h, ttab, par[TAB_H], tg)
+    least = 1.0
+    for i in range(n):
+        if room[i] > 0.0:
+            room[i] = min(room[i], band - _band_excess(ynew, i, off, tg, h))
+        if room[i] > 0.0:
+            least = min(least, room[i] / band)
+        else:
+            room[i] = 0.0
+    return least
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _observer_excess(y, i, h):
+    """``|z_i - zh_i| + h |v_i - vh_i|`` of UAV ``i``'s speed observer in the state ``y``
+    (``z = x cos phi + y sin phi``, reading decision 5; the true, noise-free ``z``)."""
+    z = y[i, X] * np.cos(y[i, PHI]) + y[i, Y] * np.sin(y[i, PHI])
+    return abs(z - y[i, ZH]) + h * abs(y[i, V] - y[i, VH])
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def observer_room(h, y, ynew, band, room):
+    """``room[i] = band - max(x_i(t), x_i(t + h))`` with ``x_i`` the observer's
+    :func:`_observer_excess`, for the observer in the loop, 0 where ``x_i >= band`` at either
+    end (as :func:`sliding_room` for the formation error). Returns the least relative
+    room (1.0 if none)."""
+    least = 1.0
+    for i in range(y.shape[0]):
+        r = band - max(_observer_excess(y, i, h), _observer_excess(ynew, i, h))
+        room[i] = r if (r > 0.0 and band > 0.0) else 0.0
+        if room[i] > 0.0:
+            least = min(least, room[i] / band)
+    return least
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _error_norm(h, y, ynew, K, rtol, atol, ncols, E, room, oroom):
     """RMS of the embedded error estimate over the first ``ncols`` states, scaled by
-    ``atol[q] + rtol max(|y|, |ynew|)`` (observer columns: the position and speed atol)."""
+    ``atol[q] + rtol max(|y|, |ynew|)`` (observer columns: the position and speed atol).
+    A UAV with room in the sliding band (``room[i] > 0``, :func:`sliding_room`) has its
+    speed and heading errors counted by the position error they make within the step:
+    ``h |dv|`` and ``h v |dphi|`` against its room (the scale ``max(sc, room / h)``, resp.
+    ``room / (h v)``); so has an observer in the loop with room in its band (``oroom[i] >
+    0``, :func:`observer_room`) its ``zh`` error against the room, its ``vh`` error by
+    ``h |dvh|``."""
     n = y.shape[0]
     acc = 0.0
     for i in range(n):
@@ -112,6 +196,13 @@ def _error_norm(h, y, ynew, K, rtol, atol, ncols, E):
                 e += E[r] * K[r, i, q]
             aq = atol[q] if q < NPLANT else (atol[0] if q == ZH else atol[2])
             sc = aq + rtol * max(abs(y[i, q]), abs(ynew[i, q]))
+            if room[i] > 0.0:
+                if q == V:
+                    sc = max(sc, room[i] / h)
+                elif q == PHI:
+                    sc = max(sc, room[i] / (h * max(abs(y[i, V]), abs(ynew[i, V]))))
+            if q >= NPLANT and oroom[i] > 0.0:  # the observer in the loop, in its band
+                sc = max(sc, oroom[i] if q == ZH else oroom[i] / h)
             e = h * e / sc
             acc += e * e
     return np.sqrt(acc / (n * ncols))
@@ -137,7 +228,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs,
     pair)``, ``pair`` the tableau (:data:`.kernels.PAIRS`). Returns the number of
     connectivity events."""
-    rtol, atol, h0, h_min, h_max, max_steps, dt_obs, pair = opts
+    rtol, atol, h0, h_min, h_max, max_steps, dt_obs, pair, band = opts
     P = pair[4]
     n, S = y0.shape
     events, stats = out[3], out[4]
@@ -169,6 +260,9 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     rooted = work[4]
     prev_rooted = np.ones(n, dtype=np.int64)
     rooted6 = np.zeros(n + 1, dtype=np.int64)
+    room = np.zeros(n)
+    oroom = np.zeros(n)
+    tg = np.empty(6)
     T = t_sample.shape[0]
     Ts = par[TS]
     t = 0.0
@@ -233,19 +327,22 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             for i in range(n + 1):                                   # the observer in the
                 rooted6[i] = rooted[i]                               # loop, every column
             stats[ST_RHS] += 6
-            en = _error_norm(h, y, ynew, K, rtol, atol, ncols, pair[3])
+            least = sliding_room(t, h, y, ynew, pmodel, band, tg, room)
+            if coupled:
+                least = min(least, observer_room(h, y, ynew, band, oroom))
+            en = _error_norm(h, y, ynew, K, rtol, atol, ncols, pair[3], room, oroom)
             if en <= 1.0 or h <= h_min or limited:
                 if en > 1.0 and not limited:
                     stats[ST_FORCED] += 1
                 fac = 5.0 if en == 0.0 else min(5.0, max(0.2, 0.9 * en ** -0.2))
-                if rejected:  # no growth right after a rejection (as Hairer's DOPRI5)
-                    fac = min(fac, 1.0)
+                if rejected or least < 0.5:  # no growth right after a rejection (as
+                    fac = min(fac, 1.0)  # Hairer's DOPRI5), nor with half a band's room
                 break
             rejected = True
             stats[ST_REJECTED] += 1
             h = max(h_min, h * max(0.2, 0.9 * en ** -0.2))
         # a free UAV reaching a speed bound ends the step there (.speed_bound)
-        th_ev, who = first_crossing(P, h, y, ynew, K, par, wts, dwts, wq)
+        th_ev, who = bound_arrival(P, h, y, ynew, K, par, wts, dwts, wq, work)
         if who >= 0:
             stats[ST_BOUND] += 1
             if th_ev < 1.0:

@@ -10,7 +10,22 @@ from encircle.engine.stepping import project, refresh_memory, track_events
 from encircle.engine.layout import COND, ST_RHS, ST_STEPS
 from encircle.engine.conditions import forget_dropped
 
-__all__ = ["run_rk4"]
+__all__ = ["run_rk4", "step_instants"]
+
+
+def step_instants(times, dt, t_end):
+    """The instants at which :func:`run_rk4` applies events due at ``times`` (faults,
+    :func:`.conditions.struck_due`): the first step start ``min(s dt, t_end)`` at or after
+    each time, within the strike test's ``1e-12 max(1, t)``. Plain Python, the same
+    floating-point arithmetic as the loop's ``s * dt``."""
+    out = []
+    for t in times:
+        tol = 1e-12 * max(1.0, t)
+        s = max(0, int(np.floor((t - tol) / dt)) - 1)
+        while s * dt < t - tol and s * dt < t_end:
+            s += 1
+        out.append(min(s * dt, t_end))
+    return out
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)

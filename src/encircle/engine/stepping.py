@@ -7,8 +7,10 @@ from numba import njit
 from encircle.numerics.kernels import copy_into
 from encircle.engine.layout import (
     MODE,
+    MODE_CHEBYSHEV,
     MODE_PREVIOUS,
     MODE_ROUNDS,
+    OBS,
     SPEED_SRC,
     TS,
     V,
@@ -29,7 +31,8 @@ def refresh_memory(t, y, model, work, law, next_sample):
     par = model[0]
     u, acc, acc_mem, u_hold, c = work[0], work[1], work[2], work[3], work[7]
     Ts = par[TS]
-    previous = int(par[MODE]) == MODE_PREVIOUS or int(par[MODE]) == MODE_ROUNDS
+    previous = (int(par[MODE]) == MODE_PREVIOUS or int(par[MODE]) == MODE_ROUNDS
+                or int(par[MODE]) == MODE_CHEBYSHEV)
     if Ts > 0.0:
         if t >= next_sample - 1e-9 * Ts:
             kinematics(y, c)
@@ -65,11 +68,14 @@ def track_events(t, rooted, prev_rooted, events, n_events):
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def project(y, par):
-    """Keep speeds on ``[v_min, v_max]``; returns True if anything moved. With the observer
-    in the loop (``speed_source = "observer"``) its estimate moves by the same amount: it
-    knows the ``v'`` the envelope let through, so the step's overshoot was never applied."""
+    """Keep speeds on ``[v_min, v_max]``; returns True if anything moved. With an observer
+    in the state (in the loop, ``speed_source = "observer"``, or riding along in the
+    fixed-step method's state) its estimate moves by the same amount: it knows the ``v'``
+    the envelope let through, so the step's overshoot was never applied. (The adaptive
+    method's ride-along observer is integrated apart, on the bounded plant's dense output:
+    there ``par[OBS]`` is 0 and its estimates are not touched here.)"""
     moved = False
-    coupled = par[SPEED_SRC] > 0.0
+    coupled = par[SPEED_SRC] > 0.0 or par[OBS] > 0.0
     for i in range(y.shape[0]):
         if y[i, V] > par[VMAX]:
             if coupled:

@@ -79,6 +79,11 @@ class Adaptive(Component):
     pair: str = param("tsit5", "choice", choices=tuple(PAIRS),
                       doc="adaptive: the 5(4) pair, Tsitouras's or Dormand-Prince's (scipy's "
                           "RK45)")
+    sliding_band: float = param(0.0, unit="m", ge=0, le=1.0,
+                                doc="adaptive: a UAV whose formation error stays within this "
+                                    "band over a step has its speed and heading errors counted "
+                                    "by the position error they make in the step; its tail "
+                                    "error is then about the band (0: off)")
 
     def _check(self):
         if not self.h_max > self.h_min:
@@ -100,7 +105,7 @@ class Adaptive(Component):
     def settings(self) -> dict:
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt,
-                "pair": self.pair}
+                "pair": self.pair, "sliding_band": self.sliding_band}
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}
