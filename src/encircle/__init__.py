@@ -44,6 +44,7 @@ try:
         Waypoints,
     )
     from encircle.model.wind import Wind
+    from encircle.model.safety import Safety
     from encircle.model import targets
     from encircle.measure.metrics import METRICS, metrics
     from encircle.paper.scenarios import PAPER_TAUS, paper_scenario, paper_scenarios
@@ -88,6 +89,8 @@ __all__ = [
     "RK4", "Adaptive",
     # real conditions
     "Comm", "Wind", "Fault", "Faults",
+    # safety (beyond the paper)
+    "Safety",
     # targets
     "TargetMotion", "PaperManeuver", "ConstantVelocity", "Circle", "Waypoints", "Recorded",
     "FromCallable", "targets",

@@ -27,6 +27,7 @@ from encircle.numerics.kernels import (
     table_interval,
 )
 from encircle.engine.speed_bound import speed_bounds
+from encircle.engine.safety_filter import dense_filter
 from encircle.numerics.pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from encircle.numerics.vecmath import lanes
 from encircle.engine.layout import (
@@ -35,6 +36,7 @@ from encircle.engine.layout import (
     MAXACC,
     MAXTURN,
     MODE,
+    MODE_CHEBYSHEV,
     MODE_EXACT,
     MODE_PREVIOUS,
     MODE_ROUNDS,
@@ -43,7 +45,10 @@ from encircle.engine.layout import (
     OTAU,
     PHI,
     RANGE,
+    RHO_BOUND,
     ROUNDS,
+    ROUNDS_TOL,
+    SF_KIND,
     SIGMA,
     TAB_H,
     TLINK,
@@ -55,7 +60,7 @@ from encircle.engine.layout import (
 )
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
-           "sweep_accelerations",
+           "sweep_accelerations", "rounds_residual", "count_short",
            "apply_input", "target_floor", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
            "held_input",
            "derivatives", "observer_rhs"]
@@ -71,12 +76,14 @@ def work_arrays(n):
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
     ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
     terms and kinematics cache ``c (n, 6)``, the target's state ``tgt (6,)``, the pair
-    buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2)``."""
+    buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2 + 1)`` (the
+    last column is no pair's: ``IJ[0, -1]`` counts the rounds modes' law evaluations short
+    of rounds, :func:`count_short`)."""
     npairs = n * (n + 1) // 2
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
             np.zeros((n, 6)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
-            np.zeros((2, npairs), dtype=np.int64))
+            np.zeros((2, npairs + 1), dtype=np.int64))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -139,13 +146,18 @@ def control_law(t, y, model, work, law):
     else:
         # "previous" (one Jacobi sweep from the last sample), "rounds" (several), "target"
         # (none: neighbours' accelerations count as zero)
-        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]))
+        sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]),
+                            par[RHO_BOUND])
+        if mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
+            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], IJ)
 
     # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
     for i in range(n):
         u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
             y[i, V], c[i, 2], c[i, 3], acc[i, 0], acc[i, 1],
             mode == MODE_EXACT and rooted[i] == 0, par, i)
+    if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety), over all pairs
+        dense_filter(y, par, c, u, acc)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -200,12 +212,119 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, rounds):
+def _dense_jacobi_row(i, n, W, c, tgt, x):
+    """UAV ``i``'s Jacobi update ``(a_it p''_t + c_i + sum_j a_ij x_j) / d_i`` from the
+    messages ``x (n, >=2)`` (0 with no neighbour at all)."""
+    wsum = W[i, n]
+    ax = W[i, n] * tgt[4] + c[i, 0]
+    ay = W[i, n] * tgt[5] + c[i, 1]
+    for j in range(n):
+        if j != i:
+            wsum += W[i, j]
+            ax += W[i, j] * x[j, 0]
+            ay += W[i, j] * x[j, 1]
+    if wsum > 0.0:
+        return ax / wsum, ay / wsum
+    return 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dense_chebyshev_step(n, W, c, tgt, cur, prev, omega):
+    """One Chebyshev round ``x_(k+1) = omega (J x_k + f - x_(k-1)) + x_(k-1)`` (Saad,
+    Alg. 12.1) written over ``prev`` (``x_(k-1)``; row ``i`` of it is read by UAV ``i``
+    alone), from the messages ``cur`` (``x_k``)."""
+    for i in range(n):
+        jx, jy = _dense_jacobi_row(i, n, W, c, tgt, cur)
+        if jx == 0.0 and jy == 0.0 and _dense_degree(i, n, W) == 0.0:
+            prev[i, 0] = 0.0  # no neighbour at all: holds (as the Jacobi rounds)
+            prev[i, 1] = 0.0
+        else:
+            prev[i, 0] = omega * (jx - prev[i, 0]) + prev[i, 0]
+            prev[i, 1] = omega * (jy - prev[i, 1]) + prev[i, 1]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dense_degree(i, n, W):
+    """``d_i = a_it + sum_j a_ij``."""
+    d = W[i, n]
+    for j in range(n):
+        if j != i:
+            d += W[i, j]
+    return d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dense_chebyshev(n, W, c, tgt, acc_mem, G, acc, rounds, rho):
+    """``rounds`` rounds of Chebyshev semi-iteration (:mod:`encircle.model.laws.base`) from
+    ``x_0 = acc_mem`` into ``acc``; ``G[:, :2]`` holds the other of the two estimates a UAV
+    keeps (``n >= 2``)."""
+    for i in range(n):
+        G[i, 0] = acc_mem[i, 0]
+        G[i, 1] = acc_mem[i, 1]
+    for i in range(n):  # x_1 = J x_0 + f: one Jacobi round
+        acc[i, 0], acc[i, 1] = _dense_jacobi_row(i, n, W, c, tgt, G)
+    omega = 1.0
+    for k in range(1, rounds):
+        omega = 1.0 / (1.0 - 0.5 * rho * rho) if k == 1 else 1.0 / (1.0 - 0.25 * rho * rho * omega)
+        if k % 2 == 1:  # x_(k+1) into G (x_(k-1)), from acc (x_k)
+            _dense_chebyshev_step(n, W, c, tgt, acc, G, omega)
+        else:
+            _dense_chebyshev_step(n, W, c, tgt, G, acc, omega)
+    if rounds % 2 == 0:  # the last estimate is in G
+        for i in range(n):
+            acc[i, 0] = G[i, 0]
+            acc[i, 1] = G[i, 1]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rounds_residual(n, W, c, tgt, rooted, x):
+    """Relative residual ``||b - (D - A) x||_2 / ||b||_2`` of the neighbour-acceleration
+    system (``b_i = a_it p''_t + c_i``), the larger over the two columns, over the UAVs with
+    a path to the target (the others' system has no solution): what the UAVs learn from one
+    more round of messages. With ``b = 0`` it is ``||r||`` itself."""
+    rrx, rry, bbx, bby = 0.0, 0.0, 0.0, 0.0
+    for i in range(n):
+        if rooted[i] == 0:
+            continue
+        wsum = W[i, n]
+        bx = W[i, n] * tgt[4] + c[i, 0]
+        by = W[i, n] * tgt[5] + c[i, 1]
+        rx, ry = bx, by
+        for j in range(n):
+            if j != i:
+                wsum += W[i, j]
+                rx += W[i, j] * x[j, 0]
+                ry += W[i, j] * x[j, 1]
+        rx -= wsum * x[i, 0]
+        ry -= wsum * x[i, 1]
+        rrx += rx * rx
+        rry += ry * ry
+        bbx += bx * bx
+        bby += by * by
+    ex = np.sqrt(rrx / bbx) if bbx > 0.0 else np.sqrt(rrx)
+    ey = np.sqrt(rry / bby) if bby > 0.0 else np.sqrt(rry)
+    return max(ex, ey)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def count_short(n, W, c, tgt, rooted, acc, tol, IJ):
+    """Count in ``IJ[0, -1]`` a rounds-mode evaluation whose :func:`rounds_residual` after
+    the rounds (of the desired ``acc``, before the limits) exceeds ``tol``."""
+    if rounds_residual(n, W, c, tgt, rooted, acc) > tol:
+        IJ[0, IJ.shape[1] - 1] += 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, rounds, rho):
     """Neighbour accelerations without the global solve, into ``acc (n, 2)``: one Jacobi
     sweep from the last sample's accelerations ``acc_mem`` (``"previous"``), ``rounds``
-    sweeps (``"rounds"``; each sweep's messages kept in ``G[:, :2]``), or none
+    sweeps (``"rounds"``; each sweep's messages kept in ``G[:, :2]``), ``rounds`` rounds of
+    Chebyshev semi-iteration with the bound ``rho`` (``"chebyshev"``), or none
     (``"target"``: neighbours' accelerations count as zero); weights as in
     :func:`exact_accelerations`."""
+    if mode == MODE_CHEBYSHEV and n > 1 and rounds > 1:
+        _dense_chebyshev(n, W, c, tgt, acc_mem, G, acc, rounds, rho)
+        return
     sweeps = 1 if mode != MODE_ROUNDS else rounds
     if n == 1:
         sweeps = 1  # no UAV neighbour: one sweep is exact
@@ -217,7 +336,7 @@ def sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, rounds):
             for j in range(n):
                 if j != i:
                     wsum += W[i, j]
-                    if mode == MODE_PREVIOUS or mode == MODE_ROUNDS:
+                    if mode == MODE_PREVIOUS or mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
                         if sweep == 0:
                             ax += W[i, j] * acc_mem[j, 0]
                             ay += W[i, j] * acc_mem[j, 1]

@@ -39,6 +39,15 @@ Neighbour-acceleration modes (reading decision 3; codes as :mod:`encircle.engine
     ``m`` Jacobi sweeps (``m`` rounds of neighbour-to-neighbour messages) from the previous
     accelerations: ``m = 1`` is ``MODE_PREVIOUS``, ``m -> inf`` converges to ``MODE_EXACT``
     (``rho(D^-1 A) < 1`` on every rooted group). See :func:`jacobi_rounds`.
+``MODE_CHEBYSHEV``
+    ``m`` rounds of the same messages combined by Chebyshev semi-iteration on the same
+    Jacobi splitting, with the bound ``rho = par[RHO_BOUND]``: the error after ``m`` rounds
+    is ``T_m(J / rho) / T_m(1 / rho)`` times the first, so about ``1 / sqrt(1 - rho)``
+    rounds (the graph's diameter) do what Jacobi needs ``1 / (1 - rho)`` for. See
+    :func:`chebyshev_rounds`.
+
+In both rounds modes the law returns the relative residual after the rounds
+(:func:`rounds_residual`), which the engine compares to ``rounds_tol``.
 """
 
 from __future__ import annotations
@@ -51,21 +60,26 @@ from encircle.numerics.callbacks import call_one
 from encircle.numerics.kernels import copy_into
 from encircle.numerics.pairs import BLOCKS, apply_pair_terms, pad, queue_pair
 from encircle.engine.layout import (
+    MODE_CHEBYSHEV,
     MODE_EXACT,
     MODE_PREVIOUS,
     MODE_ROUNDS,
     MODE_TARGET,
     PHI,
+    RHO_BOUND,
+    SF_KIND,
     V,
     X,
     Y,
 )
 from encircle.engine.neighbours import rooted_bfs
+from encircle.engine.safety_filter import list_filter
 from encircle.engine.rhs import apply_input
 from encircle.numerics.preconditioner import apply_two_level
 from encircle.model.limits import DENSE_MAX_N
 
-__all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "DENSE_MAX_N",
+__all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "MODE_CHEBYSHEV",
+           "DENSE_MAX_N", "chebyshev_rounds", "rounds_residual",
            "consensus_terms", "consensus_terms_parallel",
            "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse", "PAIR_CHUNK", "SKIN_FRACTION",
@@ -488,6 +502,87 @@ def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
 
 
 @njit(cache=True)
+def chebyshev_rounds(nbr, cnt, wgt, wsum, b, x0, m, rho, x, tmp):
+    """``m`` rounds of Chebyshev semi-iteration on the Jacobi splitting ``D x = A x + b``
+    from ``x0 (n, 2)`` (Golub & Varga 1961; Saad, *Iterative Methods for Sparse Linear
+    Systems*, 2nd ed., Alg. 12.1, for ``x = J x + f``, ``J = D^-1 A``, ``f = D^-1 b``, the
+    spectrum of ``J`` in ``[-rho, rho]``)::
+
+        x_1 = J x_0 + f,   x_(k+1) = w_(k+1) (J x_k + f - x_(k-1)) + x_(k-1),
+        w_2 = 1 / (1 - rho^2 / 2),   w_(k+1) = 1 / (1 - rho^2 w_k / 4)
+
+    Each round is one message per UAV (its current estimate ``x_k,i``), as in
+    :func:`jacobi_rounds`; UAV ``i`` also keeps its own ``x_(k-1),i``. The error is
+    ``T_m(J / rho) / T_m(1 / rho) e_0`` (``T_m`` the Chebyshev polynomial), which is below
+    ``e_0`` in size for every real eigenvalue in ``(-1, 1)`` whatever ``0 < rho < 1``.
+    ``m = 1`` is one Jacobi round. Writes ``x (n, 2)``; ``tmp (n, 2)`` is work.
+    """
+    n = x.shape[0]
+    cap = nbr.shape[1]
+    for i in range(n):
+        tmp[i, 0] = x0[i, 0]
+        tmp[i, 1] = x0[i, 1]
+    _jacobi_sweep(nbr, cnt, wgt, wsum, b, tmp, x, cap)  # x_1
+    omega = 1.0
+    for k in range(1, m):
+        omega = 1.0 / (1.0 - 0.5 * rho * rho) if k == 1 else 1.0 / (1.0 - 0.25 * rho * rho * omega)
+        if k % 2 == 1:  # x_(k+1) over tmp (x_(k-1)) from x (x_k)
+            _chebyshev_step(nbr, cnt, wgt, wsum, b, x, tmp, omega, cap)
+        else:
+            _chebyshev_step(nbr, cnt, wgt, wsum, b, tmp, x, omega, cap)
+    if m % 2 == 0:  # the last estimate is in tmp
+        for i in range(n):
+            x[i, 0] = tmp[i, 0]
+            x[i, 1] = tmp[i, 1]
+
+
+@njit(cache=True)
+def _chebyshev_step(nbr, cnt, wgt, wsum, b, cur, prev, omega, cap):
+    # row i of prev (x_(k-1)) is read by UAV i alone: overwritten in place by x_(k+1)
+    for i in range(cur.shape[0]):
+        if wsum[i] > 0.0:
+            sx, sy = b[i, 0], b[i, 1]
+            for k in range(min(cnt[i], cap)):
+                w = wgt[i, k]
+                if w > 0.0:
+                    j = nbr[i, k]
+                    sx += w * cur[j, 0]
+                    sy += w * cur[j, 1]
+            prev[i, 0] = omega * (sx / wsum[i] - prev[i, 0]) + prev[i, 0]
+            prev[i, 1] = omega * (sy / wsum[i] - prev[i, 1]) + prev[i, 1]
+        else:
+            prev[i, 0] = 0.0
+            prev[i, 1] = 0.0
+
+
+@njit(cache=True)
+def rounds_residual(nbr, cnt, wgt, wsum, b, rooted, x):
+    """Relative residual ``||b - (D - A) x||_2 / ||b||_2`` over the rooted UAVs, the larger
+    over the two columns (``||r||`` itself where ``b = 0``): what the UAVs learn from one more
+    round of messages after the rounds (as :func:`encircle.engine.rhs.rounds_residual`)."""
+    cap = nbr.shape[1]
+    rrx, rry, bbx, bby = 0.0, 0.0, 0.0, 0.0
+    for i in range(x.shape[0]):
+        if rooted[i] == 0:
+            continue
+        rx = b[i, 0] - wsum[i] * x[i, 0]
+        ry = b[i, 1] - wsum[i] * x[i, 1]
+        for k in range(min(cnt[i], cap)):
+            w = wgt[i, k]
+            if w > 0.0:
+                j = nbr[i, k]
+                rx += w * x[j, 0]
+                ry += w * x[j, 1]
+        rrx += rx * rx
+        rry += ry * ry
+        bbx += b[i, 0] * b[i, 0]
+        bby += b[i, 1] * b[i, 1]
+    ex = np.sqrt(rrx / bbx) if bbx > 0.0 else np.sqrt(rrx)
+    ey = np.sqrt(rry / bby) if bby > 0.0 else np.sqrt(rry)
+    return max(ex, ey)
+
+
+@njit(cache=True)
 def _apply_inputs(y, par, acc, vel, u, exact, rooted):
     """``u_i = M_i^-1 p''_i`` (``eqn:model``), limits and the speed bound, then the applied
     ``acc = M_i u_i`` (as the dense law)."""
@@ -515,11 +610,12 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
     nbr, cnt : neighbour list with candidates within at least ``R`` (:mod:`.neighbours`)
     R, sigma : range and decay (``eqn:adj``); ``floor``: target weight beyond ``R``
         (0: the paper's; see :data:`.neighbours.TARGET_LINKS`)
-    mode : int, ``MODE_EXACT``, ``MODE_PREVIOUS``, ``MODE_TARGET`` or ``MODE_ROUNDS``
+    mode : int, ``MODE_EXACT``, ``MODE_PREVIOUS``, ``MODE_TARGET``, ``MODE_ROUNDS`` or
+        ``MODE_CHEBYSHEV`` (its bound ``par[RHO_BOUND]``)
     acc_mem : (n, 2) previous applied accelerations (``MODE_PREVIOUS``, ``MODE_ROUNDS``)
     guess : (n, 2) in: warm start of the exact solve; out: its (unsaturated) solution
     tol, maxiter : CG relative residual tolerance and iteration limit (``MODE_EXACT``)
-    m_rounds : int, message rounds (``MODE_ROUNDS``)
+    m_rounds : int, message rounds (``MODE_ROUNDS``, ``MODE_CHEBYSHEV``)
     u : (n, 2) out, applied ``[v', phi']``
     acc : (n, 2) out, applied ``p''``
     rooted : (n+1,) int64 out, 1 where a UAV has a path to the target (target: 1)
@@ -535,7 +631,8 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
     iterations : int
         CG matrix-vector products (0 outside ``MODE_EXACT``).
     relres : float
-        CG's final relative true residual (0 outside ``MODE_EXACT``).
+        CG's final relative true residual in ``MODE_EXACT``; the relative residual after the
+        rounds (:func:`rounds_residual`) in ``MODE_ROUNDS`` and ``MODE_CHEBYSHEV``; else 0.
     """
     n = y.shape[0]
     b = work[0]
@@ -565,8 +662,13 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
         for i in range(n):
             acc[i, 0] = guess[i, 0]
             acc[i, 1] = guess[i, 1]
-    elif mode == MODE_ROUNDS:
-        jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, m_rounds, acc, tmp)
+    elif mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
+        if mode == MODE_ROUNDS:
+            jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, m_rounds, acc, tmp)
+        else:
+            chebyshev_rounds(nbr, cnt, wgt, wsum, b, acc_mem, m_rounds if n > 1 else 1,
+                             par[RHO_BOUND], acc, tmp)
+        rel = rounds_residual(nbr, cnt, wgt, wsum, b, rooted, acc)
     else:
         if mode == MODE_PREVIOUS:
             jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, 1, acc, tmp)
@@ -579,4 +681,6 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
                     acc[i, 0] = 0.0
                     acc[i, 1] = 0.0
     _apply_inputs(y, par, acc, vel, u, mode == MODE_EXACT, rooted)
+    if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety), over the lists
+        list_filter(y, par, vel, nbr, cnt, u, acc)
     return its, rel

@@ -39,6 +39,7 @@ from encircle.model.laws.bounded import BoundedConsensus
 from encircle.model.laws.fractional import FractionalPower
 from encircle.model.observers import Observer
 from encircle.model.parameters import params_of
+from encircle.model.safety import Safety
 from encircle.model.sensing import MeasurementNoise
 from encircle.model.wind import Wind
 
@@ -134,7 +135,7 @@ def sections() -> dict[str, list[type]]:
     """Section name -> the component classes that can fill it, in engine order."""
     return {"graph": [Graph], "uav": [UAVModel], "controller": list(laws().values()),
             "observer": [Observer], "noise": [MeasurementNoise], "wind": [Wind],
-            "comm": [Comm], "integrator": list(METHODS.values())}
+            "comm": [Comm], "safety": [Safety], "integrator": list(METHODS.values())}
 
 
 def component_classes() -> Iterator[tuple[str, type]]:
@@ -174,6 +175,12 @@ def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float
         for name, p in params_of(comp):
             if p.engine:
                 par[slots[p.engine]] = p.pack(getattr(comp, name))
+    if scenario.controller.neighbour_accel == "chebyshev":  # its rho, from the plan if omitted
+        from encircle.model.rounds_bound import scenario_rho
+
+        par[slots["RHO_BOUND"]] = scenario_rho(scenario)
+    for slot, value in scenario.safety.resolved(scenario.uav, scenario.graph).items():
+        par[slots[slot]] = value  # the defaults resolved (encircle.model.safety)
     par[slots["OBS"]] = 1.0 if scenario.observer is not None else 0.0
     par[slots["TAB_H"]] = tab_h
     par[slots["COND"]] = 1.0 if scenario.conditioned else 0.0
@@ -204,6 +211,7 @@ def scenario_params(scenario: "Scenario") -> dict:
     out["wind"] = {k: list(v) if isinstance(v, tuple) else v
                    for k, v in scenario.wind.values().items()}  # as JSON reads it back
     out["comm"] = scenario.comm.values()
+    out["safety"] = scenario.safety.values()
     out["faults"] = [{"uav": f.uav, "t": f.t, "kind": f.kind} for f in scenario.faults.faults]
     out["reslot"] = scenario.faults.reslot
     return out

@@ -21,6 +21,7 @@ from encircle.model.sensing import MeasurementNoise
 from encircle.model.comm import Comm
 from encircle.model.faults import Faults
 from encircle.model.wind import Wind
+from encircle.model.safety import Safety
 from encircle.model.targets import PaperManeuver, TargetMotion
 
 __all__ = ["Scenario"]
@@ -63,6 +64,9 @@ class Scenario:
         UAV faults (drop, silent, stuck) and the reslot policy (:mod:`encircle.model.faults`).
     noise : MeasurementNoise
         Noise on the observer's measurements (the controller uses the true state).
+    safety : Safety
+        The collision-avoidance filter between the law and the UAVs
+        (:mod:`encircle.model.safety`; default none).
     name : str
         A label carried into results.
     """
@@ -79,6 +83,7 @@ class Scenario:
     wind: Wind = field(default_factory=Wind)
     comm: Comm = field(default_factory=Comm)
     faults: Faults = field(default_factory=Faults)
+    safety: Safety = field(default_factory=Safety)
     name: str = "scenario"
 
     def __post_init__(self):
@@ -92,7 +97,7 @@ class Scenario:
         object.__setattr__(self, "initial", init)
         for fname, cls in (("graph", Graph), ("controller", ControlLaw), ("uav", UAVModel),
                            ("noise", MeasurementNoise), ("wind", Wind), ("comm", Comm),
-                           ("faults", Faults)):
+                           ("faults", Faults), ("safety", Safety)):
             if not isinstance(getattr(self, fname), cls):
                 raise ValidationError(fname, getattr(self, fname), f"a {cls.__name__}")
         if not isinstance(self.target, TargetMotion):
@@ -122,6 +127,8 @@ class Scenario:
             vh = check_array("observer_initial_speed", self.observer_initial_speed, (n,))
             check_magnitude("observer_initial_speed", vh, SPEED_MAX, " m/s")
             object.__setattr__(self, "observer_initial_speed", vh)
+        self.safety.check_with(self.uav, self.graph, self.controller, self.conditioned,
+                               form.offsets)
 
     @property
     def conditioned(self) -> bool:
@@ -244,7 +251,7 @@ class Scenario:
 
 
 #: sections whose parameters ``Scenario.replace`` reaches into
-_SECTIONS = ("graph", "uav", "controller", "observer", "noise", "wind", "comm")
+_SECTIONS = ("graph", "uav", "controller", "observer", "noise", "wind", "comm", "safety")
 
 
 def _change_text(key: str, value) -> str:
