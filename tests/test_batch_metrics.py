@@ -95,7 +95,7 @@ def test_a_target_speed_that_overflows_sends_its_run_down_the_per_run_path(cases
 
     seen = []
     monkeypatch.setattr(bm, "_target_samples", huge)
-    monkeypatch.setattr(bm, "metrics", lambda res, threshold: seen.append(res) or
+    monkeypatch.setattr(bm, "metrics", lambda res, threshold, **kw: seen.append(res) or
                         {k: -1.0 for k in METRICS})
     got = batch_metrics(runs)
     assert len(seen) == 1 and got["peak_dv"][1] == -1.0

@@ -23,7 +23,7 @@ B8 = "initial = [[18.2, 71.5, 8.0, 0.0], [-11.7, 97.7, 8.0, 0.8]]\n"
 BAD_FILES = [
     ("bad TOML", "t_end = = 3\n", "invalid TOML: Invalid value (at line 1, column 9)"),
     ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: comm, controller, faults, formation, graph, "
-     "initial, integrator, name, noise, observer, t_end, target, uav, wind"),
+     "initial, integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind"),
     ("unknown key in a table", B + "[graph]\nrange = 300.0\n", "unknown key graph.range: allowed here: R, sigma, target_link"),
     ("missing initial", "[graph]\nR = 300.0\n", "initial is missing: give initial = [[x, y, v, phi], ...] "
      "or an [initial] table of random states"),
@@ -62,7 +62,7 @@ BAD_FILES = [
     ("controller.k1", B + "[controller]\nk1 = 0.0\n", "controller.k1 = 0.0 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
     ("controller.k2", B + "[controller]\nk2 = -1.6\n", "controller.k2 = -1.6 is out of range: must be a finite number >= 1e-06 and <= 1e+06"),
     ("controller.neighbour_accel", B + '[controller]\nneighbour_accel = "psychic"\n',
-     "controller.neighbour_accel = 'psychic' is out of range: must be one of 'exact', 'previous', 'target', 'rounds'"),
+     "controller.neighbour_accel = 'psychic' is out of range: must be one of 'exact', 'previous', 'target', 'rounds', 'chebyshev'"),
     ("controller.sample_period", B + "[controller]\nsample_period = 0.0\n",
      "controller.sample_period = 0.0 is out of range: must be a finite number > 0 (or omitted)"),
     ("uav.v_min", B + "[uav]\nv_min = 0.0\n", "uav.v_min = 0.0 is out of range: must be a finite number > 0"),

@@ -651,14 +651,15 @@ def test_validate_reports_every_error_of_a_file(tmp_path, capsys):
     assert code == 2 and out == ""
     assert err.splitlines() == [
         f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, graph, initial, "
-        "integrator, name, noise, observer, t_end, target, uav, wind",
+        "integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind",
         f"{f}: graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07",
         f"{f}: controller.tau = 'x' has the wrong type: must be a number",
         f"{f}: t_end = -3.0 is out of range: must be a finite number > 0",
         f"{f}: integrator.rtol = 2.0 is out of range: must be a finite number >= 1e-13 and < 1"]
     code, out, err = run_cli(capsys, "run", f)  # one line, pointing at validate
     assert code == 2 and err == (f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, "
-                                 "graph, initial, integrator, name, noise, observer, t_end, target, uav, wind "
+                                 "graph, initial, integrator, name, noise, observer, random_faults, safety, t_end, target, "
+                                 "uav, wind "
                                  f"(and 4 more: encircle validate {f} lists them all)\n")
     s = tmp_path / "sw.toml"
     s.write_text("[sweep]\nchunk_size = 0\n[scenario]\n" + B + "[scenario.graph]\nR = -1.0\n[grid]\n"

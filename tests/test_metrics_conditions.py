@@ -258,3 +258,32 @@ def test_one_point_sweep_equals_encircle_run_for_a_drop(tmp_path):
     # the survivors converged (the defect: NaN and 13.98 m against UAV 1's slot)
     assert np.isfinite(ran["convergence_time"]) and ran["final_error"] < 1e-2
     assert ran["disconnections"] == 0
+
+
+def test_offset_metrics_under_every_condition_and_window(adaptive_runs):
+    """The offset metrics (encircle.measure.metrics.offset_metrics) on both paths with a
+    window other than the default; a drop leaves the survivors' centre, at the slots they
+    hold (a reslot's), measured; every UAV dropped leaves nothing to measure."""
+    from encircle.measure.metrics import OFFSET_METRICS
+
+    names, results, _ = adaptive_runs
+    scen = [CONDITIONS[k] for k in names]
+    batch, _ = simulate_metrics(scen, t_end=T_END, t_sample=0.1, window=7.5)
+    ref = [r.metrics(window=7.5) for r in results]
+    _assert_same(batch, ref, names)
+    for name, m in zip(names, ref):
+        if name == "all dropped":
+            assert all(np.isnan(m[k]) for k in OFFSET_METRICS)
+        else:
+            assert all(np.isfinite(m[k]) for k in OFFSET_METRICS), name
+    # the survivors' centre at the last sample, from the positions and the reslot's slots
+    r = results[names.index("drop, reslot")]
+    s = r.scenario
+    off = s.faults.offsets_over_time(s.formation.offsets)[-1][1]
+    keep = [i for i in range(s.n) if i != 1]
+    d = (r.positions[-1, keep] - r.positions[-1, -1] - off[keep]).mean(axis=0)
+    short = r.metrics(window=1e-9)  # a window of the last sample alone
+    u = np.array([np.cos(r.headings[-1, -1]), np.sin(r.headings[-1, -1])])
+    np.testing.assert_allclose(short["offset_along"], d @ u, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(short["offset_cross"], d[1] * u[0] - d[0] * u[1], rtol=1e-9,
+                               atol=1e-12)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -27,7 +27,7 @@ import numpy as np
 
 from encircle.errors import ValidationError
 from encircle.io.canonical import canonical_json
-from encircle.io.checking import BAD, ConfigError, Context, Problems, read_str
+from encircle.io.checking import BAD, ConfigError, Context, Problems, is_number, read_str
 from encircle.io.initial import INITIAL_KEYS, InitialSpec, draw_initial, read_initial
 from encircle.io.overrides import apply_unsets, deep_merge, parse_overrides, remove_path
 from encircle.io.sections import (
@@ -55,6 +55,7 @@ from encircle.model.registry import sections
 from encircle.model.scenario import Scenario
 from encircle.model.sensing import MeasurementNoise
 from encircle.model.wind import Wind
+from encircle.model.safety import Safety
 from encircle.run.simulation import simulate
 
 if TYPE_CHECKING:  # annotations only
@@ -74,7 +75,8 @@ __all__ = [
 
 #: the top-level keys of a scenario file
 SCENARIO_KEYS = ("name", "t_end", "initial", "formation", "target", "graph", "controller",
-                 "uav", "observer", "noise", "wind", "comm", "faults", "integrator")
+                 "uav", "observer", "noise", "wind", "comm", "faults", "random_faults", "safety",
+                 "integrator")
 
 
 @dataclass(frozen=True)
@@ -129,9 +131,12 @@ class RunSpec:
         return dict(t_end=self.t_end, method=self.integrator, t_sample=self.t_sample,
                     lambda2_every=self.lambda2_every, path=self.path)
 
-    def simulate(self, parallel: bool = True) -> Result:
-        """Run it: :func:`encircle.simulate` with this file's horizon and integrator."""
-        return simulate(self.scenario, parallel=parallel, **self.simulate_kwargs())
+    def simulate(self, parallel: bool = True,
+                 progress: Callable[[float], None] | None = None) -> Result:
+        """Run it: :func:`encircle.simulate` with this file's horizon and integrator
+        (``progress`` as there)."""
+        return simulate(self.scenario, parallel=parallel, progress=progress,
+                        **self.simulate_kwargs())
 
 
 def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
@@ -169,12 +174,15 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
     noise = part(read_component, ctx, data.get("noise", {}), MeasurementNoise, "noise")
     wind = part(read_component, ctx, data.get("wind", {}), Wind, "wind")
     comm = part(read_component, ctx, data.get("comm", {}), Comm, "comm")
+    safety = part(read_component, ctx, data.get("safety", {}), Safety, "safety")
     fdict = data.get("formation", {})
     faults = part(read_faults, ctx, data.get("faults", []),
-                  fdict.get("reslot", "none") if isinstance(fdict, dict) else "none")
+                  fdict.get("reslot", "none") if isinstance(fdict, dict) else "none",
+                  data.get("random_faults"),
+                  None if initial is BAD or initial is None else initial.shape[0])
     obs = part(read_observer, ctx, data["observer"]) if "observer" in data else (None, None)
     parts = (name, uav, target, initial, formation, graph, controller, noise, wind, comm, faults,
-             obs)
+             obs, safety)
     scen = BAD
     if not any(x is BAD for x in parts):
         observer, speeds = obs
@@ -184,7 +192,7 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
                 return Scenario(initial=initial, formation=formation, target=target, graph=graph,
                                 controller=controller, uav=uav, observer=observer,
                                 observer_initial_speed=speeds, noise=noise, wind=wind,
-                                comm=comm, faults=faults, name=name)
+                                comm=comm, faults=faults, safety=safety, name=name)
             except ValidationError as e:  # each of several (ValidationErrors) on its line
                 found = Problems()
                 for one in getattr(e, "errors", (e,)):
@@ -193,6 +201,11 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
                 found.raise_all()
         scen = part(build)
     t_end = part(read_t_end, ctx, data)
+    rf = data.get("random_faults")
+    if isinstance(rf, dict) and isinstance(rf.get("t"), list) and len(rf["t"]) == 2 \
+            and t_end is not BAD and is_number(rf["t"][1]) and rf["t"][1] > t_end:
+        part(ctx.range_error, "random_faults.t", rf["t"],
+             f"within [0, t_end = {t_end:g} s] (a fault strikes within the run)")
     integ = part(read_integrator, ctx, data.get("integrator", {}),
                  None if t_end is BAD else t_end,
                  None if controller is BAD else controller)

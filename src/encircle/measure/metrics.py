@@ -24,11 +24,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from encircle.errors import check_real
+from encircle.measure.reachability import REACHABILITY_METRICS, reachability_metrics
 
 if TYPE_CHECKING:  # annotations only
     from encircle.run.result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record",
+           "WINDOW", "STILL_SPEED", "OFFSET_METRICS", "offset_metrics", "held_slots",
            "is_finite_run", "formation_error_alive", "alive_error", "all_dropped", "unsolved",
            "ROUNDING_ZERO", "clamp_connectivity", "format_value"]
 
@@ -82,7 +84,9 @@ METRICS: dict[str, Metric] = {
                                       "valleys)"),
     "time_on_bound": Metric("s", "total time UAVs spent on a speed bound, summed over UAVs"),
     "max_time_on_bound": Metric("s", "longest total time one UAV spent on a speed bound"),
-    "disconnections": Metric("1", "number of times a UAV lost its path to the target"),
+    "disconnections": Metric("1", "number of times a UAV lost its path to the target (a UAV "
+                                  "cut off at t = 0 counts once)"),
+    **{k: Metric(u, d) for k, (u, d) in REACHABILITY_METRICS.items()},
     "min_separation": Metric("m", "smallest distance between two UAVs over the samples",
                              "fewer than two UAVs"),
     "min_separation_time": Metric("s", "time of min_separation", "fewer than two UAVs"),
@@ -97,7 +101,35 @@ METRICS: dict[str, Metric] = {
                             "no observer"),
     "speed_est_max": Metric("m s-1", "largest speed-estimate error over the second half of "
                                      "the run", "no observer"),
+    "window_rms_error": Metric(
+        "m", "root mean square over the final window (the last 20 s by default, the whole run "
+             "if shorter) of the largest formation error, a steady offset that final_error "
+             "sees at one instant only", "every UAV dropped out (a fault)"),
+    "time_in_formation": Metric(
+        "1", "fraction of the run's duration during which every UAV's formation error is "
+             "below the threshold (1 m)", "every UAV dropped out (a fault)"),
+    "offset_along": Metric(
+        "m", "mean over the final window of the formation centre's offset from its desired "
+             "place, along the target's velocity (> 0: the formation leads, < 0: it trails)",
+        "every UAV dropped out, or the target stands still throughout the window"),
+    "offset_cross": Metric(
+        "m", "mean over the final window of the formation centre's offset from its desired "
+             "place, across the target's velocity (> 0: to the left of its track)",
+        "every UAV dropped out, or the target stands still throughout the window"),
+    "offset_radial": Metric(
+        "m", "mean over the final window and the UAVs of |p_i - p_t| - |P_i|, each UAV's "
+             "distance from the target beyond its slot's (> 0: the formation is wider)",
+        "every UAV dropped out (a fault)"),
 }
+
+#: the final window of ``window_rms_error`` and the offsets, s (``metrics(window=...)``)
+WINDOW = 20.0
+#: a target slower than this (m/s) has no track direction: no along/cross-track offset there
+STILL_SPEED = 1e-9
+
+#: the metrics of :func:`offset_metrics`, computed from the same function on both paths
+OFFSET_METRICS = ("window_rms_error", "time_in_formation", "offset_along", "offset_cross",
+                  "offset_radial")
 
 #: name -> one-line glossary entry (description, unit, when undefined), from :data:`METRICS`
 METRIC_DOCS: dict[str, str] = {
@@ -151,13 +183,15 @@ def _trapz(y, t):
     return float(np.trapezoid(y, t)) if hasattr(np, "trapezoid") else float(np.trapz(y, t))
 
 
-def metrics(result: Result, threshold: float = 1.0) -> dict:
+def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
     (which gives each one's unit and meaning); an undefined metric is NaN, and every one is
     for a run that diverged or whose motion was impossible (``integrator["diverged"]``,
     ``integrator["impossible_motion_at"]``). ``threshold``
-    (m, ``> 0``) is the formation error ``convergence_time`` waits for."""
+    (m, ``> 0``) is the formation error ``convergence_time`` and ``time_in_formation`` wait
+    for; ``window`` (s, ``> 0``) the final window of :func:`offset_metrics`."""
     threshold = check_real("threshold", threshold, gt=0)
+    window = check_real("window", window, gt=0)
     if not is_finite_run(result) or unsolved(result.integrator):
         return {k: float("nan") for k in METRIC_DOCS}
     t = result.t
@@ -191,9 +225,118 @@ def metrics(result: Result, threshold: float = 1.0) -> dict:
         "time_on_bound": float(on_time.sum()),
         "max_time_on_bound": float(on_time.max()),
         "disconnections": float(sum(1 for e in result.events if e["event"] == "lost")),
+        **reachability_metrics(t, result.positions, lam, result.params.get("R", 300.0),
+                               result.params.get("sigma", 10.0),
+                               result.params.get("target_link", "range"),
+                               result.params.get("faults"),
+                               connected=clamp_connectivity(lam, result.n + 1) > 0.0),
         **_safety_metrics(result),
         **_observer_metrics(result),
+        **offset_metrics(t, result.positions[:, :-1], result.positions[:, -1],
+                         result.speeds[:, -1], result.headings[:, -1],
+                         held_slots(t, result.offsets, result.params.get("faults"),
+                                    result.params.get("reslot", "none")),
+                         result.params.get("faults"), err, threshold, window),
     }
+
+
+def held_slots(t: np.ndarray, offsets: np.ndarray, faults: list[dict] | None,
+               reslot: str = "none") -> np.ndarray:
+    """The slot ``P_i(t)`` each UAV holds at each sample, ``(T, n, 2)``: ``offsets (n, 2)``,
+    moved from a drop on by the reslot policy (:meth:`encircle.model.faults.Faults.
+    offsets_over_time`) of the fault record ``faults`` (``params["faults"]``, ``params[
+    "reslot"]``: what a Result carries, so a loaded one measures as the simulated one)."""
+    off = np.asarray(offsets, float)
+    slots = np.broadcast_to(off, (len(t),) + off.shape)
+    drops = [f for f in faults or () if f.get("kind") == "drop"]
+    if not drops or reslot == "none":
+        return slots
+    from encircle.model.faults import Fault, Faults
+
+    fs = Faults(faults=tuple(Fault(uav=int(f["uav"]), t=float(f["t"]), kind=f["kind"])
+                             for f in faults), reslot=reslot)
+    slots = slots.copy()
+    for t0, cur in fs.offsets_over_time(off)[1:]:
+        slots[np.asarray(t) >= t0] = cur
+    return slots
+
+
+def _window_weights(t: np.ndarray, start: float) -> np.ndarray:
+    """Trapezoid weights (s) of the samples of ``t`` at or after ``start`` (0 before): the
+    integral over ``[t_k0, t_end]`` of a series is ``sum(w * y)``; a window of one sample
+    weighs 1 (its value is the mean)."""
+    w = np.zeros(t.size)
+    k0 = int(np.searchsorted(t, start, side="left"))
+    k0 = min(k0, t.size - 1)
+    if t.size - k0 == 1:
+        w[k0] = 1.0
+        return w
+    dt = np.diff(t[k0:])
+    w[k0:-1] += 0.5 * dt
+    w[k0 + 1:] += 0.5 * dt
+    return w
+
+
+def _weighted_mean(w: np.ndarray, y: np.ndarray) -> float:
+    total = float(np.sum(w))
+    return float(np.sum(w * y) / total) if total > 0 else float("nan")
+
+
+def offset_metrics(t: np.ndarray, positions: np.ndarray, p_t: np.ndarray, speed_t: np.ndarray,
+                   heading_t: np.ndarray, slots: np.ndarray, faults: list[dict] | None,
+                   err: np.ndarray, threshold: float = 1.0, window: float = WINDOW) -> dict:
+    """The metrics that see a steady offset (:data:`OFFSET_METRICS`), of one run.
+
+    The one function both :func:`metrics` (from a Result) and the batch path
+    (:mod:`encircle.run.batch_metrics`, from the engine's arrays) call, so their numbers are
+    the same by construction. Every time mean is trapezoidal, ``sum(w y) / sum(w)`` with the
+    weights of :func:`_window_weights`.
+
+    - ``window_rms_error = sqrt(mean over [t_end - window, t_end] of max_i e_i(t)^2)``;
+    - ``time_in_formation``: the time mean over the whole run of ``[max_i e_i(t) <
+      threshold]``;
+    - the centre's deviation ``c(t) = mean_i (p_i - p_t - P_i(t))`` over the UAVs still
+      flying, in the target's frame ``(cos psi_t, sin psi_t)`` (along) and ``(-sin psi_t,
+      cos psi_t)`` (cross; ``psi_t`` the target's heading, ``atan2`` of its velocity),
+      time-averaged over the window where the target moves (``|v_t| > STILL_SPEED``);
+    - ``offset_radial``: the window mean of ``mean_i (|p_i - p_t| - |P_i(t)|)``.
+
+    Parameters
+    ----------
+    t : (T,) s
+    positions : (T, n, 2) the UAVs' positions, m
+    p_t : (T, 2) the target's position; speed_t, heading_t : (T,) its speed and heading
+    slots : (T, n, 2) the slots held (:func:`held_slots`)
+    faults : the fault record (``params["faults"]``): a dropped UAV is out from its drop on
+    err : (T, n) the formation errors the metrics count (:func:`alive_error`)
+    threshold : m; window : s
+    """
+    n = positions.shape[1]
+    out = {k: float("nan") for k in OFFSET_METRICS}
+    if all_dropped(faults, n, float(t[-1])):  # no formation left: nothing to offset
+        return out
+    alive = np.ones((t.size, n), dtype=bool)
+    for f in faults or ():
+        if f.get("kind") == "drop":
+            alive[t >= f["t"], int(f["uav"]) - 1] = False
+    count = alive.sum(axis=1)                               # (T,) UAVs still flying
+    emax = np.max(err, axis=1)
+    w_all = _window_weights(t, float(t[0]))
+    w = _window_weights(t, float(t[-1]) - window)
+    w = np.where(count > 0, w, 0.0)
+    out["window_rms_error"] = float(np.sqrt(_weighted_mean(w, emax * emax)))
+    out["time_in_formation"] = _weighted_mean(w_all, (emax < threshold).astype(float))
+    rel = positions - p_t[:, None, :]                       # (T, n, 2) p_i - p_t
+    dev = np.where(alive[..., None], rel - slots, 0.0)
+    per = np.maximum(count, 1)
+    cx, cy = dev[..., 0].sum(axis=1) / per, dev[..., 1].sum(axis=1) / per
+    c, s = np.cos(heading_t), np.sin(heading_t)
+    moving = w * (speed_t > STILL_SPEED)
+    out["offset_along"] = _weighted_mean(moving, cx * c + cy * s)
+    out["offset_cross"] = _weighted_mean(moving, cy * c - cx * s)
+    radial = np.hypot(rel[..., 0], rel[..., 1]) - np.hypot(slots[..., 0], slots[..., 1])
+    out["offset_radial"] = _weighted_mean(w, np.where(alive, radial, 0.0).sum(axis=1) / per)
+    return out
 
 
 def formation_error_alive(result: Result) -> np.ndarray:

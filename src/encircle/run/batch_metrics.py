@@ -33,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from encircle.errors import check_real
-from encircle.measure.metrics import METRICS, clamp_connectivity, metrics, unsolved
+from encircle.measure.metrics import (METRICS, OFFSET_METRICS, WINDOW, clamp_connectivity,
+                                      held_slots, metrics, offset_metrics, unsolved)
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
@@ -78,7 +79,7 @@ class EngineRun:
                                   self.lambda2, self.events, self.info)
 
 
-def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
+def simulate_metrics(scenarios, threshold: float = 1.0, window: float = WINDOW, **kwargs):
     """``simulate_many(scenarios, **kwargs)`` and the metrics of each run, without Results.
 
     Returns
@@ -90,7 +91,7 @@ def simulate_metrics(scenarios, threshold: float = 1.0, **kwargs):
         Each run's engine record (``runs[i].info`` holds the integrator statistics).
     """
     runs = simulate_runs(scenarios, **kwargs)
-    return batch_metrics(runs, threshold), runs
+    return batch_metrics(runs, threshold, window), runs
 
 
 def simulate_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, rtol=None,
@@ -103,11 +104,12 @@ def simulate_runs(scenarios, t_end: float = 150.0, method="adaptive", dt=None, r
                           parallel, lambda2_every, assemble=EngineRun.from_engine, path=path)
 
 
-def batch_metrics(runs, threshold: float = 1.0) -> dict:
+def batch_metrics(runs, threshold: float = 1.0, window: float = WINDOW) -> dict:
     """Every metric of each of ``runs`` (EngineRun): ``{name: float64 (k,)}``, in the order
     of :data:`~encircle.measure.metrics.METRICS`; equal to :func:`encircle.measure.metrics.metrics` of each
-    run's Result."""
+    run's Result (``window``, s: the final window of the offset metrics)."""
     threshold = check_real("threshold", threshold, gt=0)
+    window = check_real("window", window, gt=0)
     runs = list(runs)
     out = {k: np.full(len(runs), np.nan) for k in METRICS}
     groups: dict = {}
@@ -115,7 +117,7 @@ def batch_metrics(runs, threshold: float = 1.0) -> dict:
         t = np.asarray(r.t, float)
         groups.setdefault((r.states.shape[1], t.shape[0], t.tobytes()), []).append(i)
     for idx in groups.values():
-        vals = _group_metrics([runs[i] for i in idx], threshold)
+        vals = _group_metrics([runs[i] for i in idx], threshold, window)
         for k in METRICS:
             out[k][idx] = vals[k]
     return out
@@ -154,7 +156,7 @@ def _convergence(t, e, threshold):
     return np.where(any_above, val, t[0])
 
 
-def _group_metrics(runs, threshold):
+def _group_metrics(runs, threshold, window):
     """Metrics of runs that share n and the output grid; unclean runs by the per-run path."""
     t = np.asarray(runs[0].t, float)
     P, VT = _target_samples(runs, t)
@@ -180,6 +182,11 @@ def _group_metrics(runs, threshold):
             clean[big] &= np.isfinite(np.hypot(VT[big, :, 0], VT[big, :, 1])).all(axis=1)
         clean &= np.isfinite(err).all(axis=(1, 2))
         vals = _clean_metrics(runs, t, Y, U, lam, err, threshold) if clean.any() else None
+        if vals is not None:
+            vals.update(_offsets(runs, t, Y, P, VT, err, clean, threshold, window))
+            vals.update(_reachability(runs, t, Y, P, lam, clean))
+            # each UAV cut off from the start is a "lost" event at t = 0 of the Result
+            vals["disconnections"] = vals["disconnections"] + vals["cut_off_start"]
     out = {k: np.full(R, np.nan) for k in METRICS}
     if vals is not None:
         for k in METRICS:
@@ -191,8 +198,55 @@ def _group_metrics(runs, threshold):
     out["final_error"][gone] = np.nan
     for r in np.flatnonzero(~clean):  # diverged or otherwise unclean: the per-run rules
         with np.errstate(all="ignore"):  # as simulate_many builds a diverged run's Result
-            m = metrics(runs[r].result(), threshold=threshold)
+            m = metrics(runs[r].result(), threshold=threshold, window=window)
         for k in METRICS:
+            out[k][r] = m[k]
+    return out
+
+
+def _offsets(runs, t, Y, P, VT, err, clean, threshold, window) -> dict:
+    """:data:`~encircle.measure.metrics.OFFSET_METRICS` of the clean runs, run by run with
+    the very function the per-run path calls (:func:`encircle.measure.metrics.
+    offset_metrics`), on the arrays :meth:`Result.from_engine` would hold: the target's
+    speed and heading as ``hypot`` and ``arctan2`` of its velocity, the slots and the fault
+    record from the run's ``params``."""
+    from encircle.model.registry import scenario_params
+
+    out = {k: np.full(len(runs), np.nan) for k in OFFSET_METRICS}
+    for r in np.flatnonzero(clean):
+        s = runs[r].scenario
+        record = scenario_params(s)["faults"] if s.faults else None
+        slots = held_slots(t, s.formation.offsets, record,
+                           s.faults.reslot if s.faults else "none")
+        m = offset_metrics(t, Y[r, :, :, :2], P[r], np.hypot(VT[r, :, 0], VT[r, :, 1]),
+                           np.arctan2(VT[r, :, 1], VT[r, :, 0]), slots, record, err[r],
+                           threshold, window)
+        for k in OFFSET_METRICS:
+            out[k][r] = m[k]
+    return out
+
+
+def _reachability(runs, t, Y, P, lam, clean) -> dict:
+    """:data:`~encircle.measure.reachability.REACHABILITY_METRICS` of the clean runs, by the
+    function the per-run path calls, on the positions :meth:`Result.from_engine` would hold
+    (nothing is computed for a run connected at every sample: its lambda_2 says so)."""
+    from encircle.measure.reachability import REACHABILITY_METRICS, reachability_metrics
+    from encircle.model.registry import scenario_params
+
+    out = {k: np.full(len(runs), np.nan) for k in REACHABILITY_METRICS}
+    n = Y.shape[2]
+    connected = clamp_connectivity(lam, n + 1) > 0.0
+    for r in np.flatnonzero(clean):
+        s = runs[r].scenario
+        if connected[r].all():
+            m = {"cut_off_start": 0.0, "cut_off_max": 0.0, "groups_max": 1.0}
+        else:
+            pos = np.concatenate([Y[r, :, :, :2], P[r][:, None, :]], axis=1)
+            m = reachability_metrics(t, pos, lam[r], s.graph.R, s.graph.sigma,
+                                     s.graph.target_link,
+                                     scenario_params(s)["faults"] if s.faults else None,
+                                     connected=connected[r])
+        for k in REACHABILITY_METRICS:
             out[k][r] = m[k]
     return out
 

@@ -32,9 +32,12 @@ import numpy as np
 
 from encircle._version import __version__
 from encircle.errors import FileFormatError
-from encircle.measure.metrics import METRICS, format_value
-from encircle.measure.metrics import metrics as run_metrics
+from encircle.measure.metrics import METRICS, clamp_connectivity, format_value
+from encircle.measure.reachability import cut_off_at_start, reachability
+from encircle.measure.metrics import WINDOW, metrics as run_metrics
 from encircle.measure.separation import close_approaches
+from encircle.engine.safety_filter import slack_events
+from encircle.engine.rk4 import step_instants
 from encircle.model.faults import formation_error
 from encircle.model.observers import estimation_stats
 from encircle.model.registry import scenario_params
@@ -77,10 +80,13 @@ class Result:
     events : list of dict ``{"time", "uav", "event", ...}`` in time order: ``"lost"`` |
         ``"regained"``, a UAV losing or regaining a path to the target (while lost, its group
         holds speed and heading); ``"close_approach"`` (with ``"other"``, ``"until"``,
-        ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.measure.separation`)
+        ``"distance"``), two UAVs closer than ``uav.safety_radius`` (:mod:`encircle.measure.separation`);
+        ``"safety_slack"`` (with ``"until"``, ``"slack"``), a UAV whose safety constraints
+        and input limits could not all hold (:mod:`encircle.model.safety`)
     integrator : dict: method, step or tolerances, step counts (``steps``, ``rejected``,
         ``forced`` at ``h_min``, ``rhs_evaluations``; adaptive: ``bound_events``, the steps
-        ended at a UAV's arrival on a speed bound), version, and the honesty
+        ended at a UAV's arrival on a speed bound; on the large-swarm path, the steps with an
+        arrival, most handled inside the step: :mod:`encircle.engine.speed_bound`), version, and the honesty
         flags: ``limited`` (the step limit was reached, or the sampled motion was faster than
         ``v_max`` allows: ``impossible_motion_at`` is the first such output time, and every
         metric is then NaN),
@@ -145,8 +151,21 @@ class Result:
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
-        evs = sorted(evs + scenario.faults.records()
-                     + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius),
+        if t.shape[0] and not clamp_connectivity(float(lambda2[0]), scenario.n + 1) > 0.0:
+            # UAVs cut off from the start: a "lost" event at t = 0 each (the geometry's)
+            pos0 = np.vstack([states[0, :, :2], p_t[0][None]])
+            faults = scenario_params(scenario)["faults"] if scenario.faults else None
+            evs += [{"time": float(t[0]), "uav": int(i) + 1, "event": "lost"}
+                    for i in cut_off_at_start(pos0, scenario.graph.R, scenario.graph.sigma,
+                                              scenario.graph.target_link, faults, float(t[0]))]
+        faults = scenario.faults.records()
+        if info.get("method") == "rk4":  # struck at the first step start at or after
+            for f, ta in zip(faults, step_instants([f["time"] for f in faults], info["dt"],
+                                                   float(t[-1]))):
+                f["time"] = ta
+        evs = sorted(evs + faults
+                     + close_approaches(t, states[:, :, :2], scenario.uav.safety_radius)
+                     + slack_events(scenario, t, states, inputs),
                      key=lambda e: e["time"])
         info = dict(info, version=__version__)
         return cls(t=np.asarray(t, float).copy(), positions=pos, speeds=speeds, headings=heads,
@@ -156,9 +175,10 @@ class Result:
                    params=scenario_params(scenario), scenario=scenario)
 
     # ------------------------------------------------------------------ analysis
-    def metrics(self, threshold: float = 1.0) -> dict:
-        """Scalar figures of merit; see :func:`encircle.measure.metrics.metrics`."""
-        return run_metrics(self, threshold=threshold)
+    def metrics(self, threshold: float = 1.0, window: float = WINDOW) -> dict:
+        """Scalar figures of merit; see :func:`encircle.measure.metrics.metrics` (``window``,
+        s: the final window of the offset metrics)."""
+        return run_metrics(self, threshold=threshold, window=window)
 
     def speed_estimation_error(self) -> np.ndarray | None:
         """``speeds - speed_estimates`` of the UAVs, ``(T, n)`` (None without an observer)."""
@@ -175,6 +195,24 @@ class Result:
         if t_from is None:
             t_from = 0.5 * float(self.t[-1])
         return estimation_stats(self.speeds[:, :-1], self.speed_estimates, self.t, t_from)
+
+    def reachability(self) -> dict:
+        """Per sample, who can hear the target (:mod:`encircle.measure.reachability`):
+        ``reachable`` (T,) the UAVs with a path to it, ``groups`` (T,) the connected groups
+        of the UAVs still flying and the target (1: connected), ``lambda2_target`` (T,)
+        ``lambda_2`` of the target's group alone (held between the samples where
+        ``lambda_2`` itself was computed, ``integrator["lambda2_every"]``)."""
+        n = self.n
+        every = int(self.integrator.get("lambda2_every", 1) or 1)
+        T = self.t.shape[0]
+        at = np.zeros(T, dtype=bool)
+        at[::every] = True
+        at[-1] = True
+        return reachability(self.t, self.positions, self.lambda2, self.params.get("R", 300.0),
+                            self.params.get("sigma", 10.0),
+                            self.params.get("target_link", "range"), self.params.get("faults"),
+                            lambda2_at=at,
+                            connected=clamp_connectivity(self.lambda2, n + 1) > 0.0)
 
     def plot(self, **kwargs) -> "matplotlib.figure.Figure":
         """The four-panel figure of the run (trajectories, inputs, speed and heading,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -66,7 +66,8 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
              dt: float | None = None, rtol: float | None = None,
              atol: float | tuple[float, float, float] | None = None,
              t_sample: float | ArrayLike | None = None, observer: str | Observer | None = None,
-             parallel: bool = True, lambda2_every: int = 1, path: str = "auto") -> Result:
+             parallel: bool = True, lambda2_every: int = 1, path: str = "auto",
+             progress: Callable[[float], None] | None = None) -> Result:
     """Simulate one scenario's closed loop.
 
     Parameters
@@ -94,14 +95,36 @@ def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DE
         beyond; ``"dense"`` or ``"sparse"`` forces one at any n. Both give the same run, to
         the tolerance of the large-swarm path's exact solve (``controller.solve_tol``), under
         every real condition: for checking one path against the other and for benchmarks.
+    progress : callable, optional
+        Called as ``progress(t)`` with the simulated time reached (the last output sample
+        written, in seconds), about twice a second while the run computes and once with
+        ``t_end`` at its end, from the calling thread (the compiled loop then runs in a
+        thread of its own): for a progress bar of a long run (``encircle run`` draws one).
+        It changes nothing in the run.
 
     Returns
     -------
     Result
+
+    Warns
+    -----
+    ConnectivityWarning
+        When UAVs start with no path to the target, naming how many.
     """
-    return simulate_many([scenario], t_end=t_end, method=method, dt=dt, rtol=rtol, atol=atol,
-                         t_sample=t_sample, observer=observer, parallel=parallel,
-                         lambda2_every=lambda2_every, path=path)[0]
+    res = simulate_batch([scenario], t_end, method, dt, rtol, atol, t_sample, observer,
+                         parallel, lambda2_every, path=path, progress=progress)[0]
+    cut = sum(1 for e in res.events if e["event"] == "lost" and e["time"] == res.t[0])
+    if cut:
+        import warnings
+
+        from encircle.errors import ConnectivityWarning
+
+        warnings.warn(ConnectivityWarning(
+            f"{cut} of {res.n} UAVs start with no path to the target (graph.R = "
+            f"{res.params.get('R', float('nan')):g} m): they follow their own group until a "
+            "link to the target's group forms (Result.reachability() gives the count over "
+            "time)"), stacklevel=2)
+    return res
 
 
 def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
@@ -125,7 +148,7 @@ PATHS = ("auto", "dense", "sparse")
 
 
 def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel,
-                   lambda2_every, assemble=None, path="auto"):
+                   lambda2_every, assemble=None, path="auto", progress=None):
     """:func:`simulate_many` with every argument given in order, and one more.
 
     Parameters
@@ -138,6 +161,8 @@ def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
         metrics-only path of :mod:`encircle.run.batch_metrics`).
     path : {"auto", "dense", "sparse"}
         As in :func:`simulate`.
+    progress : callable, optional
+        As in :func:`simulate`, with the least time reached over the runs of the batch.
 
     Returns
     -------
@@ -173,7 +198,7 @@ def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
                                  ts.shape[0]):
             group = [scenarios[idx[k]] for k in part]
             for k, res in zip(part, _run_group(group, n, t_end, meth, ts, parallel, every,
-                                               assemble, path)):
+                                               assemble, path, progress)):
                 results[idx[k]] = res
     return results
 
@@ -389,7 +414,7 @@ _ENV_CINT = 7
 
 
 def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray, parallel,
-               lambda2_every: int = 1, assemble=None, path: str = "auto"):
+               lambda2_every: int = 1, assemble=None, path: str = "auto", progress=None):
     R = len(group)
     tab_h = meth.table_step()
     # shared tables: one per distinct target (equal frozen targets count as one) and noise
@@ -451,6 +476,10 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     def build(r):
         s = group[r]
         info = dict(settings)
+        if s.controller.neighbour_accel in ("rounds", "chebyshev"):
+            # law evaluations whose residual after the rounds exceeded rounds_tol
+            info.update(rounds_tol=s.controller.rounds_tol,
+                        rounds_short=int(stats[r, L.ST_SHORT]))
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),
                         list_rebuilds=int(stats[r, L.ST_REBUILDS]),
@@ -491,8 +520,13 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
 
     try:
         while True:
-            run_method(meth, bool(parallel) and R > 1, y0, model, group[0].controller.code(), t_end,
-                     ts, out, kind=kind, done=None if sparse else done)
+            engine_args = (meth, bool(parallel) and R > 1, y0, model,
+                           group[0].controller.code(), t_end, ts, out)
+            if progress is None:
+                run_method(*engine_args, kind=kind, done=None if sparse else done)
+            else:
+                _watched(progress, ts, out_y, run_method, *engine_args, kind=kind,
+                         done=None if sparse else done)
             need = int(stats[:, L.ST_OVERFLOW].max())
             if need <= kind.shape[0]:
                 break
@@ -505,7 +539,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         if R > 1:  # find the run(s) at fault: the others are computed alone, unchanged
             return [res for s in group
                     for res in _run_group([s], n, t_end, meth, ts, parallel, lambda2_every,
-                                          assemble, path)]
+                                          assemble, path, progress)]
         failed = type(e).__name__
         for a in (out_y, out_u, out_lam):
             a[:] = np.nan
@@ -519,6 +553,41 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         if results[r] is None:
             build(r)
     return results
+
+
+#: seconds between two calls of a run's ``progress`` callback
+PROGRESS_EVERY = 0.5
+
+
+def _watched(progress, ts, out_y, engine, *args, **kwargs):
+    """``engine(*args, **kwargs)`` in a thread of its own (the compiled loops release the
+    GIL) while this thread reports the time reached to ``progress``: the last output sample
+    written, seen as the first UAV's speed leaving the NaN it was set to (no sample of a
+    finished run is NaN: :func:`_check_outputs` would call it diverged)."""
+    import threading
+
+    marks = out_y[:, :, 0, L.V]  # a view: the engine writes into it
+    marks[:] = np.nan
+    errors: list = []
+
+    def work():
+        try:
+            engine(*args, **kwargs)
+        except BaseException as e:  # re-raised in the caller's thread
+            errors.append(e)
+
+    worker = threading.Thread(target=work, name="encircle-run", daemon=True)
+    worker.start()
+    while True:
+        worker.join(PROGRESS_EVERY)
+        if not worker.is_alive():
+            break
+        written = ~np.isnan(marks)  # (R, T): the rows each run has written so far
+        k = int(written.sum(axis=1).min())
+        progress(float(ts[k - 1]) if k > 0 else float(ts[0]))
+    if errors:
+        raise errors[0]
+    progress(float(ts[-1]))
 
 
 #: slack of the speed-bound check on the sampled motion: a UAV may cover up to 10 % more
