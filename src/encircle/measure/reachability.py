@@ -128,30 +128,32 @@ def reachability(t: np.ndarray, positions: np.ndarray, lambda2: np.ndarray, R: f
     Returns
     -------
     dict
-        ``reachable`` (T,) int, ``groups`` (T,) int, ``lambda2_target`` (T,) float.
+        ``reachable`` (T,) int, ``groups`` (T,) int, ``lambda2_target`` (T,) float, and
+        ``flying`` (T,) int, the UAVs still flying.
     """
     t = np.asarray(t, float)
     P = np.asarray(positions, float)
     lam = np.asarray(lambda2, float)
     T, n = P.shape[0], P.shape[1] - 1
     alive = flying(t, n, faults)
-    reach = alive.sum(axis=1).astype(np.int64)
+    reach = alive.sum(axis=1).astype(np.int64)  # connected samples: every flying UAV
     groups = np.ones(T, dtype=np.int64)
     lam_t = lam.copy() if with_lambda else np.full(T, np.nan)
     cut = ~(lam > 0.0 if connected is None else np.asarray(connected, bool))
     at = np.ones(T, dtype=bool) if lambda2_at is None else np.asarray(lambda2_at, bool)
-    last = None
-    for k in range(T):
-        if not cut[k]:
+    last, prev = None, -2
+    for k in np.flatnonzero(cut):  # the connected samples need nothing computed
+        if k != prev + 1:  # a new split stretch: nothing held from before it
             last = None
-            continue
+        prev = k
         want = with_lambda and (at[k] or last is None)
         r, g, lt = _snapshot(P[k, :n][alive[k]], P[k, n], R, sigma, target_link, want)
         reach[k], groups[k] = r, g
         if with_lambda:
             lam_t[k] = lt if want else last
             last = lam_t[k]
-    return {"reachable": reach, "groups": groups, "lambda2_target": lam_t}
+    return {"reachable": reach, "groups": groups, "lambda2_target": lam_t,
+            "flying": alive.sum(axis=1)}
 
 
 def reachability_metrics(t: np.ndarray, positions: np.ndarray, lambda2: np.ndarray, R: float,
@@ -162,7 +164,6 @@ def reachability_metrics(t: np.ndarray, positions: np.ndarray, lambda2: np.ndarr
     :func:`reachability`): the same numbers from a Result and from the batch path."""
     s = reachability(t, positions, lambda2, R, sigma, target_link, faults, with_lambda=False,
                      connected=connected)
-    alive = flying(t, positions.shape[1] - 1, faults).sum(axis=1)
-    cut = alive - s["reachable"]
+    cut = s["flying"] - s["reachable"]
     return {"cut_off_start": float(cut[0]), "cut_off_max": float(cut.max()),
             "groups_max": float(s["groups"].max())}

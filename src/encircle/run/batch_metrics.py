@@ -229,7 +229,7 @@ def _offsets(runs, t, Y, P, VT, err, clean, threshold, window) -> dict:
 def _reachability(runs, t, Y, P, lam, clean) -> dict:
     """:data:`~encircle.measure.reachability.REACHABILITY_METRICS` of the clean runs, by the
     function the per-run path calls, on the positions :meth:`Result.from_engine` would hold
-    (nothing is computed for a run connected at every sample: its lambda_2 says so)."""
+    (nothing is computed at a sample its lambda_2 says connected)."""
     from encircle.measure.reachability import REACHABILITY_METRICS, reachability_metrics
     from encircle.model.registry import scenario_params
 
@@ -238,14 +238,10 @@ def _reachability(runs, t, Y, P, lam, clean) -> dict:
     connected = clamp_connectivity(lam, n + 1) > 0.0
     for r in np.flatnonzero(clean):
         s = runs[r].scenario
-        if connected[r].all():
-            m = {"cut_off_start": 0.0, "cut_off_max": 0.0, "groups_max": 1.0}
-        else:
-            pos = np.concatenate([Y[r, :, :, :2], P[r][:, None, :]], axis=1)
-            m = reachability_metrics(t, pos, lam[r], s.graph.R, s.graph.sigma,
-                                     s.graph.target_link,
-                                     scenario_params(s)["faults"] if s.faults else None,
-                                     connected=connected[r])
+        pos = np.concatenate([Y[r, :, :, :2], P[r][:, None, :]], axis=1)
+        m = reachability_metrics(t, pos, lam[r], s.graph.R, s.graph.sigma, s.graph.target_link,
+                                 scenario_params(s)["faults"] if s.faults else None,
+                                 connected=connected[r])
         for k in REACHABILITY_METRICS:
             out[k][r] = m[k]
     return out

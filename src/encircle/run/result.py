@@ -151,13 +151,15 @@ class Result:
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
+        params = scenario_params(scenario)
         if t.shape[0] and not clamp_connectivity(float(lambda2[0]), scenario.n + 1) > 0.0:
             # UAVs cut off from the start: a "lost" event at t = 0 each (the geometry's)
             pos0 = np.vstack([states[0, :, :2], p_t[0][None]])
-            faults = scenario_params(scenario)["faults"] if scenario.faults else None
             evs += [{"time": float(t[0]), "uav": int(i) + 1, "event": "lost"}
                     for i in cut_off_at_start(pos0, scenario.graph.R, scenario.graph.sigma,
-                                              scenario.graph.target_link, faults, float(t[0]))]
+                                              scenario.graph.target_link,
+                                              params["faults"] if scenario.faults else None,
+                                              float(t[0]))]
         faults = scenario.faults.records()
         if info.get("method") == "rk4":  # struck at the first step start at or after
             for f, ta in zip(faults, step_instants([f["time"] for f in faults], info["dt"],
@@ -172,7 +174,7 @@ class Result:
                    inputs=np.asarray(inputs, float).copy(), lambda2=np.asarray(lambda2, float).copy(),
                    formation_error=err,
                    offsets=off.copy(), speed_estimates=est, events=evs, integrator=info,
-                   params=scenario_params(scenario), scenario=scenario)
+                   params=params, scenario=scenario)
 
     # ------------------------------------------------------------------ analysis
     def metrics(self, threshold: float = 1.0, window: float = WINDOW) -> dict:
