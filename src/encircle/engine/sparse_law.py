@@ -483,19 +483,25 @@ def jacobi_rounds(nbr, cnt, wgt, wsum, b, x0, m, x, tmp):
             x[i, 1] = tmp[i, 1]
 
 
+@njit(cache=True, inline="always")
+def _jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap):
+    """UAV ``i``'s Jacobi update ``(b_i + sum_j a_ij x_j) / d_i`` from its neighbours'
+    messages ``x``, one round (``wsum[i] > 0``)."""
+    sx, sy = b[i, 0], b[i, 1]
+    for k in range(min(cnt[i], cap)):
+        w = wgt[i, k]
+        if w > 0.0:
+            j = nbr[i, k]
+            sx += w * x[j, 0]
+            sy += w * x[j, 1]
+    return sx / wsum[i], sy / wsum[i]
+
+
 @njit(cache=True)
 def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
     for i in range(x.shape[0]):
         if wsum[i] > 0.0:
-            sx, sy = b[i, 0], b[i, 1]
-            for k in range(min(cnt[i], cap)):
-                w = wgt[i, k]
-                if w > 0.0:
-                    j = nbr[i, k]
-                    sx += w * x[j, 0]
-                    sy += w * x[j, 1]
-            out[i, 0] = sx / wsum[i]
-            out[i, 1] = sy / wsum[i]
+            out[i, 0], out[i, 1] = _jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap)
         else:
             out[i, 0] = 0.0
             out[i, 1] = 0.0
@@ -541,15 +547,9 @@ def _chebyshev_step(nbr, cnt, wgt, wsum, b, cur, prev, omega, cap):
     # row i of prev (x_(k-1)) is read by UAV i alone: overwritten in place by x_(k+1)
     for i in range(cur.shape[0]):
         if wsum[i] > 0.0:
-            sx, sy = b[i, 0], b[i, 1]
-            for k in range(min(cnt[i], cap)):
-                w = wgt[i, k]
-                if w > 0.0:
-                    j = nbr[i, k]
-                    sx += w * cur[j, 0]
-                    sy += w * cur[j, 1]
-            prev[i, 0] = omega * (sx / wsum[i] - prev[i, 0]) + prev[i, 0]
-            prev[i, 1] = omega * (sy / wsum[i] - prev[i, 1]) + prev[i, 1]
+            jx, jy = _jacobi_row(i, nbr, cnt, wgt, wsum, b, cur, cap)
+            prev[i, 0] = omega * (jx - prev[i, 0]) + prev[i, 0]
+            prev[i, 1] = omega * (jy - prev[i, 1]) + prev[i, 1]
         else:
             prev[i, 0] = 0.0
             prev[i, 1] = 0.0
