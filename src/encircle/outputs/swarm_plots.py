@@ -191,7 +191,7 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
         cx.tick_params(axis="y", colors=WARNING_COLOR)
         h1, l1 = bx.get_legend_handles_labels()
         h2, l2 = cx.get_legend_handles_labels()
-        bx.legend(h1 + h2, l1 + l2, loc="lower right")
+        bx.legend(h1 + h2, l1 + l2, loc="center left")  # clear of both curves
         g0, gmax = int(reach["groups"][0]), int(reach["groups"].max())
         panel_title(bx, "b", f"connectivity ({result.n - int(reach['reachable'][0])} cut off "
                              f"at t = 0; up to {gmax} groups)" if g0 > 1 else
