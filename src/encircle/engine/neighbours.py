@@ -55,6 +55,11 @@ __all__ = ["TARGET_LINKS", "NeighbourList", "cell_list", "build_lists", "edge_we
 #: how UAVs beyond R learn about the target (module docstring)
 TARGET_LINKS = ("range", "broadcast")
 
+#: the widest swarm the cell grid takes (m): far beyond any position a scenario may hold
+#: (``limits.POSITION_MAX``) and any state a run reaches before it diverges, far below the
+#: spans whose cell counts overflow a 64-bit integer (a span is compared, so NaN fails too)
+SPAN_MAX = 1e15
+
 
 @njit(cache=True)
 def cell_list(pos, side):
@@ -89,18 +94,18 @@ def cell_list(pos, side):
         x1 = max(x1, pos[i, 0])
         y0 = min(y0, pos[i, 1])
         y1 = max(y1, pos[i, 1])
-    if not (np.isfinite(x1 - x0) and np.isfinite(y1 - y0)):
-        # a diverged state (an infinite or NaN position): the run stops here and is flagged
-        # diverged (run.simulation catches ArithmeticError), never a bogus grid size
+    if not (x1 - x0 < SPAN_MAX and y1 - y0 < SPAN_MAX):
+        # a diverged state (a NaN, infinite or astronomically far position): the run stops
+        # here and is flagged diverged (run.simulation catches ArithmeticError), never a
+        # bogus grid size (an overflowing cell count was a negative array size)
         raise FloatingPointError("non-finite UAV position in the neighbour search")
     h = side
+    lim = 4 * n + 64
+    # the cell count in floating point: an integer product could overflow for a wide swarm
+    while ((x1 - x0) / h + 1.0) * ((y1 - y0) / h + 1.0) > lim:
+        h *= 1.5
     nx = int((x1 - x0) / h) + 1
     ny = int((y1 - y0) / h) + 1
-    lim = 4 * n + 64
-    while nx * ny > lim:
-        h *= 1.5
-        nx = int((x1 - x0) / h) + 1
-        ny = int((y1 - y0) / h) + 1
     cell = np.empty(n, dtype=np.int64)
     start = np.zeros(nx * ny + 1, dtype=np.int64)
     for i in range(n):
