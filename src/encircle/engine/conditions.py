@@ -43,6 +43,18 @@ measured (true heading plus the seeded measurement noise); positions are true. T
 ``u_i = M_i^-1 p''_i`` with the perceived ``M_i``; the speed bound (reading decision 8) is the
 airframe's and acts on the true speed, and the applied ``p''_i = M_i u_i`` uses the true
 kinematics. Neighbours' velocities are their perceived ones (they broadcast estimates).
+
+Measured feedback (``noise.feedback = "measured"``, ``par[FEEDBACK]``): UAV ``i`` perceives
+its position and heading as measured, ``p_i + n_k`` and ``phi_i + n_k`` with ``n_k`` the seeded
+noise table's sample ``k = floor(t / noise.period)`` (the observer's sample, one draw per
+sample); its speed as its source gives it. Its weights (``eqn:adj``) are from its perceived
+position, and it broadcasts its perceived state. The target's state as the UAVs use it is
+measured (:func:`measure_target`): sampled every ``noise.target_period`` and held (or
+continuous), ``noise.target_latency`` old, with its own noise. A GPS speed
+(``speed_source = "gps"``, ``par[GPS]``): the true speed plus the table's speed noise at the
+sample, clipped to ``[v_min, v_max]`` as the observer's estimate is (the bounds widened to the
+true speed where an integrator stage has it beyond them, so that an exact GPS reads the true
+speed). With every noise zero the perceived states are the true ones, the same numbers.
 """
 
 import numpy as np
@@ -50,13 +62,23 @@ from numba import njit
 from numba.extending import overload
 
 from encircle.model.comm import delivered
-from encircle.model.dynamics import saturate_input
+from encircle.model.dynamics import saturate_input, turn_limit
 from encircle.model.graph import edge_weight
 from encircle.numerics.callbacks import call_one
 from encircle.numerics.kernels import JACOBI_MAX, table_interval
 from encircle.engine.speed_bound import speed_bounds
+from encircle.engine.moving_slots import (
+    dense_slot_terms,
+    relative_state,
+    slot_at,
+    slot_turn,
+    slot_velocity_x,
+    slot_velocity_y,
+)
 from encircle.engine.layout import (
     COND,
+    FEEDBACK,
+    GPS,
     C_HOLD,
     C_JITTER,
     C_LATENCY,
@@ -64,6 +86,7 @@ from encircle.engine.layout import (
     C_PERIOD,
     C_SEED,
     MAXACC,
+    MAXBANK,
     MAXTURN,
     MODE,
     MODE_CHEBYSHEV,
@@ -71,6 +94,7 @@ from encircle.engine.layout import (
     MODE_ROUNDS,
     MODE_TARGET,
     NOISE_PERIOD,
+    ORBIT,
     PHI,
     RANGE,
     RHO_BOUND,
@@ -79,6 +103,8 @@ from encircle.engine.layout import (
     SIGMA,
     SPEED_SRC,
     TAB_H,
+    TGT_LATENCY,
+    TGT_PERIOD,
     TS,
     V,
     VH,
@@ -102,7 +128,8 @@ from encircle.engine.rhs import (
     target_floor,
 )
 
-__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "perceive", "add_wind",
+__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "perceive",
+           "measure_target", "noise_sample", "add_wind",
            "wind_at", "conditioned_inputs", "dense_step_start", "next_boundary", "apply_moves",
            "struck_due", "dropped", "lambda2_flying", "cond_lambda2", "forget_dropped",
            "FT_T", "FT_UAV", "FT_KIND", "FT_STRUCK", "FT_U0", "FT_U1", "FT_RESLOT", "FT_MV0",
@@ -197,27 +224,54 @@ def add_wind(t, par, wtab, dy):
         dy[i, Y] += wy
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def noise_sample(t, period, noise):
+    """The noise table's row at time ``t``: ``floor(t / period)``, the last row beyond it
+    (0 for a one-row, all-zero table)."""
+    kn = 0
+    if noise.shape[0] > 1:
+        kn = int(t / period)
+        if kn > noise.shape[0] - 1:
+            kn = noise.shape[0] - 1
+    return kn
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def perceive(t, y, par, noise, c, pv):
     """``pv`` = each UAV's perceived ``[x, y, vx, vy, cos phi, sin phi]`` (module
     docstring); ``c[:, 2:6]`` holds the true kinematics."""
     n = y.shape[0]
-    if par[SPEED_SRC] > 0.0:
-        kn = 0
-        if noise.shape[0] > 1:
-            kn = int(t / par[NOISE_PERIOD])
-            if kn > noise.shape[0] - 1:
-                kn = noise.shape[0] - 1
+    obs, meas, gps = par[SPEED_SRC] > 0.0, par[FEEDBACK] > 0.0, par[GPS] > 0.0
+    if obs or meas or gps:
+        kn = noise_sample(t, par[NOISE_PERIOD], noise)
         for i in range(n):
-            v = y[i, VH]
-            if v < par[VMIN]:
-                v = par[VMIN]
-            elif v > par[VMAX]:
-                v = par[VMAX]
-            ph = y[i, PHI] + noise[kn, i, 2]
+            if obs:
+                v = y[i, VH]
+            elif gps:  # GPS ground speed: the true speed plus its noise (extended table)
+                v = y[i, V] + noise[kn, i, 3]
+            else:
+                v = y[i, V]
+            if obs:
+                if v < par[VMIN]:
+                    v = par[VMIN]
+                elif v > par[VMAX]:
+                    v = par[VMAX]
+            elif gps:  # the noise takes it no further than the bounds (or the true speed)
+                lo, hi = min(par[VMIN], y[i, V]), max(par[VMAX], y[i, V])
+                if v < lo:
+                    v = lo
+                elif v > hi:
+                    v = hi
+            ph = y[i, PHI]
+            if obs or meas:
+                ph = y[i, PHI] + noise[kn, i, 2]
             ci, si = np.cos(ph), np.sin(ph)
-            pv[i, 0] = y[i, X]
-            pv[i, 1] = y[i, Y]
+            if meas:  # measured position: the same sample's noise
+                pv[i, 0] = y[i, X] + noise[kn, i, 0]
+                pv[i, 1] = y[i, Y] + noise[kn, i, 1]
+            else:
+                pv[i, 0] = y[i, X]
+                pv[i, 1] = y[i, Y]
             pv[i, 2] = v * ci
             pv[i, 3] = v * si
             pv[i, 4] = ci
@@ -230,6 +284,34 @@ def perceive(t, y, par, noise, c, pv):
             pv[i, 3] = c[i, 5]
             pv[i, 4] = c[i, 2]
             pv[i, 5] = c[i, 3]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def measure_target(t, n, par, ttab, noise, tgt):
+    """The target's state as the UAVs use it, into ``tgt (6,)`` which holds the true one at
+    ``t`` (:func:`.rhs.target_at`), under ``noise.feedback = "measured"`` (module docstring):
+    the measurement of time ``tm = max(t - latency, 0)``; with a ``target_period`` ``P`` its
+    sample ``k = floor(tm / P)`` taken at ``k P`` and held (position, velocity and
+    acceleration as they were then), else ``tm`` itself (``k = floor(tm / noise.period)``
+    for the noise); position and velocity plus the noise table's target row ``n`` at ``k``.
+    Untouched otherwise."""
+    if par[FEEDBACK] == 0.0:
+        return
+    P, tm = par[TGT_PERIOD], t - par[TGT_LATENCY]
+    if tm < 0.0:
+        tm = 0.0
+    if P > 0.0:
+        k = int(tm / P)
+        target_at(k * P, ttab, par[TAB_H], tgt)
+    else:
+        k = int(tm / par[NOISE_PERIOD])
+        if tm != t:
+            target_at(tm, ttab, par[TAB_H], tgt)
+    if noise.shape[0] > 1:
+        if k > noise.shape[0] - 1:
+            k = noise.shape[0] - 1
+        for q in range(4):
+            tgt[q] += noise[k, n, q]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -248,18 +330,23 @@ def conditioned_law(t, y, model, work, law):
     extrapolate = par[C_HOLD] > 0.0
     send, hear = lk[0], lk[1]
     target_at(t, ttab, par[TAB_H], tgt)
+    measure_target(t, n, par, ttab, noise, tgt)
     perceive(t, y, par, noise, c, pv)
+    om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
+    cs, sn = slot_turn(t, om)
 
     # weights (eqn:adj) of the links i hears and consensus terms over ordered pairs:
     # c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j), j as i knows it (eqn:controllerCJ)
     for i in range(n):
-        phx, phy = pv[i, 0] - offsets[i, 0], pv[i, 1] - offsets[i, 1]
-        vix, viy = pv[i, 2], pv[i, 3]
+        # ph_i = p_i - P_i(t), p'_i - P'_i(t) (.moving_slots; the fixed P_i when om = 0)
+        phx, phy, vix, viy = relative_state(pv[i, 0], pv[i, 1], pv[i, 2], pv[i, 3], offsets,
+                                            i, cs, sn, om)
         cx, cy = 0.0, 0.0
         W[i, i] = 0.0
         for j in range(n + 1):
             if j == i:
                 continue
+            ts = t  # the time j's state is from (a held message's, below)
             if j == n:  # the target, observed directly
                 px, py, vjx, vjy = tgt[0], tgt[1], tgt[2], tgt[3]
                 qx, qy = px, py
@@ -281,8 +368,14 @@ def conditioned_law(t, y, model, work, law):
                 else:
                     px, py, vjx, vjy = pv[j, 0], pv[j, 1], pv[j, 2], pv[j, 3]
                 qx, qy = px - offsets[j, 0], py - offsets[j, 1]
+                if om != 0.0:  # j's slot when its state was (held: its message's time)
+                    cj, sj = (cs, sn) if (not comm or extrapolate) else slot_turn(ts, om)
+                    ox, oy = slot_at(offsets, j, cj, sj)
+                    qx, qy = px - ox, py - oy
+                    vjx -= slot_velocity_x(om, ox, oy)
+                    vjy -= slot_velocity_y(om, ox, oy)
                 ok = send[j] * hear[i]
-            dx, dy = y[i, X] - px, y[i, Y] - py
+            dx, dy = pv[i, 0] - px, pv[i, 1] - py  # i's perceived distance (true: p_i)
             w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sgm)
             if j == n and w < floor:
                 w = floor
@@ -295,6 +388,8 @@ def conditioned_law(t, y, model, work, law):
         c[i, 0] = cx
         c[i, 1] = cy
     W[n, n] = 0.0
+    if om != 0.0:  # the slots' accelerations in the right-hand side (.moving_slots)
+        dense_slot_terms(n, W, offsets, cs, sn, om, c)
 
     # which UAVs have a path to the target in the graph of what they hear (Theorem 1)
     rooted_by_rows(n, W, rooted)
@@ -353,7 +448,8 @@ def conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted):
             dv = ci * ax + si * ay
             dphi = (-si * ax + ci * ay) / vp
         lo, hi = speed_bounds(par, i)
-        dv, dphi = saturate_input(y[i, V], dv, dphi, lo, hi, par[MAXACC], par[MAXTURN])
+        dv, dphi = saturate_input(y[i, V], dv, dphi, lo, hi, par[MAXACC],
+                                  turn_limit(y[i, V], par[MAXTURN], par[MAXBANK]))
         u[i, 0] = dv
         u[i, 1] = dphi
     for k in range(ft.shape[0]):  # stuck UAVs: inputs frozen (the speed bound still acts)

@@ -48,6 +48,8 @@ from encircle.engine.layout import (
     NPLANT,
     PHI,
     OBS,
+    OFRAME,
+    ORBIT,
     SPEED_SRC,
     ST_BOUND,
     ST_FORCED,
@@ -65,6 +67,8 @@ from encircle.engine.layout import (
 )
 from encircle.engine.conditions import forget_dropped, next_boundary
 from encircle.engine.rhs import target_at
+from encircle.engine.moving_slots import slot_at, slot_turn, slot_velocity_x, slot_velocity_y
+from encircle.engine.observer_frame import recentre
 from encircle.engine.observer_ride import observer_advance, observer_work
 from encircle.engine.output import emit
 from encircle.engine.speed_bound import (
@@ -80,6 +84,7 @@ from encircle.engine.swarm import (
     finish,
     lambda_space,
     make_work,
+    overflowed,
     step_start,
 )
 from encircle.engine.stepping import project, refresh_memory, track_events
@@ -114,14 +119,20 @@ def _stages(t, h, y, K, yt, ynew, model, work, law, ncols, pair):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _band_excess(y, i, off, tg, h):
+def _band_excess(y, i, off, tg, h, om, t):
     """``|e_i| + h |e_i'|`` of UAV ``i`` at state ``y`` with the target's state ``tg``
     (:func:`.rhs.target_at`): its formation error ``e_i = p_i - o_i - p_t`` and how far its
-    velocity error could carry it within a step ``h``."""
-    ex = y[i, X] - off[i, 0] - tg[0]
-    ey = y[i, Y] - off[i, 1] - tg[1]
-    dx = y[i, V] * np.cos(y[i, PHI]) - tg[2]
-    dy = y[i, V] * np.sin(y[i, PHI]) - tg[3]
+    velocity error could carry it within a step ``h``; the slots ``o_i = P_i(t)`` rotating
+    at ``om`` (:mod:`.moving_slots`; 0: fixed)."""
+    ox, oy, wx, wy = off[i, 0], off[i, 1], 0.0, 0.0
+    if om != 0.0:
+        cs, sn = slot_turn(t, om)
+        ox, oy = slot_at(off, i, cs, sn)
+        wx, wy = slot_velocity_x(om, ox, oy), slot_velocity_y(om, ox, oy)
+    ex = y[i, X] - ox - tg[0]
+    ey = y[i, Y] - oy - tg[1]
+    dx = y[i, V] * np.cos(y[i, PHI]) - tg[2] - wx
+    dy = y[i, V] * np.sin(y[i, PHI]) - tg[3] - wy
     return np.sqrt(ex * ex + ey * ey) + h * np.sqrt(dx * dx + dy * dy)
 
 
@@ -141,12 +152,12 @@ def sliding_room(t, h, y, ynew, model, band, tg, room):
     par, off, ttab = model[0], model[2], model[3]
     target_at(t, ttab, par[TAB_H], tg)
     for i in range(n):
-        room[i] = band - _band_excess(y, i, off, tg, h)
+        room[i] = band - _band_excess(y, i, off, tg, h, par[ORBIT], t)
     target_at(t + h, ttab, par[TAB_H], tg)
     least = 1.0
     for i in range(n):
         if room[i] > 0.0:
-            room[i] = min(room[i], band - _band_excess(ynew, i, off, tg, h))
+            room[i] = min(room[i], band - _band_excess(ynew, i, off, tg, h, par[ORBIT], t + h))
         if room[i] > 0.0:
             least = min(least, room[i] / band)
         else:
@@ -155,22 +166,24 @@ def sliding_room(t, h, y, ynew, model, band, tg, room):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _observer_excess(y, i, h):
+def _observer_excess(y, i, h, c):
     """``|z_i - zh_i| + h |v_i - vh_i|`` of UAV ``i``'s speed observer in the state ``y``
-    (``z = x cos phi + y sin phi``, reading decision 5; the true, noise-free ``z``)."""
-    z = y[i, X] * np.cos(y[i, PHI]) + y[i, Y] * np.sin(y[i, PHI])
+    (``z = x cos phi + y sin phi``, reading decision 5; the true, noise-free ``z``; ``x, y``
+    relative to the observer's origin ``c[i, 6:8]``, :mod:`.observer_frame`)."""
+    z = (y[i, X] - c[i, 6]) * np.cos(y[i, PHI]) + (y[i, Y] - c[i, 7]) * np.sin(y[i, PHI])
     return abs(z - y[i, ZH]) + h * abs(y[i, V] - y[i, VH])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def observer_room(h, y, ynew, band, room):
+def observer_room(h, y, ynew, band, room, c):
     """``room[i] = band - max(x_i(t), x_i(t + h))`` with ``x_i`` the observer's
     :func:`_observer_excess`, for the observer in the loop, 0 where ``x_i >= band`` at either
-    end (as :func:`sliding_room` for the formation error). Returns the least relative
-    room (1.0 if none)."""
+    end (as :func:`sliding_room` for the formation error); ``c``: the kinematics cache,
+    whose ``c[:, 6:8]`` holds the observer's origin. Returns the least relative room (1.0
+    if none)."""
     least = 1.0
     for i in range(y.shape[0]):
-        r = band - max(_observer_excess(y, i, h), _observer_excess(ynew, i, h))
+        r = band - max(_observer_excess(y, i, h, c), _observer_excess(ynew, i, h, c))
         room[i] = r if (r > 0.0 and band > 0.0) else 0.0
         if room[i] > 0.0:
             least = min(least, room[i] / band)
@@ -288,6 +301,8 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             copy_into(K[0], K[6])
             for i in range(n + 1):
                 rooted[i] = rooted6[i]
+        if coupled and par[OFRAME] > 0.0:  # the observer's local frame (.observer_frame)
+            recentre(t, y, K[0], par, model[4], work[7])
         if first:
             for i in range(n):
                 prev_rooted[i] = rooted[i]
@@ -329,7 +344,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             stats[ST_RHS] += 6
             least = sliding_room(t, h, y, ynew, pmodel, band, tg, room)
             if coupled:
-                least = min(least, observer_room(h, y, ynew, band, oroom))
+                least = min(least, observer_room(h, y, ynew, band, oroom, work[7]))
             en = _error_norm(h, y, ynew, K, rtol, atol, ncols, pair[3], room, oroom)
             if en <= 1.0 or h <= h_min or limited:
                 if en > 1.0 and not limited:
@@ -379,5 +394,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
         steps += 1
         stats[ST_STEPS] += 1
         h = max(h_min, h * fac) if not last else h
+        if overflowed(work):
+            break  # truncated neighbour lists: rerun with room (.swarm.overflowed)
     finish(work, stats)
     return n_events

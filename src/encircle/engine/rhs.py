@@ -16,7 +16,7 @@ The closed loop over either the dense or the large-swarm path is :func:`.swarm.c
 import numpy as np
 from numba import njit
 
-from encircle.model.dynamics import saturate_input
+from encircle.model.dynamics import bank_angle, roll_limited, saturate_input, turn_limit
 from encircle.model.graph import edge_weight, edge_weights
 from encircle.model.observers import observer_correction
 from encircle.numerics.kernels import (
@@ -27,6 +27,14 @@ from encircle.numerics.kernels import (
     table_interval,
 )
 from encircle.engine.speed_bound import speed_bounds
+from encircle.engine.moving_slots import (
+    dense_slot_terms,
+    relative_state,
+    slot_at,
+    slot_turn,
+    slot_velocity_x,
+    slot_velocity_y,
+)
 from encircle.engine.safety_filter import dense_filter
 from encircle.numerics.pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from encircle.numerics.vecmath import lanes
@@ -34,6 +42,8 @@ from encircle.engine.layout import (
     L1,
     L2,
     MAXACC,
+    MAXBANK,
+    MAXROLL,
     MAXTURN,
     MODE,
     MODE_CHEBYSHEV,
@@ -42,6 +52,7 @@ from encircle.engine.layout import (
     MODE_ROUNDS,
     NOISE_PERIOD,
     OBS,
+    ORBIT,
     OTAU,
     PHI,
     RANGE,
@@ -52,6 +63,7 @@ from encircle.engine.layout import (
     SIGMA,
     TAB_H,
     TLINK,
+    TS,
     V,
     VH,
     X,
@@ -62,7 +74,7 @@ from encircle.engine.layout import (
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
            "sweep_accelerations", "rounds_residual", "count_short",
            "apply_input", "target_floor", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
-           "held_input",
+           "held_input", "roll_limit_hold",
            "derivatives", "observer_rhs"]
 
 
@@ -75,14 +87,15 @@ def work_arrays(n):
     """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
     ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
-    terms and kinematics cache ``c (n, 6)``, the target's state ``tgt (6,)``, the pair
+    terms and kinematics cache ``c (n, 8)`` (``c[:, 6:8]``: the speed observer's origin,
+    :mod:`.observer_frame`; 0 in the paper's frame), the target's state ``tgt (6,)``, the pair
     buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2 + 1)`` (the
     last column is no pair's: ``IJ[0, -1]`` counts the rounds modes' law evaluations short
     of rounds, :func:`count_short`)."""
     npairs = n * (n + 1) // 2
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
-            np.zeros((n, 6)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
+            np.zeros((n, 8)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
             np.zeros((2, npairs + 1), dtype=np.int64))
 
 
@@ -135,7 +148,11 @@ def control_law(t, y, model, work, law):
     floor = target_floor(par)
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
-    consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ)
+    om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
+    cs, sn = slot_turn(t, om)
+    consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ, cs, sn, om)
+    if om != 0.0:  # the slots' accelerations in the solve's right-hand side (.moving_slots)
+        dense_slot_terms(n, W, offsets, cs, sn, om, c)
 
     # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
     rooted_by_rows(n, W, rooted)
@@ -161,12 +178,14 @@ def control_law(t, y, model, work, law):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
+def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ, cs=1.0, sn=0.0,
+                    om=0.0):
     """Pairwise weights ``W`` (``eqn:adj``; the target's at least ``floor``) and consensus
     terms ``c_i = -sum_j a_ij f(ph_i - ph_j, p'_i - p'_j)`` into ``c[:, :2]``, the law's
     pair term ``f`` evaluated for the linked pairs as one block (:mod:`.pairs`), each
     unordered pair once (``f`` is odd). ``c[:, 2:6]`` must hold :func:`kinematics` of
-    ``y``."""
+    ``y``. ``cs, sn, om``: cosine and sine of the slots' angle and their rotation rate
+    (:mod:`.moving_slots`; ``om = 0``, the default: the fixed offsets)."""
     n = y.shape[0]
     S = P.shape[0] // BLOCKS
     # the weights of every pair (eqn:adj), the exponentials as one vector (scratch blocks)
@@ -190,8 +209,9 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
     m = 0
     k = 0
     for i in range(n):
-        phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
-        vix, viy = c[i, 4], c[i, 5]
+        # ph_i = p_i - P_i(t), p'_i - P'_i(t) (.moving_slots; the fixed P_i when om = 0)
+        phx, phy, vix, viy = relative_state(y[i, X], y[i, Y], c[i, 4], c[i, 5], offsets, i,
+                                            cs, sn, om)
         for j in range(i + 1, n + 1):
             w = P[(T0 + 1) * S + k]
             k += 1
@@ -203,6 +223,11 @@ def consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ):
                 if j < n:
                     qx, qy = y[j, X] - offsets[j, 0], y[j, Y] - offsets[j, 1]
                     vjx, vjy = c[j, 4], c[j, 5]
+                    if om != 0.0:
+                        ox, oy = slot_at(offsets, j, cs, sn)
+                        qx, qy = y[j, X] - ox, y[j, Y] - oy
+                        vjx -= slot_velocity_x(om, ox, oy)
+                        vjy -= slot_velocity_y(om, ox, oy)
                 else:  # the target: its offset is zero (ph_t = p_t)
                     qx, qy = tgt[0], tgt[1]
                     vjx, vjy = tgt[2], tgt[3]
@@ -432,7 +457,8 @@ def apply_input(v, ci, si, ax, ay, hold, par, i):
         dv = ci * ax + si * ay
         dphi = (-si * ax + ci * ay) / v
     lo, hi = speed_bounds(par, i)
-    dv, dphi = saturate_input(v, dv, dphi, lo, hi, par[MAXACC], par[MAXTURN])
+    dv, dphi = saturate_input(v, dv, dphi, lo, hi, par[MAXACC],
+                              turn_limit(v, par[MAXTURN], par[MAXBANK]))
     return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
@@ -535,29 +561,60 @@ def lambda2_space(n):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def held_input(y, par, u_hold, u):
-    """Zero-order-held inputs ``u_hold`` with the speed bound applied at state ``y``."""
+    """Zero-order-held inputs ``u_hold`` with the speed bound applied at state ``y``, and the
+    bank limit at the current speed (:func:`~encircle.model.dynamics.turn_limit`; the held
+    turn rate met it at the sample's speed, which the held ``v'`` moves; without a bank
+    limit the clip is ``inf`` and changes nothing)."""
     for i in range(y.shape[0]):
         lo, hi = speed_bounds(par, i)
         dv, dphi = saturate_input(y[i, V], u_hold[i, 0], u_hold[i, 1], lo, hi,
-                                  np.inf, np.inf)
+                                  np.inf, turn_limit(y[i, V], np.inf, par[MAXBANK]))
         u[i, 0] = dv
         u[i, 1] = dphi
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise):
+def roll_limit_hold(y, par, u, acc, u_hold):
+    """At a control sample, before ``u`` is held: the roll-rate limit. Each UAV's new bank
+    command ``atan(v phi' / g)`` moves by at most ``max_roll_rate * Ts`` from the bank it
+    flies just before the sample: that of the input held until now (``u_hold``, as
+    :func:`held_input` applies it at the current speed; 0 at the start: wings level). Its
+    turn rate ``phi' = g tan(bank) / v`` stays within
+    :func:`~encircle.model.dynamics.turn_limit`, and the applied ``p'' = M_i u_i``
+    (``eqn:model``) follows into ``acc``. Nothing without a roll-rate limit
+    (``par[MAXROLL] = inf``)."""
+    if not par[MAXROLL] < np.inf:
+        return
+    step = par[MAXROLL] * par[TS]
+    for i in range(y.shape[0]):
+        v = y[i, V]
+        lim = turn_limit(v, par[MAXTURN], par[MAXBANK])
+        last = bank_angle(v, min(max(u_hold[i, 1], -lim), lim))
+        dphi = roll_limited(v, u[i, 1], last, step)
+        if dphi != u[i, 1]:
+            dphi = min(max(dphi, -lim), lim)
+            ci, si, dv = np.cos(y[i, PHI]), np.sin(y[i, PHI]), u[i, 0]
+            u[i, 1] = dphi
+            acc[i, 0] = ci * dv - v * si * dphi
+            acc[i, 1] = si * dv + v * ci * dphi
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise, ox=0.0, oy=0.0):
     """Speed observer of UAV ``i`` (reading decision 5; ``eqn:nonlnrObs`` corrected):
     measured ``x, y, phi`` (plus seeded noise), known ``phi'`` and applied ``v'``.
     ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'`` so ``z' = v + w``;
     ``zh' = vh + w + l1 sig(z - zh)^(1 + tau_o)``, ``vh' = v' + l2 sig(z - zh)^(1 + 2 tau_o)``.
+    ``x, y`` are taken relative to the origin ``(ox, oy)``: 0, the map's, in the paper's
+    frame; the UAV's re-centred origin in the local one (:mod:`.observer_frame`).
     """
     kn = 0
     if noise.shape[0] > 1:
         kn = int(t / par[NOISE_PERIOD])
         if kn > noise.shape[0] - 1:
             kn = noise.shape[0] - 1
-    xm = x + noise[kn, i, 0]
-    ym = y + noise[kn, i, 1]
+    xm = x + noise[kn, i, 0] - ox
+    ym = y + noise[kn, i, 1] - oy
     phm = phi + noise[kn, i, 2]
     cm, sm = np.cos(phm), np.sin(phm)
     z = xm * cm + ym * sm  # eqn:stateTrnsfmEstm (corrected): z' = v + w
@@ -579,7 +636,8 @@ def derivatives(t, y, u, par, noise, c, dy):
         dy[i, PHI] = u[i, 1]
         if has_obs:
             dy[i, ZH], dy[i, VH] = observer_rhs(t, i, y[i, X], y[i, Y], y[i, PHI], u[i, 0],
-                                                u[i, 1], y[i, ZH], y[i, VH], par, noise)
+                                                u[i, 1], y[i, ZH], y[i, VH], par, noise,
+                                                c[i, 6], c[i, 7])
         else:
             dy[i, ZH] = 0.0
             dy[i, VH] = 0.0

@@ -5,10 +5,12 @@ from numba import njit
 
 from encircle.numerics.kernels import copy_into, hermite_basis, rk4_combine
 from encircle.engine.output import emit
-from encircle.engine.swarm import closed_loop, finish, lambda_space, make_work, step_start
+from encircle.engine.swarm import (closed_loop, finish, lambda_space, make_work, overflowed,
+                                   step_start)
 from encircle.engine.stepping import project, refresh_memory, track_events
-from encircle.engine.layout import COND, ST_RHS, ST_STEPS
+from encircle.engine.layout import COND, OBS, OFRAME, ST_RHS, ST_STEPS
 from encircle.engine.conditions import forget_dropped
+from encircle.engine.observer_frame import recentre
 
 __all__ = ["run_rk4", "step_instants"]
 
@@ -90,6 +92,8 @@ def run_rk4(y0, model, law, kind, dt, t_end, t_sample, out):
             isamp += 1
         if s == n_steps:
             break
+        if model[0][OBS] > 0.0 and model[0][OFRAME] > 0.0:  # the observer's local frame:
+            recentre(t, y, k1, model[0], model[4], work[7])  # each UAV's origin moves to it
         h = min(dt, t_end - t)
         _axpy(y, 0.5 * h, k1, yt)
         closed_loop(t + 0.5 * h, yt, model, work, law, k2)
@@ -104,5 +108,7 @@ def run_rk4(y0, model, law, kind, dt, t_end, t_sample, out):
         project(y, model[0])
         t_prev = t
         stats[ST_STEPS] += 1
+        if overflowed(work):
+            break  # truncated neighbour lists: rerun with room (.swarm.overflowed)
     finish(work, stats)
     return n_events

@@ -24,6 +24,7 @@ from numba import njit
 
 from encircle.engine.layout import (
     MAXACC,
+    MAXBANK,
     MAXTURN,
     PHI,
     SF_DIST,
@@ -41,7 +42,7 @@ from encircle.engine.layout import (
     Y,
 )
 from encircle.engine.speed_bound import speed_bounds
-from encircle.model.dynamics import saturate_input
+from encircle.model.dynamics import saturate_input, turn_limit
 
 __all__ = ["FILTER_NONE", "FILTER_CBF", "FILTER_POTENTIAL", "pair_row", "input_box", "solve_qp",
            "filter_uav", "dense_filter", "list_filter", "state_slack", "slack_events",
@@ -249,7 +250,8 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
         d2, g1, g2 = d * d, par[SF_G1], par[SF_G2]
         # the speed barrier on the true bounds (speed_bounds lifts a free UAV's within an
         # adaptive step, .speed_bound; the barrier is continuous and needs no such care)
-        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN], g1,
+        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC],
+                               turn_limit(v, par[MAXTURN], par[MAXBANK]), g1,
                                u[i, 1], par[SF_TURN])
         w0x, w0y = u[i, 0], v * u[i, 1]
         wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
@@ -260,7 +262,8 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
             wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
                                   rng2, lo, hi, wt, slack)
         dv, dphi = wx, wy / v
-    dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC], par[MAXTURN])
+    dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC],
+                              turn_limit(v, par[MAXTURN], par[MAXBANK]))
     u[i, 0] = dv
     u[i, 1] = dphi
     acc[i, 0] = ci * dv - v * si * dphi
@@ -310,7 +313,8 @@ def state_slack(y, par, out, turn=None):
     for i in range(n):
         v = y[i, V]
         ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
-        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC], par[MAXTURN], par[SF_G1],
+        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC],
+                               turn_limit(v, par[MAXTURN], par[MAXBANK]), par[SF_G1],
                                0.0 if turn is None else turn[i], par[SF_TURN])
         d = par[SF_DIST]
         w0x = min(max(0.0, lo), hi)

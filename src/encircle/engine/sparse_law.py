@@ -73,6 +73,8 @@ from encircle.engine.layout import (
     Y,
 )
 from encircle.engine.neighbours import rooted_bfs
+from encircle.engine.moving_slots import (list_slot_terms, relative_state, slot_at, slot_velocity_x,
+                                          slot_velocity_y)
 from encircle.engine.safety_filter import list_filter
 from encircle.engine.rhs import apply_input
 from encircle.numerics.preconditioner import apply_two_level
@@ -141,21 +143,28 @@ def _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum):
 
 @njit(cache=True, inline="always")
 def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
-                   vel):
+                   vel, cs=1.0, sn=0.0, om=0.0):
     """Weights and consensus term of UAV ``i`` alone, evaluating each of its pairs (``vel``
     of every UAV filled beforehand): rows are independent, in any order or in parallel
-    (:func:`consensus_terms_parallel`)."""
+    (:func:`consensus_terms_parallel`). ``cs, sn, om``: as :func:`consensus_terms`."""
     m = _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum)
-    phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
-    vix, viy = vel[i, 0], vel[i, 1]
+    # ph_i = p_i - P_i(t), p'_i - P'_i(t) (.moving_slots; the fixed P_i when om = 0)
+    phx, phy, vix, viy = relative_state(y[i, X], y[i, Y], vel[i, 0], vel[i, 1], offsets, i,
+                                        cs, sn, om)
     cx, cy = 0.0, 0.0
     for k in range(m):
         w = wgt[i, k]
         if w > 0.0:
             j = nbr[i, k]
-            fx, fy = call_one(law, phx - (y[j, X] - offsets[j, 0]),
-                              phy - (y[j, Y] - offsets[j, 1]), vix - vel[j, 0],
-                              viy - vel[j, 1], lp)
+            if om != 0.0:
+                ox, oy = slot_at(offsets, j, cs, sn)
+                fx, fy = call_one(law, phx - (y[j, X] - ox), phy - (y[j, Y] - oy),
+                                  vix - (vel[j, 0] - slot_velocity_x(om, ox, oy)),
+                                  viy - (vel[j, 1] - slot_velocity_y(om, ox, oy)), lp)
+            else:
+                fx, fy = call_one(law, phx - (y[j, X] - offsets[j, 0]),
+                                  phy - (y[j, Y] - offsets[j, 1]), vix - vel[j, 0],
+                                  viy - vel[j, 1], lp)
             cx -= w * fx
             cy -= w * fy
     w = tw[i]
@@ -169,7 +178,7 @@ def _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, 
 
 @njit(cache=True)
 def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
-                    vel):
+                    vel, cs=1.0, sn=0.0, om=0.0):
     """Weights (``eqn:adj``) and consensus terms ``c_i = -sum_j a_ij f(ph_i - ph_j,
     p'_i - p'_j)`` over each UAV's list and the target (serial: each unordered pair's term
     is evaluated once, from its lower-index end, and applied to both ends, ``c_i -= a_ij f``,
@@ -188,6 +197,9 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw
     wgt : (n, cap) out, edge weights; ``tw (n,)`` out, target weights
     wsum : (n,) out, ``d_i = a_it + sum_j a_ij`` (diagonal of ``L_n + B_n``)
     c : (n, 2) out, consensus terms; ``vel (n, 2)`` out, ``p'_i = v [cos phi, sin phi]``
+    cs, sn, om : float
+        Cosine and sine of the slots' angle and their rotation rate (:mod:`.moving_slots`;
+        ``om = 0``, the default: the fixed offsets).
     """
     n = y.shape[0]
     cap = nbr.shape[1]
@@ -210,18 +222,27 @@ def consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw
             apply_pair_terms(law, lp, P, S, m, qi, qj, c, n)
             m = 0
         k_end = _row_weights(i, y, tgt, nbr, cnt, R, sigma, floor, wgt, tw, wsum)
-        phx, phy = y[i, X] - offsets[i, 0], y[i, Y] - offsets[i, 1]
+        # ph_i = p_i - P_i(t), p'_i - P'_i(t) (.moving_slots; the fixed P_i when om = 0)
+        phx, phy, vix, viy = relative_state(y[i, X], y[i, Y], vel[i, 0], vel[i, 1], offsets,
+                                            i, cs, sn, om)
         for k in range(k_end):
             j = nbr[i, k]
             w = wgt[i, k]
             if w > 0.0 and j > i:
-                m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - offsets[j, 0]),
-                               phy - (y[j, Y] - offsets[j, 1]), vel[i, 0] - vel[j, 0],
-                               vel[i, 1] - vel[j, 1])
+                if om != 0.0:
+                    ox, oy = slot_at(offsets, j, cs, sn)
+                    m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - ox),
+                                   phy - (y[j, Y] - oy),
+                                   vix - (vel[j, 0] - slot_velocity_x(om, ox, oy)),
+                                   viy - (vel[j, 1] - slot_velocity_y(om, ox, oy)))
+                else:
+                    m = queue_pair(P, S, qi, qj, m, i, j, w, phx - (y[j, X] - offsets[j, 0]),
+                                   phy - (y[j, Y] - offsets[j, 1]), vel[i, 0] - vel[j, 0],
+                                   vel[i, 1] - vel[j, 1])
         w = tw[i]
         if w > 0.0:  # the target: ph_t = p_t
             m = queue_pair(P, S, qi, qj, m, i, n, w, phx - tgt[0], phy - tgt[1],
-                           vel[i, 0] - tgt[2], vel[i, 1] - tgt[3])
+                           vix - tgt[2], viy - tgt[3])
     apply_pair_terms(law, lp, P, S, m, qi, qj, c, n)
 
 
@@ -269,7 +290,7 @@ class WarmStart:
 
 @njit(cache=True, parallel=True)
 def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw,
-                             wsum, c, vel):
+                             wsum, c, vel, cs=1.0, sn=0.0, om=0.0):
     """:func:`consensus_terms` in parallel over UAVs (``prange``; rows are independent, the
     list being full, at the price of evaluating each pair's term from both ends). Worth it
     only for large n on idle cores: a parallel region costs tens of microseconds, and
@@ -280,7 +301,7 @@ def consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp
         vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
     for i in prange(n):
         _consensus_row(i, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum,
-                       c, vel)
+                       c, vel, cs, sn, om)
 
 
 @njit(cache=True)
@@ -595,7 +616,7 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
 @njit(cache=True)
 def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor, mode,
                        acc_mem, guess, tol, maxiter, m_rounds, u, acc, rooted, wgt, tw, wsum,
-                       work, agg, Lc, bw, parallel=False):
+                       work, agg, Lc, bw, parallel=False, cs=1.0, sn=0.0, om=0.0):
     """Inputs of every UAV at state ``y`` over neighbour lists: what the dense
     :func:`~encircle.engine.rhs.control_law` writes, in O(n d).
 
@@ -625,6 +646,9 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
     parallel : bool
         Consensus terms in parallel over UAVs (:func:`consensus_terms_parallel`); the
         solve is serial (its per-iteration work is too small to share).
+    cs, sn, om : float
+        Cosine and sine of the slots' angle and their rotation rate (:mod:`.moving_slots`;
+        ``om = 0``, the default: fixed slots).
 
     Returns
     -------
@@ -641,10 +665,12 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
     c = work[7]
     if parallel:
         consensus_terms_parallel(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw,
-                                 wsum, c, vel)
+                                 wsum, c, vel, cs, sn, om)
     else:
         consensus_terms(y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, wgt, tw, wsum, c,
-                        vel)
+                        vel, cs, sn, om)
+    if om != 0.0:  # the slots' accelerations in the solve's right-hand side (.moving_slots)
+        list_slot_terms(n, nbr, cnt, wgt, tw, offsets, cs, sn, om, c)
     rooted_bfs(nbr, cnt, wgt, tw, rooted)
     its, rel = 0, 0.0
     # desired accelerations p''_i: d_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i

@@ -18,7 +18,7 @@ from encircle.engine.layout import (
     VMAX,
     VMIN,
 )
-from encircle.engine.rhs import kinematics
+from encircle.engine.rhs import kinematics, roll_limit_hold
 from encircle.engine.swarm import control
 
 __all__ = ["refresh_memory", "track_events", "project"]
@@ -37,6 +37,7 @@ def refresh_memory(t, y, model, work, law, next_sample):
         if t >= next_sample - 1e-9 * Ts:
             kinematics(y, c)
             control(t, y, model, work, law)
+            roll_limit_hold(y, par, u, acc, u_hold)  # uav.max_roll_rate (inf: nothing)
             copy_into(u_hold, u)
             if previous:
                 copy_into(acc_mem, acc)

@@ -64,7 +64,8 @@ from encircle.engine.rhs import (
     work_arrays,
 )
 from encircle.model.limits import DENSE_MAX_N
-from encircle.engine.layout import COND
+from encircle.engine.layout import COND, ORBIT
+from encircle.engine.moving_slots import slot_turn
 from encircle.engine.sparse_law import (
     MAX_CG_ITERATIONS,
     SKIN_FRACTION,
@@ -78,7 +79,7 @@ from encircle.engine.speed_bound import clip_free, first_crossing, inside_crossi
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work",
            "control", "closed_loop", "closed_loop_inline", "lambda_space", "finish",
-           "step_start", "bound_arrival", "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
+           "step_start", "bound_arrival", "overflowed", "SKIN_FRACTION", "MAX_CG_ITERATIONS", "COARSE_PER_UAV"]
 
 #: room for the coarse factor's band, numbers per UAV (beyond it: Jacobi alone, counted in
 #: ``Result.integrator["coarse_fallbacks"]``); the W3 lattice (120 m, R = 300 m) needs about 0.06 n^1.5 (0.12 M for n = 16384)
@@ -96,10 +97,11 @@ def kind_marker(n: int, capacity: int = 0, sparse: bool | None = None) -> np.nda
 @njit(cache=True, error_model="numpy")
 def _sparse_work(n, cap):
     # all arrays (no container): the kernels between the integrator and the law are compiled
-    # without reference counting, which cannot pass containers through
+    # without reference counting, which cannot pass containers through; c (n, 8): as the
+    # dense path's (rhs.work_arrays), c[:, 6:8] the observer's origin (.observer_frame)
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n, cap), dtype=np.int32),
-            np.zeros(n, dtype=np.int64), np.zeros((n, 6)), np.zeros(6), np.zeros((n, cap)),
+            np.zeros(n, dtype=np.int64), np.zeros((n, 8)), np.zeros(6), np.zeros((n, cap)),
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
             np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
             np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(7, dtype=np.int64),
@@ -146,11 +148,13 @@ def _sparse_control(t, y, model, work, law):
     exact = int(par[MODE]) == 0
     if exact:  # start CG from the last two solves extrapolated to t
         warm_guess(t, hist, th, guess)
+    om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
+    cs, sn = slot_turn(t, om)
     its, rel = sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
                                   int(par[MODE]), acc_mem, guess, par[SOLVE_TOL],
                                   MAX_CG_ITERATIONS, int(par[ROUNDS]), u, acc, rooted, wgt, tw,
                                   wsum, swork, agg, band_view(coarse, sstat[4], sstat[3]),
-                                  sstat[3], False)
+                                  sstat[3], False, cs, sn, om)
     sstat[0] += its
     if (int(par[MODE]) == MODE_ROUNDS or int(par[MODE]) == MODE_CHEBYSHEV) and rel > par[ROUNDS_TOL]:
         sstat[6] += 1  # short of rounds: rel is the residual after the rounds (ST_SHORT)
@@ -210,6 +214,22 @@ def _lambda_space(n, kind):
     if kind.ndim == 1:
         return lambda n, kind: lambda2_space(n)
     return lambda n, kind: np.zeros((0, 0))
+
+
+def overflowed(work):
+    """True once a neighbour list has overflowed its capacity (the large-swarm path; always
+    False on the dense path). The rest of the run would use truncated, one-sided lists, whose
+    consensus system is no longer symmetric and can diverge: the loops stop the run there, and
+    :mod:`encircle.run.simulation` reruns the batch with room for the crowd (compiled: see
+    overload)."""
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(overflowed, jit_options={"cache": True}, inline="always")
+def _overflowed(work):
+    if len(work) == DENSE_WORK:
+        return lambda work: False
+    return lambda work: work[17][2] > 0
 
 
 def finish(work, stats):

@@ -52,6 +52,7 @@ from encircle.engine.conditions import (
     E_VIEW,
     apply_moves,
     conditioned_inputs,
+    measure_target,
     perceive,
     struck_due,
 )
@@ -245,7 +246,7 @@ def heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, pv, view
                     vjy += ay * a
             else:
                 px, py, vjx, vjy = pv[j, 0], pv[j, 1], pv[j, 2], pv[j, 3]
-            dx, dy = y[i, X] - px, y[i, Y] - py
+            dx, dy = pv[i, 0] - px, pv[i, 1] - py  # perceived distance (true: p_i)
             w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)  # eqn:adj
             w *= send[j] * hi
             wgt[i, k] = w
@@ -255,7 +256,7 @@ def heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, pv, view
                                phy - (py - offsets[j, 1]), vix - vjx, viy - vjy)
         for k in range(kend, cap):
             wgt[i, k] = 0.0
-        dx, dy = y[i, X] - tgt[0], y[i, Y] - tgt[1]  # the target, observed directly
+        dx, dy = pv[i, 0] - tgt[0], pv[i, 1] - tgt[1]  # the target, as i measures it
         w = edge_weight(np.sqrt(dx * dx + dy * dy), R, sigma)
         if w < floor:
             w = floor
@@ -323,6 +324,7 @@ def sparse_cond_control(t, y, model, work, law):
         rebuild(y, R + skin, nbr, cnt, ref, sstat, par, env)
         rebuilt = True
     target_at(t, ttab, par[TAB_H], tgt)
+    measure_target(t, n, par, ttab, noise, tgt)  # noise.feedback = "measured"
     perceive(t, y, par, noise, c, pv)
     cons = swork[7]
     heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, target_floor(par), law, lp, pv, view,
