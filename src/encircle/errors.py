@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "ConnectivityWarning",
+    "InfeasibleSlotsWarning",
     "ValidationError",
     "ValidationErrors",
     "FileFormatError",
@@ -52,6 +53,12 @@ class ValidationErrors(ValidationError):
 class ConnectivityWarning(UserWarning):
     """A run starts with UAVs that have no path to the target (Theorem 1's spanning-tree
     condition fails for them from t = 0): they follow their own group, not the target."""
+
+
+class InfeasibleSlotsWarning(UserWarning):
+    """The formation's slots, fixed or rotating (``formation.orbit_rate``), ask what the UAVs
+    cannot fly: a slot slower than ``uav.v_min`` (fixed slots around a slow target), faster
+    than ``uav.v_max``, or turning tighter than ``uav.max_turn_rate`` allows."""
 
 
 class FileFormatError(ValueError):

@@ -4,7 +4,11 @@
 ``phi' = u[1]``, so ``p''_i = M_i u_i`` with ``M_i = [[cos phi, -v sin phi],
 [sin phi, v cos phi]]``. The speed stays in ``[v_min, v_max]``: at a bound, a ``v'`` that
 pushes out is set to 0 (reading decision 8); ``v_min > 0`` keeps ``M_i`` invertible.
-Optional actuator limits clip ``|v'|`` and ``|phi'|``.
+Optional actuator limits clip ``|v'|`` and ``|phi'|``: ``|phi'| <= min(max_turn_rate,
+g tan(max_bank) / v)`` at the current speed (:func:`turn_limit`, the coordinated level turn
+of a fixed-wing aircraft at bank angle ``max_bank``), and under a zero-order hold the bank
+``atan(v phi' / g)`` of the held input moves by at most ``max_roll_rate * Ts`` per control
+sample (:func:`roll_limited`).
 """
 
 from __future__ import annotations
@@ -20,10 +24,15 @@ from encircle.errors import ValidationError
 from encircle.model.limits import ACCEL_MAX, SPEED_MAX, TURN_RATE_MAX
 from encircle.model.parameters import Component, param
 
-__all__ = ["UAVModel", "accel_matrix", "saturate_input"]
+__all__ = ["UAVModel", "accel_matrix", "saturate_input", "turn_limit", "bank_angle",
+           "bank_turn_rate", "roll_limited", "GRAVITY"]
 
 #: state layout of one agent
 X, Y, V, PHI = 0, 1, 2, 3
+
+#: standard acceleration of gravity, m/s^2 (ISO 80000-3; the bank limit's ``g``)
+GRAVITY = 9.80665
+_HALF_PI = 0.5 * math.pi
 
 
 @dataclass(frozen=True)
@@ -39,6 +48,16 @@ class UAVModel(Component):
         setting).
     max_turn_rate : float
         Limit on ``|phi'|`` in rad/s, ``> 0`` and ``<= 1e4`` (``inf``: none).
+    max_bank : float
+        Bank-angle limit in rad, ``0 < max_bank < pi/2`` (``inf``: none, the default): the
+        turn rate at speed ``v`` is at most ``g tan(max_bank) / v`` (the coordinated level
+        turn; ``g`` = :data:`GRAVITY`), and at most ``max_turn_rate`` as well.
+    max_roll_rate : float
+        Limit on the rate of the bank command ``atan(v phi' / g)`` in rad/s, ``> 0`` and
+        ``<= 1e4`` (``inf``: none, the default). It acts on the held input: it needs
+        ``controller.sample_period``, and per control sample the bank moves by at most
+        ``max_roll_rate * sample_period`` from the bank flown just before the sample (wings
+        level at the start; :func:`roll_limited`).
     safety_radius : float
         Separation in metres below which two UAVs are in a close approach, ``>= 0``
         (default 10 m, a typical minimum for small fixed-wing UAVs; 0: no close-approach
@@ -55,6 +74,13 @@ class UAVModel(Component):
     max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
                                  engine="MAXTURN",
                                  doc="limit on |phi'|")
+    max_bank: float = param(math.inf, unit="rad", gt=0, lt=_HALF_PI, inf_ok=True,
+                            engine="MAXBANK",
+                            doc="bank-angle limit: |phi'| <= g tan(max_bank) / v")
+    max_roll_rate: float = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
+                                 engine="MAXROLL",
+                                 doc="limit on the bank command's rate (needs "
+                                     "controller.sample_period)")
     safety_radius: float = param(10.0, unit="m", ge=0,
                                  doc="close-approach separation (reported only; 0: off)")
 
@@ -85,3 +111,44 @@ def saturate_input(v: float, dv: float, dphi: float, v_min: float, v_max: float,
     if (v >= v_max and dv > 0.0) or (v <= v_min and dv < 0.0):
         dv = 0.0
     return dv, dphi
+
+
+@njit(cache=True, inline="always")
+def turn_limit(v: float, max_turn_rate: float, max_bank: float) -> float:
+    """The limit on ``|phi'|`` at speed ``v``: ``min(max_turn_rate, g tan(max_bank) / v)``.
+
+    A fixed-wing aircraft in a coordinated level turn at bank ``phi_b`` turns at
+    ``g tan(phi_b) / v`` (Beard and McLain, *Small Unmanned Aircraft*, 2012, the coordinated
+    turn of ch. 9); ``max_bank`` of ``pi/2`` or more (``inf``) is no bank limit, and the
+    result is ``max_turn_rate`` itself, bit for bit."""
+    if max_bank < _HALF_PI and v > 0.0:
+        lim = GRAVITY * math.tan(max_bank) / v
+        if lim < max_turn_rate:
+            return lim
+    return max_turn_rate
+
+
+@njit(cache=True, inline="always")
+def bank_angle(v: float, dphi: float) -> float:
+    """The bank of a coordinated level turn at rate ``phi'`` and speed ``v``:
+    ``atan(v phi' / g)`` (rad; the inverse of :func:`bank_turn_rate`)."""
+    return math.atan(v * dphi / GRAVITY)
+
+
+@njit(cache=True, inline="always")
+def bank_turn_rate(v: float, bank: float) -> float:
+    """The turn rate ``g tan(bank) / v`` of a coordinated level turn at speed ``v``."""
+    return GRAVITY * math.tan(bank) / v
+
+
+@njit(cache=True, inline="always")
+def roll_limited(v: float, dphi: float, bank_last: float, step: float) -> float:
+    """The turn rate ``phi'`` whose bank (:func:`bank_angle`) is that of ``dphi`` moved at
+    most ``step`` (rad) from ``bank_last``: the roll-rate limit over one control sample
+    (``step = max_roll_rate * Ts``). ``dphi`` itself where the bank moves less."""
+    bank = bank_angle(v, dphi)
+    if bank > bank_last + step:
+        return bank_turn_rate(v, bank_last + step)
+    if bank < bank_last - step:
+        return bank_turn_rate(v, bank_last - step)
+    return dphi

@@ -17,14 +17,22 @@ never both reach it, and the formation error would never vanish.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from encircle.errors import ValidationError, check_array, check_int, check_real
-from encircle.model.limits import ANGLE_MAX, DISTANCE_MAX, MAX_UAVS, POSITION_MAX, check_magnitude
+from encircle.model.limits import (
+    ANGLE_MAX,
+    DISTANCE_MAX,
+    MAX_UAVS,
+    POSITION_MAX,
+    TURN_RATE_MAX,
+    check_magnitude,
+)
 
-__all__ = ["Formation", "COINCIDE_RTOL", "coinciding"]
+__all__ = ["Formation", "COINCIDE_RTOL", "coinciding", "check_orbit_rate"]
 
 #: two slots closer than this fraction of the formation's size coincide: far below any
 #: spacing a mission uses, far above the rounding of ``delta [cos psi, sin psi]``
@@ -76,16 +84,25 @@ class Formation:
     offsets : array (n, 2), optional
         Explicit desired offsets ``P_i`` in metres (any shape, not only polygons), each
         coordinate at most ``1e7`` in magnitude.
+    orbit_rate : float or "auto"
+        Angular rate in rad/s (counter-clockwise positive, at most ``1e4`` in magnitude) at
+        which the slots rotate about the target, ``P_i(t) = Rot(orbit_rate t) P_i``
+        (:mod:`encircle.model.orbit`); 0 (the default): the paper's fixed slots. ``"auto"``:
+        the least rate that keeps every slot's inertial speed within the UAVs' speed bounds
+        for the target's motion, chosen when the run starts (:func:`~encircle.model.orbit.
+        orbit_plan`). The offsets are the slots at ``t = 0``.
     """
 
     n: int
     delta: float = 100.0
     angles: np.ndarray | None = None
     offsets: np.ndarray | None = field(default=None)
+    orbit_rate: float | str = 0.0
 
     def __post_init__(self):
         n = check_int("formation.n", self.n, ge=1, le=MAX_UAVS)
         object.__setattr__(self, "n", n)
+        object.__setattr__(self, "orbit_rate", check_orbit_rate(self.orbit_rate))
         if self.offsets is not None:
             if self.angles is not None:
                 raise ValidationError("formation.angles", self.angles,
@@ -120,13 +137,52 @@ class Formation:
         object.__setattr__(self, "offsets", off)
 
     @classmethod
-    def regular(cls, n: int, delta: float = 100.0) -> "Formation":
+    def regular(cls, n: int, delta: float = 100.0, orbit_rate: float | str = 0.0) -> "Formation":
         """Regular n-gon of radius ``delta`` with ``psi_i = 2 pi i / n``."""
-        return cls(n=n, delta=delta)
+        return cls(n=n, delta=delta, orbit_rate=orbit_rate)
+
+    @property
+    def rotating(self) -> bool:
+        """Whether the slots rotate (``orbit_rate`` not 0)."""
+        return self.orbit_rate != 0.0
+
+    @property
+    def rate(self) -> float:
+        """The rotation rate the engine runs, rad/s: ``orbit_rate``, or for ``"auto"`` the
+        rate chosen for the run (:meth:`resolved`; a :class:`ValidationError` before)."""
+        if self.orbit_rate == "auto":
+            chosen = self.__dict__.get("_chosen")
+            if chosen is None:
+                raise ValidationError("formation.orbit_rate", "auto",
+                                      "resolved for a horizon first (encircle.model.orbit."
+                                      "orbit_plan; simulate does it)")
+            return chosen
+        return self.orbit_rate
+
+    @property
+    def chosen(self) -> bool:
+        """Whether ``orbit_rate = "auto"`` has been resolved (:meth:`resolved`)."""
+        return self.__dict__.get("_chosen") is not None
+
+    def resolved(self, rate: float) -> "Formation":
+        """A copy whose ``"auto"`` rate is ``rate`` for the run (``orbit_rate`` stays
+        ``"auto"``, so the scenario is saved as it was given); a number: unchanged."""
+        if self.orbit_rate != "auto":
+            return self
+        out = copy.copy(self)
+        object.__setattr__(out, "_chosen", float(check_orbit_rate(rate)))
+        return out
+
+    def with_orbit_rate(self, orbit_rate: float | str) -> "Formation":
+        """A copy with ``orbit_rate`` changed (validated), the slots as they are."""
+        out = copy.copy(self)
+        object.__setattr__(out, "orbit_rate", check_orbit_rate(orbit_rate))
+        out.__dict__.pop("_chosen", None)
+        return out
 
     @classmethod
     def rings(cls, n: int, spacing: float, first_radius: float | None = None,
-              stagger: bool = True) -> "Formation":
+              stagger: bool = True, orbit_rate: float | str = 0.0) -> "Formation":
         """Concentric rings around the target, filled from the inside out.
 
         Ring ``k = 0, 1, ...`` has radius ``r_k = first_radius + k spacing`` and holds
@@ -146,6 +202,8 @@ class Formation:
             Radius of the innermost ring, ``>= spacing`` (default ``spacing``: 6 slots).
         stagger : bool
             Rotate odd rings by half a slot.
+        orbit_rate : float or "auto"
+            As in :class:`Formation`.
         """
         n = check_int("formation.n", n, ge=1, le=MAX_UAVS)
         spacing = check_real("formation.spacing", spacing, gt=0)
@@ -161,10 +219,10 @@ class Formation:
             k += 1
         off = np.asarray(off)
         _distinct("formation.spacing", spacing, off, "large enough for distinct slots")
-        return cls(n=n, offsets=off)
+        return cls(n=n, offsets=off, orbit_rate=orbit_rate)
 
     @classmethod
-    def lattice(cls, n: int, spacing: float) -> "Formation":
+    def lattice(cls, n: int, spacing: float, orbit_rate: float | str = 0.0) -> "Formation":
         """The ``n`` slots of a hexagonal (triangular) lattice of side ``spacing`` closest to
         the target, excluding the centre slot, where the target itself flies.
 
@@ -180,6 +238,8 @@ class Formation:
             Number of UAVs, ``>= 1``.
         spacing : float
             Lattice side in metres, ``> 0``.
+        orbit_rate : float or "auto"
+            As in :class:`Formation`.
         """
         n = check_int("formation.n", n, ge=1, le=MAX_UAVS)
         spacing = check_real("formation.spacing", spacing, gt=0)
@@ -195,11 +255,31 @@ class Formation:
         order = np.lexsort((ang[keep], r2[keep]))[:n]
         off = spacing * np.stack([x[keep][order], y[keep][order]], axis=-1)
         _distinct("formation.spacing", spacing, off, "large enough for distinct slots")
-        return cls(n=n, offsets=off)
+        return cls(n=n, offsets=off, orbit_rate=orbit_rate)
 
     def __eq__(self, other):
         return isinstance(other, Formation) and self.n == other.n and \
-            np.array_equal(self.offsets, other.offsets)
+            np.array_equal(self.offsets, other.offsets) and self.orbit_rate == other.orbit_rate
 
     def __hash__(self):
-        return hash((self.n, self.offsets.tobytes()))
+        return hash((self.n, self.offsets.tobytes(), self.orbit_rate))
+
+
+def check_orbit_rate(value: object) -> float | str:
+    """``formation.orbit_rate`` validated: a finite number of rad/s at most
+    :data:`~encircle.model.limits.TURN_RATE_MAX` in magnitude, or ``"auto"``."""
+    if isinstance(value, str):
+        if value == "auto":
+            return value
+        raise ValidationError("formation.orbit_rate", value, _ORBIT_ALLOWED)
+    if isinstance(value, (bool, bytes)):
+        raise ValidationError("formation.orbit_rate", value, _ORBIT_ALLOWED)
+    try:
+        rate = check_real("formation.orbit_rate", value, ge=-TURN_RATE_MAX, le=TURN_RATE_MAX)
+    except ValidationError:
+        raise ValidationError("formation.orbit_rate", value, _ORBIT_ALLOWED) from None
+    return rate + 0.0  # -0.0 is 0: fixed slots
+
+
+_ORBIT_ALLOWED = (f"a finite number of rad/s within [-{TURN_RATE_MAX:g}, {TURN_RATE_MAX:g}] "
+                  "(counter-clockwise positive; 0: fixed slots), or \"auto\"")

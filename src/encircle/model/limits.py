@@ -64,7 +64,8 @@ SPEED_MAX            1e4 m/s                 ``uav.v_max``, target speeds, obser
                                              speeds, ``wind.velocity``, ``wind.gust_std``
 ACCEL_MAX            1e6 m/s^2               ``uav.max_accel`` (finite), ``target.amplitude``,
                                              the target's acceleration over ``[0, t_end]``
-TURN_RATE_MAX        1e4 rad/s               ``uav.max_turn_rate`` (finite)
+TURN_RATE_MAX        1e4 rad/s               ``uav.max_turn_rate``, ``uav.max_roll_rate``
+                                             (finite)
 ANGLE_MAX            1e4 rad                 initial headings, ``target.heading``,
                                              ``target.phase``, formation angles
 GAIN_MIN, GAIN_MAX   1e-6, 1e6               ``controller.k1, k2``, ``observer.l1, l2``;
@@ -266,10 +267,16 @@ def _table_sizes(s, t_end: float, check) -> None:
     """Every size the real conditions imply over ``[0, t_end]``, each through ``check``
     (the caller's collector), before anything is allocated."""
     nz = s.noise
-    if s.observer is not None and nz.active:  # the noise table exists only for an observer
+    # the noise table exists only for an observer, or a law that uses measurements
+    if (s.observer is not None and nz.active) or s.measured_table:
         check(check_count, "noise.period", nz.period, (t_end / nz.period + 2) * s.n,
               MAX_TABLE_ROWS, "noise samples (t_end / noise.period x UAVs)",
               "raise noise.period or shorten t_end")
+    if s.measured_table and nz.target_period is not None:
+        check(check_count, "noise.target_period", nz.target_period,
+              (t_end / nz.target_period + 2) * (s.n + 1), MAX_TABLE_ROWS,
+              "target samples (t_end / noise.target_period x UAVs)",
+              "raise noise.target_period or shorten t_end")
     cm = s.comm
     if cm.active:  # every broadcast and inbox read ends an integrator step
         check(_check_comm, cm, s.n, t_end)

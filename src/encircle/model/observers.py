@@ -46,6 +46,7 @@ __all__ = [
     "estimation_stats",
     "FRACTIONAL_TAU_O",
     "OBSERVER_KINDS",
+    "OBSERVER_FRAMES",
 ]
 
 #: ``tau_o`` of the paper's observer: powers ``1 + tau_o = 3/5``, ``1 + 2 tau_o = 1/5``.
@@ -53,6 +54,11 @@ FRACTIONAL_TAU_O = -0.4
 
 #: Names accepted by :func:`make_observer` and :func:`observer_example`.
 OBSERVER_KINDS = ("linear", "fractional")
+
+#: Frames of a UAV observer's measured output ``z`` (:class:`Observer`, ``frame``):
+#: ``"paper"``, relative to the map's origin (reading decision 5), or ``"local"``, relative to
+#: an origin each UAV re-centres on its own measured position at every step.
+OBSERVER_FRAMES = ("paper", "local")
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,15 @@ class Observer(Component):
     name : str, optional
         Label; default ``"linear"`` for ``tau_o = 0``, ``"fractional"`` for
         ``tau_o = -0.4``, else ``"tau_o=<value>"``.
+    frame : {"paper", "local"}, optional
+        Where a UAV's measured output ``z = (p - o) . (cos phi, sin phi)`` takes its origin
+        ``o``. ``"paper"`` (default): the map's origin, ``o = 0`` (reading decision 5); the
+        heading noise then enters ``z`` multiplied by the UAV's distance from the map's
+        origin, so the estimate worsens as the scenario moves away from it (errata page,
+        "The observer's output depends on the origin"). ``"local"``: each UAV re-centres
+        ``o`` on its own measured position at every integrator step and shifts ``zh`` by the
+        same amount, so the output error ``z - zh`` is unchanged by a re-centring and the
+        estimate is the same at any coordinates; without noise it is the paper's observer.
     """
 
     section = "observer"
@@ -82,6 +97,9 @@ class Observer(Component):
     l2: float = param(1.0, ge=GAIN_MIN, le=GAIN_MAX, engine="L2",
                       doc="injection gain of the speed estimate")
     name: str = param("", "str", sweep=False, doc="label")
+    frame: str = param("paper", "choice", choices=OBSERVER_FRAMES, engine="OFRAME",
+                       doc="origin of the measured output z: the map's (the paper's) or one "
+                           "each UAV re-centres on its measured position at every step")
 
     def _check(self):
         if not self.name:
@@ -94,14 +112,16 @@ class Observer(Component):
             object.__setattr__(self, "name", name)
 
     @classmethod
-    def linear(cls, l1: float = 1.0, l2: float = 1.0, name: str = "linear") -> Observer:
+    def linear(cls, l1: float = 1.0, l2: float = 1.0, name: str = "linear",
+               frame: str = "paper") -> Observer:
         """Linear observer, powers (1, 1) (``eqn:linObsv``)."""
-        return cls(0.0, l1, l2, name)
+        return cls(0.0, l1, l2, name, frame)
 
     @classmethod
-    def fractional(cls, l1: float = 1.0, l2: float = 1.0, name: str = "fractional") -> Observer:
+    def fractional(cls, l1: float = 1.0, l2: float = 1.0, name: str = "fractional",
+                   frame: str = "paper") -> Observer:
         """Finite-time observer, ``tau_o = -2/5``, powers (3/5, 1/5) (``eqn:nonlinObsv``)."""
-        return cls(FRACTIONAL_TAU_O, l1, l2, name)
+        return cls(FRACTIONAL_TAU_O, l1, l2, name, frame)
 
     @property
     def powers(self) -> tuple[float, float]:
@@ -182,10 +202,13 @@ def observer_correction(e: float, tau_o: float, l1: float, l2: float) -> tuple[f
 
 
 def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
-                         phidot: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+                         phidot: ArrayLike, ox: ArrayLike = 0.0,
+                         oy: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Coordinates in which a UAV's speed is a double-integrator state.
 
-    ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'``; along
+    ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'``, with ``x, y``
+    taken relative to a fixed origin ``(ox, oy)`` (default the map's; the observer's
+    ``frame = "local"`` re-centres it, :class:`Observer`); along
     ``x' = v cos phi``, ``y' = v sin phi`` (``eqn:model``) this gives exactly
     ``z' = v + w`` and ``v' = u[1]``. This is the corrected form of
     ``eqn:stateTrnsfmEstm``, which prints ``y cos phi`` for ``y sin phi`` in ``z`` and
@@ -195,6 +218,8 @@ def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
     ----------
     x, y, phi, phidot : array_like, broadcastable
         Position, heading and turn rate (``u[2]``).
+    ox, oy : array_like, broadcastable, optional
+        The origin of ``x, y`` (default 0: the map's).
 
     Returns
     -------
@@ -202,6 +227,8 @@ def observer_coordinates(x: ArrayLike, y: ArrayLike, phi: ArrayLike,
         The measured output and the known input of the speed observer.
     """
     x, y, phi, phidot = (np.asarray(a, dtype=float) for a in (x, y, phi, phidot))
+    x = x - np.asarray(ox, dtype=float)
+    y = y - np.asarray(oy, dtype=float)
     c = np.cos(phi)
     s = np.sin(phi)
     return x * c + y * s, (y * c - x * s) * phidot

@@ -48,7 +48,7 @@ if TYPE_CHECKING:  # annotations only (the scenario is built above the registry)
 
 __all__ = ["LAWS", "METHODS", "ENTRY_POINT_GROUP", "laws", "law_class", "law_name", "make_law",
            "sections", "component_classes", "engine_slots", "pack_engine_params",
-           "scenario_params", "parameter_table", "sweep_keys"]
+           "scenario_params", "parameter_table", "sweep_keys", "ENGINE_OWN_SLOTS"]
 
 #: the built-in laws: name (``controller.law`` in files) -> class
 LAWS: dict[str, type[ControlLaw]] = {
@@ -145,11 +145,18 @@ def component_classes() -> Iterator[tuple[str, type]]:
             yield sec, cls
 
 
+#: the engine's own slots, after the declared parameters' (see :func:`engine_slots`)
+ENGINE_OWN_SLOTS = ("OBS", "TAB_H", "COND", "WIND", "ORBIT", "GPS")
+
+
 def engine_slots() -> dict[str, int]:
     """Slot name -> index in the engine's per-run parameter vector, from the declarations
     (one slot per distinct ``engine`` name, in section and field order), then the engine's
     own slots ``OBS`` (an observer runs), ``TAB_H`` (target-table spacing), ``COND`` (the
-    real-conditions law runs: :mod:`encircle.engine.conditions`) and ``WIND`` (wind acts)."""
+    real-conditions law runs: :mod:`encircle.engine.conditions`), ``WIND`` (wind acts),
+    ``ORBIT`` (the formation's rotation rate, rad/s: :mod:`encircle.model.orbit`) and ``GPS``
+    (the law reads the GPS ground speed: ``controller.speed_source = "gps"``, whose
+    ``SPEED_SRC`` is then 0, the true speed's, for the engine's speed-bound handling)."""
     slots: dict[str, int] = {}
     for sec, cls in component_classes():
         if sec == "controller":
@@ -160,7 +167,7 @@ def engine_slots() -> dict[str, int]:
     for _, p in params_of(ControlLaw):
         if p.engine and p.engine not in slots:
             slots[p.engine] = len(slots)
-    for extra in ("OBS", "TAB_H", "COND", "WIND"):
+    for extra in ENGINE_OWN_SLOTS:
         slots[extra] = len(slots)
     return slots
 
@@ -185,6 +192,10 @@ def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float
     par[slots["TAB_H"]] = tab_h
     par[slots["COND"]] = 1.0 if scenario.conditioned else 0.0
     par[slots["WIND"]] = 1.0 if scenario.wind.active else 0.0
+    par[slots["ORBIT"]] = scenario.formation.rate  # "auto": as chosen for the run's horizon
+    if scenario.controller.speed_source == "gps":  # the true speed plus noise (.conditions)
+        par[slots["SPEED_SRC"]] = 0.0
+        par[slots["GPS"]] = 1.0
     return par
 
 

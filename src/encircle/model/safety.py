@@ -174,9 +174,11 @@ class Safety(Component):
                                   "within the communication range)")
         if conditioned:
             raise ValidationError("safety.filter", self.filter,
-                                  "'none' with messages, faults or the observer in the loop "
-                                  "([comm] period > 0, [faults], controller.speed_source = "
-                                  "'observer'): the filter needs current states")
+                                  "'none' with messages, faults, the observer in the loop or "
+                                  "measured feedback ([comm] period > 0, [faults], "
+                                  "controller.speed_source = 'observer' or 'gps', "
+                                  "noise.feedback = 'measured'): the filter needs current "
+                                  "states")
         if getattr(controller, "sample_period", None):
             raise ValidationError("safety.filter", self.filter,
                                   "'none' with controller.sample_period > 0 (the "

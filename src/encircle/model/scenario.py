@@ -6,6 +6,7 @@ Data flows one way: ``Scenario -> simulate -> Result -> metrics, plots, report``
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,6 +124,11 @@ class Scenario:
         if self.controller.speed_source == "observer" and self.observer is None:
             raise ValidationError("controller.speed_source", "observer",
                                   "'true' when the scenario has no observer (set observer)")
+        if math.isfinite(self.uav.max_roll_rate) and self.controller.sample_period is None:
+            # the bank command moves per control sample: continuous control has none
+            raise ValidationError("uav.max_roll_rate", self.uav.max_roll_rate,
+                                  "inf (no limit) unless controller.sample_period is set (the "
+                                  "roll-rate limit acts on the held input, per sample)")
         if self.observer_initial_speed is not None:
             vh = check_array("observer_initial_speed", self.observer_initial_speed, (n,))
             check_magnitude("observer_initial_speed", vh, SPEED_MAX, " m/s")
@@ -132,9 +138,17 @@ class Scenario:
 
     @property
     def conditioned(self) -> bool:
-        """True when the real-conditions law runs (faults, messages or output feedback)."""
-        return (bool(self.faults) or self.comm.active
-                or self.controller.speed_source == "observer")
+        """True when the real-conditions law runs (faults, messages, output feedback, a GPS
+        speed or ``noise.feedback = "measured"``)."""
+        return (bool(self.faults) or self.comm.active or self.noise.measured
+                or self.controller.speed_source in ("observer", "gps"))
+
+    @property
+    def measured_table(self) -> bool:
+        """True when the run's noise table is the extended one
+        (:meth:`~encircle.model.sensing.MeasurementNoise.table` with ``measured``): the law
+        uses measurements, or the GPS speed."""
+        return self.noise.measured or self.controller.speed_source == "gps"
 
     @property
     def n(self) -> int:
@@ -209,7 +223,8 @@ class Scenario:
                 out[sec] = dataclasses.replace(comp, **kw)
         if "delta" in changes:
             out["formation"] = Formation(n=self.n, delta=changes.pop("delta"),
-                                         angles=self.formation.angles)
+                                         angles=self.formation.angles,
+                                         orbit_rate=self.formation.orbit_rate)
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             k = sorted(unknown)[0]

@@ -97,9 +97,10 @@ __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
 
 #: how neighbours' accelerations enter; the engine's mode codes are the indices
 NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds", "chebyshev")
-#: where a law's speeds come from: the true ones, or the speed observer's estimates
-#: (output feedback, :mod:`encircle.engine.conditions`)
-SPEED_SOURCES = ("true", "observer")
+#: where a law's speeds come from: the true ones, the speed observer's estimates (output
+#: feedback, :mod:`encircle.engine.conditions`), or a GPS ground speed (the true speed plus
+#: ``noise.speed_std``, held at ``noise.period``)
+SPEED_SOURCES = ("true", "observer", "gps")
 #: law class -> (its callbacks, their addresses), see :meth:`ControlLaw.code`
 _CODE: dict = {}
 
@@ -135,8 +136,9 @@ class ControlLaw(Component):
                              doc="relative residual of the sparse exact solve (large swarms)")
     speed_source: str = param("true", "choice", kw_only=True, choices=SPEED_SOURCES,
                               engine="SPEED_SRC",
-                              doc="speeds the law uses: the true ones, or each UAV's observer "
-                                  "estimate (needs an observer)")
+                              doc="speeds the law uses: the true ones, each UAV's observer "
+                                  "estimate (needs an observer), or GPS ground speed "
+                                  "(noise.speed_std)")
 
     @classmethod
     def code(cls) -> tuple[int, int]:
