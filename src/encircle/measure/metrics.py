@@ -24,7 +24,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from encircle.errors import check_real
+from encircle.measure.airframe import AIRFRAME_METRICS, airframe_metrics
 from encircle.measure.reachability import REACHABILITY_METRICS, reachability_metrics
+from encircle.model.orbit import orbit_rate_of, slot_positions
 
 if TYPE_CHECKING:  # annotations only
     from encircle.run.result import Result
@@ -84,6 +86,7 @@ METRICS: dict[str, Metric] = {
                                       "valleys)"),
     "time_on_bound": Metric("s", "total time UAVs spent on a speed bound, summed over UAVs"),
     "max_time_on_bound": Metric("s", "longest total time one UAV spent on a speed bound"),
+    **{k: Metric(u, d) for k, (u, d) in AIRFRAME_METRICS.items()},
     "disconnections": Metric("1", "number of times a UAV lost its path to the target (a UAV "
                                   "cut off at t = 0 counts once)"),
     **{k: Metric(u, d) for k, (u, d) in REACHABILITY_METRICS.items()},
@@ -224,6 +227,9 @@ def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> d
         "lambda2_max_rate": float(np.max(np.abs(np.diff(lam)) / dt)) if len(t) > 1 else 0.0,
         "time_on_bound": float(on_time.sum()),
         "max_time_on_bound": float(on_time.max()),
+        **airframe_metrics(t, v, u, result.params.get("max_accel"),
+                           result.params.get("max_turn_rate"), result.params.get("max_bank"),
+                           result.params.get("sample_period")),
         "disconnections": float(sum(1 for e in result.events if e["event"] == "lost")),
         **reachability_metrics(t, result.positions, lam, result.params.get("R", 300.0),
                                result.params.get("sigma", 10.0),
@@ -235,19 +241,23 @@ def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> d
         **offset_metrics(t, result.positions[:, :-1], result.positions[:, -1],
                          result.speeds[:, -1], result.headings[:, -1],
                          held_slots(t, result.offsets, result.params.get("faults"),
-                                    result.params.get("reslot", "none")),
+                                    result.params.get("reslot", "none"),
+                                    orbit_rate_of(result.params)),
                          result.params.get("faults"), err, threshold, window),
     }
 
 
 def held_slots(t: np.ndarray, offsets: np.ndarray, faults: list[dict] | None,
-               reslot: str = "none") -> np.ndarray:
+               reslot: str = "none", orbit_rate: float = 0.0) -> np.ndarray:
     """The slot ``P_i(t)`` each UAV holds at each sample, ``(T, n, 2)``: ``offsets (n, 2)``,
     moved from a drop on by the reslot policy (:meth:`encircle.model.faults.Faults.
     offsets_over_time`) of the fault record ``faults`` (``params["faults"]``, ``params[
-    "reslot"]``: what a Result carries, so a loaded one measures as the simulated one)."""
+    "reslot"]``: what a Result carries, so a loaded one measures as the simulated one), and
+    rotated by ``orbit_rate t`` (a rotating formation, :mod:`encircle.model.orbit`)."""
     off = np.asarray(offsets, float)
     slots = np.broadcast_to(off, (len(t),) + off.shape)
+    if orbit_rate != 0.0:
+        slots = slot_positions(off, orbit_rate, t)
     drops = [f for f in faults or () if f.get("kind") == "drop"]
     if not drops or reslot == "none":
         return slots
