@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from encircle.errors import check_real
+from encircle.model.orbit import slot_positions
 from encircle.measure.metrics import (METRICS, OFFSET_METRICS, WINDOW, clamp_connectivity,
                                       held_slots, metrics, offset_metrics, unsolved)
 
@@ -163,12 +164,15 @@ def _group_metrics(runs, threshold, window):
     Y = np.stack([r.states for r in runs])          # (R, T, n, NSTATE)
     U = np.stack([r.inputs for r in runs])          # (R, T, n, 2)
     lam = np.stack([r.lambda2 for r in runs])       # (R, T)
-    off = np.stack([r.scenario.formation.offsets for r in runs])  # (R, n, 2)
+    off = np.stack([r.scenario.formation.offsets for r in runs])[:, None]  # (R, 1, n, 2)
+    if any(r.scenario.formation.rate != 0.0 for r in runs):  # rotating slots P_i(t)
+        off = np.stack([slot_positions(r.scenario.formation.offsets, r.scenario.formation.rate,
+                                       t) for r in runs])  # (R, T, n, 2)
     R = Y.shape[0]
     with np.errstate(all="ignore"):
         # np.linalg.norm(Y[..., :2] - P - off, axis=-1), the same arithmetic component-wise
-        dx = Y[..., 0] - P[:, :, None, 0] - off[:, None, :, 0]
-        dy = Y[..., 1] - P[:, :, None, 1] - off[:, None, :, 1]
+        dx = Y[..., 0] - P[:, :, None, 0] - off[..., 0]
+        dy = Y[..., 1] - P[:, :, None, 1] - off[..., 1]
         err = np.sqrt(dx * dx + dy * dy)
         gone = _fault_errors(runs, t, Y, P, err)
         # not unsolved: simulate_many found every state, input and lambda_2 finite and no UAV
@@ -185,6 +189,7 @@ def _group_metrics(runs, threshold, window):
         if vals is not None:
             vals.update(_offsets(runs, t, Y, P, VT, err, clean, threshold, window))
             vals.update(_reachability(runs, t, Y, P, lam, clean))
+            vals.update(_airframe(runs, t, Y, U, clean))
             # each UAV cut off from the start is a "lost" event at t = 0 of the Result
             vals["disconnections"] = vals["disconnections"] + vals["cut_off_start"]
     out = {k: np.full(R, np.nan) for k in METRICS}
@@ -217,11 +222,28 @@ def _offsets(runs, t, Y, P, VT, err, clean, threshold, window) -> dict:
         s = runs[r].scenario
         record = scenario_params(s)["faults"] if s.faults else None
         slots = held_slots(t, s.formation.offsets, record,
-                           s.faults.reslot if s.faults else "none")
+                           s.faults.reslot if s.faults else "none", s.formation.rate)
         m = offset_metrics(t, Y[r, :, :, :2], P[r], np.hypot(VT[r, :, 0], VT[r, :, 1]),
                            np.arctan2(VT[r, :, 1], VT[r, :, 0]), slots, record, err[r],
                            threshold, window)
         for k in OFFSET_METRICS:
+            out[k][r] = m[k]
+    return out
+
+
+def _airframe(runs, t, Y, U, clean) -> dict:
+    """:data:`~encircle.measure.airframe.AIRFRAME_METRICS` of the clean runs, run by run with
+    the function the per-run path calls (:func:`encircle.measure.airframe.airframe_metrics`),
+    on the speeds and inputs :meth:`Result.from_engine` would hold and the limits its
+    ``params`` record."""
+    from encircle.measure.airframe import AIRFRAME_METRICS, airframe_metrics
+
+    out = {k: np.full(len(runs), np.nan) for k in AIRFRAME_METRICS}
+    for r in np.flatnonzero(clean):
+        uav = runs[r].scenario.uav
+        m = airframe_metrics(t, Y[r, :, :, 2], U[r], uav.max_accel, uav.max_turn_rate,
+                             uav.max_bank, runs[r].scenario.controller.sample_period)
+        for k in AIRFRAME_METRICS:
             out[k][r] = m[k]
     return out
 

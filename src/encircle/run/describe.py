@@ -132,7 +132,9 @@ def conditions(params: dict) -> list[tuple[str, str]]:
     ``"observer in the loop"`` (the law uses the observer's speed estimates,
     ``controller.speed_source = "observer"``), ``"messages"`` (broadcast period, latency,
     jitter, loss, ``[comm]``), ``"faults"`` (each fault, and the reslot policy), ``"wind"``,
-    ``"measurement noise"`` (on the observer's measurements), ``"sampled control"``
+    ``"measurement noise"`` (on the observer's measurements, and the law's under
+    ``noise.feedback = "measured"``), ``"measured feedback"`` (the target's measurement),
+    ``"GPS speed"`` (``controller.speed_source = "gps"``), ``"sampled control"``
     (zero-order hold), ``"neighbour accelerations"`` (other than the exact solve) and
     ``"actuator limits"``. A key missing from the record (an older file) counts as ideal.
     """
@@ -179,9 +181,26 @@ def conditions(params: dict) -> list[tuple[str, str]]:
             parts.append(f"position {_g(noise['position_std'], 'm')}")
         if _positive(noise.get("heading_std")):
             parts.append(f"heading {_g(noise['heading_std'], 'rad')}")
+        measured = noise.get("feedback") == "measured"
         if parts:
-            out.append(("measurement noise", ", ".join(parts) + " rms, on the observer's "
-                        "measurements"))
+            out.append(("measurement noise", ", ".join(parts) + " rms, on the "
+                        + ("measurements the law uses" if measured
+                           else "observer's measurements")))
+        if measured:
+            tparts = [f"every {_g(noise['target_period'], 's')}"
+                      if _positive(noise.get("target_period")) else "continuous"]
+            if _positive(noise.get("target_latency")):
+                tparts.append(f"latency {_g(noise['target_latency'], 's')}")
+            for key, label, unit in (("target_position_std", "position", "m"),
+                                     ("target_velocity_std", "velocity", "m/s")):
+                if _positive(noise.get(key)):
+                    tparts.append(f"{label} {_g(noise[key], unit)} rms")
+            out.append(("measured feedback", "the law uses the measured states; the target "
+                        "measured " + ", ".join(tparts)))
+    if p.get("speed_source") == "gps":
+        std = noise.get("speed_std") if isinstance(noise, dict) else None
+        out.append(("GPS speed", "the law uses a GPS ground speed"
+                    + (f" ({_g(std, 'm/s')} rms)" if _positive(std) else "")))
     if _positive(p.get("sample_period")):
         out.append(("sampled control", f"zero-order hold every {_g(p['sample_period'], 's')}"))
     mode = p.get("neighbour_accel")
@@ -191,7 +210,10 @@ def conditions(params: dict) -> list[tuple[str, str]]:
                                                            else "")))
     limits = [f"|v′| ≤ {_g(p['max_accel'], 'm/s²')}" if _positive(p.get("max_accel")) else "",
               f"|φ′| ≤ {_g(p['max_turn_rate'], 'rad/s')}"
-              if _positive(p.get("max_turn_rate")) else ""]
+              if _positive(p.get("max_turn_rate")) else "",
+              f"bank ≤ {_g(p['max_bank'], 'rad')}" if _positive(p.get("max_bank")) else "",
+              f"roll rate ≤ {_g(p['max_roll_rate'], 'rad/s')}"
+              if _positive(p.get("max_roll_rate")) else ""]
     if any(limits):
         out.append(("actuator limits", ", ".join(x for x in limits if x)))
     return out

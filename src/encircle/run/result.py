@@ -39,6 +39,7 @@ from encircle.measure.separation import close_approaches
 from encircle.engine.safety_filter import slack_events
 from encircle.engine.rk4 import step_instants
 from encircle.model.faults import formation_error
+from encircle.model.orbit import orbit_plan, orbit_rate_of, slot_positions
 from encircle.model.observers import estimation_stats
 from encircle.model.registry import scenario_params
 from encircle.paper.equations import paper_citation
@@ -127,6 +128,17 @@ class Result:
         return self.positions[:, -1]
 
     @property
+    def orbit_rate(self) -> float:
+        """The rate (rad/s, counter-clockwise positive) at which the slots rotated about the
+        target (``formation.orbit_rate``, ``"auto"`` as chosen; 0: fixed slots)."""
+        return orbit_rate_of(self.params)
+
+    def slots(self) -> np.ndarray:
+        """The desired offsets ``P_i(t)`` from the target at each sample, ``(T, n, 2)``:
+        :attr:`offsets` rotated by ``orbit_rate t`` (:mod:`encircle.model.orbit`)."""
+        return slot_positions(self.offsets, self.orbit_rate, self.t)
+
+    @property
     def accelerations(self) -> np.ndarray:
         """Applied UAV accelerations ``p''_i = M_i u_i`` (``eqn:model``), ``(T, n, 2)``."""
         v, phi = self.speeds[:, :-1], self.headings[:, :-1]
@@ -145,13 +157,18 @@ class Result:
         speeds = np.concatenate([states[:, :, 2], np.hypot(v_t[:, 0], v_t[:, 1])[:, None]], axis=1)
         heads = np.concatenate([states[:, :, 3], np.arctan2(v_t[:, 1], v_t[:, 0])[:, None]], axis=1)
         off = scenario.formation.offsets
-        err = np.linalg.norm(states[:, :, :2] - p_t[:, None, :] - off[None], axis=-1)
+        rate = scenario.formation.rate  # the slots P_i(t) rotate at it (encircle.model.orbit)
+        slots = off[None] if rate == 0.0 else slot_positions(off, rate, t)
+        err = np.linalg.norm(states[:, :, :2] - p_t[:, None, :] - slots, axis=-1)
         if scenario.faults:  # slots moved by a reslot; dropped UAVs leave the formation
             err = formation_error(scenario.faults, t, states[:, :, :2], p_t, off)
         est = states[:, :, 5].copy() if scenario.observer is not None else None
         evs = [{"time": float(e[0]), "uav": int(e[1]) + 1,
                 "event": "regained" if e[2] > 0.5 else "lost"} for e in events]
         params = scenario_params(scenario)
+        if scenario.formation.rotating and t.shape[0]:  # the rate and what it asks of the UAVs
+            params["orbit"] = orbit_plan(scenario.formation, scenario.target, scenario.uav,
+                                         float(t[-1])).record()
         if t.shape[0] and not clamp_connectivity(float(lambda2[0]), scenario.n + 1) > 0.0:
             # UAVs cut off from the start: a "lost" event at t = 0 each (the geometry's)
             pos0 = np.vstack([states[0, :, :2], p_t[0][None]])
@@ -245,11 +262,16 @@ class Result:
         law = f"{law} law, " if law else ""
         met = ", ".join(f"{k}={_fmt(v)}" for k, v in self._key_metrics().items())
         cond = conditions(self.params)
+        orbit = ""
+        if self.orbit_rate != 0.0:  # a rotating formation (encircle.model.orbit)
+            auto = (self.params.get("orbit") or {}).get("auto")
+            orbit = f"; slots orbit at {self.orbit_rate:.4g} rad/s" + (" (auto)" if auto else "")
 
         def text(detail: bool) -> str:
             said = ", ".join(f"{w} ({t})" if detail else w for w, t in cond)
             return (f"{head}n={self.n}, {law}t=[{_fmt(self.t[0])}, {_fmt(self.t[-1])}] s, "
-                    f"{len(self.t)} samples, {how}" + (f"; conditions: {said}" if said else "")
+                    f"{len(self.t)} samples, {how}" + orbit
+                    + (f"; conditions: {said}" if said else "")
                     + (f"; {met}" if met else "") + ")")
 
         out = text(True)

@@ -27,6 +27,7 @@ from encircle.model.limits import (MAX_OUTPUT_BYTES, MAX_OUTPUT_SAMPLES, MAX_RIN
 from encircle.run.result import Result
 from encircle.model.scenario import Scenario
 from encircle.model.registry import pack_engine_params
+from encircle.model.orbit import orbit_plan, warn_infeasible
 from encircle.model.targets import tabulate
 
 if TYPE_CHECKING:  # annotations only
@@ -189,6 +190,7 @@ def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
     checked: set = set()
     for s in scenarios:  # every size and grid the run implies, before anything is allocated
         check_run(s, t_end, meth, ts, checked)
+    scenarios = _orbits(scenarios, t_end, path)
     results: list[Result | None] = [None] * len(scenarios)
     by_n: dict[tuple, list[int]] = {}  # one compiled pass per (n, law)
     for k, s in enumerate(scenarios):
@@ -201,6 +203,39 @@ def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer,
                                                assemble, path, progress)):
                 results[idx[k]] = res
     return results
+
+
+def _orbits(scenarios: list[Scenario], t_end: float, path: str) -> list[Scenario]:
+    """The scenarios with each ``formation.orbit_rate = "auto"`` chosen for the horizon
+    (:func:`~encircle.model.orbit.orbit_plan`), after warning once per distinct formation,
+    target and UAV model when the slots, fixed or rotating, are beyond what the UAVs fly
+    (:func:`~encircle.model.orbit.warn_infeasible`)."""
+    out, seen = [], {}
+    for s in scenarios:
+        f = s.formation
+        key = (id(f), id(s.target), id(s.uav))
+        if key not in seen:
+            rate = f.rate if not (f.orbit_rate == "auto" and not f.chosen) else \
+                orbit_plan(f, s.target, s.uav, t_end).rate
+            if rate != 0.0 and s.faults:
+                raise ValidationError("formation.orbit_rate", f.orbit_rate,
+                                      "0 when the scenario has faults (a rotating formation "
+                                      "with faults and reslots is not supported yet)")
+            if rate != 0.0 and s.conditioned and (path == "sparse" or (
+                    path == "auto" and swarm.use_sparse(s.n))):
+                raise ValidationError("formation.orbit_rate", f.orbit_rate,
+                                      "0 on the large-swarm path under real conditions "
+                                      "(comm, faults, controller.speed_source = "
+                                      "\"observer\" or \"gps\", noise.feedback = "
+                                      "\"measured\"): not supported yet; use path = "
+                                      "\"dense\", or an ideal run")
+            warn_infeasible(f, s.target, s.uav, t_end, rate)
+            seen[key] = rate
+        rate = seen[key]
+        if f.orbit_rate == "auto" and not f.chosen:
+            s = s.replace(formation=f.resolved(rate), name=s.name)
+        out.append(s)
+    return out
 
 
 def _table_parts(group: list[Scenario], n: int, t_end: float, tab_h: float,
@@ -430,18 +465,24 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
             tables.append(tabulate(s.target, t_end, tab_h))
         tidx[r] = seen[key]
     ttab = np.stack(tables)
-    noises, nidx = [np.zeros((1, n, 3))], np.zeros(R, dtype=np.int64)
+    # the extended table (n + 1 rows of 4 columns) only when a run's law uses measurements
+    # (encircle.model.sensing): every other batch's table is as it was
+    ext = any(s.measured_table for s in group)
+    rows, cols = (n + 1, 4) if ext else (n, 3)
+    noises, nidx = [np.zeros((1, rows, cols))], np.zeros(R, dtype=np.int64)
     nseen: dict = {}
     for r, s in enumerate(group):
-        if s.observer is not None and s.noise.active:
-            if s.noise not in nseen:
-                nseen[s.noise] = len(noises)
-                noises.append(s.noise.table(n, t_end))
-            nidx[r] = nseen[s.noise]
+        meas = s.measured_table
+        if (s.observer is not None and s.noise.active) or meas:
+            key = (s.noise, meas)
+            if key not in nseen:
+                nseen[key] = len(noises)
+                noises.append(s.noise.table(n, t_end, measured=meas))
+            nidx[r] = nseen[key]
     Kn = max(a.shape[0] for a in noises)
-    noise = np.zeros((len(noises), Kn, n, 3))
+    noise = np.zeros((len(noises), Kn, rows, cols))
     for k, a in enumerate(noises):
-        noise[k, :a.shape[0]] = a
+        noise[k, :a.shape[0], :a.shape[1], :a.shape[2]] = a
     y0 = np.stack([_initial_state(s) for s in group])
     par = np.stack([_pack_params(s, tab_h) for s in group])
     lp = np.stack([s.controller.pack() for s in group])
@@ -635,6 +676,8 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
         ``[x, y, v, phi]`` (and observer states ``zh, vh``) of each UAV.
     tab_h : float
         Spacing of the target's table.
+        (A law that uses measurements, ``noise.feedback = "measured"`` or
+        ``controller.speed_source = "gps"``, reads the scenario's noise table at ``t``.)
     path : {"auto", "dense", "sparse"}
         The engine's dense all-pairs law or its large-swarm neighbour-list law
         (:mod:`encircle.engine.swarm`); "auto" as a run would choose.
@@ -667,8 +710,12 @@ def evaluate_rhs(scenario: Scenario, t: float, states, tab_h: float = 0.01, path
     env = _conditions_env([scenario], n, t + 1.0, None if path == "dense" else kind.shape[0])
     if env:  # run 0's tables and state (engine.conditions.env_of)
         env = (env[0][env[1][0]],) + tuple(a[0] for a in env[2:])
+    # the noise reaches the law only when it uses measurements (noise.feedback = "measured"
+    # or a GPS speed: its table over [0, t + 1]); the observer's noise is not evaluated here
+    noise = (scenario.noise.table(n, t + 1.0, measured=True) if scenario.measured_table
+             else np.zeros((1, n, 3)))
     model = (par, scenario.controller.pack(), np.ascontiguousarray(scenario.formation.offsets),
-             tabulate(scenario.target, t + 2 * tab_h, tab_h), np.zeros((1, n, 3)), env)
+             tabulate(scenario.target, t + 2 * tab_h, tab_h), noise, env)
     work = new_work(n, kind)
     dy = np.zeros_like(y)
     evaluate(t, y, model, work, scenario.controller.code(), dy)
