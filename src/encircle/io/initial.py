@@ -11,11 +11,12 @@ scheduled. The keys are documented with the scenario file, :doc:`/formats/scenar
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from encircle.errors import ValidationError
 from encircle.io.checking import (
     BAD,
     Context,
@@ -26,11 +27,12 @@ from encircle.io.checking import (
     read_str,
     read_vector,
 )
+from encircle.io.frames import Frame, heading_from_bearing
 from encircle.model.dynamics import UAVModel
 from encircle.model.limits import MAX_UAVS, SEED_MAX
 
 __all__ = ["INITIAL_KEYS", "InitialSpec", "draw_initial", "read_initial", "read_initial_spec",
-           "read_distribution", "check_speed_range"]
+           "read_distribution", "bearing_distribution", "check_speed_range"]
 
 #: the keys of an ``[initial]`` table
 INITIAL_KEYS = ("n", "seed", "sample", "relative_to", "x", "y", "v", "phi")
@@ -88,15 +90,21 @@ def draw_initial(spec: InitialSpec, target_p0: ArrayLike, uav: UAVModel,
 
 
 def read_initial(ctx: Context, data: dict, uav: UAVModel | object, target: object,
-                 prefix: str) -> tuple[np.ndarray, InitialSpec | None] | object:
+                 prefix: str,
+                 frame: Frame = Frame()) -> tuple[np.ndarray, InitialSpec | None] | object:
     """The ``initial`` key of a scenario table -> (initial states (n, 4), InitialSpec or
     None), or :data:`~encircle.io.checking.BAD` when ``uav`` or ``target`` failed (random
-    states cannot be drawn without them; their errors are reported)."""
+    states cannot be drawn without them; their errors are reported). With
+    ``frame.heading = "compass"`` the headings given (the rows' ``phi``, the table's) are
+    compass bearings in degrees, converted to radians counter-clockwise from ``+x``
+    (:mod:`encircle.io.frames`)."""
     if "initial" not in data:
         ctx.fail("initial", (prefix + "initial") + " is missing: give initial = [[x, y, v, phi], ...] "
                  "or an [initial] table of random states")
     if isinstance(data["initial"], dict):
         spec = read_initial_spec(ctx, data["initial"])
+        if frame.heading == "compass" and "phi" in data["initial"]:
+            spec = replace(spec, phi=bearing_distribution(ctx, spec.phi))
         if uav is BAD or target is BAD:  # cannot draw (their errors are reported)
             return BAD
         check_speed_range(ctx, spec, uav)
@@ -108,6 +116,12 @@ def read_initial(ctx: Context, data: dict, uav: UAVModel | object, target: objec
             ctx.range_error("initial", [], "at least one row [x, y, v, phi]")
         if initial.shape[0] > MAX_UAVS:
             ctx.range_error("initial", f"{initial.shape[0]} rows", f"at most {MAX_UAVS} rows (UAVs)")
+        if frame.heading == "compass":  # the rows' phi: compass bearings, degrees
+            for i, b in enumerate(initial[:, 3]):
+                try:
+                    initial[i, 3] = frame.heading_of(f"initial[{i}][3]", b)
+                except ValidationError as e:
+                    ctx.from_validation(e)
         return initial, None
     ctx.type_error("initial", data["initial"], "a list of rows [x, y, v, phi] or a table")
 
@@ -155,6 +169,23 @@ def read_initial_spec(ctx: Context, d: object) -> InitialSpec:
         if c in d:
             kw[c] = read_distribution(ctx, f"initial.{c}", d[c], allow_normal=(c != "v"))
     return InitialSpec(n=n, seed=seed, sample=sample, relative_to=rel, **kw)
+
+
+def bearing_distribution(ctx: Context, d: tuple) -> tuple:
+    """A distribution of compass bearings (degrees; :func:`read_distribution`'s tuple) ->
+    the same distribution of headings, rad counter-clockwise from ``+x``
+    (``phi = pi/2 - radians(b)``, :func:`~encircle.io.frames.heading_from_bearing`): a
+    constant maps to a constant, ``uniform [lo, hi]`` to ``uniform [phi(hi), phi(lo)]`` and
+    ``normal [mean, std]`` to ``normal [phi(mean), radians(std)]``."""
+    try:
+        if d[0] == "const":
+            return ("const", heading_from_bearing(d[1], "initial.phi"))
+        if d[0] == "uniform":
+            return ("uniform", heading_from_bearing(d[2], "initial.phi"),
+                    heading_from_bearing(d[1], "initial.phi"))
+        return ("normal", heading_from_bearing(d[1], "initial.phi.normal"), math.radians(d[2]))
+    except ValidationError as e:
+        ctx.from_validation(e)
 
 
 def check_speed_range(ctx: Context, spec: InitialSpec, uav: UAVModel) -> None:

@@ -28,6 +28,7 @@ import numpy as np
 from encircle.errors import ValidationError
 from encircle.io.canonical import canonical_json
 from encircle.io.checking import BAD, ConfigError, Context, Problems, is_number, read_str
+from encircle.io.frames import FRAME_KEYS, WIND_FROM_KEYS, read_frame, read_wind_table
 from encircle.io.initial import INITIAL_KEYS, InitialSpec, draw_initial, read_initial
 from encircle.io.overrides import apply_unsets, deep_merge, parse_overrides, remove_path
 from encircle.io.sections import (
@@ -76,7 +77,7 @@ __all__ = [
 #: the top-level keys of a scenario file
 SCENARIO_KEYS = ("name", "t_end", "initial", "formation", "target", "graph", "controller",
                  "uav", "observer", "noise", "wind", "comm", "faults", "random_faults", "safety",
-                 "integrator")
+                 "integrator", "frame")
 
 
 @dataclass(frozen=True)
@@ -159,8 +160,10 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
             part(ctx.unknown, k, sorted(SCENARIO_KEYS))
     name = part(lambda: read_str(ctx, "name", data.get("name", Path(str(file)).stem)))
     uav = part(read_component, ctx, data.get("uav", {}), UAVModel, "uav")
-    target = part(read_target, ctx, data.get("target", {}), base_dir)
-    initial = part(read_initial, ctx, data, uav, target, prefix)
+    frame = part(read_frame, ctx, data.get("frame", {}))  # how headings, lat/lon are given
+    target = BAD if frame is BAD else part(read_target, ctx, data.get("target", {}), base_dir,
+                                           frame)
+    initial = BAD if frame is BAD else part(read_initial, ctx, data, uav, target, prefix, frame)
     spec = None
     if initial is not BAD and initial is not None:
         initial, spec = initial
@@ -172,7 +175,8 @@ def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",
     graph = part(read_component, ctx, data.get("graph", {}), Graph, "graph")
     controller = part(read_controller, ctx, data.get("controller", {}))
     noise = part(read_component, ctx, data.get("noise", {}), MeasurementNoise, "noise")
-    wind = part(read_component, ctx, data.get("wind", {}), Wind, "wind")
+    wind = part(lambda: read_component(ctx, read_wind_table(ctx, data.get("wind", {})), Wind,
+                                       "wind"))
     comm = part(read_component, ctx, data.get("comm", {}), Comm, "comm")
     safety = part(read_component, ctx, data.get("safety", {}), Safety, "safety")
     fdict = data.get("formation", {})
@@ -229,10 +233,11 @@ def resolve_scenario_dict(data: dict, file: str | os.PathLike, base_dir: str | o
     out = copy.deepcopy(data)
     tgt = out.get("target")
     if isinstance(tgt, dict) and tgt.get("kind") == "recorded" and "file" in tgt:
-        if "times" in tgt or "positions" in tgt:
+        if "times" in tgt or "positions" in tgt or "latlon" in tgt:
             ctx.range_error("target.file", tgt["file"], "omitted when target.times and "
-                            "target.positions are given")
-        times, pos = read_track(ctx, read_str(ctx, "target.file", tgt["file"]), base_dir)
+                            "target.positions (or target.latlon) are given")
+        frame = read_frame(ctx, out.get("frame", {}))  # lat/lon: inlined in metres
+        times, pos = read_track(ctx, read_str(ctx, "target.file", tgt["file"]), base_dir, frame)
         out["target"] = {"kind": "recorded", "times": times.tolist(), "positions": pos.tolist()}
     return out
 
@@ -296,9 +301,10 @@ def _section_keys() -> dict:
     user's module takes its own)."""
     out: dict = {"formation": tuple(dict.fromkeys(k for ks in FORMATION_KEYS.values() for k in ks)),
                  "target": None, "controller": None, "observer": OBSERVER_KEYS,
-                 "integrator": INTEGRATOR_KEYS, "initial": INITIAL_KEYS}
+                 "integrator": INTEGRATOR_KEYS, "initial": INITIAL_KEYS, "frame": FRAME_KEYS}
     for sec, classes in sections().items():
         out.setdefault(sec, tuple(dict.fromkeys(k for c in classes for k, _ in params_of(c))))
+    out["wind"] = (*out.get("wind", ()), *WIND_FROM_KEYS)  # wind.speed, wind.from: io's own
     return out
 
 

@@ -118,6 +118,8 @@ def scenario_to_table(scenario) -> dict:
         form = {"delta": float(f.delta), "angles": _floats(f.angles)}
     else:
         form = {"offsets": _floats(f.offsets)}
+    if f.orbit_rate != 0.0:  # a rotating formation (encircle.model.orbit)
+        form["orbit_rate"] = f.orbit_rate
     out = {"name": s.name, "initial": _floats(s.initial), "formation": form,
            "target": _target(s.target), "graph": _component(s.graph),
            "controller": {"law": law_name(s.controller), **_component(s.controller)},

@@ -21,6 +21,7 @@ from encircle.io.checking import (
     read_count,
     read_int,
     read_matrix,
+    is_number,
     read_number,
     read_str,
     read_vector,
@@ -48,11 +49,12 @@ RUN_KEYS = ("method", "t_sample", "lambda2_every", "path")
 INTEGRATOR_KEYS = (*RUN_KEYS, *dict.fromkeys(
     k for cls in METHODS.values() for k, _ in params_of(cls)))
 #: the keys of ``[formation]`` by kind
-FORMATION_KEYS = {"polygon": ("kind", "delta", "angles", "offsets", "reslot"),
-                  "lattice": ("kind", "spacing", "reslot"),
-                  "rings": ("kind", "spacing", "first_radius", "stagger", "reslot")}
+FORMATION_KEYS = {"polygon": ("kind", "delta", "angles", "offsets", "reslot", "orbit_rate"),
+                  "lattice": ("kind", "spacing", "reslot", "orbit_rate"),
+                  "rings": ("kind", "spacing", "first_radius", "stagger", "reslot",
+                            "orbit_rate")}
 #: the keys of an ``[observer]`` table
-OBSERVER_KEYS = ("kind", "tau_o", "l1", "l2", "name", "initial_speed")
+OBSERVER_KEYS = ("kind", "tau_o", "l1", "l2", "name", "frame", "initial_speed")
 
 
 def kind_keys(section: str, kind: str) -> tuple[str, ...] | None:
@@ -151,17 +153,28 @@ def read_observer(ctx: Context, d: object) -> tuple[Observer | str | None, np.nd
         (0.0 if kind == "linear" else FRACTIONAL_TAU_O)
     kw = {k: read_number(ctx, f"observer.{k}", d[k]) for k in ("l1", "l2") if k in d}
     name = read_str(ctx, "observer.name", d.get("name", kind or ""))
+    if "frame" in d:
+        kw["frame"] = read_str(ctx, "observer.frame", d["frame"])
     try:
         return Observer(tau_o, name=name, **kw), speeds
     except ValidationError as e:
         ctx.from_validation(e, {"tau_o": "observer.tau_o", "l1": "observer.l1",
-                                "l2": "observer.l2", "name": "observer.name"})
+                                "l2": "observer.l2", "name": "observer.name",
+                                "frame": "observer.frame"})
 
 
 def read_formation(ctx: Context, fd: object, n: int) -> Formation:
     """``[formation]``: a polygon (``delta``, ``angles``), explicit ``offsets``, or a large
     formation of given ``spacing``: ``kind = "lattice"`` (hexagonal-lattice disc) or
-    ``kind = "rings"`` (concentric rings, optional ``first_radius`` and ``stagger``)."""
+    ``kind = "rings"`` (concentric rings, optional ``first_radius`` and ``stagger``); any
+    of them rotating about the target at ``orbit_rate`` (rad/s, or ``"auto"``:
+    :mod:`encircle.model.orbit`)."""
+    orbit = {}
+    if isinstance(fd, dict) and "orbit_rate" in fd:
+        v = fd["orbit_rate"]
+        if not (v == "auto" or is_number(v)):
+            ctx.type_error("formation.orbit_rate", v, 'a number (rad/s) or "auto"')
+        orbit["orbit_rate"] = v if isinstance(v, str) else float(v)
     if isinstance(fd, dict) and fd.get("kind", "polygon") != "polygon":
         kind = read_str(ctx, "formation.kind", fd["kind"])
         if kind not in ("lattice", "rings"):
@@ -178,7 +191,7 @@ def read_formation(ctx: Context, fd: object, n: int) -> Formation:
                 ctx.type_error("formation.stagger", fd["stagger"], "true or false")
             kw["stagger"] = fd["stagger"]
         try:
-            return getattr(Formation, kind)(n, **kw)
+            return getattr(Formation, kind)(n, **kw, **orbit)
         except ValidationError as e:
             ctx.from_validation(e)
     check_keys(ctx, fd, FORMATION_KEYS["polygon"], "formation")
@@ -192,7 +205,7 @@ def read_formation(ctx: Context, fd: object, n: int) -> Formation:
             ctx.range_error("formation.delta", fd["delta"], "omitted when formation.offsets is given")
         fkw["offsets"] = read_matrix(ctx, "formation.offsets", fd["offsets"], 2)
     try:
-        return Formation(n=n, **fkw)
+        return Formation(n=n, **fkw, **orbit)
     except ValidationError as e:
         ctx.from_validation(e)
 

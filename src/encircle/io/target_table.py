@@ -28,6 +28,7 @@ from encircle.io.checking import (
     read_str,
     read_vector,
 )
+from encircle.io.frames import Frame
 from encircle.model import targets as T
 
 __all__ = ["TARGET_KEYS", "read_target", "read_track", "target_class", "is_plugin_kind",
@@ -38,8 +39,8 @@ TARGET_KEYS = {
     "paper": ("reading", "speed", "heading", "amplitude", "period"),
     "constant_velocity": ("velocity", "start"),
     "circle": ("center", "radius", "speed", "phase"),
-    "waypoints": ("points", "speed", "times"),
-    "recorded": ("file", "times", "positions"),
+    "waypoints": ("points", "latlon", "speed", "times"),
+    "recorded": ("file", "times", "positions", "latlon"),
 }
 
 _PLUGIN = "'module:Class' naming a TargetMotion subclass in an importable module"
@@ -101,9 +102,20 @@ def _plugin(ctx: Context, d: dict, kind: str):
         ctx.fail("target", f"target: {kind} cannot be built from the keys given ({e})")
 
 
-def read_target(ctx: Context, d: object, base_dir: str | os.PathLike) -> T.TargetMotion:
+def _local(ctx: Context, frame: Frame, latlon: np.ndarray) -> np.ndarray:
+    """``target.latlon`` -> local ENU ``[x, y]`` about ``frame.origin`` (which it needs)."""
+    if frame.origin is None:
+        ctx.fail("frame.origin", "frame.origin is missing: target.latlon is in latitude and "
+                 "longitude, and needs the origin of the local frame, [frame] origin = "
+                 "[lat0, lon0] (or [lat0, lon0, alt0])")
+    return frame.local("target.latlon", latlon)
+
+
+def read_target(ctx: Context, d: object, base_dir: str | os.PathLike,
+                frame: Frame = Frame()) -> T.TargetMotion:
     """A ``[target]`` table -> its motion; a recorded track's ``file`` is relative to
-    ``base_dir``."""
+    ``base_dir``; ``frame`` (the file's ``[frame]``, :mod:`encircle.io.frames`) says how
+    ``heading`` is given and where the ``latlon`` keys' local origin is."""
     if not isinstance(d, dict):
         ctx.type_error("target", d, "a table with kind = paper | constant_velocity | circle | "
                                     "waypoints | recorded | module:Class")
@@ -122,6 +134,8 @@ def read_target(ctx: Context, d: object, base_dir: str | os.PathLike) -> T.Targe
             for k in ("speed", "heading", "amplitude", "period"):
                 if k in d:
                     kw[k] = read_number(ctx, f"target.{k}", d[k])
+            if "heading" in kw:  # a compass bearing with frame.heading = "compass"
+                kw["heading"] = frame.heading_of("target.heading", kw["heading"])
             return T.PaperManeuver(**kw)
         if kind == "constant_velocity":
             kw = {k: tuple(read_vector(ctx, f"target.{k}", d[k], 2)) for k in ("velocity", "start")
@@ -136,9 +150,18 @@ def read_target(ctx: Context, d: object, base_dir: str | os.PathLike) -> T.Targe
                     kw[k] = read_number(ctx, f"target.{k}", d[k])
             return T.Circle(**kw)
         if kind == "waypoints":
-            if "points" not in d:
-                ctx.fail("target.points", "target.points is missing: waypoints need points = [[x, y], ...]")
-            pts = read_matrix(ctx, "target.points", d["points"], 2)
+            if "points" in d and "latlon" in d:
+                ctx.range_error("target.latlon", d["latlon"], "omitted when target.points is given")
+            if "latlon" in d:  # [lat, lon] -> local ENU [x, y] about frame.origin
+                pts = _local(ctx, frame, read_matrix(ctx, "target.latlon", d["latlon"], 2))
+                if pts.shape[0] < 2:
+                    ctx.range_error("target.latlon", d["latlon"],
+                                    "at least 2 waypoints [[lat, lon], ...]")
+            elif "points" not in d:
+                ctx.fail("target.points", "target.points is missing: waypoints need points = "
+                         "[[x, y], ...] (or latlon = [[lat, lon], ...] with frame.origin)")
+            else:
+                pts = read_matrix(ctx, "target.points", d["points"], 2)
             if pts.shape[0] < 2:
                 ctx.range_error("target.points", d["points"], "at least 2 waypoints [[x, y], ...]")
             if "times" in d:
@@ -148,24 +171,34 @@ def read_target(ctx: Context, d: object, base_dir: str | os.PathLike) -> T.Targe
             return T.Waypoints(pts, speed=read_number(ctx, "target.speed", d.get("speed", 10.0)))
         # recorded
         if "file" in d:
-            if "times" in d or "positions" in d:
+            if "times" in d or "positions" in d or "latlon" in d:
                 ctx.range_error("target.file", d["file"], "omitted when target.times and "
-                                "target.positions are given")
-            times, pos = read_track(ctx, read_str(ctx, "target.file", d["file"]), base_dir)
+                                "target.positions (or target.latlon) are given")
+            times, pos = read_track(ctx, read_str(ctx, "target.file", d["file"]), base_dir,
+                                    frame)
             return T.Recorded(times, pos)
-        if "times" not in d or "positions" not in d:
-            ctx.fail("target", "a recorded target needs file = \"track.csv\", or times and positions")
+        if "positions" in d and "latlon" in d:
+            ctx.range_error("target.latlon", d["latlon"], "omitted when target.positions is given")
+        if "times" not in d or ("positions" not in d and "latlon" not in d):
+            ctx.fail("target", "a recorded target needs file = \"track.csv\", or times and "
+                               "positions (or times and latlon)")
+        if "latlon" in d:  # [lat, lon] -> local ENU [x, y] about frame.origin
+            return T.Recorded(read_vector(ctx, "target.times", d["times"]),
+                              _local(ctx, frame,
+                                     read_matrix(ctx, "target.latlon", d["latlon"], 2)))
         return T.Recorded(read_vector(ctx, "target.times", d["times"]),
                           read_matrix(ctx, "target.positions", d["positions"], 2))
     except ValidationError as e:
         ctx.from_validation(e)
 
 
-def read_track(ctx: Context, name: str,
-               base_dir: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """A recorded track: CSV with a header naming columns ``t`` (or ``time``), ``x``, ``y``;
-    ``#`` comment lines allowed. ``name`` is relative to ``base_dir``. Returns the times
-    ``(K,)`` and the positions ``(K, 2)``."""
+def read_track(ctx: Context, name: str, base_dir: str | os.PathLike,
+               frame: Frame = Frame()) -> tuple[np.ndarray, np.ndarray]:
+    """A recorded track: CSV with a header naming columns ``t`` (or ``time``), ``x``, ``y``
+    (or, instead of ``x, y``, ``lat, lon`` or ``latitude, longitude`` in degrees: converted
+    to the local ENU frame about ``frame.origin``, :mod:`encircle.io.frames`); ``#`` comment
+    lines allowed. ``name`` is relative to ``base_dir``. Returns the times ``(K,)`` and the
+    positions ``(K, 2)`` in metres."""
     import pandas as pd
 
     path = Path(name)
@@ -179,13 +212,28 @@ def read_track(ctx: Context, name: str,
         ctx.range_error("target.file", name, f"a CSV file with columns t, x, y ({type(e).__name__})")
     df.columns = [str(c).strip().lower() for c in df.columns]
     tcol = "t" if "t" in df.columns else "time" if "time" in df.columns else None
-    if tcol is None or "x" not in df.columns or "y" not in df.columns:
-        ctx.range_error("target.file", name, f"a CSV file with columns t, x, y (has {', '.join(df.columns)})")
+    cols = ["x", "y"] if "x" in df.columns and "y" in df.columns else next(
+        ([la, lo] for la, lo in (("lat", "lon"), ("latitude", "longitude"))
+         if la in df.columns and lo in df.columns), None)
+    if tcol is None or cols is None:
+        ctx.range_error("target.file", name, "a CSV file with columns t, x, y (or t, lat, lon "
+                        f"with frame.origin) (has {', '.join(df.columns)})")
     try:
         times = df[tcol].to_numpy(dtype=float)
-        pos = df[["x", "y"]].to_numpy(dtype=float)
+        pos = df[cols].to_numpy(dtype=float)
     except (TypeError, ValueError):
-        ctx.range_error("target.file", name, "a CSV file of numbers in columns t, x, y")
+        ctx.range_error("target.file", name,
+                        f"a CSV file of numbers in columns t, {', '.join(cols)}")
     if not (np.all(np.isfinite(times)) and np.all(np.isfinite(pos))):
         ctx.range_error("target.file", name, "a CSV file of finite numbers (no empty cells)")
+    if cols[0] != "x":  # latitude, longitude -> local ENU x, y about frame.origin
+        try:
+            pos = frame.local("row", pos)
+        except ValidationError as e:
+            if e.field == "frame.origin":
+                ctx.range_error("target.file", name, f"a CSV file with columns t, x, y, or "
+                                f"frame.origin = [lat0, lon0] for its columns {', '.join(cols)}")
+            row = int(e.field[4:-1]) + 1
+            ctx.range_error("target.file", name, "a CSV file of latitudes in [-90, 90] and "
+                            f"longitudes in [-180, 180] degrees (data row {row} is {e.value})")
     return times, pos
