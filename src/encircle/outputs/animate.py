@@ -9,7 +9,10 @@ palette is fixed before the first frame and holds those colours exactly.
 
 - **Camera** (``view``): ``"fit"`` (default) follows the formation, framing every agent at
   each instant (smoothed, so that it does not jitter); ``"target"`` keeps the target at the
-  centre; ``"world"`` shows the whole path on a fixed frame.
+  centre; ``"world"`` shows the whole path on a fixed frame; ``"orbit"`` draws the run in
+  the target's frame, turning with a rotating formation's slots (``formation.orbit_rate``,
+  :func:`encircle.model.orbit.target_frame`), so that the slots stand still and each UAV's
+  path is its approach to its slot (fixed slots: the translating frame).
 - **Time** (``warp``): ``"change"`` (default) spends the frames where things change: frames
   are placed at equal steps of a measure that grows with the change of the log formation
   error and of ``lambda_2`` (plus a uniform part, so the steady state still moves);
@@ -37,6 +40,7 @@ import numpy as np
 from encircle.errors import ValidationError, check_choice, check_int, check_real
 from encircle.model.faults import Fault, Faults
 from encircle.model.graph import weights
+from encircle.model.orbit import rotate, target_frame
 from encircle.outputs.style import (
     LINK_CMAP,
     RC,
@@ -55,7 +59,7 @@ __all__ = ["animate", "animation", "AnimationError", "frame_indices", "change_me
            "MAX_TRAIL_UAVS"]
 
 #: camera modes of :func:`animate`
-VIEWS = ("fit", "target", "world")
+VIEWS = ("fit", "target", "world", "orbit")
 #: frame placements of :func:`animate`
 WARPS = ("change", "linear")
 #: above this many UAVs: no per-UAV legend, smaller markers
@@ -177,8 +181,9 @@ def camera(positions, view: str = "fit", margin: float = 0.15, min_half: float =
     ----------
     positions : numpy.ndarray, shape (F, n + 1, 2)
         Agents' positions at the frames (the target last).
-    view : {"fit", "target", "world"}
-        Follow the formation, centre on the target, or one frame for the whole path.
+    view : {"fit", "target", "world", "orbit"}
+        Follow the formation, centre on the target (``"orbit"``: the same, the positions
+        being in the target's frame already), or one frame for the whole path.
     margin : float
         Relative margin around the agents.
     min_half : float
@@ -196,7 +201,7 @@ def camera(positions, view: str = "fit", margin: float = 0.15, min_half: float =
         lo, hi = P.reshape(-1, 2).min(axis=0), P.reshape(-1, 2).max(axis=0)
         half = max(0.5 * float(np.max(hi - lo)) * (1 + margin), min_half)
         return np.tile(0.5 * (lo + hi), (F, 1)), np.full(F, half)
-    if view == "target":
+    if view in ("target", "orbit"):
         centre = P[:, -1]
         half = np.abs(P - centre[:, None]).max(axis=(1, 2))
     else:
@@ -236,6 +241,10 @@ class _Scene:
             raise ValidationError("result.positions", pos, "finite (the run diverged or "
                                   "failed: nothing to animate)")
         n = result.n
+        # the slots' rotation, and "orbit": the run in the target's frame turning with them
+        self.rate = 0.0 if view == "orbit" else result.orbit_rate
+        if view == "orbit":
+            pos = target_frame(pos, t, result.orbit_rate)
         self.t, self.pos, self.lam, self.n = t, pos, lam, n
         measure = change_measure(result) if warp == "change" else None
         self.idx = frame_indices(len(t), frames, measure)
@@ -375,7 +384,10 @@ class _Scene:
                 axe.legend(loc="upper right", fontsize=7)
                 self.ecursor = axe.axvline(t[0], color=_CURSOR_COLOR, lw=0.8)
             view_text = {"fit": "camera follows the formation", "target": "centred on the target",
-                         "world": "whole path"}[view]
+                         "world": "whole path",
+                         "orbit": "the target's frame" + (
+                             f", turning with the slots ({result.orbit_rate:.3g} rad/s)"
+                             if result.orbit_rate != 0.0 else "")}[view]
             warp_text = ("frames dense where things change" if warp == "change"
                          else "frames even in time")
             colour_text = "; colour: formation error" if swarm else ""
@@ -392,6 +404,8 @@ class _Scene:
         offsets in force then; NaN for a dropped UAV's (not drawn)."""
         k = self.idx[f]
         _, off, flying = [s for s in self.slot_steps if s[0] <= self.t[k]][-1]
+        if self.rate != 0.0:  # rotating slots P_i(t) = Rot(rate t) P_i(0)
+            off = rotate(off, self.rate * self.t[k])
         xy = self.pos[k, self.n] + off
         xy[~flying] = np.nan
         return xy
@@ -502,8 +516,9 @@ def animate(result, out, fps: int = 15, frames: int = 150, dpi: int = 80, trail:
         Resolution of the frames, 20 to 600 (the frame is 10 x 4.6 inches).
     trail : float
         Seconds of path drawn behind each agent, ``>= 0`` (the whole path is faint).
-    view : {"fit", "target", "world"}
-        Camera: follow the formation, centre on the target, or the whole path.
+    view : {"fit", "target", "world", "orbit"}
+        Camera: follow the formation, centre on the target, the whole path, or the target's
+        frame turning with a rotating formation's slots.
     warp : {"change", "linear"}
         Frames dense where things change (:func:`change_measure`) or even in time.
 

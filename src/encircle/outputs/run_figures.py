@@ -31,6 +31,7 @@ from encircle.outputs.run_panels import (
     plot_trajectories,
 )
 from encircle.outputs.style import SWARM_UAVS
+from encircle.outputs.target_frame import fig_target_frame
 from encircle.outputs.time_axes import transient_end
 
 __all__ = ["run_input_limits", "fig_run", "fig_lambda2", "RUN_PLOTS", "SWARM_RUN_PLOTS",
@@ -161,6 +162,8 @@ _TIME_PLOTS = {
 def _single(kind, result, t_max=None):
     # the transient gets most of each time axis unless a range is asked for
     ts = transient_end(result) if t_max is None else None
+    if kind == "target_frame":  # the run seen from the target (rotating slots stand still)
+        return fig_target_frame(result, t_max=t_max)
     if kind == "trajectories":
         fig = new_figure((7.5, 4.6))
         ax = fig.subplots()
@@ -233,7 +236,8 @@ def plot_run(result, out_dir, formats=("png",), dpi=150, t_max=None) -> list[Pat
     """Write the standard per-run plots of ``result`` into ``out_dir``.
 
     Files: ``trajectories``, ``inputs``, ``speed_heading``, ``errors``, ``lambda2`` and,
-    when the run had an observer, ``speed_estimates``; one file per format each. A swarm,
+    when the run had an observer, ``speed_estimates``, and for a rotating formation
+    ``target_frame`` (:mod:`encircle.outputs.target_frame`); one file per format each. A swarm,
     more than :data:`~encircle.outputs.style.SWARM_UAVS` UAVs, gets the swarm figures
     instead (:data:`SWARM_RUN_PLOTS`): ``snapshots`` (the UAVs around the target at the
     start, the end of the transient and the end, coloured by their formation error) and
@@ -266,6 +270,8 @@ def plot_run(result, out_dir, formats=("png",), dpi=150, t_max=None) -> list[Pat
     kinds = list(RUN_PLOTS)
     if result.speed_estimates is not None:
         kinds.append("speed_estimates")
+    if result.orbit_rate != 0.0:  # a rotating formation: the run in the target's frame
+        kinds.append("target_frame")
     paths = []
     for kind in kinds:
         fig = _single(kind, result, t_max=t_max)

@@ -99,7 +99,7 @@ def plot_trajectories(ax, result, *, formation=True, legend=True, t_max=None):
     ax.plot(*P[0, n], "*", color=TARGET_COLOR, mfc="white", ms=9, zorder=6)
     ax.plot(*P[-1, n], "*", color=TARGET_COLOR, ms=9, zorder=6)
     if formation:
-        slots = P[-1, n] + result.offsets
+        slots = P[-1, n] + result.slots()[k - 1]  # P_i(t) at the end (rotating slots turn)
         ax.add_patch(Polygon(P[-1, :n], closed=True, fill=False, ec="0.4", lw=0.7, ls=":"))
         ax.plot(slots[:, 0], slots[:, 1], "x", color="0.3", ms=5, mew=0.8, zorder=4)
     ax.set_xlabel("x (m)")

@@ -61,7 +61,7 @@ def _frame(ax, result, j):
     """UAV and slot positions relative to the target at sample ``j``."""
     pos = result.positions[j]
     c = pos[-1]
-    return pos[:-1] - c, result.offsets
+    return pos[:-1] - c, result.slots()[j]  # P_i(t): rotating slots turn
 
 
 @styled
@@ -206,7 +206,8 @@ def fig_swarm_run(result, *, reference=None, threshold=1.0, floor=1e-6, t_split=
 @styled
 def fig_scaling(ds, *, label=None, title=None) -> Figure:
     """Against the number of UAVs ``n`` (``ds`` over dimension ``n``): (a) convergence time
-    (``convergence_time``); (b) ``lambda2_final`` (dots) beside ``lambda2_ideal`` (line) and
+    (``convergence_time``), and if ``ds`` has it, ``convergence_time_decentralised`` for the
+    ``n`` of its attribute ``ran`` (crosses: not converged); (b) ``lambda2_final`` (dots) beside ``lambda2_ideal`` (line) and
     ``lambda2_min`` (open); (c) ``cpu_seconds`` of the run, with a line ``proportional to n``
     through the largest run and, if the attribute ``dense_max_n`` is set, where the engine
     switches from all pairs to neighbour lists."""
@@ -219,14 +220,25 @@ def fig_scaling(ds, *, label=None, title=None) -> Figure:
         a.minorticks_off()
         a.set_xlabel("number of UAVs n")
     tc = ds["convergence_time"].values
-    ax.plot(n, tc, "o-", color=TARGET_COLOR)
+    ax.plot(n, tc, "o-", color=TARGET_COLOR, label="exact solve (centralised)")
+    shown = [tc]
     never = ~np.isfinite(tc)
+    if "convergence_time_decentralised" in ds:  # a decentralised mode, for the n it ran
+        dec = ds["convergence_time_decentralised"]
+        ran = np.isin(n, np.atleast_1d(dec.attrs.get("ran", [])).astype(float))
+        ok = ran & np.isfinite(dec.values)
+        ax.plot(n[ok], dec.values[ok], "s--", mfc="white", color=TARGET_COLOR,
+                label=f"{dec.attrs.get('mode', 'decentralised')}, "
+                      f"{dec.attrs.get('rounds', '?')} rounds per update")
+        shown.append(dec.values[ok])
+        never = never | (ran & ~np.isfinite(dec.values))
+    top = max([np.nanmax(v[np.isfinite(v)]) for v in shown if np.isfinite(v).any()],
+              default=1.0)
     if never.any():
-        top = np.nanmax(tc) if np.isfinite(tc).any() else 1.0
         ax.plot(n[never], np.full(never.sum(), 1.1 * top), "x", color=WARNING_COLOR,
                 label="not converged")
-        ax.legend()
-    ax.set_ylim(0, 1.25 * np.nanmax(np.where(np.isfinite(tc), tc, 0.0)) + 1e-9)
+    ax.legend(loc="upper left", fontsize=7.5)
+    ax.set_ylim(0, 1.3 * top + 1e-9)
     ax.set_ylabel(f"convergence time (s), threshold {ds.attrs.get('threshold', 1.0):g} m")
     panel_title(ax, "a", "time to formation")
     bx.plot(n, ds["lambda2_ideal"].values, "-", color="0.5", label="ideal formation")

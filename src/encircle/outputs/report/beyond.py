@@ -32,7 +32,13 @@ from encircle.paper.scenarios import eq
 from encircle.outputs.report.specs import FigureSpec, num
 
 __all__ = ["BeyondSettings", "Beyond", "lattice_table", "lattice_scenario", "run_beyond",
-           "beyond_specs", "jacobi_radius", "ideal_lambda2", "settled_time", "SETTLED_SHARE"]
+           "beyond_specs", "jacobi_radius", "ideal_lambda2", "settled_time", "SETTLED_SHARE",
+           "DECENTRALISED_ROUNDS"]
+
+
+#: the message rounds per control update of the decentralised mode Figure B3 shows beside
+#: the exact solve (one of :attr:`BeyondSettings.rounds_ms`, else their largest)
+DECENTRALISED_ROUNDS = 16
 
 
 @dataclass(frozen=True)
@@ -270,10 +276,41 @@ def run_beyond(store_dir, settings: BeyondSettings | None = None, threshold: flo
                                                citems[i * len(ms):(i + 1) * len(ms)]]
                                               for i in range(len(s.rounds_ns))]),
                         {"units": "1", "long_name": "the semi-iteration's spectral bound"})
+    # the time to formation of a decentralised mode beside the exact one's (Figure B3 (a)):
+    # the Chebyshev rounds at a fixed m, the same messages every size gets
+    m_show = DECENTRALISED_ROUNDS if DECENTRALISED_ROUNDS in ms else ms[-1]
+    dec = np.full(len(ns), np.nan)
+    ran = []
+    for i, nv in enumerate(s.rounds_ns):
+        if int(nv) in ns:
+            dec[ns.index(int(nv))] = cgrid[i][ms.index(m_show)]["convergence_time"]
+            ran.append(int(nv))
+    scaling["convergence_time_decentralised"] = (
+        "n", dec, {"units": "s", "mode": "chebyshev", "rounds": m_show, "ran": ran,
+                   "long_name": f"convergence time with {m_show} Chebyshev rounds of "
+                                "neighbour messages per control update (NaN where not run "
+                                "or not converged; run for the n of attribute ran)"})
     big = by_n[int(s.n)]
     return Beyond(settings=s, threshold=threshold, big=big, scaling=scaling, rounds=rounds,
                   lambda2_ideal=float(scaling["lambda2_ideal"].sel(n=int(s.n))), cost=cost,
                   seconds=time.perf_counter() - t0, chebyshev=cheb)
+
+
+def _decentralised_caption(sc) -> str:
+    """Figure B3 (a)'s sentence on the decentralised mode drawn beside the exact solve."""
+    if "convergence_time_decentralised" not in sc:
+        return ""
+    dec = sc["convergence_time_decentralised"]
+    ran = set(int(v) for v in np.atleast_1d(dec.attrs.get("ran", [])))
+    shown = [(int(n), float(t)) for n, t in zip(sc["n"].values, dec.values) if int(n) in ran]
+    if not shown:
+        return ""
+    parts = [f"n = {n}: " + (f"{num(t)} s" if np.isfinite(t) else "not within the run")
+             for n, t in shown]
+    return (f" Open squares: the decentralised \"chebyshev\" mode, {dec.attrs['rounds']} rounds "
+            f"of neighbour messages per control update ({'; '.join(parts)}): the exact solve "
+            "carries the target's information across the whole swarm at once, which no "
+            "message-passing swarm can, so its flat curve is a centralised idealisation.")
 
 
 def _warm(s):
@@ -373,7 +410,8 @@ def beyond_specs(bx: Beyond) -> list[FigureSpec]:
     specs.append(FigureSpec(
         "figB3_lattice_scaling", "Figure B3", "Convergence, connectivity and cost against n",
         f"The same scenario for n = {', '.join(str(int(v)) for v in nn)} ({num(s.t_end)} s "
-        f"each, seed {s.seed}). (a) Convergence time ({num(thr)} m): " + conv
+        f"each, seed {s.seed}). (a) Convergence time ({num(thr)} m) with the exact (centralised) "
+        f"solve of the neighbours' accelerations: " + conv + _decentralised_caption(sc)
         + f" (b) λ₂ of the ideal lattice falls like n^({num(slope, 2)}) (a disc of growing "
         f"diameter is ever easier to cut in two); the runs end within "
         f"{num(100 * lam_dev, 2)} % of their ideal formation's value. (c) CPU time of one run on this machine, from {num(cpu[0])} s "
