@@ -305,6 +305,39 @@ DECISIONS: tuple[Decision, ...] = (
                    "jump, the plain disc graph).", "`Graph(R, sigma=0.0)`", "`[graph] sigma = 0.0`"),
         ),
     ),
+    Decision(
+        10, "observer-origin", "The observer's output depends on the map's origin",
+        ("eqn:stateTrnsfmEstm", "eqn:nonlnrObs"),
+        paper="The observer measures `z = x cos phi + y sin phi` (decision 5's corrected "
+              "form), `x, y` the UAV's position in the map's coordinates, and takes "
+              "`w = (y cos phi - x sin phi) phi'` as known.",
+        problem="`z` is the position projected on the heading, measured from the map's origin, "
+                "which nothing physical singles out. A heading error `d` moves `z` by about "
+                "`d (y cos phi - x sin phi)`: the heading noise enters multiplied by the "
+                "UAV's distance from the origin, and so does the speed estimate's error. On "
+                "set A (`tau = -0.1`, 150 s, errors from 20 s) with the fractional observer and "
+                "a heading noise of 0.01 rad at 5 Hz (seed 1), the RMS speed error is "
+                "0.416 m/s as placed (about 100 m from the origin) and 1.97 m/s with the whole "
+                "scenario (UAVs and target) moved 20 km along the diagonal. Without noise the "
+                "integrator's error on `z - zh` grows with the distance too, which raises the "
+                "fractional observer's chatter floor.",
+        decision="Keep the paper's frame by default (runs unchanged), and offer a local "
+                 "frame: each UAV measures `z` from an origin it re-centres on its own measured "
+                 "position at every step, `zh` shifted by the same amount, so the output error "
+                 "`z - zh` is unchanged by a re-centring and the heading noise is multiplied "
+                 "by at most the distance flown within a step. Without noise it is the same "
+                 "observer; with noise it gives the same errors at any coordinates (0.00101 m/s "
+                 "on the run above, at 0 and at 20 km). Position noise enters both frames "
+                 "alike.",
+        options=(
+            Option("paper", "`z` from the map's origin, as printed.",
+                   "`Observer.fractional()` (`frame=\"paper\"`)", "`[observer] frame = \"paper\"`",
+                   default=True),
+            Option("local", "`z` from each UAV's origin, re-centred on its measured position "
+                   "at every step.", "`Observer.fractional(frame=\"local\")`",
+                   "`[observer] frame = \"local\"`"),
+        ),
+    ),
 )
 
 
