@@ -35,6 +35,7 @@ from encircle.io.checking import (
     read_number,
     read_str,
 )
+from encircle.io.frames import WIND_FROM_KEYS
 from encircle.io.initial import INITIAL_KEYS
 from encircle.io.overrides import apply_unsets, deep_merge, parse_overrides
 from encircle.io.scenario_file import (
@@ -65,14 +66,15 @@ __all__ = ["Sweep", "load_sweep", "sweep_from_dict", "check_grid_key", "SWEEP_KE
 SWEEP_KEYS = ("name", "base", "chunk_size", "save_results", "convergence_threshold")
 #: the sections a grid key may name -> the keys of each a grid may vary
 GRID_SECOND = {
-    "formation": ("kind", "delta", "angles", "offsets", "spacing", "first_radius", "stagger"),
+    "formation": ("kind", "delta", "angles", "offsets", "spacing", "first_radius", "stagger",
+                  "orbit_rate"),
     "target": tuple(sorted({"kind", *itertools.chain(*TARGET_KEYS.values())})),
     "graph": sweep_keys("graph"),
     "controller": ("law", *sweep_keys("controller")),
     "uav": sweep_keys("uav"),
     "observer": ("kind", *sweep_keys("observer"), "name", "initial_speed"),
     "noise": sweep_keys("noise"),
-    "wind": sweep_keys("wind"),
+    "wind": (*sweep_keys("wind"), *WIND_FROM_KEYS),  # speed, from: a wind direction swept
     "comm": sweep_keys("comm"),
     "safety": sweep_keys("safety"),
     "integrator": INTEGRATOR_KEYS,

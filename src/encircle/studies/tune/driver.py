@@ -19,6 +19,7 @@ from encircle.studies.sweep.store import atomic_write, locked
 from encircle.studies.tune.evaluation import Executor
 from encircle.studies.tune.outputs import (
     answer_text,
+    nearest_text,
     pareto_table,
     plot_pareto,
     references,
@@ -219,6 +220,11 @@ def cli_tune(args) -> int:
             msg += f"{len(pareto)} Pareto point(s); best: " + answer_text(problem, pareto)
         else:
             msg += "no feasible point"
+            import pandas as pd
+
+            near = nearest_text(problem, pd.read_csv(out / "trials.csv"))
+            if near:
+                msg += "; " + near
         print(msg)
         print(f"wrote {out / 'pareto.csv'}, {out / 'pareto.png'}, {out / 'summary.html'}, "
               f"{out / 'best'}/")

@@ -33,8 +33,11 @@ Never-converged runs
 ``convergence_time`` and ``speed_est_time`` are NaN for a run that never gets there; in the
 statistics such a run counts as +inf (a trial whose every run converged has finite ones).
 A trial using one of them in an objective or a constraint gets one more constraint, "every
-run converged", and the optimiser sees the metric censored at the horizon (``t_end``), so
-that a trial where fewer runs fail is still preferred to one where more do.
+run converged", and the optimiser sees the metric either censored at the horizon
+(``t_end``; an objective's default), so that a trial where fewer runs fail is still
+preferred to one where more do, or graded by the windowed error still left at the horizon
+(a constraint's default), so that a trial whose runs come closer to forming is preferred
+even when no run of any trial forms (:mod:`encircle.studies.tune.censoring`).
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ from encircle.io.checking import ConfigError
 from encircle.measure.metrics import METRIC_DOCS
 from encircle.studies.sweep.executor import compute_chunk, dask_connect, dask_lost, worker_init
 from encircle.studies.sweep.plan import plan_for
+from encircle.studies.tune.censoring import GRADED_BY, graded_time
 from encircle.studies.tune.problem import (
     NEVER_METRICS,
     OBSERVER_METRICS,
@@ -59,7 +63,7 @@ from encircle.studies.tune.problem import (
     TuneProblem,
 )
 
-__all__ = ["Executor", "evaluate", "statistic", "NEVER_LABEL"]
+__all__ = ["Executor", "evaluate", "statistic", "seen", "NEVER_LABEL"]
 
 #: the constraint added when a metric in use can be "never" (NaN)
 NEVER_LABEL = "every run converged"
@@ -111,6 +115,29 @@ def _statistics(problem: TuneProblem, out: dict, horizons: np.ndarray):
             if col in used:
                 censored[col] = statistic(v_cens, s)
     return stats, censored, never
+
+
+def _graded(problem: TuneProblem, out: dict, horizons: np.ndarray) -> dict:
+    """{column: statistic of the graded times} of the objectives and constraints with
+    ``censoring = "graded"`` (:func:`encircle.studies.tune.censoring.graded_time`)."""
+    graded = {}
+    for item in (*problem.objectives, *problem.constraints):
+        if item.censoring != "graded" or item.column in graded:
+            continue
+        err, thr = GRADED_BY[item.metric]
+        thr = float(problem.base.definition["threshold"]) if thr is None else thr
+        g = graded_time(out[item.metric], out[err], horizons, thr)
+        graded[item.column] = statistic(g, item.statistic)
+    return graded
+
+
+def seen(item, res: dict) -> float:
+    """The value the optimiser sees of an objective's or a constraint's column in an
+    evaluation ``res``: its statistic with never-converged runs graded
+    (``censoring = "graded"``) or censored at the horizon (any other metric: the statistic)."""
+    if item.censoring == "graded":
+        return res["graded"][item.column]
+    return res["censored"][item.column]
 
 
 class Executor:
@@ -279,11 +306,14 @@ def evaluate(problem: TuneProblem, ex: Executor, values: dict, tag: str,
                          "faster than uav.v_max allows: the integration is not a solution at "
                          "this point)"}
     stats, censored, never = _statistics(problem, out, horizons[out["run"]])
-    violations = {c.label: c.violation(censored[c.column]) for c in problem.constraints}
+    graded = _graded(problem, out, horizons[out["run"]])
+    res = {"censored": censored, "graded": graded}
+    violations = {c.label: c.violation(seen(c, res)) for c in problem.constraints}
     if problem.never_metrics:
         # a stopped trial's count is scaled to all n runs (its share of failures times n):
         # 1 failure in 2 runs must not look closer to feasible than 3 failures in 50
         violations[NEVER_LABEL] = float(sum(never[m] for m in problem.never_metrics)) * n / done
-    return {"stats": stats, "censored": censored, "never": never, "violations": violations,
+    return {"stats": stats, "censored": censored, "graded": graded, "never": never,
+            "violations": violations,
             "feasible": all(v <= 0 for v in violations.values()),  # a pruned trial never is
             "runs": done, "pruned": done < n}

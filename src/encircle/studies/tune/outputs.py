@@ -27,6 +27,7 @@ from encircle.studies.tune.evaluation import Executor, evaluate
 from encircle.studies.tune.problem import NEVER_METRICS, STATISTICS, Param, TuneProblem
 
 __all__ = ["trials_table", "pareto_table", "pareto_mask", "write_best", "toml_text",
+           "binding", "nearest_infeasible", "nearest_text",
            "references", "plot_pareto", "summary_html", "answer_text"]
 
 
@@ -51,6 +52,7 @@ def trials_table(study, problem: TuneProblem, n_trials: int):
         viol = t.constraints if ok else {}
         row["feasible"] = bool(ok and all(v <= 0 for v in viol.values()))
         row["violation"] = float(sum(v for v in viol.values() if v > 0)) if ok else float("nan")
+        row["binding"], row["binding_violation"] = binding(viol) if ok else ("", float("nan"))
         runs = t.user_attrs.get("encircle:runs", problem.n_runs)
         row["runs"] = int(runs) if stats is not None else 0
         row["pruned"] = bool(ok and runs < problem.n_runs)
@@ -63,6 +65,8 @@ def trials_table(study, problem: TuneProblem, n_trials: int):
         for k, v in (t.user_attrs.get("encircle:censored") or {}).items():
             if k.split(".")[0] in NEVER_METRICS:
                 row[f"{k}.censored"] = v
+        for k, v in (t.user_attrs.get("encircle:graded") or {}).items():
+            row[f"{k}.graded"] = v
         for k, v in (stats or {}).items():
             row.setdefault(k, v)
         row["error"] = t.user_attrs.get("encircle:error", "")
@@ -71,6 +75,47 @@ def trials_table(study, problem: TuneProblem, n_trials: int):
     if len(df):
         df = df.sort_values("trial", kind="stable").drop_duplicates("trial").reset_index(drop=True)
     return df
+
+
+def binding(violations: dict) -> tuple[str, float]:
+    """The constraint that binds: (label, violation) of the largest violation ``> 0`` in
+    ``violations`` (label -> violation, as optuna holds them), or ``("", 0.0)`` when every
+    constraint holds. Violations are in each constraint's own unit, as optuna sums them."""
+    if not violations:
+        return "", 0.0
+    label = max(violations, key=lambda k: violations[k])  # the first of equal ones
+    v = float(violations[label])
+    return (label, v) if v > 0 else ("", 0.0)
+
+
+def nearest_infeasible(table):
+    """The row of the trials ``table`` nearest to feasible: the complete trial with the
+    smallest total violation (the sum optuna's constrained domination ranks infeasible
+    trials by), the first such trial on a tie; None when no trial completed."""
+    if not len(table) or "violation" not in table:
+        return None
+    ok = table[(table["state"] == "complete") & table["violation"].notna()]
+    if not len(ok):
+        return None
+    ok = ok.sort_values(["violation", "trial"], kind="stable")
+    return ok.iloc[0]
+
+
+def nearest_text(problem: TuneProblem, table) -> str:
+    """When no trial is feasible: the trial nearest to feasible, its parameters, its total
+    violation and the constraint that binds (the largest violation), in words."""
+    row = nearest_infeasible(table)
+    if row is None:
+        return ""
+    params = ", ".join(f"{p.key} = {_fmt(p.value(row[p.key]))}" for p in problem.space)
+    text = (f"nearest to feasible: trial {int(row['trial'])} ({params}), total violation "
+            f"{row['violation']:.4g}")
+    label = row.get("binding", "")
+    if isinstance(label, str) and label:
+        text += f"; binding constraint: {label} (violated by {row['binding_violation']:.4g})"
+    if bool(row.get("pruned", False)):
+        text += f"; stopped early after {int(row['runs'])} of {problem.n_runs} runs"
+    return text
 
 
 def pareto_table(table, problem: TuneProblem):
@@ -86,8 +131,8 @@ def pareto_table(table, problem: TuneProblem):
     asc = [o.direction == "minimize" for o in problem.objectives]
     p = p.sort_values(cols + ["trial"], ascending=asc + [True], kind="stable").reset_index(drop=True)
     p.insert(0, "rank", np.arange(1, len(p) + 1))
-    drop = ["state", "feasible", "violation", "runs", "pruned", "error"] + \
-        [c for c in p.columns if c.endswith(".censored")]
+    drop = ["state", "feasible", "violation", "binding", "binding_violation", "runs", "pruned",
+            "error"] + [c for c in p.columns if c.endswith((".censored", ".graded"))]
     return p.drop(columns=drop, errors="ignore")
 
 
@@ -193,6 +238,7 @@ def references(out: Path, problem: TuneProblem, ex: Executor):
         row.update({f"{m}.never": k for m, k in res["never"].items()})
         row.update({f"{k}.censored": v for k, v in res["censored"].items()
                     if k.split(".")[0] in NEVER_METRICS})
+        row.update({f"{k}.graded": v for k, v in res["graded"].items()})
         rows.append(row)
     df = pd.DataFrame(rows)
     atomic_write(path, lambda p: df.to_csv(p, index=False))
@@ -216,8 +262,9 @@ def _tau_of(problem: TuneProblem, table):
 
 
 def _xy(df, col, param: Param | None = None):
-    """Plot coordinates of a column: "never" (+inf) shown at the horizon (censored); a
-    choice dimension (``param``) at the index of its choice."""
+    """Plot coordinates of a column: "never" (+inf) shown at its graded time when the
+    column is graded (``censoring = "graded"``), else at the horizon (censored); a choice
+    dimension (``param``) at the index of its choice."""
     if param is not None and col in df:
         cells = [canonical_json(param.cell(c)) for c in param.choices]
         return np.array([float(cells.index(canonical_json(param.cell(param.value(v)))))
@@ -225,9 +272,10 @@ def _xy(df, col, param: Param | None = None):
     if col == "controller.tau" and col not in df and "tau" in df:
         return df["tau"].to_numpy(float)
     v = df[col].to_numpy(float) if col in df else np.full(len(df), np.nan)
-    if col + ".censored" in df:
-        c = df[col + ".censored"].to_numpy(float)
-        v = np.where(np.isinf(v), c, v)
+    for shown in (col + ".graded", col + ".censored"):
+        if shown in df:
+            c = df[shown].to_numpy(float)
+            v = np.where(np.isinf(v) & np.isfinite(c), c, v)
     return v
 
 
@@ -265,9 +313,11 @@ def plot_pareto(out: Path, problem: TuneProblem, table, pareto, refs) -> Path:
             for m in problem.never_metrics:
                 never |= inf.get(f"{m}.never", 0).to_numpy() > 0 if f"{m}.never" in inf else False
             stopped = inf["pruned"].to_numpy(bool) if "pruned" in inf else np.zeros(len(inf), bool)
+            graded = " or their graded time" if any(
+                c in inf and c.endswith(".graded") for c in (xcol + ".graded", ycol + ".graded")) else ""
             for sel, mk, lab in ((~never & ~stopped, "x", "infeasible trials"),
                                  (never & ~stopped, ">", "infeasible: some runs never converge "
-                                                         "(drawn at the horizon)"),
+                                                         f"(drawn at the horizon{graded})"),
                                  (stopped, ".", "infeasible, stopped early: statistics over "
                                                 "the runs done")):
                 if sel.any():
@@ -366,7 +416,7 @@ all).{% endif %} {{ elapsed }}</p>
 <li>objectives: {% for o in p.objectives %}{{ o.direction }} <code>{{ o.column }}</code>{% if not loop.last %}, {% endif %}{% endfor %}</li>
 <li>constraints: {% for c in constraints %}<code>{{ c }}</code>{% if not loop.last %}, {% endif %}{% else %}none{% endfor %}</li>
 </ul>
-{% if answer %}<p><b>Answer:</b> {{ answer }}</p>{% else %}<p><b>No feasible point was found.</b></p>{% endif %}
+{% if answer %}<p><b>Answer:</b> {{ answer }}</p>{% else %}<p><b>No feasible point was found</b>{% if nearest %}; {{ nearest }}{% endif %}.</p>{% endif %}
 <img src="data:image/png;base64,{{ png }}" alt="objective space" style="max-width:100%">
 <h2>Pareto points</h2>
 {{ pareto_html|safe }}
@@ -415,6 +465,7 @@ def summary_html(out: Path, problem, table, pareto, refs, elapsed) -> Path:
         pareto=pareto, space=[_space_text(p) for p in problem.space],
         constraints=[c.label for c in problem.constraints], answer=answer, png=png,
         pareto_html=pareto_html, refs_html=refs_html,
+        nearest="" if len(pareto) else nearest_text(problem, table),
         elapsed=f"This session: {elapsed:.1f} s." if elapsed is not None else "")
     path = out / "summary.html"
     atomic_write(path, lambda p: p.write_text(html))

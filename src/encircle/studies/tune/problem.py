@@ -5,7 +5,9 @@ trial's runs. The tune file's format: :doc:`/formats/tune`.
 ``convergence_time`` and ``speed_est_time`` (:data:`NEVER_METRICS`) are NaN for a run that
 never gets there; in the statistics such a run counts as +inf. A problem using one of them
 in an objective or a constraint gets one more constraint, "every run converged"
-(:mod:`encircle.studies.tune.evaluation`).
+(:mod:`encircle.studies.tune.evaluation`), and each such objective or constraint says what
+the optimiser sees of a run that never got there (``censoring``: ``"horizon"`` or
+``"graded"``, :mod:`encircle.studies.tune.censoring`).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from encircle.model.limits import MAX_RUNS, MAX_TRIALS, SEED_MAX
 from encircle.studies.sweep.file import check_grid_key, load_sweep, sweep_from_dict
 from encircle.studies.sweep.plan import point_dict
 from encircle.studies.sweep.store import SweepError
+from encircle.studies.tune.censoring import CENSORING, default_censoring
 
 __all__ = ["load_tune", "TuneProblem", "Param", "Objective", "Constraint", "TuneError",
            "STATISTICS", "NEVER_METRICS", "OBSERVER_METRICS", "FORMAT"]
@@ -137,11 +140,14 @@ class Param:
 
 @dataclass(frozen=True)
 class Objective:
-    """``statistic`` of ``metric`` over a trial's runs, to ``direction`` (minimize|maximize)."""
+    """``statistic`` of ``metric`` over a trial's runs, to ``direction`` (minimize|maximize).
+    ``censoring`` (a time metric of :data:`NEVER_METRICS` only, else None): what the
+    optimiser sees of a run that never got there (:mod:`encircle.studies.tune.censoring`)."""
 
     metric: str
     statistic: str
     direction: str = "minimize"
+    censoring: str | None = None
 
     @property
     def column(self) -> str:
@@ -150,12 +156,14 @@ class Objective:
 
 @dataclass(frozen=True)
 class Constraint:
-    """``statistic`` of ``metric`` ``op`` (``"<="`` or ``">="``) ``bound``."""
+    """``statistic`` of ``metric`` ``op`` (``"<="`` or ``">="``) ``bound``; ``censoring`` as
+    for :class:`Objective` (default ``"graded"`` for a time metric)."""
 
     metric: str
     statistic: str
     op: str
     bound: float
+    censoring: str | None = None
 
     @property
     def column(self) -> str:
@@ -315,8 +323,8 @@ def load_tune(source, overrides=(), unset=()) -> TuneProblem:
     if chunk is not None:
         chunk = read_count(ctx, "tune.chunk_size", chunk, 1, MAX_RUNS)
     spec = {"format": FORMAT, "base": base.definition, "space": [p.spec() for p in space],
-            "objectives": [dataclasses.asdict(o) for o in objectives],
-            "constraints": [dataclasses.asdict(c) for c in constraints], "seed": seed,
+            "objectives": [_spec(o) for o in objectives],
+            "constraints": [_spec(c) for c in constraints], "seed": seed,
             "sampler": sampler, "population": population if sampler == "nsga2" else None,
             "startup": startup if sampler == "tpe" else None, "optuna": _optuna_version(),
             "prune": prune}
@@ -325,6 +333,16 @@ def load_tune(source, overrides=(), unset=()) -> TuneProblem:
                        constraints=constraints, trials=trials, seed=seed, sampler=sampler,
                        population=population, startup=startup, reference=reference,
                        prune=prune, chunk_size=chunk, hash=h)
+
+
+def _spec(item) -> dict:
+    """An objective's or a constraint's part of the problem hash: a censoring at the horizon
+    (what every time metric had before graded times) or none is left out, so that a tune
+    file whose meaning did not change keeps its hash (and its output directory)."""
+    d = dataclasses.asdict(item)
+    if d.get("censoring") in (None, "horizon"):
+        d.pop("censoring", None)
+    return d
 
 
 def _optuna_version() -> str:
@@ -521,17 +539,31 @@ def _metric_stat(ctx, where, d, observer):
 
 def _objective(ctx, i, d, observer) -> Objective:
     where = f"objectives[{i}]"
-    check_keys(ctx, d, ("metric", "statistic", "direction"), where)
+    check_keys(ctx, d, ("metric", "statistic", "direction", "censoring"), where)
     m, s = _metric_stat(ctx, where, d, observer)
     direction = read_str(ctx, f"{where}.direction", d.get("direction", "minimize"))
     if direction not in ("minimize", "maximize"):
         ctx.range_error(f"{where}.direction", direction, "one of 'minimize', 'maximize'")
-    return Objective(m, s, direction)
+    return Objective(m, s, direction, _censoring(ctx, where, d, m, "objective"))
+
+
+def _censoring(ctx, where, d, metric, kind) -> str | None:
+    """``censoring`` of a time metric (:data:`NEVER_METRICS`; its default by ``kind``), or
+    None for any other metric, where it cannot be given."""
+    if metric not in NEVER_METRICS:
+        if "censoring" in d:
+            ctx.fail(f"{where}.censoring", f"{where}.censoring applies to a time metric that "
+                                           f"can be never ({', '.join(NEVER_METRICS)}) only")
+        return None
+    c = read_str(ctx, f"{where}.censoring", d.get("censoring", default_censoring(kind)))
+    if c not in CENSORING:
+        ctx.range_error(f"{where}.censoring", c, "one of " + ", ".join(repr(x) for x in CENSORING))
+    return c
 
 
 def _constraint(ctx, i, d, observer) -> Constraint:
     where = f"constraints[{i}]"
-    check_keys(ctx, d, ("metric", "statistic", "<=", ">="), where)
+    check_keys(ctx, d, ("metric", "statistic", "<=", ">=", "censoring"), where)
     m, s = _metric_stat(ctx, where, d, observer)
     ops = [op for op in ("<=", ">=") if op in d]
     if len(ops) != 1:
@@ -543,4 +575,4 @@ def _constraint(ctx, i, d, observer) -> Constraint:
         ctx.type_error(key, b, "a number")
     if not math.isfinite(b):
         ctx.range_error(key, b, "a finite number")
-    return Constraint(m, s, op, float(b))
+    return Constraint(m, s, op, float(b), _censoring(ctx, where, d, m, "constraint"))

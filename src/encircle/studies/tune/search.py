@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from encircle.studies.tune.evaluation import Executor, evaluate
+from encircle.studies.tune.evaluation import Executor, evaluate, seen
 from encircle.studies.tune.problem import TuneError, TuneProblem
 
 __all__ = ["open_study", "optimise"]
@@ -147,11 +147,13 @@ def _run_trial(study, trial, problem, ex, i):
     trial.set_user_attr("encircle:stats", res["stats"])
     trial.set_user_attr("encircle:never", res["never"])
     trial.set_user_attr("encircle:censored", res["censored"])
+    if res["graded"]:  # graded times of never-converged runs (only when some are asked for)
+        trial.set_user_attr("encircle:graded", res["graded"])
     if res["pruned"]:  # stopped early: infeasible, statistics over the runs evaluated
         trial.set_user_attr("encircle:runs", res["runs"])
     for label, v in res["violations"].items():
         trial.set_constraint(label, v)
-    vals = [res["censored"][o.column] for o in problem.objectives]
+    vals = [seen(o, res) for o in problem.objectives]
     if not all(math.isfinite(v) for v in vals):
         trial.set_user_attr("encircle:error", "an objective is not finite: " + ", ".join(
             f"{o.column} = {v}" for o, v in zip(problem.objectives, vals)))
