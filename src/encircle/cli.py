@@ -216,9 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--frames", type=int, default=150,
                    help="at most this many frames (default 150)")
     a.add_argument("--dpi", type=int, default=80, help="resolution (default 80)")
-    a.add_argument("--view", choices=("fit", "target", "world"), default="fit",
+    a.add_argument("--view", choices=("fit", "target", "world", "orbit"), default="fit",
                    help="camera: follow the formation (fit, default), centre on the target, "
-                        "or the whole path (world)")
+                        "the whole path (world), or the target's frame turning with a "
+                        "rotating formation's slots (orbit)")
     a.add_argument("--warp", choices=("change", "linear"), default="change",
                    help="frames dense where things change (default) or even in time")
     a.add_argument("--trail", type=float, default=20.0,
@@ -418,6 +419,11 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print(f"{spec.scenario.name}: {spec.scenario.n} UAVs, {spec.t_end:g} s, "
               f"{info.get('method')} ({info.get('steps')} steps)")
+        from encircle.model.orbit import orbit_text
+
+        orbit = orbit_text(res.params)  # a rotating formation: its rate (encircle.model.orbit)
+        if orbit:
+            print(f"  {orbit}")
         w = max(len(k) for k in m)
         for k, val in m.items():
             print(f"  {k:<{w}}  {val:.6g}")

@@ -128,11 +128,14 @@ def _knob(k: S.Knob, value, has_file: bool = False):
 _SECTIONS = (("controller", "Controller (eqn:controllerCJ)"), ("graph", "Communication graph"),
              ("scenario", "Scenario"), ("observer", "Speed observer and measurement noise"),
              ("comm", "Real conditions: messages"), ("wind", "Real conditions: wind"),
-             ("faults", "Real conditions: faults"), ("integrator", "Integrator"))
+             ("faults", "Real conditions: faults"),
+             ("safety", "Safety filter (collision avoidance)"), ("integrator", "Integrator"))
 #: a line under a section's heading
 _SECTION_NOTES = {
     "comm": "each UAV broadcasts every period; period 0 is the ideal (current states known)",
     "faults": "UAV@TIME KIND, KIND one of drop, silent, stuck",
+    "safety": "cbf: the least change of the law's input that keeps every pair apart; "
+              "potential: a repulsive term; none: the paper's law",
 }
 
 

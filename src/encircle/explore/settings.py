@@ -17,8 +17,8 @@ two components (one knob each, the list ``wind.velocity``) and ``faults`` (a tex
 
 The real-conditions knobs (:data:`REAL_CONDITIONS_KNOBS`: the speed source, the messages'
 period, latency, jitter, loss, hold mode and seed, the wind and its gusts, the faults and the
-reslot policy) take their units, documentation, bounds and choices from the model's
-declarations (:func:`declared`, i.e. :func:`encircle.model.parameters.params_of` of the
+reslot policy, the safety filter and the distance it keeps) take their units, documentation,
+bounds and choices from the model's declarations (:func:`declared`, i.e. :func:`encircle.model.parameters.params_of` of the
 section's classes, the rows of :func:`encircle.model.registry.parameter_table`). A key the
 base table does not hold is written only when its knob leaves the API's default, so an
 ideal run's table and exported file look as before.
@@ -36,7 +36,8 @@ import re
 from dataclasses import dataclass, field
 
 from encircle.errors import ValidationError
-from encircle.io.checking import ConfigError, show_file_value
+from encircle.io.checking import ConfigError, Context, show_file_value
+from encircle.io.frames import read_wind_table
 from encircle.io.scenario_file import resolve_scenario_dict, scenario_from_dict
 from encircle.model.laws import NEIGHBOUR_MODES
 from encircle.model.laws import FractionalPower as Controller
@@ -222,6 +223,9 @@ REAL_CONDITIONS_KNOBS: tuple[Knob, ...] = (
     Knob("reslot", "after a drop", "formation.reslot", "choice", section="faults",
          options=tuple((r, r) for r in RESLOT),
          help="formation.reslot: none keeps every slot; redistribute closes the formation up"),
+    _conditions_knob("safety_filter", "safety.filter", "collision avoidance", "choice",
+                     section="safety"),
+    _conditions_knob("safety_radius", "uav.safety_radius", "distance kept", section="safety"),
 )
 
 #: the real-conditions knobs that are one number of a list key: knob id -> (key, index)
@@ -729,5 +733,7 @@ def base_from_file(path) -> dict:
                           "encircle explore takes a scenario file")
     data = resolve_scenario_dict(data, path, Path(path).parent)
     scenario_from_dict(data, file=path, base_dir=Path(path).parent)  # fail early, as run would
+    if isinstance(data.get("wind"), dict):  # wind.speed, wind.from -> the knobs' wind.velocity
+        data["wind"] = read_wind_table(Context(path), data["wind"])
     data.setdefault("name", Path(path).stem)
     return data
