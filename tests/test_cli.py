@@ -22,8 +22,8 @@ B8 = "initial = [[18.2, 71.5, 8.0, 0.0], [-11.7, 97.7, 8.0, 0.8]]\n"
 #: (what is wrong, file text, the message after "FILE: ")
 BAD_FILES = [
     ("bad TOML", "t_end = = 3\n", "invalid TOML: Invalid value (at line 1, column 9)"),
-    ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: comm, controller, faults, formation, graph, "
-     "initial, integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind"),
+    ("unknown key", B + "tend = 3.0\n", "unknown key tend: allowed here: comm, controller, faults, formation, frame, "
+     "graph, initial, integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind"),
     ("unknown key in a table", B + "[graph]\nrange = 300.0\n", "unknown key graph.range: allowed here: R, sigma, target_link"),
     ("missing initial", "[graph]\nR = 300.0\n", "initial is missing: give initial = [[x, y, v, phi], ...] "
      "or an [initial] table of random states"),
@@ -70,6 +70,14 @@ BAD_FILES = [
     ("uav.max_accel", B + "[uav]\nmax_accel = 0.0\n", "uav.max_accel = 0.0 is out of range: must be > 0 and <= 1e+06 (inf: no limit)"),
     ("uav.max_turn_rate", B + "[uav]\nmax_turn_rate = -1.0\n",
      "uav.max_turn_rate = -1.0 is out of range: must be > 0 and <= 10000 (inf: no limit)"),
+    ("uav.max_bank", B + "[uav]\nmax_bank = 1.6\n",
+     "uav.max_bank = 1.6 is out of range: must be > 0 and < 1.5708 (inf: no limit)"),
+    ("uav.max_roll_rate", B + "[uav]\nmax_roll_rate = 0.0\n",
+     "uav.max_roll_rate = 0.0 is out of range: must be > 0 and <= 10000 (inf: no limit)"),
+    ("uav.max_roll_rate without a sample period", B + "[uav]\nmax_roll_rate = 0.5\n",
+     "uav.max_roll_rate = 0.5 is out of range: must be inf (no limit) unless "
+     "controller.sample_period is set (the roll-rate limit acts on the held input, per "
+     "sample)"),
     ("observer", 'observer = "kalman"\n' + B,
      "observer = 'kalman' is out of range: must be one of 'linear', 'fractional', 'none', or a table"),
     ("observer.tau_o", B + "[observer]\ntau_o = 0.3\n",
@@ -260,7 +268,7 @@ USAGE_ERRORS = [
     ("missing option value", ["run", "a.toml", "--out"],
      "encircle run: argument -o/--out: expected one argument (see 'encircle run --help')"),
     ("bad choice", ["animate", "r.nc", "--view", "side"], "encircle animate: argument --view: invalid "
-     "choice: 'side' (choose from 'fit', 'target', 'world') (see 'encircle animate --help')"),
+     "choice: 'side' (choose from 'fit', 'target', 'world', 'orbit') (see 'encircle animate --help')"),
     ("bad choice, --traceback", ["animate", "r.nc", "--traceback", "--warp", "log"], "encircle animate: "
      "argument --warp: invalid choice: 'log' (choose from 'change', 'linear') (see 'encircle animate --help')"),
     ("bad number", ["tune", "a.toml", "--trials", "many"],

@@ -33,6 +33,11 @@ COMPANIONS = {
     ("comm", "jitter"): {"period": 0.1},
     ("comm", "loss"): {"period": 0.1},
     ("integrator", "h_max"): {"h_min": 1e-12},
+    # the target's measurement needs the law to use measurements
+    ("noise", "target_position_std"): {"feedback": "measured"},
+    ("noise", "target_velocity_std"): {"feedback": "measured"},
+    ("noise", "target_period"): {"feedback": "measured"},
+    ("noise", "target_latency"): {"feedback": "measured"},
 }
 #: the magnitudes limits names for declared parameters: key -> (lower, upper) as declared
 #: (``("ge", x)``, ``("gt", x)``, ...; ``None``: no such bound)
@@ -42,6 +47,7 @@ EXPECTED = {
     "uav.v_max": (("gt", 0), ("le", L.SPEED_MAX)),
     "uav.max_accel": (("gt", 0), ("le", L.ACCEL_MAX)),
     "uav.max_turn_rate": (("gt", 0), ("le", L.TURN_RATE_MAX)),
+    "uav.max_roll_rate": (("gt", 0), ("le", L.TURN_RATE_MAX)),
     "controller.tau": (("gt", -0.5), ("le", L.TAU_MAX)),
     "controller.k1": (("ge", L.GAIN_MIN), ("le", L.GAIN_MAX)),
     "controller.k2": (("ge", L.GAIN_MIN), ("le", L.GAIN_MAX)),

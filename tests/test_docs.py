@@ -164,7 +164,8 @@ def _python_blocks(page):
 # getting-started.md and results.md run in full in tests/test_docs_output.py, their printed
 # output compared with the page's
 @pytest.mark.parametrize("page,skip", [("howto/target.md", ()),
-                                       ("howto/control-law.md", ())])
+                                       ("howto/control-law.md", ()),
+                                       ("howto/frames.md", ())])
 def test_code_on_the_page_runs(page, skip, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")

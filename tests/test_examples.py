@@ -12,7 +12,7 @@ from encircle.cli import main
 from encircle.run.result import Result
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SCENARIOS = ["constant-velocity", "waypoints", "recorded", "circle-6uav"]
+SCENARIOS = ["constant-velocity", "waypoints", "recorded", "circle-6uav", "standoff-orbit"]
 #: horizons of the test runs (s): short, and long enough for the waypoints' second point
 T_END = {"waypoints": 65.0}
 

@@ -259,7 +259,7 @@ OUT_OF_RANGE = {"tau": -0.7, "k1": -1.0, "k2": 0.0, "R": 0.0, "sigma": -1.0, "se
                 "n": 0, "t_end": -5.0, "position_std": -1.0, "heading_std": -1.0,
                 "lambda2_every": 0, "comm_period": -0.1, "latency": -1.0, "jitter": -0.5,
                 "loss": 1.5, "comm_seed": -1, "wind_x": 2e4, "wind_y": -2e4, "gust_std": -1.0,
-                "gust_tau": 0.0, "wind_seed": -1,
+                "gust_tau": 0.0, "wind_seed": -1, "safety_radius": -1.0,
                 "tau_b": -0.9, "k1_b": 0.0, "k2_b": -1.0}
 #: bad texts of the text knobs (the fault list): its form, then values the scenario refuses
 BAD_TEXTS = {"faults": [("a boolean", True), ("a number", 3.0), ("a list", ["1@2 drop"]),

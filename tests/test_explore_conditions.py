@@ -61,7 +61,7 @@ def test_each_conditions_knob_takes_unit_bounds_and_choices_from_the_model():
     ids = {k.id for k in S.REAL_CONDITIONS_KNOBS}
     assert ids == {"speed_source", "comm_period", "latency", "jitter", "loss", "hold",
                    "comm_seed", "wind_x", "wind_y", "gust_std", "gust_tau", "wind_seed",
-                   "faults", "reslot"}
+                   "faults", "reslot", "safety_filter", "safety_radius"}
     for k in S.REAL_CONDITIONS_KNOBS:
         if k.key in ("faults", "formation.reslot"):
             continue  # not a component's declared parameter: the model's constants below
@@ -205,3 +205,14 @@ def test_a_bad_condition_gets_the_clis_message_beside_its_field(knobs, knob, ove
     assert main(["validate", str(f), *sets]) == 2
     line = capsys.readouterr().err.strip().splitlines()[0]
     assert line == f"{f}: {page.errors[knob]}"
+
+
+def test_the_safety_knobs_reach_the_scenario_and_an_ideal_table_holds_none(values):
+    """The explorer's safety section: the filter and the distance it keeps are written to the
+    scenario table as the file keys ``safety.filter`` and ``uav.safety_radius``; left at the
+    defaults, the table has no ``[safety]`` section (the paper's run, unchanged)."""
+    assert "safety" not in S.scenario_dict(values, S.PAPER_BASE)
+    d = S.scenario_dict(dict(values, safety_filter="cbf", safety_radius=20.0), S.PAPER_BASE)
+    assert d["safety"] == {"filter": "cbf"} and d["uav"]["safety_radius"] == 20.0
+    back = S.knob_defaults(d)
+    assert (back["safety_filter"], back["safety_radius"]) == ("cbf", 20.0)

@@ -609,8 +609,12 @@ def test_examples_validate_and_run_briefly(tmp_path, capsys, example):
     if "[axes]" in f.read_text():  # a robustness study: run by tests/test_robustness.py
         return
     if "[sweep]" in f.read_text():
+        # random faults strike within the run: their window shrinks with the horizon
+        window = (["--set", "scenario.random_faults.t=[0.1, 0.4]"]
+                  if "random_faults" in f.read_text() else [])
         code, _, err = run_cli(capsys, "sweep", f, "-o", tmp_path / "o", "-q", "-j", "1",
-                               "--set", "random.count=1", "--set", "scenario.t_end=0.5")
+                               "--set", "random.count=1", "--set", "scenario.t_end=0.5",
+                               *window)
     else:
         code, _, err = run_cli(capsys, "run", f, "-o", tmp_path / "o", "-q", "--no-plots", "--set", "t_end=0.5")
     assert (code, err) == (0, "")
@@ -650,15 +654,15 @@ def test_validate_reports_every_error_of_a_file(tmp_path, capsys):
     code, out, err = run_cli(capsys, "validate", f)
     assert code == 2 and out == ""
     assert err.splitlines() == [
-        f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, graph, initial, "
-        "integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind",
+        f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, frame, graph, "
+        "initial, integrator, name, noise, observer, random_faults, safety, t_end, target, uav, wind",
         f"{f}: graph.R = 0.0 is out of range: must be a finite number > 0 and <= 1e+07",
         f"{f}: controller.tau = 'x' has the wrong type: must be a number",
         f"{f}: t_end = -3.0 is out of range: must be a finite number > 0",
         f"{f}: integrator.rtol = 2.0 is out of range: must be a finite number >= 1e-13 and < 1"]
     code, out, err = run_cli(capsys, "run", f)  # one line, pointing at validate
     assert code == 2 and err == (f"{f}: unknown key tend: allowed here: comm, controller, faults, formation, "
-                                 "graph, initial, integrator, name, noise, observer, random_faults, safety, t_end, target, "
+                                 "frame, graph, initial, integrator, name, noise, observer, random_faults, safety, t_end, target, "
                                  "uav, wind "
                                  f"(and 4 more: encircle validate {f} lists them all)\n")
     s = tmp_path / "sw.toml"

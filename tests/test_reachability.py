@@ -41,7 +41,7 @@ def spread_start(n, seed, scale):
 
 
 @pytest.mark.parametrize("n,path,t_end", [(12, "dense", 30.0), (12, "sparse", 30.0),
-                                          (80, "sparse", 10.0)])
+                                          (80, "sparse", 30.0)])
 def test_counts_against_networkx_on_a_run_that_starts_disconnected(n, path, t_end):
     s = paper_scenario("A", tau=-0.1).replace(initial=spread_start(n, 3, 900.0),
                                               formation=Formation(n=n))

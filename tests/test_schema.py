@@ -117,7 +117,8 @@ def test_parameter_table_covers_every_component():
 def test_engine_slots_come_from_the_declarations():
     declared = {p.engine for _, cls in registry.component_classes()
                 for _, p in schema.params_of(cls) if p.engine}
-    assert declared | {"OBS", "TAB_H", "COND", "WIND"} == set(L.SLOTS)
+    assert declared.isdisjoint(registry.ENGINE_OWN_SLOTS)
+    assert declared | set(registry.ENGINE_OWN_SLOTS) == set(L.SLOTS)
     assert sorted(L.SLOTS.values()) == list(range(L.NPAR))
     s = encircle.paper_scenario("A", 0.1).replace(R=250.0, observer="linear", v_max=30.0)
     par = registry.pack_engine_params(s, L.SLOTS, 0.01)

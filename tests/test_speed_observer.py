@@ -94,7 +94,7 @@ def test_observer_does_not_change_the_plant():
 def test_custom_observer_object_and_rk4():
     obs = Observer(tau_o=-0.2, l1=2.0, l2=2.0)
     r = simulate(encircle.paper_scenario("A", -0.1), t_end=60.0, method="rk4", observer=obs)
-    assert r.params["observer"] == {"tau_o": -0.2, "l1": 2.0, "l2": 2.0}
+    assert r.params["observer"] == {"tau_o": -0.2, "l1": 2.0, "l2": 2.0, "frame": "paper"}
     assert np.abs(r.speed_estimation_error()[-1]).max() < 1e-3
 
 

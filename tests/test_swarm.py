@@ -463,3 +463,46 @@ def test_rounds_mode_approaches_exact_in_the_dense_engine():
         errs.append(np.abs(rs.positions[-1] - ex.positions[-1]).max())
     assert all(b < a for a, b in zip(errs, errs[1:])), errs
     assert errs[-1] < 0.01 * errs[0], errs
+
+
+def test_cell_grid_of_a_very_wide_swarm_is_bounded_not_overflowed():
+    """A swarm spread over 1e12 m (a state just before divergence): the grid's cell count
+    is computed in floating point, so it stays within 4 n + 64 cells; an integer product of
+    the cell counts overflowed here and was a negative array size."""
+    from encircle.engine.neighbours import cell_list
+
+    pos = np.array([[0.0, 0.0], [1e12, 1e12], [5.0, 5.0], [-1e12, 3e11]])
+    order, start, cell, nx_, ny_, x0, y0, h = cell_list(pos, 330.0)
+    assert 0 < nx_ * ny_ <= 4 * pos.shape[0] + 64
+    assert sorted(order) == [0, 1, 2, 3] and start[-1] == pos.shape[0]
+    with pytest.raises(FloatingPointError):  # past any scenario's span: diverged
+        cell_list(np.array([[0.0, 0.0], [1e300, 0.0]]), 330.0)
+
+
+def test_a_list_that_overflows_mid_run_reruns_to_the_run_with_room_from_the_start(monkeypatch):
+    """80 UAVs gathering from 1.8 km onto one polygon: their lists, sized for the spread
+    start, overflow mid-run. The run stops there and is rerun with room (before, it went on
+    with truncated one-sided lists, diverged and failed inside the compiled loop); the rerun
+    equals a run given that room from the start, bit for bit."""
+    from encircle.run import simulation
+
+    rng = np.random.default_rng(3)
+    n = 80
+    xy = rng.uniform(-900, 900, (n, 2))
+    init = np.column_stack([xy, rng.uniform(8, 10, n), rng.uniform(-np.pi, np.pi, n)])
+    s = encircle.paper_scenario("A", tau=-0.1).replace(initial=init,
+                                                        formation=encircle.Formation(n=n))
+    orig = simulation._list_capacity
+    sized = []
+    monkeypatch.setattr(simulation, "_list_capacity",
+                        lambda y0, par: sized.append(orig(y0, par)) or sized[-1])
+    with pytest.warns(encircle.errors.ConnectivityWarning):
+        res = encircle.simulate(s, t_end=16.0, path="sparse")
+    cap = res.integrator["neighbour_capacity"]
+    assert not res.integrator["diverged"] and np.isfinite(res.positions).all()
+    assert cap > sized[0]  # the lists grew: the case under test
+    monkeypatch.setattr(simulation, "_list_capacity", lambda y0, par: cap)
+    with pytest.warns(encircle.errors.ConnectivityWarning):
+        ref = encircle.simulate(s, t_end=16.0, path="sparse")
+    assert ref.integrator["neighbour_capacity"] == cap
+    np.testing.assert_array_equal(res.positions, ref.positions)

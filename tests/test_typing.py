@@ -9,7 +9,7 @@ import inspect
 
 import pytest
 
-MODULES = ["paper.analysis", "io.canonical", "io.checking", "io.initial", "io.overrides",
+MODULES = ["paper.analysis", "io.canonical", "io.checking", "io.frames", "io.initial", "io.overrides",
            "io.scenario_file", "io.sections", "io.target_table", "io.tomlio", "model.dynamics",
            "paper.equations", "paper.errata",
            "errors", "model.formation", "model.graph", "io.jsonio", "model.laws",
