@@ -81,7 +81,7 @@ from encircle.numerics.preconditioner import apply_two_level
 from encircle.model.limits import DENSE_MAX_N
 
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "MODE_CHEBYSHEV",
-           "DENSE_MAX_N", "chebyshev_rounds", "rounds_residual",
+           "DENSE_MAX_N", "chebyshev_rounds", "rounds_residual", "jacobi_row",
            "consensus_terms", "consensus_terms_parallel",
            "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse", "PAIR_CHUNK", "SKIN_FRACTION",
@@ -505,7 +505,7 @@ def jacobi_rounds(nbr, cnt, wgt, wsum, b, x0, m, x, tmp):
 
 
 @njit(cache=True, inline="always")
-def _jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap):
+def jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap):
     """UAV ``i``'s Jacobi update ``(b_i + sum_j a_ij x_j) / d_i`` from its neighbours'
     messages ``x``, one round (``wsum[i] > 0``)."""
     sx, sy = b[i, 0], b[i, 1]
@@ -522,7 +522,7 @@ def _jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap):
 def _jacobi_sweep(nbr, cnt, wgt, wsum, b, x, out, cap):
     for i in range(x.shape[0]):
         if wsum[i] > 0.0:
-            out[i, 0], out[i, 1] = _jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap)
+            out[i, 0], out[i, 1] = jacobi_row(i, nbr, cnt, wgt, wsum, b, x, cap)
         else:
             out[i, 0] = 0.0
             out[i, 1] = 0.0
@@ -568,7 +568,7 @@ def _chebyshev_step(nbr, cnt, wgt, wsum, b, cur, prev, omega, cap):
     # row i of prev (x_(k-1)) is read by UAV i alone: overwritten in place by x_(k+1)
     for i in range(cur.shape[0]):
         if wsum[i] > 0.0:
-            jx, jy = _jacobi_row(i, nbr, cnt, wgt, wsum, b, cur, cap)
+            jx, jy = jacobi_row(i, nbr, cnt, wgt, wsum, b, cur, cap)
             prev[i, 0] = omega * (jx - prev[i, 0]) + prev[i, 0]
             prev[i, 1] = omega * (jy - prev[i, 1]) + prev[i, 1]
         else:

@@ -88,6 +88,7 @@ from encircle.engine.sparse_law import (
     cg_solve,
     chebyshev_rounds,
     jacobi_rounds,
+    jacobi_row,
     rounds_residual,
     warm_guess,
     warm_store,
@@ -373,15 +374,7 @@ def sparse_cond_control(t, y, model, work, law):
                 acc[i, 0] = guess[i, 0]
                 acc[i, 1] = guess[i, 1]
             elif rooted[i] == 1:  # silent: hears the solved others, heard by none
-                ax, ay = b[i, 0], b[i, 1]
-                for k in range(min(cnt[i], cap)):
-                    w = wgt[i, k]
-                    if w > 0.0:
-                        j = nbr[i, k]
-                        ax += w * guess[j, 0]
-                        ay += w * guess[j, 1]
-                acc[i, 0] = ax / wsum[i]
-                acc[i, 1] = ay / wsum[i]
+                acc[i, 0], acc[i, 1] = jacobi_row(i, nbr, cnt, wgt, wsum, b, guess, cap)
             else:  # no path to the target: it holds speed and heading
                 acc[i, 0] = 0.0
                 acc[i, 1] = 0.0
