@@ -32,6 +32,7 @@ if TYPE_CHECKING:  # annotations only
     from encircle.run.result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record",
+           "effort_to_formation",
            "WINDOW", "STILL_SPEED", "OFFSET_METRICS", "offset_metrics", "held_slots",
            "is_finite_run", "formation_error_alive", "alive_error", "all_dropped", "unsolved",
            "ROUNDING_ZERO", "clamp_connectivity", "format_value"]
@@ -71,6 +72,11 @@ METRICS: dict[str, Metric] = {
                               "magnitude"),
     "effort_dv": Metric("m s-1", "integral over time of sum_i |v'_i|"),
     "effort_dphi": Metric("rad", "integral over time of sum_i |phi'_i|"),
+    "effort_to_formation": Metric(
+        "m s-1", "integral of the effort's integrand sum_i |p''_i| from the start to "
+                 "convergence_time: the effort spent reaching the formation, so that runs "
+                 "compare at the same formation quality (0 for a run that starts in it)",
+        "the errors never settle below the threshold, or every UAV dropped out (a fault)"),
     "smoothness": Metric("m s-2", "total variation of the applied acceleration, sum_i sum_k "
                                   "|p''_i(t_k+1) - p''_i(t_k)| (lower is smoother: fewer and "
                                   "smaller ripples)"),
@@ -186,6 +192,36 @@ def _trapz(y, t):
     return float(np.trapezoid(y, t)) if hasattr(np, "trapezoid") else float(np.trapz(y, t))
 
 
+def effort_to_formation(t: np.ndarray, accelerations: np.ndarray, convergence: float) -> float:
+    """The control effort spent until the formation is reached: ``effort``'s integrand
+    ``sum_i |p''_i|`` integrated (trapezoid over the samples) from ``t[0]`` to
+    ``convergence``, the time :func:`convergence_time` returns (a sample of ``t``).
+
+    The one function both :func:`metrics` (from a Result) and the batch path
+    (:mod:`encircle.run.batch_metrics`, from the engine's arrays) call. ``effort`` over the
+    whole run also counts what a run spends holding the formation afterwards, which differs
+    between settings that form at different speeds; this compares them at the same
+    formation quality (the convergence threshold).
+
+    Parameters
+    ----------
+    t : (T,) s
+    accelerations : (T, n, 2) the applied accelerations ``p''_i`` (``Result.accelerations``)
+    convergence : float
+        The run's ``convergence_time``, s (NaN: it never settles).
+
+    Returns
+    -------
+    float
+        m/s; 0 when ``convergence == t[0]``, NaN when ``convergence`` is not finite.
+    """
+    if not math.isfinite(convergence):
+        return float("nan")
+    k = int(np.searchsorted(t, convergence, side="left"))  # t[k] == convergence
+    acc = np.asarray(accelerations, float)[:k + 1]
+    return _trapz(np.linalg.norm(acc, axis=-1).sum(axis=1), t[:k + 1])
+
+
 def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
     (which gives each one's unit and meaning); an undefined metric is NaN, and every one is
@@ -220,6 +256,7 @@ def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> d
         "effort": _trapz(np.linalg.norm(acc, axis=-1).sum(axis=1), t),
         "effort_dv": _trapz(np.abs(u[..., 0]).sum(axis=1), t),
         "effort_dphi": _trapz(np.abs(u[..., 1]).sum(axis=1), t),
+        "effort_to_formation": effort_to_formation(t, acc, conv),
         "smoothness": float(np.linalg.norm(np.diff(acc, axis=0), axis=-1).sum()),
         "lambda2_min": float(clamp_connectivity(lam.min(), result.n + 1)),
         "lambda2_final": float(clamp_connectivity(lam[-1], result.n + 1)),
