@@ -35,7 +35,8 @@ import numpy as np
 from encircle.errors import check_real
 from encircle.model.orbit import slot_positions
 from encircle.measure.metrics import (METRICS, OFFSET_METRICS, WINDOW, clamp_connectivity,
-                                      held_slots, metrics, offset_metrics, unsolved)
+                                      effort_to_formation, held_slots, metrics, offset_metrics,
+                                      unsolved)
 
 __all__ = ["EngineRun", "batch_metrics", "simulate_metrics", "simulate_runs"]
 
@@ -190,6 +191,8 @@ def _group_metrics(runs, threshold, window):
             vals.update(_offsets(runs, t, Y, P, VT, err, clean, threshold, window))
             vals.update(_reachability(runs, t, Y, P, lam, clean))
             vals.update(_airframe(runs, t, Y, U, clean))
+            vals["effort_to_formation"] = _effort_to_formation(t, Y, U,
+                                                               vals["convergence_time"], clean)
             # each UAV cut off from the start is a "lost" event at t = 0 of the Result
             vals["disconnections"] = vals["disconnections"] + vals["cut_off_start"]
     out = {k: np.full(R, np.nan) for k in METRICS}
@@ -201,6 +204,7 @@ def _group_metrics(runs, threshold, window):
     # every UAV dropped out: no formation left to converge (measure.metrics.metrics)
     out["convergence_time"][gone] = np.nan
     out["final_error"][gone] = np.nan
+    out["effort_to_formation"][gone] = np.nan
     for r in np.flatnonzero(~clean):  # diverged or otherwise unclean: the per-run rules
         with np.errstate(all="ignore"):  # as simulate_many builds a diverged run's Result
             m = metrics(runs[r].result(), threshold=threshold, window=window)
@@ -228,6 +232,22 @@ def _offsets(runs, t, Y, P, VT, err, clean, threshold, window) -> dict:
                            threshold, window)
         for k in OFFSET_METRICS:
             out[k][r] = m[k]
+    return out
+
+
+def _effort_to_formation(t, Y, U, conv, clean) -> np.ndarray:
+    """``effort_to_formation`` of the clean runs, run by run with the function the per-run
+    path calls (:func:`encircle.measure.metrics.effort_to_formation`), on the applied
+    accelerations :attr:`Result.accelerations` would hold up to each run's convergence time
+    (the same elementwise arithmetic: ``p'' = M u``, ``eqn:model``)."""
+    out = np.full(Y.shape[0], np.nan)
+    for r in np.flatnonzero(clean & np.isfinite(conv)):
+        k = int(np.searchsorted(t, conv[r], side="left")) + 1  # the samples up to it
+        v, phi = Y[r, :k, :, 2], Y[r, :k, :, 3]
+        c, s = np.cos(phi), np.sin(phi)
+        dv, dphi = U[r, :k, :, 0], U[r, :k, :, 1]
+        acc = np.stack([c * dv - v * s * dphi, s * dv + v * c * dphi], axis=-1)
+        out[r] = effort_to_formation(t[:k], acc, float(conv[r]))
     return out
 
 
