@@ -34,6 +34,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from encircle.measure.metrics import METRICS
+
 if TYPE_CHECKING:  # annotations only (the sweep file's module imports this one)
     import encircle.studies.sweep.file
 
@@ -269,10 +271,10 @@ class Store:
 
     def _results(self, cols: dict) -> dict:
         """A chunk's run ids and result columns (its parameter columns left out; a chunk of
-        a store written before timings were kept gets NaN timings)."""
+        a store written before timings, or a metric, were kept gets NaN there)."""
         params = self.parameters()
         out = {k: v for k, v in cols.items() if k == "run" or k not in params}
-        for k in TIMING_COLUMNS:
+        for k in (*TIMING_COLUMNS, *METRICS):
             if k not in out:
                 out[k] = np.full(len(out["run"]), np.nan)
         return out
