@@ -25,7 +25,10 @@ interval, a one-sided Wilcoxon signed-rank test beyond the margin, Holm's correc
 the claims and conditions of one study, the rank-biserial effect size
 (:mod:`encircle.measure.paired`). A claim about effort or smoothness is guarded: beside it,
 whether both sides reach comparable formations (:data:`FORMATION_FACTOR`); when the
-``tau < 0`` side's is worse, the verdict is "holds, at a worse formation".
+``tau < 0`` side's is worse, the verdict is "holds, at a worse formation". Beside the effort
+claim, the effort spent until the formation is reached (``effort_to_formation``) is compared
+the same way (:attr:`PairedVerdict.at_formation`): the two sides at equal formation quality,
+shown, not deciding.
 
 The proof's key step is checked the same way (:func:`residual_terms`,
 :func:`residual_summary`): the size of the residual ``r_s`` against the homogeneous part
@@ -94,6 +97,13 @@ class Claim:
         What the claim says of ``tau < 0`` against ``tau > 0`` for the deciding metrics.
     supporting : tuple of str
         Metrics shown beside the deciding ones, not deciding.
+    guarded : bool
+        A claim about effort or smoothness: its paired verdict says whether the formations
+        compare (:func:`formation_guard`).
+    at_formation : str
+        A metric measuring the claim's quantity at the same formation quality (e.g.
+        ``effort_to_formation``): its paired comparison is reported beside the paired
+        verdict (:attr:`PairedVerdict.at_formation`), not deciding; empty for none.
     """
 
     number: int
@@ -104,6 +114,8 @@ class Claim:
     supporting: tuple = ()
     #: a claim about effort or smoothness: its verdict says whether the formations compare
     guarded: bool = False
+    #: the claim's quantity at equal formation quality, compared beside the paired verdict
+    at_formation: str = ""
 
 
 CLAIMS = (
@@ -113,7 +125,8 @@ CLAIMS = (
     Claim(2, "less control effort",
           "tau < 0 requires low control effort to accomplish the formation task",
           ("effort",), "lower", ("peak_dv", "peak_dphi", "effort_dv", "effort_dphi",
-                                 "time_on_bound"), guarded=True),
+                                 "time_on_bound", "effort_to_formation"), guarded=True,
+          at_formation="effort_to_formation"),
     Claim(3, "less stiff lambda_2(t)",
           "tau < 0 reduces the stiffness of the rises and valleys in the time-varying "
           "connectivity profile", ("lambda2_tv", "lambda2_max_rate"), "lower",
@@ -361,7 +374,9 @@ def paired_rule_text(margin=0.05, alpha=ALPHA, confidence=CONFIDENCE,
             "and the windowed formation errors' medians are within a factor "
             f"{factor:g} of each other (or both below the convergence threshold); "
             "otherwise a holding claim whose tau < 0 side forms worse is 'holds, at a worse "
-            "formation'.")
+            "formation'. Beside the effort claim, the effort spent until the formation is "
+            "reached (effort_to_formation) is compared the same way over the starts that "
+            "form on both sides: shown, not deciding.")
 
 
 #: the paired rule with the default margin
@@ -391,6 +406,10 @@ class PairedVerdict:
         claim).
     formation_ratio : float
         The largest ratio, tau < 0 over tau > 0, of the :data:`FORMATION_METRICS` medians.
+    at_formation : tuple
+        ``(metric, PairedComparison)`` of the claim's :attr:`Claim.at_formation` metric
+        (the same rule, over the starts that form on both sides; not deciding, not in the
+        Holm family), or ``()``.
     """
 
     claim: Claim
@@ -401,6 +420,7 @@ class PairedVerdict:
     p_holm: float
     formation: str = ""
     formation_ratio: float = math.nan
+    at_formation: tuple = ()
 
     @property
     def binding(self) -> tuple:
@@ -524,10 +544,13 @@ def evaluate_paired(table, claims=CLAIMS, negative=(-0.2, -0.1), positive=(0.1, 
             if any(math.isnan(x.p) for _, x in comps):
                 p = math.nan
             guard = formation_guard(sub, negative, positive, factor, threshold) if c.guarded                 else ("", math.nan)
-            pending.append((c, key, comps, p, guard))
+            at = ((c.at_formation, paired_comparison(
+                *_paired_sides(sub, c.at_formation, negative, positive, h), c.direction,
+                margin, **kwargs)) if c.at_formation and c.at_formation in sub else ())
+            pending.append((c, key, comps, p, guard, at))
     adjusted = holm([x[3] for x in pending]) if pending else []
     out = []
-    for (c, key, comps, p, guard), q in zip(pending, adjusted):
+    for (c, key, comps, p, guard, at), q in zip(pending, adjusted):
         each = [x.interval for _, x in comps]
         if "does not hold" in each:
             verdict = "does not hold"
@@ -537,7 +560,7 @@ def evaluate_paired(table, claims=CLAIMS, negative=(-0.2, -0.1), positive=(0.1, 
             verdict = "undecided"
         out.append(PairedVerdict(claim=c, group=key, verdict=verdict, comparisons=comps, p=p,
                                  p_holm=float(q), formation=guard[0],
-                                 formation_ratio=guard[1]))
+                                 formation_ratio=guard[1], at_formation=at))
     return out
 
 
@@ -553,6 +576,13 @@ def paired_markdown(verdicts, digits=3) -> str:
                          f"{_pct(rel[0])} [{_pct(rel[1])}, {_pct(rel[2])}]",
                          _fmt(x.p, 2), _fmt(v.p_holm, 2), _fmt(x.rank_biserial, 2),
                          v.formation or "-"])
+        if v.at_formation:  # the claim's quantity at equal formation quality, not deciding
+            m, x = v.at_formation
+            rel = x.relative
+            rows.append(["", "", f"(beside: {x.interval})", m, x.pairs, _fmt(x.effect, digits),
+                         f"[{_fmt(x.ci_low, digits)}, {_fmt(x.ci_high, digits)}]",
+                         f"{_pct(rel[0])} [{_pct(rel[1])}, {_pct(rel[2])}]",
+                         _fmt(x.p, 2), "-", _fmt(x.rank_biserial, 2), "-"])
     head = ["condition", "claim", "verdict", "deciding metric", "starts", "median difference",
             "95% interval", "relative", "p", "p (Holm)", "rank-biserial", "formations"]
     return _md_table(head, rows)
