@@ -203,6 +203,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-beyond", action="store_true",
                     help="skip the 'beyond the paper' section (a 1024-UAV run and two studies "
                          "of large swarms, about a minute on two cores)")
+    rp.add_argument("--starts", type=int, metavar="N", default=20,
+                    help="random starts (each at every tau) of the claims' paired verdicts "
+                         "(default 20; 0 skips them)")
     rp.add_argument("-q", "--quiet", action="store_true", help="no progress output")
 
     a = add("animate", "Animate a saved result: trajectories, live graph edges shaded by weight, "
@@ -538,6 +541,11 @@ def cmd_reproduce(args) -> int:
     kw = {} if args.workers is None else {"workers": args.workers}
     if args.no_beyond:
         kw["beyond"] = False
+    if args.starts != 20:
+        if args.starts != 0 and args.starts < 2:
+            raise CLIError(f"encircle reproduce: --starts {args.starts} must be 0 (none) or "
+                           ">= 2")
+        kw["starts"] = args.starts
     reproduce(args.out, progress=not args.quiet, **kw)  # ends with its own summary line
     return 0
 

@@ -9,7 +9,9 @@ into ``out``::
     figures/figNN_<name>.png, .pdf   Figures 1-12 of the paper and the extra figures
     data/figNN_<name>.nc             the data behind each figure (NetCDF-4)
     beyond/<run>.nc, timings.json    the runs of the "beyond the paper" section (kept)
+    safety/starts.nc, <run>.nc       the collision-avoidance section's data (kept)
     claims.csv, claims.md            metrics per set and tau, then the verdicts
+    claims_random_starts.csv         the claims' paired verdicts over random starts
     proof_checks.csv                 the residual r_s against F, ||(L_n+B_n)^-1|| per run
     report.html                      everything on one self-contained page
 
@@ -20,6 +22,8 @@ The package, one concern per module:
 :mod:`.specs`          the figures: what each draws and its caption, computed from data
 :mod:`.errata`         the errata summary and the reading decisions
 :mod:`.beyond`         the "beyond the paper" section: large swarms (Figures B1-B4)
+:mod:`.safety`         the "collision avoidance" section (Figures S1, S2, an animation)
+:mod:`.starts`         the claims over random starts: paired, interval-valued verdicts
 :mod:`.store`          finished runs kept on disk as they finish, reused when they match
 :mod:`.drawing`        drawing the figures in a process pool
 :mod:`.page`           ``report.html`` and ``claims.md`` from the Jinja2 templates of

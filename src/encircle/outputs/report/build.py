@@ -23,7 +23,8 @@ _STAGES = 6
 
 
 def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), dpi=150,
-              threshold=1.0, margin=0.05, workers=None, beyond=True) -> Path:
+              threshold=1.0, margin=0.05, workers=None, beyond=True, starts=True,
+              safety=None) -> Path:
     """Regenerate every figure of the paper, the data behind it and the claims table.
 
     Parameters
@@ -51,6 +52,17 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         settings (a 1024-UAV run and two studies, about a minute on two cores), a
         :class:`~encircle.outputs.report.beyond.BeyondSettings` for others, False to skip it. Its
         runs are kept in ``out/beyond/`` as they finish and reused by the next call.
+    safety : bool, SafetySettings or None
+        The "collision avoidance" section (:mod:`encircle.outputs.report.safety`): True
+        for its default settings (W2's first 200 starts without and with the CBF filter,
+        about 30 s on two cores; its data is kept in ``out/safety/`` and reused), a
+        :class:`~encircle.outputs.report.safety.SafetySettings` for others, False to skip
+        it; None (default) follows ``beyond``.
+    starts : bool, int or StartsSettings
+        The claims over random starts (:mod:`encircle.outputs.report.starts`): True for its
+        default settings (20 starts x five tau, a few seconds), a number of starts (``>= 2``),
+        a :class:`~encircle.outputs.report.starts.StartsSettings`, or False (or 0) to skip
+        them. Written to ``claims_random_starts.csv`` and shown beside the paper's verdicts.
 
     Returns
     -------
@@ -99,6 +111,15 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
             [paper_scenario("A", -0.1, observer=k, name=paper_scenario("A", -0.1).name)
              for k in obs_kinds], t_end=t_end)))
         timings["observer runs"] = time.perf_counter() - t0
+        from encircle.outputs.report.starts import run_starts, starts_settings
+
+        st_settings = starts_settings(starts)
+        st = None
+        if st_settings is not None:
+            prog.describe(f"simulating the claims over {st_settings.count} random starts "
+                          f"(x five tau)")
+            st = run_starts(st_settings, PAPER_TAUS, t_end, threshold, margin)
+            timings["random starts"] = st.seconds
         prog.advance(1, "1-D system, observer example, Lemma 1, proof terms, claims")
         t0 = time.perf_counter()
         ds_1d = data_1d_convergence()
@@ -118,7 +139,7 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
 
         specs = figure_specs(by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma,
                              ds_proof, table, verdicts, lam_sq, PAPER_TAUS, t_end, C.F_FLOOR,
-                             threshold)
+                             threshold, paired=st.verdicts if st is not None else None)
         bx = None
         if beyond is not False and beyond is not None:
             from encircle.outputs.report.beyond import BeyondSettings, beyond_specs, run_beyond
@@ -128,6 +149,17 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
             bx = run_beyond(out / "beyond", settings, threshold, prog)
             specs += beyond_specs(bx)
             timings["beyond the paper (simulations)"] = time.perf_counter() - t0
+        sx = None
+        if safety is None:
+            safety = beyond is not False and beyond is not None
+        if safety is not False:
+            from encircle.outputs.report.safety import SafetySettings, run_safety, safety_specs
+
+            t0 = time.perf_counter()
+            sx = run_safety(fig_dir, safety if isinstance(safety, SafetySettings) else
+                            SafetySettings(), threshold, prog, store_dir=out / "safety")
+            specs += safety_specs(sx)
+            timings["collision avoidance (simulations, animation)"] = time.perf_counter() - t0
         prog.advance(1, "drawing figures")
         prog.set_total(_STAGES + 1 + len(specs))
         t0 = time.perf_counter()
@@ -138,19 +170,24 @@ def reproduce(out="out", progress=True, *, t_end=150.0, formats=("png", "pdf"), 
         prog.describe("writing claims.csv, claims.md, proof_checks.csv")
         C.claims_csv_frame(table, verdicts).to_csv(out / "claims.csv", index=False)
         _proof_frame(resid).to_csv(out / "proof_checks.csv", index=False)
+        if st is not None:
+            st.csv_frame().to_csv(out / "claims_random_starts.csv", index=False)
         timings["tables"] = time.perf_counter() - t0
         timings["total (before the page)"] = time.perf_counter() - t_start
         ctx = page_context(C, specs, written, out, runs, alt_runs, alt_table, alt_verdicts,
                            obs_runs, table, verdicts, resid, ds_1d, ds_obs_ex, lam_sq, margin,
                            threshold, timings, t_end)
         ctx["beyond"] = bx.context() if bx is not None else None
+        ctx["safety"] = sx.context() if sx is not None else None
+        ctx["starts"] = st.context() if st is not None else None
         md = render_claims_md({
             **ctx, "sets": sets, "taus": PAPER_TAUS, "t_end": t_end, "citation": CITATION,
             "code": code_version(), "verdict_objects": verdicts,
             "alt_verdict_objects": alt_verdicts, "verdicts_md": C.verdicts_markdown(verdicts),
             "table_md": C.table_markdown(table), "glossary": METRIC_DOCS,
             "residual_md": C.residual_markdown(resid),
-            "alt_table_md": C.table_markdown(alt_table)})
+            "alt_table_md": C.table_markdown(alt_table),
+            "starts_md": st.markdown() if st is not None else ""})
         (out / "claims.md").write_text(md, encoding="utf-8")
         prog.advance(1, "writing report.html")
         report = out / "report.html"

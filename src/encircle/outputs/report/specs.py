@@ -95,8 +95,9 @@ def _split_note(t_split, t_end):
 
 
 def figure_specs(by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, ds_proof,
-                 table, verdicts, lam_sq, taus, t_end, f_floor, threshold):
-    """The report's figures, in order (Figures 1-12, then C1, L1, P1, U1, U2)."""
+                 table, verdicts, lam_sq, taus, t_end, f_floor, threshold, paired=None):
+    """The report's figures, in order (Figures 1-12, then C1, L1, P1, U1, U2); ``paired``:
+    the claims' paired verdicts over random starts (:mod:`.starts`), stated in Figure C1."""
     from encircle.paper.analysis import GAIN_READINGS_1D
     from encircle.measure.metrics import convergence_time
     from encircle.outputs.run_figures import run_input_limits
@@ -241,12 +242,17 @@ def figure_specs(by, alt_by, obs_runs, ds_1d, examples, ds_obs_ex, ds_lemma, ds_
                   title=f"connectivity profiles, initial set {s}"),
             (lambda rs=rs: results_dataset(rs, "tau", list(taus)))))
 
+    n_starts = max((x.pairs for v in paired or () for _, x in v.comparisons), default=0)
     specs.append(FigureSpec(
         "figC1_claims", "Figure C1", "The paper's four claims, measured",
         "The metrics that decide the claims (Result.metrics(), meanings in the table above) "
         "against τ; circles: set A, squares: set B. Titles give the verdict of the rule "
-        "stated with the table.",
-        _call("claims_figure.fig_claims", table, verdicts),
+        "stated with the table"
+        + ("" if not paired else
+           f", then the paired verdict over {n_starts} random starts with the median paired "
+           "difference (% of the τ > 0 median), its 95 % bootstrap interval and the "
+           "Holm-adjusted p-value (the table below)") + ".",
+        _call("claims_figure.fig_claims", table, verdicts, paired=paired),
         lambda: table_dataset(table),
         section="claims"))
     pw_text = "; ".join(
