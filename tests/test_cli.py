@@ -391,6 +391,10 @@ def test_reproduce_calls_report_or_fails_in_one_line(tmp_path, capsys, monkeypat
     fake.reproduce = lambda out="out", progress=True, **kw: calls.append(kw) or Path(out)
     code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "-q", "--no-beyond")
     assert code == 0 and calls[-1] == {"beyond": False}
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "-q", "--starts", "0")
+    assert code == 0 and calls[-1] == {"starts": 0}
+    code, out, err = run_cli(capsys, "reproduce", "--out", str(tmp_path), "-q", "--starts", "1")
+    assert code == 2 and "--starts 1 must be 0 (none) or >= 2" in err
 
 
 def test_validate_checks_every_file(tmp_path, capsys):

@@ -47,12 +47,13 @@ def test_every_promised_file(out):
     for prefix in PAPER_FIGURES:                    # Figures 1-12 of the paper
         assert any(s.startswith(prefix + "_") for s in stems), prefix
     for extra in ("figL1_", "figP1_", "figC1_", "figU1_", "figU2_", "figB1_", "figB2_",
-                  "figB3_", "figB4_", "figB5_"):
+                  "figB3_", "figB4_", "figB5_", "figS1_", "figS2_"):
         assert any(s.startswith(extra) for s in stems), extra
     for s in stems:
         assert (out / "figures" / f"{s}.pdf").exists(), s
         assert (out / "data" / f"{s}.nc").exists(), s
-    assert len(stems) == 22
+    assert len(stems) == 24                         # 22 and the collision-avoidance S1, S2
+    assert (out / "figures" / "figS3_encounter.gif").stat().st_size > 10_000
 
 
 def test_no_figure_is_empty(out):
@@ -95,7 +96,8 @@ def test_report_refers_to_and_embeds_every_figure(out, html):
 def test_report_is_self_contained(html):
     assert not re.search(r"""(src|href)=["']https?://""", html)
     assert "<script" not in html and "<link" not in html
-    assert html.count("data:image/png;base64,") == 22
+    assert html.count("data:image/png;base64,") == 24
+    assert html.count("data:image/gif;base64,") == 1           # the encounter's animation
 
 
 def test_report_has_verdicts_settings_and_decisions(html):
@@ -222,3 +224,24 @@ def test_beyond_section_is_in_the_report_with_its_runs_kept(out, html):
     assert not list((out / "beyond").glob("*.tmp"))        # every stored run is complete
     r = encircle.Result.load(out / "beyond" / "lattice-n64-seed0.nc")
     assert r.n == 64 and r.scenario is not None
+
+
+def test_claims_over_random_starts(out, html):
+    """The paired verdicts over the report's random starts: claims_random_starts.csv holds
+    every run (each start at every tau) and the verdicts evaluate_paired gives on them."""
+    frame = pd.read_csv(out / "claims_random_starts.csv")
+    runs = frame[frame["kind"] == "run"].dropna(axis=1, how="all")
+    assert len(runs) == 20 * len(PAPER_TAUS)
+    assert runs["sample"].nunique() == 20
+    assert all(sorted(g) == sorted(PAPER_TAUS) for _, g in runs.groupby("sample")["tau"])
+    ref = C.evaluate_paired(runs, by=("set",), horizon=150.0, threshold=1.0)
+    got = frame[frame["kind"] == "verdict"]
+    want = [(f"{v.claim.number}: {v.claim.short}", m, v.verdict, v.p_holm)
+            for v in ref for m, _ in v.comparisons]
+    assert list(zip(got["claim"], got["metric"], got["verdict"], got["p_holm"])) == want
+    assert 'id="starts"' in html and 'href="#starts"' in html
+    section = html[html.index('id="starts"'):]
+    for v in ref:
+        assert v.verdict in section
+    assert "effort_to_formation" in section
+    assert "random starts" in (out / "claims.md").read_text(encoding="utf-8")
