@@ -15,7 +15,9 @@ stores' summaries:
 - ``runs.csv``: one row per run: ``axis, value, tau, sample`` and every metric;
 - ``stats.csv``: per axis, value and tau: the fraction of starts that converged, and the
   mean and 95th percentile (the nearest start at or above it) of each metric over the
-  starts;
+  starts, and for safety the closest start's ``min_separation`` (``min_separation_min``)
+  and the number of starts with a pair closer than ``uav.safety_radius``
+  (``close_starts``: ``close_approaches > 0``);
 - ``verdicts.csv``: per axis and value, each claim's paired verdict
   (:func:`encircle.paper.claims.evaluate_paired`: per-start paired differences of the study's
   ``tau < 0`` against its ``tau > 0``, the median's bootstrap interval against the margin, a
@@ -27,12 +29,13 @@ stores' summaries:
   ``tau`` of one sign or a deciding metric is infinite for both signs), shown, not deciding;
 - ``<axis>.png``: convergence time, final formation error, effort, smoothness, minimum
   separation and minimum ``lambda_2`` against the axis's values, one line per ``tau`` (the
-  mean over the starts);
+  mean over the starts; the closest start's separation dashed);
 - ``<axis>-starts.png``: every start, per value and ``tau``, as boxes and dots
   (:data:`START_METRICS`);
 - ``<axis>-claims.png``: each claim's effect with its interval, the margin and the verdict,
   against the axis's values;
-- ``index.html``: the verdict table (verdict, interval, p-values) and the figures.
+- ``index.html``: the verdict table (verdict, interval, p-values, with the closest
+  approach and the runs closer than the safety radius) and the figures.
 
 Study file
 ----------
@@ -64,6 +67,11 @@ for the ideal::
 
     "observer in the loop" = [{}, {"controller.speed_source" = "observer"},
                               {"controller.speed_source" = "observer", "noise.position_std" = 1.0}]
+
+An axis named by a section may list such tables too, each key spelled in full (a table
+whose keys are all dotted scenario keys is a combined condition, not the section's value)::
+
+    "safety" = [{}, {"safety.filter" = "cbf"}, {"safety.filter" = "potential"}]
 """
 
 from __future__ import annotations
@@ -260,7 +268,12 @@ def load_study(path: str | os.PathLike) -> Study:
                 continue
             over: dict = {}
             sets_tau = False
-            for dotted, x in (v.items() if combined else [(key, v)]):
+            # a section's axis ("safety") may list combined conditions too, each a table of
+            # full scenario keys ({"safety.filter" = "cbf"}): every key dotted, a section's
+            whole = combined or (isinstance(v, dict) and bool(v) and all(
+                isinstance(d, str) and "." in d and d.split(".")[0] in SCENARIO_KEYS
+                for d in v))
+            for dotted, x in (v.items() if whole else [(key, v)]):
                 if dotted in ("controller.tau", "tau") or (
                         dotted == "controller" and isinstance(x, dict) and "tau" in x):
                     sets_tau = True
@@ -323,6 +336,12 @@ def study_tables(study: Study, summaries: dict) -> tuple:
                 row[f"{m}_mean"] = float(np.mean(x)) if len(x) else math.nan
                 row[f"{m}_p95"] = float(np.percentile(x, 95, method="higher")) if len(x) else math.nan
                 mean[m] = row[f"{m}_mean"]
+            if "min_separation" in g:  # safety: the closest start, not the mean, matters
+                sep = g["min_separation"].to_numpy(float)
+                row["min_separation_min"] = (float(np.nanmin(sep)) if np.isfinite(sep).any()
+                                             else math.nan)
+            if "close_approaches" in g:  # starts with a pair closer than uav.safety_radius
+                row["close_starts"] = int((g["close_approaches"].to_numpy(float) > 0).sum())
             rows.append(row)
             means.append(mean)
         for v in evaluate(pd.DataFrame(means), negative=neg, positive=pos, margin=study.margin):
@@ -341,7 +360,8 @@ def study_tables(study: Study, summaries: dict) -> tuple:
 #: the columns of verdicts.csv from the paired verdict (encircle.paper.claims.evaluate_paired)
 PAIRED_COLUMNS = ("verdict", "metric", "starts", "effect", "ci_low", "ci_high", "relative",
                   "relative_low", "relative_high", "margin_at", "p", "p_holm", "rank_biserial",
-                  "formation", "formation_ratio")
+                  "formation", "formation_ratio", "at_formation", "at_formation_relative",
+                  "at_formation_relative_low", "at_formation_relative_high", "at_formation_p")
 
 
 def _paired(study: Study, runs, neg, pos) -> list:
@@ -363,14 +383,28 @@ def _paired_row(v) -> dict:
     deciding metric: the one with the largest p-value)."""
     if v is None:
         return {"verdict": "undecided", **{k: math.nan for k in PAIRED_COLUMNS[1:]},
-                "metric": "", "formation": ""}
+                "metric": "", "formation": "", "at_formation": ""}
     m, x = v.binding
     rel = x.relative
     return {"verdict": v.verdict, "metric": m, "starts": x.pairs, "effect": x.effect,
             "ci_low": x.ci_low, "ci_high": x.ci_high, "relative": rel[0],
             "relative_low": rel[1], "relative_high": rel[2], "margin_at": x.threshold,
             "p": v.p, "p_holm": v.p_holm, "rank_biserial": x.rank_biserial,
-            "formation": v.formation, "formation_ratio": v.formation_ratio}
+            "formation": v.formation, "formation_ratio": v.formation_ratio,
+            **_at_formation_row(v)}
+
+
+def _at_formation_row(v) -> dict:
+    """The ``at_formation*`` columns: the claim's quantity at equal formation quality
+    (:attr:`encircle.paper.claims.PairedVerdict.at_formation`; empty for other claims)."""
+    if not v.at_formation:
+        return {"at_formation": "", **{k: math.nan for k in PAIRED_COLUMNS
+                                       if k.startswith("at_formation_")}}
+    m, x = v.at_formation
+    rel = x.relative
+    return {"at_formation": m, "at_formation_relative": rel[0],
+            "at_formation_relative_low": rel[1], "at_formation_relative_high": rel[2],
+            "at_formation_p": x.p}
 
 
 def _metric_names():
@@ -484,6 +518,11 @@ def _figure(study: Study, key: str, stats: "pandas.DataFrame", path: Path) -> st
                 y = g[f"{m}_mean"].to_numpy(float)
                 ax.plot(xs, np.where(np.isfinite(y), y, np.nan), "o-", color=tau_color(tau),
                         label=tau_label(tau), lw=1.6, ms=4)
+                if m == "min_separation" and "min_separation_min" in g:
+                    ax.plot(xs, g["min_separation_min"].to_numpy(float), "v--",
+                            color=tau_color(tau), lw=1.0, ms=3.5, alpha=0.8)
+            if m == "min_separation" and "min_separation_min" in sub:
+                label = "minimum separation (m)\nmean; dashed: closest start"
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         for ax in axs[1]:
@@ -673,7 +712,11 @@ def _page(study: Study, stats, verdicts, figures: dict, starts: dict | None = No
         s = stats[(stats["axis"] == key) & (stats["value"] == value)]
         rows.append({"axis": key, "value": value,
                      "cells": {int(r.claim): _cell(r) for r in g.itertuples()},
-                     "converged": float(s["converged"].mean())})
+                     "converged": float(s["converged"].mean()),
+                     "closest": (float(s["min_separation_min"].min())
+                                 if "min_separation_min" in s else math.nan),
+                     "close": (f"{int(s['close_starts'].sum())} of {int(s['starts'].sum())}"
+                               if "close_starts" in s else "")})
     from encircle.paper.claims import paired_rule_text
 
     return env.get_template("index.html.j2").render(
@@ -699,5 +742,10 @@ def _cell(r) -> dict:
             detail += f"; formations {r.formation}"
             if np.isfinite(r.formation_ratio):
                 detail += f" (x{r.formation_ratio:.2g})"
+        at = getattr(r, "at_formation", "")
+        if isinstance(at, str) and at:  # the effort until the formation is reached
+            detail += (f"; {at}: {pct(r.at_formation_relative)} "
+                       f"[{pct(r.at_formation_relative_low)}, "
+                       f"{pct(r.at_formation_relative_high)}]")
     return {"verdict": verdict, "css": css, "detail": detail,
             "means": "holds" if r.holds else ("undecided" if r.undecided else "fails")}
