@@ -260,13 +260,20 @@ OUT_OF_RANGE = {"tau": -0.7, "k1": -1.0, "k2": 0.0, "R": 0.0, "sigma": -1.0, "se
                 "lambda2_every": 0, "comm_period": -0.1, "latency": -1.0, "jitter": -0.5,
                 "loss": 1.5, "comm_seed": -1, "wind_x": 2e4, "wind_y": -2e4, "gust_std": -1.0,
                 "gust_tau": 0.0, "wind_seed": -1, "safety_radius": -1.0,
+                "speed_std": -1.0, "target_position_std": -1.0, "target_velocity_std": -0.5,
+                "target_period": 0.0, "target_latency": -1.0, "v_min": 0.0, "v_max": 2e4,
+                "max_accel": 0.0, "max_turn_rate": -1.0, "max_bank": 2.0,
+                "max_roll_rate": 0.0, "sample_period": 0.0,
                 "tau_b": -0.9, "k1_b": 0.0, "k2_b": -1.0}
 #: bad texts of the text knobs (the fault list): its form, then values the scenario refuses
 BAD_TEXTS = {"faults": [("a boolean", True), ("a number", 3.0), ("a list", ["1@2 drop"]),
                         ("malformed", "3@"), ("non-numeric", "x@y drop"),
                         ("out of range", "0@10 drop"), ("a negative time", "1@-5 drop"),
                         ("unknown kind", "1@5 boom"), ("beyond n", "9@5 drop"),
-                        ("twice a UAV", "1@5 drop; 1@8 stuck"), ("after t_end", "1@99 drop")]}
+                        ("twice a UAV", "1@5 drop; 1@8 stuck"), ("after t_end", "1@99 drop")],
+             "orbit_rate": [("a boolean", True), ("a list", [0.1]), ("a table", {"x": 1}),
+                            ("non-numeric", "fast"), ("out of range", "2e4"),
+                            ("not finite", "inf")]}
 
 
 def _bad_cases():
@@ -284,7 +291,10 @@ def _bad_cases():
             cases += [(k.id, "out of range", 2.0), (k.id, "non-numeric", "1e-6x")] \
                 if k.id == "tolerance" else [(k.id, "non-numeric", 3.0)]
         else:
-            cases += [(k.id, "non-numeric", "abc"), (k.id, "empty", None),
+            # an empty field of a limit or an optional key is its default (no limit,
+            # omitted: test_explore_fixed_wing), not a bad value
+            empty = [] if k.id in S.BLANK_DEFAULTS else [(k.id, "empty", None)]
+            cases += [(k.id, "non-numeric", "abc"), *empty,
                       (k.id, "a boolean", True), (k.id, "a list", [1.0])]
             if k.id in OUT_OF_RANGE:
                 cases.append((k.id, "out of range", OUT_OF_RANGE[k.id]))

@@ -324,3 +324,53 @@ def test_a_swarm_is_drawn_as_a_swarm(swarm_page):
     if out.is_dir():
         pg.screenshot(path=str(out / "explore-swarm.png"), full_page=True)
     assert not pg.errors, pg.errors
+
+
+def _slots(pg):
+    """The cursor's slot markers (open circles) of the trajectories: ``(n, 2)``."""
+    xy = pg.evaluate("""() => { const t = document.querySelector('#fig-traj .js-plotly-plot')._fullData
+        .find(d => d.mode === 'markers' && d.marker && d.marker.symbol === 'circle-open');
+        return [Array.from(t.x), Array.from(t.y)]; }""")
+    return np.array(xy, float).T
+
+
+def test_a_standoff_orbit_turns_the_slots_and_the_target_frame_holds_them(page, tmp_path):
+    """The orbit knob (formation.orbit_rate): in the world view the cursor draws the slots
+    at p_t + Rot(rate t) P_i(0); in the target's frame the paths are turned with them and
+    the slots stand at P_i(0) (numpy, on the exported file's run)."""
+    from encircle.io.scenario_file import load_scenario
+
+    m0 = _metrics(page)
+    field = page.locator("#knob-orbit_rate input")
+    field.fill("0.1")
+    field.press("Enter")
+    _wait_metrics_change(page, m0)
+    f = _export(page, "toml", tmp_path)
+    res = load_scenario(f).simulate()
+    assert res.orbit_rate == 0.1
+    t = float(re.match(r"t = ([\d.]+) s", page.inner_text("#cursor")).group(1))
+    k = int(np.argmin(np.abs(res.t - t)))
+    th = 0.1 * res.t[k]
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    want = res.positions[k, -1] + res.offsets @ rot.T
+    np.testing.assert_allclose(_slots(page), want, atol=1e-6)
+    page.click("#view input[value=target]")
+    page.wait_for_function("() => document.querySelector('#fig-traj .js-plotly-plot')"
+                           ".layout.title.text === \"In the target's frame\"", timeout=30_000)
+    page.wait_for_timeout(300)
+    np.testing.assert_allclose(_slots(page), res.offsets, atol=1e-9)
+    rel = res.positions[:, 0] - res.positions[:, -1]  # uav1's path, turned by -rate t
+    c, s = np.cos(-0.1 * res.t), np.sin(-0.1 * res.t)
+    q = np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], -1)
+    x, y = _trace(page, "fig-traj", 0, "x"), _trace(page, "fig-traj", 0, "y")
+    from encircle.explore.figures import uniform_indices
+
+    idx = uniform_indices(len(res.t))
+    np.testing.assert_allclose(np.stack([x, y], -1), q[idx], atol=1e-3)  # float32 on the wire
+    out = Path(__file__).resolve().parents[1] / "out"
+    if out.is_dir():
+        page.screenshot(path=str(out / "explore-orbit.png"), full_page=True)
+    page.click("#view input[value=world]")
+    field.fill("0")
+    field.press("Enter")
+    assert not page.errors, page.errors

@@ -61,9 +61,14 @@ def test_each_conditions_knob_takes_unit_bounds_and_choices_from_the_model():
     ids = {k.id for k in S.REAL_CONDITIONS_KNOBS}
     assert ids == {"speed_source", "comm_period", "latency", "jitter", "loss", "hold",
                    "comm_seed", "wind_x", "wind_y", "gust_std", "gust_tau", "wind_seed",
-                   "faults", "reslot", "safety_filter", "safety_radius"}
+                   "faults", "reslot", "safety_filter", "safety_radius",
+                   # measured feedback and the flyable-formation options (test_explore_fixed_wing)
+                   "speed_std", "observer_frame", "feedback", "target_position_std",
+                   "target_velocity_std", "target_period", "target_latency", "orbit_rate",
+                   "v_min", "v_max", "max_accel", "max_turn_rate", "max_bank", "max_roll_rate",
+                   "sample_period"}
     for k in S.REAL_CONDITIONS_KNOBS:
-        if k.key in ("faults", "formation.reslot"):
+        if k.key in ("faults", "formation.reslot", "formation.orbit_rate"):
             continue  # not a component's declared parameter: the model's constants below
         key = k.key.split("[")[0]
         row = _row(key)

@@ -10,19 +10,28 @@ every :data:`POLL_MS` ms. The time cursor is a client-side callback (:data:`CURS
 scrubbing redraws the agents, live links and time lines in the browser from data the server
 sent once, with no request. Exports are server callbacks that reuse the cached runs (the
 scenario file needs no run at all).
+
+The trajectories' frame (``view``: the world, or the target's, turning with a rotating
+formation's slots) is an input of the main callback: changing it redraws the cached runs.
+A run the model refuses only as it starts (``formation.orbit_rate = "auto"`` when no rate
+fits, an orbit with faults) gets that message beside the control of its key, and the status
+line says what ``simulate`` warns about the slots (slower than ``uav.v_min``, ...).
 """
 
 from __future__ import annotations
 
+import re
 import traceback
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from encircle.measure.metrics import METRIC_DOCS
+from encircle.model.orbit import warn_infeasible
 from encircle.explore import cost as C
 from encircle.explore import settings as S
-from encircle.explore.figures import FIGURE_KEYS, figures, scrub_data
+from encircle.explore.figures import FIGURE_KEYS, check_view, figures, scrub_data
 from encircle.explore.runner import Cancelled, Pending, RunFailed
 from encircle.explore.layout import POLL_MS, fmt, metrics_table
 
@@ -169,7 +178,13 @@ def _refusal(est, total: float, budget: float, factor: float, background: bool,
                             "the true speeds or a linear observer take far fewer.",
             "comm_period": " Each broadcast and read cuts the integrator's steps: a longer "
                            "period takes fewer.",
-            "gust_std": " Gusts cut the steps at every sample of their table."}.get(kid, "")
+            "gust_std": " Gusts cut the steps at every sample of their table.",
+            "feedback": " Measured feedback cuts the steps at every sample of the noise it "
+                        "reads (noise.period).",
+            "speed_std": " A noisy GPS speed cuts the steps at every sample of its noise "
+                         "(noise.period).",
+            "sample_period": " The zero-order hold cuts the steps at every control sample: "
+                             "a longer period takes fewer."}.get(kid, "")
     msg = (f"estimated {C.describe(total)} to simulate ({what}), more than {limit}."
            + hint + (f" Fits: {', '.join(options)}." if options else "")
            + (" Or tick \"long runs in the background\", or" if total <= C.MAX_BACKGROUND
@@ -191,7 +206,7 @@ def _pending_status(p: Pending, lane: str, estimate: float) -> str:
 
 
 def compute(values: dict, compare: bool, base: dict, runner, background: bool = False,
-            poll: bool = False, budget: float = C.BUDGET) -> Page:
+            poll: bool = False, budget: float = C.BUDGET, view: str = "world") -> Page:
     """Controls -> runs -> figures, cursor data and metrics (the main callback).
 
     Parameters
@@ -211,7 +226,14 @@ def compute(values: dict, compare: bool, base: dict, runner, background: bool = 
     budget : float
         Seconds a run may take at once (:data:`encircle.explore.cost.BUDGET`): a run
         estimated beyond is refused beside the control its cost comes from most.
+    view : {"world", "target"}
+        The frame the trajectories are drawn in (:data:`encircle.explore.figures.VIEWS`):
+        as flown, or the target's, turning with a rotating formation's slots.
     """
+    try:
+        view = check_view(view)
+    except ValueError as e:
+        return Page(errors={"_": str(e)}, status=f"not drawn: {e}")
     checked, errors = check(values, compare, base)
     if errors:
         return Page(errors=errors, status="not run: " + "; ".join(
@@ -242,6 +264,9 @@ def compute(values: dict, compare: bool, base: dict, runner, background: bool = 
             return Page(errors={"_": "cancelled: change a control to run again"},
                         status="cancelled: change a control to run again")
         except RunFailed as e:
+            kid, msg = _run_refusal(str(e))
+            if kid is not None:  # the model refused it as the run started: beside its control
+                return Page(errors={kid: msg}, status=f"not run: {msg}")
             return Page(errors={"_": f"simulation failed: {e}"}, status=f"simulation failed: {e}")
         except Exception as e:  # noqa: BLE001 - the server must not die; say what happened
             traceback.print_exc()
@@ -260,11 +285,42 @@ def compute(values: dict, compare: bool, base: dict, runner, background: bool = 
                  f"{C.describe(total)})" if fresh and runner.last_seconds else " · from the cache"))
     warn = [f"{'AB'[i]}: the integrator hit its step limit" for i, r in enumerate(results)
             if r.integrator.get("limited")]
+    warn += _infeasible_slots(spec, r0)
     if warn:
         status += " · " + "; ".join(warn)
-    return Page(figs=figures(results), scrub=scrub_data(results), metrics=metric_rows(results),
+    return Page(figs=figures(results, view=view), scrub=scrub_data(results, view=view),
+                metrics=metric_rows(results),
                 status=status, t_end=spec.t_end, results=results,
                 tables=[c.data for c in checked])
+
+
+def _infeasible_slots(spec, result) -> list[str]:
+    """What ``simulate`` warns about the run's slots (the worker's warnings reach no page):
+    fixed or rotating slots slower than ``uav.v_min``, faster than ``uav.v_max``, turning
+    tighter than the airframe allows (:func:`encircle.model.orbit.warn_infeasible`, at the
+    rate the run flew: ``"auto"`` as chosen)."""
+    s = spec.scenario
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said in the status line instead
+        try:
+            return warn_infeasible(s.formation, s.target, s.uav, spec.t_end, result.orbit_rate)
+        except Exception:  # noqa: BLE001 - a warning's check must not take the page down
+            traceback.print_exc()
+            return []
+
+
+#: a worker's message of a :class:`~encircle.errors.ValidationError` raised as the run
+#: started (``formation.orbit_rate = 'auto'`` no rate fits, an orbit with faults): its key
+_REFUSED = re.compile(r"^ValidationError: ([A-Za-z_][\w.]*(?:\[\d+\])?[\w.]*) = ")
+
+
+def _run_refusal(message: str) -> tuple[str | None, str]:
+    """``(knob id, message)`` of a run the model refused when it started (the simulation's
+    own :class:`~encircle.errors.ValidationError`, not a file's check), or ``(None, message)``."""
+    m = _REFUSED.match(message)
+    if not m:
+        return None, message
+    return S.knob_of_key(m.group(1)), message[len("ValidationError: "):]
 
 
 # ------------------------------------------------------------------------ client side
@@ -357,8 +413,12 @@ function(figs, scrub, t) {
                 showlegend: false, line: {color: 'rgba(40,100,200,0.4)', width: 0.7, dash: run.dash}});
             const size = n <= 256 ? 6 : n <= 1024 ? 4.5 : 3;
             if (ri === 0) {
-                const sx = [], sy = [];
-                for (let i = 0; i < n; i++) { sx.push(off[2 * i]); sy.push(off[2 * i + 1]); }
+                // the slots P_i(t) = Rot(orbit t) P_i(0) (run.orbit 0: fixed, or the target's frame)
+                const sx = [], sy = [], co = Math.cos(run.orbit * tk), so = Math.sin(run.orbit * tk);
+                for (let i = 0; i < n; i++) {
+                    const ox = off[2 * i], oy = off[2 * i + 1];
+                    sx.push(run.orbit ? co * ox - so * oy : ox); sy.push(run.orbit ? so * ox + co * oy : oy);
+                }
                 traj.data.push({type: 'scatter', mode: 'markers', x: sx, y: sy, showlegend: false,
                     hoverinfo: 'skip', marker: {symbol: 'circle-open', size: size + 2,
                     color: '#c8c8c8', line: {width: 0.8}}});
@@ -402,8 +462,13 @@ function(figs, scrub, t) {
                     width: 0.8 + 0.7 * b, dash: run.dash}});
             });
             const sx = [], sy = [], ux = [], uy = [];
+            // the slots P_i(t) = Rot(orbit t) P_i(0) about the target (run.orbit 0: fixed slots,
+            // or the target's frame, where they stand still)
+            const co = Math.cos(run.orbit * tk), so = Math.sin(run.orbit * tk);
             for (let i = 0; i < n; i++) {
-                sx.push(X(n) + run.offsets[i][0]); sy.push(Y(n) + run.offsets[i][1]);
+                const ox = run.offsets[i][0], oy = run.offsets[i][1];
+                sx.push(X(n) + (run.orbit ? co * ox - so * oy : ox));
+                sy.push(Y(n) + (run.orbit ? so * ox + co * oy : oy));
                 ux.push(gone(i) ? null : X(i)); uy.push(gone(i) ? null : Y(i));
             }
             traj.data.push({type: 'scatter', mode: 'markers', x: sx, y: sy, showlegend: false,
@@ -459,6 +524,11 @@ def register(app, base: dict, runner, budget: float = C.BUDGET) -> None:
         Output({"type": "knob", "knob": "seed"}, "disabled"),
         Output({"type": "knob", "knob": "n"}, "disabled"),
         Input({"type": "knob", "knob": "initial"}, "value"))
+    # the observer's output frame applies to an observer only (settings.scenario_dict)
+    app.clientside_callback(
+        "function(obs) { return obs === 'none'; }",
+        Output({"type": "knob", "knob": "observer_frame"}, "disabled"),
+        Input({"type": "knob", "knob": "observer"}, "value"))
 
     def _values():
         knobs = next(s for s in ctx.states_list if isinstance(s, list))
@@ -470,12 +540,12 @@ def register(app, base: dict, runner, budget: float = C.BUDGET) -> None:
         Output("status", "className"), Output("time", "max"), Output("time", "marks"),
         Output("poll", "disabled"), Output("cancel", "style"),
         Input(knob, "value"), Input("compare", "value"), Input("background", "value"),
-        Input("poll", "n_intervals"))
-    def update(vals, compare, background, _ticks):
+        Input("view", "value"), Input("poll", "n_intervals"))
+    def update(vals, compare, background, view, _ticks):
         values = {i["id"]["knob"]: i.get("value") for i in ctx.inputs_list[0]}
         msg_ids = [o["id"]["knob"] for o in ctx.outputs_list[3]]
         page = compute(values, bool(compare), base, runner, background=bool(background),
-                       poll=ctx.triggered_id == "poll", budget=budget)
+                       poll=ctx.triggered_id == "poll", budget=budget, view=view)
         msgs = [page.errors.get(k, "") for k in msg_ids]
         if page.pending:  # ask again in a second; the cancel button shows
             return (no_update, no_update, no_update, msgs, page.status, "status busy",
@@ -537,7 +607,7 @@ def _ids(app, kind: str) -> list:
 
 
 def update_request(app, values: dict, compare: bool = False, changed=("tau",),
-                   background: bool = False, poll: bool = False) -> dict:
+                   background: bool = False, poll: bool = False, view: str = "world") -> dict:
     """The JSON body a browser POSTs to ``/_dash-update-component`` for the main callback
     when the knobs hold ``values`` (the tests and the benchmark send it as the page does).
 
@@ -555,6 +625,8 @@ def update_request(app, values: dict, compare: bool = False, changed=("tau",),
     poll : bool
         The request is the page asking again about a run in progress (``changed`` is
         then ignored).
+    view : str
+        The trajectories' frame (:data:`~encircle.explore.figures.VIEWS`).
     """
     output = next(k for k in app.callback_map if k.startswith("..figs.data..."))
     msgs = [{"id": i, "property": "children"} for i in _ids(app, "msg")]
@@ -571,6 +643,7 @@ def update_request(app, values: dict, compare: bool = False, changed=("tau",),
                                "value": ["on"] if compare else []},
                        {"id": "background", "property": "value",
                         "value": ["on"] if background else []},
+                       {"id": "view", "property": "value", "value": view},
                        {"id": "poll", "property": "n_intervals", "value": 1 if poll else 0}],
             "changedPropIds": changed_ids, "state": []}
 

@@ -25,6 +25,13 @@ weight 0.4 for rk4, whose steps carry no error control), from a model of the ste
   15)`` (their table's kinks);
 * the observer in the loop with a fractional observer (finite-time, stiff) takes
   ``t_end (60 + 1.9 d)`` steps (a linear one costs as the ideal run);
+* noise the law reads, held at ``noise.period = q`` (each sample a jump the integrator
+  cuts its steps at), adds ``2.5 t_end / q`` steps with measured feedback
+  (``noise.feedback = "measured"``) and position, heading or continuous target noise,
+  ``1.5 t_end / q`` with a noisy GPS speed (``noise.speed_std > 0``), and a target sampled
+  every ``noise.target_period = s`` with noise ``t_end max(2.5 / s, min(22 / s, 25))``;
+  a zero-order hold (``controller.sample_period = Ts``) adds ``t_end / Ts`` (read off 4
+  UAVs over 60 s, within 30 % of the measured steps);
 * rk4: ``t_end / dt`` steps.
 
 Calibration. The coefficients are fitted (non-negative least squares on relative error,
@@ -159,7 +166,29 @@ def features(spec) -> dict:
         gust_period=s.wind.gust_period if s.wind.gust_std > 0 else None,
         observer=None if obs is None else ("linear" if obs.tau_o == 0 else "fractional"),
         in_loop=s.controller.speed_source == "observer",
-        lambda2_every=int(getattr(spec, "lambda2_every", 1) or 1))
+        lambda2_every=int(getattr(spec, "lambda2_every", 1) or 1),
+        **_noise_features(s))
+
+
+def _noise_features(s) -> dict:
+    """The held noise the law reads (``noise_rate``, jumps the integrator meets a second,
+    weighted by the steps each costs; ``noise_knob``, the control most of it comes from)
+    and the zero-order hold's period (``hold``, s; 0: continuous control)."""
+    nz = s.noise
+    rate, knob = 0.0, "feedback"
+    if nz.measured:
+        own = nz.position_std > 0 or nz.heading_std > 0
+        target = nz.target_position_std > 0 or nz.target_velocity_std > 0
+        if own or (target and nz.target_period is None):
+            rate += 2.5 / nz.period
+        if target and nz.target_period is not None:
+            p = nz.target_period
+            rate += max(2.5 / p, min(22.0 / p, 25.0))
+    if s.controller.speed_source == "gps" and nz.speed_std > 0:
+        if rate < 1.5 / nz.period:
+            knob = "speed_std"
+        rate += 1.5 / nz.period
+    return dict(noise_rate=rate, noise_knob=knob, hold=s.controller.sample_period or 0.0)
 
 
 def _steps(f: dict) -> dict:
@@ -167,7 +196,8 @@ def _steps(f: dict) -> dict:
     grid (rk4); ``loop``: the observer in the loop's extra."""
     t_end, d = f["t_end"], f["d"]
     if f["method"] == "rk4":
-        return {"base": math.ceil(t_end / f["dt"] - 1e-9), "comm": 0.0, "gusts": 0.0, "loop": 0.0}
+        return {"base": math.ceil(t_end / f["dt"] - 1e-9), "comm": 0.0, "gusts": 0.0, "loop": 0.0,
+                "noise": 0.0, "hold": 0.0}
     rtol = f["rtol"] or 1e-6
     base = (45.0 + 2.3 * t_end + 1.2 * d) * (1e-6 / rtol) ** 0.2
     comm = gusts = loop = 0.0
@@ -178,9 +208,12 @@ def _steps(f: dict) -> dict:
         comm = t_end * max(instants, min(4.5 / p, 15.0))
     if f["gust_period"]:
         gusts = t_end * min(0.6 / f["gust_period"], 15.0)
+    noise = t_end * f.get("noise_rate", 0.0)
+    hold = t_end / f["hold"] if f.get("hold") else 0.0
     if f["in_loop"] and f["observer"] == "fractional":
-        loop = max(0.0, t_end * (60.0 + 1.9 * d) - base - comm - gusts)
-    return {"base": base, "comm": comm, "gusts": gusts, "loop": loop}
+        loop = max(0.0, t_end * (60.0 + 1.9 * d) - base - comm - gusts - noise - hold)
+    return {"base": base, "comm": comm, "gusts": gusts, "loop": loop, "noise": noise,
+            "hold": hold}
 
 
 def _terms(f: dict, rhs: float, coef: dict) -> dict:
@@ -267,7 +300,8 @@ def culprit(est: Estimate) -> str:
     ``n`` for a large swarm or ``t_end``."""
     f = est.feats
     for knob, key in (("speed_source", "steps_loop"), ("comm_period", "steps_comm"),
-                      ("gust_std", "steps_gusts")):
+                      ("gust_std", "steps_gusts"), (f.get("noise_knob"), "steps_noise"),
+                      ("sample_period", "steps_hold")):
         if f[key] > 0.5 * est.steps:
             return knob
     if est.terms["lambda2"] > 0.5 * est.seconds:

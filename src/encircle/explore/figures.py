@@ -14,7 +14,9 @@ line styles listed once, in a column beside the plot). Views (``figures`` keys):
 (paths in the plane; the cursor adds the agents, the live links ``eqn:adj`` and the desired
 slots at the scrubbed time), ``inputs`` (``[v', phi']``), ``speeds`` (speed and heading,
 observer estimates dotted), ``errors`` (``|p_i - p_t - P_i|``, log axis), ``lambda2``
-(algebraic connectivity).
+(algebraic connectivity). The plane view is drawn in one of :data:`VIEWS`: the world, or the
+target's frame (the target at the origin, turned with a rotating formation's slots,
+``formation.orbit_rate``), where the slots stand still and each path ends on its slot.
 
 Above :data:`~encircle.outputs.style.SWARM_UAVS` UAVs (:func:`is_swarm`) the views are the
 swarm's (:func:`swarm_figures`): the median, 5-95 % band and extremes over the UAVs in time,
@@ -35,12 +37,14 @@ import warnings
 import numpy as np
 from matplotlib.colors import to_hex
 
+from encircle.errors import ValidationError
+from encircle.model.orbit import target_frame
 from encircle.outputs.style import SWARM_ERROR_CMAP, SWARM_UAVS, uav_color
 
 __all__ = ["MAX_POINTS", "TITLE_MAX", "SUBTITLE_MAX", "MODEBAR_REMOVE", "SWARM_SCRUB_BYTES",
            "SWARM_MAX_LINKS", "SWARM_MAX_DRAWN", "SWARM_RUN_COLORS", "FIGURE_KEYS", "encode", "decode",
            "minmax_indices", "uniform_indices", "is_swarm", "figures", "swarm_figures",
-           "swarm_colorscale", "scrub_data", "RUN_STYLES"]
+           "swarm_colorscale", "scrub_data", "RUN_STYLES", "VIEWS", "check_view", "view_positions"]
 
 #: most points per trace sent to the browser
 MAX_POINTS = 400
@@ -60,6 +64,11 @@ SWARM_MAX_LINKS = 1500
 SWARM_MAX_DRAWN = 4096
 #: the views, in page order
 FIGURE_KEYS = ("traj", "inputs", "speeds", "errors", "lambda2")
+#: the frames the trajectories can be drawn in: ``world`` (the plane as flown) or ``target``
+#: (relative to the target and, for a rotating formation, turning with its slots, so that
+#: the slots stand still: :func:`encircle.model.orbit.target_frame`, as
+#: :mod:`encircle.outputs.target_frame` draws it for reports)
+VIEWS = {"world": "world", "target": "target's frame"}
 #: line style and name of run A and B (compare mode)
 RUN_STYLES = ({"dash": "solid", "label": "A", "width": 1.6},
               {"dash": "dash", "label": "B", "width": 1.4})
@@ -156,6 +165,39 @@ def _robust_range(values, q=0.5, pad=0.3):
     return [float(lo), float(hi)], True
 
 
+def check_view(view) -> str:
+    """``view`` if it is one of :data:`VIEWS`, else a :class:`ValidationError` naming it."""
+    if not isinstance(view, str) or view not in VIEWS:
+        raise ValidationError("view", view, "one of " + ", ".join(repr(v) for v in VIEWS))
+    return view
+
+
+def view_positions(res, view: str = "world") -> np.ndarray:
+    """The positions ``(T, n + 1, 2)`` of run ``res`` (the target last) as the trajectories
+    draw them in ``view``: as flown (``world``), or in the target's frame (``target``: the
+    target at the origin, turned by ``-orbit_rate t``, :func:`encircle.model.orbit.target_frame`)."""
+    if check_view(view) == "world":
+        return res.positions
+    return target_frame(res.positions, res.t, _rate(res))
+
+
+def _rate(res) -> float:
+    """The run's orbit rate (rad/s; 0: fixed slots, also for a result-like object that
+    records none)."""
+    return float(getattr(res, "orbit_rate", 0.0))
+
+
+def _frame_text(res, view: str) -> tuple[str, str, str, str]:
+    """The plane view's title, subtitle and axis titles in ``view``."""
+    if view == "world":
+        return ("Trajectories", "links, agents and slots at the cursor time", "x (m)", "y (m)")
+    rate = _rate(res)
+    if rate != 0.0:
+        return ("In the target's frame", f"turning with the slots at {rate:.3g} rad/s",
+                "x′ (m)", "y′ (m)")
+    return ("In the target's frame", "translating with the target", "x − xₜ (m)", "y − yₜ (m)")
+
+
 def _name(k: int, run: int, compare: bool) -> str:
     return f"uav{k + 1}" + (f" {RUN_STYLES[run]['label']}" if compare else "")
 
@@ -166,7 +208,7 @@ def is_swarm(results) -> bool:
     return max(r.n for r in results) > SWARM_UAVS
 
 
-def figures(results, labels=None) -> dict:
+def figures(results, labels=None, view: str = "world") -> dict:
     """The views of runs ``results`` (one, or two to compare: A solid, B dashed): one line
     per UAV up to :data:`~encircle.outputs.style.SWARM_UAVS` UAVs, else the swarm's
     statistics (:func:`swarm_figures`).
@@ -177,14 +219,17 @@ def figures(results, labels=None) -> dict:
         Runs on the same time grid (A first).
     labels : list of str, optional
         Legend names of the runs (default ``"A"``, ``"B"``).
+    view : {"world", "target"}
+        The frame of the trajectories (:data:`VIEWS`, :func:`view_positions`).
 
     Returns
     -------
     dict
         ``{key: figure dict}`` for the keys of :data:`FIGURE_KEYS`.
     """
+    view = check_view(view)
     if is_swarm(results):
-        return swarm_figures(results, labels)
+        return swarm_figures(results, labels, view)
     compare = len(results) > 1
     labels = labels or [s["label"] for s in RUN_STYLES[:len(results)]]
     t_end = float(results[0].t[-1])
@@ -194,6 +239,7 @@ def figures(results, labels=None) -> dict:
         t = res.t
         line = lambda k, **kw: dict(color=uav_color(k), dash=st["dash"], width=st["width"], **kw)  # noqa: E731
         idx = uniform_indices(len(t))
+        pos = view_positions(res, view)
         heads_t = np.unwrap(res.headings[:, -1])  # the target's heading comes from atan2
         for k in range(res.n):
             nm = _name(k, r, compare)
@@ -202,7 +248,7 @@ def figures(results, labels=None) -> dict:
             grp = dict(legendgroup=f"uav{k + 1}")
             traj.append(dict(type="scatter", mode="lines", name=nm if r else f"uav{k + 1}",
                              line=line(k), showlegend=r == 0,
-                             x=encode(res.positions[idx, k, 0]), y=encode(res.positions[idx, k, 1]),
+                             x=encode(pos[idx, k, 0]), y=encode(pos[idx, k, 1]),
                              hoverinfo="name", **grp))
             inputs.append(_series(t, res.inputs[:, k, 0], name=nm, line=line(k), showlegend=False,
                                   **grp))
@@ -231,9 +277,14 @@ def figures(results, labels=None) -> dict:
     res = results[0]
     idx = uniform_indices(len(res.t))
     tgt = dict(color="black", dash="dot", width=1.4)
-    traj.append(dict(type="scatter", mode="lines", name="target", line=tgt,
-                     x=encode(res.target_position[idx, 0]), y=encode(res.target_position[idx, 1]),
-                     hoverinfo="name"))
+    if view == "world":
+        traj.append(dict(type="scatter", mode="lines", name="target", line=tgt,
+                         x=encode(res.target_position[idx, 0]),
+                         y=encode(res.target_position[idx, 1]), hoverinfo="name"))
+    else:  # the target stands at the origin; the slots' radii (standoff distances) around it
+        traj.append(dict(type="scatter", mode="markers", name="target", x=[0.0], y=[0.0],
+                         marker=dict(symbol="star", size=12, color="black"), hoverinfo="name"))
+        traj += _standoff_circles(res.offsets)
     if compare:
         traj += [_legend_only(f"{labels[r]}: {RUN_STYLES[r]['dash'].replace('dash', 'dashed')}",
                               dict(color="#555", dash=RUN_STYLES[r]["dash"], width=1.6))
@@ -245,10 +296,11 @@ def figures(results, labels=None) -> dict:
     errors.append(_threshold(t_end))
     inputs_layout = _inputs_layout(results, t_end, lambda r: r.inputs)
     inputs_layout["showlegend"] = False
+    title, subtitle, xt, yt = _frame_text(res, view)
     return {
         "traj": dict(data=traj, layout=_layout(
-            "Trajectories", "links, agents and slots at the cursor time",
-            xaxis=_axis("x (m)"), yaxis=_axis("y (m)", scaleanchor="x", scaleratio=1),
+            title, subtitle,
+            xaxis=_axis(xt), yaxis=_axis(yt, scaleanchor="x", scaleratio=1),
             # a column at the right: one entry per UAV never squeezes the plot from above
             legend=dict(font=dict(size=10), orientation="v", x=1.02, xanchor="left", y=1.0,
                         yanchor="top", tracegroupgap=0), margin=dict(l=60, r=12, t=62, b=42))),
@@ -262,6 +314,21 @@ def figures(results, labels=None) -> dict:
             xaxis=_axis("t (s)", range=[0, t_end]), yaxis=_axis("error (m)", type="log"))),
         "lambda2": dict(data=lam, layout=_lambda2_layout(t_end)),
     }
+
+
+def _standoff_circles(offsets) -> list:
+    """The slots' distinct radii as dotted circles about the origin, one trace (a legend
+    entry ``standoff radius``)."""
+    off = np.asarray(offsets, float)
+    radii = [r for r in np.unique(np.round(np.hypot(off[:, 0], off[:, 1]), 6)) if r > 0]
+    ang = np.linspace(0.0, 2.0 * np.pi, 97)
+    x: list = []
+    y: list = []
+    for r in radii[:16]:  # a lattice has many rings: the first few say it
+        x += (r * np.cos(ang)).tolist() + [None]
+        y += (r * np.sin(ang)).tolist() + [None]
+    return [dict(type="scatter", mode="lines", name="standoff radius", x=x, y=y,
+                 line=dict(color="#bbb", dash="dot", width=1), hoverinfo="skip")] if radii else []
 
 
 def _legend_only(name: str, line: dict, **kw) -> dict:
@@ -347,13 +414,15 @@ def _band(t, q: dict, r: int, label: str, compare: bool, envelope=("min", "max")
     return out
 
 
-def swarm_figures(results, labels=None) -> dict:
+def swarm_figures(results, labels=None, view: str = "world") -> dict:
     """The views of large swarms (one run, or two to compare), as
     :mod:`encircle.outputs.swarm_plots` draws them statically: over the UAVs, the median, the
     5-95 % band and the extremes of the inputs, speeds, headings and formation errors in
     time; the plane view is the swarm at the cursor time, relative to the target, each UAV a
     dot coloured by its formation error (the cursor draws it, :func:`scrub_data`). No
-    legend entry per UAV."""
+    legend entry per UAV. ``view = "target"`` (:data:`VIEWS`) turns the plane view with a
+    rotating formation's slots."""
+    view = check_view(view)
     compare = len(results) > 1
     labels = labels or [s["label"] for s in RUN_STYLES[:len(results)]]
     res0 = results[0]
@@ -393,11 +462,14 @@ def swarm_figures(results, labels=None) -> dict:
                      line=dict(color="#999", dash="dash", width=1), hoverinfo="skip",
                      showlegend=False))
     inputs_layout = _inputs_layout(results, t_end, lambda r: r.inputs)
+    turning = view == "target" and _rate(res0) != 0.0
     return {
         "traj": dict(data=traj, layout=_layout(
             f"Swarm of {sizes[0]} UAVs at the cursor" if len(sizes) == 1 else "Swarms at the cursor",
-            f"relative to the target (dashed: R = {R:g} m); colour: error",
-            xaxis=_axis("x − xₜ (m)"), yaxis=_axis("y − yₜ (m)", scaleanchor="x", scaleratio=1),
+            (f"turning {_rate(res0):.3g} rad/s with the slots (dashed: R); colour: error"
+             if turning else f"relative to the target (dashed: R = {R:g} m); colour: error"),
+            xaxis=_axis("x′ (m)" if turning else "x − xₜ (m)"),
+            yaxis=_axis("y′ (m)" if turning else "y − yₜ (m)", scaleanchor="x", scaleratio=1),
             showlegend=False, margin=dict(l=60, r=12, t=62, b=42))),
         "inputs": dict(data=inputs, layout=inputs_layout),
         "speeds": dict(data=speeds, layout=_two_rows(
@@ -469,22 +541,26 @@ def _drop_times(res) -> list:
     return out
 
 
-def scrub_data(results) -> dict:
-    """What the time cursor needs, on the uniform grid of :func:`uniform_indices`.
+def scrub_data(results, view: str = "world") -> dict:
+    """What the time cursor needs, on the uniform grid of :func:`uniform_indices`, the
+    positions in ``view`` (:data:`VIEWS`: as flown, or in the target's frame, where a
+    rotating formation's slots stand still).
 
     Returns
     -------
     dict
         ``t`` (K,), and per run in ``runs``: ``pos`` (K, m, 2) flattened (f8), ``m`` agents
         (the UAVs, then the target), ``offsets`` (n, 2), ``lambda2`` (K,), ``R``, ``sigma``,
-        ``colors`` of the UAVs, ``drop`` (each UAV's drop time or None), ``dash`` and
-        ``label``. A swarm (:func:`is_swarm`) has
+        ``colors`` of the UAVs, ``drop`` (each UAV's drop time or None), ``dash``,
+        ``label`` and ``orbit`` (the rate, rad/s, at which the cursor turns the slots about
+        the target: the formation's in the world view, 0 in the target's frame). A swarm (:func:`is_swarm`) has
         ``swarm`` true and, per run, ``rel`` (K, n, 2) float32 positions relative to the
         target, ``err`` (K, n) its formation errors as bytes (0..254 over log10 in
         ``[lo, hi]``, 255: dropped), ``n`` (the UAVs drawn: all, or an even subset of the
         ``n_all`` beyond :data:`SWARM_MAX_DRAWN`) and ``offsets`` (float32), on at most as
         many frames as :data:`SWARM_SCRUB_BYTES` holds.
     """
+    view = check_view(view)
     res0 = results[0]
     swarm = is_swarm(results)
     T = len(res0.t)
@@ -496,15 +572,19 @@ def scrub_data(results) -> dict:
     for r, res in enumerate(results):
         run = dict(lambda2=encode(res.lambda2[idx], "f8"), R=float(res.params["R"]),
                    sigma=float(res.params["sigma"]), dash=RUN_STYLES[r]["dash"],
-                   label=RUN_STYLES[r]["label"])
+                   label=RUN_STYLES[r]["label"],
+                   orbit=_rate(res) if view == "world" else 0.0)
         if swarm:
             who = _drawn(res.n, runs_n)
-            rel = res.positions[idx][:, who, :] - res.positions[idx, -1:, :]
+            if view == "world":
+                rel = res.positions[idx][:, who, :] - res.positions[idx, -1:, :]
+            else:
+                rel = target_frame(res.positions[idx], res.t[idx], _rate(res))[:, who, :]
             run.update(n=int(who.size), n_all=int(res.n), rel=encode(rel, "f4"),
                        err=encode(_error_codes(res.formation_error[idx][:, who], lo, hi), "u1"),
                        offsets=encode(res.offsets[who], "f4"))
         else:
-            run.update(pos=encode(res.positions[idx], "f8"), m=int(res.positions.shape[1]),
+            run.update(pos=encode(view_positions(res, view)[idx], "f8"), m=int(res.positions.shape[1]),
                        offsets=res.offsets.tolist(), colors=[uav_color(k) for k in range(res.n)],
                        drop=_drop_times(res))
         runs.append(run)

@@ -2,8 +2,8 @@
 
 Component ids: every knob's value is ``{"type": "knob", "knob": id}`` (sliders also have
 ``{"type": "slider", "knob": id}``) and its message ``{"type": "msg", "knob": id}``; views
-are ``fig-<key>`` (:data:`~encircle.explore.figures.FIGURE_KEYS`); the time cursor is
-``time``; the metrics table is ``metrics`` (cells carry ``data-metric``, ``data-run`` and the
+are ``fig-<key>`` (:data:`~encircle.explore.figures.FIGURE_KEYS`), the trajectories' frame
+``view`` (:data:`~encircle.explore.figures.VIEWS`); the time cursor is ``time``; the metrics table is ``metrics`` (cells carry ``data-metric``, ``data-run`` and the
 exact value in ``data-value``).
 """
 
@@ -13,7 +13,7 @@ import math
 
 from encircle.measure.metrics import METRIC_DOCS
 from encircle.explore import settings as S
-from encircle.explore.figures import MODEBAR_REMOVE
+from encircle.explore.figures import MODEBAR_REMOVE, VIEWS
 
 #: how often the page asks again about a run still computing (ms)
 POLL_MS = 1000
@@ -63,6 +63,8 @@ body { margin: 0; font-family: system-ui, -apple-system, "Segoe UI", sans-serif;
 .export { display: flex; flex-wrap: wrap; gap: 6px; align-items: center; margin-top: 4px; }
 .export button { font-size: 12px; padding: 3px 8px; border: 1px solid #88a; background: #f6f6ff;
                  border-radius: 3px; cursor: pointer; }
+.view { font-size: 12px; padding: 3px 8px 0; }
+.view label { margin-right: 12px; cursor: pointer; }
 .compare-box { background: #f8f8fb; border-radius: 4px; padding: 2px 6px 4px; }
 """
 
@@ -108,10 +110,10 @@ def _knob(k: S.Knob, value, has_file: bool = False):
         ctrl = dcc.Dropdown(id=kid, options=opts, value=value, clearable=False, searchable=False)
     elif k.kind == "text":
         ctrl = dcc.Input(id=kid, type="text", value=value, debounce=True,
-                         placeholder="e.g. 3@40 drop; 1@20 stuck", className="text")
+                         placeholder=k.placeholder, className="text")
     else:
         field = dcc.Input(id=kid, type="number", value=value, debounce=True, step="any",
-                          inputMode="decimal")
+                          inputMode="decimal", placeholder=k.placeholder)
         if k.kind == "slider":
             lo, hi = k.lo, k.hi
             sv = value if isinstance(value, (int, float)) and lo <= value <= hi else None
@@ -126,12 +128,22 @@ def _knob(k: S.Knob, value, has_file: bool = False):
 
 
 _SECTIONS = (("controller", "Controller (eqn:controllerCJ)"), ("graph", "Communication graph"),
-             ("scenario", "Scenario"), ("observer", "Speed observer and measurement noise"),
+             ("scenario", "Scenario"), ("formation", "Formation"),
+             ("airframe", "Airframe (fixed-wing limits)"),
+             ("observer", "Speed observer and measurement noise"),
+             ("feedback", "Real conditions: measured feedback"),
              ("comm", "Real conditions: messages"), ("wind", "Real conditions: wind"),
              ("faults", "Real conditions: faults"),
              ("safety", "Safety filter (collision avoidance)"), ("integrator", "Integrator"))
 #: a line under a section's heading
 _SECTION_NOTES = {
+    "formation": "a standoff orbit: the slots rotate about the target (auto: the least rate "
+                 "within the airspeed bounds); the trajectories can be drawn in the target's "
+                 "frame, where the slots stand still",
+    "airframe": "empty: no limit; the roll-rate limit acts per control sample, so it needs "
+                "the control sample period",
+    "feedback": "measured: the law and the messages use the noisy positions and headings and "
+                "a measured target (its noise, sample period and age)",
     "comm": "each UAV broadcasts every period; period 0 is the ideal (current states known)",
     "faults": "UAV@TIME KIND, KIND one of drop, silent, stuck",
     "safety": "cbf: the least change of the law's input that keeps every pair apart; "
@@ -191,9 +203,17 @@ def layout(values: dict, has_file: bool = False, file_name: str = "", budget: fl
     graph_cfg = {"displaylogo": False, "toImageButtonOptions": {"scale": 2},
                  "modeBarButtonsToRemove": list(MODEBAR_REMOVE)}
 
-    def card(key, height):
-        return html.Div(dcc.Graph(id=f"fig-{key}", config=graph_cfg, style={"height": f"{height}px"}),
-                        className="card")
+    def card(key, height, above=()):
+        return html.Div([*above, dcc.Graph(id=f"fig-{key}", config=graph_cfg,
+                                           style={"height": f"{height}px"})], className="card")
+
+    # the trajectories' frame (figures.VIEWS): a way to look at the runs, not a scenario key
+    view = html.Div([html.Span("trajectories in: "), dcc.RadioItems(
+        id="view", options=[{"label": f" {lab}", "value": v} for v, lab in VIEWS.items()],
+        value="world", inline=True, style={"display": "inline-block"})], className="view",
+        title="world: the plane as flown; target's frame: relative to the target, turning "
+              "with a rotating formation's slots (formation.orbit_rate), where the slots "
+              "stand still")
 
     t_end = values.get("t_end") if isinstance(values.get("t_end"), (int, float)) else 60.0
     main = html.Div([
@@ -210,7 +230,7 @@ def layout(values: dict, has_file: bool = False, file_name: str = "", budget: fl
                        updatemode="drag", marks=None, **_slider_kwargs()),
         ], className="timebar"),
         html.Div([
-            card("traj", 470),
+            card("traj", 450, above=(view,)),
             html.Div(html.Div(id="metrics"), className="card metrics"),
             card("inputs", 340), card("speeds", 340),
             card("errors", 300), card("lambda2", 300),

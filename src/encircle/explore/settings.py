@@ -15,13 +15,19 @@ file's), ``target`` (a motion preset or the file's), ``tolerance`` (rtol and ato
 two components (one knob each, the list ``wind.velocity``) and ``faults`` (a text
 ``UAV@TIME KIND; ...`` for the ``[[faults]]`` tables, :func:`parse_faults`).
 
-The real-conditions knobs (:data:`REAL_CONDITIONS_KNOBS`: the speed source, the messages'
-period, latency, jitter, loss, hold mode and seed, the wind and its gusts, the faults and the
-reslot policy, the safety filter and the distance it keeps) take their units, documentation,
+The real-conditions knobs (:data:`REAL_CONDITIONS_KNOBS`: the speed source and the GPS
+speed's noise, the observer's output frame, measured feedback and the target's measurement,
+the messages' period, latency, jitter, loss, hold mode and seed, the wind and its gusts, the
+faults and the reslot policy, the safety filter and the distance it keeps, and for fixed-wing
+fleets the standoff orbit's rate and the airframe's limits) take their units, documentation,
 bounds and choices from the model's declarations (:func:`declared`, i.e. :func:`encircle.model.parameters.params_of` of the
 section's classes, the rows of :func:`encircle.model.registry.parameter_table`). A key the
 base table does not hold is written only when its knob leaves the API's default, so an
-ideal run's table and exported file look as before.
+ideal run's table and exported file look as before. An empty field of a limit whose
+default is none (``uav.max_bank``) or of an optional key (``controller.sample_period``)
+stands for that default (:data:`BLANK_DEFAULTS`): no number field holds ``inf``. The orbit's
+rate is a text (a number or ``auto``, :func:`parse_orbit_rate`), the observer's frame
+applies to an observer only.
 
 A choice control takes only what its drop-down offers (:func:`knob_choices`): anything else
 (an unknown choice, an empty one, a number where a name belongs) is reported on the control
@@ -32,6 +38,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -43,6 +50,7 @@ from encircle.model.laws import NEIGHBOUR_MODES
 from encircle.model.laws import FractionalPower as Controller
 from encircle.model.dynamics import UAVModel
 from encircle.model.faults import FAULT_KINDS, RESLOT
+from encircle.model.formation import Formation
 from encircle.model.graph import Graph
 from encircle.model.parameters import Param, params_of
 from encircle.model.registry import sections
@@ -54,6 +62,7 @@ __all__ = [
     "RANDOM_TEMPLATE", "all_knobs", "knob_defaults", "scenario_dict", "compare_dict", "validate",
     "PAGE_FILE", "Checked", "base_from_file", "knob_choices", "check_choices", "FILE_CHOICE",
     "declared", "FAULTS_HELP", "LIST_PARTS", "parse_faults", "format_faults",
+    "BLANK_DEFAULTS", "ORBIT_HELP", "parse_orbit_rate", "format_orbit_rate", "knob_of_key",
 ]
 
 #: the choice of ``initial`` and ``target`` that keeps the scenario file's own
@@ -91,6 +100,8 @@ class Knob:
         Slider marks.
     help : str
         Tooltip of the label (default: the key).
+    placeholder : str
+        What an empty text field shows (a text knob's form).
     """
 
     id: str
@@ -105,6 +116,7 @@ class Knob:
     integer: bool = False
     marks: tuple = ()
     help: str = ""
+    placeholder: str = ""
 
 
 _TAU_MARKS = (-0.4, -0.2, 0.0, 0.2, 0.4)
@@ -172,11 +184,12 @@ def _declared_default(key: str):
 
 
 def _conditions_knob(kid: str, key: str, label: str, kind: str = "number", section: str = "comm",
-                     view: tuple | None = None, component: int | None = None) -> Knob:
+                     view: tuple | None = None, component: int | None = None,
+                     placeholder: str = "") -> Knob:
     """A real-conditions knob built from the model's declaration of ``key``: its unit in the
     label, its documentation and allowed values in the tooltip, a choice's options, an
     integer's kind, and a slider's range within the declared bounds (``view``: the part of
-    that range a slider spans, clipped to it)."""
+    that range a slider spans, clipped to it); ``placeholder``: what its empty field shows."""
     p = declared(key)
     if component is not None:  # one number of a list parameter (wind.velocity's w_x)
         p = dataclasses.replace(p, length=None)
@@ -189,11 +202,31 @@ def _conditions_knob(kid: str, key: str, label: str, kind: str = "number", secti
         upper = p.le if p.le is not None else p.lt
         lo = lo if lower is None else max(lo, lower)
         hi = hi if upper is None else min(hi, upper)
+    # an empty field stands for a default no number field can hold (inf, omitted): the
+    # tooltip says so, and the empty field shows it (``placeholder``, else the meaning)
+    meaning = _blank_meaning(key) if component is None else ""
+    blank = {"inf": "; empty: inf (no limit)", "omitted": "; empty: omitted"}.get(meaning, "")
     return Knob(kid, label + unit, shown, kind, lo, hi, step,
                 options=tuple((c, c) for c in p.choices), section=section,
                 integer=p.kind == "int",
                 marks=(lo, (lo + hi) / 2, hi) if kind == "slider" else (),
-                help=f"{shown}: {p.doc}; allowed: {p.allowed()}")
+                help=f"{shown}: {p.doc}; allowed: {p.allowed()}{blank}",
+                placeholder=placeholder or {"inf": "no limit", "omitted": "omitted"}.get(meaning, ""))
+
+
+def _blank_meaning(key: str) -> str:
+    """What an empty number field of ``key`` stands for: ``"inf"`` (a limit whose default is
+    none), ``"omitted"`` (an optional key whose default is its absence), or ``""`` (nothing:
+    an empty field is reported, as a file's empty value would be)."""
+    p = declared(key)
+    if p.kind != "real" or p.length is not None:
+        return ""
+    default = _declared_default(key)
+    if p.inf_ok and default == math.inf:
+        return "inf"
+    if p.optional and default is None:
+        return "omitted"
+    return ""
 
 
 #: the text knob of the fault list: ``UAV@TIME KIND`` entries separated by ``;``
@@ -201,12 +234,33 @@ FAULTS_HELP = ("faults: UAV@TIME KIND entries separated by ';', e.g. '3@40 drop;
                "(UAV 1-based, TIME in s, KIND " + " | ".join(FAULT_KINDS) + ", default drop); "
                "empty: no fault")
 
+#: the orbit knob's tooltip: ``formation.orbit_rate`` is no component's declared parameter
+#: (:func:`encircle.model.formation.check_orbit_rate` validates it)
+ORBIT_HELP = ("formation.orbit_rate: the slots rotate about the target at this rate, rad/s, "
+              "counter-clockwise positive (P_i(t) = Rot(rate t) P_i(0)); 0 or empty: the "
+              "paper's fixed slots; auto: the least rate that keeps every slot's speed within "
+              "[uav.v_min, uav.v_max] for the target's motion")
+
 #: the real-conditions controls: output feedback, messages, wind, faults; each key's
 #: bounds, units, choices and documentation come from the model's declarations
 #: (:func:`declared`, :data:`encircle.model.faults.FAULT_KINDS` and ``RESLOT``)
 REAL_CONDITIONS_KNOBS: tuple[Knob, ...] = (
     _conditions_knob("speed_source", "controller.speed_source",
-                     "controller's speed (observer in the loop)", "choice", section="observer"),
+                     "controller's speed (observer in the loop, GPS)", "choice",
+                     section="observer"),
+    _conditions_knob("speed_std", "noise.speed_std", "GPS speed noise std", section="observer"),
+    _conditions_knob("observer_frame", "observer.frame", "observer's output frame", "choice",
+                     section="observer"),
+    _conditions_knob("feedback", "noise.feedback", "what the law uses", "choice",
+                     section="feedback"),
+    _conditions_knob("target_position_std", "noise.target_position_std",
+                     "target position noise std", section="feedback"),
+    _conditions_knob("target_velocity_std", "noise.target_velocity_std",
+                     "target velocity noise std", section="feedback"),
+    _conditions_knob("target_period", "noise.target_period",
+                     "target measurement period", section="feedback", placeholder="continuous"),
+    _conditions_knob("target_latency", "noise.target_latency", "target measurement age",
+                     section="feedback"),
     _conditions_knob("comm_period", "comm.period", "broadcast period"),
     _conditions_knob("latency", "comm.latency", "latency"),
     _conditions_knob("jitter", "comm.jitter", "jitter"),
@@ -219,18 +273,44 @@ REAL_CONDITIONS_KNOBS: tuple[Knob, ...] = (
     _conditions_knob("gust_tau", "wind.gust_tau", "gusts: correlation time", section="wind"),
     _conditions_knob("wind_seed", "wind.seed", "seed of the gusts", section="wind"),
     Knob("faults", "faults (UAV@TIME KIND; …)", "faults", "text", section="faults",
-         help=FAULTS_HELP),
+         help=FAULTS_HELP, placeholder="e.g. 3@40 drop; 1@20 stuck"),
     Knob("reslot", "after a drop", "formation.reslot", "choice", section="faults",
          options=tuple((r, r) for r in RESLOT),
          help="formation.reslot: none keeps every slot; redistribute closes the formation up"),
     _conditions_knob("safety_filter", "safety.filter", "collision avoidance", "choice",
                      section="safety"),
     _conditions_knob("safety_radius", "uav.safety_radius", "distance kept", section="safety"),
+    Knob("orbit_rate", "orbit rate (rad/s, or auto)", "formation.orbit_rate", "text",
+         section="formation", help=ORBIT_HELP, placeholder="0 (fixed slots), 0.13 or auto"),
+    _conditions_knob("v_min", "uav.v_min", "lowest airspeed", section="airframe"),
+    _conditions_knob("v_max", "uav.v_max", "highest airspeed", section="airframe"),
+    _conditions_knob("max_accel", "uav.max_accel", "thrust limit |v′|",
+                     section="airframe"),
+    _conditions_knob("max_turn_rate", "uav.max_turn_rate", "turn-rate limit",
+                     section="airframe"),
+    dataclasses.replace(
+        _conditions_knob("max_bank", "uav.max_bank", "bank-angle limit", section="airframe"),
+        help=_conditions_knob("max_bank", "uav.max_bank", "").help
+        + " (0.5236 rad = 30 degrees)"),
+    _conditions_knob("max_roll_rate", "uav.max_roll_rate", "roll-rate limit",
+                     section="airframe"),
+    _conditions_knob("sample_period", "controller.sample_period",
+                     "control sample period", section="airframe", placeholder="continuous"),
 )
 
 #: the real-conditions knobs that are one number of a list key: knob id -> (key, index)
 LIST_PARTS = {k.id: (k.key.partition("[")[0], int(k.key[k.key.index("[") + 1:-1]))
               for k in REAL_CONDITIONS_KNOBS if "[" in k.key}
+
+#: the number knobs whose empty field stands for the API's default, which no number field
+#: holds: knob id -> ``"inf"`` (no limit: ``uav.max_bank``, ...) or ``"omitted"``
+#: (``controller.sample_period``, ``noise.target_period``); any other empty field is reported
+BLANK_DEFAULTS = {k.id: m for k in REAL_CONDITIONS_KNOBS
+                  if k.kind == "number" and k.id not in LIST_PARTS
+                  and (m := _blank_meaning(k.key))}
+
+#: the default of ``formation.orbit_rate`` (the formation's field: no component's Param)
+_ORBIT_DEFAULT = next(f.default for f in dataclasses.fields(Formation) if f.name == "orbit_rate")
 
 #: the controls of setting B in compare mode: B is A with these controller keys changed
 COMPARE_KNOBS: tuple[Knob, ...] = (
@@ -284,6 +364,7 @@ _API_DEFAULTS = {
 #: a file that omits the key gets: the ideal run)
 _CONDITIONS_DEFAULTS = {
     k.id: ("" if k.key == "faults" else "none" if k.key == "formation.reslot"
+           else _ORBIT_DEFAULT if k.key == "formation.orbit_rate"
            else _declared_default(LIST_PARTS[k.id][0])[LIST_PARTS[k.id][1]] if k.id in LIST_PARTS
            else _declared_default(k.key))
     for k in REAL_CONDITIONS_KNOBS}
@@ -340,8 +421,13 @@ def knob_defaults(base: dict, has_file: bool = False) -> dict:
                 else _CONDITIONS_DEFAULTS[k.id]
         elif k.key == "faults":
             vals[k.id] = format_faults(base.get("faults", []))
+        elif k.key == "formation.orbit_rate":
+            vals[k.id] = format_orbit_rate(_get(base, k.key, _ORBIT_DEFAULT))
         else:
-            vals[k.id] = _get(base, k.key, _CONDITIONS_DEFAULTS[k.id])
+            v = _get(base, k.key, _CONDITIONS_DEFAULTS[k.id])
+            # inf (no limit) and an omitted key show as an empty field (BLANK_DEFAULTS)
+            blank = k.id in BLANK_DEFAULTS and (v is None or (isinstance(v, float) and v == math.inf))
+            vals[k.id] = None if blank else v
     init = base.get("initial")
     rnd = init if isinstance(init, dict) else RANDOM_TEMPLATE
     vals["seed"], vals["n"] = rnd.get("seed", 0), rnd.get("n", 4)
@@ -501,6 +587,7 @@ def scenario_dict(values: dict, base: dict = PAPER_BASE) -> dict:
         d["observer"] = copy.deepcopy(base["observer"])  # keep the file's gains
         if new_n != old_n:
             d["observer"].pop("initial_speed", None)
+    _apply_frame(d, values, base)
     if base is PAPER_BASE:
         d["name"] = _page_name(d, values)
     tol = values.get("tolerance", "default")
@@ -536,9 +623,20 @@ def _apply_conditions(d: dict, values: dict, base: dict) -> None:
     """
     lists: dict = {}
     for k in REAL_CONDITIONS_KNOBS:
-        if k.id not in values:
+        if k.id not in values or k.key == "observer.frame":  # the frame: _apply_frame
+            continue
+        if k.id in BLANK_DEFAULTS and (values[k.id] is None or values[k.id] == ""):
+            # the API's default: inf written only over a base's own limit, an optional key
+            # removed (d is a copy of base: nothing to do when base does not hold it)
+            if _get(base, k.key, _MISSING) is not _MISSING:
+                if BLANK_DEFAULTS[k.id] == "inf":
+                    _set(d, k.key, math.inf)
+                else:
+                    _get(d, k.key.rpartition(".")[0]).pop(k.key.rpartition(".")[2], None)
             continue
         v = _value(k, values[k.id])
+        if k.key == "formation.orbit_rate":
+            v = parse_orbit_rate(values[k.id])
         if k.id in LIST_PARTS:
             key, i = LIST_PARTS[k.id]
             lists.setdefault(key, {})[i] = (k, v)
@@ -611,12 +709,63 @@ def format_faults(faults) -> str:
                      for f in faults if isinstance(f, dict))
 
 
+def parse_orbit_rate(text):
+    """The ``formation.orbit_rate`` the orbit knob's text stands for: a number (``"0.13"``
+    -> 0.13), ``"auto"``, 0 (fixed slots) for an empty field; anything else as given, for
+    the scenario's reader to report (``formation.orbit_rate = 'fast' has the wrong type``)."""
+    if text is None:
+        return _ORBIT_DEFAULT
+    if isinstance(text, bool):
+        return text
+    if isinstance(text, (int, float)):
+        return float(text)
+    if not isinstance(text, str):
+        return text
+    s = text.strip()
+    if s == "":
+        return _ORBIT_DEFAULT
+    if s == "auto":
+        return s
+    try:
+        return float(s)
+    except ValueError:
+        return text
+
+
+def format_orbit_rate(rate) -> str:
+    """The orbit knob's text of a table's ``formation.orbit_rate`` (read back by
+    :func:`parse_orbit_rate` to the same value)."""
+    if isinstance(rate, (int, float)) and not isinstance(rate, bool):
+        return "0" if rate == 0 else repr(float(rate))
+    return str(rate)
+
+
+def _apply_frame(d: dict, values: dict, base: dict) -> None:
+    """Set ``observer.frame`` in ``d`` from the frame knob. It applies to an observer only
+    (as seed and n to random states: the page disables it without one); a name
+    (``"linear"``) becomes the table ``{kind = "linear", frame = ...}``, the same observer
+    with that frame. Written only when it leaves ``"paper"`` or ``base`` holds it."""
+    if "observer_frame" not in values:
+        return
+    v = _value(_knob("observer_frame"), values["observer_frame"])
+    obs = d.get("observer")
+    if obs is None or obs == "none" or not isinstance(obs, (str, dict)):
+        return
+    if _get(base, "observer.frame", _MISSING) is _MISSING \
+            and _is_default(v, _CONDITIONS_DEFAULTS["observer_frame"]):
+        return
+    if isinstance(obs, str):
+        d["observer"] = {"kind": obs}
+    d["observer"]["frame"] = v
+
+
 def check_texts(values: dict) -> dict:
     """``{knob id: message}`` for each text knob of ``values`` whose text is not of its
-    form (the faults list, :func:`parse_faults`)."""
+    form (the faults list, :func:`parse_faults`; the orbit rate's text is the scenario's
+    to check)."""
     out = {}
     for k in REAL_CONDITIONS_KNOBS:
-        if k.kind == "text" and k.id in values:
+        if k.kind == "text" and k.key == "faults" and k.id in values:
             try:
                 parse_faults(values[k.id])
             except ValidationError as e:
@@ -675,6 +824,13 @@ def _knob_for_key(key: str | None, knobs) -> str | None:
                  "integrator": "tolerance", "formation": "initial", "noise": "position_std"}
         best = alias.get(head)
     return best
+
+
+def knob_of_key(key: str | None, knobs=None) -> str | None:
+    """The id of the knob that shows a message about the scenario key ``key`` (e.g. a
+    :class:`~encircle.errors.ValidationError`'s field, ``formation.orbit_rate``), or None;
+    ``knobs`` default: setting A's and the real-conditions knobs."""
+    return _knob_for_key(key, KNOBS + REAL_CONDITIONS_KNOBS if knobs is None else knobs)
 
 
 @dataclass
