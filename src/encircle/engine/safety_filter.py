@@ -45,7 +45,8 @@ from encircle.engine.speed_bound import speed_bounds
 from encircle.model.dynamics import saturate_input, turn_limit
 
 __all__ = ["FILTER_NONE", "FILTER_CBF", "FILTER_POTENTIAL", "pair_row", "input_box", "solve_qp",
-           "filter_uav", "dense_filter", "list_filter", "state_slack", "slack_events",
+           "filter_uav", "dense_filter", "list_filter", "state_slack", "filter_acts",
+           "slack_events",
            "FEAS_TOL"]
 
 #: ``safety.filter`` as the engine packs it (:data:`encircle.model.safety.FILTERS`)
@@ -81,10 +82,14 @@ def pair_row(px, py, vx, vy, ci, si, d2, g1, g2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, shift):
+def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, shift, acts,
+         aj):
     """Constraint ``k`` of UAV ``i``'s programme: ``(gx, gy, b, used)``; ``k < m`` a
     neighbour's pair row (unused beyond the range), then the input box ``w_1 <= hi``,
-    ``w_1 >= lo``, ``w_2 <= wt``, ``w_2 >= -wt`` (unused when infinite)."""
+    ``w_1 >= lo``, ``w_2 <= wt``, ``w_2 >= -wt`` (unused when infinite). ``acts``: None
+    (every UAV filters) or ``(n,)``, 0 where a UAV's filter does not act (a stuck or dropped
+    UAV, :mod:`encircle.model.faults`): ``i`` then takes the whole of (S2) for that pair,
+    with the neighbour's applied acceleration ``aj[j]`` (S4)."""
     if k < m:
         j = _neighbour(i, k, nbr, dense)
         px, py = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
@@ -93,6 +98,9 @@ def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, sh
             return 0.0, 0.0, 0.0, False
         gx, gy, b = pair_row(px, py, c[i, vc] - c[j, vc], c[i, vc + 1] - c[j, vc + 1],
                              ci, si, d2, g1, g2)
+        if acts is not None:
+            if acts[j] == 0.0:  # (S4): 2 p_ij . a_i >= rhs(S2) + 2 p_ij . a_j
+                b = 2.0 * b + (px * aj[j, 0] + py * aj[j, 1]) / np.sqrt(r2)
         return gx, gy, b - shift, True
     q = k - m
     if q == 0:
@@ -106,10 +114,10 @@ def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, sh
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
-              shift):
+              shift, acts, aj):
     for k in range(m + 4):
         gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
-                               hi, wt, shift)
+                               hi, wt, shift, acts, aj)
         if used and gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
             return False
     return True
@@ -132,31 +140,21 @@ def input_box(v, lo_v, hi_v, max_accel, max_turn, k, turn0, budget):
     return lo, hi, v * min(max_turn, max(abs(turn0), budget))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _pairs_hold(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2):
-    """True if ``w`` meets every pair row of UAV ``i`` (the input box aside)."""
-    for k in range(m):
-        gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, 0.0,
-                               0.0, 0.0, 0.0)
-        if used and gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
-            return False
-    return True
-
-
 @njit(cache=True, error_model="numpy")
 def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
-             shift):
+             shift, acts=None, aj=None):
     """UAV ``i``'s programme (S3) from the nominal ``w_0``, its pair rows lowered by
     ``shift``: ``(wx, wy, found)``, exact (module docstring); ``found`` False when the
-    polygon is empty."""
+    polygon is empty. ``acts, aj``: the neighbours whose filter does not act and their
+    accelerations (:func:`filter_uav`)."""
     if _feasible(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
-                 shift):
+                 shift, acts, aj):
         return w0x, w0y, True
     best, bx, by = np.inf, w0x, w0y
     K = m + 4
     for k in range(K):
         gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
-                               hi, wt, shift)
+                               hi, wt, shift, acts, aj)
         gap = b - (gx * w0x + gy * w0y)
         if not used or gap <= FEAS_TOL * (1.0 + abs(b)):
             continue  # only a violated constraint is active alone, or at a vertex with any
@@ -164,13 +162,13 @@ def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
         wx, wy = w0x + gap * gx, w0y + gap * gy
         dist = gap * gap
         if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
-                                     rng2, lo, hi, wt, shift):
+                                     rng2, lo, hi, wt, shift, acts, aj):
             best, bx, by = dist, wx, wy
         for q in range(K):
             if q == k:
                 continue
             hx, hy, e, used2 = _row(q, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
-                                    lo, hi, wt, shift)
+                                    lo, hi, wt, shift, acts, aj)
             if not used2:
                 continue
             det = gx * hy - gy * hx
@@ -180,13 +178,14 @@ def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
             wy = (gx * e - b * hx) / det
             dist = (wx - w0x) ** 2 + (wy - w0y) ** 2
             if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1,
-                                         g2, rng2, lo, hi, wt, shift):
+                                         g2, rng2, lo, hi, wt, shift, acts, aj):
                 best, bx, by = dist, wx, wy
     return bx, by, best < np.inf
 
 
 @njit(cache=True, error_model="numpy")
-def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt):
+def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
+                 acts, aj):
     """The least lowering ``s >= 0`` of the pair rows that makes UAV ``i``'s polygon
     non-empty within the input box (``w_0`` inside the box: ``s`` = its worst violation
     brackets it, from ``w_0`` clipped into the box); bisection on feasibility."""
@@ -194,7 +193,7 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
     bx, by = min(max(w0x, lo), hi), min(max(w0y, -wt), wt)  # a point of the box
     for k in range(m):
         gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
-                               hi, wt, 0.0)
+                               hi, wt, 0.0, acts, aj)
         if used and b - (gx * bx + gy * by) > top:
             top = b - (gx * bx + gy * by)
     top = top * (1.0 + 1e-12) + 1e-300
@@ -202,7 +201,7 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
     for _ in range(_SLACK_STEPS):
         mid = 0.5 * (bot + top)
         _, _, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
-                            lo, hi, wt, mid)
+                            lo, hi, wt, mid, acts, aj)
         if ok:
             top = mid
         else:
@@ -216,11 +215,13 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
 
 
 @njit(cache=True, error_model="numpy")
-def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
+def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None):
     """Filter UAV ``i``'s applied input ``u[i]`` (and ``acc[i] = M_i u_i``) in place, over
     its ``m`` neighbours (``dense``: every other UAV; else ``nbr[i, :m]``); ``c[:, vc],
-    c[:, vc + 1]``: every UAV's velocity. Returns the slack used (0: every constraint
-    holds)."""
+    c[:, vc + 1]``: every UAV's velocity. ``acts``: None (every UAV's filter acts), or
+    ``(n,)`` with 0 where a UAV's does not (stuck or dropped): ``i`` then keeps the whole
+    pair condition against it (S4 of :mod:`encircle.model.safety`), with its applied
+    acceleration ``acc[j]``. Returns the slack used (0: every constraint holds)."""
     kind = int(par[SF_KIND])
     v = y[i, V]
     ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
@@ -255,12 +256,12 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
                                u[i, 1], par[SF_TURN])
         w0x, w0y = u[i, 0], v * u[i, 1]
         wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
-                              lo, hi, wt, 0.0)
+                              lo, hi, wt, 0.0, acts, acc)
         if not ok:
             slack = _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
-                                 rng2, lo, hi, wt)
+                                 rng2, lo, hi, wt, acts, acc)
             wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
-                                  rng2, lo, hi, wt, slack)
+                                  rng2, lo, hi, wt, slack, acts, acc)
         dv, dphi = wx, wy / v
     dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC],
                               turn_limit(v, par[MAXTURN], par[MAXBANK]))
@@ -272,38 +273,49 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def dense_filter(y, par, c, u, acc):
+def dense_filter(y, par, c, u, acc, acts=None):
     """Every UAV's input filtered over all pairs (the dense path; ``c[:, 4:6]``: the
-    velocities, :func:`.rhs.kinematics`); returns the largest slack."""
+    velocities, :func:`.rhs.kinematics`); ``acts``: None, or ``(n,)`` with 0 where a UAV's
+    filter does not act (:func:`filter_uav`). Returns the largest slack."""
     n = y.shape[0]
     worst = 0.0
     for i in range(n):
-        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc)
+        if acts is not None:
+            if acts[i] == 0.0:
+                continue
+        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc, acts)
         if s > worst:
             worst = s
     return worst
 
 
 @njit(cache=True, error_model="numpy")
-def list_filter(y, par, vel, nbr, cnt, u, acc):
+def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0):
     """Every UAV's input filtered over its neighbour list ``nbr[i, :cnt[i]]`` (the
-    large-swarm path; ``vel (n, 2)``: the velocities); returns the largest slack."""
+    large-swarm path; ``vel[:, vc:vc + 2]``: the velocities); ``acts`` as
+    :func:`dense_filter`'s. Returns the largest slack."""
     worst = 0.0
+    cap = nbr.shape[1]
     for i in range(y.shape[0]):
-        s = filter_uav(i, y, vel, 0, nbr, cnt[i], False, par, u, acc)
+        if acts is not None:
+            if acts[i] == 0.0:
+                continue
+        s = filter_uav(i, y, vel, vc, nbr, min(cnt[i], cap), False, par, u, acc, acts)
         if s > worst:
             worst = s
     return worst
 
 
 @njit(cache=True, error_model="numpy")
-def state_slack(y, par, out, turn=None):
+def state_slack(y, par, out, turn=None, acts=None, aj=None):
     """The least slack ``out (n,)`` each UAV's constraints need at state ``y (n, >=4)``
     (all pairs; 0 where the constraints and the input limits can all hold), the turn rate
     within the budget or ``|turn[i]|`` if given (the filter's own box takes the nominal's
     turn rate, which the output does not hold: the applied one, never above it where it
     exceeds the budget, makes this an upper bound). It depends on the state only (and
-    ``turn``), so the result finds the slack's times at the output samples."""
+    ``turn``), so the result finds the slack's times at the output samples. ``acts, aj``:
+    None, or where the UAVs' filters act and their applied accelerations ``(n, 2)``
+    (:func:`filter_uav`; 0 slack where a filter does not act)."""
     n = y.shape[0]
     c = np.empty((n, 2))
     for i in range(n):
@@ -311,6 +323,10 @@ def state_slack(y, par, out, turn=None):
         c[i, 1] = y[i, V] * np.sin(y[i, PHI])
     u = np.zeros((1, 2))
     for i in range(n):
+        if acts is not None:
+            if acts[i] == 0.0:
+                out[i] = 0.0
+                continue
         v = y[i, V]
         ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
         lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC],
@@ -319,10 +335,23 @@ def state_slack(y, par, out, turn=None):
         d = par[SF_DIST]
         w0x = min(max(0.0, lo), hi)
         _, _, ok = solve_qp(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si, d * d, par[SF_G1],
-                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0)
+                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj)
         out[i] = 0.0 if ok else _least_slack(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si,
                                              d * d, par[SF_G1], par[SF_G2],
-                                             par[SF_RANGE] ** 2, lo, hi, wt)
+                                             par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
+
+
+def filter_acts(scenario, t) -> np.ndarray | None:
+    """Where each UAV's own filter acts at the times ``t (T,)``: ``(T, n)``, 0 from the time
+    a ``"stuck"`` or ``"drop"`` fault strikes that UAV (its inputs are no longer its
+    law's), else 1; None for a scenario without such faults (every filter acts)."""
+    off = [f for f in scenario.faults.faults if f.kind in ("stuck", "drop")]
+    if not off:
+        return None
+    acts = np.ones((np.size(t), scenario.n))
+    for f in off:
+        acts[np.asarray(t) >= f.t, f.uav - 1] = 0.0
+    return acts
 
 
 def slack_events(scenario, t, states, inputs=None) -> list:
@@ -330,7 +359,9 @@ def slack_events(scenario, t, states, inputs=None) -> list:
     and episode of output samples ``t (T,)`` at which its constraints need a slack, with
     ``"time"``, ``"until"``, ``"uav"`` (1-based) and the largest ``"slack"`` (m/s^2),
     from the sampled ``states (T, n, >=4)`` and applied ``inputs (T, n, 2)``
-    (:func:`state_slack`); none without a CBF filter."""
+    (:func:`state_slack`; a stuck or dropped UAV's own filter no longer acts and the others
+    keep the whole pair condition against it, :func:`filter_acts`); none without a CBF
+    filter."""
     if scenario.safety.filter != "cbf":
         return []
     from encircle.engine.layout import SLOTS
@@ -341,8 +372,21 @@ def slack_events(scenario, t, states, inputs=None) -> list:
     slack = np.zeros((T, n))
     y = np.ascontiguousarray(states[:, :, :4], dtype=float)
     turn = None if inputs is None else np.ascontiguousarray(inputs[:, :, 1], dtype=float)
+    acts = filter_acts(scenario, t)
+    if acts is not None:
+        # the applied accelerations p''_j = M_j u_j (eqn:model) of the UAVs that do not filter
+        aj = np.zeros((T, n, 2))
+        if inputs is not None:
+            v, ph = y[:, :, V], y[:, :, PHI]
+            du, dp = inputs[:, :, 0], inputs[:, :, 1]
+            aj[..., 0] = np.cos(ph) * du - v * np.sin(ph) * dp
+            aj[..., 1] = np.sin(ph) * du + v * np.cos(ph) * dp
     for k in range(T):
-        state_slack(y[k], par, slack[k], None if turn is None else turn[k])
+        if acts is None:
+            state_slack(y[k], par, slack[k], None if turn is None else turn[k])
+        else:
+            state_slack(y[k], par, slack[k], None if turn is None else turn[k], acts[k],
+                        aj[k])
     out = []
     for i in range(n):
         on = slack[:, i] > 0.0
