@@ -12,16 +12,17 @@ condition at all passes ``env = ()`` and its compiled loop contains none of this
 code (the entry points :func:`cond_control`, :func:`cond_wind`, :func:`next_boundary` and
 :func:`.swarm.step_start` are then no-ops, chosen by type).
 
-``model[5] = env = (wind (Kw, 2), ft (F, FT_COLUMNS), moves (Mv, 3), lk (2, n+1),
+``model[5] = env = (wind (Kw, 2), ft (F, FT_COLUMNS), moves (Mv, 3), lk (3, n+1),
 ring (M, n, 10), view (n, n, 10), cint (4,), pv (n, 8), rev (n, cap), iscr (2, n+1))`` for
 one run, indexed by the ``E_*`` constants:
 
 * ``wind``: the wind table (:mod:`encircle.model.wind`), read when ``par[WIND]`` is set;
 * ``ft``: the fault table (:mod:`encircle.model.faults`, columns ``FT_*``), written as faults
   strike; ``moves`` the slot moves of the drops under ``reslot``
-  (:func:`encircle.model.faults.slot_moves`); ``lk = [send, hear]`` the link masks the
+  (:func:`encircle.model.faults.slot_moves`); ``lk = [send, hear, acts]`` the link masks the
   faults imply (0: that UAV stopped sending / hearing; the target, index ``n``, always
-  sends);
+  sends) and where a UAV's own safety filter still acts (0: stuck or dropped, its inputs
+  no longer its law's; :mod:`.safety_filter`);
 * ``ring[k % M, j] = [x, y, vx, vy, ax, ay, t_k, k, ax', ay']``: UAV ``j``'s broadcast
   ``k`` (desired ``p''`` in ``ax, ay``, applied in ``ax', ay'``);
   ``view[i, j]`` the message ``i`` holds from ``j`` (``t_k = -inf``: none yet; on the
@@ -66,6 +67,7 @@ from encircle.model.dynamics import saturate_input, turn_limit
 from encircle.model.graph import edge_weight
 from encircle.numerics.callbacks import call_one
 from encircle.numerics.kernels import JACOBI_MAX, table_interval
+from encircle.engine.safety_filter import dense_filter
 from encircle.engine.speed_bound import speed_bounds
 from encircle.engine.moving_slots import (
     dense_slot_terms,
@@ -100,6 +102,7 @@ from encircle.engine.layout import (
     RHO_BOUND,
     ROUNDS,
     ROUNDS_TOL,
+    SF_KIND,
     SIGMA,
     SPEED_SRC,
     TAB_H,
@@ -150,7 +153,7 @@ def _empty(env_type) -> bool:
 
 def env_of(env, r):
     """Run ``r``'s ``env`` from the batch's ``(wind (Kw, K, 2), widx (R,), ft (R, F, C),
-    moves (R, Mv, 3), lk (R, 2, n+1), ring (R, M, n, 10), view (R, n', n'', 10), cint (R, 4),
+    moves (R, Mv, 3), lk (R, 3, n+1), ring (R, M, n, 10), view (R, n', n'', 10), cint (R, 4),
     pv (R, n, 8), rev (R, n', cap), iscr (R, 2, n+1))``, or ``()`` (a batch without any real
     condition: its compiled loop has none of this module's code)."""
     raise NotImplementedError  # pragma: no cover - compiled: see overload
@@ -424,6 +427,8 @@ def conditioned_law(t, y, model, work, law):
             count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], work[10])
 
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
+    if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states
+        dense_filter(y, par, c, u, acc, lk[2])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, inline="always")
@@ -507,6 +512,8 @@ def apply_moves(ft, k, moves, u, lk, offsets):
         lk[0, i] = 0.0
     if kind == KIND_DROP:
         lk[1, i] = 0.0
+    if kind == KIND_DROP or kind == KIND_STUCK:  # its own safety filter no longer acts
+        lk[2, i] = 0.0
     if ft[k, FT_RESLOT] > 0.0:
         for q in range(int(ft[k, FT_MV0]), int(ft[k, FT_MV1])):
             j = int(moves[q, 0])

@@ -72,6 +72,7 @@ from encircle.engine.layout import (
     RHO_BOUND,
     ROUNDS,
     ROUNDS_TOL,
+    SF_KIND,
     SIGMA,
     SOLVE_TOL,
     TAB_H,
@@ -81,6 +82,7 @@ from encircle.engine.layout import (
 )
 from encircle.engine.neighbours import build_lists, max_displacement
 from encircle.engine.rhs import kinematics, target_at, target_floor
+from encircle.engine.safety_filter import list_filter
 from encircle.engine.sparse_law import (
     MAX_CG_ITERATIONS,
     PAIR_CHUNK,
@@ -405,6 +407,8 @@ def sparse_cond_control(t, y, model, work, law):
                 nbr, cnt, wgt, wsum, b, rooted, acc) > par[ROUNDS_TOL]:
             sstat[6] += 1  # short of rounds (engine.layout.ST_SHORT)
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, mode == MODE_EXACT or comm)
+    if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states
+        list_filter(y, par, c, nbr, cnt, u, acc, lk[2], 4)
 
 
 @njit(cache=True)

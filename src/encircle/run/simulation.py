@@ -421,7 +421,7 @@ def _conditions_env(group: list[Scenario], n: int, t_end: float, cap: int | None
         if s.faults:
             mv[r, :moves[k].shape[0]] = moves[k]
             k += 1
-    lk = np.ones((R, 2, n + 1))
+    lk = np.ones((R, 3, n + 1))  # send, hear, own filter acts (engine.conditions)
     comm = any(s.comm.active for s in group)
     M = max(ring_size(s.comm, t_end) for s in group)  # bounded by check_run
     Ms = M
