@@ -52,10 +52,27 @@ clearance ``eta = |p_ij| - d``: ``a_i += k (1/eta - 1/eta_0) / eta^2 p_ij / |p_i
 ``eta < eta_0`` (``eta`` floored at ``d / 1000``), ``k = safety.potential_gain``,
 ``eta_0 = safety.potential_range`` (default ``d``), then the limits: no certificate.
 
-The filter acts on the true states of neighbours within ``safety.range`` (default
-``graph.R``), under continuous control; a scenario with messages, faults, the observer in
-the loop or zero-order-hold control is refused with a filter (the certificate assumes
-current states and continuous inputs).
+Faults: a ``"stuck"`` UAV's inputs are frozen and a ``"drop"``-ped one holds speed and
+heading (:mod:`encircle.model.faults`), so neither filters any more, but both still fly. A
+UAV ``i`` whose filter acts then keeps the whole of (S2) for a pair with such a UAV ``j``,
+not half of it, with ``j``'s applied acceleration (sensed, as its position and velocity)::
+
+    (R(phi_i)^T p_ij / |p_ij|) . w_i >= rhs(S2) / (2 |p_ij|) + p_ij . a_j / |p_ij|     (S4)
+
+so the pair condition still holds when only one of the two acts (Wang et al. 2017, the
+non-cooperative case). A ``"silent"`` UAV flies under its own law and filter.
+
+Sensing. The filter acts on the sensed, current states of the neighbours within
+``safety.range`` (default ``graph.R``: onboard sensing of nearby aircraft, such as radar,
+vision or ADS-B, not the formation's messages), under continuous control. So it composes
+with messages (``[comm]``: the law uses the messages, the filter the sensed states) and
+with faults, and the certificate above is unchanged. It does not act on the messages:
+a neighbour's held state ``a`` s old is up to ``v_max a`` m from where it is, so a filter
+on messages would have to keep ``d + 2 v_max a_max`` for the oldest message it acts on,
+and under message loss the age has no bound. The observer in the loop, a GPS speed,
+measured feedback and zero-order-hold control are refused with a filter: its inputs
+``M_i^-1`` need the UAV's own true speed and heading, and the certificate continuous
+inputs.
 """
 
 from __future__ import annotations
@@ -157,10 +174,12 @@ class Safety(Component):
                 "SF_KP": self.potential_gain,
                 "SF_RHO": self.potential_range if self.potential_range is not None else d}
 
-    def check_with(self, uav, graph, controller, conditioned: bool, offsets) -> None:
+    def check_with(self, uav, graph, controller, perceived: bool, offsets) -> None:
         """Conditions between this section and the rest of a scenario
         (:class:`ValidationError` naming the keys; a :class:`SafetyWarning` when two slots
-        of ``offsets (n, 2)`` are closer than the distance kept)."""
+        of ``offsets (n, 2)`` are closer than the distance kept). ``perceived``: the law
+        runs on estimated or measured states (the observer in the loop, a GPS speed,
+        measured feedback), which the filter refuses."""
         if not self.active:
             return
         d = self.distance if self.distance is not None else float(uav.safety_radius)
@@ -172,13 +191,12 @@ class Safety(Component):
             raise ValidationError("safety.range", self.range,
                                   f"<= graph.R = {graph.R:g} (a UAV senses its neighbours "
                                   "within the communication range)")
-        if conditioned:
+        if perceived:
             raise ValidationError("safety.filter", self.filter,
-                                  "'none' with messages, faults, the observer in the loop or "
-                                  "measured feedback ([comm] period > 0, [faults], "
-                                  "controller.speed_source = 'observer' or 'gps', "
-                                  "noise.feedback = 'measured'): the filter needs current "
-                                  "states")
+                                  "'none' with the observer in the loop or measured feedback "
+                                  "(controller.speed_source = 'observer' or 'gps', "
+                                  "noise.feedback = 'measured'): the filter needs the UAV's "
+                                  "own true speed and heading")
         if getattr(controller, "sample_period", None):
             raise ValidationError("safety.filter", self.filter,
                                   "'none' with controller.sample_period > 0 (the "
