@@ -231,6 +231,7 @@ def warn_infeasible(formation, target, uav, t_end: float, rate: float) -> list[s
     hint = ("; a rotating formation can carry the slots (formation.orbit_rate, or \"auto\")"
             if rate == 0.0 else "")
     lo = float(sp.min())
+    lo = 0.0 if lo < 1e-9 * max(1.0, float(sp.max())) else lo  # a rounding of zero
     if lo < uav.v_min * (1 - _RTOL):
         why = " (the target's motion)" if rate == 0.0 else ""
         said.append(f"{what} move as slowly as {lo:.3g} m/s, below uav.v_min = "
