@@ -46,6 +46,13 @@ offset, and when it costs stability"):
   formation oscillates, the speed bounds keeping it finite (:func:`onset_age`). For the paper's formation no
   gain crossover comes first: the onset is where that high-frequency gain reaches 1
   (:func:`neutral_onset_age`).
+* Lost messages age the held ones by ``period`` times :func:`missed_reads` (``loss / (1 -
+  loss)`` without jitter; :func:`expected_age`), and at ``tau = 0`` the offset is
+  :func:`hold_offset` at those ages. At ``tau != 0`` the pair term's signed power balances
+  the lag quasi-statically (:func:`balance_offset`, :func:`uniform_balance_offset`): the
+  offset stays proportional to ``v_t`` times the age, at a slope set by ``tau`` and the
+  formation's target share, the ages counting through their ``alpha1``-power means
+  (:func:`power_mean_ages`), which loss spreads.
 
 The reference loop with a closed form, a double integrator whose whole error feedback is
 late (``e'' = -k1 e(t - a) - k2 e'(t - a)``, e.g. a zero-order-held input), has
@@ -63,6 +70,7 @@ import math
 import control
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.optimize import root
 
 from encircle.errors import ValidationError
 from encircle.model.graph import weights
@@ -70,7 +78,9 @@ from encircle.model.scenario import Scenario
 
 __all__ = ["formation_jacobi", "mode_gains", "second_order_crossover",
            "second_order_delay_margin", "second_order_loop", "mode_loop", "delay_margin",
-           "onset_age", "neutral_onset_age", "hold_offset", "mean_age", "broadcast_age"]
+           "onset_age", "neutral_onset_age", "hold_offset", "mean_age", "broadcast_age",
+           "missed_reads", "read_lag_pmf", "expected_age", "power_mean_ages", "balance_offset",
+           "uniform_balance_offset"]
 
 
 def formation_jacobi(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -218,8 +228,72 @@ def broadcast_age(latency: float, period: float) -> float:
     return period * (math.floor(latency / period + 1e-9) + 1.0)
 
 
+def missed_reads(period: float, loss: float, jitter: float = 0.0) -> float:
+    """The mean number of broadcasts by which the message in use is older than the newest
+    one sent before the last read, under the comm model's loss and jitter
+    (:mod:`encircle.model.comm`).
+
+    At read ``m`` the newest message in the inbox is ``m - K``: message ``m - j`` is not
+    there with probability ``q_j = loss + (1 - loss) P(jitter u > j period)``, independently
+    of the others (each link and message draws its own ``u``), so ``P(K >= k) =
+    q_0 ... q_(k-1)`` and ``E K = sum_k P(K >= k)``. Without jitter ``q_j = loss`` and
+    ``E K = loss / (1 - loss)``; with it, ``q_j = loss + (1 - loss) max(0, 1 - j period /
+    jitter)`` for the first ``ceil(jitter / period)`` broadcasts and ``loss`` after."""
+    if not period > 0.0:
+        raise ValidationError("comm.period", period, "> 0 (messages modelled)")
+    if not 0.0 <= loss < 1.0:
+        raise ValidationError("comm.loss", loss, "in [0, 1) (at 1 no message ever arrives)")
+    if not (jitter >= 0.0 and math.isfinite(jitter)):
+        raise ValidationError("comm.jitter", jitter, ">= 0 and finite")
+    total, prod, j = 0.0, 1.0, 0
+    while jitter > 0.0 and j * period < jitter:  # the broadcasts jitter may still delay
+        prod *= loss + (1.0 - loss) * (1.0 - j * period / jitter)
+        total += prod
+        j += 1
+    return total + prod * loss / (1.0 - loss)  # the geometric tail, q_j = loss
+
+
+def read_lag_pmf(period: float, loss: float, jitter: float = 0.0, tail: float = 1e-15) -> np.ndarray:
+    """``P(K = k)``, ``k = 0, 1, ...``, of :func:`missed_reads`' lag ``K`` (to a remaining
+    probability below ``tail``)."""
+    missed_reads(period, loss, jitter)  # the checks
+    surv, out, j = 1.0, [], 0  # surv = P(K >= j)
+    while surv > tail:
+        q = loss + (1.0 - loss) * max(0.0, 1.0 - j * period / jitter) if jitter > 0.0 else loss
+        out.append(surv * (1.0 - q))
+        surv *= q
+        j += 1
+    return np.array(out)
+
+
+def power_mean_ages(latency: float, period: float, alpha: float, loss: float = 0.0,
+                    jitter: float = 0.0) -> tuple[float, float]:
+    """The ``alpha``-power means ``E[a^alpha]^(1/alpha)`` of the age of the message in use
+    (``latency + period (u + K)``, ``u`` uniform on [0, 1): the hold's sawtooth) and of the
+    age a broadcast's acceleration was computed from (:func:`broadcast_age` ``+ period
+    K``), ``K`` of :func:`read_lag_pmf`. At ``alpha = 1`` they are :func:`expected_age` and
+    its broadcast counterpart; for ``alpha > 1`` they exceed them (Jensen), more so the
+    wider the ages spread (the more messages are lost)."""
+    if not (alpha > 0.0 and math.isfinite(alpha)):
+        raise ValidationError("alpha", alpha, "> 0 and finite")
+    pk = read_lag_pmf(period, loss, jitter)
+    k = np.arange(len(pk), dtype=float)
+    lo, hi = latency + period * k, latency + period * (k + 1.0)
+    held = np.sum(pk * (hi ** (alpha + 1.0) - lo ** (alpha + 1.0))) / (period * (alpha + 1.0))
+    sent = np.sum(pk * (broadcast_age(latency, period) + period * k) ** alpha)
+    return float(held ** (1.0 / alpha)), float(sent ** (1.0 / alpha))
+
+
+def expected_age(latency: float, period: float, loss: float = 0.0, jitter: float = 0.0) -> float:
+    """The mean age of the message in use under a hold with lost and jittered messages:
+    :func:`mean_age` plus ``period`` times :func:`missed_reads`; without jitter
+    ``latency + period / 2 + period loss / (1 - loss)``."""
+    return mean_age(latency, period) + period * missed_reads(period, loss, jitter)
+
+
 def hold_offset(scenario: Scenario, velocity: ArrayLike, latency: float | None = None,
-                period: float | None = None, exact: bool = True) -> np.ndarray:
+                period: float | None = None, exact: bool = True, loss: float = 0.0,
+                jitter: float = 0.0) -> np.ndarray:
     """The steady mean error ``(n, 2)`` m of each UAV under held messages (``c = 1``, the
     module docstring) while the target moves at the constant ``velocity`` (m/s, 2-vector),
     ``latency`` and ``period`` defaulting to the scenario's ``comm``.
@@ -234,7 +308,12 @@ def hold_offset(scenario: Scenario, velocity: ArrayLike, latency: float | None =
 
     ``a_mean`` = :func:`mean_age`. The weights are those of the planned formation; an
     offset large against the slots' spacing moves them (the spread between the UAVs of a
-    run)."""
+    run).
+
+    ``loss`` and ``jitter`` (default 0, whatever the scenario's ``comm``) age the held
+    messages and those a broadcast's acceleration was computed from alike, by ``period``
+    times :func:`missed_reads`: the loop is linear and the draws are independent of the
+    states, so the mean offset is the formula's at the mean ages."""
     comm = scenario.comm
     L = comm.latency if latency is None else float(latency)
     T = comm.period if period is None else float(period)
@@ -242,10 +321,131 @@ def hold_offset(scenario: Scenario, velocity: ArrayLike, latency: float | None =
     n = J.shape[0]
     j1 = J @ np.ones(n)
     sol = np.linalg.solve(np.eye(n) - J, j1)
-    am = mean_age(L, T)
-    c = J @ sol * broadcast_age(L, T) + j1 * am if exact else sol * am
+    extra = T * missed_reads(T, loss, jitter) if (loss or jitter) else 0.0
+    am = mean_age(L, T) + extra
+    c = J @ sol * (broadcast_age(L, T) + extra) + j1 * am if exact else sol * am
     v = np.asarray(velocity, dtype=float).reshape(2)
     return -np.outer(c, v)
+
+
+def _law_powers(scenario):
+    """``(alpha1, k1)`` of the scenario's law (``eqn:controllerCJ``)."""
+    law = scenario.controller
+    if not hasattr(law, "alpha1"):
+        raise ValidationError("controller.law", type(law).__name__,
+                              "a law with a signed power on positions (alpha1, k1)")
+    return float(law.alpha1), float(law.k1)
+
+
+def _ages(scenario, latency, period, loss, jitter, alpha, spread):
+    """``(a_mean, a_0)``: the ages of the messages in use and of those a broadcast's
+    acceleration was computed from, their means or (``spread``) their ``alpha``-power
+    means."""
+    comm = scenario.comm
+    L = comm.latency if latency is None else float(latency)
+    T = comm.period if period is None else float(period)
+    if spread:
+        return power_mean_ages(L, T, alpha, loss, jitter)
+    extra = T * missed_reads(T, loss, jitter)
+    return mean_age(L, T) + extra, broadcast_age(L, T) + extra
+
+
+def uniform_balance_offset(scenario: Scenario, velocity: ArrayLike, latency: float | None = None,
+                           period: float | None = None, loss: float = 0.0,
+                           jitter: float = 0.0, spread: bool = True) -> np.ndarray:
+    """The steady error ``(2,)`` m of every UAV under held messages at any ``tau``, in closed
+    form, for a formation whose UAVs all have the same target share ``beta = a_it / d_i``
+    (:func:`formation_jacobi`; the paper's square), the weights frozen at the slots.
+
+    With every neighbour's message ``a`` seconds old its position difference is ``e_i - e_j
+    + v_t a = v_t a`` (all errors equal), so the pair term of ``eqn:controllerCJ`` is
+    ``k1 sig(v_t a)^alpha1`` (velocities equal, element-wise powers). The broadcast
+    accelerations ``b`` (the law at the broadcast instant, ages ``a_0``) and the time mean of
+    the law (zero in the steady state, ages ``a_mean``) balance where::
+
+        beta b = -k1 [beta sig(e)^alpha1 + (1 - beta) sig(v_t a_0)^alpha1]
+        0 = -k1 [beta sig(e)^alpha1 + (1 - beta) sig(v_t a_mean)^alpha1] + (1 - beta) b
+
+    so ``sig(e)^alpha1 = -(1 - beta) sig(v_t a_mean)^alpha1 - (1 - beta)^2 / beta
+    sig(v_t a_0)^alpha1`` per component: ``k1`` cancels and the offset stays proportional
+    to ``v_t`` times the age at every ``tau``, the law's power setting only its slope
+    ``[(1 - beta) + (1 - beta)^2 / beta]^(1 / alpha1) = ((1 - beta) / beta)^(1 / alpha1)``
+    (``a_0 = a_mean``): larger than at ``tau = 0`` for ``tau > 0`` when that ratio is below 1.
+    At ``tau = 0`` it is :func:`hold_offset`.
+
+    The pair term averages ``sig(v_t a)^alpha1`` over the ages' spread (the hold's sawtooth,
+    the lost messages), so the ages are their ``alpha1``-power means
+    (:func:`power_mean_ages`); ``spread=False`` takes their means (:func:`expected_age`),
+    the same at ``tau = 0``."""
+    alpha, _ = _law_powers(scenario)
+    _, beta = formation_jacobi(scenario)
+    if not np.allclose(beta, beta[0], rtol=1e-9, atol=0.0) or not 0.0 < beta[0] <= 1.0:
+        raise ValidationError("formation", beta.round(6).tolist(),
+                              "the same target share a_it / d_i > 0 for every UAV")
+    b = float(beta[0])
+    am, a0 = _ages(scenario, latency, period, loss, jitter, alpha, spread)
+    v = np.asarray(velocity, dtype=float).reshape(2)
+    w = (1.0 - b) * np.abs(v * am) ** alpha + (1.0 - b) ** 2 / b * np.abs(v * a0) ** alpha
+    return -np.sign(v) * w ** (1.0 / alpha)
+
+
+def balance_offset(scenario: Scenario, velocity: ArrayLike, latency: float | None = None,
+                   period: float | None = None, loss: float = 0.0, jitter: float = 0.0,
+                   spread: bool = True) -> np.ndarray:
+    """The quasi-static steady error ``(n, 2)`` m of each UAV under held messages at any
+    ``tau``: the balance of :func:`uniform_balance_offset` for any formation, the weights of
+    ``eqn:adj`` at the distances the UAVs see (``|P_i + e_i|`` to the target, ``|P_i + e_i -
+    P_j - e_j + v_t a|`` to a message ``a`` seconds old), solved for the errors ``e`` and the
+    broadcast accelerations ``b``::
+
+        d_i(a_0) b_i = -k1 a_it sig(e_i)^alpha1 + sum_j a_ij(a_0) [b_j - k1 sig(e_i - e_j + v_t a_0)^alpha1]
+        0 = -k1 a_it sig(e_i)^alpha1 + sum_j a_ij(a_mean) [b_j - k1 sig(e_i - e_j + v_t a_mean)^alpha1]
+
+    (``scipy.optimize.root`` from :func:`hold_offset`'s errors). The UAVs' velocities are
+    taken equal (the velocity term vanishes) and the ages at their ``alpha1``-power means
+    (:func:`power_mean_ages`; ``spread=False``: their means, :func:`expected_age`): the
+    sawtooth of the hold and the spread of the loss enter only through them. At ``tau = 0``
+    with the weights frozen it is :func:`hold_offset` exactly."""
+    alpha, k1 = _law_powers(scenario)
+    am, a0 = _ages(scenario, latency, period, loss, jitter, alpha, spread)
+    v = np.asarray(velocity, dtype=float).reshape(2)
+    P = np.asarray(scenario.formation.offsets, dtype=float)
+    g = scenario.graph
+    n = P.shape[0]
+    off = ~np.eye(n, dtype=bool)
+
+    def w(r):
+        return np.where(r <= g.R, np.exp(-g.sigma * r / g.R), 0.0)
+
+    def spow(x):
+        return np.sign(x) * np.abs(x) ** alpha
+
+    def parts(e, age):
+        rel = (P + e)[:, None, :] - (P + e)[None, :, :] + v * age  # (i, j, 2)
+        A = np.where(off, w(np.hypot(rel[..., 0], rel[..., 1])), 0.0)
+        push = k1 * np.einsum("ij,ijc->ic", A, spow(rel - (P[:, None, :] - P[None, :, :])))
+        return A, push
+
+    def residual(x):
+        e, b = x[:2 * n].reshape(n, 2), x[2 * n:].reshape(n, 2)
+        r = np.hypot(*(P + e).T)
+        at = w(r)
+        if g.target_link == "broadcast":
+            at = np.maximum(at, np.exp(-g.sigma))
+        own = k1 * at[:, None] * spow(e)
+        A0, push0 = parts(e, a0)
+        Am, pushm = parts(e, am)
+        r1 = (at + A0.sum(axis=1))[:, None] * b + own + push0 - A0 @ b
+        r2 = own + pushm - Am @ b
+        return np.concatenate([r1.ravel(), r2.ravel()])
+
+    e0 = hold_offset(scenario, v, latency, period, loss=loss, jitter=jitter)
+    J, _ = formation_jacobi(scenario)
+    b0 = -k1 * (e0 + np.outer(np.linalg.solve(np.eye(n) - J, J @ np.ones(n)), v) * a0)
+    sol = root(residual, np.concatenate([e0.ravel(), b0.ravel()]), method="hybr")
+    if not sol.success:
+        raise ValidationError("formation", sol.message, "a steady balance the solver finds")
+    return sol.x[:2 * n].reshape(n, 2)
 
 
 def _check_gains(k1, k2):
