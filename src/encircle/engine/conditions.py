@@ -428,7 +428,10 @@ def conditioned_law(t, y, model, work, law):
 
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
     if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states
-        dense_filter(y, par, c, u, acc, lk[2])
+        if par[SPEED_SRC] > 0.0 or par[FEEDBACK] > 0.0 or par[GPS] > 0.0:
+            dense_filter(y, par, c, u, acc, lk[2], pv)  # in each UAV's perceived frame
+        else:
+            dense_filter(y, par, c, u, acc, lk[2])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False, inline="always")

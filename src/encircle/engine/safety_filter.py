@@ -215,16 +215,24 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
 
 
 @njit(cache=True, error_model="numpy")
-def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None):
+def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
     """Filter UAV ``i``'s applied input ``u[i]`` (and ``acc[i] = M_i u_i``) in place, over
     its ``m`` neighbours (``dense``: every other UAV; else ``nbr[i, :m]``); ``c[:, vc],
     c[:, vc + 1]``: every UAV's velocity. ``acts``: None (every UAV's filter acts), or
     ``(n,)`` with 0 where a UAV's does not (stuck or dropped): ``i`` then keeps the whole
     pair condition against it (S4 of :mod:`encircle.model.safety`), with its applied
-    acceleration ``acc[j]``. Returns the slack used (0: every constraint holds)."""
+    acceleration ``acc[j]``. ``own``: None (a UAV knows its own speed and heading), or what
+    each UAV perceives of itself (``(n, >= 6)``: ``[x, y, vx, vy, cos phi, sin phi]``,
+    :func:`.conditions.perceive`): the programme is then posed in its perceived frame and
+    speed (the neighbours' relative states are sensed), and the input it returns acts
+    through the true kinematics. Returns the slack used (0: every constraint holds)."""
     kind = int(par[SF_KIND])
     v = y[i, V]
     ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+    vp, cp, sp = v, ci, si  # the speed and heading the filter works with
+    if own is not None:
+        cp, sp = own[i, 4], own[i, 5]
+        vp = cp * own[i, 2] + sp * own[i, 3]
     d = par[SF_DIST]
     lo_v, hi_v = speed_bounds(par, i)
     rng2 = par[SF_RANGE] * par[SF_RANGE]
@@ -233,6 +241,9 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None):
         # Khatib (1986, eq. 23) on the clearance eta = |p_ij| - d
         kp, eta0 = par[SF_KP], par[SF_RHO]
         ax, ay = acc[i, 0], acc[i, 1]
+        if own is not None:  # the nominal p''_i as the UAV perceives it (M-hat u)
+            ax = cp * u[i, 0] - vp * sp * u[i, 1]
+            ay = sp * u[i, 0] + vp * cp * u[i, 1]
         for k in range(m):
             j = _neighbour(i, k, nbr, dense)
             px, py = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
@@ -245,24 +256,24 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None):
                 f = kp * (1.0 / eta - 1.0 / eta0) / (eta * eta * r)
                 ax += f * px
                 ay += f * py
-        dv = ci * ax + si * ay
-        dphi = (-si * ax + ci * ay) / v
+        dv = cp * ax + sp * ay
+        dphi = (-sp * ax + cp * ay) / vp
     else:
         d2, g1, g2 = d * d, par[SF_G1], par[SF_G2]
         # the speed barrier on the true bounds (speed_bounds lifts a free UAV's within an
         # adaptive step, .speed_bound; the barrier is continuous and needs no such care)
-        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC],
-                               turn_limit(v, par[MAXTURN], par[MAXBANK]), g1,
+        lo, hi, wt = input_box(vp, par[VMIN], par[VMAX], par[MAXACC],
+                               turn_limit(vp, par[MAXTURN], par[MAXBANK]), g1,
                                u[i, 1], par[SF_TURN])
-        w0x, w0y = u[i, 0], v * u[i, 1]
-        wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
+        w0x, w0y = u[i, 0], vp * u[i, 1]
+        wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, cp, sp, d2, g1, g2, rng2,
                               lo, hi, wt, 0.0, acts, acc)
         if not ok:
-            slack = _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
+            slack = _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, cp, sp, d2, g1, g2,
                                  rng2, lo, hi, wt, acts, acc)
-            wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
+            wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, cp, sp, d2, g1, g2,
                                   rng2, lo, hi, wt, slack, acts, acc)
-        dv, dphi = wx, wy / v
+        dv, dphi = wx, wy / vp
     dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC],
                               turn_limit(v, par[MAXTURN], par[MAXBANK]))
     u[i, 0] = dv
@@ -273,26 +284,27 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def dense_filter(y, par, c, u, acc, acts=None):
+def dense_filter(y, par, c, u, acc, acts=None, own=None):
     """Every UAV's input filtered over all pairs (the dense path; ``c[:, 4:6]``: the
     velocities, :func:`.rhs.kinematics`); ``acts``: None, or ``(n,)`` with 0 where a UAV's
-    filter does not act (:func:`filter_uav`). Returns the largest slack."""
+    filter does not act, ``own`` what the UAVs perceive of themselves (:func:`filter_uav`).
+    Returns the largest slack."""
     n = y.shape[0]
     worst = 0.0
     for i in range(n):
         if acts is not None:
             if acts[i] == 0.0:
                 continue
-        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc, acts)
+        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc, acts, own)
         if s > worst:
             worst = s
     return worst
 
 
 @njit(cache=True, error_model="numpy")
-def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0):
+def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0, own=None):
     """Every UAV's input filtered over its neighbour list ``nbr[i, :cnt[i]]`` (the
-    large-swarm path; ``vel[:, vc:vc + 2]``: the velocities); ``acts`` as
+    large-swarm path; ``vel[:, vc:vc + 2]``: the velocities); ``acts`` and ``own`` as
     :func:`dense_filter`'s. Returns the largest slack."""
     worst = 0.0
     cap = nbr.shape[1]
@@ -300,7 +312,7 @@ def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0):
         if acts is not None:
             if acts[i] == 0.0:
                 continue
-        s = filter_uav(i, y, vel, vc, nbr, min(cnt[i], cap), False, par, u, acc, acts)
+        s = filter_uav(i, y, vel, vc, nbr, min(cnt[i], cap), False, par, u, acc, acts, own)
         if s > worst:
             worst = s
     return worst
