@@ -69,10 +69,15 @@ with messages (``[comm]``: the law uses the messages, the filter the sensed stat
 with faults, and the certificate above is unchanged. It does not act on the messages:
 a neighbour's held state ``a`` s old is up to ``v_max a`` m from where it is, so a filter
 on messages would have to keep ``d + 2 v_max a_max`` for the oldest message it acts on,
-and under message loss the age has no bound. The observer in the loop, a GPS speed,
-measured feedback and zero-order-hold control are refused with a filter: its inputs
-``M_i^-1`` need the UAV's own true speed and heading, and the certificate continuous
-inputs.
+and under message loss the age has no bound. With the observer in the loop, a GPS speed
+or measured feedback a UAV knows its own speed and heading only as it perceives them
+(:mod:`encircle.engine.conditions`): its programme (S3) is posed in its perceived frame,
+``w = [v', v_hat phi']`` with the perceived speed ``v_hat`` and the rows rotated by the
+perceived heading, and the input acts through the true kinematics, so (S2) holds up to
+the estimate's error (a heading error ``e`` turns the applied ``p''`` by ``e``, a speed
+error scales its lateral part by ``v / v_hat``); raise ``safety.distance`` for a margin.
+Zero-order-hold control (``controller.sample_period``) is refused with a filter: the
+certificate needs continuous inputs.
 """
 
 from __future__ import annotations
@@ -174,12 +179,10 @@ class Safety(Component):
                 "SF_KP": self.potential_gain,
                 "SF_RHO": self.potential_range if self.potential_range is not None else d}
 
-    def check_with(self, uav, graph, controller, perceived: bool, offsets) -> None:
+    def check_with(self, uav, graph, controller, offsets) -> None:
         """Conditions between this section and the rest of a scenario
         (:class:`ValidationError` naming the keys; a :class:`SafetyWarning` when two slots
-        of ``offsets (n, 2)`` are closer than the distance kept). ``perceived``: the law
-        runs on estimated or measured states (the observer in the loop, a GPS speed,
-        measured feedback), which the filter refuses."""
+        of ``offsets (n, 2)`` are closer than the distance kept)."""
         if not self.active:
             return
         d = self.distance if self.distance is not None else float(uav.safety_radius)
@@ -191,12 +194,6 @@ class Safety(Component):
             raise ValidationError("safety.range", self.range,
                                   f"<= graph.R = {graph.R:g} (a UAV senses its neighbours "
                                   "within the communication range)")
-        if perceived:
-            raise ValidationError("safety.filter", self.filter,
-                                  "'none' with the observer in the loop or measured feedback "
-                                  "(controller.speed_source = 'observer' or 'gps', "
-                                  "noise.feedback = 'measured'): the filter needs the UAV's "
-                                  "own true speed and heading")
         if getattr(controller, "sample_period", None):
             raise ValidationError("safety.filter", self.filter,
                                   "'none' with controller.sample_period > 0 (the "

@@ -133,9 +133,7 @@ class Scenario:
             vh = check_array("observer_initial_speed", self.observer_initial_speed, (n,))
             check_magnitude("observer_initial_speed", vh, SPEED_MAX, " m/s")
             object.__setattr__(self, "observer_initial_speed", vh)
-        self.safety.check_with(self.uav, self.graph, self.controller,
-                               self.measured_table or self.controller.speed_source == "observer",
-                               form.offsets)
+        self.safety.check_with(self.uav, self.graph, self.controller, form.offsets)
 
     @property
     def conditioned(self) -> bool:
