@@ -20,6 +20,7 @@ from encircle.model.faults import Fault, Faults
 from encircle.model.formation import Formation
 from encircle.model.registry import pack_engine_params
 from encircle.model.safety import Safety
+from encircle.model.sensing import MeasurementNoise
 from encircle.measure.separation import pair_distances
 
 
@@ -99,6 +100,60 @@ def test_filter_against_a_non_filtering_uav_matches_scipy_qp():
             checked += 1
             full += int(not np.allclose(u[i], u_half[i]))  # (S4) made the difference
     assert checked > 400 and full >= 10, (checked, full)
+
+
+def test_filter_in_the_perceived_frame_matches_scipy_qp():
+    """With the UAVs' own speed and heading known only as perceived (the observer in the
+    loop, measured feedback), each programme is posed in the perceived frame and speed:
+    its optimum, mapped back with the perceived speed, is SLSQP's on a numpy transcription
+    of the rows rotated by the perceived heading (to 1e-8); the applied p'' uses the true
+    kinematics."""
+    rng = np.random.default_rng(11)
+    checked = moved = 0
+    for trial in range(300):
+        n = int(rng.integers(2, 6))
+        y, c, par = _state(rng, n, spread=15.0)
+        own = np.zeros((n, 6))
+        ph = y[:, 3] + rng.normal(0.0, 0.05, n)          # a measured heading
+        vh = y[:, 2] * rng.uniform(0.9, 1.1, n)          # an estimated speed
+        own[:, :2] = y[:, :2]
+        own[:, 2], own[:, 3] = vh * np.cos(ph), vh * np.sin(ph)
+        own[:, 4], own[:, 5] = np.cos(ph), np.sin(ph)
+        u0 = np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-0.5, 0.5, n)])
+        u, acc = u0.copy(), np.zeros((n, 2))
+        dense_filter(y, par, c, u, acc, None, own)
+        ut, acct = u0.copy(), np.zeros((n, 2))
+        dense_filter(y, par, c, ut, acct)                 # the true frame
+        for i in range(n):
+            yp = y.copy()
+            yp[i, 2], yp[i, 3] = np.hypot(own[i, 2], own[i, 3]), ph[i]
+            G, b = _rows(yp, i, par, np.ones(n), None)
+            # the relative velocity is sensed: the rows' right-hand sides use the true one
+            _, b = _rows(y, i, par, np.ones(n), None)
+            v = yp[i, 2]
+            w0 = np.array([u0[i, 0], v * u0[i, 1]])
+            k = par[L.SF_G1]
+            lo = max(-par[L.MAXACC], -k * (v - par[L.VMIN]))
+            hi = min(par[L.MAXACC], k * (par[L.VMAX] - v))
+            wt = v * min(par[L.MAXTURN], max(abs(u0[i, 1]), par[L.SF_TURN]))
+            cons = [{"type": "ineq", "fun": lambda w, G=G, b=b: G @ w - b,
+                     "jac": lambda w, G=G: G}] if len(b) else []
+            res = minimize(lambda w: np.sum((w - w0) ** 2), np.clip(w0, [lo, -wt], [hi, wt]),
+                           jac=lambda w: 2 * (w - w0), method="SLSQP",
+                           bounds=[(lo, hi), (-wt, wt)], constraints=cons,
+                           options={"ftol": 1e-15, "maxiter": 500})
+            if not (res.success and (len(b) == 0 or (G @ res.x - b).min() > -1e-9)):
+                continue
+            want = np.array([res.x[0], res.x[1] / v])
+            want[0] = np.clip(want[0], -par[L.MAXACC], par[L.MAXACC])
+            assert np.allclose(u[i], want, rtol=0, atol=1e-8 * (1 + np.abs(want).max())), \
+                (trial, i, u[i], want)
+            vt, pt = y[i, 2], y[i, 3]                      # applied through the true M_i
+            assert np.allclose(acc[i], [np.cos(pt) * u[i, 0] - vt * np.sin(pt) * u[i, 1],
+                                        np.sin(pt) * u[i, 0] + vt * np.cos(pt) * u[i, 1]])
+            checked += 1
+            moved += int(not np.allclose(u[i], ut[i]))
+    assert checked > 300 and moved > 30, (checked, moved)
 
 
 def test_state_slack_with_non_filtering_uavs():
@@ -182,9 +237,11 @@ def test_certificate_under_late_and_lost_messages():
     assert min(clean) >= d * (1 - 1e-4), min(clean)
 
 
-def test_both_paths_agree_with_faults_and_messages():
-    """56 UAVs started tight on a lattice, a stuck and a dropped UAV, messages: the
-    large-swarm path's filter over its lists gives the dense path's run."""
+@pytest.mark.parametrize("measured", [False, True])
+def test_both_paths_agree_with_faults_and_messages(measured):
+    """56 UAVs started tight on a lattice, a stuck and a dropped UAV, messages (and
+    measured feedback: the filter in the perceived frames): the large-swarm path's filter
+    over its lists gives the dense path's run."""
     n = 56
     form = Formation.lattice(n, 40.0)
     rng = np.random.default_rng(3)
@@ -198,6 +255,9 @@ def test_both_paths_agree_with_faults_and_messages():
                           faults=Faults(faults=(Fault(uav=5, t=1.0, kind="stuck"),
                                                 Fault(uav=9, t=2.0, kind="drop"))),
                           safety=Safety(filter="cbf", range=100.0))
+    if measured:
+        s = s.replace(noise=MeasurementNoise(position_std=0.5, heading_std=0.01, period=0.2,
+                                             feedback="measured"))
     off = s.replace(**{"safety.filter": "none"})
     kw = dict(t_end=6.0, rtol=1e-8, atol=1e-8, t_sample=0.05)
     dense = encircle.simulate(s, path="dense", **kw)
@@ -229,7 +289,29 @@ def test_conditions_the_filter_accepts_and_refuses():
     encircle.Scenario(initial=init, comm=Comm(period=0.1), safety=cbf)
     encircle.Scenario(initial=init, faults=Faults(faults=(Fault(uav=1, t=1.0),)),
                       safety=cbf)
-    with pytest.raises(ValidationError, match="safety.filter.*speed_source"):
-        encircle.Scenario(initial=init, observer="fractional",
-                          controller=encircle.FractionalPower(speed_source="observer"),
+    encircle.Scenario(initial=init, observer="fractional",
+                      controller=encircle.FractionalPower(speed_source="observer"), safety=cbf)
+    encircle.Scenario(initial=init, noise=MeasurementNoise(position_std=1.0, period=0.2,
+                                                           feedback="measured"), safety=cbf)
+    with pytest.raises(ValidationError, match="safety.filter.*sample_period"):
+        encircle.Scenario(initial=init, controller=encircle.FractionalPower(sample_period=0.1),
                           safety=cbf)
+
+
+def test_filter_on_perceived_states_keeps_its_distance_to_the_noise():
+    """With measured feedback (1 m position, 0.01 rad heading noise at 5 Hz) the filter
+    works in each UAV's perceived frame: no start comes closer than d by more than 1 %
+    (the noise's share), where without it many pass within metres."""
+    d = 10.0
+    starts = _starts(60, 21, d)
+    noise = MeasurementNoise(position_std=1.0, heading_std=0.01, period=0.2,
+                             feedback="measured")
+    law = encircle.FractionalPower(tau=-0.1)
+    kw = dict(t_end=40.0, rtol=1e-6, atol=1e-6, t_sample=0.02)
+    plain = encircle.simulate_many([encircle.Scenario(initial=x, controller=law, noise=noise)
+                                    for x in starts], **kw)
+    assert sum(_closest(r, 4) < 0.5 * d for r in plain) >= 5
+    safe = encircle.simulate_many([encircle.Scenario(initial=x, controller=law, noise=noise,
+                                                     safety=Safety(filter="cbf"))
+                                   for x in starts], **kw)
+    assert min(_closest(r, 4) for r in safe) >= 0.99 * d

@@ -14,7 +14,6 @@ import encircle
 from encircle.engine import layout as L
 from encircle.engine.safety_filter import dense_filter, state_slack
 from encircle.errors import ValidationError
-from encircle.model.sensing import MeasurementNoise
 from encircle.model.dynamics import UAVModel
 from encircle.model.formation import Formation
 from encircle.model.registry import pack_engine_params
@@ -229,9 +228,8 @@ def test_validation_names_the_keys():
                           safety=Safety(filter="cbf"))
     with pytest.raises(ValidationError, match="safety.range"):
         encircle.Scenario(initial=init, safety=Safety(filter="cbf", range=1e4))
-    with pytest.raises(ValidationError, match="safety.filter"):
-        encircle.Scenario(initial=init, noise=MeasurementNoise(position_std=1.0, period=0.2,
-                                                               feedback="measured"),
+    with pytest.raises(ValidationError, match="safety.filter.*sample_period"):
+        encircle.Scenario(initial=init, controller=encircle.FractionalPower(sample_period=0.1),
                           safety=Safety(filter="cbf"))
     with pytest.warns(SafetyWarning, match="safety.distance"):
         encircle.Scenario(initial=init, formation=Formation(n=2, delta=4.0),
