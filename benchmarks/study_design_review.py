@@ -35,8 +35,7 @@ random starts (``initial.sample = 0, 1, ...``), all in one batched
   came closer than ``uav.safety_radius`` (30 m); the medians of ``time_on_turn_limit``,
   ``time_on_accel_limit`` and ``peak_roll_rate``.
 
-A second table runs ``[safety] filter = "cbf"`` in the conditions it accepts (ideal and
-wind: the filter needs current states, so not with messages or measured feedback), and a
+A second table runs ``[safety] filter = "cbf"`` in the ideal and wind conditions, and a
 third the conditions with telemetry under ``comm.hold = "extrapolate"`` (each message
 carried to the present at its velocity and acceleration) instead of the file's ``"hold"``.
 
