@@ -52,7 +52,8 @@ sample); its speed as its source gives it. Its weights (``eqn:adj``) are from it
 position, and it broadcasts its perceived state. The target's state as the UAVs use it is
 measured (:func:`measure_target`): sampled every ``noise.target_period`` and held (or
 continuous), ``noise.target_latency`` old, with its own noise. A GPS speed
-(``speed_source = "gps"``, ``par[GPS]``): the true speed plus the table's speed noise at the
+(``speed_source = "gps"``, ``par[GPS]``): the ground speed ``|v (cos phi, sin phi) + w|`` (the
+wind ``w`` included; without wind, the airspeed) plus the table's speed noise at the
 sample, clipped to ``[v_min, v_max]`` as the observer's estimate is (the bounds widened to the
 true speed where an integrator stage has it beyond them, so that an exact GPS reads the true
 speed). With every noise zero the perceived states are the true ones, the same numbers.
@@ -240,17 +241,25 @@ def noise_sample(t, period, noise):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def perceive(t, y, par, noise, c, pv):
+def perceive(t, y, par, noise, c, pv, wtab):
     """``pv`` = each UAV's perceived ``[x, y, vx, vy, cos phi, sin phi]`` (module
-    docstring); ``c[:, 2:6]`` holds the true kinematics."""
+    docstring); ``c[:, 2:6]`` holds the true kinematics, ``wtab`` the wind table (read
+    when ``par[WIND]`` is set: a GPS measures the ground speed)."""
     n = y.shape[0]
     obs, meas, gps = par[SPEED_SRC] > 0.0, par[FEEDBACK] > 0.0, par[GPS] > 0.0
     if obs or meas or gps:
         kn = noise_sample(t, par[NOISE_PERIOD], noise)
+        wx, wy = 0.0, 0.0
+        windy = gps and par[WIND] > 0.0
+        if windy:
+            wx, wy = wind_at(t, wtab, par[WIND_PERIOD])
         for i in range(n):
             if obs:
                 v = y[i, VH]
-            elif gps:  # GPS ground speed: the true speed plus its noise (extended table)
+            elif windy:  # GPS ground speed |v (cos phi, sin phi) + w| plus its noise
+                gx, gy = y[i, V] * c[i, 2] + wx, y[i, V] * c[i, 3] + wy
+                v = np.sqrt(gx * gx + gy * gy) + noise[kn, i, 3]
+            elif gps:  # GPS ground speed (no wind: the airspeed) plus its noise
                 v = y[i, V] + noise[kn, i, 3]
             else:
                 v = y[i, V]
@@ -334,7 +343,7 @@ def conditioned_law(t, y, model, work, law):
     send, hear = lk[0], lk[1]
     target_at(t, ttab, par[TAB_H], tgt)
     measure_target(t, n, par, ttab, noise, tgt)
-    perceive(t, y, par, noise, c, pv)
+    perceive(t, y, par, noise, c, pv, env[E_WIND])
     om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
     cs, sn = slot_turn(t, om)
 

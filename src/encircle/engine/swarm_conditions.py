@@ -50,6 +50,7 @@ from encircle.engine.conditions import (
     E_REV,
     E_RING,
     E_VIEW,
+    E_WIND,
     apply_moves,
     conditioned_inputs,
     measure_target,
@@ -331,7 +332,7 @@ def sparse_cond_control(t, y, model, work, law):
         rebuilt = True
     target_at(t, ttab, par[TAB_H], tgt)
     measure_target(t, n, par, ttab, noise, tgt)  # noise.feedback = "measured"
-    perceive(t, y, par, noise, c, pv)
+    perceive(t, y, par, noise, c, pv, env[E_WIND])
     cons = swork[7]
     heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, target_floor(par), law, lp, pv, view,
                 lk, comm, par[C_HOLD] > 0.0, wgt, tw, wsum, cons)
