@@ -98,8 +98,8 @@ __all__ = ["ControlLaw", "NEIGHBOUR_MODES", "SPEED_SOURCES"]
 #: how neighbours' accelerations enter; the engine's mode codes are the indices
 NEIGHBOUR_MODES = ("exact", "previous", "target", "rounds", "chebyshev")
 #: where a law's speeds come from: the true ones, the speed observer's estimates (output
-#: feedback, :mod:`encircle.engine.conditions`), or a GPS ground speed (the true speed plus
-#: ``noise.speed_std``, held at ``noise.period``)
+#: feedback, :mod:`encircle.engine.conditions`), or a GPS ground speed (the speed over the
+#: ground, wind included, plus ``noise.speed_std``, held at ``noise.period``)
 SPEED_SOURCES = ("true", "observer", "gps")
 #: law class -> (its callbacks, their addresses), see :meth:`ControlLaw.code`
 _CODE: dict = {}
