@@ -58,6 +58,23 @@ def _rows(y, i, par, acts, aj):
     return np.array(G).reshape(-1, 2), np.array(b)
 
 
+def _slsqp(G, b, v, u0, par):
+    """SLSQP's optimum of (S3) for the rows ``G w >= b`` at speed ``v`` from the nominal
+    ``u0``, in its input box (the model's docstring, transcribed); None if infeasible."""
+    w0 = np.array([u0[0], v * u0[1]])
+    k = par[L.SF_G1]
+    lo = max(-par[L.MAXACC], -k * (v - par[L.VMIN]))
+    hi = min(par[L.MAXACC], k * (par[L.VMAX] - v))
+    wt = v * min(par[L.MAXTURN], max(abs(u0[1]), par[L.SF_TURN]))
+    cons = [{"type": "ineq", "fun": lambda w: G @ w - b, "jac": lambda w: G}] if len(b) else []
+    res = minimize(lambda w: np.sum((w - w0) ** 2), np.clip(w0, [lo, -wt], [hi, wt]),
+                   jac=lambda w: 2 * (w - w0), method="SLSQP", bounds=[(lo, hi), (-wt, wt)],
+                   constraints=cons, options={"ftol": 1e-15, "maxiter": 500})
+    if not (res.success and (len(b) == 0 or (G @ res.x - b).min() > -1e-9)):
+        return None
+    return res
+
+
 def test_filter_against_a_non_filtering_uav_matches_scipy_qp():
     """With some UAVs not filtering (stuck, dropped), every other UAV's input is the
     optimum of its programme with (S4)'s whole-condition rows, as SLSQP finds it, to 1e-8;
@@ -81,18 +98,8 @@ def test_filter_against_a_non_filtering_uav_matches_scipy_qp():
                 continue
             G, b = _rows(y, i, par, acts, acc0)
             v = y[i, 2]
-            w0 = np.array([u0[i, 0], v * u0[i, 1]])
-            k = par[L.SF_G1]
-            lo = max(-par[L.MAXACC], -k * (v - par[L.VMIN]))
-            hi = min(par[L.MAXACC], k * (par[L.VMAX] - v))
-            wt = v * min(par[L.MAXTURN], max(abs(u0[i, 1]), par[L.SF_TURN]))
-            cons = [{"type": "ineq", "fun": lambda w, G=G, b=b: G @ w - b,
-                     "jac": lambda w, G=G: G}] if len(b) else []
-            res = minimize(lambda w: np.sum((w - w0) ** 2), np.clip(w0, [lo, -wt], [hi, wt]),
-                           jac=lambda w: 2 * (w - w0), method="SLSQP",
-                           bounds=[(lo, hi), (-wt, wt)], constraints=cons,
-                           options={"ftol": 1e-15, "maxiter": 500})
-            if not (res.success and (len(b) == 0 or (G @ res.x - b).min() > -1e-9)):
+            res = _slsqp(G, b, v, u0[i], par)
+            if res is None:
                 continue  # infeasible: the slack's case, tested below
             w = np.array([u[i, 0], v * u[i, 1]])
             assert np.allclose(w, res.x, rtol=0, atol=1e-8 * (1 + np.abs(res.x).max())), \
@@ -131,18 +138,8 @@ def test_filter_in_the_perceived_frame_matches_scipy_qp():
             # the relative velocity is sensed: the rows' right-hand sides use the true one
             _, b = _rows(y, i, par, np.ones(n), None)
             v = yp[i, 2]
-            w0 = np.array([u0[i, 0], v * u0[i, 1]])
-            k = par[L.SF_G1]
-            lo = max(-par[L.MAXACC], -k * (v - par[L.VMIN]))
-            hi = min(par[L.MAXACC], k * (par[L.VMAX] - v))
-            wt = v * min(par[L.MAXTURN], max(abs(u0[i, 1]), par[L.SF_TURN]))
-            cons = [{"type": "ineq", "fun": lambda w, G=G, b=b: G @ w - b,
-                     "jac": lambda w, G=G: G}] if len(b) else []
-            res = minimize(lambda w: np.sum((w - w0) ** 2), np.clip(w0, [lo, -wt], [hi, wt]),
-                           jac=lambda w: 2 * (w - w0), method="SLSQP",
-                           bounds=[(lo, hi), (-wt, wt)], constraints=cons,
-                           options={"ftol": 1e-15, "maxiter": 500})
-            if not (res.success and (len(b) == 0 or (G @ res.x - b).min() > -1e-9)):
+            res = _slsqp(G, b, v, u0[i], par)
+            if res is None:
                 continue
             want = np.array([res.x[0], res.x[1] / v])
             want[0] = np.clip(want[0], -par[L.MAXACC], par[L.MAXACC])
