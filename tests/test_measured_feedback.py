@@ -99,7 +99,7 @@ def _perceived(s, t, y4):
     c = np.zeros((n, 6))
     kinematics(y, c)
     pv = np.zeros((n, 8))
-    perceive(t, y, par, noise, c, pv)
+    perceive(t, y, par, noise, c, pv, np.zeros((1, 2)))  # no wind (par[WIND] unset)
     return pv
 
 
