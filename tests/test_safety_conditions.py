@@ -235,17 +235,12 @@ def test_certificate_under_late_and_lost_messages():
 
 
 @pytest.mark.parametrize("measured", [False, True])
-def test_both_paths_agree_with_faults_and_messages(measured):
+def test_both_paths_agree_with_faults_and_messages(measured, tight_lattice):
     """56 UAVs started tight on a lattice, a stuck and a dropped UAV, messages (and
     measured feedback: the filter in the perceived frames): the large-swarm path's filter
     over its lists gives the dense path's run."""
-    n = 56
-    form = Formation.lattice(n, 40.0)
-    rng = np.random.default_rng(3)
-    base = encircle.Scenario(initial=np.zeros((n, 4)) + [0, 0, 10, 0], formation=form)
-    p0 = base.target.sample(np.zeros(1))[0][0]
-    init = np.column_stack([p0 + 0.3 * form.offsets + [0.0, 150.0], np.full(n, 10.0),
-                            rng.uniform(-math.pi, math.pi, n)])
+    init, form = tight_lattice
+    n = len(init)
     s = encircle.Scenario(initial=init, formation=form,
                           controller=encircle.FractionalPower(tau=-0.1),
                           comm=Comm(period=0.1, latency=0.1, loss=0.1, seed=1),

@@ -254,17 +254,13 @@ def test_slack_events_in_the_result():
     assert pair_distances(free.positions[:, :2]).min() >= 10.0 * (1 - 1e-6)
 
 
-def test_both_paths_agree_on_56_uavs():
+def test_both_paths_agree_on_56_uavs(tight_lattice):
     """The large-swarm path's filter (over its neighbour lists) gives the dense path's
     run on 56 UAVs started tight (12 m) on a lattice with scattered headings, where the
     filter acts."""
-    n = 56
-    form = Formation.lattice(n, 40.0)
-    rng = np.random.default_rng(3)
-    base = encircle.Scenario(initial=np.zeros((n, 4)) + [0, 0, 10, 0], formation=form)
-    p0 = base.target.sample(np.zeros(1))[0][0]
-    init = np.column_stack([p0 + 0.3 * form.offsets + [0.0, 150.0], np.full(n, 10.0),
-                            rng.uniform(-math.pi, math.pi, n)])
+    init, form = tight_lattice
+    n = len(init)
+    rng = np.random.default_rng(4)
     s = encircle.Scenario(initial=init, formation=form,
                           controller=encircle.FractionalPower(tau=-0.1),
                           safety=Safety(filter="cbf", range=100.0))
@@ -289,3 +285,44 @@ def test_both_paths_agree_on_56_uavs():
     assert np.abs(dense.positions - sparse.positions).max() < 1e-2
     # started 12 m apart (< 2 d: no certificate), the filter still keeps them apart here
     assert refined_min_distance(dense, n) > refined_min_distance(plain, n)
+
+
+def _bench_safety():
+    """``benchmarks/bench_safety.py`` as a module (its crossing start and refined check)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_safety.py"
+    spec = importlib.util.spec_from_file_location("bench_safety", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_certificate_on_a_crossing_lattice_on_the_large_swarm_path():
+    """The lattice of examples/lattice-1024.toml with 64 UAVs, each started on another slot
+    of its 240 m block (``bench_safety.py --lattice-crossing``'s start): every pair starts
+    120 m apart, at least 2 d; without the filter the crossing paths bring pairs closer than
+    d, with it (the large-swarm path forced at this n) none, between the samples too."""
+    bench = _bench_safety()
+    n, d = 64, 10.0
+    _, s = bench.crossing_start(n)
+    # the start: a permutation of the slots, each UAV elsewhere than its own slot
+    p0 = s.target.sample(np.zeros(1))[0][0]
+    rel = s.initial[:, :2] - p0
+    on = np.abs(rel[:, None, :] - s.formation.offsets[None, :, :]).max(-1) < 1e-9
+    assert (on.sum(axis=1) == 1).all() and (on.sum(axis=0) == 1).all()
+    assert np.diag(on).sum() <= 4
+    assert pair_distances(s.initial[None, :, :2]).min() >= 2 * d
+    kw = dict(t_end=12.0, rtol=1e-6, atol=1e-6, t_sample=0.02, path="sparse")
+    plain = encircle.simulate(s, **kw)
+    safe = encircle.simulate(s.replace(**{"safety.filter": "cbf"}), **kw)
+    assert plain.integrator["path"] == safe.integrator["path"] == "sparse"
+    below = (pair_distances(plain.positions[:, :n]) < d).any(axis=0)
+    assert below.sum() >= 3, below.sum()
+    worst = refined_min_distance(safe, n)
+    assert worst >= d * (1 - 1e-5), worst
+    # the benchmark's k-d tree refinement gives the all-pairs one's answer on both runs
+    for r in (plain, safe):
+        assert bench.refined_closest(r, n, d)[0] == pytest.approx(refined_min_distance(r, n),
+                                                                  rel=1e-12)
