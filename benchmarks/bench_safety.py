@@ -19,11 +19,29 @@ dropping out at a seeded time in 1-15 s (the others keep the whole pair conditio
 it), each against the same starts without the filter; there a pair of which neither UAV
 acts any more is not the filter's (no filter separates two UAVs that both no longer
 act), and the closest pair with at least one UAV under control is reported.
+
+    python benchmarks/bench_safety.py --lattice-crossing [--n 1024] [--taus -0.1 0.1]
+        [--t-end 40] [--block 240] [--t-sample 0.05]
+
+``--lattice-crossing`` runs, instead, the certificate on the large-swarm path: the lattice
+of ``examples/lattice-1024.toml`` (``initial.n = --n``) started on its own slots, but each
+UAV on the slot of another UAV of its block (squares of ``--block`` m of the formation
+frame, a random cycle through each block's slots: :func:`crossing_start`), so that every
+pair starts a lattice spacing apart (120 m, at least ``2 d``) and the paths to the slots
+cross. Each ``tau`` is flown ``--t-end`` s without and with the filter (the same start,
+one run at a time in this process, after a short warm-up of each), and the two arms are
+printed with their ratios: CPU seconds, steps, the closest pair on the samples
+(``min_separation``) and between them (:func:`refined_closest`), the pairs closer than
+``d``, the slack episodes, the convergence time, the effort, the final error and the UAVs
+still off their slots. Between the samples, the cubic interpolant itself errs by a few
+1e-4 m where the filter switches on (the acceleration has a kink there): a pair that reads
+that far below ``d`` only between 0.05 s samples is to be checked with ``--t-sample 0.01``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -128,13 +146,157 @@ def report(cert: pd.DataFrame, label: str, seconds: float) -> None:
           f"start closer than d); runs with slack episodes: {int((cert['slack'] > 0).sum())}")
 
 
+LATTICE = HERE.parent / "examples" / "lattice-1024.toml"
+
+
+def crossing_start(n: int = 1024, block: float = 240.0, seed: int = 0):
+    """The lattice of ``examples/lattice-1024.toml`` with ``n`` UAVs, started on its own
+    slots with each UAV on the slot of another of its block: the formation frame is cut into
+    squares of side ``block`` m, and each square's UAVs, in a random order (``seed``), start
+    each on the slot of the one before it (a single cycle, so none starts on its own slot
+    unless it is alone in its square). Speeds and headings are the file's draws. Returns
+    the :class:`~encircle.io.scenario_file.RunSpec` of the file and the scenario with that
+    start."""
+    import encircle
+
+    spec = encircle.load_scenario(LATTICE, overrides=[f"initial.n={n}"])
+    s = spec.scenario
+    off = s.formation.offsets
+    cell = np.floor(off / block).astype(np.int64)
+    _, key = np.unique(cell, axis=0, return_inverse=True)
+    rng = np.random.default_rng(seed)
+    slot = np.arange(n)
+    for k in range(key.max() + 1):
+        order = rng.permutation(np.flatnonzero(key.ravel() == k))
+        slot[order] = np.roll(order, 1)  # UAV order[m] starts on slot order[m - 1]
+    p0 = s.target.sample(np.zeros(1))[0][0]
+    init = s.initial.copy()
+    init[:, :2] = p0 + off[slot]
+    return spec, s.replace(initial=init, name=f"lattice-crossing-{n}")
+
+
+def refined_closest(r, n: int, d: float):
+    """The closest UAV pair of a run between its samples too, on any number of UAVs:
+    the pairs within ``2 d`` at either end of a sample interval (a k-d tree per sample; a
+    pair below ``d`` inside the interval is within ``d + v h`` of one end, so the output
+    step must keep ``2 v_max h <= d``) are refined on the positions' cubic Hermite
+    interpolant (``tests/test_safety_filter.py``'s ``refined_min_distance``, there over
+    every pair). Returns ``(closest m, {(i, j): closest m of each pair found within 2 d})``
+    (0-based UAVs, ``i < j``)."""
+    from scipy.spatial import cKDTree
+
+    t, p = r.t, r.positions[:, :n]
+    vel = r.speeds[:, :n, None] * np.stack([np.cos(r.headings[:, :n]),
+                                            np.sin(r.headings[:, :n])], -1)
+    near = [cKDTree(p[k]).query_pairs(2 * d, output_type="ndarray") for k in range(len(t))]
+    s = np.linspace(0, 1, 64)[:, None, None]
+    h00, h10, h01, h11 = (2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2,
+                          s**3 - s**2)
+    pairs: dict = {}
+    for k in range(len(t) - 1):
+        q = np.concatenate([near[k], near[k + 1]]).reshape(-1, 2)
+        if not len(q):
+            continue
+        i, j = np.unique(q, axis=0).T
+        h = t[k + 1] - t[k]
+        x = (h00 * (p[k, i] - p[k, j]) + h10 * h * (vel[k, i] - vel[k, j])
+             + h01 * (p[k + 1, i] - p[k + 1, j]) + h11 * h * (vel[k + 1, i] - vel[k + 1, j]))
+        dist = np.hypot(x[..., 0], x[..., 1]).min(axis=0)
+        for a, b, e in zip(i.tolist(), j.tolist(), dist.tolist()):
+            if e < pairs.get((a, b), np.inf):
+                pairs[(a, b)] = e
+    if not pairs:  # no pair ever within 2 d: the closest sample is the answer
+        from encircle.measure.separation import closest
+
+        return float(closest(p).min()), pairs
+    return min(pairs.values()), pairs
+
+
+def crossing_arm(s, t_end: float, t_sample: float) -> dict:
+    """One run of the crossing start ``s``: its CPU seconds, integrator counts, separation
+    (sampled and refined) and formation metrics."""
+    import encircle
+
+    d = s.safety.distance or s.uav.safety_radius
+    c0 = time.process_time()
+    w0 = time.perf_counter()
+    r = encircle.simulate(s, t_end=t_end, rtol=1e-6, atol=1e-6, t_sample=t_sample,
+                          lambda2_every=10**6)  # lambda_2 once: the certificate needs none
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    m = r.metrics()
+    near, pairs = refined_closest(r, s.n, d)
+    ca = [e for e in r.events if e["event"] == "close_approach"]
+    slack = [e for e in r.events if e["event"] == "safety_slack"]
+    return {"cpu": cpu, "wall": wall, "path": r.integrator["path"],
+            "steps": r.integrator["steps"], "evaluations": r.integrator["rhs_evaluations"],
+            "sampled": m["min_separation"], "refined": near,
+            "pairs_sampled": len({(e["uav"], e["other"]) for e in ca}),
+            "pairs_refined": sum(v < d for v in pairs.values()),
+            "pairs_below_tol": sum(v < d * (1 - 1e-5) for v in pairs.values()),
+            "slack": len(slack), "slack_max": max((e["slack"] for e in slack), default=0.0),
+            "convergence_time": m["convergence_time"], "effort": m["effort"],
+            "final_error": m["final_error"], "d": d,
+            "off_slot": int((r.formation_error[-1] > 1.0).sum())}
+
+
+def lattice_crossing(n: int, taus, t_end: float, block: float, t_sample: float = 0.05):
+    """Print the crossing certificate's two arms per ``tau`` and their ratios."""
+    _, base = crossing_start(n, block)
+    p = base.initial[:, :2]
+    i, j = np.triu_indices(n, 1)
+    start = float(np.hypot(*(p[i] - p[j]).T).min())
+    off = base.formation.offsets
+    moved = np.linalg.norm(p - base.target.sample(np.zeros(1))[0][0] - off, axis=1)
+    load0 = os.getloadavg()
+    print(f"lattice crossing: {n} UAVs of examples/lattice-1024.toml, each started on another "
+          f"slot of its {block:g} m block ({int((moved > 0).sum())} moved, mean "
+          f"{moved.mean():.0f} m, at most {moved.max():.0f} m from their slots); closest pair "
+          f"at the start {start:.1f} m; {t_end:g} s, rtol = atol = 1e-6, output every "
+          f"{t_sample:g} s; load {load0[0]:.2f}")
+    for arm in ("none", "cbf"):  # the kernels of both arms from the cache, not timed
+        crossing_arm(base.replace(**{"safety.filter": arm}), 0.2, t_sample)
+    rows = (("cpu", "CPU s", True), ("wall", "wall s", True), ("steps", "steps", True),
+            ("evaluations", "evaluations", True),
+            ("sampled", "closest pair, samples (min_separation) m", False),
+            ("refined", "closest pair, between samples m", False),
+            ("pairs_sampled", "pairs closer than d, samples (close_approaches)", False),
+            ("pairs_refined", "pairs closer than d, between samples", False),
+            ("pairs_below_tol", "  of which by more than 1e-5 d", False),
+            ("slack", "slack episodes", False), ("slack_max", "largest slack", False),
+            ("convergence_time", "convergence time s", True), ("effort", "effort m/s", True),
+            ("final_error", "final error m", True),
+            ("off_slot", "UAVs more than 1 m off their slot at the end", False))
+    for tau in taus:
+        row = {arm: crossing_arm(base.replace(**{"controller.tau": tau, "safety.filter": arm}),
+                                 t_end, t_sample) for arm in ("none", "cbf")}
+        a, b = row["none"], row["cbf"]
+        head = f"tau = {tau:g} ({a['path']} path, d = {a['d']:g} m)"
+        print(f"  {head:<50}{'none':>14}{'cbf':>14}{'cbf / none':>12}")
+        for key, label, ratio in rows:
+            r = f"{b[key] / a[key]:12.3g}" if ratio and a[key] else ""
+            print(f"    {label:<48}{a[key]:>14.6g}{b[key]:>14.6g}{r}")
+    load1 = os.getloadavg()
+    print(f"  load at the end {load1[0]:.2f} (1 min), {load1[1]:.2f} (5 min)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=2, help="timed sweeps, best kept")
     ap.add_argument("--no-certificate", action="store_true")
     ap.add_argument("--conditions", action="store_true",
                     help="the certificate under messages and faults too")
+    ap.add_argument("--lattice-crossing", action="store_true",
+                    help="only the certificate on the crossing lattice (large-swarm path)")
+    ap.add_argument("--n", type=int, default=1024, help="UAVs of the crossing lattice")
+    ap.add_argument("--taus", type=float, nargs="+", default=[-0.1, 0.1])
+    ap.add_argument("--t-end", type=float, default=40.0, help="crossing horizon, s")
+    ap.add_argument("--block", type=float, default=240.0, help="crossing block side, m")
+    ap.add_argument("--t-sample", type=float, default=0.05,
+                    help="crossing output step, s (at most d / (2 v_max))")
     args = ap.parse_args(argv)
+    if args.lattice_crossing:
+        lattice_crossing(args.n, args.taus, args.t_end, args.block, args.t_sample)
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         cbf = filtered_file(tmp)
