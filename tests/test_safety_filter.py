@@ -312,7 +312,7 @@ def test_certificate_on_a_crossing_lattice_on_the_large_swarm_path():
     rel = s.initial[:, :2] - p0
     on = np.abs(rel[:, None, :] - s.formation.offsets[None, :, :]).max(-1) < 1e-9
     assert (on.sum(axis=1) == 1).all() and (on.sum(axis=0) == 1).all()
-    assert np.diag(on).sum() <= 4
+    assert np.diag(on).sum() <= n // 10  # only a UAV alone in its block keeps its slot
     assert pair_distances(s.initial[None, :, :2]).min() >= 2 * d
     kw = dict(t_end=12.0, rtol=1e-6, atol=1e-6, t_sample=0.02, path="sparse")
     plain = encircle.simulate(s, **kw)
