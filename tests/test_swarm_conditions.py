@@ -256,3 +256,41 @@ def test_a_large_swarm_under_messages_keeps_memory_linear():
         tracemalloc.stop()
     assert np.all(np.isfinite(r.positions)) and r.integrator["inbox_misses"] == 0
     assert peak < 200 * 2**20, peak
+
+
+def test_a_broadcast_takes_the_last_evaluation_only_at_the_same_point():
+    """The record of the law's last evaluation (time, state, parameters) matches exactly the
+    same numbers, bit for bit as numpy's uint64 views compare them (signed zeros apart, NaN
+    as NaN), and nothing else."""
+    from encircle.engine.swarm_conditions import memo_space, remember, same_point
+
+    n = 7
+    rng = np.random.default_rng(5)
+    y = rng.normal(size=(n, 6))
+    y[2, 3] = 0.0
+    y[4, 1] = np.nan
+    par = np.concatenate([rng.normal(size=40), np.full(2 * n, np.inf)])
+    memo = memo_space(n)
+    assert not same_point(1.5, y, par, memo)  # nothing recorded yet
+    remember(1.5, y, par, memo)
+    assert same_point(1.5, y.copy(), par.copy(), memo)
+    for change in ("t", "ulp", "zero", "par", "length"):
+        t, y2, p2 = 1.5, y.copy(), par.copy()
+        if change == "t":
+            t = np.nextafter(1.5, 2.0)
+        elif change == "ulp":
+            y2[6, 5] = np.nextafter(y2[6, 5], np.inf)
+        elif change == "zero":
+            y2[2, 3] = -0.0
+        elif change == "par":
+            p2[45] = -np.inf
+        else:
+            p2 = par[:-2]
+        same = (t == 1.5 and p2.shape == par.shape
+                and np.array_equal(y2.view(np.uint64), y.view(np.uint64))
+                and np.array_equal(p2.view(np.uint64), par.view(np.uint64)))
+        assert not same
+        assert same_point(t, y2, p2, memo) == same, change
+    big = np.zeros(3 + n * 6 + memo.shape[0])  # parameters beyond the record's room
+    remember(1.5, y, big, memo)
+    assert not same_point(1.5, y, big, memo)

@@ -74,7 +74,7 @@ from encircle.engine.sparse_law import (
     warm_guess,
     warm_store,
 )
-from encircle.engine.swarm_conditions import sparse_cond_control, sparse_step_start
+from encircle.engine.swarm_conditions import memo_space, sparse_cond_control, sparse_step_start
 from encircle.engine.speed_bound import clip_free, first_crossing, inside_crossings, unclip_free
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work",
@@ -105,7 +105,7 @@ def _sparse_work(n, cap):
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
             np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
             np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(7, dtype=np.int64),
-            np.zeros((2, n, 2)), np.full(2, -np.inf))
+            np.zeros((2, n, 2)), np.full(2, -np.inf), memo_space(n))
 
 
 def make_work(n, kind):
@@ -129,8 +129,9 @@ def control(t, y, model, work, law):
 def _sparse_control(t, y, model, work, law):
     par, lp, offsets, ttab = model[0], model[1], model[2], model[3]
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
-     coarse, sstat, hist, th) = work  # sstat: CG products, rebuilds, capacity needed, bw, m,
-    # fallbacks; hist, th: the last two exact solves and their times (the warm start)
+     coarse, sstat, hist, th, memo) = work  # sstat: CG products, rebuilds, capacity needed,
+    # bw, m, fallbacks; hist, th: the last two exact solves and their times (the warm start);
+    # memo: the point of the last evaluation under real conditions (.swarm_conditions)
     R, sigma = par[RANGE], par[SIGMA]
     skin = SKIN_FRACTION * R
     rebuilt = False

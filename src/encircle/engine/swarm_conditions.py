@@ -35,6 +35,11 @@ broadcasts so far (delivery is a pure function of ``(seed, k, i, j, m)``,
 newest delivered message is older than the ring, from a UAV that was beyond the list when it
 came, differs from the dense path (the dense path remembers every link however old): it
 counts as an inbox miss (``Result.integrator["inbox_misses"]``) and starts without a message.
+
+A broadcast needs the law at its instant with the inboxes held until then: the step that
+ends there has just evaluated it (its last stage), so the law records the point of each
+evaluation (:func:`remember`) and a broadcast at the same point, bit for bit, takes the
+results as they are (:func:`same_point`); a read or a fault strike voids the record.
 """
 
 import numpy as np
@@ -58,6 +63,8 @@ from encircle.engine.conditions import (
     struck_due,
 )
 from encircle.engine.layout import (
+    NPAR,
+    NSTATE,
     C_HOLD,
     C_JITTER,
     C_LATENCY,
@@ -104,8 +111,9 @@ from encircle.model.graph import edge_weight
 from encircle.numerics.pairs import BLOCKS, apply_pair_terms, pad, queue_pair
 from encircle.numerics.preconditioner import band_view, build_two_level
 
-__all__ = ["INBOX_HISTORY", "reverse_slots", "newest_delivered", "rebuild", "heard_terms",
-           "heard_rooted", "sparse_cond_control", "sparse_read", "sparse_step_start"]
+__all__ = ["INBOX_HISTORY", "memo_space", "remember", "same_point", "reverse_slots",
+           "newest_delivered", "rebuild", "heard_terms", "heard_rooted", "sparse_cond_control",
+           "sparse_read", "sparse_step_start"]
 
 #: broadcasts a sender's ring keeps on the large-swarm path beyond those in flight: a UAV
 #: entering a list brings its newest delivered message from them (module docstring)
@@ -206,16 +214,41 @@ def rebuild(y, cutoff, nbr, cnt, ref, sstat, par, env):
             where[old[i, k]] = -1
 
 
+@njit(cache=True, inline="always")
+def _finish_rows(i0, i1, tgt, nbr, cnt, view, wgt, tw, cons, b, msum, messages):
+    """Rows ``i0 <= i < i1`` whose consensus terms are complete: ``b_i = a_it p''_t + c_i``
+    into ``b``, and with ``messages`` ``b_i + sum_j a_ij p''_j`` (the neighbours' desired
+    accelerations of their messages, in list order) into ``msum``, while the rows' inboxes
+    are still in cache (a second pass over the whole ``view`` would read it from memory
+    again)."""
+    cap = nbr.shape[1]
+    for i in range(i0, i1):
+        b[i, 0] = tw[i] * tgt[4] + cons[i, 0]
+        b[i, 1] = tw[i] * tgt[5] + cons[i, 1]
+        if messages:
+            ax, ay = b[i, 0], b[i, 1]
+            for k in range(min(cnt[i], cap)):
+                w = wgt[i, k]
+                if w > 0.0:
+                    ax += w * view[i, k, 4]
+                    ay += w * view[i, k, 5]
+            msum[i, 0] = ax
+            msum[i, 1] = ay
+
+
 @njit(cache=True)
 def heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, pv, view, lk, comm,
-                extrapolate, wgt, tw, wsum, cons):
+                extrapolate, wgt, tw, wsum, cons, b, msum, messages):
     """Weights and consensus terms over ordered pairs (module docstring): ``wgt (n, cap)``,
     ``tw (n,)`` (the target's, at least ``floor``, times ``hear_i``), ``wsum (n,)`` their row
     sums and ``cons (n, 2)`` the terms ``c_i``. Neighbour ``j`` as ``i`` knows it: its
     message (held, or extrapolated to ``t`` at the sent velocity and applied ``p''_j``) under
     ``[comm]``, else its perceived state ``pv[j]``. The pair terms a block at a time
     (:mod:`encircle.numerics.pairs`), each applied to ``i`` only (the block's ``j = n``); the
-    weights one by one (as vectors, a row at a time, they took 2.5 times as long)."""
+    weights one by one (as vectors, a row at a time, they took 2.5 times as long). Also
+    ``b (n, 2)``, the right-hand side ``a_it p''_t + c_i``, and with ``messages`` (under
+    ``[comm]``, not in the ``target`` mode) ``msum (n, 2)``, ``b_i`` plus the neighbours'
+    accelerations of their messages weighted by ``a_ij`` (:func:`_finish_rows`)."""
     n, cap = nbr.shape
     send, hear = lk[0], lk[1]
     for i in range(n):
@@ -227,9 +260,12 @@ def heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, pv, view
     qi = np.empty(chunk, dtype=np.int64)
     qj = np.empty(chunk, dtype=np.int64)
     m = 0
+    i0 = 0  # the first row of the block being queued
     for i in range(n):
         if m + cap + 1 > chunk:
             apply_pair_terms(law, lp, P, S, m, qi, qj, cons, n)
+            _finish_rows(i0, i, tgt, nbr, cnt, view, wgt, tw, cons, b, msum, messages)
+            i0 = i
             m = 0
         phx, phy = pv[i, 0] - offsets[i, 0], pv[i, 1] - offsets[i, 1]
         vix, viy = pv[i, 2], pv[i, 3]
@@ -275,6 +311,7 @@ def heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, floor, law, lp, pv, view
                            viy - tgt[3])
         wsum[i] = ws
     apply_pair_terms(law, lp, P, S, m, qi, qj, cons, n)
+    _finish_rows(i0, n, tgt, nbr, cnt, view, wgt, tw, cons, b, msum, messages)
 
 
 @njit(cache=True)
@@ -294,7 +331,7 @@ def heard_rooted(nbr, cnt, wgt, tw, rev, rooted, queue):
         else:
             rooted[i] = 0
     rooted[n] = 1
-    while head < tail:
+    while head < tail < n:  # all rooted: nothing left to find
         j = queue[head]
         head += 1
         for k in range(min(cnt[j], cap)):
@@ -316,7 +353,7 @@ def sparse_cond_control(t, y, model, work, law):
     hold :func:`.rhs.kinematics` of ``y``."""
     par, lp, offsets, ttab, noise, env = model
     (u, acc, acc_mem, u_hold, rooted, nbr, cnt, c, tgt, wgt, tw, wsum, ref, swork, guess, agg,
-     coarse, sstat, hist, th) = work
+     coarse, sstat, hist, th, memo) = work
     ft, lk, view, pv, rev, iscr = (env[E_FT], env[E_LK], env[E_VIEW], env[E_PV], env[E_REV],
                                    env[E_ISCR])
     n = y.shape[0]
@@ -333,30 +370,23 @@ def sparse_cond_control(t, y, model, work, law):
     target_at(t, ttab, par[TAB_H], tgt)
     measure_target(t, n, par, ttab, noise, tgt)  # noise.feedback = "measured"
     perceive(t, y, par, noise, c, pv, env[E_WIND])
-    cons = swork[7]
+    # d_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i (the links i hears): b; under [comm]
+    # msum = b + the neighbours' accelerations from their messages (none in the "target"
+    # mode), summed by heard_terms (swork[1], a CG vector, is free: no solve with messages)
+    cons, b, msum = swork[7], swork[0], swork[1]
+    messages = comm and mode != MODE_TARGET
     heard_terms(t, y, offsets, tgt, nbr, cnt, R, sigma, target_floor(par), law, lp, pv, view,
-                lk, comm, par[C_HOLD] > 0.0, wgt, tw, wsum, cons)
+                lk, comm, par[C_HOLD] > 0.0, wgt, tw, wsum, cons, b, msum, messages)
     heard_rooted(nbr, cnt, wgt, tw, rev, rooted, iscr[0])
-    # d_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i (the links i hears)
-    b = swork[0]
-    for i in range(n):
-        b[i, 0] = tw[i] * tgt[4] + cons[i, 0]
-        b[i, 1] = tw[i] * tgt[5] + cons[i, 1]
-    if comm:  # neighbours' accelerations from their messages (zero in the "target" mode)
+    if comm:
+        src = msum if messages else b
         for i in range(n):
             if rooted[i] == 0:
                 acc[i, 0] = 0.0
                 acc[i, 1] = 0.0
                 continue
-            ax, ay = b[i, 0], b[i, 1]
-            if mode != MODE_TARGET:
-                for k in range(min(cnt[i], cap)):
-                    w = wgt[i, k]
-                    if w > 0.0:
-                        ax += w * view[i, k, 4]
-                        ay += w * view[i, k, 5]
-            acc[i, 0] = ax / wsum[i]
-            acc[i, 1] = ay / wsum[i]
+            acc[i, 0] = src[i, 0] / wsum[i]
+            acc[i, 1] = src[i, 1] / wsum[i]
     elif exact:
         # [(L_n + B_n) kron I2] p''_f = (b_n kron I2) p''_t + c (reading decision 3) with
         # the links each UAV hears: symmetric on the rooted UAVs that send and hear (nobody
@@ -416,6 +446,64 @@ def sparse_cond_control(t, y, model, work, law):
             list_filter(y, par, c, nbr, cnt, u, acc, lk[2], 4, pv)  # perceived frame
         else:
             list_filter(y, par, c, nbr, cnt, u, acc, lk[2], 4)
+    remember(t, y, par, memo)
+
+
+@njit(cache=True, error_model="numpy")
+def memo_space(n):
+    """The record of :func:`remember` for ``n`` UAVs: ``[valid, t, len(par)]``, the state
+    ``(n, NSTATE)`` and the parameters (at most ``NPAR + 2 n``, the speed bounds frozen per
+    UAV, :mod:`.speed_bound`)."""
+    return np.zeros(3 + n * NSTATE + NPAR + 2 * n)
+
+
+@njit(cache=True, inline="always")
+def _same_bits(a, b):
+    """``a`` and ``b`` the same number: equal with the same sign of zero, or both NaN."""
+    if a == b:
+        return a != 0.0 or np.copysign(1.0, a) == np.copysign(1.0, b)
+    return a != a and b != b
+
+
+@njit(cache=True)
+def remember(t, y, par, memo):
+    """After an evaluation of :func:`sparse_cond_control`: its time, state (as the law saw
+    it, the free speeds clipped) and parameters (with the frozen speed bounds) into ``memo``
+    (:func:`memo_space`). The law's results are a function of these and of the inboxes,
+    faults and lists (those change only at a read, a strike or inside the law), so a
+    broadcast at the same point takes them as they are (:func:`same_point`); a record that
+    does not fit is left invalid."""
+    k = 3 + y.shape[0] * y.shape[1]
+    if k + par.shape[0] > memo.shape[0]:
+        memo[0] = 0.0
+        return
+    memo[0] = 1.0
+    memo[1] = t
+    memo[2] = par.shape[0]
+    for i in range(y.shape[0]):
+        for q in range(y.shape[1]):
+            memo[3 + i * y.shape[1] + q] = y[i, q]
+    for q in range(par.shape[0]):
+        memo[k + q] = par[q]
+
+
+@njit(cache=True)
+def same_point(t, y, par, memo):
+    """True if the last evaluation (:func:`remember`) was at ``(t, y)`` with the parameters
+    ``par``, bit for bit, and nothing it read has changed since."""
+    if memo[0] == 0.0 or not _same_bits(memo[1], t) or int(memo[2]) != par.shape[0]:
+        return False
+    k = 3 + y.shape[0] * y.shape[1]
+    if k + par.shape[0] > memo.shape[0]:
+        return False
+    for i in range(y.shape[0]):
+        for q in range(y.shape[1]):
+            if not _same_bits(memo[3 + i * y.shape[1] + q], y[i, q]):
+                return False
+    for q in range(par.shape[0]):
+        if not _same_bits(memo[k + q], par[q]):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -435,6 +523,7 @@ def _strike(t, y, model, work, law):
             apply_moves(ft, k, moves, work[3] if par[TS] > 0.0 else work[0], lk, offsets)
     if not from_law:
         work[12][0, 0] = np.inf  # ref: the next evaluation rebuilds
+        work[20][0] = 0.0  # memo: the links and offsets changed
     return not from_law
 
 
@@ -442,11 +531,16 @@ def _strike(t, y, model, work, law):
 def _broadcast(t, y, model, work, law, k):
     """Every UAV's broadcast ``k`` (at ``t = k * period``) into its ring, as the dense
     path's: perceived position and velocity at ``t``, desired ``p''`` (with the inbox held
-    until ``t``) and applied ``p''``."""
+    until ``t``) and applied ``p''``. The law is evaluated for it only if its last
+    evaluation was elsewhere (:func:`same_point`): a broadcast at a step's end finds the
+    step's last stage there, which saves one evaluation in seven or so per broadcast."""
     env = model[5]
     ring, pv = env[E_RING], env[E_PV]
-    kinematics(y, work[7])
-    sparse_cond_control(t, y, model, work, law)
+    # the step just ended has evaluated the law at (t, y) with these inboxes (its last
+    # stage, first same as last): its results are still in the work arrays
+    if not same_point(t, y, model[0], work[20]):
+        kinematics(y, work[7])
+        sparse_cond_control(t, y, model, work, law)
     acc = work[1]
     s = k % ring.shape[0]
     for j in range(y.shape[0]):
@@ -470,6 +564,7 @@ def sparse_read(model, work, m):
     n, cap = nbr.shape
     Ms, M = ring.shape[0], cint[2]
     seed, loss, jit, P = int(par[C_SEED]), par[C_LOSS], par[C_JITTER], par[C_PERIOD]
+    work[20][0] = 0.0  # memo: the inboxes change
     for i in range(n):
         for kk in range(min(cnt[i], cap)):
             j = nbr[i, kk]
