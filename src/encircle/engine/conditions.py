@@ -132,7 +132,7 @@ from encircle.engine.rhs import (
     target_floor,
 )
 
-__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "perceive",
+__all__ = ["env_of", "cond_control", "cond_wind", "conditioned_law", "perceives", "perceive",
            "measure_target", "noise_sample", "add_wind",
            "wind_at", "conditioned_inputs", "dense_step_start", "next_boundary", "apply_moves",
            "struck_due", "dropped", "lambda2_flying", "cond_lambda2", "forget_dropped",
@@ -240,6 +240,13 @@ def noise_sample(t, period, noise):
     return kn
 
 
+@njit(cache=True, inline="always")
+def perceives(par):
+    """True when a UAV knows its own state only as perceived: its speed from the observer
+    in the loop or a GPS, or its position and heading measured (``noise.feedback``)."""
+    return par[SPEED_SRC] > 0.0 or par[FEEDBACK] > 0.0 or par[GPS] > 0.0
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def perceive(t, y, par, noise, c, pv, wtab):
     """``pv`` = each UAV's perceived ``[x, y, vx, vy, cos phi, sin phi]`` (module
@@ -247,7 +254,7 @@ def perceive(t, y, par, noise, c, pv, wtab):
     when ``par[WIND]`` is set: a GPS measures the ground speed)."""
     n = y.shape[0]
     obs, meas, gps = par[SPEED_SRC] > 0.0, par[FEEDBACK] > 0.0, par[GPS] > 0.0
-    if obs or meas or gps:
+    if perceives(par):
         kn = noise_sample(t, par[NOISE_PERIOD], noise)
         wx, wy = 0.0, 0.0
         windy = gps and par[WIND] > 0.0
@@ -437,7 +444,7 @@ def conditioned_law(t, y, model, work, law):
 
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
     if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states
-        if par[SPEED_SRC] > 0.0 or par[FEEDBACK] > 0.0 or par[GPS] > 0.0:
+        if perceives(par):
             dense_filter(y, par, c, u, acc, lk[2], pv)  # in each UAV's perceived frame
         else:
             dense_filter(y, par, c, u, acc, lk[2])
