@@ -60,6 +60,7 @@ from encircle.engine.conditions import (
     conditioned_inputs,
     measure_target,
     perceive,
+    perceives,
     struck_due,
 )
 from encircle.engine.layout import (
@@ -71,8 +72,6 @@ from encircle.engine.layout import (
     C_LOSS,
     C_PERIOD,
     C_SEED,
-    FEEDBACK,
-    GPS,
     MODE,
     MODE_CHEBYSHEV,
     MODE_EXACT,
@@ -85,7 +84,6 @@ from encircle.engine.layout import (
     SF_KIND,
     SIGMA,
     SOLVE_TOL,
-    SPEED_SRC,
     TAB_H,
     TS,
     X,
@@ -442,7 +440,7 @@ def sparse_cond_control(t, y, model, work, law):
             sstat[6] += 1  # short of rounds (engine.layout.ST_SHORT)
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, mode == MODE_EXACT or comm)
     if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states
-        if par[SPEED_SRC] > 0.0 or par[FEEDBACK] > 0.0 or par[GPS] > 0.0:
+        if perceives(par):
             list_filter(y, par, c, nbr, cnt, u, acc, lk[2], 4, pv)  # perceived frame
         else:
             list_filter(y, par, c, nbr, cnt, u, acc, lk[2], 4)
