@@ -13,6 +13,7 @@ sample (:func:`roll_limited`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -24,7 +25,7 @@ from encircle.errors import ValidationError
 from encircle.model.limits import ACCEL_MAX, SPEED_MAX, TURN_RATE_MAX
 from encircle.model.parameters import Component, param
 
-__all__ = ["UAVModel", "accel_matrix", "saturate_input", "turn_limit", "bank_angle",
+__all__ = ["UAVModel", "PER_UAV", "accel_matrix", "saturate_input", "turn_limit", "bank_angle",
            "bank_turn_rate", "roll_limited", "GRAVITY"]
 
 #: state layout of one agent
@@ -34,10 +35,19 @@ X, Y, V, PHI = 0, 1, 2, 3
 GRAVITY = 9.80665
 _HALF_PI = 0.5 * math.pi
 
+#: the limits a scenario may give per UAV, in the engine's per-UAV table's column order
+#: (:meth:`UAVModel.fleet_table`)
+PER_UAV = ("v_min", "v_max", "max_accel", "max_turn_rate", "max_bank", "max_roll_rate")
+
 
 @dataclass(frozen=True)
 class UAVModel(Component):
-    """Speed bounds and optional actuator limits shared by every UAV of a scenario.
+    """Speed bounds and optional actuator limits of the UAVs of a scenario.
+
+    Each limit (``v_min`` to ``max_roll_rate``) is one number, shared by every UAV, or a
+    tuple of one number per UAV in the order of the scenario's initial states (a mixed
+    fleet: :attr:`mixed`; the scenario checks the length). Each element obeys the range
+    below; ``v_min < v_max`` holds UAV by UAV.
 
     Parameters
     ----------
@@ -65,28 +75,84 @@ class UAVModel(Component):
     """
 
     section = "uav"
-    v_min: float = param(5.0, unit="m/s", gt=0, engine="VMIN", doc="lowest speed")
-    v_max: float = param(25.0, unit="m/s", gt=0, le=SPEED_MAX, engine="VMAX",
+    v_min: float | tuple = param(5.0, unit="m/s", gt=0, engine="VMIN", per_uav=True, doc="lowest speed")
+    v_max: float | tuple = param(25.0, unit="m/s", gt=0, le=SPEED_MAX, engine="VMAX", per_uav=True,
                          doc="highest speed")
-    max_accel: float = param(math.inf, unit="m/s^2", gt=0, le=ACCEL_MAX, inf_ok=True,
-                             engine="MAXACC",
+    max_accel: float | tuple = param(math.inf, unit="m/s^2", gt=0, le=ACCEL_MAX, inf_ok=True,
+                             engine="MAXACC", per_uav=True,
                              doc="limit on |v'|")
-    max_turn_rate: float = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
-                                 engine="MAXTURN",
+    max_turn_rate: float | tuple = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
+                                 engine="MAXTURN", per_uav=True,
                                  doc="limit on |phi'|")
-    max_bank: float = param(math.inf, unit="rad", gt=0, lt=_HALF_PI, inf_ok=True,
-                            engine="MAXBANK",
+    max_bank: float | tuple = param(math.inf, unit="rad", gt=0, lt=_HALF_PI, inf_ok=True,
+                            engine="MAXBANK", per_uav=True,
                             doc="bank-angle limit: |phi'| <= g tan(max_bank) / v")
-    max_roll_rate: float = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
-                                 engine="MAXROLL",
+    max_roll_rate: float | tuple = param(math.inf, unit="rad/s", gt=0, le=TURN_RATE_MAX, inf_ok=True,
+                                 engine="MAXROLL", per_uav=True,
                                  doc="limit on the bank command's rate (needs "
                                      "controller.sample_period)")
     safety_radius: float = param(10.0, unit="m", ge=0,
                                  doc="close-approach separation (reported only; 0: off)")
 
     def _check(self):
-        if not self.v_min < self.v_max:
-            raise ValidationError("uav.v_min", self.v_min, f"< uav.v_max = {self.v_max:g}")
+        lengths = {name: len(getattr(self, name)) for name in PER_UAV
+                   if isinstance(getattr(self, name), tuple)}
+        if len(set(lengths.values())) > 1:
+            shown = ", ".join(f"uav.{k} has {m}" for k, m in lengths.items())
+            first = next(iter(lengths))
+            raise ValidationError(f"uav.{first}", getattr(self, first),
+                                  f"lists of one length (one value per UAV): {shown}")
+        n = next(iter(lengths.values()), 1)
+        lo, hi = self.per_uav("v_min", n), self.per_uav("v_max", n)
+        for i in range(n):
+            if not lo[i] < hi[i]:
+                key = "uav.v_min" + (f"[{i}]" if self.mixed else "")
+                raise ValidationError(key, float(lo[i]), f"< uav.v_max"
+                                      + (f"[{i}]" if self.mixed else "") + f" = {hi[i]:g}")
+
+    @property
+    def mixed(self) -> bool:
+        """True when some limit is given per UAV (a tuple; :data:`PER_UAV`)."""
+        return any(isinstance(getattr(self, name), tuple) for name in PER_UAV)
+
+    @property
+    def fleet_size(self) -> int | None:
+        """The length of the per-UAV lists (``None``: every limit is one number)."""
+        for name in PER_UAV:
+            value = getattr(self, name)
+            if isinstance(value, tuple):
+                return len(value)
+        return None
+
+    def per_uav(self, name: str, n: int) -> np.ndarray:
+        """Limit ``name`` (one of :data:`PER_UAV`) of each of ``n`` UAVs, ``(n,)``."""
+        value = getattr(self, name)
+        if isinstance(value, tuple):
+            if len(value) != n:
+                raise ValidationError(f"uav.{name}", value,
+                                      f"a list of n = {n} values, one per UAV (it has "
+                                      f"{len(value)})")
+            return np.array(value, float)
+        return np.full(n, float(value))
+
+    def fleet_table(self, n: int) -> np.ndarray:
+        """``(n, len(PER_UAV))``: each UAV's limits, columns in :data:`PER_UAV` order (the
+        engine's per-UAV table, :mod:`encircle.engine.fleet`)."""
+        return np.stack([self.per_uav(name, n) for name in PER_UAV], axis=1)
+
+    def envelope(self, name: str) -> float:
+        """The fleet's extreme of limit ``name``: the lowest ``v_min``, else the highest
+        value (one number for a uniform fleet: the value itself)."""
+        value = getattr(self, name)
+        if not isinstance(value, tuple):
+            return value
+        return min(value) if name == "v_min" else max(value)
+
+    def of_uav(self, i: int) -> "UAVModel":
+        """The limits of UAV ``i`` alone, as a uniform model (every field one number)."""
+        return dataclasses.replace(self, **{
+            name: getattr(self, name)[i] for name in PER_UAV
+            if isinstance(getattr(self, name), tuple)})
 
 
 def accel_matrix(v: ArrayLike, phi: ArrayLike) -> np.ndarray:

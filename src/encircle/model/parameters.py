@@ -53,6 +53,7 @@ class Param:
     engine: str | None = None
     sweep: bool = True
     length: int | None = None
+    per_uav: bool = False
 
     def allowed(self) -> str:
         """The allowed values, as written in error messages and the documentation."""
@@ -61,6 +62,9 @@ class Param:
         if self.length is not None:
             one = dataclasses.replace(self, length=None).allowed()
             return f"{one}, or a list of {self.length} such numbers"
+        if self.per_uav:
+            one = dataclasses.replace(self, per_uav=False).allowed()
+            return f"{one}, or a list of such numbers, one per UAV"
         if self.kind == "str":
             return "a string"
         # an integer's bounds in full, as check_int's messages write them (2147483647)
@@ -98,6 +102,8 @@ class Param:
             except ValidationError:
                 shown = [float(v) if isinstance(v, (int, float, np.floating)) else v for v in value]
                 raise ValidationError(key, shown, f"{one.allowed()} (each of the {self.length})") from None
+        if self.per_uav and np.ndim(value) > 0:
+            return self._check_each(key, value)
         if self.inf_ok:
             try:
                 x = float(value)
@@ -109,6 +115,15 @@ class Param:
             return check_real(key, value, gt=self.gt, ge=self.ge, lt=self.lt, le=self.le)
         except ValidationError:
             raise ValidationError(key, value, self.allowed()) from None
+
+    def _check_each(self, key: str, value) -> tuple:
+        """A per-UAV list validated element by element (the error names ``key[i]``)."""
+        if np.ndim(value) != 1 or len(value) < 1:
+            raise ValidationError(key, value, self.allowed())
+        one = dataclasses.replace(self, per_uav=False)
+        # None in a list is "no limit" as a saved result writes it (JSON has no inf)
+        return tuple(one.check(f"{key}[{i}]", math.inf if v is None and self.inf_ok else v)
+                     for i, v in enumerate(value))
 
     def pack(self, value) -> float:
         """The number the engine receives for ``value``."""

@@ -13,7 +13,7 @@ import numpy as np
 
 from encircle.model.laws import ControlLaw, FractionalPower
 from encircle.model.parameters import params_of
-from encircle.model.dynamics import UAVModel
+from encircle.model.dynamics import PER_UAV, UAVModel
 from encircle.errors import ValidationError, check_array
 from encircle.model.formation import Formation
 from encircle.model.graph import Graph
@@ -111,12 +111,20 @@ class Scenario:
         if form.n != n:
             raise ValidationError("formation.n", form.n, f"= n = {n} (one offset per UAV)")
         object.__setattr__(self, "formation", form)
+        m = self.uav.fleet_size
+        if m is not None and m != n:  # a mixed fleet: one value per UAV (initial's rows)
+            name = next(k for k in PER_UAV if isinstance(getattr(self.uav, k), tuple))
+            raise ValidationError(f"uav.{name}", getattr(self.uav, name),
+                                  f"a list of n = {n} values, one per UAV (it has {m})")
         v = init[:, 2]
-        bad = np.flatnonzero((v < self.uav.v_min) | (v > self.uav.v_max))
+        vmin, vmax = self.uav.per_uav("v_min", n), self.uav.per_uav("v_max", n)
+        bad = np.flatnonzero((v < vmin) | (v > vmax))
         if bad.size:
             i = int(bad[0])
+            keys = ("[uav.v_min[{i}], uav.v_max[{i}]]" if self.uav.mixed
+                    else "[uav.v_min, uav.v_max]").format(i=i)
             raise ValidationError(f"initial[{i}].v", float(v[i]),
-                                  f"within [uav.v_min, uav.v_max] = [{self.uav.v_min:g}, {self.uav.v_max:g}]")
+                                  f"within {keys} = [{vmin[i]:g}, {vmax[i]:g}]")
         from encircle.model.observers import make_observer
 
         object.__setattr__(self, "observer", make_observer(self.observer))
@@ -124,7 +132,8 @@ class Scenario:
         if self.controller.speed_source == "observer" and self.observer is None:
             raise ValidationError("controller.speed_source", "observer",
                                   "'true' when the scenario has no observer (set observer)")
-        if math.isfinite(self.uav.max_roll_rate) and self.controller.sample_period is None:
+        if np.isfinite(self.uav.per_uav("max_roll_rate", n)).any() \
+                and self.controller.sample_period is None:
             # the bank command moves per control sample: continuous control has none
             raise ValidationError("uav.max_roll_rate", self.uav.max_roll_rate,
                                   "inf (no limit) unless controller.sample_period is set (the "
@@ -159,7 +168,7 @@ class Scenario:
         """Initial speed estimates ``(n,)`` actually used."""
         if self.observer_initial_speed is not None:
             return self.observer_initial_speed
-        return np.full(self.n, 0.5 * (self.uav.v_min + self.uav.v_max))
+        return 0.5 * (self.uav.per_uav("v_min", self.n) + self.uav.per_uav("v_max", self.n))
 
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (validated again).
