@@ -146,7 +146,7 @@ def component_classes() -> Iterator[tuple[str, type]]:
 
 
 #: the engine's own slots, after the declared parameters' (see :func:`engine_slots`)
-ENGINE_OWN_SLOTS = ("OBS", "TAB_H", "COND", "WIND", "ORBIT", "GPS")
+ENGINE_OWN_SLOTS = ("OBS", "TAB_H", "COND", "WIND", "ORBIT", "GPS", "FLEET")
 
 
 def engine_slots() -> dict[str, int]:
@@ -156,7 +156,9 @@ def engine_slots() -> dict[str, int]:
     real-conditions law runs: :mod:`encircle.engine.conditions`), ``WIND`` (wind acts),
     ``ORBIT`` (the formation's rotation rate, rad/s: :mod:`encircle.model.orbit`) and ``GPS``
     (the law reads the GPS ground speed: ``controller.speed_source = "gps"``, whose
-    ``SPEED_SRC`` is then 0, the true speed's, for the engine's speed-bound handling)."""
+    ``SPEED_SRC`` is then 0, the true speed's, for the engine's speed-bound handling) and
+    ``FLEET`` (``n`` when the limits are given per UAV: a table of ``n`` rows follows the
+    slots, :mod:`encircle.engine.fleet`; 0 otherwise)."""
     slots: dict[str, int] = {}
     for sec, cls in component_classes():
         if sec == "controller":
@@ -181,7 +183,10 @@ def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float
             continue
         for name, p in params_of(comp):
             if p.engine:
-                par[slots[p.engine]] = p.pack(getattr(comp, name))
+                value = getattr(comp, name)
+                if isinstance(value, tuple) and p.per_uav:
+                    value = comp.envelope(name)  # the fleet's (each UAV's: the table below)
+                par[slots[p.engine]] = p.pack(value)
     if scenario.controller.neighbour_accel == "chebyshev":  # its rho, from the plan if omitted
         from encircle.model.rounds_bound import scenario_rho
 
@@ -196,6 +201,9 @@ def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float
     if scenario.controller.speed_source == "gps":  # the true speed plus noise (.conditions)
         par[slots["SPEED_SRC"]] = 0.0
         par[slots["GPS"]] = 1.0
+    if scenario.uav.mixed:  # per-UAV limits: a table after the slots (encircle.engine.fleet)
+        par[slots["FLEET"]] = float(scenario.n)
+        par = np.concatenate([par, scenario.uav.fleet_table(scenario.n).ravel()])
     return par
 
 
@@ -210,6 +218,8 @@ def scenario_params(scenario: "Scenario") -> dict:
         for name, value in getattr(scenario, sec).values().items():
             if isinstance(value, float) and math.isinf(value):
                 value = None  # no limit; JSON has no inf
+            elif sec == "uav" and isinstance(value, tuple):  # per UAV (a mixed fleet)
+                value = [None if math.isinf(x) else x for x in value]
             out[name] = 0.0 if (name == "sample_period" and value is None) else value
     out.update(c.derived())
     out["delta"] = scenario.formation.delta

@@ -171,7 +171,7 @@ class Safety(Component):
         (:class:`~encircle.model.dynamics.UAVModel`) and ``graph``: ``{slot: value}``."""
         d = self.distance if self.distance is not None else float(uav.safety_radius)
         g1 = self.gamma1 if self.gamma1 is not None else (
-            auto_gamma(uav.v_max, d) if d > 0 else 0.0)
+            auto_gamma(uav.envelope("v_max"), d) if d > 0 else 0.0)  # the fastest UAV
         g2 = self.gamma2 if self.gamma2 is not None else g1
         return {"SF_KIND": float(FILTERS.index(self.filter)), "SF_DIST": d,
                 "SF_RANGE": self.range if self.range is not None else float(graph.R),
