@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -100,6 +101,8 @@ def auto_orbit_rate(radii, speeds, v_min: float, v_max: float) -> float | None:
     The least allowed rate is 0 or one of the rates ``(v_min + s) / r`` at which an orbit
     just carries a slot above ``v_min``: each is checked, in increasing order.
     """
+    if np.ndim(v_min) > 0 or np.ndim(v_max) > 0:
+        return _fleet_orbit_rate(radii, speeds, v_min, v_max)
     r = np.unique(np.asarray(radii, float))
     S = np.unique(np.asarray(speeds, float))
     tol = _RTOL * v_max
@@ -121,6 +124,35 @@ def auto_orbit_rate(radii, speeds, v_min: float, v_max: float) -> float | None:
     ok = np.all(hi <= lo, axis=1)
     k = np.flatnonzero(ok)
     return float(cand[k[0]]) if k.size else None
+
+
+def _fleet_orbit_rate(radii, speeds, v_min, v_max) -> float | None:
+    """:func:`auto_orbit_rate` of a mixed fleet: slot ``i`` (radius ``radii[i]``) is UAV
+    ``i``'s, which keeps its own ``[v_min[i], v_max[i]]``. The least rate of the
+    intersection of the UAVs' allowed sets is 0 or one of the rates ``(v_min[i] + s) /
+    r[i]`` at which an orbit just carries a slot above its UAV's ``v_min``."""
+    r = np.asarray(radii, float)
+    lo, hi = np.broadcast_to(v_min, r.shape).astype(float), np.broadcast_to(v_max, r.shape).astype(float)
+    S = np.unique(np.asarray(speeds, float))
+    if S.size == 0:
+        return 0.0
+    tol = _RTOL * hi
+    if np.any((S[0] < lo - tol) & (r <= 0.0)) or np.any(S[-1] > hi + tol):
+        return None
+    if np.all((S[0] >= lo - tol) | (r <= 0.0)):
+        return 0.0
+    out = r > 0.0
+    r, lo, hi, tol = r[out], lo[out], hi[out], tol[out]
+    cand = np.unique(((lo[None, :] + S[:, None]) / r[None, :]).ravel())
+    for om in cand:  # in increasing order: the first every UAV allows
+        om_r = om * r
+        if np.any(om_r > hi - S[-1] + tol):
+            return None  # a larger rate asks even more of that slot
+        a = np.searchsorted(S, om_r - lo + tol, side="right")
+        b = np.searchsorted(S, om_r + lo - tol, side="left")
+        if np.all(b <= a):
+            return float(om)
+    return None
 
 
 @dataclass(frozen=True)
@@ -197,15 +229,19 @@ def orbit_plan(formation, target, uav, t_end: float) -> OrbitPlan:
         rate = formation.rate
     elif auto:
         speeds = np.hypot(v[:, 0], v[:, 1])
-        rate = auto_orbit_rate(np.hypot(off[:, 0], off[:, 1]), speeds, uav.v_min, uav.v_max)
+        n = off.shape[0]
+        bounds = ((uav.per_uav("v_min", n), uav.per_uav("v_max", n)) if uav.mixed
+                  else (uav.v_min, uav.v_max))
+        rate = auto_orbit_rate(np.hypot(off[:, 0], off[:, 1]), speeds, *bounds)
         if rate is None:
             radii = np.hypot(off[:, 0], off[:, 1])
             s_max = float(speeds.max())
-            lo = (uav.v_min + s_max) / max(float(radii.min()), 1e-300)
+            lo = (float(np.max(uav.per_uav("v_min", n))) + s_max) / max(float(radii.min()),
+                                                                         1e-300)
             raise ValidationError(
                 "formation.orbit_rate", "auto",
-                f"a number: no rate keeps every slot's speed within [uav.v_min, uav.v_max] = "
-                f"[{uav.v_min:g}, {uav.v_max:g}] m/s at every orbit phase for the target's "
+                f"a number: no rate keeps every slot's speed within [uav.v_min, uav.v_max] = ["
+                f"{_shown(uav.v_min)}, {_shown(uav.v_max)}] m/s at every orbit phase for the target's "
                 f"speeds {float(speeds.min()):.3g}..{s_max:.3g} m/s and slot radii "
                 f"{float(radii.min()):.4g}..{float(radii.max()):.4g} m (an orbit of radius r "
                 f"at rate w asks slot speeds from w r - s to w r + s, so it needs v_max - "
@@ -219,11 +255,39 @@ def orbit_plan(formation, target, uav, t_end: float) -> OrbitPlan:
                      max_slot_speed=float(sp.max()), max_slot_turn_rate=float(turn.max()))
 
 
+def _shown(value) -> str:
+    """A limit in a message: one number, or a per-UAV list."""
+    if isinstance(value, tuple):
+        return "(" + ", ".join(f"{x:g}" for x in value) + ")"
+    return f"{value:g}"
+
+
 def warn_infeasible(formation, target, uav, t_end: float, rate: float) -> list[str]:
     """Warn (:class:`~encircle.errors.InfeasibleSlotsWarning`) when the slots, fixed or
     rotating at ``rate``, ask what a UAV cannot fly over ``[0, t_end]``: a slot slower than
     ``uav.v_min`` or faster than ``uav.v_max``, or turning tighter than ``uav.max_turn_rate``
-    (and ``uav.max_bank``) allow at its speed. Returns the messages warned."""
+    (and ``uav.max_bank``) allow at its speed. Returns the messages warned. In a mixed fleet
+    (per-UAV limits) slot ``i`` is checked against UAV ``i``'s own limits."""
+    if uav.mixed:
+        said = []
+        off = formation.offsets
+        for i in range(off.shape[0]):
+            one = SimpleNamespace(offsets=off[i:i + 1])  # slot i alone
+            for m in _infeasible(one, target, uav.of_uav(i), t_end, rate):
+                m = m.replace("uav.v_min", f"uav.v_min[{i}]").replace(
+                    "uav.v_max", f"uav.v_max[{i}]").replace(
+                    "uav.max_turn_rate", f"uav.max_turn_rate[{i}]").replace(
+                    "uav.max_bank", f"uav.max_bank[{i}]")
+                said.append(f"UAV {i}'s slot: {m}")
+    else:
+        said = _infeasible(formation, target, uav, t_end, rate)
+    for m in said:
+        warnings.warn(InfeasibleSlotsWarning(m), stacklevel=3)
+    return said
+
+
+def _infeasible(formation, target, uav, t_end: float, rate: float) -> list[str]:
+    """The messages of :func:`warn_infeasible` for a uniform ``uav``."""
     t, v, a = _horizon(target, t_end)
     sp, turn = _slot_motion(formation.offsets, rate, t, v, a)
     said = []
@@ -251,8 +315,6 @@ def warn_infeasible(formation, target, uav, t_end: float, rate: float) -> list[s
             keys = "uav.max_turn_rate" + (" and uav.max_bank" if bank < 0.5 * math.pi else "")
             said.append(f"{what} turn at up to {turn[k]:.3g} rad/s (at t = {t[k[0]]:.4g} s), "
                         f"tighter than {keys} allow ({lim[k]:.3g} rad/s at {sp[k]:.3g} m/s)")
-    for m in said:
-        warnings.warn(InfeasibleSlotsWarning(m), stacklevel=3)
     return said
 
 
