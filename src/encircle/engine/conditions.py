@@ -69,6 +69,7 @@ from encircle.model.graph import edge_weight
 from encircle.numerics.callbacks import call_one
 from encircle.numerics.kernels import JACOBI_MAX, table_interval
 from encircle.engine.safety_filter import dense_filter
+from encircle.engine.fleet import accel_of, bank_of, turn_of, v_max_of, v_min_of
 from encircle.engine.speed_bound import speed_bounds
 from encircle.engine.moving_slots import (
     dense_slot_terms,
@@ -88,9 +89,6 @@ from encircle.engine.layout import (
     C_LOSS,
     C_PERIOD,
     C_SEED,
-    MAXACC,
-    MAXBANK,
-    MAXTURN,
     MODE,
     MODE_CHEBYSHEV,
     MODE_EXACT,
@@ -112,8 +110,6 @@ from encircle.engine.layout import (
     TS,
     V,
     VH,
-    VMAX,
-    VMIN,
     WIND,
     WIND_PERIOD,
     X,
@@ -264,12 +260,12 @@ def perceive(t, y, par, noise, c, pv, wtab):
             else:
                 v = y[i, V]
             if obs:
-                if v < par[VMIN]:
-                    v = par[VMIN]
-                elif v > par[VMAX]:
-                    v = par[VMAX]
+                if v < v_min_of(par, i):
+                    v = v_min_of(par, i)
+                elif v > v_max_of(par, i):
+                    v = v_max_of(par, i)
             elif gps:  # the noise takes it no further than the bounds (or the true speed)
-                lo, hi = min(par[VMIN], y[i, V]), max(par[VMAX], y[i, V])
+                lo, hi = min(v_min_of(par, i), y[i, V]), max(v_max_of(par, i), y[i, V])
                 if v < lo:
                     v = lo
                 elif v > hi:
@@ -465,8 +461,8 @@ def conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted):
             dv = ci * ax + si * ay
             dphi = (-si * ax + ci * ay) / vp
         lo, hi = speed_bounds(par, i)
-        dv, dphi = saturate_input(y[i, V], dv, dphi, lo, hi, par[MAXACC],
-                                  turn_limit(y[i, V], par[MAXTURN], par[MAXBANK]))
+        dv, dphi = saturate_input(y[i, V], dv, dphi, lo, hi, accel_of(par, i),
+                                  turn_limit(y[i, V], turn_of(par, i), bank_of(par, i)))
         u[i, 0] = dv
         u[i, 1] = dphi
     for k in range(ft.shape[0]):  # stuck UAVs: inputs frozen (the speed bound still acts)

@@ -26,6 +26,7 @@ from encircle.numerics.kernels import (
     least_eigenvalue,
     table_interval,
 )
+from encircle.engine.fleet import accel_of, bank_of, roll_of, turn_of
 from encircle.engine.speed_bound import speed_bounds
 from encircle.engine.moving_slots import (
     dense_slot_terms,
@@ -41,10 +42,8 @@ from encircle.numerics.vecmath import lanes
 from encircle.engine.layout import (
     L1,
     L2,
-    MAXACC,
-    MAXBANK,
+    FLEET,
     MAXROLL,
-    MAXTURN,
     MODE,
     MODE_CHEBYSHEV,
     MODE_EXACT,
@@ -457,8 +456,8 @@ def apply_input(v, ci, si, ax, ay, hold, par, i):
         dv = ci * ax + si * ay
         dphi = (-si * ax + ci * ay) / v
     lo, hi = speed_bounds(par, i)
-    dv, dphi = saturate_input(v, dv, dphi, lo, hi, par[MAXACC],
-                              turn_limit(v, par[MAXTURN], par[MAXBANK]))
+    dv, dphi = saturate_input(v, dv, dphi, lo, hi, accel_of(par, i),
+                              turn_limit(v, turn_of(par, i), bank_of(par, i)))
     return dv, dphi, ci * dv - v * si * dphi, si * dv + v * ci * dphi
 
 
@@ -568,7 +567,7 @@ def held_input(y, par, u_hold, u):
     for i in range(y.shape[0]):
         lo, hi = speed_bounds(par, i)
         dv, dphi = saturate_input(y[i, V], u_hold[i, 0], u_hold[i, 1], lo, hi,
-                                  np.inf, turn_limit(y[i, V], np.inf, par[MAXBANK]))
+                                  np.inf, turn_limit(y[i, V], np.inf, bank_of(par, i)))
         u[i, 0] = dv
         u[i, 1] = dphi
 
@@ -583,12 +582,14 @@ def roll_limit_hold(y, par, u, acc, u_hold):
     :func:`~encircle.model.dynamics.turn_limit`, and the applied ``p'' = M_i u_i``
     (``eqn:model``) follows into ``acc``. Nothing without a roll-rate limit
     (``par[MAXROLL] = inf``)."""
-    if not par[MAXROLL] < np.inf:
+    if par[FLEET] == 0.0 and not par[MAXROLL] < np.inf:  # (a mixed fleet: UAV by UAV)
         return
-    step = par[MAXROLL] * par[TS]
     for i in range(y.shape[0]):
+        step = roll_of(par, i) * par[TS]  # UAV i's own limit (.fleet)
+        if not step < np.inf:
+            continue
         v = y[i, V]
-        lim = turn_limit(v, par[MAXTURN], par[MAXBANK])
+        lim = turn_limit(v, turn_of(par, i), bank_of(par, i))
         last = bank_angle(v, min(max(u_hold[i, 1], -lim), lim))
         dphi = roll_limited(v, u[i, 1], last, step)
         if dphi != u[i, 1]:

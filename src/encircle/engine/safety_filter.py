@@ -23,9 +23,6 @@ import numpy as np
 from numba import njit
 
 from encircle.engine.layout import (
-    MAXACC,
-    MAXBANK,
-    MAXTURN,
     PHI,
     SF_DIST,
     SF_G1,
@@ -36,11 +33,10 @@ from encircle.engine.layout import (
     SF_RHO,
     SF_TURN,
     V,
-    VMAX,
-    VMIN,
     X,
     Y,
 )
+from encircle.engine.fleet import accel_of, bank_of, turn_of, v_max_of, v_min_of
 from encircle.engine.speed_bound import speed_bounds
 from encircle.model.dynamics import saturate_input, turn_limit
 
@@ -262,8 +258,8 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
         d2, g1, g2 = d * d, par[SF_G1], par[SF_G2]
         # the speed barrier on the true bounds (speed_bounds lifts a free UAV's within an
         # adaptive step, .speed_bound; the barrier is continuous and needs no such care)
-        lo, hi, wt = input_box(vp, par[VMIN], par[VMAX], par[MAXACC],
-                               turn_limit(vp, par[MAXTURN], par[MAXBANK]), g1,
+        lo, hi, wt = input_box(vp, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
+                               turn_limit(vp, turn_of(par, i), bank_of(par, i)), g1,
                                u[i, 1], par[SF_TURN])
         w0x, w0y = u[i, 0], vp * u[i, 1]
         wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, cp, sp, d2, g1, g2, rng2,
@@ -274,8 +270,8 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
             wx, wy, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, cp, sp, d2, g1, g2,
                                   rng2, lo, hi, wt, slack, acts, acc)
         dv, dphi = wx, wy / vp
-    dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, par[MAXACC],
-                              turn_limit(v, par[MAXTURN], par[MAXBANK]))
+    dv, dphi = saturate_input(v, dv, dphi, lo_v, hi_v, accel_of(par, i),
+                              turn_limit(v, turn_of(par, i), bank_of(par, i)))
     u[i, 0] = dv
     u[i, 1] = dphi
     acc[i, 0] = ci * dv - v * si * dphi
@@ -341,8 +337,8 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
                 continue
         v = y[i, V]
         ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
-        lo, hi, wt = input_box(v, par[VMIN], par[VMAX], par[MAXACC],
-                               turn_limit(v, par[MAXTURN], par[MAXBANK]), par[SF_G1],
+        lo, hi, wt = input_box(v, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
+                               turn_limit(v, turn_of(par, i), bank_of(par, i)), par[SF_G1],
                                0.0 if turn is None else turn[i], par[SF_TURN])
         d = par[SF_DIST]
         w0x = min(max(0.0, lo), hi)

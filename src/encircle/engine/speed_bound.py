@@ -51,9 +51,11 @@ steps (``benchmarks/bench_scale.py --bounds``). The dense path keeps the cut (bi
 reference.
 
 Bounds travel in a run's working copy of the parameter vector, ``2 n`` slots past
-:data:`.layout.NPAR` (``[v_min_i, v_max_i]`` per UAV, :func:`bounded_copy`); every saturation
-reads them through :func:`speed_bounds`, which falls back to the global bounds on a vector
-without them (the fixed-step method, whose steps cannot be cut). Sampled inputs are taken
+:data:`.layout.NPAR` and a mixed fleet's per-UAV table (``[v_min_i, v_max_i]`` per UAV,
+:func:`bounded_copy`, :func:`.fleet.bound_base`); every saturation reads them through
+:func:`speed_bounds`, which falls back to each UAV's true bounds (:mod:`.fleet`) on a vector
+without them (the fixed-step method, whose steps cannot be cut). The true bounds are the
+scalar slots, or a mixed fleet's table, from which :func:`restore_bounds` restores them. Sampled inputs are taken
 with the true bounds (:func:`restore_bounds` before each sample).
 """
 
@@ -61,7 +63,8 @@ import numpy as np
 from numba import njit
 
 from encircle.numerics.kernels import dense_weights
-from encircle.engine.layout import NPAR, SPEED_SRC, V, VMAX, VMIN
+from encircle.engine.fleet import bound_base, v_max_of, v_min_of
+from encircle.engine.layout import SPEED_SRC, V
 
 __all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
            "quarter_weights", "first_crossing", "inside_crossings", "clip_free", "unclip_free"]
@@ -75,17 +78,19 @@ BAND = 1e-9
 @njit(cache=True, error_model="numpy", inline="always")
 def speed_bounds(par, i):
     """UAV ``i``'s ``(v_min, v_max)`` for this step: its own slots in a bounded copy, else
-    the scenario's."""
-    if par.shape[0] > NPAR:
-        return par[NPAR + 2 * i], par[NPAR + 2 * i + 1]
-    return par[VMIN], par[VMAX]
+    its true bounds (:mod:`.fleet`)."""
+    b = bound_base(par)
+    if par.shape[0] > b:
+        return par[b + 2 * i], par[b + 2 * i + 1]
+    return v_min_of(par, i), v_max_of(par, i)
 
 
 @njit(cache=True, error_model="numpy")
 def bounded_copy(par, n):
     """A run's working copy of ``par`` with per-UAV bound slots, set to the true bounds."""
-    out = np.empty(NPAR + 2 * n)
-    for k in range(NPAR):  # (an element loop: slice assignment compiles seconds of checks)
+    b = bound_base(par)  # the slots and a mixed fleet's per-UAV table (.fleet)
+    out = np.empty(b + 2 * n)
+    for k in range(b):  # (an element loop: slice assignment compiles seconds of checks)
         out[k] = par[k]
     restore_bounds(out)
     return out
@@ -94,26 +99,28 @@ def bounded_copy(par, n):
 @njit(cache=True, error_model="numpy", _nrt=False)
 def restore_bounds(par):
     """Every UAV's slots back to the true bounds."""
-    for k in range((par.shape[0] - NPAR) // 2):
-        par[NPAR + 2 * k] = par[VMIN]
-        par[NPAR + 2 * k + 1] = par[VMAX]
+    b = bound_base(par)
+    for k in range((par.shape[0] - b) // 2):
+        par[b + 2 * k] = v_min_of(par, k)
+        par[b + 2 * k + 1] = v_max_of(par, k)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def freeze_bounds(y, par):
     """At a step start: lift the bounds of every UAV strictly inside them (farther than
     :data:`BAND` from both), keep them for the others."""
-    lo, hi = par[VMIN], par[VMAX]
-    blo = BAND * max(1.0, abs(lo))
-    bhi = BAND * max(1.0, abs(hi))
+    b = bound_base(par)
     for i in range(y.shape[0]):
+        lo, hi = v_min_of(par, i), v_max_of(par, i)
+        blo = BAND * max(1.0, abs(lo))
+        bhi = BAND * max(1.0, abs(hi))
         v = y[i, V]
         if v > lo + blo and v < hi - bhi:
-            par[NPAR + 2 * i] = -np.inf
-            par[NPAR + 2 * i + 1] = np.inf
+            par[b + 2 * i] = -np.inf
+            par[b + 2 * i + 1] = np.inf
         else:
-            par[NPAR + 2 * i] = lo
-            par[NPAR + 2 * i + 1] = hi
+            par[b + 2 * i] = lo
+            par[b + 2 * i + 1] = hi
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -190,11 +197,12 @@ def first_crossing(P, h, y, ynew, K, par, w, dw, wq):
     """The first ``th`` in ``(0, 1]`` where a free UAV's speed leaves its bounds on the
     step's dense output (``P``: the pair's, :data:`.kernels.PAIRS`), and the UAV ((2.0, -1)
     if none). ``w, dw (7,)``: work; ``wq``: :func:`quarter_weights`."""
-    lo, hi = par[VMIN], par[VMAX]
+    base = bound_base(par)
     best, who = 2.0, -1
     for i in range(y.shape[0]):
-        if par[NPAR + 2 * i] != -np.inf:
+        if par[base + 2 * i] != -np.inf:
             continue  # on a bound for this step
+        lo, hi = v_min_of(par, i), v_max_of(par, i)
         b = _uav_crossing(P, h, y, ynew, K, i, lo, hi, w, dw, wq, best)
         if b < best:
             best, who = b, i
@@ -212,12 +220,13 @@ def inside_crossings(P, h, y, ynew, K, par, w, dw, wq):
     :func:`first_crossing`."""
     if par[SPEED_SRC] > 0.0:  # the observer in the loop: the exact event (clip_free)
         return first_crossing(P, h, y, ynew, K, par, w, dw, wq)
-    lo, hi = par[VMIN], par[VMAX]
+    base = bound_base(par)
     cut, who = 2.0, -1
     arrived = -1
     for i in range(y.shape[0]):
-        if par[NPAR + 2 * i] != -np.inf:
+        if par[base + 2 * i] != -np.inf:
             continue  # on a bound for this step
+        lo, hi = v_min_of(par, i), v_max_of(par, i)
         th = _uav_crossing(P, h, y, ynew, K, i, lo, hi, w, dw, wq, cut)
         if th > 1.0:
             continue
@@ -250,19 +259,20 @@ def clip_free(y, par, dy):
     :func:`unclip_free`. Not with the observer in the loop (``speed_source = "observer"``):
     the law then reads the speed estimate, which integrates the applied ``v'``, so an
     arrival there stays the exact event (:func:`inside_crossings`)."""
-    if par.shape[0] > NPAR and par[SPEED_SRC] == 0.0:
-        lo, hi = par[VMIN], par[VMAX]
+    b = bound_base(par)
+    if par.shape[0] > b and par[SPEED_SRC] == 0.0:
         for i in range(y.shape[0]):
-            if par[NPAR + 2 * i] == -np.inf:
+            if par[b + 2 * i] == -np.inf:
                 v = y[i, V]
                 dy[i, V] = v
-                y[i, V] = min(max(v, lo), hi)
+                y[i, V] = min(max(v, v_min_of(par, i)), v_max_of(par, i))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def unclip_free(y, par, dy):
     """The free UAVs' speed states back from ``dy[:, V]`` (:func:`clip_free`)."""
-    if par.shape[0] > NPAR and par[SPEED_SRC] == 0.0:
+    b = bound_base(par)
+    if par.shape[0] > b and par[SPEED_SRC] == 0.0:
         for i in range(y.shape[0]):
-            if par[NPAR + 2 * i] == -np.inf:
+            if par[b + 2 * i] == -np.inf:
                 y[i, V] = dy[i, V]

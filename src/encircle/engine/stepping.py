@@ -15,9 +15,8 @@ from encircle.engine.layout import (
     TS,
     V,
     VH,
-    VMAX,
-    VMIN,
 )
+from encircle.engine.fleet import v_max_of, v_min_of
 from encircle.engine.rhs import kinematics, roll_limit_hold
 from encircle.engine.swarm import control
 
@@ -78,14 +77,15 @@ def project(y, par):
     moved = False
     coupled = par[SPEED_SRC] > 0.0 or par[OBS] > 0.0
     for i in range(y.shape[0]):
-        if y[i, V] > par[VMAX]:
+        lo, hi = v_min_of(par, i), v_max_of(par, i)  # UAV i's own (.fleet)
+        if y[i, V] > hi:
             if coupled:
-                y[i, VH] += par[VMAX] - y[i, V]
-            y[i, V] = par[VMAX]
+                y[i, VH] += hi - y[i, V]
+            y[i, V] = hi
             moved = True
-        elif y[i, V] < par[VMIN]:
+        elif y[i, V] < lo:
             if coupled:
-                y[i, VH] += par[VMIN] - y[i, V]
-            y[i, V] = par[VMIN]
+                y[i, VH] += lo - y[i, V]
+            y[i, V] = lo
             moved = True
     return moved
