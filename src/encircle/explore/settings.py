@@ -425,6 +425,9 @@ def knob_defaults(base: dict, has_file: bool = False) -> dict:
             vals[k.id] = format_orbit_rate(_get(base, k.key, _ORBIT_DEFAULT))
         else:
             v = _get(base, k.key, _CONDITIONS_DEFAULTS[k.id])
+            if isinstance(v, list) and k.key.startswith("uav."):
+                vals[k.id] = None  # per UAV (a mixed fleet): empty keeps the file's list
+                continue
             # inf (no limit) and an omitted key show as an empty field (BLANK_DEFAULTS)
             blank = k.id in BLANK_DEFAULTS and (v is None or (isinstance(v, float) and v == math.inf))
             vals[k.id] = None if blank else v
@@ -625,6 +628,9 @@ def _apply_conditions(d: dict, values: dict, base: dict) -> None:
     for k in REAL_CONDITIONS_KNOBS:
         if k.id not in values or k.key == "observer.frame":  # the frame: _apply_frame
             continue
+        if values[k.id] in (None, "") and isinstance(_get(base, k.key), list) \
+                and k.key.startswith("uav."):
+            continue  # a mixed fleet's per-UAV limit, kept (a number sets every UAV's)
         if k.id in BLANK_DEFAULTS and (values[k.id] is None or values[k.id] == ""):
             # the API's default: inf written only over a base's own limit, an optional key
             # removed (d is a copy of base: nothing to do when base does not hold it)

@@ -28,7 +28,7 @@ from encircle.io.checking import (
     read_vector,
 )
 from encircle.io.frames import Frame, heading_from_bearing
-from encircle.model.dynamics import UAVModel
+from encircle.model.dynamics import PER_UAV, UAVModel
 from encircle.model.limits import MAX_UAVS, SEED_MAX
 
 __all__ = ["INITIAL_KEYS", "InitialSpec", "draw_initial", "read_initial", "read_initial_spec",
@@ -71,6 +71,8 @@ def draw_initial(spec: InitialSpec, target_p0: ArrayLike, uav: UAVModel,
     rng = spec.generator(sample)
     n = spec.n
     v = spec.v if spec.v is not None else ("uniform", uav.v_min, uav.v_max)
+    if spec.v is None and uav.mixed:  # each UAV's speed within its own bounds
+        v = ("uniform", uav.per_uav("v_min", n), uav.per_uav("v_max", n))
     cols = []
     for d in (spec.x, spec.y, v, spec.phi):
         if d[0] == "const":
@@ -189,10 +191,25 @@ def bearing_distribution(ctx: Context, d: tuple) -> tuple:
 
 
 def check_speed_range(ctx: Context, spec: InitialSpec, uav: UAVModel) -> None:
-    """The drawn speeds of ``spec`` must lie within ``[uav.v_min, uav.v_max]``."""
+    """The drawn speeds of ``spec`` must lie within ``[uav.v_min, uav.v_max]`` (a mixed
+    fleet's: UAV by UAV, its lists one value per drawn UAV)."""
+    m = uav.fleet_size
+    if m is not None and m != spec.n:
+        name = next(k for k in PER_UAV if isinstance(getattr(uav, k), tuple))
+        ctx.range_error(f"uav.{name}", list(getattr(uav, name)),
+                        f"a list of n = {spec.n} values, one per UAV (it has {m})")
     if spec.v is None:
         return
     lo, hi = (spec.v[1], spec.v[1]) if spec.v[0] == "const" else spec.v[1:]
+    if uav.mixed:  # UAV by UAV (a mixed fleet)
+        vmin, vmax = uav.per_uav("v_min", spec.n), uav.per_uav("v_max", spec.n)
+        bad = np.flatnonzero((lo < vmin) | (hi > vmax))
+        if bad.size:
+            i = int(bad[0])
+            ctx.range_error("initial.v", spec.v[1] if spec.v[0] == "const" else [lo, hi],
+                            f"within [uav.v_min[{i}], uav.v_max[{i}]] = [{vmin[i]:g}, "
+                            f"{vmax[i]:g}] for UAV {i}")
+        return
     if lo < uav.v_min or hi > uav.v_max:
         ctx.range_error("initial.v", spec.v[1] if spec.v[0] == "const" else [lo, hi],
                         f"within [uav.v_min, uav.v_max] = [{uav.v_min:g}, {uav.v_max:g}]")

@@ -165,6 +165,8 @@ def _restore_inf(table: dict) -> dict:
                     d[k] = math.inf
                 else:
                     del d[k]
+            elif isinstance(v, list) and k in decl and decl[k].per_uav and decl[k].inf_ok:
+                d[k] = [math.inf if x is None else x for x in v]  # a per-UAV list
         out[sec] = d
     return out
 

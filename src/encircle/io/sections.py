@@ -88,6 +88,8 @@ def read_param(ctx: Context, key: str, p: Param, v: object) -> object:
         return read_str(ctx, key, v)
     if p.length is not None and isinstance(v, list):
         return tuple(read_vector(ctx, key, v, p.length))
+    if p.per_uav and isinstance(v, list):  # one value per UAV (a mixed fleet)
+        return tuple(float(x) for x in read_vector(ctx, key, v))
     return read_number(ctx, key, v)
 
 

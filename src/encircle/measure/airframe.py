@@ -29,7 +29,7 @@ import numpy as np
 
 from encircle.model.dynamics import GRAVITY
 
-__all__ = ["AIRFRAME_METRICS", "ON_LIMIT", "airframe_metrics", "turn_limits"]
+__all__ = ["AIRFRAME_METRICS", "ON_LIMIT", "airframe_metrics", "turn_limits", "limit_fractions"]
 
 #: name -> (unit, description) of the metrics of :func:`airframe_metrics`
 AIRFRAME_METRICS: dict[str, tuple[str, str]] = {
@@ -51,8 +51,12 @@ AIRFRAME_METRICS: dict[str, tuple[str, str]] = {
 ON_LIMIT = 1e-9
 
 
-def _limit(value) -> float:
-    """A limit as a run's params record it (None: no limit) as a float (``inf``)."""
+def _limit(value):
+    """A limit as a run's params record it (None: no limit) as a float (``inf``); a per-UAV
+    list (a mixed fleet, :class:`~encircle.model.dynamics.UAVModel`) as an array ``(n,)``,
+    which broadcasts along the UAV axis."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return np.array([math.inf if x is None else float(x) for x in value])
     return math.inf if value is None else float(value)
 
 
@@ -62,12 +66,53 @@ def turn_limits(speeds: np.ndarray, max_turn_rate, max_bank) -> np.ndarray:
     more, or None, is no bank limit)."""
     v = np.asarray(speeds, float)
     mt, mb = _limit(max_turn_rate), _limit(max_bank)
+    if np.ndim(mt) > 0 or np.ndim(mb) > 0:  # per UAV: UAV i's own limits (last axis)
+        mt, mb = np.broadcast_to(mt, v.shape[-1:]), np.broadcast_to(mb, v.shape[-1:])
+        lim = np.broadcast_to(mt, v.shape).copy()
+        banked = mb < 0.5 * math.pi
+        with np.errstate(divide="ignore"):
+            bank = GRAVITY * np.tan(np.where(banked, mb, 0.0)) / v
+        return np.where(banked & (v > 0.0) & (bank < mt), bank, lim)
     lim = np.full(v.shape, mt)
     if mb < 0.5 * math.pi:
         with np.errstate(divide="ignore"):
             bank = GRAVITY * math.tan(mb) / v
         lim = np.where((v > 0.0) & (bank < mt), bank, lim)
     return lim
+
+
+def _on_limits(v, u, max_accel, max_turn_rate, max_bank):
+    """``(T, n)`` masks: the applied turn rate on its limit, the applied ``|v'|`` on its."""
+    lim = turn_limits(v, max_turn_rate, max_bank)
+    on_turn = np.isfinite(lim) & (np.abs(u[..., 1]) >= (1.0 - ON_LIMIT) * lim)
+    acc = _limit(max_accel)
+    if np.ndim(acc) == 0:
+        on_acc = np.zeros(v.shape, dtype=bool) if math.isinf(acc) else (
+            np.abs(u[..., 0]) >= (1.0 - ON_LIMIT) * acc)
+    else:
+        on_acc = np.isfinite(acc) & (np.abs(u[..., 0]) >= (1.0 - ON_LIMIT) * acc)
+    return on_turn, on_acc
+
+
+def limit_fractions(t: np.ndarray, speeds: np.ndarray, inputs: np.ndarray, max_accel=None,
+                    max_turn_rate=None, max_bank=None) -> tuple[np.ndarray, np.ndarray]:
+    """Each UAV's fraction of the run on its turn limit and on its acceleration limit,
+    ``(n,)`` each (:func:`airframe_metrics` reports their largest); arguments as there, a
+    limit one number or one per UAV."""
+    t = np.ascontiguousarray(t, float)
+    v = np.ascontiguousarray(speeds, float)
+    on_turn, on_acc = _on_limits(v, np.ascontiguousarray(inputs, float), max_accel,
+                                 max_turn_rate, max_bank)
+    return _fractions(t, on_turn), _fractions(t, on_acc)
+
+
+def _fractions(t: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """The trapezoidal time mean of each column of ``on (T, n)`` over ``t``."""
+    if t.size < 2 or not t[-1] > t[0]:
+        return on[-1].astype(float)
+    dt = np.diff(t)
+    f = on.astype(float)
+    return ((f[1:] + f[:-1]) * (0.5 * dt)[:, None]).sum(axis=0) / (t[-1] - t[0])
 
 
 def _time_fraction(t: np.ndarray, on: np.ndarray) -> float:
@@ -89,7 +134,8 @@ def airframe_metrics(t: np.ndarray, speeds: np.ndarray, inputs: np.ndarray, max_
     t : (T,) s
     speeds : (T, n) the UAVs' speeds, m/s
     inputs : (T, n, 2) the applied ``[v', phi']``
-    max_accel, max_turn_rate, max_bank : the run's ``uav`` limits (None or ``inf``: none)
+    max_accel, max_turn_rate, max_bank : the run's ``uav`` limits (None or ``inf``: none),
+        each one number or a list of one per UAV (a mixed fleet: UAV i against its own)
     sample_period : the control period ``Ts``, s (0 or None: continuous control)
     """
     # contiguous copies: numpy's vector loops see the same layout on both paths (a strided
@@ -97,11 +143,7 @@ def airframe_metrics(t: np.ndarray, speeds: np.ndarray, inputs: np.ndarray, max_
     t = np.ascontiguousarray(t, float)
     v = np.ascontiguousarray(speeds, float)
     u = np.ascontiguousarray(inputs, float)
-    lim = turn_limits(v, max_turn_rate, max_bank)
-    on_turn = np.isfinite(lim) & (np.abs(u[..., 1]) >= (1.0 - ON_LIMIT) * lim)
-    acc = _limit(max_accel)
-    on_acc = np.zeros(v.shape, dtype=bool) if math.isinf(acc) else (
-        np.abs(u[..., 0]) >= (1.0 - ON_LIMIT) * acc)
+    on_turn, on_acc = _on_limits(v, u, max_accel, max_turn_rate, max_bank)
     ts = float(sample_period or 0.0)
     if t.size > 1:
         bank = np.arctan(v * u[..., 1] / GRAVITY)

@@ -239,7 +239,11 @@ def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> d
     lam = result.lambda2
     v = result.speeds[:, :-1]
     vmin, vmax = result.params.get("v_min", -np.inf), result.params.get("v_max", np.inf)
-    tol = 1e-6 * max(1.0, abs(vmax))
+    if isinstance(vmin, (list, tuple)) or isinstance(vmax, (list, tuple)):
+        vmin, vmax = np.asarray(vmin, float), np.asarray(vmax, float)  # per UAV (columns)
+        tol = 1e-6 * np.maximum(1.0, np.abs(vmax))
+    else:
+        tol = 1e-6 * max(1.0, abs(vmax))
     on = (v <= vmin + tol) | (v >= vmax - tol)
     dt = np.diff(t)
     on_time = ((on[1:] & on[:-1]) * dt[:, None]).sum(axis=0)

@@ -159,9 +159,15 @@ def plot_speed_heading(ax_v, ax_phi, result, *, t_max=None, t_split=None):
     t = result.t
     n = result.n
     vmin, vmax = result.params.get("v_min"), result.params.get("v_max")
-    for b in (vmin, vmax):
-        if b is not None and np.isfinite(b):
+    lines = []
+    for b in (vmin, vmax):  # a mixed fleet's per-UAV bounds: a line at each distinct value
+        lines += [] if b is None else [float(x) for x in np.atleast_1d(b) if x is not None]
+    for b in sorted(set(lines)):
+        if np.isfinite(b):
             ax_v.axhline(b, color="0.5", lw=0.8, ls=(0, (4, 3)))
+    if isinstance(vmin, (list, tuple)) or isinstance(vmax, (list, tuple)):
+        vmin = None if vmin is None else float(np.min(vmin))
+        vmax = None if vmax is None else float(np.max(vmax))
     ax_v.plot(t, result.speeds[:, n], color=TARGET_COLOR, lw=1.4, label=TARGET_NAME)
     heads_t = np.unwrap(result.headings[:, n])
     ax_phi.plot(t, heads_t, color=TARGET_COLOR, lw=1.4)

@@ -46,7 +46,8 @@ class ReferenceModel:
         self.term = term
         self.R, self.sigma = scenario.graph.R, scenario.graph.sigma
         self.P = scenario.formation.offsets
-        self.vmin, self.vmax = scenario.uav.v_min, scenario.uav.v_max
+        n = scenario.n  # each UAV's own bounds ((n,): a mixed fleet's differ)
+        self.vmin, self.vmax = scenario.uav.per_uav("v_min", n), scenario.uav.per_uav("v_max", n)
         self.evaluations = 0
 
     def inputs(self, t: float, s: ArrayLike) -> np.ndarray:
@@ -90,7 +91,7 @@ class ReferenceModel:
             v, phi = st[i, 2], st[i, 3]
             M = np.array([[np.cos(phi), -v * np.sin(phi)], [np.sin(phi), v * np.cos(phi)]])
             u[i] = np.linalg.solve(M, acc[i])
-            if (v >= self.vmax and u[i, 0] > 0) or (v <= self.vmin and u[i, 0] < 0):
+            if (v >= self.vmax[i] and u[i, 0] > 0) or (v <= self.vmin[i] and u[i, 0] < 0):
                 u[i, 0] = 0.0
         return u
 

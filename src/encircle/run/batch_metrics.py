@@ -318,7 +318,7 @@ def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     (:func:`_numpy_metrics`)."""
     from encircle.measure.metrics_kernel import COLUMNS, MAX_N, clean_metrics
 
-    if Y.shape[2] > MAX_N:
+    if Y.shape[2] > MAX_N or any(r.scenario.uav.mixed for r in runs):  # (per-UAV bounds)
         return _numpy_metrics(runs, t, Y, U, lam, err, threshold)
     R = Y.shape[0]
     phi = Y[..., 3]
@@ -365,10 +365,11 @@ def _numpy_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
                              else np.zeros(R)),
     }
     # time on a speed bound (metrics: tol = 1e-6 max(1, |v_max|))
-    vmin = np.array([r.scenario.uav.v_min for r in runs], float)
-    vmax = np.array([r.scenario.uav.v_max for r in runs], float)
+    # (R, n): each UAV's own bounds (a mixed fleet's differ by UAV)
+    vmin = np.array([r.scenario.uav.per_uav("v_min", n) for r in runs], float).reshape(R, n)
+    vmax = np.array([r.scenario.uav.per_uav("v_max", n) for r in runs], float).reshape(R, n)
     tol = 1e-6 * np.maximum(1.0, np.abs(vmax))
-    lo, hi = (vmin + tol)[:, None, None], (vmax - tol)[:, None, None]
+    lo, hi = (vmin + tol)[:, None, :], (vmax - tol)[:, None, :]
     on = (v <= lo) | (v >= hi)
     on_time = ((on[:, 1:] & on[:, :-1]) * dt[None, :, None]).sum(axis=1)  # (R, n)
     out["time_on_bound"] = on_time.sum(axis=1)

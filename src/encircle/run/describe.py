@@ -118,10 +118,15 @@ def law_text(params: dict) -> str:
 
 
 def _positive(x) -> bool:
+    if isinstance(x, (list, tuple)):  # a per-UAV limit (a mixed fleet): any UAV's
+        return any(_positive(e) for e in x)
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
 
 
 def _g(x, unit="") -> str:
+    if isinstance(x, (list, tuple)):  # per UAV; None (no limit) as inf
+        x = "(" + ", ".join("inf" if e is None else f"{e:g}" for e in x) + ")"
+        return x + (f" {unit}" if unit else "") + " per UAV"
     return f"{x:g}" + (f" {unit}" if unit else "")
 
 

@@ -321,6 +321,19 @@ def _pack_params(s: Scenario, tab_h: float) -> np.ndarray:
     return pack_engine_params(s, L.SLOTS, tab_h)
 
 
+def _pack_group(group: list[Scenario], n: int, tab_h: float) -> np.ndarray:
+    """The parameter vectors of a group's runs, ``(R, P)``. Where one run gives its limits
+    per UAV, every run carries the per-UAV table (the uniform ones their own limits in each
+    row: the same numbers, so the same run, bit for bit) and the rows have one length."""
+    rows = [_pack_params(s, tab_h) for s in group]
+    if any(s.uav.mixed for s in group):
+        for r, s in enumerate(group):
+            if not s.uav.mixed:
+                rows[r][L.FLEET] = float(n)
+                rows[r] = np.concatenate([rows[r], s.uav.fleet_table(n).ravel()])
+    return np.stack(rows)
+
+
 def _initial_state(s: Scenario) -> np.ndarray:
     y = np.zeros((s.n, L.NSTATE))
     y[:, :4] = s.initial
@@ -484,7 +497,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
     for k, a in enumerate(noises):
         noise[k, :a.shape[0], :a.shape[1], :a.shape[2]] = a
     y0 = np.stack([_initial_state(s) for s in group])
-    par = np.stack([_pack_params(s, tab_h) for s in group])
+    par = _pack_group(group, n, tab_h)
     lp = np.stack([s.controller.pack() for s in group])
     T = ts.shape[0]
     check_batch_bytes(R, T, n)
@@ -531,7 +544,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         # as its table is drawn (up to MAX_TABLE_ROWS rows)
         if s.wind.active and s.wind not in wind_speed:
             wind_speed[s.wind] = s.wind.max_speed(t_end)
-        v_ground = s.uav.v_max + wind_speed.get(s.wind, 0.0)
+        v_ground = s.uav.envelope("v_max") + wind_speed.get(s.wind, 0.0)  # the fastest UAV
         diverged_at, jump = _check_outputs(out_y[r], out_u[r], out_lam[r], ts, v_ground)
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
