@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle.errors import ValidationError
+from encircle.errors import InfeasibleSlotsWarning, ValidationError
 from encircle.io.scenario_file import load_scenario
 from encircle.io.scenario_table import scenario_from_json, scenario_json, same_scenario
 from encircle.measure.airframe import airframe_metrics, limit_fractions
@@ -260,3 +260,27 @@ def test_each_uav_keeps_its_own_roll_rate_limit():
     assert step[:, [0, 2]].max() <= roll * ts * 1.02
     assert step[:, [0, 2]].max() >= roll * ts * 0.9  # the limit acts on them
     assert step[:, [1, 3]].max() > 3 * roll * ts  # and not on the others
+
+
+@pytest.mark.parametrize("path", ["dense", "sparse"])
+def test_the_real_conditions_law_keeps_each_uavs_own_limits(path):
+    # messages every 0.1 s, 0.2 s late, 10 % lost: the real-conditions law
+    s = base(**FLEET).replace(comm=encircle.Comm(period=0.1, latency=0.2, loss=0.1, seed=2))
+    assert s.conditioned
+    r = encircle.simulate(s, t_end=30.0, t_sample=0.05, path=path)
+    _, dphi, lim = _own_limits(r, s)
+    assert np.any(dphi[:, :2] >= lim[:, :2] * (1 - 1e-12))  # the aircraft's bank limit acts
+
+
+def test_slot_warnings_name_the_uav_whose_limits_the_slot_exceeds():
+    # the target at 14 m/s: fixed slots at 14 m/s are within the aircraft's [12, 25] and
+    # beyond nobody's but the last UAV's v_max of 13 m/s
+    init = [[-100.0, 0.0, 14.0, 0.0], [0.0, 100.0, 14.0, 0.0], [100.0, 0.0, 12.5, 0.0]]
+    s = encircle.Scenario(initial=init, formation=encircle.Formation.regular(3, delta=60.0),
+                          target=encircle.ConstantVelocity(velocity=(14.0, 0.0)),
+                          uav=encircle.UAVModel(v_min=[12.0, 12.0, 1.0],
+                                                v_max=[25.0, 25.0, 13.0]))
+    with pytest.warns(InfeasibleSlotsWarning) as rec:
+        encircle.simulate(s, t_end=1.0)
+    said = [str(w.message) for w in rec]
+    assert len(said) == 1 and said[0].startswith("UAV 2's slot") and "uav.v_max[2] = 13" in said[0]

@@ -318,7 +318,9 @@ def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     (:func:`_numpy_metrics`)."""
     from encircle.measure.metrics_kernel import COLUMNS, MAX_N, clean_metrics
 
-    if Y.shape[2] > MAX_N or any(r.scenario.uav.mixed for r in runs):  # (per-UAV bounds)
+    if Y.shape[2] > MAX_N or any(isinstance(r.scenario.uav.v_min, tuple)
+                                 or isinstance(r.scenario.uav.v_max, tuple) for r in runs):
+        # (per-UAV speed bounds, a mixed fleet's: the numpy path takes them per UAV)
         return _numpy_metrics(runs, t, Y, U, lam, err, threshold)
     R = Y.shape[0]
     phi = Y[..., 3]
@@ -366,8 +368,10 @@ def _numpy_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     }
     # time on a speed bound (metrics: tol = 1e-6 max(1, |v_max|))
     # (R, n): each UAV's own bounds (a mixed fleet's differ by UAV)
-    vmin = np.array([r.scenario.uav.per_uav("v_min", n) for r in runs], float).reshape(R, n)
-    vmax = np.array([r.scenario.uav.per_uav("v_max", n) for r in runs], float).reshape(R, n)
+    vmin = np.array([np.broadcast_to(np.asarray(r.scenario.uav.v_min, float), (n,))
+                     for r in runs]).reshape(R, n)
+    vmax = np.array([np.broadcast_to(np.asarray(r.scenario.uav.v_max, float), (n,))
+                     for r in runs]).reshape(R, n)
     tol = 1e-6 * np.maximum(1.0, np.abs(vmax))
     lo, hi = (vmin + tol)[:, None, :], (vmax - tol)[:, None, :]
     on = (v <= lo) | (v >= hi)
