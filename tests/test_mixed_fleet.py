@@ -284,3 +284,28 @@ def test_slot_warnings_name_the_uav_whose_limits_the_slot_exceeds():
         encircle.simulate(s, t_end=1.0)
     said = [str(w.message) for w in rec]
     assert len(said) == 1 and said[0].startswith("UAV 2's slot") and "uav.v_max[2] = 13" in said[0]
+
+
+def test_the_model_page_numbers():
+    """docs/model.md, "A mixed fleet": time to formation, final error, time on the limits."""
+    s = load_scenario(EXAMPLE).scenario
+    r = encircle.simulate(s, t_end=200.0)
+    m = encircle.metrics(r)
+    assert m["convergence_time"] == pytest.approx(36.0, abs=0.05)
+    assert m["final_error"] == pytest.approx(1.7e-6, rel=0.05)
+    turn, acc = limit_fractions(r.t, r.speeds[:, :6], r.inputs, s.uav.max_accel,
+                                s.uav.max_turn_rate, s.uav.max_bank)
+    np.testing.assert_allclose(100 * turn, [4.4, 5.2, 6.5, 0.0, 0.6, 0.4], atol=0.05)
+    np.testing.assert_allclose(100 * acc, [4.3, 7.3, 9.5, 0.7, 1.2, 1.4], atol=0.05)
+    # seconds on a speed bound, UAV by UAV (as time_on_bound: both ends of an interval on it)
+    v = r.speeds[:, :6]
+    lo, hi = s.uav.per_uav("v_min", 6), s.uav.per_uav("v_max", 6)
+    tol = 1e-6 * np.maximum(1.0, hi)
+    on = (v <= lo + tol) | (v >= hi - tol)
+    secs = ((on[1:] & on[:-1]) * np.diff(r.t)[:, None]).sum(axis=0)
+    np.testing.assert_allclose(secs, [17.7, 12.1, 6.8, 2.2, 30.4, 16.1], atol=0.05)
+    assert m["max_time_on_bound"] == pytest.approx(secs.max())
+    late = r.t >= 40.0  # in formation: each UAV within its own bounds, on no limit
+    v = r.speeds[late, :6]
+    np.testing.assert_allclose(v.min(axis=0), [12.0] * 3 + [1.8] * 3, atol=1e-3)
+    np.testing.assert_allclose(v.max(axis=0), [22.0] * 3 + [11.8] * 3, atol=1e-3)

@@ -102,8 +102,9 @@ class Param:
             except ValidationError:
                 shown = [float(v) if isinstance(v, (int, float, np.floating)) else v for v in value]
                 raise ValidationError(key, shown, f"{one.allowed()} (each of the {self.length})") from None
-        if self.per_uav and np.ndim(value) > 0:
-            return self._check_each(key, value)
+        if self.per_uav:  # one number: its own message, as before lists were allowed
+            return self._check_each(key, value) if np.ndim(value) > 0 else \
+                _one_value(self).check(key, value)
         if self.inf_ok:
             try:
                 x = float(value)
@@ -120,7 +121,7 @@ class Param:
         """A per-UAV list validated element by element (the error names ``key[i]``)."""
         if np.ndim(value) != 1 or len(value) < 1:
             raise ValidationError(key, value, self.allowed())
-        one = dataclasses.replace(self, per_uav=False)
+        one = _one_value(self)
         # None in a list is "no limit" as a saved result writes it (JSON has no inf)
         return tuple(one.check(f"{key}[{i}]", math.inf if v is None and self.inf_ok else v)
                      for i, v in enumerate(value))
@@ -132,6 +133,12 @@ class Param:
         if self.kind == "choice":
             return float(self.choices.index(value))
         return float(value)
+
+
+@functools.cache
+def _one_value(p: Param) -> Param:
+    """A per-UAV parameter's declaration of one value (:attr:`Param.per_uav` off)."""
+    return dataclasses.replace(p, per_uav=False)
 
 
 def param(default: Any = dataclasses.MISSING, kind: str = "real", *, kw_only: bool = False,
