@@ -89,6 +89,7 @@ from encircle.engine.layout import (
     X,
     Y,
 )
+from encircle.engine.fleet import NFLEET
 from encircle.engine.neighbours import build_lists, max_displacement
 from encircle.engine.rhs import kinematics, target_at, target_floor
 from encircle.engine.safety_filter import list_filter
@@ -450,9 +451,9 @@ def sparse_cond_control(t, y, model, work, law):
 @njit(cache=True, error_model="numpy")
 def memo_space(n):
     """The record of :func:`remember` for ``n`` UAVs: ``[valid, t, len(par)]``, the state
-    ``(n, NSTATE)`` and the parameters (at most ``NPAR + 2 n``, the speed bounds frozen per
-    UAV, :mod:`.speed_bound`)."""
-    return np.zeros(3 + n * NSTATE + NPAR + 2 * n)
+    ``(n, NSTATE)`` and the parameters (at most ``NPAR + (NFLEET + 2) n``: a mixed fleet's
+    limits, :mod:`.fleet`, and the speed bounds frozen per UAV, :mod:`.speed_bound`)."""
+    return np.zeros(3 + n * NSTATE + NPAR + (NFLEET + 2) * n)
 
 
 @njit(cache=True, inline="always")
