@@ -278,7 +278,7 @@ def warn_infeasible(formation, target, uav, t_end: float, rate: float) -> list[s
                     "uav.v_max", f"uav.v_max[{i}]").replace(
                     "uav.max_turn_rate", f"uav.max_turn_rate[{i}]").replace(
                     "uav.max_bank", f"uav.max_bank[{i}]")
-                said.append(f"UAV {i}'s slot: {m}")
+                said.append(f"UAV {i + 1}'s slot: {m}")  # 1-based, as in the events
     else:
         said = _infeasible(formation, target, uav, t_end, rate)
     for m in said:
