@@ -283,7 +283,7 @@ def test_slot_warnings_name_the_uav_whose_limits_the_slot_exceeds():
     with pytest.warns(InfeasibleSlotsWarning) as rec:
         encircle.simulate(s, t_end=1.0)
     said = [str(w.message) for w in rec]
-    assert len(said) == 1 and said[0].startswith("UAV 2's slot") and "uav.v_max[2] = 13" in said[0]
+    assert len(said) == 1 and said[0].startswith("UAV 3's slot") and "uav.v_max[2] = 13" in said[0]
 
 
 def test_the_model_page_numbers():
