@@ -127,8 +127,11 @@ def test_beyond_a_declared_bound_is_refused_by_its_declaration(sec, cls, name, p
         _build(sec, cls, name, p, beyond)
     assert e.value.field == f"{sec}.{name}", str(e.value)
     one = dataclasses.replace(p, length=None).allowed()
-    assert e.value.allowed == (p.allowed() if p.length is None
-                               else f"{one} (each of the {p.length})"), str(e.value)
+    if p.per_uav:  # one number beyond the bound: the one number's range, as before lists
+        assert e.value.allowed == dataclasses.replace(p, per_uav=False).allowed()
+    else:
+        assert e.value.allowed == (p.allowed() if p.length is None
+                                   else f"{one} (each of the {p.length})"), str(e.value)
     msg = str(e.value)
     assert msg.startswith(f"{sec}.{name} = ") and "is out of range: must be" in msg
 
