@@ -768,8 +768,14 @@ def _apply_frame(d: dict, values: dict, base: dict) -> None:
 def check_texts(values: dict) -> dict:
     """``{knob id: message}`` for each text knob of ``values`` whose text is not of its
     form (the faults list, :func:`parse_faults`; the orbit rate's text is the scenario's
-    to check)."""
+    to check), and each number knob given a list or a table."""
     out = {}
+    for k in KNOBS + REAL_CONDITIONS_KNOBS:
+        # a number field sets one value (for every UAV, where a file may hold a list per
+        # UAV, which the page keeps while its field is left empty): a list is not its form
+        if k.kind == "number" and isinstance(values.get(k.id), (list, tuple, dict)):
+            out[k.id] = (f"{k.key} = {show_file_value(values[k.id])} has the wrong type: "
+                         f"must be one number")
     for k in REAL_CONDITIONS_KNOBS:
         if k.kind == "text" and k.key == "faults" and k.id in values:
             try:
