@@ -102,7 +102,7 @@ class UAVModel(Component):
             first = next(iter(lengths))
             raise ValidationError(f"uav.{first}", getattr(self, first),
                                   f"lists of one length (one value per UAV): {shown}")
-        n = next(iter(lengths.values()), 1)
+        n = self.fleet_size or 1
         lo, hi = self.per_uav("v_min", n), self.per_uav("v_max", n)
         for i in range(n):
             if not lo[i] < hi[i]:
@@ -113,7 +113,7 @@ class UAVModel(Component):
     @property
     def mixed(self) -> bool:
         """True when some limit is given per UAV (a tuple; :data:`PER_UAV`)."""
-        return any(isinstance(getattr(self, name), tuple) for name in PER_UAV)
+        return self.fleet_size is not None
 
     @property
     def fleet_size(self) -> int | None:
