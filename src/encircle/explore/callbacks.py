@@ -88,6 +88,7 @@ def _check_all(values: dict, base: dict, compare: bool) -> tuple[list, dict]:
     good = S.knob_defaults(base, has_file=has_file)
     own = S.KNOBS + S.REAL_CONDITIONS_KNOBS
     errors = S.check_choices(values, own + (S.COMPARE_KNOBS if compare else ()), base, has_file)
+    errors.update(S.check_numbers(values))
     errors.update(S.check_texts(values))
     values = {k: good.get(k, v) if k in errors else v for k, v in values.items()}
     a = S.validate(S.scenario_dict(values, base))

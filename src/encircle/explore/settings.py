@@ -63,6 +63,7 @@ __all__ = [
     "PAGE_FILE", "Checked", "base_from_file", "knob_choices", "check_choices", "FILE_CHOICE",
     "declared", "FAULTS_HELP", "LIST_PARTS", "parse_faults", "format_faults",
     "BLANK_DEFAULTS", "ORBIT_HELP", "parse_orbit_rate", "format_orbit_rate", "knob_of_key",
+    "check_numbers", "check_texts",
 ]
 
 #: the choice of ``initial`` and ``target`` that keeps the scenario file's own
@@ -765,17 +766,23 @@ def _apply_frame(d: dict, values: dict, base: dict) -> None:
     d["observer"]["frame"] = v
 
 
+def check_numbers(values: dict) -> dict:
+    """``{knob id: message}`` for each number knob of ``values`` given a list or a table.
+
+    A number field sets one value (for every UAV, where a file may hold a list per UAV,
+    which the page keeps while its field is left empty): a list is not its form, although
+    the scenario accepts one for the same key."""
+    return {k.id: (f"{k.key} = {show_file_value(values[k.id])} has the wrong type: "
+                   f"must be one number")
+            for k in KNOBS + REAL_CONDITIONS_KNOBS
+            if k.kind == "number" and isinstance(values.get(k.id), (list, tuple, dict))}
+
+
 def check_texts(values: dict) -> dict:
     """``{knob id: message}`` for each text knob of ``values`` whose text is not of its
     form (the faults list, :func:`parse_faults`; the orbit rate's text is the scenario's
-    to check), and each number knob given a list or a table."""
+    to check)."""
     out = {}
-    for k in KNOBS + REAL_CONDITIONS_KNOBS:
-        # a number field sets one value (for every UAV, where a file may hold a list per
-        # UAV, which the page keeps while its field is left empty): a list is not its form
-        if k.kind == "number" and isinstance(values.get(k.id), (list, tuple, dict)):
-            out[k.id] = (f"{k.key} = {show_file_value(values[k.id])} has the wrong type: "
-                         f"must be one number")
     for k in REAL_CONDITIONS_KNOBS:
         if k.kind == "text" and k.key == "faults" and k.id in values:
             try:
