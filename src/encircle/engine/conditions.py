@@ -100,6 +100,7 @@ from encircle.engine.layout import (
     RANGE,
     RHO_BOUND,
     ROUNDS,
+    ROUNDS_FLOOR,
     ROUNDS_TOL,
     SF_KIND,
     SIGMA,
@@ -436,7 +437,8 @@ def conditioned_law(t, y, model, work, law):
         sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]),
                             par[RHO_BOUND])
         if mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
-            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], work[10])
+            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], par[ROUNDS_FLOOR],
+                        work[10])
 
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted)
     if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states

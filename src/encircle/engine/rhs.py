@@ -57,6 +57,7 @@ from encircle.engine.layout import (
     RANGE,
     RHO_BOUND,
     ROUNDS,
+    ROUNDS_FLOOR,
     ROUNDS_TOL,
     SF_KIND,
     SIGMA,
@@ -71,7 +72,7 @@ from encircle.engine.layout import (
 )
 
 __all__ = ["DENSE_WORK", "work_arrays", "target_at", "kinematics", "control_law", "consensus_terms", "rooted_by_rows", "exact_accelerations",
-           "sweep_accelerations", "rounds_residual", "count_short",
+           "sweep_accelerations", "rounds_residual", "relative_residual", "count_short",
            "apply_input", "target_floor", "lambda2", "laplacian_at", "laplacian_of", "laplacian_lambda2", "lambda2_space",
            "held_input", "roll_limit_hold",
            "derivatives", "observer_rhs"]
@@ -165,7 +166,7 @@ def control_law(t, y, model, work, law):
         sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, int(par[ROUNDS]),
                             par[RHO_BOUND])
         if mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV:
-            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], IJ)
+            count_short(n, W, c, tgt, rooted, acc, par[ROUNDS_TOL], par[ROUNDS_FLOOR], IJ)
 
     # u_i = M_i^-1 p''_i (eqn:model), then limits and the speed bound
     for i in range(n):
@@ -301,12 +302,15 @@ def _dense_chebyshev(n, W, c, tgt, acc_mem, G, acc, rounds, rho):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def rounds_residual(n, W, c, tgt, rooted, x):
-    """Relative residual ``||b - (D - A) x||_2 / ||b||_2`` of the neighbour-acceleration
-    system (``b_i = a_it p''_t + c_i``), the larger over the two columns, over the UAVs with
-    a path to the target (the others' system has no solution): what the UAVs learn from one
-    more round of messages. With ``b = 0`` it is ``||r||`` itself."""
-    rrx, rry, bbx, bby = 0.0, 0.0, 0.0, 0.0
+def rounds_residual(n, W, c, tgt, rooted, x, floor=0.0):
+    """Relative residual ``||b - (D - A) x||_2 / max(||b||_2, floor ||d||_2)`` of the
+    neighbour-acceleration system (``b_i = a_it p''_t + c_i``, ``d_i`` the row sums of
+    ``D``), the larger over the two columns, over the UAVs with a path to the target (the
+    others' system has no solution): what the UAVs learn from one more round of messages.
+    ``floor`` (m/s^2, ``rounds_floor``) is the least acceleration demand the residual is
+    measured against: in formation ``b`` tends to 0 and so does the residual left by
+    warm-started rounds, but not their ratio. With both 0 it is ``||r||`` itself."""
+    rrx, rry, bbx, bby, dd = 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         if rooted[i] == 0:
             continue
@@ -325,16 +329,26 @@ def rounds_residual(n, W, c, tgt, rooted, x):
         rry += ry * ry
         bbx += bx * bx
         bby += by * by
+        dd += wsum * wsum
+    return relative_residual(rrx, rry, bbx, bby, floor * floor * dd)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def relative_residual(rrx, rry, bbx, bby, ff):
+    """``max`` over the columns of ``sqrt(rr / max(bb, ff))`` (``sqrt(rr)`` where both are
+    0): :func:`rounds_residual` from its sums of squares."""
+    bbx, bby = max(bbx, ff), max(bby, ff)
     ex = np.sqrt(rrx / bbx) if bbx > 0.0 else np.sqrt(rrx)
     ey = np.sqrt(rry / bby) if bby > 0.0 else np.sqrt(rry)
     return max(ex, ey)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def count_short(n, W, c, tgt, rooted, acc, tol, IJ):
+def count_short(n, W, c, tgt, rooted, acc, tol, floor, IJ):
     """Count in ``IJ[0, -1]`` a rounds-mode evaluation whose :func:`rounds_residual` after
-    the rounds (of the desired ``acc``, before the limits) exceeds ``tol``."""
-    if rounds_residual(n, W, c, tgt, rooted, acc) > tol:
+    the rounds (of the desired ``acc``, before the limits; ``floor``: ``rounds_floor``)
+    exceeds ``tol``."""
+    if rounds_residual(n, W, c, tgt, rooted, acc, floor) > tol:
         IJ[0, IJ.shape[1] - 1] += 1
 
 

@@ -67,6 +67,7 @@ from encircle.engine.layout import (
     MODE_TARGET,
     PHI,
     RHO_BOUND,
+    ROUNDS_FLOOR,
     SF_KIND,
     V,
     X,
@@ -76,7 +77,7 @@ from encircle.engine.neighbours import rooted_bfs
 from encircle.engine.moving_slots import (list_slot_terms, relative_state, slot_at, slot_velocity_x,
                                           slot_velocity_y)
 from encircle.engine.safety_filter import list_filter
-from encircle.engine.rhs import apply_input
+from encircle.engine.rhs import apply_input, relative_residual
 from encircle.numerics.preconditioner import apply_two_level
 from encircle.model.limits import DENSE_MAX_N
 
@@ -577,12 +578,13 @@ def _chebyshev_step(nbr, cnt, wgt, wsum, b, cur, prev, omega, cap):
 
 
 @njit(cache=True)
-def rounds_residual(nbr, cnt, wgt, wsum, b, rooted, x):
-    """Relative residual ``||b - (D - A) x||_2 / ||b||_2`` over the rooted UAVs, the larger
-    over the two columns (``||r||`` itself where ``b = 0``): what the UAVs learn from one more
-    round of messages after the rounds (as :func:`encircle.engine.rhs.rounds_residual`)."""
+def rounds_residual(nbr, cnt, wgt, wsum, b, rooted, x, floor=0.0):
+    """Relative residual ``||b - (D - A) x||_2 / max(||b||_2, floor ||d||_2)`` over the
+    rooted UAVs (``d = wsum``), the larger over the two columns: what the UAVs learn from one
+    more round of messages after the rounds (as :func:`encircle.engine.rhs.rounds_residual`;
+    ``floor``: ``rounds_floor``, m/s^2)."""
     cap = nbr.shape[1]
-    rrx, rry, bbx, bby = 0.0, 0.0, 0.0, 0.0
+    rrx, rry, bbx, bby, dd = 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(x.shape[0]):
         if rooted[i] == 0:
             continue
@@ -598,9 +600,8 @@ def rounds_residual(nbr, cnt, wgt, wsum, b, rooted, x):
         rry += ry * ry
         bbx += b[i, 0] * b[i, 0]
         bby += b[i, 1] * b[i, 1]
-    ex = np.sqrt(rrx / bbx) if bbx > 0.0 else np.sqrt(rrx)
-    ey = np.sqrt(rry / bby) if bby > 0.0 else np.sqrt(rry)
-    return max(ex, ey)
+        dd += wsum[i] * wsum[i]
+    return relative_residual(rrx, rry, bbx, bby, floor * floor * dd)
 
 
 @njit(cache=True)
@@ -694,7 +695,7 @@ def sparse_control_law(y, par, offsets, tgt, law, lp, nbr, cnt, R, sigma, floor,
         else:
             chebyshev_rounds(nbr, cnt, wgt, wsum, b, acc_mem, m_rounds if n > 1 else 1,
                              par[RHO_BOUND], acc, tmp)
-        rel = rounds_residual(nbr, cnt, wgt, wsum, b, rooted, acc)
+        rel = rounds_residual(nbr, cnt, wgt, wsum, b, rooted, acc, par[ROUNDS_FLOOR])
     else:
         if mode == MODE_PREVIOUS:
             jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, 1, acc, tmp)

@@ -80,6 +80,7 @@ from encircle.engine.layout import (
     RANGE,
     RHO_BOUND,
     ROUNDS,
+    ROUNDS_FLOOR,
     ROUNDS_TOL,
     SF_KIND,
     SIGMA,
@@ -437,7 +438,7 @@ def sparse_cond_control(t, y, model, work, law):
         else:
             jacobi_rounds(nbr, cnt, wgt, wsum, b, acc_mem, rounds, acc, swork[6])
         if (mode == MODE_ROUNDS or mode == MODE_CHEBYSHEV) and rounds_residual(
-                nbr, cnt, wgt, wsum, b, rooted, acc) > par[ROUNDS_TOL]:
+                nbr, cnt, wgt, wsum, b, rooted, acc, par[ROUNDS_FLOOR]) > par[ROUNDS_TOL]:
             sstat[6] += 1  # short of rounds (engine.layout.ST_SHORT)
     conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, mode == MODE_EXACT or comm)
     if par[SF_KIND] > 0.0:  # the safety filter (encircle.model.safety) on the sensed states

@@ -531,8 +531,10 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         s = group[r]
         info = dict(settings)
         if s.controller.neighbour_accel in ("rounds", "chebyshev"):
-            # law evaluations whose residual after the rounds exceeded rounds_tol
+            # law evaluations whose residual after the rounds exceeded rounds_tol (against
+            # a demand of at least rounds_floor)
             info.update(rounds_tol=s.controller.rounds_tol,
+                        rounds_floor=s.controller.rounds_floor,
                         rounds_short=int(stats[r, L.ST_SHORT]))
         if sparse:
             info.update(solve_tol=s.controller.solve_tol, cg_products=int(stats[r, L.ST_CG]),

@@ -58,9 +58,14 @@ The neighbours' accelerations ``p''_j`` form an algebraic loop (reading decision
 
 In both rounds modes each UAV checks its residual after the rounds (one more message:
 ``r_i = a_it p''_t + c_i + sum_j a_ij x_j - d_i x_i``); a law evaluation whose relative
-residual ``||r|| / ||b||`` over the UAVs with a path to the target exceeds ``rounds_tol``
-is counted as *short of rounds* in the result (``Result.integrator["rounds_short"]``,
-beside ``rhs_evaluations``).
+residual ``||r|| / max(||b||, rounds_floor ||d||)`` over the UAVs with a path to the target
+exceeds ``rounds_tol`` is counted as *short of rounds* in the result
+(``Result.integrator["rounds_short"]``, beside ``rhs_evaluations``). ``rounds_floor``
+(m/s^2) is the least acceleration demand the residual is measured against: in formation
+``b`` tends to 0, and so does the residual the warm-started rounds leave, but not their
+ratio, which counted nearly every update of runs that settle (``benchmarks/study_rounds.py
+--calibrate``: at the default 0.5 m/s^2, runs that fall short had at least 57 % of their
+updates counted, runs that settle at most 29 %).
 
 For more than ``DENSE_MAX_N`` UAVs the engine walks neighbour lists and solves the exact
 system by conjugate gradients to the relative residual ``solve_tol``
@@ -132,6 +137,10 @@ class ControlLaw(Component):
     rounds_tol: float = param(1e-2, kw_only=True, gt=0, lt=1, engine="ROUNDS_TOL",
                               doc="relative residual above which a rounds-mode update counts "
                                   "as short of rounds")
+    rounds_floor: float = param(0.5, kw_only=True, unit="m/s^2", ge=0, le=1e3,
+                                engine="ROUNDS_FLOOR",
+                                doc="least acceleration demand the rounds' residual is taken "
+                                    "relative to (0: the demand itself, however small)")
     solve_tol: float = param(1e-10, kw_only=True, gt=0, lt=1, engine="SOLVE_TOL",
                              doc="relative residual of the sparse exact solve (large swarms)")
     speed_source: str = param("true", "choice", kw_only=True, choices=SPEED_SOURCES,
