@@ -193,6 +193,34 @@ def test_rounds_residual_is_the_numpy_residual():
     assert dense_residual(n, W, c, tgt, rooted, x) == pytest.approx(want, rel=1e-12)
 
 
+@pytest.mark.parametrize("scale", [1e-6, 1.0])
+def test_the_residual_is_measured_against_at_least_the_floors_demand(scale):
+    # near formation b tends to 0 and so does the residual of warm-started rounds, not their
+    # ratio: rounds_floor (m/s^2) is the least demand the residual is taken against,
+    # ||r|| / max(||b||, floor ||d||) per column, d the rows' weight sums
+    n, floor = 40, 0.1
+    p, W, c, tgt, G, b = system(n, 6)
+    x = np.random.default_rng(7).normal(0.0, 1.0, (n, 2))
+    b, c, tgt = scale * b, scale * c, scale * tgt
+    x = scale * x
+    nl, wsum = lists(p)
+    rooted = np.ones(n + 1, dtype=np.int64)
+    r = b - G @ x
+    d = np.linalg.norm(np.diag(G))  # G = D - A: its diagonal is the row sums d_i
+    want = max(np.linalg.norm(r[:, k]) / max(np.linalg.norm(b[:, k]), floor * d)
+               for k in range(2))
+    assert rounds_residual(nl.nbr, nl.cnt, nl.wgt, wsum, b, rooted, x, floor) == pytest.approx(
+        want, rel=1e-12)
+    from encircle.engine.rhs import rounds_residual as dense_residual
+
+    assert dense_residual(n, W, c, tgt, rooted, x, floor) == pytest.approx(want, rel=1e-12)
+    plain = rounds_residual(nl.nbr, nl.cnt, nl.wgt, wsum, b, rooted, x)
+    if scale < 1e-3:  # a tiny demand: the floor governs, the ratio itself is scale-free
+        assert want < 1e-3 * plain
+    else:  # a demand above the floor's: the relative residual unchanged
+        assert want == pytest.approx(plain, rel=1e-12)
+
+
 @pytest.mark.parametrize("n", [7, 64, 700])
 def test_planned_radius_is_numpys(n):
     off = Formation.lattice(n, 120.0).offsets
@@ -273,6 +301,7 @@ def test_too_few_rounds_are_detected_and_counted_on_both_paths():
         assert out[1, q]["rounds_short"] == out[1, "dense"]["rounds_short"]
         assert out[64, q]["rounds_short"] == 0
         assert out[1, q]["rounds_tol"] == 1e-2
+        assert out[1, q]["rounds_floor"] == 0.5
     exact = encircle.simulate(s.replace(neighbour_accel="exact"), t_end=1.0,
                               method=RK4(dt=0.01), t_sample=0.5)
     assert "rounds_short" not in exact.integrator

@@ -153,7 +153,7 @@ def test_errors_name_file_key_value_and_range(tmp_path):
         "[controller]\ntau = -0.7\n": "controller.tau = -0.7 is out of range: must be a finite number > -0.5 and <= 5",
         "[controller]\ntau = \"fast\"\n": "controller.tau = 'fast' has the wrong type: must be a number",
         "[controller]\ntua = 1.0\n": "unknown key controller.tua: allowed here: k1, k2, law, neighbour_accel, "
-                                     "rho_bound, rounds, rounds_tol, sample_period, solve_tol, "
+                                     "rho_bound, rounds, rounds_floor, rounds_tol, sample_period, solve_tol, "
                                      "speed_source, tau",
         "[observer]\ntau_o = 0.3\n": "observer.tau_o = 0.3 is out of range: must be a finite number > -0.5 and <= 0",
         "[integrator]\nmethod = \"rk4\"\nrtol = 1e-6\n": "integrator.rtol = 1e-06 is out of range: must be omitted "
