@@ -25,6 +25,10 @@ how m rounds of neighbour-to-neighbour messages converge to the exact mode.
    mode's own run (same update rate). Prints the exact mode's time beside each, the
    Chebyshev bound used and the fitted growth exponents; ``--needed-only`` runs this alone,
    ``--ns`` picks the sizes (default 64 256 1024 4096: minutes of computing).
+5. ``--calibrate``: whether ``rounds_tol`` (the residual after the rounds above which a law
+   update counts in ``Result.integrator["rounds_short"]``) warns of the runs of 4 that
+   fall short: for each m, the verdict of 4 beside the fraction of the control updates
+   counted short, for several ``rounds_floor`` (``--ns``, default 64 256).
 """
 
 from __future__ import annotations
@@ -158,6 +162,56 @@ def needed_study(ns, threshold=1.0):
     return rows
 
 
+#: the least demands (``rounds_floor``, m/s^2) the calibration (section 5) measures the
+#: residual against, at the default ``rounds_tol``
+CALIBRATE_FLOORS = (0.0, 0.1, 0.5, 1.0, 2.0)
+
+
+def calibrate_study(ns, floors=CALIBRATE_FLOORS, threshold=1.0):
+    """Section 5: is ``rounds_short`` a fair alarm for "too few rounds"? For each size, mode
+    and ``m`` (powers of two from 1 to twice the rounds needed), the run of section 4's
+    lattice scenario and whether it settles by ``NEEDED_SLACK`` x the exact mode's time
+    (the verdict ``rounds_short`` is meant to warn of), beside the fraction of its control
+    updates counted short at the default ``rounds_tol`` for each ``rounds_floor`` of
+    ``floors``. The count changes no state, so each level is one more run of the same
+    states. Rows ``(n, mode, m, settled_time, ok, {floor: fraction short})``."""
+    from encircle.outputs.report.beyond import lattice_scenario
+
+    print("\n5. rounds_short against the verdict (lattice W3, tau = -0.1, "
+          f"{NEEDED_PERIOD:g} s control update): fraction of the control updates counted short"
+          " at rounds_tol = 1e-2, by rounds_floor (m/s^2)")
+    print(f"{'n':>6s} {'mode':>10s} {'m':>5s} {'t':>7s} {'ok':>4s} "
+          + " ".join(f"{format(f, 'g'):>8s}" for f in floors))
+    rows = []
+    for n in ns:
+        se = lattice_scenario(n).replace(sample_period=NEEDED_PERIOD)
+        t_ex = _settled(encircle.simulate(se, **NEEDED), threshold)
+        for mode in ("rounds", "chebyshev"):
+            m, top = 1, None
+            while m <= NEEDED_MAX_M and (top is None or m <= top):
+                s = lattice_scenario(n, 0, mode, m).replace(sample_period=NEEDED_PERIOD)
+                frac = {}
+                updates = NEEDED["t_end"] / NEEDED_PERIOD + 1
+                for f in floors:
+                    r = encircle.simulate(s.replace(**{"controller.rounds_floor": f}), **NEEDED)
+                    frac[f] = r.integrator["rounds_short"] / updates
+                tc = _settled(r, threshold)
+                ok = bool(np.isfinite(tc) and tc <= NEEDED_SLACK * t_ex)
+                if ok and top is None:
+                    top = 2 * m
+                rows.append((n, mode, m, tc, ok, frac))
+                print(f"{n:6d} {mode:>10s} {m:5d} {tc:7.2f} {'yes' if ok else 'no':>4s} "
+                      + " ".join(f"{frac[f]:8.3f}" for f in floors), flush=True)
+                m *= 2
+    bad = [r for r in rows if not r[4]]
+    good = [r for r in rows if r[4]]
+    for f in floors:
+        print(f"   rounds_floor {f:g}: of {len(bad)} runs that miss, the fewest short: "
+              f"{min(r[5][f] for r in bad):.3f}; of {len(good)} that settle, the most: "
+              f"{max(r[5][f] for r in good):.3f}")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -165,7 +219,12 @@ def main(argv=None):
                     help="only section 4 (rounds needed against n)")
     ap.add_argument("--ns", type=int, nargs="+", default=None,
                     help="swarm sizes of section 4 (default 64 256 1024 4096)")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="only section 5 (rounds_short against the verdict; --ns, default 64 256)")
     args = ap.parse_args(argv)
+    if args.calibrate:
+        calibrate_study(args.ns or [64, 256])
+        return
     if args.needed_only:
         needed_study(args.ns or ([64, 256] if args.quick else [64, 256, 1024, 4096]))
         return
