@@ -37,6 +37,7 @@ from encircle.engine.layout import (
     Y,
 )
 from encircle.engine.fleet import accel_of, bank_of, turn_of, v_max_of, v_min_of
+from encircle.engine.neighbours import build_lists
 from encircle.engine.speed_bound import speed_bounds
 from encircle.model.dynamics import saturate_input, turn_limit
 
@@ -111,7 +112,31 @@ def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, sh
 @njit(cache=True, error_model="numpy", inline="always")
 def _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
               shift, acts, aj):
-    for k in range(m + 4):
+    """Whether ``w`` meets every constraint of :func:`_row`. A pair row whose right-hand
+    side is below ``-2 W``, ``W = |w_1| + |w_2| >= |g . w|`` (``|g| = 1``), holds whatever its
+    normal: it is passed on the numerator of :func:`pair_row`'s ``b`` (the same operations,
+    so the same value), ``num < 0`` and ``num^2 > 64 W^2 |p_ij|^2``, without the square
+    root, the divisions and the rotation, so the answer is that of the full test, bit for
+    bit (the factor 2 is far beyond the rounding; at ``W = 0`` any ``b < 0`` holds). In a
+    formation most pairs in range are such rows. A row of (S4) takes the full test."""
+    lim = 64.0 * (abs(wx) + abs(wy)) ** 2
+    for k in range(m):
+        j = _neighbour(i, k, nbr, dense)
+        px, py = y[i, X] - y[j, X], y[i, Y] - y[j, Y]
+        r2 = px * px + py * py
+        if r2 > rng2 or r2 == 0.0:
+            continue  # (an unused row, _row)
+        if acts is None or acts[j] != 0.0:
+            vx, vy = c[i, vc] - c[j, vc], c[i, vc + 1] - c[j, vc + 1]
+            num = (-2.0 * (vx * vx + vy * vy) - (g1 + g2) * (2.0 * (px * vx + py * vy))
+                   - g1 * g2 * (r2 - d2))  # 4 |p_ij| b, as pair_row
+            if num < 0.0 and num * num > lim * r2:
+                continue
+        gx, gy, b, _ = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi,
+                            wt, shift, acts, aj)  # (a used row)
+        if gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
+            return False
+    for k in range(m, m + 4):
         gx, gy, b, used = _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
                                hi, wt, shift, acts, aj)
         if used and gx * wx + gy * wy < b - FEAS_TOL * (1.0 + abs(b)):
@@ -315,10 +340,38 @@ def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0, own=None):
 
 
 @njit(cache=True, error_model="numpy")
+def _in_range(y, rng):
+    """Each UAV's neighbours that may be within ``rng`` of it at positions ``y (n, >=2)``:
+    ``(nbr (n, cap) int64, cnt (n,), found)``, row ``i`` ascending in
+    ``nbr[i, :cnt[i]]``; every ``j`` with ``|p_ij|^2 <= rng^2`` is listed (a cell list of
+    side just above ``rng``, :func:`.neighbours.build_lists`), and the others listed are
+    unused rows of :func:`_row`, so a programme over the list is the dense one's, bit for
+    bit (the same used rows in the same order; O(n d) work for ``d`` UAVs in range, not
+    O(n^2)). ``found`` False (and empty lists) if a position is not finite: no grid, the
+    dense loop then."""
+    n = y.shape[0]
+    for i in range(n):
+        if not (np.isfinite(y[i, X]) and np.isfinite(y[i, Y])):
+            return np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64), False
+    cnt = np.zeros(n, dtype=np.int64)
+    cap = 32
+    while True:
+        nbr = np.empty((n, cap), dtype=np.int64)
+        top = build_lists(y, rng * (1.0 + 1e-9), nbr, cnt)
+        if top <= cap:
+            break
+        cap = top
+    for i in range(n):
+        nbr[i, :cnt[i]].sort()
+    return nbr, cnt, True
+
+
+@njit(cache=True, error_model="numpy")
 def state_slack(y, par, out, turn=None, acts=None, aj=None):
     """The least slack ``out (n,)`` each UAV's constraints need at state ``y (n, >=4)``
-    (all pairs; 0 where the constraints and the input limits can all hold), the turn rate
-    within the budget or ``|turn[i]|`` if given (the filter's own box takes the nominal's
+    (the pairs within the range, found on a cell list, :func:`_in_range`; 0 where the
+    constraints and the input limits can all hold), the turn rate within the budget or
+    ``|turn[i]|`` if given (the filter's own box takes the nominal's
     turn rate, which the output does not hold: the applied one, never above it where it
     exceeds the budget, makes this an upper bound). It depends on the state only (and
     ``turn``), so the result finds the slack's times at the output samples. ``acts, aj``:
@@ -329,12 +382,14 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
     for i in range(n):
         c[i, 0] = y[i, V] * np.cos(y[i, PHI])
         c[i, 1] = y[i, V] * np.sin(y[i, PHI])
-    u = np.zeros((1, 2))
+    nbr, cnt, found = _in_range(y, par[SF_RANGE])
+    dense = not found
     for i in range(n):
         if acts is not None:
             if acts[i] == 0.0:
                 out[i] = 0.0
                 continue
+        m = n - 1 if dense else cnt[i]
         v = y[i, V]
         ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
         lo, hi, wt = input_box(v, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
@@ -342,9 +397,9 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
                                0.0 if turn is None else turn[i], par[SF_TURN])
         d = par[SF_DIST]
         w0x = min(max(0.0, lo), hi)
-        _, _, ok = solve_qp(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si, d * d, par[SF_G1],
+        _, _, ok = solve_qp(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si, d * d, par[SF_G1],
                             par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj)
-        out[i] = 0.0 if ok else _least_slack(w0x, 0.0, n - 1, i, y, c, 0, u, True, ci, si,
+        out[i] = 0.0 if ok else _least_slack(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si,
                                              d * d, par[SF_G1], par[SF_G2],
                                              par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
 
