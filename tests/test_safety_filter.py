@@ -326,3 +326,91 @@ def test_certificate_on_a_crossing_lattice_on_the_large_swarm_path():
     for r in (plain, safe):
         assert bench.refined_closest(r, n, d)[0] == pytest.approx(refined_min_distance(r, n),
                                                                   rel=1e-12)
+
+
+def _dense_slack(y, par, turn):
+    """:func:`state_slack`'s programme over every other UAV (the dense loop it ran before
+    its cell list): each UAV's least slack, through the kernel's own solver."""
+    from encircle.engine.fleet import accel_of, bank_of, turn_of, v_max_of, v_min_of
+    from encircle.engine.safety_filter import _least_slack, input_box, solve_qp
+    from encircle.model.dynamics import turn_limit
+
+    n = y.shape[0]
+    c = np.column_stack([y[:, 2] * np.cos(y[:, 3]), y[:, 2] * np.sin(y[:, 3])])
+    d, g1, g2, rng2 = par[L.SF_DIST], par[L.SF_G1], par[L.SF_G2], par[L.SF_RANGE] ** 2
+    out = np.zeros(n)
+    for i in range(n):
+        v = y[i, 2]
+        lo, hi, wt = input_box(v, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
+                               turn_limit(v, turn_of(par, i), bank_of(par, i)), g1, turn[i],
+                               par[L.SF_TURN])
+        w0x = min(max(0.0, lo), hi)
+        args = (w0x, 0.0, n - 1, i, y, c, 0, np.zeros((1, 1), np.int64), True,
+                math.cos(y[i, 3]), math.sin(y[i, 3]), d * d, g1, g2, rng2, lo, hi, wt)
+        if not solve_qp(*args, 0.0)[2]:
+            out[i] = _least_slack(*args, None, None)
+    return out
+
+
+def test_state_slack_on_its_cell_list_is_the_dense_programme():
+    """The slack on the cell list of the pairs within ``safety.range`` is the one over all
+    pairs, bit for bit: pairs on either side of the range (1e-9 of it), close fast pairs
+    that need a slack, and UAVs far from any other."""
+    rng = np.random.default_rng(7)
+    uav = UAVModel(max_accel=0.5, max_turn_rate=0.05)
+    for trial in range(12):
+        n = 80
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SafetyWarning)
+            y, _, u, par, _ = _setup(rng, n=n, spread=300.0, uav=uav,
+                                     safety=Safety(filter="cbf", range=60.0, gamma1=1.0,
+                                                   gamma2=1.0))
+        # head-on pairs at the range (just within, on it, just beyond), which the slow
+        # gains make bind there, and close pairs
+        for a in range(0, 20, 2):
+            r = 60.0 * (1.0 + float(rng.choice([-1e-9, 0.0, 1e-9, -0.5])))
+            ang = rng.uniform(-math.pi, math.pi)
+            y[a + 1, :2] = y[a, :2] + r * np.array([math.cos(ang), math.sin(ang)])
+            y[a, 3], y[a + 1, 3] = ang, ang + math.pi
+        for a in range(20, 30, 2):  # head-on, 13 m apart: beyond the limits' reach
+            ang = y[a, 3]
+            y[a + 1, :2] = y[a, :2] + 13.0 * np.array([math.cos(ang), math.sin(ang)])
+            y[a + 1, 3] = ang + math.pi
+        y[30:, :2] *= 10.0  # most UAVs far from any other
+        turn = u[:, 1].copy()
+        out = np.zeros(n)
+        state_slack(y, par, out, turn)
+        ref = _dense_slack(y, par, turn)
+        assert np.array_equal(out, ref), (trial, np.flatnonzero(out != ref))
+        assert (out > 0).any()
+
+
+def test_feasibility_passes_far_rows_as_the_full_test():
+    """The kernel's feasibility test, which passes a pair row on the numerator of its
+    right-hand side, answers as the full test over every row (:func:`_row`) at points
+    ``w`` from 1e-3 to 1e3 m/s^2 and on states whose rows bind near ``-2 |w|``."""
+    from encircle.engine.safety_filter import _feasible, _row
+
+    rng = np.random.default_rng(11)
+    nb = np.zeros((1, 1), np.int64)
+    agree = {True: 0, False: 0}
+    for trial in range(400):
+        n = int(rng.integers(2, 5))
+        y, c, _, par, _ = _setup(rng, n=n, spread=float(rng.choice([8.0, 15.0, 30.0])))
+        d, g1, g2, rng2 = par[L.SF_DIST], par[L.SF_G1], par[L.SF_G2], par[L.SF_RANGE] ** 2
+        for _ in range(10):
+            s = 10.0 ** rng.uniform(-3, 3)
+            wx, wy = rng.normal(0, s, 2)
+            for i in range(n):
+                ci, si = math.cos(y[i, 3]), math.sin(y[i, 3])
+                args = (n - 1, i, y, c, 4, nb, True, ci, si, d * d, g1, g2, rng2, -50.0,
+                        50.0, 30.0, 0.0, None, None)
+                full = True
+                for k in range(n + 3):
+                    gx, gy, b, used = _row(k, *args)
+                    if used and gx * wx + gy * wy < b - 1e-10 * (1.0 + abs(b)):
+                        full = False
+                got = _feasible(wx, wy, *args)
+                assert got == full, (trial, i, wx, wy)
+                agree[full] += 1
+    assert min(agree.values()) > 500, agree
