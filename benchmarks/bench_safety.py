@@ -23,6 +23,14 @@ act), and the closest pair with at least one UAV under control is reported.
     python benchmarks/bench_safety.py --lattice-crossing [--n 1024] [--taus -0.1 0.1]
         [--t-end 40] [--block 240] [--t-sample 0.05]
 
+    python benchmarks/bench_safety.py --lattice [--repeats 2] [--t-end 100]
+
+``--lattice`` times, instead, ``examples/lattice-1024.toml`` (1024 UAVs, 100 s adaptive, the
+large-swarm path; the filter never binds there) with and without ``safety.filter = "cbf"``
+in this process, alternated, best of ``--repeats`` after a short warm-up of each, on one
+thread (``parallel=False``: the ratio is the filter's work, not the thread pool's), and
+prints CPU and wall seconds, steps and evaluations and the ratio against the 1.5x target.
+
 ``--lattice-crossing`` runs, instead, the certificate on the large-swarm path: the lattice
 of ``examples/lattice-1024.toml`` (``initial.n = --n``) started on its own slots, but each
 UAV on the slot of another UAV of its block (squares of ``--block`` m of the formation
@@ -279,6 +287,53 @@ def lattice_crossing(n: int, taus, t_end: float, block: float, t_sample: float =
     print(f"  load at the end {load1[0]:.2f} (1 min), {load1[1]:.2f} (5 min)")
 
 
+def lattice_arm(filt: str, t_end: float) -> dict:
+    """One run of ``examples/lattice-1024.toml`` with ``safety.filter = filt`` for ``t_end``
+    s, as the file sets it up, on one thread: CPU and wall seconds, steps, evaluations."""
+    import encircle
+
+    spec = encircle.load_scenario(LATTICE, overrides=[f"safety.filter={filt}"])
+    c0, w0 = time.process_time(), time.perf_counter()
+    r = encircle.simulate(spec.scenario, t_end=t_end, method=spec.integrator,
+                          t_sample=spec.t_sample, parallel=False)
+    return {"cpu": time.process_time() - c0, "wall": time.perf_counter() - w0,
+            "steps": r.integrator["steps"], "rejected": r.integrator["rejected"],
+            "evaluations": r.integrator["rhs_evaluations"],
+            "slack": sum(e["event"] == "safety_slack" for e in r.events),
+            "closest": r.metrics()["min_separation"]}
+
+
+def lattice(repeats: int, t_end: float) -> float:
+    """Print ``--lattice``'s two arms (best of ``repeats``, alternated) and their ratio;
+    returns the CPU ratio."""
+    for arm in ("none", "cbf"):  # the kernels of both arms from the cache, not timed
+        lattice_arm(arm, 0.5)
+    load0 = os.getloadavg()
+    runs = {"none": [], "cbf": []}
+    for _ in range(repeats):
+        for arm in ("none", "cbf"):
+            runs[arm].append(lattice_arm(arm, t_end))
+    load1 = os.getloadavg()
+    best = {arm: min(rs, key=lambda r: r["cpu"]) for arm, rs in runs.items()}
+    print(f"examples/lattice-1024.toml, {t_end:g} s, safety.filter = 'cbf' vs none (one "
+          f"thread, best of {repeats}, alternated; load {load0[0]:.2f} at the start, "
+          f"{load1[0]:.2f} at the end)")
+    for arm in ("none", "cbf"):
+        b = best[arm]
+        each = ", ".join(f"{r['cpu']:.2f}" for r in runs[arm])
+        print(f"  {arm:>4}: {b['cpu']:6.2f} s CPU (runs {each}), {b['wall']:6.2f} s wall; "
+              f"{b['steps']} steps ({b['rejected']} rejected), {b['evaluations']} evaluations; closest pair {b['closest']:.1f} m, "
+              f"{b['slack']} slack episodes")
+    a, b = best["none"], best["cbf"]
+    ratio = b["cpu"] / a["cpu"]
+    print(f"  cbf / none: {ratio:.2f}x CPU, {b['wall'] / a['wall']:.2f}x wall, "
+          f"{b['steps'] / a['steps']:.2f}x steps, {b['evaluations'] / a['evaluations']:.2f}x "
+          f"evaluations, {b['cpu'] / b['evaluations'] / (a['cpu'] / a['evaluations']):.2f}x "
+          f"CPU per evaluation (target <= {TARGET_RATIO:g}x: "
+          f"{'met' if ratio <= TARGET_RATIO else 'NOT met'})")
+    return ratio
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=2, help="timed sweeps, best kept")
@@ -287,15 +342,22 @@ def main(argv=None):
                     help="the certificate under messages and faults too")
     ap.add_argument("--lattice-crossing", action="store_true",
                     help="only the certificate on the crossing lattice (large-swarm path)")
+    ap.add_argument("--lattice", action="store_true",
+                    help="only examples/lattice-1024.toml with and without the filter")
     ap.add_argument("--n", type=int, default=1024, help="UAVs of the crossing lattice")
     ap.add_argument("--taus", type=float, nargs="+", default=[-0.1, 0.1])
-    ap.add_argument("--t-end", type=float, default=40.0, help="crossing horizon, s")
+    ap.add_argument("--t-end", type=float, default=None,
+                    help="horizon, s (--lattice-crossing: 40, --lattice: 100)")
     ap.add_argument("--block", type=float, default=240.0, help="crossing block side, m")
     ap.add_argument("--t-sample", type=float, default=0.05,
                     help="crossing output step, s (at most d / (2 v_max))")
     args = ap.parse_args(argv)
     if args.lattice_crossing:
-        lattice_crossing(args.n, args.taus, args.t_end, args.block, args.t_sample)
+        lattice_crossing(args.n, args.taus, 40.0 if args.t_end is None else args.t_end,
+                         args.block, args.t_sample)
+        return 0
+    if args.lattice:
+        lattice(args.repeats, 100.0 if args.t_end is None else args.t_end)
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
