@@ -336,7 +336,8 @@ def lattice(repeats: int, t_end: float) -> float:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=2, help="timed sweeps, best kept")
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="timed sweeps (--lattice: runs of each arm), best kept")
     ap.add_argument("--no-certificate", action="store_true")
     ap.add_argument("--conditions", action="store_true",
                     help="the certificate under messages and faults too")
