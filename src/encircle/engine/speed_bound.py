@@ -40,15 +40,30 @@ b. After the step, :func:`inside_crossings` keeps the step whole if every free U
    the step's end, its law still pushing out there (``K[6]``); the projection after the step
    then puts its speed on the bound, from where it keeps its bounds as in 1. A UAV that
    crosses and comes back, or whose law turns, is cut as in 3 (the exact event).
-
-With the observer in the loop (``speed_source = "observer"``) the law reads the speed
-estimate, which integrates the applied ``v'``: there an arrival stays the exact event (3).
+c. With the observer in the loop (``speed_source = "observer"``) the law reads the speed
+   estimate ``vh``, which integrates the applied ``v'``: ``vh' = v' + l2 sig(z - zh)^(1 + 2
+   tau_o)`` (``eqn:nonlnrObs`` corrected, :func:`.rhs.observer_rhs`), with the bounded
+   model's ``v'``, 0 after the arrival. Its state is a free continuation too: ``q`` with
+   ``q' = u + l2 sig(z - zh)^(1 + 2 tau_o)``, the law's unsaturated ``v'`` (what the
+   derivatives give it, the bounds lifted), and the estimate the law and the observer see is
+   ``vh = q - (w - s)`` with ``s = min(v_max, max(v_min, w))`` the seen speed
+   (:func:`clip_free`). Then ``vh' = q' - w' + s' = s' + l2 sig(z - zh)^(1 + 2 tau_o)``: the
+   bounded model's estimate, since ``s' = u`` inside the bounds and ``s' = 0`` beyond them
+   (for as long as the law pushes out, as in a). The observer's ``zh' = vh + (y cos phi - x
+   sin phi) phi' + l1 sig(z - zh)^(1 + tau_o)`` reads that estimate
+   (:func:`free_estimate_rates`), its ``z`` is measured on positions that moved at ``s``, and
+   the law perceives ``vh`` clipped to the bounds, as everywhere
+   (:func:`.conditions.perceive`). The projection after the step (:func:`.stepping.project`)
+   puts ``w`` on its bound and moves ``q`` by the same amount, which leaves exactly ``vh``
+   (it is the projection every path makes for an observer in the state, and that of each
+   output sample), so b's test applies as it stands.
 
 So the arrivals cost no step ends, only the error control's due for the kinks they make,
 and their cost grows with the number of UAVs that arrive, not with its product with the
-steps (``benchmarks/bench_scale.py --bounds``). The dense path keeps the cut (bit for bit);
+steps (``benchmarks/bench_scale.py --bounds``; with the observer in the loop
+``benchmarks/bench_conditions.py``). The dense path keeps the cut (bit for bit);
 ``tests/test_speed_bound.py`` compares the two ways on the same 57-UAV swarm against a tight
-reference.
+reference, without and with the observer in the loop.
 
 Bounds travel in a run's working copy of the parameter vector, ``2 n`` slots past
 :data:`.layout.NPAR` and a mixed fleet's per-UAV table (``[v_min_i, v_max_i]`` per UAV,
@@ -64,10 +79,11 @@ from numba import njit
 
 from encircle.numerics.kernels import dense_weights
 from encircle.engine.fleet import bound_base, v_max_of, v_min_of
-from encircle.engine.layout import SPEED_SRC, V
+from encircle.engine.layout import SPEED_SRC, V, VH, ZH
 
 __all__ = ["BAND", "speed_bounds", "bounded_copy", "freeze_bounds", "restore_bounds",
-           "quarter_weights", "first_crossing", "inside_crossings", "clip_free", "unclip_free"]
+           "quarter_weights", "first_crossing", "inside_crossings", "clip_free", "unclip_free",
+           "free_estimate_rates"]
 
 #: a UAV within this much of a bound at a step start (relative to ``max(1, |bound|)``) keeps
 #: its bounds for the step: a speed that just left a bound and returns to it is not an event
@@ -218,8 +234,6 @@ def inside_crossings(P, h, y, ynew, K, par, w, dw, wq):
     law turns: the step is cut there, as :func:`first_crossing`) and its UAV; else ``(1.0,
     i)`` with ``i`` a UAV that arrived inside the step; else ``(2.0, -1)``. Arguments as
     :func:`first_crossing`."""
-    if par[SPEED_SRC] > 0.0:  # the observer in the loop: the exact event (clip_free)
-        return first_crossing(P, h, y, ynew, K, par, w, dw, wq)
     base = bound_base(par)
     cut, who = 2.0, -1
     arrived = -1
@@ -254,25 +268,53 @@ def inside_crossings(P, h, y, ynew, K, par, w, dw, wq):
 @njit(cache=True, error_model="numpy", inline="always")
 def clip_free(y, par, dy):
     """Before an evaluation on the large-swarm path: each free UAV's speed seen by the
-    dynamics is its state clipped to the true bounds (the state itself stays the free
-    continuation, :func:`inside_crossings`); the states are kept in ``dy[:, V]`` for
-    :func:`unclip_free`. Not with the observer in the loop (``speed_source = "observer"``):
-    the law then reads the speed estimate, which integrates the applied ``v'``, so an
-    arrival there stays the exact event (:func:`inside_crossings`)."""
+    dynamics is its state ``w`` clipped to the true bounds, ``s = min(v_max, max(v_min,
+    w))`` (the state itself stays the free continuation, :func:`inside_crossings`); with the
+    observer in the loop (``speed_source = "observer"``) its estimate seen by the law and the
+    observer is its state ``q`` less the same excess, ``vh = q - (w - s)`` (module docstring,
+    c). The states are kept in ``dy[:, V]`` and ``dy[:, VH]`` for :func:`unclip_free`."""
     b = bound_base(par)
-    if par.shape[0] > b and par[SPEED_SRC] == 0.0:
+    if par.shape[0] > b:
+        obs = par[SPEED_SRC] > 0.0
         for i in range(y.shape[0]):
             if par[b + 2 * i] == -np.inf:
                 v = y[i, V]
                 dy[i, V] = v
-                y[i, V] = min(max(v, v_min_of(par, i)), v_max_of(par, i))
+                s = min(max(v, v_min_of(par, i)), v_max_of(par, i))
+                y[i, V] = s
+                if obs:
+                    dy[i, VH] = y[i, VH]
+                    y[i, VH] = y[i, VH] - (v - s)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def unclip_free(y, par, dy):
-    """The free UAVs' speed states back from ``dy[:, V]`` (:func:`clip_free`)."""
+    """The free UAVs' speed states (and with the observer in the loop their estimates' states)
+    back from ``dy[:, V]`` (``dy[:, VH]``) (:func:`clip_free`)."""
     b = bound_base(par)
-    if par.shape[0] > b and par[SPEED_SRC] == 0.0:
+    if par.shape[0] > b:
+        obs = par[SPEED_SRC] > 0.0
         for i in range(y.shape[0]):
             if par[b + 2 * i] == -np.inf:
                 y[i, V] = dy[i, V]
+                if obs:
+                    y[i, VH] = dy[i, VH]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def free_estimate_rates(y, par, dy):
+    """After the derivatives ``dy = f(y)`` on the large-swarm path with the observer in the
+    loop (module docstring, c): the observer's ``zh' = vh + (y cos phi - x sin phi) phi' +
+    l1 sig(z - zh)^(1 + tau_o)`` (``eqn:nonlnrObs`` corrected, :func:`.rhs.observer_rhs`)
+    reads the estimate ``vh = q - (w - s)``, not the state ``q`` it was given
+    (:func:`unclip_free` runs before the derivatives): each free UAV's ``dy[:, ZH]`` loses the
+    excess ``w - s`` of its speed state over its bounds (0 inside them). Nothing without the
+    observer in the loop or without per-UAV bound slots (:func:`clip_free`)."""
+    b = bound_base(par)
+    if par.shape[0] > b and par[SPEED_SRC] > 0.0:
+        for i in range(y.shape[0]):
+            if par[b + 2 * i] == -np.inf:
+                v = y[i, V]
+                d = v - min(max(v, v_min_of(par, i)), v_max_of(par, i))
+                if d != 0.0:
+                    dy[i, ZH] -= d

@@ -75,7 +75,13 @@ from encircle.engine.sparse_law import (
     warm_store,
 )
 from encircle.engine.swarm_conditions import memo_space, sparse_cond_control, sparse_step_start
-from encircle.engine.speed_bound import clip_free, first_crossing, inside_crossings, unclip_free
+from encircle.engine.speed_bound import (
+    clip_free,
+    first_crossing,
+    free_estimate_rates,
+    inside_crossings,
+    unclip_free,
+)
 
 __all__ = ["DENSE_MAX_N", "use_sparse", "kind_marker", "new_work", "evaluate", "make_work",
            "control", "closed_loop", "closed_loop_inline", "lambda_space", "finish",
@@ -297,6 +303,18 @@ def _state_speeds_impl(y, par, dy, work):
     return lambda y, par, dy, work: unclip_free(y, par, dy)
 
 
+def _estimate_rates(y, par, dy, work):
+    raise NotImplementedError  # pragma: no cover
+
+
+@overload(_estimate_rates, jit_options={"cache": True, "error_model": "numpy", "_nrt": False},
+          inline="always")
+def _estimate_rates_impl(y, par, dy, work):
+    if len(work) == DENSE_WORK:
+        return lambda y, par, dy, work: None
+    return lambda y, par, dy, work: free_estimate_rates(y, par, dy)
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def closed_loop(t, y, model, work, law, dy):
     """Right-hand side at ``(t, y)`` into ``dy``; leaves the applied inputs in ``work``'s
@@ -321,6 +339,7 @@ def closed_loop_inline(t, y, model, work, law, dy):
         control(t, y, model, work, law)
     _state_speeds(y, par, dy, work)
     derivatives(t, y, u, par, noise, c, dy)
+    _estimate_rates(y, par, dy, work)  # the observer in the loop reads the seen estimate
     cond_wind(t, par, model, dy)
 
 
