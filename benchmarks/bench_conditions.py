@@ -2,6 +2,7 @@
 
     python benchmarks/bench_conditions.py [--t-end 150] [--swarm-n 1024 4096]
                                           [--swarm-t-end 100] [--no-paper] [--no-swarm]
+                                          [--swarm-case observer ...]
 
 CPU time (``time.process_time``, serial, best of 3: the machine is shared) of the paper's ten
 runs (sets A and B x five tau) ideal, then with each condition switched on, and the ratio to
@@ -17,7 +18,8 @@ in the same process, and the growth exponent of each case's cost from one ``n`` 
 should cost at most 3x the ideal run, wind alone at most 2x. The final error is the largest
 formation error of the UAVs still flying at the end; steps, evaluations and the steps with an arrival on a
 speed bound (handled inside the step on this path, :mod:`encircle.engine.speed_bound`) say
-where the time went.
+where the time went. ``--swarm-case`` keeps the cases whose name contains one of its words
+(the ideal run, the baseline, always runs).
 """
 
 from __future__ import annotations
@@ -84,15 +86,21 @@ def swarm_cases(n: int, t_end: float):
     return [(name, sc, early(sc, 0.1)) for name, sc in cases], spec
 
 
-def bench_swarm(ns, t_end):
-    """The large-swarm cases at each ``n`` (module docstring)."""
+def bench_swarm(ns, t_end, only=()):
+    """The large-swarm cases at each ``n`` (module docstring), those whose name contains a
+    word of ``only`` if given (and the ideal run)."""
+    def chosen(n):
+        cases, spec = swarm_cases(n, t_end)
+        return [c for k, c in enumerate(cases)
+                if k == 0 or not only or any(w in c[0] for w in only)], spec
+
     cost: dict = {}
     print(f"\nlarge-swarm path: examples/lattice-1024.toml with n UAVs, {t_end:g} s adaptive, "
           "serial CPU seconds (one run each)")
     print(f"{'n':>5s} {'case':46s} {'cpu s':>8s} {'x ideal':>8s} {'steps':>7s} {'rhs':>7s} "
           f"{'bound':>6s} {'final err m':>11s}")
     for n in ns:
-        cases, spec = swarm_cases(n, t_end)
+        cases, spec = chosen(n)
         kw = dict(method=spec.integrator, t_sample=spec.t_sample, parallel=False)
         for _, _, warm in cases:  # load (or compile) every kernel first
             encircle.simulate(warm, t_end=0.5, **kw)
@@ -110,7 +118,7 @@ def bench_swarm(ns, t_end):
                   flush=True)
     if len(ns) > 1:
         print("\ngrowth exponent of the cost, log(t2 / t1) / log(n2 / n1)")
-        names = [name for name, _, _ in swarm_cases(ns[0], t_end)[0]]
+        names = [name for name, _, _ in chosen(ns[0])[0]]
         for a, b in zip(ns, ns[1:]):
             for name in names:
                 e = math.log(cost[(b, name)] / cost[(a, name)]) / math.log(b / a)
@@ -124,11 +132,13 @@ def main(argv=None):
     ap.add_argument("--swarm-t-end", type=float, default=100.0)
     ap.add_argument("--no-paper", action="store_true", help="skip the paper's ten runs")
     ap.add_argument("--no-swarm", action="store_true", help="skip the large-swarm cases")
+    ap.add_argument("--swarm-case", nargs="+", default=(),
+                    help="only the large-swarm cases whose name contains one of these words")
     args = ap.parse_args(argv)
     if not args.no_paper:
         bench_paper(args.t_end)
     if not args.no_swarm:
-        bench_swarm(sorted(args.swarm_n), args.swarm_t_end)
+        bench_swarm(sorted(args.swarm_n), args.swarm_t_end, tuple(args.swarm_case))
 
 
 def bench_paper(T):
