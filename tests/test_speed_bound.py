@@ -10,12 +10,13 @@ import pytest
 import encircle
 from encircle import simulate
 from encircle.numerics.kernels import PAIRS
-from encircle.engine.layout import NPAR, V, VMAX, VMIN
+from encircle.engine.layout import NPAR, SPEED_SRC, V, VH, VMAX, VMIN, ZH
 from encircle.model.integrator import Adaptive
 from encircle.engine.speed_bound import (
     bounded_copy,
     clip_free,
     first_crossing,
+    free_estimate_rates,
     freeze_bounds,
     inside_crossings,
     quarter_weights,
@@ -215,6 +216,36 @@ def test_clip_free_shows_the_dynamics_the_bound_and_gives_the_state_back():
     assert list(y[:, V]) == [26.0, 4.0, 25.5]
 
 
+def test_clip_free_with_the_observer_shows_the_estimate_of_the_bounded_model():
+    """With the observer in the loop a free UAV's estimate state ``q`` is seen as ``q - (w -
+    s)`` (module docstring, c), given back as it was, and its ``zh'`` reads the seen estimate;
+    the estimate of a UAV inside its bounds or on them for the step is untouched."""
+    y = np.zeros((4, 6))
+    y[:, V] = [26.0, 4.0, 25.5, 20.0]
+    y[:, VH] = [24.0, 6.5, 25.25, 19.0]
+    par = _par(n=4)
+    par[SPEED_SRC] = 1.0
+    par[NPAR + 4], par[NPAR + 5] = 5.0, 25.0  # UAV 2 on its bound for the step: not free
+    for i in (0, 1, 3):
+        par[NPAR + 2 * i], par[NPAR + 2 * i + 1] = -np.inf, np.inf
+    dy = np.full((4, 6), 7.0)
+    clip_free(y, par, dy)
+    assert list(y[:, V]) == [25.0, 5.0, 25.5, 20.0]
+    assert list(y[:, VH]) == [23.0, 7.5, 25.25, 19.0]
+    unclip_free(y, par, dy)
+    assert list(y[:, V]) == [26.0, 4.0, 25.5, 20.0]
+    assert list(y[:, VH]) == [24.0, 6.5, 25.25, 19.0]
+    dy[:, ZH] = 3.0
+    free_estimate_rates(y, par, dy)
+    assert list(dy[:, ZH]) == [2.0, 4.0, 3.0, 3.0]
+    par[SPEED_SRC] = 0.0  # the true speed's source: the estimate is the ride-along's
+    clip_free(y, par, dy)
+    assert list(y[:, VH]) == [24.0, 6.5, 25.25, 19.0]
+    unclip_free(y, par, dy)
+    free_estimate_rates(y, par, dy)
+    assert list(dy[:, ZH]) == [2.0, 4.0, 3.0, 3.0]
+
+
 def _lattice(n, T):
     from encircle.io.scenario_file import load_scenario
 
@@ -242,5 +273,35 @@ def test_large_swarm_arrivals_inside_the_step_keep_the_accuracy():
     e_de = np.abs(de.positions - ref.positions).max()
     assert e_sp <= max(3.0 * e_de, 1e-6) and e_sp < 2e-5, (e_sp, e_de)
     assert np.abs(sp.speeds - ref.speeds).max() < 2e-5
+    assert sp.speeds.min() >= 7.5 and sp.speeds.max() <= 13.0
+    assert np.isclose(sp.speeds, 13.0, atol=1e-12).any()  # some UAV flew on a bound
+
+
+
+def test_large_swarm_observer_in_the_loop_arrivals_inside_the_step():
+    """The same 57 UAVs with the observer in the loop (module docstring, c): the arrivals are
+    handled inside the step too. At rtol = 1e-6 that takes fewer steps than the dense path's
+    cut at each arrival (event-exact; the large-swarm path cut the same way before: 95 steps,
+    as the dense path, against 72 now) with positions and estimates within 3x the dense
+    path's error against a tight reference; at 1e-9 positions, speeds and estimates are
+    within 2e-5 of it (1.1e-5 m measured, 2.5e-6 at 1e-10, 3.7e-7 at 1e-11: the same model
+    as the exact event's), the speeds on their bounds."""
+    s = _lattice(57, 8.0).replace(observer="linear", speed_source="observer")
+    ts = np.linspace(0, 8.0, 33)
+    ref = simulate(s, t_end=8.0, t_sample=ts, method=Adaptive(rtol=1e-12, atol=1e-12),
+                   path="dense")
+    m = Adaptive(rtol=1e-6, atol=1e-6)
+    sp = simulate(s, t_end=8.0, t_sample=ts, method=m, path="sparse")
+    de = simulate(s, t_end=8.0, t_sample=ts, method=m, path="dense")
+    assert de.integrator["bound_events"] >= 30  # arrivals, each a cut on the dense path
+    assert sp.integrator["steps"] < 0.85 * de.integrator["steps"]
+    for q in ("positions", "speed_estimates"):
+        e_sp = np.abs(getattr(sp, q) - getattr(ref, q)).max()
+        e_de = np.abs(getattr(de, q) - getattr(ref, q)).max()
+        assert e_sp <= 3.0 * e_de and e_sp < 3e-3, (q, e_sp, e_de)
+    sp = simulate(s, t_end=8.0, t_sample=ts, method=Adaptive(rtol=1e-9, atol=1e-9),
+                  path="sparse")
+    for q in ("positions", "speeds", "speed_estimates"):
+        assert np.abs(getattr(sp, q) - getattr(ref, q)).max() < 2e-5, q
     assert sp.speeds.min() >= 7.5 and sp.speeds.max() <= 13.0
     assert np.isclose(sp.speeds, 13.0, atol=1e-12).any()  # some UAV flew on a bound
