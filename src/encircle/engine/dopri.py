@@ -87,6 +87,7 @@ from encircle.engine.swarm import (
     overflowed,
     step_start,
 )
+from encircle.engine.observer_tail import enter_tail, tail_applies
 from encircle.engine.stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri", "sliding_room", "observer_room"]
@@ -250,6 +251,7 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
     ncols = S if coupled else NPLANT
     cond = par_full[COND] > 0.0
+    tail = coupled and tail_applies(par_full, model[4])  # the observer's exact tail
     par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
     if has_obs:
         par[OBS] = 0.0  # the plant's stages skip the observer
@@ -390,6 +392,8 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
                 ynew[i, VH] = obs[i, 1]
         copy_into(y, ynew)
         moved = project(y, par)
+        if tail and enter_tail(y, par, work[7], atol[0], rtol):  # (.observer_tail)
+            moved = True
         t = t_new
         steps += 1
         stats[ST_STEPS] += 1

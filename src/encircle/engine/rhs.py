@@ -87,15 +87,16 @@ def work_arrays(n):
     """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
     ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
-    terms and kinematics cache ``c (n, 8)`` (``c[:, 6:8]``: the speed observer's origin,
-    :mod:`.observer_frame`; 0 in the paper's frame), the target's state ``tgt (6,)``, the pair
+    terms and kinematics cache ``c (n, 9)`` (``c[:, 6:8]``: the speed observer's origin,
+    :mod:`.observer_frame`, 0 in the paper's frame; ``c[:, 8]``: 1 where the observer is on
+    its exact finite-time tail, :mod:`.observer_tail`), the target's state ``tgt (6,)``, the pair
     buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2 + 1)`` (the
     last column is no pair's: ``IJ[0, -1]`` counts the rounds modes' law evaluations short
     of rounds, :func:`count_short`)."""
     npairs = n * (n + 1) // 2
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
-            np.zeros((n, 8)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
+            np.zeros((n, 9)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
             np.zeros((2, npairs + 1), dtype=np.int64))
 
 
@@ -615,13 +616,15 @@ def roll_limit_hold(y, par, u, acc, u_hold):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise, ox=0.0, oy=0.0):
+def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise, ox=0.0, oy=0.0, tail=False):
     """Speed observer of UAV ``i`` (reading decision 5; ``eqn:nonlnrObs`` corrected):
     measured ``x, y, phi`` (plus seeded noise), known ``phi'`` and applied ``v'``.
     ``z = x cos phi + y sin phi``, ``w = (y cos phi - x sin phi) phi'`` so ``z' = v + w``;
     ``zh' = vh + w + l1 sig(z - zh)^(1 + tau_o)``, ``vh' = v' + l2 sig(z - zh)^(1 + 2 tau_o)``.
     ``x, y`` are taken relative to the origin ``(ox, oy)``: 0, the map's, in the paper's
-    frame; the UAV's re-centred origin in the local one (:mod:`.observer_frame`).
+    frame; the UAV's re-centred origin in the local one (:mod:`.observer_frame`). ``tail``:
+    the observer's error has reached 0, its finite-time tail (:mod:`.observer_tail`): the
+    injection terms are 0 there, and ``zh' = vh + w``, ``vh' = v'`` keep it at 0.
     """
     kn = 0
     if noise.shape[0] > 1:
@@ -634,6 +637,8 @@ def observer_rhs(t, i, x, y, phi, dv, dphi, zh, vh, par, noise, ox=0.0, oy=0.0):
     cm, sm = np.cos(phm), np.sin(phm)
     z = xm * cm + ym * sm  # eqn:stateTrnsfmEstm (corrected): z' = v + w
     w = (ym * cm - xm * sm) * dphi
+    if tail:
+        return vh + w, dv
     c1, c2 = observer_correction(z - zh, par[OTAU], par[L1], par[L2])
     return vh + w + c1, dv + c2
 
@@ -652,7 +657,7 @@ def derivatives(t, y, u, par, noise, c, dy):
         if has_obs:
             dy[i, ZH], dy[i, VH] = observer_rhs(t, i, y[i, X], y[i, Y], y[i, PHI], u[i, 0],
                                                 u[i, 1], y[i, ZH], y[i, VH], par, noise,
-                                                c[i, 6], c[i, 7])
+                                                c[i, 6], c[i, 7], c[i, 8] > 0.0)
         else:
             dy[i, ZH] = 0.0
             dy[i, VH] = 0.0
