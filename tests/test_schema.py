@@ -138,6 +138,15 @@ def test_replace_reaches_every_section_and_rejects_unknown_keys():
         s.replace(law="magic")
 
 
+def test_replace_edits_a_section_given_by_its_spec_in_the_same_call():
+    # the observer given by its name and one of its keys at once (an internal error before)
+    s = encircle.paper_scenario("A", 0.0).replace(
+        **{"observer": "fractional", "observer.frame": "local"})
+    assert (s.observer.name, s.observer.frame) == ("fractional", "local")
+    with pytest.raises(encircle.ValidationError, match="observer.wingspan"):
+        s.replace(**{"observer": "linear", "observer.wingspan": 1.0})
+
+
 def test_results_carry_the_declared_parameters():
     r = encircle.simulate(encircle.paper_scenario("A", -0.1), t_end=1.0)
     for name, _ in schema.params_of(type(r.scenario.controller)):

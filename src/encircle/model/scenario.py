@@ -214,6 +214,10 @@ class Scenario:
         for sec, kw in edits.items():
             given = sec in changes
             comp = changes.pop(sec) if given else subs[sec]
+            if given and kw and comp is not None and not hasattr(comp, "values"):
+                # a section given by its spec ("fractional", a table) and edited in the same
+                # call: the component the scenario makes of the spec takes the edits
+                comp = getattr(dataclasses.replace(self, **{sec: comp}), sec)
             if given:
                 out[sec] = comp
             if sec == "controller" and law is not None and law != comp.law:
