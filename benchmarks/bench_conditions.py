@@ -160,6 +160,8 @@ def bench_paper(T):
          [s.replace(comm=FULL_COMM) for s in ideal], RK4()),
         ("observer in the loop, linear (adaptive)",
          [s.replace(observer="linear", speed_source="observer") for s in ideal], Adaptive()),
+        ("observer in the loop, fractional (adaptive)",
+         [s.replace(observer="fractional", speed_source="observer") for s in ideal], Adaptive()),
     ]
     for _, scen, meth in cases:  # load the compiled kernels of every path
         encircle.simulate_many([early(scen[0], 0.5)], t_end=1.0, method=meth, parallel=False)

@@ -41,6 +41,29 @@ def fresh_process_first_simulate() -> tuple[float, float]:
     return imp, first
 
 
+def observer_in_the_loop():
+    """Set A (tau = -0.1) with the fractional observer in the loop (``speed_source =
+    "observer"``), 150 s at the defaults, best of 5, against the same run with the true
+    speeds measured in the same process, and its worst position error against fixed-step
+    RK4 at dt = 1e-4 s (which agrees with dt = 2e-4 s to about 1e-5 m)."""
+    from encircle.model.integrator import RK4
+
+    s = encircle.paper_scenario("A", -0.1)
+    loop = s.replace(**{"observer": "fractional", "controller.speed_source": "observer"})
+    ts = np.round(np.arange(0.0, T_END + 1e-9, 0.5), 10)
+    encircle.simulate(loop, t_end=1.0)
+    t_ideal, _ = best_of(lambda: encircle.simulate(s, t_end=T_END, t_sample=ts), 5)
+    t_loop, r = best_of(lambda: encircle.simulate(loop, t_end=T_END, t_sample=ts), 5)
+    ref = encircle.simulate(loop, t_end=T_END, t_sample=ts, method=RK4(dt=1e-4))
+    err = np.abs(r.positions - ref.positions).max()
+    info = r.integrator
+    print(f"\nobserver in the loop (fractional), set A, {T_END:g} s, defaults: {t_loop:.3f} s "
+          f"({t_loop / t_ideal:.1f}x the true-speed run's {t_ideal:.3f} s), {info['steps']} steps,"
+          f" limited: {info['limited']}, max |dp| against RK4 dt = 1e-4: {err:.1e} m")
+    ok = t_loop <= 0.05 and err <= 1e-4 and not info["limited"]
+    print(f"target (issue 30): <= 0.05 s, not limited, <= 1e-4 m: {'met' if ok else 'MISSED'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="time the numpy RK4 loop over 15 s only")
@@ -104,6 +127,7 @@ def main(argv=None):
     for name, t, e in (("defaults", t_enc, err_enc), ("sliding_band = 1e-5", t_slid, err_slid)):
         print(f"target (issue 30): W1 <= 0.045 s at <= 1e-4 m, {name}: {t:.3f} s, {e:.1e} m "
               f"({'met' if t <= 0.045 and e <= 1e-4 else 'MISSED'})")
+    observer_in_the_loop()
     imp, first = fresh_process_first_simulate()
     print(f"fresh process: import encircle {imp:.2f} s, first simulate {first:.2f} s "
           f"(target: first simulate < 1 s: {'met' if first < 1 else 'MISSED'})")
