@@ -268,10 +268,11 @@ def perceive(t, y, par, noise, c, pv, wtab):
             else:
                 v = y[i, V]
             if obs:
-                if v < v_min_of(par, i):
-                    v = v_min_of(par, i)
-                elif v > v_max_of(par, i):
-                    v = v_max_of(par, i)
+                lo, hi = v_min_of(par, i), v_max_of(par, i)
+                if v < lo:
+                    v = lo
+                elif v > hi:
+                    v = hi
             elif gps:  # the noise takes it no further than the bounds (or the true speed)
                 lo, hi = min(v_min_of(par, i), y[i, V]), max(v_max_of(par, i), y[i, V])
                 if v < lo:
