@@ -103,6 +103,9 @@ METRICS: dict[str, Metric] = {
                                      "uav.safety_radius"),
     "close_approaches": Metric("1", "number of close-approach episodes (a pair below "
                                     "uav.safety_radius)"),
+    "safety_violations": Metric("1", "number of safety-slack episodes: a UAV whose collision "
+                                     "constraints and input limits could not all hold, over the "
+                                     "samples (safety.filter = 'cbf'; 0 otherwise)"),
     "speed_est_time": Metric(
         "s", "first time after which every UAV's speed-estimate error stays below 1e-3 m/s",
         "no observer, or the estimates never settle"),
@@ -451,7 +454,9 @@ def _safety_metrics(result) -> dict:
     radius = float(result.params.get("safety_radius", 0.0) or 0.0)
     return {**separation(result.t, result.positions[:, :-1], radius),
             "close_approaches": float(sum(1 for e in result.events
-                                          if e["event"] == "close_approach"))}
+                                          if e["event"] == "close_approach")),
+            "safety_violations": float(sum(1 for e in result.events
+                                           if e["event"] == "safety_slack"))}
 
 
 def _observer_metrics(result) -> dict:

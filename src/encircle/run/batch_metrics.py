@@ -332,6 +332,7 @@ def _clean_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
                   np.array([r.scenario.observer is not None for r in runs]), cols)
     out = {k: cols[:, j] for j, k in enumerate(COLUMNS)}
     out["disconnections"] = _disconnections(runs)
+    out["safety_violations"] = _violations(runs, t)
     return out
 
 
@@ -380,8 +381,23 @@ def _numpy_metrics(runs, t, Y, U, lam, err, threshold) -> dict:
     out["max_time_on_bound"] = on_time.max(axis=1)
     out["disconnections"] = _disconnections(runs)
     out.update(_safety(runs, t, Y))
+    out["safety_violations"] = _violations(runs, t)
     out.update(_observer(runs, t, Y))
     return out
+
+
+def _violations(runs, t) -> np.ndarray:
+    """The ``"safety_slack"`` episodes of each run (:func:`.safety_filter.slack_events` on
+    its samples, as the Result's events count them); 0 without a CBF filter."""
+    from encircle.engine.safety_filter import slack_events
+
+    return np.array([float(len(slack_events(r.scenario, t, r.states, r.inputs)))
+                     if _filters(r.scenario) else 0.0 for r in runs])
+
+
+def _filters(scenario) -> bool:
+    safety = getattr(scenario, "safety", None)
+    return safety is not None and safety.filter == "cbf"
 
 
 def _safety(runs, t, Y) -> dict:
