@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import encircle
-from encircle import Controller, Formation, Graph, Scenario, UAVModel, simulate_many
+from encircle import Controller, Formation, Graph, Safety, Scenario, UAVModel, simulate_many
 from encircle.run.batch_metrics import EngineRun, batch_metrics, simulate_metrics
 from encircle.measure.metrics import METRICS
 from encircle.studies.sweep import compute_chunk
@@ -31,9 +31,13 @@ def _cases():
                      target=ConstantVelocity((20.0, 0.0)), graph=Graph(400.0, 10.0),
                      controller=Controller(-0.1, 1.0, 1.6), uav=UAVModel(5.0, 25.0),
                      observer=obs.observer)  # one UAV: its (T, 1) arrays reduce as 1-D ones
+    # two UAVs head-on whose limits leave the CBF filter no input: safety-slack episodes
+    slack = Scenario(initial=np.array([[0.0, 0.0, 20.0, 0.0], [60.0, 3.0, 20.0, np.pi]]),
+                     uav=UAVModel(max_accel=0.5, max_turn_rate=0.05),
+                     formation=Formation(n=2, delta=200.0), safety=Safety(filter="cbf"))
     return [a, a.replace(controller=Controller(-0.3, 0.3, 1.6)),
             a.replace(initial=close), a.replace(initial=far), lost, obs,
-            a.replace(uav=UAVModel(5.0, 10.5, safety_radius=0.0)), alone]
+            a.replace(uav=UAVModel(5.0, 10.5, safety_radius=0.0)), alone, slack]
 
 
 def _same(a: dict, b: dict):
@@ -57,6 +61,7 @@ def test_batch_equals_per_run_metrics_exactly(cases):
     assert np.isfinite(got["speed_est_rms"][5]) and np.isnan(got["speed_est_rms"][0])
     assert got["time_on_bound"][6] > 0
     assert got["time_on_bound"][7] > 0 and np.isfinite(got["speed_est_rms"][7])
+    assert got["safety_violations"][8] >= 1 and not got["safety_violations"][:8].any()
     assert [r.info["steps"] for r in runs] == [r["steps"] for r in
                                                (x.integrator for x in simulate_many(
                                                    cases, t_end=40.0, t_sample=0.1, parallel=False))]
