@@ -40,10 +40,11 @@ from encircle.engine.fleet import accel_of, bank_of, turn_of, v_max_of, v_min_of
 from encircle.engine.neighbours import build_lists
 from encircle.engine.speed_bound import speed_bounds
 from encircle.model.dynamics import saturate_input, turn_limit
+from encircle.model.limits import DENSE_MAX_N
 
 __all__ = ["FILTER_NONE", "FILTER_CBF", "FILTER_POTENTIAL", "pair_row", "input_box", "solve_qp",
            "filter_uav", "dense_filter", "list_filter", "state_slack", "filter_acts",
-           "slack_events",
+           "slack_events", "slack_series",
            "FEAS_TOL"]
 
 #: ``safety.filter`` as the engine packs it (:data:`encircle.model.safety.FILTERS`)
@@ -369,7 +370,8 @@ def _in_range(y, rng):
 @njit(cache=True, error_model="numpy")
 def state_slack(y, par, out, turn=None, acts=None, aj=None):
     """The least slack ``out (n,)`` each UAV's constraints need at state ``y (n, >=4)``
-    (the pairs within the range, found on a cell list, :func:`_in_range`; 0 where the
+    (the pairs within the range, found on a cell list beyond ``DENSE_MAX_N`` UAVs,
+    :func:`_in_range`, every pair up to it; 0 where the
     constraints and the input limits can all hold), the turn rate within the budget or
     ``|turn[i]|`` if given (the filter's own box takes the nominal's
     turn rate, which the output does not hold: the applied one, never above it where it
@@ -382,7 +384,10 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
     for i in range(n):
         c[i, 0] = y[i, V] * np.cos(y[i, PHI])
         c[i, 1] = y[i, V] * np.sin(y[i, PHI])
-    nbr, cnt, found = _in_range(y, par[SF_RANGE])
+    if n <= DENSE_MAX_N:  # few UAVs: every pair, no cell list to build (the same rows)
+        nbr, cnt, found = np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64), False
+    else:
+        nbr, cnt, found = _in_range(y, par[SF_RANGE])
     dense = not found
     for i in range(n):
         if acts is not None:
@@ -402,6 +407,16 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
         out[i] = 0.0 if ok else _least_slack(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si,
                                              d * d, par[SF_G1], par[SF_G2],
                                              par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
+
+
+@njit(cache=True, error_model="numpy")
+def slack_series(y, par, slack, turn):
+    """:func:`state_slack` at each sample ``k`` of the states ``y (T, n, >=4)`` and turn
+    rates ``turn (T, n)``, into ``slack (T, n)``: one compiled call for a run's samples (a
+    call per sample cost about 3 us of dispatch each, 3 ms for a 100 s run sampled at 10 Hz,
+    as much as the run of four UAVs itself)."""
+    for k in range(y.shape[0]):
+        state_slack(y[k], par, slack[k], turn[k])
 
 
 def filter_acts(scenario, t) -> np.ndarray | None:
@@ -444,12 +459,15 @@ def slack_events(scenario, t, states, inputs=None) -> list:
             du, dp = inputs[:, :, 0], inputs[:, :, 1]
             aj[..., 0] = np.cos(ph) * du - v * np.sin(ph) * dp
             aj[..., 1] = np.sin(ph) * du + v * np.cos(ph) * dp
-    for k in range(T):
-        if acts is None:
-            state_slack(y[k], par, slack[k], None if turn is None else turn[k])
-        else:
-            state_slack(y[k], par, slack[k], None if turn is None else turn[k], acts[k],
-                        aj[k])
+    if acts is None and turn is not None:  # the samples in one compiled call
+        slack_series(y, par, slack, turn)
+    else:
+        for k in range(T):
+            if acts is None:
+                state_slack(y[k], par, slack[k], None if turn is None else turn[k])
+            else:
+                state_slack(y[k], par, slack[k], None if turn is None else turn[k], acts[k],
+                            aj[k])
     out = []
     for i in range(n):
         on = slack[:, i] > 0.0
