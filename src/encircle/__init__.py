@@ -20,7 +20,11 @@ from encircle._version import __version__
 
 # The imports below (numpy, numba, the package) make some 10^5 long-lived objects and no
 # garbage; the cyclic collector, paused while they run, would walk them again and again:
-# 10 % of the import's time (0.04-0.05 s of every command's start here).
+# 10 % of the import's time (0.04-0.05 s of every command's start here). Re-enabled, it
+# would still walk them once in its next young-generation collections (0.02-0.04 s: the
+# first imports after this one paid it); moved to the oldest generation first
+# (``gc.freeze`` then ``gc.unfreeze``: two list splices, no walk), they wait for a full
+# collection, as long-lived objects do. Nothing is frozen for good.
 _collecting = _gc.isenabled()
 _gc.disable()
 try:
@@ -52,6 +56,8 @@ try:
     from encircle.run.simulation import simulate, simulate_many
 finally:
     if _collecting:
+        _gc.freeze()
+        _gc.unfreeze()
         _gc.enable()
     del _collecting
 
