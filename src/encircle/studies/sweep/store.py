@@ -187,8 +187,6 @@ class Store:
     def done_runs(self) -> set[int]:
         """Runs of the chunks the manifest vouches for whose checksum matches; a damaged
         chunk is deleted (its runs are recomputed) with a one-line warning naming it."""
-        import pyarrow.parquet as pq
-
         entries = self.manifest["chunks"]
         on_disk = {f.name: f for f in self._chunk_files()}
         stray = sorted(set(on_disk) - set(entries))
@@ -206,6 +204,10 @@ class Store:
                 continue
             runs = None
             if sha256(f) == entries[name].get("sha256"):
+                # pyarrow (0.05-0.07 s) only here: a new store imports it at its first
+                # write, after the sweep's workers are forked, not before
+                import pyarrow.parquet as pq
+
                 try:
                     runs = pq.read_table(f, columns=["run"]).column("run").to_pylist()
                 except Exception:  # noqa: BLE001 - cannot happen for a file we wrote
