@@ -221,6 +221,21 @@ def worker_init() -> None:
             libc.mallopt(m_trim_threshold, 1 << 30)  # 1 GB
 
 
+def _load_numba_registries() -> None:
+    """Load numba's registries (its typing and lowering tables, and the modules they import:
+    scipy.linalg for LAPACK among them) in this process, as its first compiled call would.
+    Called before the local workers are forked, so that they inherit them, rather than each
+    loading them at its first chunk (0.3-0.5 s of CPU a worker here, done once instead of
+    once per worker; nothing is compiled or run)."""
+    import importlib
+
+    # (by name: a module that imports numba in the usual spelling is a numeric source of the
+    # kernels' cache fingerprint, encircle.numerics.cache, and editing it would recompile
+    # every kernel)
+    registry = importlib.import_module("numba.core.registry")
+    registry.cpu_target.target_context.refresh()  # the typing context's too
+
+
 def _run_local(sweep, chunks, stored, workers, progress, n_done):
     """Chunks on this machine. Several chunks and cores: a pool of worker processes, each
     running whole chunks with the serial kernel, so the per-run post-processing (outputs,
@@ -242,6 +257,8 @@ def _run_local(sweep, chunks, stored, workers, progress, n_done):
     # fork: the workers inherit the loaded modules and the built plan (no re-import); they
     # run only the serial kernel, so numba's threading layer is never used in a child.
     ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    if ctx.get_start_method() == "fork":
+        _load_numba_registries()
     pool = ProcessPoolExecutor(max_workers=nw, mp_context=ctx, initializer=worker_init)
     try:
         # submit (and so fork) before the progress bar starts its refresh thread
