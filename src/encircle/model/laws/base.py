@@ -172,6 +172,14 @@ class ControlLaw(Component):
         fractional law's powers); none by default."""
         return {}
 
+    def finite_time_degree(self) -> float | None:
+        """The degree ``d < 0`` of homogeneity of the closed loop's error system, with
+        weights ``(1, 1 + d)`` on the position and velocity errors, when the law makes it
+        finite-time stable (Bhat & Bernstein); None (the default) when it does not or is not
+        known. A law that declares it lets the adaptive method solve the formation's
+        finite-time tail exactly (:mod:`encircle.engine.formation_tail`)."""
+        return None
+
     @property
     def mode_code(self) -> int:
         """Integer code of ``neighbour_accel`` used by the compiled engine."""

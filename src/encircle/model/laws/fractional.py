@@ -86,5 +86,12 @@ class FractionalPower(ControlLaw):
     def derived(self) -> dict:
         return {"alpha1": self.alpha1, "alpha2": self.alpha2}
 
+    def finite_time_degree(self) -> float | None:
+        """``tau`` for ``tau < 0``: ``k1 sig(e)^alpha1 + k2 sig(e')^alpha2`` is homogeneous of
+        degree ``tau`` with weights ``(1, 1 + tau)`` (``alpha1 = 2 tau + 1 = (1 + tau) +
+        tau``, ``(1 + tau) alpha2 = 2 tau + 1``), finite-time stable (``eqn:controllerCJ``);
+        None for ``tau >= 0`` (exponential or slower convergence: no finite-time tail)."""
+        return self.tau if self.tau < 0.0 else None
+
     def pack(self) -> np.ndarray:
         return np.array([self.alpha1, self.alpha2, self.k1, self.k2])
