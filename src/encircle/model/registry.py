@@ -146,7 +146,7 @@ def component_classes() -> Iterator[tuple[str, type]]:
 
 
 #: the engine's own slots, after the declared parameters' (see :func:`engine_slots`)
-ENGINE_OWN_SLOTS = ("OBS", "TAB_H", "COND", "WIND", "ORBIT", "GPS", "FLEET")
+ENGINE_OWN_SLOTS = ("OBS", "TAB_H", "COND", "WIND", "ORBIT", "GPS", "TAIL_DEG", "FLEET")
 
 
 def engine_slots() -> dict[str, int]:
@@ -156,7 +156,9 @@ def engine_slots() -> dict[str, int]:
     real-conditions law runs: :mod:`encircle.engine.conditions`), ``WIND`` (wind acts),
     ``ORBIT`` (the formation's rotation rate, rad/s: :mod:`encircle.model.orbit`) and ``GPS``
     (the law reads the GPS ground speed: ``controller.speed_source = "gps"``, whose
-    ``SPEED_SRC`` is then 0, the true speed's, for the engine's speed-bound handling) and
+    ``SPEED_SRC`` is then 0, the true speed's, for the engine's speed-bound handling),
+    ``TAIL_DEG`` (the law's finite-time degree, :meth:`ControlLaw.finite_time_degree`; 0:
+    none, :mod:`encircle.engine.formation_tail`) and
     ``FLEET`` (``n`` when the limits are given per UAV: a table of ``n`` rows follows the
     slots, :mod:`encircle.engine.fleet`; 0 otherwise)."""
     slots: dict[str, int] = {}
@@ -201,6 +203,8 @@ def pack_engine_params(scenario: "Scenario", slots: dict[str, int], tab_h: float
     if scenario.controller.speed_source == "gps":  # the true speed plus noise (.conditions)
         par[slots["SPEED_SRC"]] = 0.0
         par[slots["GPS"]] = 1.0
+    degree = scenario.controller.finite_time_degree()
+    par[slots["TAIL_DEG"]] = 0.0 if degree is None else float(degree)
     if scenario.uav.mixed:  # per-UAV limits: a table after the slots (encircle.engine.fleet)
         par[slots["FLEET"]] = float(scenario.n)
         par = np.concatenate([par, scenario.uav.fleet_table(scenario.n).ravel()])
