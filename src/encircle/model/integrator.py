@@ -84,6 +84,11 @@ class Adaptive(Component):
                                     "band over a step has its speed and heading errors counted "
                                     "by the position error they make in the step; its tail "
                                     "error is then about the band (0: off)")
+    exact_tail: str = param("exact", "choice", choices=("exact", "integrated"),
+                            doc="adaptive: after a finite-time law's or observer's "
+                                "convergence, follow its exact solution (the swarm on its "
+                                "slots, the estimate on the speed: 'exact') or integrate "
+                                "the chatter ('integrated')")
 
     def _check(self):
         if not self.h_max > self.h_min:
@@ -105,7 +110,8 @@ class Adaptive(Component):
     def settings(self) -> dict:
         return {"method": self.name, "rtol": self.rtol, "atol": self.atol, "h_min": self.h_min,
                 "h_max": self.h_max, "max_steps": self.max_steps, "observer_dt": self.observer_dt,
-                "pair": self.pair, "sliding_band": self.sliding_band}
+                "pair": self.pair, "sliding_band": self.sliding_band,
+                "exact_tail": self.exact_tail}
 
 
 METHODS = {"rk4": RK4, "adaptive": Adaptive}
