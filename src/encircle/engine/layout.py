@@ -26,10 +26,11 @@ MODE_EXACT, MODE_PREVIOUS, MODE_TARGET, MODE_ROUNDS, MODE_CHEBYSHEV = 0, 1, 2, 3
 # neighbour-list rebuilds, the capacity its lists needed beyond their own (0 if none), and the
 # rebuilds whose coarse preconditioner did not fit its room; ST_BOUND: the adaptive steps
 # ended at a UAV's arrival on a speed bound, .speed_bound; ST_SHORT: the law evaluations of a
-# rounds mode whose residual after the rounds exceeded rounds_tol, .rhs.rounds_residual)
+# rounds mode whose residual after the rounds exceeded rounds_tol, .rhs.rounds_residual;
+# ST_TAIL: the adaptive steps that ended on the formation's exact tail, .formation_tail)
 (ST_STEPS, ST_REJECTED, ST_FORCED, ST_RHS, ST_LIMITED, ST_CG, ST_REBUILDS, ST_OVERFLOW,
- ST_COARSE, ST_BOUND, ST_SHORT) = range(11)
-NSTAT = 11
+ ST_COARSE, ST_BOUND, ST_SHORT, ST_TAIL) = range(12)
+NSTAT = 12
 
 # disconnection event rows: [time, uav, connected (1) / lost (0)]
 MAX_EVENTS = 512
@@ -37,5 +38,5 @@ MAX_EVENTS = 512
 __all__ = ["X", "Y", "V", "PHI", "ZH", "VH", "NSTATE", "NPLANT", "SLOTS", "NPAR",
            "MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "MODE_CHEBYSHEV", "ST_STEPS", "ST_REJECTED",
            "ST_FORCED", "ST_RHS", "ST_LIMITED", "ST_CG", "ST_REBUILDS", "ST_OVERFLOW", "ST_COARSE",
-           "ST_BOUND", "ST_SHORT",
+           "ST_BOUND", "ST_SHORT", "ST_TAIL",
            "NSTAT", "MAX_EVENTS", *SLOTS]

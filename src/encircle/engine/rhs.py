@@ -37,6 +37,7 @@ from encircle.engine.moving_slots import (
     slot_velocity_y,
 )
 from encircle.engine.safety_filter import dense_filter
+from encircle.engine.formation_tail import on_formation_tail, tail_accelerations
 from encircle.numerics.pairs import BLOCKS, T0, apply_pair_terms, pad, queue_pair
 from encircle.numerics.vecmath import lanes
 from encircle.engine.layout import (
@@ -87,16 +88,17 @@ def work_arrays(n):
     """Work arrays of one run: inputs ``u``, accelerations ``acc``, control memory
     (previous accelerations ``acc_mem``, held inputs ``u_hold``), connectivity flags
     ``rooted (n+1,)``, weights ``W (n+1, n+1)``, the solve's matrix ``G (n, n)``, consensus
-    terms and kinematics cache ``c (n, 9)`` (``c[:, 6:8]``: the speed observer's origin,
+    terms and kinematics cache ``c (n, 10)`` (``c[:, 6:8]``: the speed observer's origin,
     :mod:`.observer_frame`, 0 in the paper's frame; ``c[:, 8]``: 1 where the observer is on
-    its exact finite-time tail, :mod:`.observer_tail`), the target's state ``tgt (6,)``, the pair
+    its exact finite-time tail, :mod:`.observer_tail`; ``c[:, 9]``: 1 while the swarm is on
+    the formation's exact tail, :mod:`.formation_tail`), the target's state ``tgt (6,)``, the pair
     buffer ``P`` (:mod:`.pairs`) and its pairs' indices ``IJ (2, n (n+1) / 2 + 1)`` (the
     last column is no pair's: ``IJ[0, -1]`` counts the rounds modes' law evaluations short
     of rounds, :func:`count_short`)."""
     npairs = n * (n + 1) // 2
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n + 1, n + 1)), np.zeros((n, n)),
-            np.zeros((n, 9)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
+            np.zeros((n, 10)), np.zeros(6), np.ones(BLOCKS * pad(2 * npairs)),
             np.zeros((2, npairs + 1), dtype=np.int64))
 
 
@@ -149,17 +151,20 @@ def control_law(t, y, model, work, law):
     floor = target_floor(par)
     mode = int(par[MODE])
     target_at(t, ttab, par[TAB_H], tgt)
-    om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
-    cs, sn = slot_turn(t, om)
-    consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ, cs, sn, om)
-    if om != 0.0:  # the slots' accelerations in the solve's right-hand side (.moving_slots)
-        dense_slot_terms(n, W, offsets, cs, sn, om, c)
-
-    # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
-    rooted_by_rows(n, W, rooted)
+    tail = on_formation_tail(c)  # the swarm on its slots, exactly (.formation_tail)
+    if not tail:
+        om = par[ORBIT]  # the slots' rotation rate (encircle.model.orbit; 0: fixed slots)
+        cs, sn = slot_turn(t, om)
+        consensus_terms(y, offsets, tgt, R, sgm, floor, law, lp, W, c, P, IJ, cs, sn, om)
+        if om != 0.0:  # the slots' accelerations in the solve's right-hand side
+            dense_slot_terms(n, W, offsets, cs, sn, om, c)  # (.moving_slots)
+        # which UAVs have a path to the target (Theorem 1's spanning-tree condition)
+        rooted_by_rows(n, W, rooted)
 
     # desired accelerations p''_i: W_i p''_i - sum_j a_ij p''_j = a_it p''_t + c_i
-    if mode == MODE_EXACT:
+    if tail:  # c = 0: p''_i = p''_t
+        tail_accelerations(tgt, acc, rooted)
+    elif mode == MODE_EXACT:
         exact_accelerations(n, W, rooted, c, tgt, G, acc)
     else:
         # "previous" (one Jacobi sweep from the last sample), "rounds" (several), "target"

@@ -103,12 +103,13 @@ def kind_marker(n: int, capacity: int = 0, sparse: bool | None = None) -> np.nda
 @njit(cache=True, error_model="numpy")
 def _sparse_work(n, cap):
     # all arrays (no container): the kernels between the integrator and the law are compiled
-    # without reference counting, which cannot pass containers through; c (n, 9): as the
+    # without reference counting, which cannot pass containers through; c (n, 10): as the
     # dense path's (rhs.work_arrays), c[:, 6:8] the observer's origin (.observer_frame),
-    # c[:, 8] its tail flag (.observer_tail)
+    # c[:, 8] its tail flag (.observer_tail), c[:, 9] the formation's (.formation_tail, 0
+    # on this path)
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n, cap), dtype=np.int32),
-            np.zeros(n, dtype=np.int64), np.zeros((n, 9)), np.zeros(6), np.zeros((n, cap)),
+            np.zeros(n, dtype=np.int64), np.zeros((n, 10)), np.zeros(6), np.zeros((n, cap)),
             np.zeros(n), np.zeros(n), np.full((n, 2), np.inf), np.zeros((8, n, 2)),
             np.zeros((n, 2)), np.full(n, -1, dtype=np.int64),
             np.zeros(COARSE_PER_UAV * n + 4096), np.zeros(7, dtype=np.int64),
