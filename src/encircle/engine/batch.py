@@ -107,7 +107,7 @@ def run_method(method, parallel, y0, model, law, t_end, ts, out, kind=None, done
     elif method.name == "adaptive":
         opts = (method.rtol, method.atol_vector(), method.h0, method.h_min, method.h_max,
                 method.max_steps, method.observer_dt, PAIRS[method.pair],
-                method.sliding_band)
+                method.sliding_band, 1.0 if method.exact_tail == "exact" else 0.0)
         batch_dopri(parallel, y0, model, law, kind, opts, t_end, ts, out, done)
     else:
         raise ValueError(f"integrator.method = {method.name!r} has no compiled loop")

@@ -57,6 +57,7 @@ from encircle.engine.layout import (
     ST_REJECTED,
     ST_RHS,
     ST_STEPS,
+    ST_TAIL,
     TAB_H,
     TS,
     V,
@@ -88,6 +89,7 @@ from encircle.engine.swarm import (
     step_start,
 )
 from encircle.engine.observer_tail import enter_tail, tail_applies
+from encircle.engine.formation_tail import formation_tail, formation_tail_applies, on_formation_tail
 from encircle.engine.stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri", "sliding_room", "observer_room"]
@@ -240,9 +242,10 @@ def _dense_state(P, th, h, y, K, w, dw, ncols, out):
 @njit(cache=True, error_model="numpy")
 def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     """Integrate one run; ``opts = (rtol, atol (4,), h0, h_min, h_max, max_steps, dt_obs,
-    pair)``, ``pair`` the tableau (:data:`.kernels.PAIRS`). Returns the number of
-    connectivity events."""
-    rtol, atol, h0, h_min, h_max, max_steps, dt_obs, pair, band = opts
+    pair, sliding_band, exact_tail)``, ``pair`` the tableau (:data:`.kernels.PAIRS`),
+    ``exact_tail`` 1.0 or 0.0 (:mod:`.formation_tail`, :mod:`.observer_tail`). Returns the
+    number of connectivity events."""
+    rtol, atol, h0, h_min, h_max, max_steps, dt_obs, pair, band, exact = opts
     P = pair[4]
     n, S = y0.shape
     events, stats = out[3], out[4]
@@ -251,7 +254,10 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     has_obs = par_full[OBS] > 0.0 and not coupled  # the observer rides apart
     ncols = S if coupled else NPLANT
     cond = par_full[COND] > 0.0
-    tail = coupled and tail_applies(par_full, model[4])  # the observer's exact tail
+    exact_tail = exact > 0.0  # integrator.exact_tail
+    tail = exact_tail and coupled and tail_applies(par_full, model[4])  # the observer's
+    # exact tail; the formation's (the ideal law, dense path)
+    ftail = exact_tail and kind.ndim == 1 and formation_tail_applies(par_full)
     par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
     if has_obs:
         par[OBS] = 0.0  # the plant's stages skip the observer
@@ -394,6 +400,12 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
         moved = project(y, par)
         if tail and enter_tail(y, par, work[7], atol[0], rtol):  # (.observer_tail)
             moved = True
+        if ftail:  # (.formation_tail)
+            target_at(t_new, model[3], par[TAB_H], tg)
+            if formation_tail(y, par, model[2], tg, work[7], work[4], atol, rtol):
+                moved = True
+            if on_formation_tail(work[7]):
+                stats[ST_TAIL] += 1
         t = t_new
         steps += 1
         stats[ST_STEPS] += 1

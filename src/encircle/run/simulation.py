@@ -551,6 +551,7 @@ def _run_group(group: list[Scenario], n: int, t_end: float, meth, ts: np.ndarray
         info.update(steps=int(stats[r, L.ST_STEPS]), rejected=int(stats[r, L.ST_REJECTED]),
                     forced=int(stats[r, L.ST_FORCED]), rhs_evaluations=int(stats[r, L.ST_RHS]),
                     bound_events=int(stats[r, L.ST_BOUND]),
+                    tail_steps=int(stats[r, L.ST_TAIL]),
                     limited=bool(stats[r, L.ST_LIMITED]) or jump is not None,
                     diverged=diverged_at is not None)
         if diverged_at is not None:
