@@ -1,6 +1,8 @@
 """The adaptive method's sliding band (``integrator.sliding_band``, issue 30): after
 finite-time convergence a UAV's speed and heading errors count by the position error they
 make within the step, so the chatter of ``sig(x)^a``, ``a < 1``, no longer sets the step.
+The band acts on the integrated tail (``integrator.exact_tail = "integrated"``; the default
+solves it exactly, tests/test_formation_tail.py).
 
 Oracles: a tight reference (rtol = atol = 1e-12, the band off) for positions,."""
 
@@ -18,7 +20,8 @@ def paper_runs():
     scen = encircle.paper_scenarios()
     ref = encircle.simulate_many(scen, t_end=T_END,
                                  method=Adaptive(rtol=1e-12, atol=1e-12, h_min=1e-9,
-                                                 max_steps=5_000_000, sliding_band=0.0))
+                                                 max_steps=5_000_000, sliding_band=0.0,
+                                                 exact_tail="integrated"))
     return scen, ref
 
 
@@ -31,7 +34,7 @@ BAND = 1e-5  # the band measured in docs/performance.md
 
 def test_every_paper_run_within_budget_of_tight_reference(paper_runs):
     scen, ref = paper_runs
-    res = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(sliding_band=BAND))
+    res = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
     assert res[0].integrator["sliding_band"] == BAND
     for s, a, b in zip(scen, res, ref):
         assert _err(a, b) <= 1e-4, s.name
@@ -47,7 +50,7 @@ def test_tail_error_is_bounded_by_band(paper_runs):
     band = 3e-5
     ft = [k for k, s in enumerate(scen) if s.controller.tau < 0.0]
     res = encircle.simulate_many([scen[k] for k in ft], t_end=T_END,
-                                 method=Adaptive(sliding_band=band))
+                                 method=Adaptive(sliding_band=band, exact_tail="integrated"))
     for s, a, b in zip([scen[k] for k in ft], res, [ref[k] for k in ft]):
         tail = a.t >= 30.0
         d = np.abs(a.positions[tail, :4] - b.positions[tail, :4]).max()
@@ -61,8 +64,8 @@ def test_band_off_by_default():
 def test_band_cuts_steps_of_finite_time_runs(paper_runs):
     scen, _ = paper_runs
     ft = [s for s in scen if s.controller.tau == -0.2]
-    on = encircle.simulate_many(ft, t_end=T_END, method=Adaptive(sliding_band=BAND))
-    off = encircle.simulate_many(ft, t_end=T_END)  # the default: the band off
+    on = encircle.simulate_many(ft, t_end=T_END, method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
+    off = encircle.simulate_many(ft, t_end=T_END, method=Adaptive(exact_tail="integrated"))
     for a, b in zip(on, off):
         assert a.integrator["rhs_evaluations"] * 1.5 < b.integrator["rhs_evaluations"]
         assert not a.integrator["limited"]

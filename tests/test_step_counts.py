@@ -15,9 +15,10 @@ def _stage_identity(i):
 
 
 def test_limited_run_counts_its_fixed_steps():
-    s = encircle.paper_scenario("A", -0.2)
-    short = encircle.simulate(s, t_end=40.0, method=Adaptive(max_steps=1000)).integrator
-    long = encircle.simulate(s, t_end=150.0, method=Adaptive(max_steps=1000)).integrator
+    s = encircle.paper_scenario("A", -0.2)  # its tail integrated: the chatter's steps
+    m = Adaptive(max_steps=1000, exact_tail="integrated")
+    short = encircle.simulate(s, t_end=40.0, method=m).integrator
+    long = encircle.simulate(s, t_end=150.0, method=m).integrator
     assert short["limited"] and long["limited"]
     # the same budget spent, then fixed steps over the rest: more rest, more steps
     assert 1000 < short["steps"] < long["steps"]
