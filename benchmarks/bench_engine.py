@@ -1,5 +1,8 @@
-"""W1: the paper's ten runs (sets A and B x five tau, 150 s, sampled every 0.1 s), three ways,
-measured in one run on this machine, with each way's accuracy against a tight reference.
+"""W1: the paper's ten runs (sets A and B x five tau, 150 s, sampled every 0.1 s), several
+ways, measured in one run on this machine, with each way's accuracy against a tight
+reference: encircle (its finite-time tails solved exactly, the default, and integrated), a
+plain compiled adaptive Dormand-Prince on the same model (``plain_dopri.py``: issue 30's
+baseline), a numpy per-agent RK4 loop and scipy's ``solve_ivp``.
 
     python benchmarks/bench_engine.py [--quick]
 
@@ -19,6 +22,9 @@ import numpy as np
 import encircle
 from encircle.model.integrator import Adaptive
 from encircle.paper.reference import ReferenceModel
+
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+from plain_dopri import run_all as plain_dopri  # noqa: E402  (this folder's baseline)
 
 T_END = 150.0
 
@@ -74,16 +80,26 @@ def main(argv=None):
     print("W1: 10 paper runs x 150 s, output every 0.1 s")
     ref = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(rtol=1e-12, atol=1e-12, h_min=1e-9,
                                                                      max_steps=5_000_000,
-                                                                     sliding_band=0.0))
+                                                                     sliding_band=0.0,
+                                                                     exact_tail="integrated"))
     ref_pos = np.stack([r.positions[:, :4] for r in ref])
 
     encircle.simulate_many(scen, t_end=T_END)  # load the compiled kernels
     t_enc, res = best_of(lambda: encircle.simulate_many(scen, t_end=T_END), 5)
     err_enc = np.abs(np.stack([r.positions[:, :4] for r in res]) - ref_pos).max()
     t_ser, _ = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, parallel=False), 3)
+    # the finite-time tails integrated as they are (integrator.exact_tail = "integrated")
+    integ = Adaptive(exact_tail="integrated")
+    encircle.simulate_many(scen, t_end=T_END, method=integ)
+    t_int, res_int = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, method=integ), 5)
+    err_int = np.abs(np.stack([r.positions[:, :4] for r in res_int]) - ref_pos).max()
+    # issue 30's baseline: a plain compiled adaptive Dormand-Prince, rtol = atol = 1e-9
+    plain_dopri(scen, T_END, ts)  # compile (cached) and load
+    t_plain, (pos_plain, steps_plain) = best_of(lambda: plain_dopri(scen, T_END, ts), 5)
+    err_plain = np.abs(pos_plain - ref_pos).max()
     # the same with the sliding band (integrator.sliding_band = 1e-5 m; default 0: every
     # state's error against rtol and atol, also after finite-time convergence)
-    slid = Adaptive(sliding_band=1e-5)
+    slid = Adaptive(sliding_band=1e-5, exact_tail="integrated")
     encircle.simulate_many(scen, t_end=T_END, method=slid)
     t_slid, res_slid = best_of(lambda: encircle.simulate_many(scen, t_end=T_END, method=slid), 5)
     err_slid = np.abs(np.stack([r.positions[:, :4] for r in res_slid]) - ref_pos).max()
@@ -108,7 +124,9 @@ def main(argv=None):
     rows = [
         (f"encircle ({info['method']}, rtol=atol={info['rtol']:g}), 2 cores", t_enc, err_enc),
         ("encircle, same, one core", t_ser, err_enc),
-        ("encircle, sliding_band = 1e-5 m (sliding-regime control), 2 cores", t_slid, err_slid),
+        ("encircle, tails integrated (exact_tail = \"integrated\"), 2 cores", t_int, err_int),
+        ("encircle, tails integrated, sliding_band = 1e-5 m, 2 cores", t_slid, err_slid),
+        ("plain compiled Dormand-Prince, rtol=atol=1e-9, 2 cores", t_plain, err_plain),
         (f"numpy per-agent loop, RK4 dt=0.01 ({'15 s' if args.quick else '1 run'} scaled)", t_np, err_np),
         ("scipy solve_ivp RK45 rtol=atol=1e-6, numpy rhs", t_sp, err_sp),
     ]
@@ -119,14 +137,21 @@ def main(argv=None):
           f">= 20x faster than solve_ivp ({t_sp / t_enc:.0f}x: {'met' if t_sp / t_enc >= 20 else 'MISSED'}); "
           f"positions within 1e-4 m of the reference ({'met' if err_enc <= 1e-4 else 'MISSED'})")
     steps = [r.integrator["steps"] for r in res]
+    tail = [r.integrator["tail_steps"] for r in res]
+    steps_int = [r.integrator["steps"] for r in res_int]
     steps_slid = [r.integrator["steps"] for r in res_slid]
     evals = sum(r.integrator["rhs_evaluations"] for r in res)
+    evals_int = sum(r.integrator["rhs_evaluations"] for r in res_int)
     evals_slid = sum(r.integrator["rhs_evaluations"] for r in res_slid)
-    print(f"steps per run: {steps} (sliding_band = 1e-5: {steps_slid}); evaluations {evals} "
-          f"against {evals_slid}")
-    for name, t, e in (("defaults", t_enc, err_enc), ("sliding_band = 1e-5", t_slid, err_slid)):
+    print(f"steps per run: {steps} ({tail} on the exact tail); tails integrated: {steps_int}; "
+          f"with the sliding band: {steps_slid}; plain Dormand-Prince: {steps_plain.tolist()}")
+    print(f"evaluations: {evals}; tails integrated {evals_int}; sliding band {evals_slid}")
+    for name, t, e in (("defaults", t_enc, err_enc), ("tails integrated", t_int, err_int)):
+        ok = t <= 0.045 and e <= 1e-4
         print(f"target (issue 30): W1 <= 0.045 s at <= 1e-4 m, {name}: {t:.3f} s, {e:.1e} m "
-              f"({'met' if t <= 0.045 and e <= 1e-4 else 'MISSED'})")
+              f"({'met' if ok else 'MISSED'}); against the plain Dormand-Prince of this run "
+              f"({t_plain:.3f} s): {t / t_plain:.2f}x (the issue's 0.045 / 0.062 s: <= 0.73x, "
+              f"{'met' if t / t_plain <= 0.73 and e <= 1e-4 else 'MISSED'})")
     observer_in_the_loop()
     imp, first = fresh_process_first_simulate()
     print(f"fresh process: import encircle {imp:.2f} s, first simulate {first:.2f} s "
