@@ -9,6 +9,7 @@ at a tight tolerance, and the target's own acceleration (finite differences of i
 
 import dataclasses
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -163,3 +164,23 @@ def test_entry_puts_the_swarm_exactly_on_its_slots():
     fast = pack_engine_params(s.replace(**{"uav.v_max": 10.0}), SLOTS, 0.01)
     y, c = state(0.0, 0.0), np.zeros((s.n, 10))
     assert not formation_tail(y, fast, off, tgt, c, rooted, atol, rtol)
+
+
+def test_the_large_swarm_path_flies_the_same_tail():
+    # 64 UAVs of the lattice example (tau = -0.1, rtol = atol = 1e-6) on the neighbour lists
+    # and on the dense path: both reach the tail, and agree to the tolerance's order
+    from encircle.io.scenario_file import load_scenario
+
+    spec = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "lattice-1024.toml",
+                         ["initial.n=64"])
+    runs = {path: encircle.simulate(spec.scenario, t_end=30.0, method=spec.integrator,
+                                    t_sample=0.5, path=path) for path in ("sparse", "dense")}
+    chatter = encircle.simulate(spec.scenario, t_end=30.0, t_sample=0.5, path="sparse",
+                                method=dataclasses.replace(spec.integrator,
+                                                           exact_tail="integrated"))
+    for r in runs.values():
+        assert r.integrator["tail_steps"] > 0
+        assert r.formation_error[r.t >= 25.0].max() < 1e-6
+    assert chatter.formation_error[chatter.t >= 25.0].max() > 1e-5  # the lag it removes
+    assert np.abs(runs["sparse"].positions - runs["dense"].positions).max() < 2e-3
+    assert np.abs(runs["sparse"].positions - chatter.positions).max() < 2e-3

@@ -256,8 +256,8 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
     cond = par_full[COND] > 0.0
     exact_tail = exact > 0.0  # integrator.exact_tail
     tail = exact_tail and coupled and tail_applies(par_full, model[4])  # the observer's
-    # exact tail; the formation's (the ideal law, dense path)
-    ftail = exact_tail and kind.ndim == 1 and formation_tail_applies(par_full)
+    # exact tail; the formation's (the ideal law)
+    ftail = exact_tail and formation_tail_applies(par_full)
     par = bounded_copy(par_full, n)  # per-UAV speed bounds: see .speed_bound
     if has_obs:
         par[OBS] = 0.0  # the plant's stages skip the observer

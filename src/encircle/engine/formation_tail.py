@@ -43,8 +43,10 @@ So the adaptive method solves it exactly (:func:`formation_tail`, after each acc
 
 Not applied where the error system above does not hold, or is not the one the law sees:
 another ``neighbour_accel`` mode, a zero-order hold, real conditions, wind, rotating slots,
-the observer's or the GPS speed in the loop, the large-swarm path; nor with
-``integrator.exact_tail = false``. The fixed-step method integrates the law as it is.
+the observer's or the GPS speed in the loop; nor with ``integrator.exact_tail =
+"integrated"``. The fixed-step method integrates the law as it is. Both engine paths: the
+large-swarm path's law on the tail (:func:`.sparse_law.tail_control_law`) skips the
+consensus terms, the list rebuilds and the conjugate-gradient solve.
 
 The flag rides in the kinematics cache ``c[:, FTAIL]`` (every row alike).
 """
@@ -86,7 +88,7 @@ def formation_tail_applies(par):
     """Whether the formation's error system is the autonomous one of the module docstring
     and the law reads it: a law with a finite-time degree, the exact neighbour
     accelerations, continuous control, no real condition, no wind, fixed slots and the true
-    speeds (the dense path: the caller's test)."""
+    speeds."""
     return (par[TAIL_DEG] < 0.0 and int(par[MODE]) == MODE_EXACT and par[TS] == 0.0
             and not par[COND] > 0.0 and not par[WIND] > 0.0 and par[ORBIT] == 0.0
             and not par[SPEED_SRC] > 0.0 and not par[GPS] > 0.0)

@@ -77,6 +77,7 @@ from encircle.engine.neighbours import rooted_bfs
 from encircle.engine.moving_slots import (list_slot_terms, relative_state, slot_at, slot_velocity_x,
                                           slot_velocity_y)
 from encircle.engine.safety_filter import list_filter
+from encircle.engine.formation_tail import tail_accelerations
 from encircle.engine.rhs import apply_input, relative_residual
 from encircle.numerics.preconditioner import apply_two_level
 from encircle.model.limits import DENSE_MAX_N
@@ -84,7 +85,7 @@ from encircle.model.limits import DENSE_MAX_N
 __all__ = ["MODE_EXACT", "MODE_PREVIOUS", "MODE_TARGET", "MODE_ROUNDS", "MODE_CHEBYSHEV",
            "DENSE_MAX_N", "chebyshev_rounds", "rounds_residual", "jacobi_row",
            "consensus_terms", "consensus_terms_parallel",
-           "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "WarmStart",
+           "edge_list", "edge_matvec", "cg_solve", "jacobi_rounds", "sparse_control_law", "tail_control_law", "WarmStart",
            "warm_guess", "warm_store", "new_work", "use_sparse", "PAIR_CHUNK", "SKIN_FRACTION",
            "MAX_CG_ITERATIONS"]
 
@@ -612,6 +613,26 @@ def _apply_inputs(y, par, acc, vel, u, exact, rooted):
         u[i, 0], u[i, 1], acc[i, 0], acc[i, 1] = apply_input(
             y[i, V], np.cos(y[i, PHI]), np.sin(y[i, PHI]), acc[i, 0], acc[i, 1],
             exact and rooted[i] == 0, par, i)
+
+
+@njit(cache=True)
+def tail_control_law(y, par, tgt, nbr, cnt, u, acc, rooted, guess, work):
+    """The law on the formation's exact tail (:mod:`.formation_tail`) over neighbour lists:
+    ``c = 0``, so ``p''_i = p''_t`` for every UAV (also into ``guess``, the exact solve's
+    warm start), then what :func:`sparse_control_law` applies: the limits, the speed bound
+    and the safety filter. The lists need no rebuild there: the UAVs' relative positions are
+    those of the slots."""
+    vel = work[5]
+    for i in range(y.shape[0]):
+        vel[i, 0] = y[i, V] * np.cos(y[i, PHI])
+        vel[i, 1] = y[i, V] * np.sin(y[i, PHI])
+    tail_accelerations(tgt, acc, rooted)
+    for i in range(y.shape[0]):
+        guess[i, 0] = acc[i, 0]
+        guess[i, 1] = acc[i, 1]
+    _apply_inputs(y, par, acc, vel, u, True, rooted)
+    if par[SF_KIND] > 0.0:
+        list_filter(y, par, vel, nbr, cnt, u, acc)
 
 
 @njit(cache=True)

@@ -70,10 +70,12 @@ from encircle.engine.sparse_law import (
     MAX_CG_ITERATIONS,
     SKIN_FRACTION,
     sparse_control_law,
+    tail_control_law,
     use_sparse,
     warm_guess,
     warm_store,
 )
+from encircle.engine.formation_tail import on_formation_tail
 from encircle.engine.swarm_conditions import memo_space, sparse_cond_control, sparse_step_start
 from encircle.engine.speed_bound import (
     clip_free,
@@ -105,8 +107,7 @@ def _sparse_work(n, cap):
     # all arrays (no container): the kernels between the integrator and the law are compiled
     # without reference counting, which cannot pass containers through; c (n, 10): as the
     # dense path's (rhs.work_arrays), c[:, 6:8] the observer's origin (.observer_frame),
-    # c[:, 8] its tail flag (.observer_tail), c[:, 9] the formation's (.formation_tail, 0
-    # on this path)
+    # c[:, 8] its tail flag (.observer_tail), c[:, 9] the formation's (.formation_tail)
     return (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2)),
             np.zeros(n + 1, dtype=np.int64), np.zeros((n, cap), dtype=np.int32),
             np.zeros(n, dtype=np.int64), np.zeros((n, 10)), np.zeros(6), np.zeros((n, cap)),
@@ -140,6 +141,11 @@ def _sparse_control(t, y, model, work, law):
      coarse, sstat, hist, th, memo) = work  # sstat: CG products, rebuilds, capacity needed,
     # bw, m, fallbacks; hist, th: the last two exact solves and their times (the warm start);
     # memo: the point of the last evaluation under real conditions (.swarm_conditions)
+    if on_formation_tail(c):  # the swarm on its slots, exactly (.formation_tail)
+        target_at(t, ttab, par[TAB_H], tgt)
+        tail_control_law(y, par, tgt, nbr, cnt, u, acc, rooted, guess, swork)
+        warm_store(t, guess, hist, th)
+        return
     R, sigma = par[RANGE], par[SIGMA]
     skin = SKIN_FRACTION * R
     rebuilt = False
