@@ -88,8 +88,13 @@ from encircle.engine.swarm import (
     overflowed,
     step_start,
 )
-from encircle.engine.observer_tail import enter_tail, tail_applies
-from encircle.engine.formation_tail import formation_tail, formation_tail_applies, on_formation_tail
+from encircle.engine.observer_tail import enter_tail, observer_output, tail_applies
+from encircle.engine.formation_tail import (
+    formation_tail,
+    formation_tail_applies,
+    on_formation_tail,
+    shift_riding_observer,
+)
 from encircle.engine.stepping import project, refresh_memory, track_events
 
 __all__ = ["run_dopri", "sliding_room", "observer_room"]
@@ -173,8 +178,7 @@ def _observer_excess(y, i, h, c):
     """``|z_i - zh_i| + h |v_i - vh_i|`` of UAV ``i``'s speed observer in the state ``y``
     (``z = x cos phi + y sin phi``, reading decision 5; the true, noise-free ``z``; ``x, y``
     relative to the observer's origin ``c[i, 6:8]``, :mod:`.observer_frame`)."""
-    z = (y[i, X] - c[i, 6]) * np.cos(y[i, PHI]) + (y[i, Y] - c[i, 7]) * np.sin(y[i, PHI])
-    return abs(z - y[i, ZH]) + h * abs(y[i, V] - y[i, VH])
+    return abs(observer_output(y, i, c) - y[i, ZH]) + h * abs(y[i, V] - y[i, VH])
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -402,8 +406,12 @@ def run_dopri(y0, model, law, kind, opts, t_end, t_sample, out):
             moved = True
         if ftail:  # (.formation_tail)
             target_at(t_new, model[3], par[TAB_H], tg)
+            if has_obs:
+                copy_into(ys, y)
             if formation_tail(y, par, model[2], tg, work[7], work[4], atol, rtol):
                 moved = True
+                if has_obs:  # the observer riding along moves with the state
+                    shift_riding_observer(ys, y, obs, owork[8])
             if on_formation_tail(work[7]):
                 stats[ST_TAIL] += 1
         t = t_new

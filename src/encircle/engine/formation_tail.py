@@ -28,8 +28,8 @@ So the adaptive method solves it exactly (:func:`formation_tail`, after each acc
 - **Entry.** Every UAV has a path to the target and is inside the ball ``|e_i| <= eps``,
   ``|e'_i| <= eps^(1 + d)`` per coordinate, ``eps = BALL (atol + rtol |p_i|)`` (``|p_i|``:
   the larger coordinate; ``BALL`` times the step's own tolerance on the position, the size
-  the integrated errors chatter at), and the tail's input is the law's (above). The swarm is then put
-  on the slots (``p_i = p_t + P_i``, speed ``|p'_t|``, heading that of ``p'_t``), and the law
+  the integrated errors chatter at), and the tail's input is the law's (above). The swarm is
+  then put on the slots (``p_i = p_t + P_i``, speed ``|p'_t|``, heading that of ``p'_t``), and the law
   reads ``c = 0`` (:func:`tail_accelerations`: ``p''_i = p''_t``; the limits, the speed
   bound and the safety filter act as always). By homogeneity the true solution from that
   ball reaches 0 within ``T_1 eps^(-d)`` (``T_1``: the settling time from the unit sphere)
@@ -73,7 +73,7 @@ from encircle.engine.layout import (
 from encircle.model.dynamics import saturate_input, turn_limit
 
 __all__ = ["FTAIL", "BALL", "formation_tail_applies", "on_formation_tail", "tail_accelerations",
-           "formation_tail"]
+           "formation_tail", "shift_riding_observer"]
 
 #: the kinematics cache's column of the formation's tail flag (1.0 in every row: on it)
 FTAIL = 9
@@ -169,3 +169,19 @@ def formation_tail(y, par, offsets, tgt, c, rooted, atol, rtol):
         y[i, PHI] += np.remainder(heading - y[i, PHI] + np.pi, 2.0 * np.pi) - np.pi
         c[i, FTAIL] = 1.0
     return True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def shift_riding_observer(before, after, obs, org):
+    """A speed observer riding along (not in the loop, :mod:`.observer_ride`) moves with a
+    state the tail put on the slots: ``zh`` by the change of ``z = (x - o_x) cos phi + (y -
+    o_y) sin phi`` (``org (n, 2)``: its origin), ``vh`` by the speed's, so that its error
+    ``z - zh`` is what it was. The move corrects the integrator's error, which the observer
+    never measured (as :func:`.stepping.project` moves ``vh`` with a projected speed)."""
+    for i in range(obs.shape[0]):
+        ox, oy = org[i, 0], org[i, 1]
+        c0, s0 = np.cos(before[i, PHI]), np.sin(before[i, PHI])
+        c1, s1 = np.cos(after[i, PHI]), np.sin(after[i, PHI])
+        obs[i, 0] += ((after[i, X] - ox) * c1 + (after[i, Y] - oy) * s1
+                      - (before[i, X] - ox) * c0 - (before[i, Y] - oy) * s0)
+        obs[i, 1] += after[i, V] - before[i, V]
