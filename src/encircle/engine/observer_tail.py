@@ -45,10 +45,20 @@ from numba import njit
 
 from encircle.engine.layout import OTAU, PHI, V, VH, WIND, X, Y, ZH
 
-__all__ = ["TAIL", "tail_applies", "enter_tail"]
+__all__ = ["TAIL", "tail_applies", "enter_tail", "observer_output"]
 
 #: the kinematics cache's column of the tail flag (1.0: UAV on the exact tail)
 TAIL = 8
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observer_output(y, i, c):
+    """UAV ``i``'s true, noise-free observer output ``z = x cos phi + y sin phi`` (reading
+    decision 5, ``eqn:stateTrnsfmEstm`` corrected), ``x, y`` relative to the observer's
+    origin ``c[i, 6:8]`` (:mod:`.observer_frame`; :func:`.rhs.observer_rhs` measures it
+    with the noise)."""
+    ph = y[i, PHI]
+    return (y[i, X] - c[i, 6]) * np.cos(ph) + (y[i, Y] - c[i, 7]) * np.sin(ph)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -69,8 +79,7 @@ def enter_tail(y, par, c, atol, rtol):
     for i in range(y.shape[0]):
         if c[i, TAIL] > 0.0:
             continue
-        ph = y[i, PHI]
-        z = (y[i, X] - c[i, 6]) * np.cos(ph) + (y[i, Y] - c[i, 7]) * np.sin(ph)
+        z = observer_output(y, i, c)
         eps = atol + rtol * abs(z)
         if abs(z - y[i, ZH]) <= eps and abs(y[i, V] - y[i, VH]) <= eps ** (1.0 + par[OTAU]):
             y[i, ZH] = z
