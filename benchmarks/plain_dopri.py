@@ -62,7 +62,8 @@ def _target(t, tab, h, out):
     h01 = th * th * (3 - 2 * th)
     h11 = th * th * (th - 1)
     for d in range(2):
-        out[d] = h00 * tab[k, d] + h10 * h * tab[k, 2 + d] + h01 * tab[k + 1, d] + h11 * h * tab[k + 1, 2 + d]
+        out[d] = (h00 * tab[k, d] + h10 * h * tab[k, 2 + d] + h01 * tab[k + 1, d]
+                  + h11 * h * tab[k + 1, 2 + d])
         out[2 + d] = (h00 * tab[k, 2 + d] + h10 * h * tab[k, 4 + d] + h01 * tab[k + 1, 2 + d]
                       + h11 * h * tab[k + 1, 4 + d])
         out[4 + d] = (1 - th) * tab[k, 4 + d] + th * tab[k + 1, 4 + d]

@@ -65,7 +65,8 @@ def test_on_the_tail_the_swarm_flies_its_slots_at_a_coarse_tolerance():
     s = encircle.paper_scenario("A", -0.1)
     m = Adaptive(rtol=1e-6, atol=1e-6)
     tail = encircle.simulate(s, t_end=100.0, method=m)
-    chatter = encircle.simulate(s, t_end=100.0, method=dataclasses.replace(m, exact_tail="integrated"))
+    chatter = encircle.simulate(s, t_end=100.0,
+                                method=dataclasses.replace(m, exact_tail="integrated"))
     assert tail.integrator["tail_steps"] > 0
     late = tail.t >= 60.0
     assert tail.formation_error[late].max() < 1e-6

@@ -34,7 +34,8 @@ BAND = 1e-5  # the band measured in docs/performance.md
 
 def test_every_paper_run_within_budget_of_tight_reference(paper_runs):
     scen, ref = paper_runs
-    res = encircle.simulate_many(scen, t_end=T_END, method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
+    res = encircle.simulate_many(scen, t_end=T_END,
+                                 method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
     assert res[0].integrator["sliding_band"] == BAND
     for s, a, b in zip(scen, res, ref):
         assert _err(a, b) <= 1e-4, s.name
@@ -64,7 +65,8 @@ def test_band_off_by_default():
 def test_band_cuts_steps_of_finite_time_runs(paper_runs):
     scen, _ = paper_runs
     ft = [s for s in scen if s.controller.tau == -0.2]
-    on = encircle.simulate_many(ft, t_end=T_END, method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
+    on = encircle.simulate_many(ft, t_end=T_END,
+                                method=Adaptive(sliding_band=BAND, exact_tail="integrated"))
     off = encircle.simulate_many(ft, t_end=T_END, method=Adaptive(exact_tail="integrated"))
     for a, b in zip(on, off):
         assert a.integrator["rhs_evaluations"] * 1.5 < b.integrator["rhs_evaluations"]
