@@ -162,7 +162,7 @@ def input_box(v, lo_v, hi_v, max_accel, max_turn, k, turn0, budget):
     return lo, hi, v * min(max_turn, max(abs(turn0), budget))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
              shift, acts=None, aj=None):
     """UAV ``i``'s programme (S3) from the nominal ``w_0``, its pair rows lowered by
@@ -205,7 +205,7 @@ def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
     return bx, by, best < np.inf
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
                  acts, aj):
     """The least lowering ``s >= 0`` of the pair rows that makes UAV ``i``'s polygon
@@ -236,7 +236,7 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
     return top + _SLACK_MARGIN * (1.0 + top)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
     """Filter UAV ``i``'s applied input ``u[i]`` (and ``acc[i] = M_i u_i``) in place, over
     its ``m`` neighbours (``dense``: every other UAV; else ``nbr[i, :m]``); ``c[:, vc],
@@ -323,7 +323,7 @@ def dense_filter(y, par, c, u, acc, acts=None, own=None):
     return worst
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0, own=None):
     """Every UAV's input filtered over its neighbour list ``nbr[i, :cnt[i]]`` (the
     large-swarm path; ``vel[:, vc:vc + 2]``: the velocities); ``acts`` and ``own`` as
