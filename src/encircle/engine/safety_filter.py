@@ -164,11 +164,14 @@ def input_box(v, lo_v, hi_v, max_accel, max_turn, k, turn0, budget):
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
-             shift, acts=None, aj=None):
+             shift, acts=None, aj=None, first=False):
     """UAV ``i``'s programme (S3) from the nominal ``w_0``, its pair rows lowered by
     ``shift``: ``(wx, wy, found)``, exact (module docstring); ``found`` False when the
     polygon is empty. ``acts, aj``: the neighbours whose filter does not act and their
-    accelerations (:func:`filter_uav`)."""
+    accelerations (:func:`filter_uav`). ``first``: only whether the polygon is empty is
+    wanted (the slack's bisection, :func:`state_slack`): the first feasible candidate is
+    returned, not the nearest; ``found`` is the same, since the candidates are tried in the
+    same order and any feasible one makes it True."""
     if _feasible(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
                  shift, acts, aj):
         return w0x, w0y, True
@@ -186,6 +189,8 @@ def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
         if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2,
                                      rng2, lo, hi, wt, shift, acts, aj):
             best, bx, by = dist, wx, wy
+            if first:
+                return bx, by, True
         for q in range(K):
             if q == k:
                 continue
@@ -202,6 +207,8 @@ def solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo,
             if dist < best and _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1,
                                          g2, rng2, lo, hi, wt, shift, acts, aj):
                 best, bx, by = dist, wx, wy
+                if first:
+                    return bx, by, True
     return bx, by, best < np.inf
 
 
@@ -223,7 +230,7 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
     for _ in range(_SLACK_STEPS):
         mid = 0.5 * (bot + top)
         _, _, ok = solve_qp(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
-                            lo, hi, wt, mid, acts, aj)
+                            lo, hi, wt, mid, acts, aj, True)  # (only whether it is empty)
         if ok:
             top = mid
         else:
@@ -402,8 +409,9 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
                                0.0 if turn is None else turn[i], par[SF_TURN])
         d = par[SF_DIST]
         w0x = min(max(0.0, lo), hi)
+        # only whether the polygon is empty is wanted: the first feasible candidate will do
         _, _, ok = solve_qp(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si, d * d, par[SF_G1],
-                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj)
+                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj, True)
         out[i] = 0.0 if ok else _least_slack(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si,
                                              d * d, par[SF_G1], par[SF_G2],
                                              par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
