@@ -348,19 +348,22 @@ def list_filter(y, par, vel, nbr, cnt, u, acc, acts=None, vc=0, own=None):
 
 
 @njit(cache=True, error_model="numpy")
-def _in_range(y, rng):
+def _in_range(y, rng, nbr0, cnt0):
     """Each UAV's neighbours that may be within ``rng`` of it at positions ``y (n, >=2)``:
     ``(nbr (n, cap) int64, cnt (n,), found)``, row ``i`` ascending in
     ``nbr[i, :cnt[i]]``; every ``j`` with ``|p_ij|^2 <= rng^2`` is listed (a cell list of
     side just above ``rng``, :func:`.neighbours.build_lists`), and the others listed are
     unused rows of :func:`_row`, so a programme over the list is the dense one's, bit for
     bit (the same used rows in the same order; O(n d) work for ``d`` UAVs in range, not
-    O(n^2)). ``found`` False (and empty lists) if a position is not finite: no grid, the
-    dense loop then."""
+    O(n^2)). ``found`` False, with the placeholders ``nbr0, cnt0``, up to ``DENSE_MAX_N``
+    UAVs (every pair: no cell list to build, the same rows) or if a position is not finite
+    (no grid): the dense loop then."""
     n = y.shape[0]
+    if n <= DENSE_MAX_N:
+        return nbr0, cnt0, False
     for i in range(n):
         if not (np.isfinite(y[i, X]) and np.isfinite(y[i, Y])):
-            return np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64), False
+            return nbr0, cnt0, False
     cnt = np.zeros(n, dtype=np.int64)
     cap = 32
     while True:
@@ -372,6 +375,48 @@ def _in_range(y, rng):
     for i in range(n):
         nbr[i, :cnt[i]].sort()
     return nbr, cnt, True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _slack_rows(y, par, out, turn, acts, aj, c, nbr, cnt, dense):
+    """:func:`state_slack`'s programmes, each UAV's, over every other UAV (``dense``) or
+    its list ``nbr[i, :cnt[i]]``; ``c (n, 4)``: each UAV's velocity, cosine and sine of its
+    heading. Without reference counts (``_nrt=False``: the arrays' atomic increments and
+    decrements at each call of the solver were half of this kernel's time)."""
+    n = y.shape[0]
+    d = par[SF_DIST]
+    for i in range(n):
+        if acts is not None:
+            if acts[i] == 0.0:
+                out[i] = 0.0
+                continue
+        m = n - 1 if dense else cnt[i]
+        v = y[i, V]
+        ci, si = c[i, 2], c[i, 3]
+        lo, hi, wt = input_box(v, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
+                               turn_limit(v, turn_of(par, i), bank_of(par, i)), par[SF_G1],
+                               0.0 if turn is None else turn[i], par[SF_TURN])
+        w0x = min(max(0.0, lo), hi)
+        # only whether the polygon is empty is wanted: the first feasible candidate will do
+        _, _, ok = solve_qp(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si, d * d, par[SF_G1],
+                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj, True)
+        out[i] = 0.0 if ok else _least_slack(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si,
+                                             d * d, par[SF_G1], par[SF_G2],
+                                             par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
+
+
+@njit(cache=True, error_model="numpy")
+def _slack_at(y, par, out, turn, acts, aj, c, nbr0, cnt0):
+    """:func:`state_slack` with its scratch: ``c (n, 4)`` (each UAV's velocity, cosine and
+    sine of its heading, computed once) and the placeholders of :func:`_in_range`."""
+    for i in range(y.shape[0]):
+        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+        c[i, 0] = y[i, V] * ci
+        c[i, 1] = y[i, V] * si
+        c[i, 2] = ci
+        c[i, 3] = si
+    nbr, cnt, found = _in_range(y, par[SF_RANGE], nbr0, cnt0)
+    _slack_rows(y, par, out, turn, acts, aj, c, nbr, cnt, not found)
 
 
 @njit(cache=True, error_model="numpy")
@@ -386,45 +431,30 @@ def state_slack(y, par, out, turn=None, acts=None, aj=None):
     ``turn``), so the result finds the slack's times at the output samples. ``acts, aj``:
     None, or where the UAVs' filters act and their applied accelerations ``(n, 2)``
     (:func:`filter_uav`; 0 slack where a filter does not act)."""
-    n = y.shape[0]
-    c = np.empty((n, 2))
-    for i in range(n):
-        c[i, 0] = y[i, V] * np.cos(y[i, PHI])
-        c[i, 1] = y[i, V] * np.sin(y[i, PHI])
-    if n <= DENSE_MAX_N:  # few UAVs: every pair, no cell list to build (the same rows)
-        nbr, cnt, found = np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64), False
-    else:
-        nbr, cnt, found = _in_range(y, par[SF_RANGE])
-    dense = not found
-    for i in range(n):
-        if acts is not None:
-            if acts[i] == 0.0:
-                out[i] = 0.0
-                continue
-        m = n - 1 if dense else cnt[i]
-        v = y[i, V]
-        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
-        lo, hi, wt = input_box(v, v_min_of(par, i), v_max_of(par, i), accel_of(par, i),
-                               turn_limit(v, turn_of(par, i), bank_of(par, i)), par[SF_G1],
-                               0.0 if turn is None else turn[i], par[SF_TURN])
-        d = par[SF_DIST]
-        w0x = min(max(0.0, lo), hi)
-        # only whether the polygon is empty is wanted: the first feasible candidate will do
-        _, _, ok = solve_qp(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si, d * d, par[SF_G1],
-                            par[SF_G2], par[SF_RANGE] ** 2, lo, hi, wt, 0.0, acts, aj, True)
-        out[i] = 0.0 if ok else _least_slack(w0x, 0.0, m, i, y, c, 0, nbr, dense, ci, si,
-                                             d * d, par[SF_G1], par[SF_G2],
-                                             par[SF_RANGE] ** 2, lo, hi, wt, acts, aj)
+    _slack_at(y, par, out, turn, acts, aj, np.empty((y.shape[0], 4)),
+              np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
 @njit(cache=True, error_model="numpy")
-def slack_series(y, par, slack, turn):
+def slack_series(y, par, slack, turn=None, acts=None, aj=None):
     """:func:`state_slack` at each sample ``k`` of the states ``y (T, n, >=4)`` and turn
-    rates ``turn (T, n)``, into ``slack (T, n)``: one compiled call for a run's samples (a
-    call per sample cost about 3 us of dispatch each, 3 ms for a 100 s run sampled at 10 Hz,
-    as much as the run of four UAVs itself)."""
+    rates ``turn (T, n)`` (or None), into ``slack (T, n)``: one compiled call for a run's
+    samples (a call per sample cost about 3 us of dispatch each, 3 ms for a 100 s run
+    sampled at 10 Hz, as much as the run of four UAVs itself), its scratch allocated once.
+    ``acts (T, n), aj (T, n, 2)``: None, or where the filters act at each sample and the
+    applied accelerations (:func:`filter_acts`)."""
+    c = np.empty((y.shape[1], 4))
+    nbr0, cnt0 = np.zeros((1, 1), dtype=np.int64), np.zeros(1, dtype=np.int64)
     for k in range(y.shape[0]):
-        state_slack(y[k], par, slack[k], turn[k])
+        if acts is None:
+            if turn is None:
+                _slack_at(y[k], par, slack[k], None, None, None, c, nbr0, cnt0)
+            else:
+                _slack_at(y[k], par, slack[k], turn[k], None, None, c, nbr0, cnt0)
+        elif turn is None:
+            _slack_at(y[k], par, slack[k], None, acts[k], aj[k], c, nbr0, cnt0)
+        else:
+            _slack_at(y[k], par, slack[k], turn[k], acts[k], aj[k], c, nbr0, cnt0)
 
 
 def filter_acts(scenario, t) -> np.ndarray | None:
@@ -458,7 +488,7 @@ def slack_events(scenario, t, states, inputs=None) -> list:
     slack = np.zeros((T, n))
     y = np.ascontiguousarray(states[:, :, :4], dtype=float)
     turn = None if inputs is None else np.ascontiguousarray(inputs[:, :, 1], dtype=float)
-    acts = filter_acts(scenario, t)
+    acts, aj = filter_acts(scenario, t), None
     if acts is not None:
         # the applied accelerations p''_j = M_j u_j (eqn:model) of the UAVs that do not filter
         aj = np.zeros((T, n, 2))
@@ -467,15 +497,7 @@ def slack_events(scenario, t, states, inputs=None) -> list:
             du, dp = inputs[:, :, 0], inputs[:, :, 1]
             aj[..., 0] = np.cos(ph) * du - v * np.sin(ph) * dp
             aj[..., 1] = np.sin(ph) * du + v * np.cos(ph) * dp
-    if acts is None and turn is not None:  # the samples in one compiled call
-        slack_series(y, par, slack, turn)
-    else:
-        for k in range(T):
-            if acts is None:
-                state_slack(y[k], par, slack[k], None if turn is None else turn[k])
-            else:
-                state_slack(y[k], par, slack[k], None if turn is None else turn[k], acts[k],
-                            aj[k])
+    slack_series(y, par, slack, turn, acts, aj)  # the samples in one compiled call
     out = []
     for i in range(n):
         on = slack[:, i] > 0.0
