@@ -244,7 +244,7 @@ def _least_slack(w0x, w0y, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2,
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
+def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None, tc=-1):
     """Filter UAV ``i``'s applied input ``u[i]`` (and ``acc[i] = M_i u_i``) in place, over
     its ``m`` neighbours (``dense``: every other UAV; else ``nbr[i, :m]``); ``c[:, vc],
     c[:, vc + 1]``: every UAV's velocity. ``acts``: None (every UAV's filter acts), or
@@ -254,10 +254,15 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
     each UAV perceives of itself (``(n, >= 6)``: ``[x, y, vx, vy, cos phi, sin phi]``,
     :func:`.conditions.perceive`): the programme is then posed in its perceived frame and
     speed (the neighbours' relative states are sensed), and the input it returns acts
-    through the true kinematics. Returns the slack used (0: every constraint holds)."""
+    through the true kinematics. ``tc``: the column of ``c`` that holds each UAV's
+    ``cos phi`` (``sin phi`` the next, :func:`.rhs.kinematics`: the same values as here),
+    or -1 (computed here). Returns the slack used (0: every constraint holds)."""
     kind = int(par[SF_KIND])
     v = y[i, V]
-    ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
+    if tc >= 0:
+        ci, si = c[i, tc], c[i, tc + 1]
+    else:
+        ci, si = np.cos(y[i, PHI]), np.sin(y[i, PHI])
     vp, cp, sp = v, ci, si  # the speed and heading the filter works with
     if own is not None:
         cp, sp = own[i, 4], own[i, 5]
@@ -314,8 +319,9 @@ def filter_uav(i, y, c, vc, nbr, m, dense, par, u, acc, acts=None, own=None):
 
 @njit(cache=True, error_model="numpy", _nrt=False)
 def dense_filter(y, par, c, u, acc, acts=None, own=None):
-    """Every UAV's input filtered over all pairs (the dense path; ``c[:, 4:6]``: the
-    velocities, :func:`.rhs.kinematics`); ``acts``: None, or ``(n,)`` with 0 where a UAV's
+    """Every UAV's input filtered over all pairs (the dense path; ``c[:, 2:6]``: the
+    headings' cosines and sines and the velocities, :func:`.rhs.kinematics` of ``y``, as
+    :func:`.rhs.control_law` holds them); ``acts``: None, or ``(n,)`` with 0 where a UAV's
     filter does not act, ``own`` what the UAVs perceive of themselves (:func:`filter_uav`).
     Returns the largest slack."""
     n = y.shape[0]
@@ -324,7 +330,7 @@ def dense_filter(y, par, c, u, acc, acts=None, own=None):
         if acts is not None:
             if acts[i] == 0.0:
                 continue
-        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc, acts, own)
+        s = filter_uav(i, y, c, 4, c, n - 1, True, par, u, acc, acts, own, 2)
         if s > worst:
             worst = s
     return worst
