@@ -492,8 +492,10 @@ def slack_events(scenario, t, states, inputs=None) -> list:
     par = pack_engine_params(scenario, SLOTS, 1.0)
     T, n = states.shape[0], states.shape[1]
     slack = np.zeros((T, n))
-    y = np.ascontiguousarray(states[:, :, :4], dtype=float)
-    turn = None if inputs is None else np.ascontiguousarray(inputs[:, :, 1], dtype=float)
+    # the arrays as they are, not copies of their columns (the kernel reads x, y, v, phi and
+    # the turn rates in place; the copies were a quarter of this function's time)
+    y = np.ascontiguousarray(states, dtype=float)
+    turn = None if inputs is None else np.asarray(inputs, dtype=float)[:, :, 1]
     acts, aj = filter_acts(scenario, t), None
     if acts is not None:
         # the applied accelerations p''_j = M_j u_j (eqn:model) of the UAVs that do not filter
