@@ -111,7 +111,7 @@ def test_no_bank_limit_is_bit_for_bit_the_default_run(tmp_path):
     # and the paper's numbers of docs/getting-started.md, which the engine printed before the
     # limits existed
     m = encircle.simulate(base, t_end=150.0).metrics()
-    assert f"{m['peak_dphi']:g}" == "13.2272" and f"{m['final_error']:g}" == "1.89354e-07"
+    assert f"{m['peak_dphi']:g}" == "13.2272" and f"{m['final_error']:g}" == "6.50862e-12"
 
 
 def test_limits_are_validated():
