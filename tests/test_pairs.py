@@ -72,14 +72,17 @@ def test_tsitouras_default_agrees_with_dormand_prince_at_a_tight_tolerance():
     Dormand-Prince at the same (default) tolerance. The evaluations are summed over two
     runs: after convergence the chattering sets the step, and one run's count moves by a
     few per cent with the last bits of the right-hand side (0.88x or 0.91x at tau = -0.1;
-    0.79-0.81x summed with tau = -0.2)."""
+    0.79-0.81x summed with tau = -0.2). The tails integrated (``exact_tail =
+    "integrated"``): that is where the pairs differ; on the exact tail the two runs take
+    10,858 and 10,130 evaluations over 40 s, the transient's."""
     evals = {"tsit5": 0, "dopri5": 0}
     for tau in (-0.1, -0.2):
         s = encircle.paper_scenario("A", tau)
         tight = encircle.simulate(s, t_end=40.0, method=Adaptive(rtol=1e-12, atol=1e-12,
                                                                  pair="dopri5"))
-        ts = encircle.simulate(s, t_end=40.0)
-        dp = encircle.simulate(s, t_end=40.0, method=Adaptive(pair="dopri5"))
+        ts = encircle.simulate(s, t_end=40.0, method=Adaptive(exact_tail="integrated"))
+        dp = encircle.simulate(s, t_end=40.0, method=Adaptive(pair="dopri5",
+                                                              exact_tail="integrated"))
         assert ts.integrator["pair"] == "tsit5" and dp.integrator["pair"] == "dopri5"
         for r in (ts, dp):
             assert np.abs(r.positions - tight.positions).max() < 1e-4

@@ -62,7 +62,9 @@ def test_fractional_reaches_its_floor_in_finite_time_linear_decays_exponentially
     k = (len(t) // win) * win
     env = lin[:k].reshape(-1, win).max(axis=1)
     tw = t[:k].reshape(-1, win)[:, 0]
-    sel = (env < 1e-1) & (env > 1e-8) & (tw > 5)
+    # (above 1e-7: riding the plant's long steps on its formation's exact tail, the
+    # estimate's error settles at about 1e-8 m/s, the dense output's own consistency)
+    sel = (env < 1e-1) & (env > 1e-7) & (tw > 5)
     assert sel.sum() >= 8
     coef = np.polyfit(tw[sel], np.log(env[sel]), 1)
     resid = np.log(env[sel]) - np.polyval(coef, tw[sel])
