@@ -91,7 +91,7 @@ from encircle.errors import ValidationError
 from encircle.model.limits import POSITION_MAX
 from encircle.model.parameters import Component, param
 
-__all__ = ["Safety", "FILTERS", "SafetyWarning", "auto_gamma"]
+__all__ = ["Safety", "FILTERS", "SafetyWarning", "auto_gamma", "closest_slots"]
 
 #: the filters (``safety.filter``), in engine order (``"none"`` is 0)
 FILTERS = ("none", "cbf", "potential")
@@ -102,6 +102,28 @@ _GAIN_MAX = 1e6
 
 class SafetyWarning(UserWarning):
     """A formation whose slots are closer than the filter's distance."""
+
+
+def closest_slots(offsets) -> tuple[tuple[int, int], float] | None:
+    """The closest two slots of ``offsets (n, 2)``, ``((i, j), distance)`` with ``i < j``
+    (the first such pair in row order where several tie, up to 64 slots), or None for
+    fewer than two. Every pair up to 64 slots; beyond, a k-d tree's nearest neighbours, in
+    O(n log n) time and O(n) memory (every pair of a 16,384-slot lattice would be 2 GB)."""
+    off = np.asarray(offsets, float)
+    n = off.shape[0]
+    if n < 2:
+        return None
+    if n <= 64:
+        gap = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
+        gap[np.diag_indices_from(gap)] = np.inf
+        i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        return (int(i), int(j)), float(gap[i, j])
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(off).query(off, k=2)
+    i = int(np.argmin(dist[:, 1]))
+    j = int(idx[i, 1])
+    return (min(i, j), max(i, j)), float(dist[i, 1])
 
 
 def auto_gamma(v_max: float, distance: float) -> float:
@@ -198,14 +220,12 @@ class Safety(Component):
             raise ValidationError("safety.filter", self.filter,
                                   "'none' with controller.sample_period > 0 (the "
                                   "certificate needs continuous control)")
-        off = np.asarray(offsets, float)
-        if off.shape[0] >= 2:
-            gap = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
-            gap[np.diag_indices_from(gap)] = np.inf
-            k = np.unravel_index(int(np.argmin(gap)), gap.shape)
-            if gap[k] < d:
+        pair = closest_slots(offsets)
+        if pair is not None:
+            (i, j), gap = pair
+            if gap < d:
                 warnings.warn(
-                    f"formation slots {k[0] + 1} and {k[1] + 1} are {gap[k]:.3g} m apart, "
+                    f"formation slots {i + 1} and {j + 1} are {gap:.3g} m apart, "
                     f"closer than safety.distance (or uav.safety_radius) = {d:g} m: the "
                     "filter keeps them apart and the formation error cannot vanish (widen "
                     "formation.delta or lower safety.distance)", SafetyWarning, stacklevel=3)
