@@ -240,6 +240,28 @@ def test_validation_names_the_keys():
     assert auto_gamma(25.0, 10.0) == pytest.approx(8 * 25 / 30)
 
 
+def test_the_closest_slots_at_any_size():
+    # every pair up to 64 slots, a k-d tree beyond: the same pair and distance as a plain
+    # all-pairs search (the oracle), and a 16,384-slot lattice without its 2 GB of pairs
+    from encircle.model.safety import closest_slots
+
+    rng = np.random.default_rng(3)
+    for n in (2, 5, 64, 65, 300):
+        off = rng.uniform(-500.0, 500.0, (n, 2))
+        d = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
+        d[np.diag_indices(n)] = np.inf
+        i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        (a, b), gap = closest_slots(off)
+        assert (a, b) == (min(i, j), max(i, j)) and gap == pytest.approx(d[i, j], rel=1e-12)
+    assert closest_slots(np.zeros((1, 2))) is None
+    big = Formation.lattice(16384, 120.0).offsets
+    (a, b), gap = closest_slots(big)
+    assert a < b and gap == pytest.approx(120.0, rel=1e-9)
+    with pytest.warns(SafetyWarning, match="130 m"):
+        Safety(filter="cbf", distance=130.0).check_with(
+            UAVModel(), encircle.Graph(R=300.0), encircle.FractionalPower(), big)
+
+
 def test_slack_events_in_the_result():
     """A run whose limits make the constraints infeasible says when, in its events."""
     init = np.array([[0.0, 0.0, 20.0, 0.0], [60.0, 3.0, 20.0, math.pi]])
