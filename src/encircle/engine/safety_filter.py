@@ -79,7 +79,9 @@ def pair_row(px, py, vx, vy, ci, si, d2, g1, g2):
     return (px * ci + py * si) / r, (-px * si + py * ci) / r, b
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+# _row and _feasible are left to LLVM's inliner: numba's (inline="always") copied them into
+# solve_qp at each of their eleven call sites, and the filter took 23 s to compile, 4 s now
+@njit(cache=True, error_model="numpy")
 def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, shift, acts,
          aj):
     """Constraint ``k`` of UAV ``i``'s programme: ``(gx, gy, b, used)``; ``k < m`` a
@@ -110,7 +112,7 @@ def _row(k, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt, sh
     return 0.0, 1.0, -wt, wt < np.inf
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _feasible(wx, wy, m, i, y, c, vc, nbr, dense, ci, si, d2, g1, g2, rng2, lo, hi, wt,
               shift, acts, aj):
     """Whether ``w`` meets every constraint of :func:`_row`. A pair row whose right-hand
