@@ -449,7 +449,7 @@ def conditioned_law(t, y, model, work, law):
             dense_filter(y, par, c, u, acc, lk[2])
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def conditioned_inputs(y, par, pv, c, ft, acc, u, rooted, hold_unrooted):
     """The inputs from the desired accelerations ``acc (n, 2)`` under real conditions, into
     ``u`` (and the applied ``p''`` into ``acc``): ``u_i = M_i^-1 p''_i`` (``eqn:model``) with
