@@ -15,7 +15,7 @@ from encircle.engine.layout import COND, TAB_H, TS
 from encircle.engine.conditions import cond_lambda2
 from encircle.engine.formation_tail import on_formation_tail
 from encircle.engine.rhs import laplacian_lambda2, laplacian_of, target_at
-from encircle.engine.swarm import closed_loop_inline
+from encircle.engine.swarm import closed_loop
 from encircle.engine.stepping import project
 
 __all__ = ["emit"]
@@ -29,7 +29,7 @@ def emit(k, ts, y, model, work, law, dy, L, out):
     out_y, out_u, out_lam = out[0], out[1], out[2]
     project(y, par)
     copy_into(out_y[k], y)
-    closed_loop_inline(ts, y, model, work, law, dy)
+    closed_loop(ts, y, model, work, law, dy)
     copy_into(out_u[k], work[0])
     if L.shape[0] == 0:  # the large-swarm path: computed afterwards by a sparse eigensolver
         out_lam[k] = np.nan

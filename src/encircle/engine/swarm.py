@@ -332,8 +332,9 @@ def closed_loop(t, y, model, work, law, dy):
 
 @njit(cache=True, error_model="numpy", _nrt=False, inline="always")
 def closed_loop_inline(t, y, model, work, law, dy):
-    """:func:`closed_loop`, inlined where it is called: the integrator's stages and the
-    output. A call between kernels passes every field of every array of ``model`` and
+    """:func:`closed_loop`, inlined where it is called: the adaptive integrator's stages
+    (the output, once per sample, calls :func:`closed_loop`: one copy fewer to compile). A
+    call between kernels passes every field of every array of ``model`` and
     ``work`` as an argument of its own (about 150); inlined here, the stages of the ten paper
     runs take about 2-4 % less time. The law itself stays a call: inlining it too (numba's
     typed-IR inliner) took 4-7 % off W1 but the set-up's compile from 34 s to 90 s."""
