@@ -70,6 +70,7 @@ from encircle.engine.layout import (
     X,
     Y,
 )
+from encircle.engine.observer_frame import frame_output
 from encircle.model.dynamics import saturate_input, turn_limit
 
 __all__ = ["FTAIL", "BALL", "formation_tail_applies", "on_formation_tail", "tail_accelerations",
@@ -115,14 +116,14 @@ def tail_accelerations(tgt, acc, rooted):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _law_input(par, i, v, heading, ax, ay):
-    """Whether UAV ``i`` flying at speed ``v`` and ``heading`` gets the input ``M_i^-1
-    (ax, ay)`` unclipped: ``v`` strictly within its speed bounds, the input within its
-    actuator limits (``eqn:model``)."""
+def _law_input(par, i, v, ci, si, ax, ay):
+    """Whether UAV ``i`` flying at speed ``v`` with heading cosine and sine ``ci, si`` gets
+    the input ``M_i^-1 (ax, ay)`` unclipped: ``v`` strictly within its true speed bounds
+    (not :func:`.speed_bound.speed_bounds`' lifted ones, which :func:`.rhs.apply_input`
+    applies), the input within its actuator limits (``eqn:model``)."""
     lo, hi = v_min_of(par, i), v_max_of(par, i)
     if not (lo < v < hi):
         return False
-    ci, si = np.cos(heading), np.sin(heading)
     dv = ci * ax + si * ay
     dphi = (-si * ax + ci * ay) / v
     sv, sphi = saturate_input(v, dv, dphi, lo, hi, accel_of(par, i),
@@ -141,11 +142,12 @@ def formation_tail(y, par, offsets, tgt, c, rooted, atol, rtol):
     on = on_formation_tail(c)
     vt = np.sqrt(tgt[2] * tgt[2] + tgt[3] * tgt[3])
     heading = np.arctan2(tgt[3], tgt[2])
+    ct, st = np.cos(heading), np.sin(heading)
     inside = vt > 0.0
     for i in range(n):
         if not inside:
             break
-        if rooted[i] != 1 or not _law_input(par, i, vt, heading, tgt[4], tgt[5]):
+        if rooted[i] != 1 or not _law_input(par, i, vt, ct, st, tgt[4], tgt[5]):
             inside = False
             break
         eps = BALL * (atol[X] + rtol * max(abs(y[i, X]), abs(y[i, Y])))
@@ -180,8 +182,6 @@ def shift_riding_observer(before, after, obs, org):
     never measured (as :func:`.stepping.project` moves ``vh`` with a projected speed)."""
     for i in range(obs.shape[0]):
         ox, oy = org[i, 0], org[i, 1]
-        c0, s0 = np.cos(before[i, PHI]), np.sin(before[i, PHI])
-        c1, s1 = np.cos(after[i, PHI]), np.sin(after[i, PHI])
-        obs[i, 0] += ((after[i, X] - ox) * c1 + (after[i, Y] - oy) * s1
-                      - (before[i, X] - ox) * c0 - (before[i, Y] - oy) * s0)
+        obs[i, 0] += (frame_output(after[i, X], after[i, Y], after[i, PHI], ox, oy)
+                      - frame_output(before[i, X], before[i, Y], before[i, PHI], ox, oy))
         obs[i, 1] += after[i, V] - before[i, V]

@@ -28,7 +28,16 @@ from numba import njit
 
 from encircle.engine.layout import NOISE_PERIOD, PHI, X, Y, ZH
 
-__all__ = ["recentre_uav", "recentre"]
+__all__ = ["frame_output", "recentre_uav", "recentre"]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def frame_output(x, y, phi, ox, oy):
+    """The observer's output ``z = (x - o_x) cos phi + (y - o_y) sin phi`` (reading decision
+    5, ``eqn:stateTrnsfmEstm`` corrected) of a UAV at ``(x, y)`` heading ``phi``, relative to
+    the origin ``(o_x, o_y)``: the one formula every observer's tail and shift uses
+    (:func:`.rhs.observer_rhs` measures it with the noise)."""
+    return (x - ox) * np.cos(phi) + (y - oy) * np.sin(phi)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -40,10 +40,10 @@ observer's local frame (:mod:`.observer_frame`) keeps ``e1`` across a re-centrin
 on its tail stays on it there too.
 """
 
-import numpy as np
 from numba import njit
 
 from encircle.engine.layout import OTAU, PHI, V, VH, WIND, X, Y, ZH
+from encircle.engine.observer_frame import frame_output
 
 __all__ = ["TAIL", "tail_applies", "enter_tail", "observer_output"]
 
@@ -57,8 +57,7 @@ def observer_output(y, i, c):
     decision 5, ``eqn:stateTrnsfmEstm`` corrected), ``x, y`` relative to the observer's
     origin ``c[i, 6:8]`` (:mod:`.observer_frame`; :func:`.rhs.observer_rhs` measures it
     with the noise)."""
-    ph = y[i, PHI]
-    return (y[i, X] - c[i, 6]) * np.cos(ph) + (y[i, Y] - c[i, 7]) * np.sin(ph)
+    return frame_output(y[i, X], y[i, Y], y[i, PHI], c[i, 6], c[i, 7])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
