@@ -147,6 +147,24 @@ def test_replace_edits_a_section_given_by_its_spec_in_the_same_call():
         s.replace(**{"observer": "linear", "observer.wingspan": 1.0})
 
 
+
+def test_replace_takes_the_formation_keys_of_files():
+    # formation.orbit_rate was refused although files take [formation] orbit_rate
+    s = encircle.paper_scenario("A", -0.1)
+    t = s.replace(**{"formation.orbit_rate": 0.05})
+    assert t.formation.orbit_rate == 0.05 and s.formation.orbit_rate == 0.0
+    np.testing.assert_array_equal(t.formation.offsets, s.formation.offsets)
+    assert "formation.orbit_rate=0.05" in t.name
+    assert s.replace(**{"formation.delta": 80.0}).formation.delta == 80.0
+    both = s.replace(**{"formation.orbit_rate": "auto", "delta": 90.0})
+    assert (both.formation.orbit_rate, both.formation.delta) == ("auto", 90.0)
+    # slots given as offsets (a lattice) keep their offsets
+    lat = s.replace(formation=encircle.Formation(4, offsets=[[0, 0], [50, 0], [0, 50], [50, 50]]))
+    turned = lat.replace(**{"formation.orbit_rate": -0.02})
+    np.testing.assert_array_equal(turned.formation.offsets, lat.formation.offsets)
+    with pytest.raises(encircle.ValidationError, match="formation.orbit_rate"):
+        s.replace(**{"formation.orbit_rate": 1e9})
+
 def test_results_carry_the_declared_parameters():
     r = encircle.simulate(encircle.paper_scenario("A", -0.1), t_end=1.0)
     for name, _ in schema.params_of(type(r.scenario.controller)):

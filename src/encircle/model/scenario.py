@@ -176,8 +176,9 @@ class Scenario:
         Keys are Scenario fields, declared parameters by name where the name is unique
         (``tau``, ``k1``, ``R``, ``sigma``, ``v_min``, ``l1``, ...: :mod:`encircle.model.parameters`),
         or dotted ``section_name`` keys as in files, passed as ``**{"graph.R": 250.0}``;
-        ``law`` switches the control law (shared parameters carry over); ``delta`` rebuilds
-        the polygon.
+        ``law`` switches the control law (shared parameters carry over); ``delta`` (or
+        ``formation.delta``) rebuilds the polygon; ``formation.orbit_rate`` turns the same
+        slots.
 
         The copy's name says what changed: the old name and the changed keys with their
         values, ``"A tau=-0.1 [R=250, controller=bounded]"`` (a change of a copy joins its
@@ -233,10 +234,18 @@ class Scenario:
                     raise ValidationError(f"{sec}.{bad[0]}", kw[bad[0]],
                                           "one of " + ", ".join(comp.values()))
                 out[sec] = dataclasses.replace(comp, **kw)
+        # the formation's keys as in files: the polygon's radius and the slots' rotation
+        if "formation.delta" in changes:
+            changes["delta"] = changes.pop("formation.delta")
+        f = self.formation
+        rate = changes.pop("formation.orbit_rate", f.orbit_rate)
         if "delta" in changes:
             out["formation"] = Formation(n=self.n, delta=changes.pop("delta"),
-                                         angles=self.formation.angles,
-                                         orbit_rate=self.formation.orbit_rate)
+                                         angles=f.angles, orbit_rate=rate)
+        elif rate is not f.orbit_rate:  # the same slots (a polygon's angles, or offsets)
+            out["formation"] = (Formation(n=f.n, delta=f.delta, angles=f.angles, orbit_rate=rate)
+                                if f.angles is not None else
+                                Formation(n=f.n, offsets=f.offsets, orbit_rate=rate))
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             k = sorted(unknown)[0]
@@ -256,7 +265,7 @@ class Scenario:
                 from encircle.model.registry import law_name
 
                 return value == law_name(self.controller)
-            if key == "delta":
+            if key in ("delta", "formation.delta"):
                 return float(value) == float(self.formation.delta)
             if sec:
                 old = getattr(getattr(self, sec), name)
