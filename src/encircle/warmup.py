@@ -14,7 +14,8 @@ and the analysis' (fixed-step), compile meanwhile in a second process where ther
 second core.
 
 The engine's two other paths, real conditions and the large-swarm law, are specialisations
-of their own that compile on first use, about a minute each per integrator; ``--all``
+of their own that compile on first use, a minute and a half to two minutes each (both
+integrators); ``--all``
 compiles them too, after the rest, one process per path (for example on a cluster's
 machines before a sweep).
 """
