@@ -56,7 +56,7 @@ def relative_state(px, py, vx, vy, offsets, i, cs, sn, omega):
             vy - slot_velocity_y(omega, ox, oy))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dense_slot_terms(n, W, offsets, cs, sn, omega, c):
     """Add the slots' accelerations to the consensus right-hand side ``c[:, :2]``:
     ``c_i += sum_j a_ij (P''_i - P''_j) + a_it P''_i`` with ``P'' = -omega^2 P(t)``, the
@@ -76,7 +76,7 @@ def dense_slot_terms(n, W, offsets, cs, sn, omega, c):
         c[i, 1] += k * sy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def list_slot_terms(n, nbr, cnt, wgt, tw, offsets, cs, sn, omega, c):
     """:func:`dense_slot_terms` over neighbour lists (``nbr, cnt`` with weights ``wgt (n,
     cap)``, the target's ``tw (n,)``)."""

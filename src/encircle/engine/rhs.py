@@ -284,7 +284,7 @@ def _dense_degree(i, n, W):
     return d
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _dense_chebyshev(n, W, c, tgt, acc_mem, G, acc, rounds, rho):
     """``rounds`` rounds of Chebyshev semi-iteration (:mod:`encircle.model.laws.base`) from
     ``x_0 = acc_mem`` into ``acc``; ``G[:, :2]`` holds the other of the two estimates a UAV
@@ -307,7 +307,7 @@ def _dense_chebyshev(n, W, c, tgt, acc_mem, G, acc, rounds, rho):
             acc[i, 1] = G[i, 1]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def rounds_residual(n, W, c, tgt, rooted, x, floor=0.0):
     """Relative residual ``||b - (D - A) x||_2 / max(||b||_2, floor ||d||_2)`` of the
     neighbour-acceleration system (``b_i = a_it p''_t + c_i``, ``d_i`` the row sums of
@@ -349,7 +349,7 @@ def relative_residual(rrx, rry, bbx, bby, ff):
     return max(ex, ey)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def count_short(n, W, c, tgt, rooted, acc, tol, floor, IJ):
     """Count in ``IJ[0, -1]`` a rounds-mode evaluation whose :func:`rounds_residual` after
     the rounds (of the desired ``acc``, before the limits; ``floor``: ``rounds_floor``)
@@ -358,7 +358,7 @@ def count_short(n, W, c, tgt, rooted, acc, tol, floor, IJ):
         IJ[0, IJ.shape[1] - 1] += 1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def sweep_accelerations(n, W, c, tgt, acc_mem, G, acc, mode, rounds, rho):
     """Neighbour accelerations without the global solve, into ``acc (n, 2)``: one Jacobi
     sweep from the last sample's accelerations ``acc_mem`` (``"previous"``), ``rounds``
@@ -491,7 +491,7 @@ def lambda2(y, tgt, R, sigma, floor, L):
     return laplacian_lambda2(L, y.shape[0])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def laplacian_at(y, tgt, R, sigma, floor, L):
     """``L[:n+1, :n+1]``, the Laplacian (``eqn:lapc``) of the graph at state ``y`` with the
     target at ``tgt[:2]`` (``eqn:adj``; the target's weight at least ``floor``)."""
