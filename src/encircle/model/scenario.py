@@ -237,15 +237,16 @@ class Scenario:
         # the formation's keys as in files: the polygon's radius and the slots' rotation
         if "formation.delta" in changes:
             changes["delta"] = changes.pop("formation.delta")
-        f = self.formation
-        rate = changes.pop("formation.orbit_rate", f.orbit_rate)
+        form = self.formation
+        rate = changes.pop("formation.orbit_rate", form.orbit_rate)
         if "delta" in changes:
             out["formation"] = Formation(n=self.n, delta=changes.pop("delta"),
-                                         angles=f.angles, orbit_rate=rate)
-        elif rate is not f.orbit_rate:  # the same slots (a polygon's angles, or offsets)
-            out["formation"] = (Formation(n=f.n, delta=f.delta, angles=f.angles, orbit_rate=rate)
-                                if f.angles is not None else
-                                Formation(n=f.n, offsets=f.offsets, orbit_rate=rate))
+                                         angles=form.angles, orbit_rate=rate)
+        elif rate is not form.orbit_rate:  # the same slots (a polygon's angles, or offsets)
+            out["formation"] = (
+                Formation(n=form.n, delta=form.delta, angles=form.angles, orbit_rate=rate)
+                if form.angles is not None else
+                Formation(n=form.n, offsets=form.offsets, orbit_rate=rate))
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
             k = sorted(unknown)[0]
