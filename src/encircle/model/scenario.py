@@ -238,11 +238,12 @@ class Scenario:
         if "formation.delta" in changes:
             changes["delta"] = changes.pop("formation.delta")
         form = self.formation
+        turned = "formation.orbit_rate" in changes
         rate = changes.pop("formation.orbit_rate", form.orbit_rate)
         if "delta" in changes:
             out["formation"] = Formation(n=self.n, delta=changes.pop("delta"),
                                          angles=form.angles, orbit_rate=rate)
-        elif rate is not form.orbit_rate:  # the same slots (a polygon's angles, or offsets)
+        elif turned:  # the same slots (a polygon's angles, or offsets)
             out["formation"] = (
                 Formation(n=form.n, delta=form.delta, angles=form.angles, orbit_rate=rate)
                 if form.angles is not None else
