@@ -25,7 +25,8 @@ import time
 
 TARGET_S = 45.0
 
-_ONE_LAW = ("import encircle.model.registry as R; R.LAWS = {'fractional': R.LAWS['fractional']}; "
+_ONE_LAW = ("import encircle.model.laws.registry as R; "
+            "R.LAWS = {'fractional': R.LAWS['fractional']}; "
             "from encircle.warmup import warmup_all; warmup_all()")
 _ALL = "from encircle.warmup import warmup_all; warmup_all()"
 _PATH = "from encircle.warmup import warmup_path; warmup_path({!r})"

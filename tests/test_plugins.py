@@ -125,7 +125,7 @@ def test_a_missing_module_is_named(tmp_path):
 def test_a_result_whose_law_module_is_gone_says_so(tmp_path, mylaws, monkeypatch):
     import sys
 
-    from encircle.model import registry
+    from encircle.model.laws import registry
 
     spec = encircle.load_scenario(_scenario_file(tmp_path, f"{mylaws}:Saturated"))
     path = tmp_path / "run.nc"

@@ -68,7 +68,7 @@ def warmup(engine: bool = True, aside: bool = True) -> float:
 
 def _engine():
     import encircle
-    from encircle.model.registry import LAWS
+    from encircle.model.laws.registry import LAWS
 
     for law in LAWS.values():
         law.code()

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from encircle.model.laws import ControlLaw, FractionalPower
+from encircle.model.laws.registry import law_class, law_name
 from encircle.model.parameters import params_of
 from encircle.model.dynamics import PER_UAV, UAVModel
 from encircle.errors import ValidationError, check_array
@@ -184,8 +185,6 @@ class Scenario:
         values, ``"A tau=-0.1 [R=250, controller=bounded]"`` (a change of a copy joins its
         bracket; a key set to the value it has is not named), unless ``name=`` is given.
         """
-        from encircle.model.registry import law_class
-
         if "name" not in changes:
             said = [_change_text(k, v) for k, v in changes.items() if not self._has(k, v)]
             if said:
@@ -264,9 +263,7 @@ class Scenario:
         sec, _, name = key.rpartition(".")
         try:
             if key in ("law", "controller.law"):
-                from encircle.model.registry import law_name
-
-                return value == law_name(self.controller)
+                        return value == law_name(self.controller)
             if key in ("delta", "formation.delta"):
                 return float(value) == float(self.formation.delta)
             if sec:
@@ -304,8 +301,6 @@ def _change_text(key: str, value) -> str:
           and all(isinstance(v, numbers.Real) for v in value)):
         text = f"{key}=(" + ", ".join(f"{float(v):g}" for v in value) + ")"
     elif isinstance(value, ControlLaw):
-        from encircle.model.registry import law_name
-
         text = f"{key}={law_name(value)}"
     elif isinstance(value, TargetMotion):
         text = f"{key}={type(value).__name__}" + (f"({value.reading})"
