@@ -52,9 +52,8 @@ from encircle.io.target_table import TARGET_KEYS, is_plugin_kind, plugin_keys, t
 from encircle.io.tomlio import read_toml
 from encircle.model.limits import MAX_GRID_POINTS, MAX_RUNS
 from encircle.model.registry import sweep_keys
-from encircle.studies.sweep.executor import run_sweep
-from encircle.studies.sweep.plan import Plan, definition_hash, grid_path, plan_for, point_dict
-from encircle.studies.sweep.store import FORMAT
+from encircle.studies.sweep.plan import (FORMAT, Plan, definition_hash, grid_path, plan_for,
+                                         point_dict)
 
 if TYPE_CHECKING:  # annotations only
     import pandas
@@ -165,10 +164,6 @@ class Sweep:
         grid = " x ".join(f"{len(v)} {k}" for k, v in self._plan.grid) or "1 point"
         return (f"sweep {self.name!r}: {self.n_runs} runs = {grid} x {self.count} draw(s), "
                 f"chunks of {self.chunk_size}, hash {self.hash[:12]}")
-
-    def run(self, out: str | os.PathLike, **kwargs) -> "pandas.DataFrame":
-        """:func:`run_sweep` on this sweep; returns the summary DataFrame."""
-        return run_sweep(self, out, **kwargs)
 
 
 def _column(vals):

@@ -22,7 +22,10 @@ from encircle.io.initial import draw_initial
 from encircle.io.overrides import KIND_PATHS, deep_merge, set_path
 from encircle.io.scenario_file import RunSpec, scenario_from_dict
 
-__all__ = ["Plan", "plan_for", "definition_hash", "point_dict", "set_path", "grid_path"]
+__all__ = ["Plan", "plan_for", "definition_hash", "point_dict", "set_path", "grid_path", "FORMAT"]
+
+#: store format version (part of the definition hash)
+FORMAT = 2
 
 
 def grid_path(key: str) -> tuple:

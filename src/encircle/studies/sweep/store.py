@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from encircle.measure.metrics import METRICS
+from encircle.studies.sweep.plan import FORMAT
 
 if TYPE_CHECKING:  # annotations only (the sweep file's module imports this one)
     import encircle.studies.sweep.file
@@ -42,8 +43,6 @@ if TYPE_CHECKING:  # annotations only (the sweep file's module imports this one)
 __all__ = ["FORMAT", "TIMING_COLUMNS", "SUMMARY_EVERY", "SUMMARY_SHARE", "SweepError", "Store", "locked",
            "atomic_write", "sha256", "warn"]
 
-#: store format version (part of the definition hash)
-FORMAT = 2
 #: the columns that time each run (its chunk's time divided evenly among its runs): the only
 #: columns of the summary that differ between two runs of one sweep
 TIMING_COLUMNS = ("wall_time", "cpu_time")
