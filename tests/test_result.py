@@ -194,3 +194,27 @@ def test_metric_table_covers_every_metric_with_a_unit(res):
     rec = metrics_record({"convergence_time": float("nan"), "final_error": 2.0})
     assert rec["convergence_time"]["value"] is None and rec["final_error"]["value"] == 2.0
     assert rec["final_error"]["unit"] == "m"
+
+
+def test_a_result_is_the_run_record_the_measures_read(res):
+    """Every attribute and method of the measures' protocol is a Result's, of the same kind
+    (the protocol restates them, so this is where the two could drift apart)."""
+    import dataclasses
+    import inspect
+
+    from encircle.measure.run_record import RunRecord
+
+    names = set(RunRecord.__annotations__) | {
+        k for k, v in vars(RunRecord).items()
+        if not k.startswith("_") and (callable(v) or isinstance(v, property))}
+    assert names >= {"t", "positions", "params", "n", "accelerations", "observer_stats"}
+    for name in names:
+        assert hasattr(res, name), name
+        ours = inspect.getattr_static(Result, name, None)
+        theirs = inspect.getattr_static(RunRecord, name, None)
+        if isinstance(theirs, property):
+            assert isinstance(ours, property), name
+        elif callable(theirs):
+            assert (list(inspect.signature(ours).parameters)
+                    == list(inspect.signature(theirs).parameters)), name
+    assert set(RunRecord.__annotations__) <= {f.name for f in dataclasses.fields(Result)}

@@ -19,17 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from encircle.errors import check_real
 from encircle.measure.airframe import AIRFRAME_METRICS, airframe_metrics
 from encircle.measure.reachability import REACHABILITY_METRICS, reachability_metrics
+from encircle.measure.run_record import RunRecord
 from encircle.model.orbit import orbit_rate_of, slot_positions
 
-if TYPE_CHECKING:  # annotations only
-    from encircle.run.result import Result
 
 __all__ = ["Metric", "METRICS", "METRIC_DOCS", "metrics", "convergence_time", "metrics_record",
            "effort_to_formation",
@@ -225,7 +223,7 @@ def effort_to_formation(t: np.ndarray, accelerations: np.ndarray, convergence: f
     return _trapz(np.linalg.norm(acc, axis=-1).sum(axis=1), t[:k + 1])
 
 
-def metrics(result: Result, threshold: float = 1.0, window: float = WINDOW) -> dict:
+def metrics(result: RunRecord, threshold: float = 1.0, window: float = WINDOW) -> dict:
     """Figures of merit of ``result`` as a flat dict of floats, in the order of :data:`METRICS`
     (which gives each one's unit and meaning); an undefined metric is NaN, and every one is
     for a run that diverged or whose motion was impossible (``integrator["diverged"]``,
@@ -393,7 +391,7 @@ def offset_metrics(t: np.ndarray, positions: np.ndarray, p_t: np.ndarray, speed_
     return out
 
 
-def formation_error_alive(result: Result) -> np.ndarray:
+def formation_error_alive(result: RunRecord) -> np.ndarray:
     """``result.formation_error`` with the UAVs a ``"drop"`` fault removed counted as 0
     from their drop on (their error is NaN there: they left the formation); see
     :func:`alive_error`."""
@@ -418,7 +416,7 @@ def alive_error(err: np.ndarray, t: np.ndarray, faults: list[dict] | None) -> np
     return err
 
 
-def _all_dropped(result: Result) -> bool:
+def _all_dropped(result: RunRecord) -> bool:
     """Whether every UAV was removed by a ``"drop"`` fault by the end of the run."""
     return all_dropped(result.params.get("faults"), result.n, float(result.t[-1]))
 
@@ -437,7 +435,7 @@ def unsolved(info: dict) -> bool:
     return bool(info.get("diverged")) or "impossible_motion_at" in info
 
 
-def is_finite_run(result: Result) -> bool:
+def is_finite_run(result: RunRecord) -> bool:
     """Whether ``result`` did not diverge: its flag says so and every output is finite."""
     if result.integrator.get("diverged"):
         return False
