@@ -53,7 +53,7 @@ try:
     from encircle.measure.metrics import METRICS, metrics
     from encircle.paper.scenarios import PAPER_TAUS, paper_scenario, paper_scenarios
     from encircle.run.result import Result
-    from encircle.run.simulation import simulate, simulate_many
+    from encircle.run.simulation import simulate, simulate_file, simulate_many
 finally:
     if _collecting:
         _gc.freeze()
@@ -103,7 +103,7 @@ __all__ = [
     # control laws
     "ControlLaw", "FractionalPower", "BoundedConsensus", "Controller", "law_class",
     # running and results
-    "simulate", "simulate_many", "Result", "metrics", "METRICS",
+    "simulate", "simulate_many", "simulate_file", "Result", "metrics", "METRICS",
     # the paper
     "PAPER_TAUS", "paper_scenario", "paper_scenarios", "observer_example",
     # files and studies

@@ -388,11 +388,12 @@ def _run_progress(spec, file):
 
 def cmd_run(args) -> int:
     from encircle.io.scenario_file import load_scenario
+    from encircle.run.simulation import simulate_file
 
     spec = load_scenario(args.file, args.overrides, args.unset)
     out = Path(args.out) if args.out else _default_out(args.file)
     out.mkdir(parents=True, exist_ok=True)
-    res = spec.simulate(progress=None if args.quiet else _run_progress(spec, args.file))
+    res = simulate_file(spec, progress=None if args.quiet else _run_progress(spec, args.file))
     res.save(out / "result.nc")
     m = res.metrics()
     info = res.integrator

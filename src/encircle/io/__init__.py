@@ -1,4 +1,4 @@
-"""Layer 7, files: scenario files (:mod:`.scenario_file`, read section by section by
+"""Layer 6, files: scenario files (:mod:`.scenario_file`, read section by section by
 :mod:`.sections`, :mod:`.initial` and :mod:`.target_table`, key by key with
 :mod:`.checking`; compass bearings, the wind's "from" and latitude/longitude converted by
 :mod:`.frames`), ``--set`` overrides (:mod:`.overrides`), TOML and strict JSON

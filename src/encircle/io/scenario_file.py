@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import copy
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -57,10 +56,6 @@ from encircle.model.scenario import Scenario
 from encircle.model.sensing import MeasurementNoise
 from encircle.model.wind import Wind
 from encircle.model.safety import Safety
-from encircle.run.simulation import simulate
-
-if TYPE_CHECKING:  # annotations only
-    from encircle.run.result import Result
 
 __all__ = [
     "SCENARIO_KEYS",
@@ -84,7 +79,8 @@ SCENARIO_KEYS = ("name", "t_end", "initial", "formation", "target", "graph", "co
 class RunSpec:
     """A scenario file, validated: the :class:`Scenario` plus how to simulate it.
 
-    ``simulate_kwargs()`` are the keyword arguments of :func:`encircle.simulate`.
+    ``simulate_kwargs()`` are the keyword arguments of :func:`encircle.simulate`;
+    :func:`encircle.simulate_file` runs it.
     """
 
     scenario: Scenario
@@ -131,13 +127,6 @@ class RunSpec:
         ``parallel``, how a run is spread over the cores, which changes nothing in it)."""
         return dict(t_end=self.t_end, method=self.integrator, t_sample=self.t_sample,
                     lambda2_every=self.lambda2_every, path=self.path)
-
-    def simulate(self, parallel: bool = True,
-                 progress: Callable[[float], None] | None = None) -> Result:
-        """Run it: :func:`encircle.simulate` with this file's horizon and integrator
-        (``progress`` as there)."""
-        return simulate(self.scenario, parallel=parallel, progress=progress,
-                        **self.simulate_kwargs())
 
 
 def scenario_from_dict(data: dict, file: str | os.PathLike = "<scenario>",

@@ -34,7 +34,7 @@ from encircle.model.limits import MAX_STEPS, MAX_T_END, MAX_UAVS
 from encircle.model.observers import FRACTIONAL_TAU_O, Observer
 from encircle.model.parameters import Param, params_of
 from encircle.model.registry import law_class
-from encircle.run.simulation import PATHS, sample_times
+from encircle.model.integrator import PATHS, sample_times
 
 __all__ = ["INTEGRATOR_KEYS", "INTEGRATOR_FIELDS", "RUN_KEYS", "FORMATION_KEYS",
            "OBSERVER_KEYS", "kind_keys", "read_param", "read_component", "read_controller",

@@ -1,21 +1,29 @@
 """Integrator choices as small classes: each knows its settings (declared parameters, section
 ``integrator``) and the target-table spacing it needs; the compiled loop that runs it is the
 engine's (:func:`encircle.engine.batch.run_method`, keyed by the method's ``name``). Adding a
-method means adding a class here and a compiled loop in the engine."""
+method means adding a class here and a compiled loop in the engine.
+
+Also here, as the settings they are: the engine's :data:`PATHS` and the output grid
+(:func:`sample_times`)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from encircle.errors import ValidationError
-from encircle.model.limits import ATOL_MAX, MAX_STEPS, TOL_MIN
+from encircle.errors import ValidationError, check_array, check_real
+from encircle.model.limits import ATOL_MAX, MAX_OUTPUT_SAMPLES, MAX_STEPS, TOL_MIN, check_count
 from encircle.model.parameters import Component, param
 from encircle.numerics.kernels import PAIRS
 
-__all__ = ["RK4", "Adaptive", "make_method", "METHODS"]
+__all__ = ["RK4", "Adaptive", "make_method", "METHODS", "PATHS", "sample_times"]
+
+#: the engine's paths :func:`encircle.simulate`'s ``path`` takes (``integrator.path`` in files)
+PATHS = ("auto", "dense", "sparse")
 
 
 @dataclass(frozen=True)
@@ -136,3 +144,26 @@ def make_method(method, dt=None, rtol=None, atol=None):
         raise ValidationError("dt", dt, "omitted with method='adaptive' (set rtol, atol)")
     kw = {k: v for k, v in (("rtol", rtol), ("atol", atol)) if v is not None}
     return Adaptive(**kw)
+
+
+def sample_times(t_end: float, t_sample: float | ArrayLike | None = None) -> np.ndarray:
+    """The output grid: ``t_sample`` as a spacing (float) or explicit times, default 0.1 s."""
+    if t_sample is None:
+        t_sample = 0.1
+    if np.ndim(t_sample) == 0:
+        h = check_real("t_sample", t_sample, gt=0)
+        check_count("t_sample", h, t_end / h + 1, MAX_OUTPUT_SAMPLES,
+                    "output times (t_end / t_sample + 1)", "raise t_sample or shorten t_end")
+        k = int(math.floor(t_end / h + 1e-9))
+        ts = np.arange(k + 1) * h
+        if t_end - ts[-1] > 1e-9 * max(1.0, t_end):
+            ts = np.append(ts, t_end)
+        return ts
+    ts = check_array("t_sample", t_sample, (None,))
+    check_count("t_sample", f"{ts.size} times", ts.size, MAX_OUTPUT_SAMPLES, "output times",
+                "fewer times")
+    if ts.size < 2 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
+        # two at least: the metrics are integrals and rates over the output grid
+        raise ValidationError("t_sample", ts, f"at least 2 increasing times within [0, t_end "
+                                              f"= {t_end:g}]")
+    return ts

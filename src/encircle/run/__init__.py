@@ -1,4 +1,5 @@
-"""Layer 6, running: :func:`~.simulation.simulate` and the :class:`~.result.Result` it returns.
+"""Layer 7, running: :func:`~.simulation.simulate` (:func:`~.simulation.simulate_file` for a
+scenario file) and the :class:`~.result.Result` it returns.
 
 Also the batch path that measures many runs without building Results
 (:mod:`.batch_metrics`) and the progress bar (:mod:`.progress`).

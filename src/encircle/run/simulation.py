@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Sequence
 
@@ -19,11 +20,12 @@ from encircle.engine import fingerprint
 from encircle.engine import swarm
 from encircle.engine.batch import run_method
 from encircle.engine import layout as L
-from encircle.model.integrator import make_method
-from encircle.errors import ValidationError, check_array, check_choice, check_real
-from encircle.model.limits import (MAX_OUTPUT_BYTES, MAX_OUTPUT_SAMPLES, MAX_RING_MESSAGES,
-                                   MAX_T_END, MAX_TABLE_BYTES, MAX_TABLE_ROWS, check_batch_bytes,
+from encircle.model.integrator import PATHS, make_method, sample_times
+from encircle.errors import ValidationError, check_choice, check_real
+from encircle.model.limits import (MAX_OUTPUT_BYTES, MAX_RING_MESSAGES, MAX_T_END,
+                                   MAX_TABLE_BYTES, MAX_TABLE_ROWS, check_batch_bytes,
                                    check_count, check_run, check_tables)
+from encircle.io.scenario_file import RunSpec, load_scenario
 from encircle.run.result import Result
 from encircle.model.scenario import Scenario
 from encircle.model.registry import pack_engine_params
@@ -33,34 +35,11 @@ from encircle.model.targets import tabulate
 if TYPE_CHECKING:  # annotations only
     from encircle.model.observers import Observer
 
-__all__ = ["simulate", "simulate_many", "simulate_batch", "DEFAULT_METHOD", "PATHS",
-           "sample_times", "evaluate_rhs"]
+__all__ = ["simulate", "simulate_many", "simulate_file", "simulate_batch", "DEFAULT_METHOD",
+           "PATHS", "sample_times", "evaluate_rhs"]
 
 #: the default integrator (the faster of the two at the accuracy of the paper's runs)
 DEFAULT_METHOD = "adaptive"
-
-
-def sample_times(t_end: float, t_sample: float | ArrayLike | None = None) -> np.ndarray:
-    """The output grid: ``t_sample`` as a spacing (float) or explicit times, default 0.1 s."""
-    if t_sample is None:
-        t_sample = 0.1
-    if np.ndim(t_sample) == 0:
-        h = check_real("t_sample", t_sample, gt=0)
-        check_count("t_sample", h, t_end / h + 1, MAX_OUTPUT_SAMPLES,
-                    "output times (t_end / t_sample + 1)", "raise t_sample or shorten t_end")
-        k = int(math.floor(t_end / h + 1e-9))
-        ts = np.arange(k + 1) * h
-        if t_end - ts[-1] > 1e-9 * max(1.0, t_end):
-            ts = np.append(ts, t_end)
-        return ts
-    ts = check_array("t_sample", t_sample, (None,))
-    check_count("t_sample", f"{ts.size} times", ts.size, MAX_OUTPUT_SAMPLES, "output times",
-                "fewer times")
-    if ts.size < 2 or np.any(np.diff(ts) <= 0) or ts[0] < 0 or ts[-1] > t_end * (1 + 1e-12):
-        # two at least: the metrics are integrals and rates over the output grid
-        raise ValidationError("t_sample", ts, f"at least 2 increasing times within [0, t_end "
-                                              f"= {t_end:g}]")
-    return ts
 
 
 def simulate(scenario: Scenario, t_end: float = 150.0, method: str | object = DEFAULT_METHOD,
@@ -144,8 +123,32 @@ def simulate_many(scenarios: Sequence[Scenario], t_end: float = 150.0,
                           parallel, lambda2_every, path=path)
 
 
-#: the engine's paths :func:`simulate`'s ``path`` takes
-PATHS = ("auto", "dense", "sparse")
+def simulate_file(file: str | os.PathLike | RunSpec, overrides: Iterable[str] = (),
+                  parallel: bool = True,
+                  progress: Callable[[float], None] | None = None) -> Result:
+    """Run a scenario file: :func:`simulate` with the file's horizon and integrator.
+
+    Parameters
+    ----------
+    file : str, PathLike or RunSpec
+        A scenario file's path (read by :func:`encircle.load_scenario` with ``overrides``,
+        ``"key=value"`` strings as ``--set`` takes them), or a file already read (a
+        :class:`~encircle.io.scenario_file.RunSpec`; ``overrides`` must then be empty).
+    parallel, progress
+        As :func:`simulate`'s.
+    """
+    if isinstance(file, (str, os.PathLike)):
+        spec = load_scenario(file, overrides)
+    else:
+        spec = file
+        if not isinstance(spec, RunSpec):
+            raise ValidationError("file", type(spec).__name__, "a scenario file's path or the "
+                                  "RunSpec encircle.load_scenario returns")
+        if tuple(overrides):
+            raise ValidationError("overrides", list(overrides), "empty when file is a RunSpec "
+                                  "(give the path, or load_scenario(path, overrides))")
+    return simulate(spec.scenario, parallel=parallel, progress=progress,
+                    **spec.simulate_kwargs())
 
 
 def simulate_batch(scenarios, t_end, method, dt, rtol, atol, t_sample, observer, parallel,
