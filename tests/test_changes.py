@@ -18,6 +18,7 @@ from encircle.run.simulation import simulate, simulate_many
 from encircle.studies.robustness import load_study
 from encircle.studies.sweep import load_sweep
 from encircle.studies.tune import load_tune
+from encircle.run.simulation import simulate_file
 
 ROWS = ("initial = [[18.2249, 71.4778, 8.0, 0.0], [-11.6509, 97.6854, 8.5, 0.7854], "
         "[-1.4301, 133.4849, 9.0, 1.5708], [3.8123, 103.1, 9.5, 2.3562]]")
@@ -205,8 +206,9 @@ def test_every_keyword_of_simulate_that_shapes_a_run_is_a_file_key(base):
             load_scenario(base, [bad])
     # and they reach the engine: the sparse path computes lambda_2 at every 5th sample only
     # and holds it in between
-    every = {k: load_scenario(base, ["t_end=1.0", 'integrator.path="sparse"',
-                                     f"integrator.lambda2_every={k}"]).simulate(parallel=False)
+    every = {k: simulate_file(load_scenario(base, ["t_end=1.0", 'integrator.path="sparse"',
+                                                   f"integrator.lambda2_every={k}"]),
+                              parallel=False)
              for k in (1, 5)}
     held, full = every[5].lambda2, every[1].lambda2
     assert held.shape == (6,) and (held[:5] == held[0]).all() and held[5] == full[5]

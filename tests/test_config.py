@@ -14,6 +14,7 @@ from encircle.io.overrides import deep_merge, parse_overrides
 from encircle.io.scenario_file import load_scenario, scenario_from_dict
 from encircle.io.tomlio import read_toml
 from encircle.model.dynamics import UAVModel
+from encircle.run.simulation import simulate_file
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -143,9 +144,30 @@ t_sample = [0.0, 1.0, 12.5]
     assert s.noise == encircle.MeasurementNoise(0.5, 0.01, 0.02, 3)
     assert (s.observer.tau_o, s.observer.l1, s.observer.l2) == (0.0, 2.0, 3.0)
     np.testing.assert_array_equal(s.initial_speed_estimates, [7.0, 7.0, 7.0])
-    r = spec.simulate()
+    r = simulate_file(spec)
     np.testing.assert_array_equal(r.t, [0.0, 1.0, 12.5])
 
+
+
+def test_simulate_file_runs_a_path_or_a_read_file_as_simulate_does(tmp_path):
+    """``simulate_file`` is ``simulate`` with the file's horizon and integrator: from the path
+    with ``--set`` overrides, or from the RunSpec ``load_scenario`` returns."""
+    text = ("t_end = 3.0\ninitial = [[0.0, 50.0, 8.0, 0.0], [10.0, -40.0, 9.0, 1.0]]\n"
+            "[integrator]\nmethod = \"rk4\"\ndt = 0.01\nt_sample = 0.5\n")
+    path = write(tmp_path, text)
+    spec = load_scenario(path, ["controller.tau=0.1"])
+    assert spec.scenario.controller.tau == 0.1
+    ref = encircle.simulate(spec.scenario, t_end=3.0, method=encircle.RK4(dt=0.01), t_sample=0.5)
+    for r in (simulate_file(path, ["controller.tau=0.1"]), simulate_file(spec, parallel=False),
+              encircle.simulate_file(str(path), ["controller.tau=0.1"])):
+        np.testing.assert_array_equal(r.t, ref.t)
+        np.testing.assert_array_equal(r.positions, ref.positions)
+        assert r.integrator["method"] == "rk4"
+    assert not np.array_equal(simulate_file(path).positions, ref.positions)  # tau = 0 differs
+    with pytest.raises(encircle.ValidationError, match="overrides .* empty when file is a RunSpec"):
+        simulate_file(spec, ["controller.tau=0.2"])
+    with pytest.raises(encircle.ValidationError, match="file = .* a scenario file's path"):
+        simulate_file(spec.scenario)
 
 def test_errors_name_file_key_value_and_range(tmp_path):
     base = "initial = [[0.0, 50.0, 8.0, 0.0]]\n"

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import encircle
+from encircle.run.simulation import simulate_file
 
 ROOT = Path(__file__).resolve().parents[1]
 FLEET = ROOT / "examples" / "design-review.toml"
@@ -65,7 +66,7 @@ def test_slow_vehicle_fixed_slots_never_form_and_the_orbit_does():
                               'target={kind = "constant_velocity", velocity = [8.0, 0.0]}'])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", encircle.errors.InfeasibleSlotsWarning)
-            out[slots] = spec.simulate().metrics(threshold=15.0, window=30.0)
+            out[slots] = simulate_file(spec).metrics(threshold=15.0, window=30.0)
     assert out["fixed"]["time_in_formation"] == 0.0
     assert math.isnan(out["fixed"]["convergence_time"])
     assert out["fixed"]["window_rms_error"] > 15.0

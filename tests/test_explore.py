@@ -28,6 +28,7 @@ from encircle.explore.callbacks import compute, update_request  # noqa: E402
 from encircle.explore.export import figure_png, result_netcdf, scenario_toml, to_toml  # noqa: E402
 from encircle.explore.figures import MAX_POINTS, decode, minmax_indices, uniform_indices  # noqa: E402
 from encircle.explore.runner import Runner  # noqa: E402
+from encircle.run.simulation import simulate_file  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TOL = dict(rtol=1e-6, atol=1e-6)
@@ -164,7 +165,7 @@ def test_exported_b_and_file_round_trip(values, runner, tmp_path):
     page = compute(dict(values, tau_b=0.3), True, S.PAPER_BASE, runner)
     f = tmp_path / "b.toml"
     f.write_text(scenario_toml(page.tables[1]))
-    m = load_scenario(f).simulate().metrics()
+    m = simulate_file(load_scenario(f)).metrics()
     assert all(_same(v, m[k]) for k, v in _metrics(page, 1).items())
 
 
@@ -196,7 +197,7 @@ def test_file_knobs_reproduce_the_file(runner):
         assert vals["initial"] == ("random" if name.startswith("circle") else "file")
         page = compute(vals, False, app.encircle["base"], runner)
         assert not page.errors, page.errors
-        ref = load_scenario(EXAMPLES / name).simulate().metrics()
+        ref = simulate_file(load_scenario(EXAMPLES / name)).metrics()
         assert all(_same(v, ref[k]) for k, v in _metrics(page).items()), name
 
 

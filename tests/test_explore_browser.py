@@ -144,6 +144,7 @@ def test_slider_move_changes_plots_and_metrics(page):
 
 def test_time_cursor_draws_the_live_links_of_the_graph_model(page, tmp_path):
     from encircle.io.scenario_file import load_scenario
+    from encircle.run.simulation import simulate_file
     from encircle.model.graph import weights
 
     before = page.inner_text("#cursor")
@@ -152,7 +153,7 @@ def test_time_cursor_draws_the_live_links_of_the_graph_model(page, tmp_path):
     text = page.inner_text("#cursor")
     t, links = re.match(r"t = ([\d.]+) s · (\d+) links", text).groups()
     f = _export(page, "toml", tmp_path)
-    res = load_scenario(f).simulate()
+    res = simulate_file(load_scenario(f))
     k = int(np.argmin(np.abs(res.t - float(t))))
     A = weights(res.positions[k], res.params["R"], res.params["sigma"])
     assert int(links) == int(np.count_nonzero(np.triu(A, 1)))
@@ -171,13 +172,14 @@ def _export(page, kind, tmp_path):
 
 def test_exported_scenario_reproduces_the_shown_metrics(page, tmp_path):
     from encircle.io.scenario_file import load_scenario
+    from encircle.run.simulation import simulate_file
 
     shown = _metrics(page)
     f = _export(page, "toml", tmp_path)
     assert f.name == "explore-A.toml"
     spec = load_scenario(f)
     assert spec.scenario.controller.tau == float(_tau_field(page).input_value())
-    ran = spec.simulate().metrics()
+    ran = simulate_file(spec).metrics()
     for k, v in shown.items():  # data-value is repr(float): exact
         assert v == ran[k] or (np.isnan(v) and np.isnan(ran[k])), k
     png = _export(page, "png", tmp_path)
@@ -308,9 +310,10 @@ def test_a_swarm_is_drawn_as_a_swarm(swarm_page):
                         pg.inner_text("#cursor")).groups()[:2]
     # the links the cursor found on its grid of cells are the graph model's (eqn:adj, numpy)
     from encircle.io.scenario_file import load_scenario
+    from encircle.run.simulation import simulate_file
     from encircle.model.graph import weights
 
-    res = load_scenario(pg.scenario_file).simulate()
+    res = simulate_file(load_scenario(pg.scenario_file))
     k = int(np.argmin(np.abs(res.t - float(t))))
     A = weights(res.positions[k], res.params["R"], res.params["sigma"])
     assert abs(int(links) - int(np.count_nonzero(np.triu(A, 1)))) <= 1  # float32 at the edge
@@ -339,6 +342,7 @@ def test_a_standoff_orbit_turns_the_slots_and_the_target_frame_holds_them(page, 
     at p_t + Rot(rate t) P_i(0); in the target's frame the paths are turned with them and
     the slots stand at P_i(0) (numpy, on the exported file's run)."""
     from encircle.io.scenario_file import load_scenario
+    from encircle.run.simulation import simulate_file
 
     m0 = _metrics(page)
     field = page.locator("#knob-orbit_rate input")
@@ -346,7 +350,7 @@ def test_a_standoff_orbit_turns_the_slots_and_the_target_frame_holds_them(page, 
     field.press("Enter")
     _wait_metrics_change(page, m0)
     f = _export(page, "toml", tmp_path)
-    res = load_scenario(f).simulate()
+    res = simulate_file(load_scenario(f))
     assert res.orbit_rate == 0.1
     t = float(re.match(r"t = ([\d.]+) s", page.inner_text("#cursor")).group(1))
     k = int(np.argmin(np.abs(res.t - t)))

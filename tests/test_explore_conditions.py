@@ -20,6 +20,7 @@ pytest.importorskip("dash")
 
 from encircle import paper_scenario, simulate  # noqa: E402
 from encircle.cli import main  # noqa: E402
+from encircle.run.simulation import simulate_file  # noqa: E402
 from encircle.explore import make_app, settings as S  # noqa: E402
 from encircle.explore.callbacks import compute  # noqa: E402
 from encircle.explore.export import scenario_toml  # noqa: E402
@@ -182,7 +183,7 @@ kind = "silent"
     assert (vals["wind_x"], vals["wind_y"], vals["faults"]) == (2, 1, "2@30 silent")
     page = compute(vals, False, app.encircle["base"], runner)
     assert not page.errors, page.errors
-    ref = load_scenario(f).simulate().metrics()
+    ref = simulate_file(load_scenario(f)).metrics()
     assert all(_same(v, ref[k]) for k, v in _metrics(page).items())
 
 

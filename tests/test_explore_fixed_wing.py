@@ -5,7 +5,7 @@ GPS speed.
 
 Oracles nobody here wrote into the page: the model's declarations
 (:func:`encircle.explore.settings.declared`) for units and bounds, ``encircle validate`` and
-``simulate`` for the messages, ``load_scenario(...).simulate()`` for the metrics, and a plain
+``simulate`` for the messages, ``simulate_file(load_scenario(...))`` for the metrics, and a plain
 numpy rotation for the target's frame.
 """
 
@@ -19,6 +19,7 @@ import pytest
 pytest.importorskip("dash")
 
 from encircle.cli import main  # noqa: E402
+from encircle.run.simulation import simulate_file  # noqa: E402
 from encircle.explore import make_app, settings as S  # noqa: E402
 from encircle.explore.callbacks import compute, update_request  # noqa: E402
 from encircle.explore.figures import (  # noqa: E402
@@ -236,7 +237,7 @@ def test_a_standoff_orbit_file_runs_on_the_page_as_encircle_run(runner):
                        view="target")
     assert not page.errors, page.errors
     shown = {r["name"]: r["values"][0] for r in page.metrics}
-    ref = load_scenario(f).simulate().metrics()
+    ref = simulate_file(load_scenario(f)).metrics()
     for name in ("time_on_turn_limit", "time_on_accel_limit", "peak_roll_rate",
                  "time_in_formation"):
         assert name in shown

@@ -23,6 +23,7 @@ from encircle.io.frames import (
 )
 from encircle.io.scenario_file import resolve_scenario_dict, scenario_from_dict
 from encircle.studies.sweep.file import check_grid_key, load_sweep
+from encircle.run.simulation import simulate_file
 
 S2 = math.sqrt(0.5)
 
@@ -96,12 +97,12 @@ def _same_run(a, b):
 
 def test_wind_from_and_towards_give_the_same_run_bit_for_bit():
     gusts = {"gust_std": 0.5, "gust_tau": 1.5, "seed": 3}
-    towards = _spec({"wind": {"velocity": [5.0, 0.0], **gusts}}).simulate(parallel=False)
+    towards = simulate_file(_spec({"wind": {"velocity": [5.0, 0.0], **gusts}}), parallel=False)
     frm = _spec({"wind": {"speed": 5.0, "from": 270.0, **gusts}})
     assert frm.scenario.wind.velocity == (5.0, 0.0)
-    _same_run(frm.simulate(parallel=False), towards)
+    _same_run(simulate_file(frm, parallel=False), towards)
     # and the test can fail: the opposite wind is another run
-    other = _spec({"wind": {"speed": 5.0, "from": 90.0, **gusts}}).simulate(parallel=False)
+    other = simulate_file(_spec({"wind": {"speed": 5.0, "from": 90.0, **gusts}}), parallel=False)
     assert not np.array_equal(other.positions, towards.positions)
 
 
@@ -114,7 +115,7 @@ def test_compass_headings_are_the_math_headings_they_name():
     plain = _spec({"initial": math_rows})
     np.testing.assert_array_equal(compass.scenario.initial, plain.scenario.initial)
     assert compass.scenario.target.heading == 0.0  # east
-    _same_run(compass.simulate(parallel=False), plain.simulate(parallel=False))
+    _same_run(simulate_file(compass, parallel=False), simulate_file(plain, parallel=False))
     # the default frame reads the same numbers as radians: another start
     assert not np.array_equal(_spec({"initial": rows}).scenario.initial, plain.scenario.initial)
 
@@ -213,7 +214,7 @@ def test_waypoints_in_latitude_longitude():
                                plain.scenario.target.sample(t)[0], atol=1e-5)
     assert geo.scenario.target.sample(np.array([0.0]))[0][0] == pytest.approx([0.0, 0.0],
                                                                               abs=1e-6)
-    assert np.isfinite(geo.simulate(parallel=False).formation_error).all()
+    assert np.isfinite(simulate_file(geo, parallel=False).formation_error).all()
 
 
 def test_a_recorded_track_in_latitude_longitude(tmp_path):
@@ -231,7 +232,7 @@ def test_a_recorded_track_in_latitude_longitude(tmp_path):
     metres = np.array([_enu_oracle(lat, lon, ORIGIN[2], *ORIGIN) for lat, lon in LATLON])
     np.testing.assert_allclose(inline.scenario.target.sample(np.array(times))[0], metres,
                                atol=1e-5)
-    _same_run(inline.simulate(parallel=False), filed.simulate(parallel=False))
+    _same_run(simulate_file(inline, parallel=False), simulate_file(filed, parallel=False))
     # a file's track inlined (sweeps, tunes): in metres, the same target
     d = copy.deepcopy(BASE)
     d.update(frame=frame, target={"kind": "recorded", "file": "track.csv"})

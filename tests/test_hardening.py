@@ -27,6 +27,7 @@ from encircle.run import simulation
 from encircle.run.simulation import _check_outputs
 from encircle.studies.sweep import SweepError, load_sweep, run_sweep
 from encircle.studies.sweep.store import TIMING_COLUMNS
+from encircle.run.simulation import simulate_file
 
 
 def assert_same_runs(a, b):
@@ -636,7 +637,7 @@ def test_per_kind_atol_in_files(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(B + "t_end = 1.0\n[integrator]\natol = [1e-6, 1e-5, 1e-4]\nrtol = 1e-6\n")
     spec = scenario_file.load_scenario(f)
-    r = spec.simulate()
+    r = simulate_file(spec)
     assert r.integrator["atol"] == [1e-6, 1e-5, 1e-4] or r.integrator["atol"] == (1e-6, 1e-5, 1e-4)
     api = encircle.simulate(spec.scenario, t_end=1.0, rtol=1e-6, atol=(1e-6, 1e-5, 1e-4))
     np.testing.assert_array_equal(r.positions, api.positions)

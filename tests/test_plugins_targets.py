@@ -16,6 +16,7 @@ from encircle.io.scenario_file import load_scenario
 from encircle.io.scenario_table import scenario_to_table
 from encircle.run.result import Result
 from encircle.studies.sweep import load_sweep, run_sweep
+from encircle.run.simulation import simulate_file
 
 MODULE = "encircle_user_motions"
 
@@ -96,7 +97,7 @@ def test_a_scenario_file_names_a_motion_of_a_users_module(tmp_path, user_module)
     assert (tgt.r0, tgt.growth, tgt.w, tuple(tgt.center)) == (120.0, 2.0, 0.04, (10.0, -5.0))
     # the file's run is the API's run, bit for bit
     api = spec.scenario.replace(target=mod.Spiral(r0=120.0, w=0.04, center=(10.0, -5.0)))
-    a = spec.simulate()
+    a = simulate_file(spec)
     b = encircle.simulate(api, t_end=5.0, rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(a.positions, b.positions)
     p, _, _ = api.target.sample(a.t)  # the last agent is the target, on the spiral
@@ -105,7 +106,7 @@ def test_a_scenario_file_names_a_motion_of_a_users_module(tmp_path, user_module)
 
 def test_saved_result_loads_with_its_scenario_rebuilt(tmp_path, user_module):
     spec = load_scenario(write(tmp_path, SCENARIO))
-    res = spec.simulate()
+    res = simulate_file(spec)
     table = scenario_to_table(spec.scenario)
     assert table["target"] == {"kind": f"{MODULE}:Spiral", "r0": 120.0, "growth": 2.0,
                                "w": 0.04, "center": [10.0, -5.0]}
@@ -125,7 +126,7 @@ def test_saved_result_loads_with_its_scenario_rebuilt(tmp_path, user_module):
 
 def test_saved_result_without_the_module_loads_without_its_scenario(tmp_path, user_module,
                                                                      monkeypatch):
-    res = load_scenario(write(tmp_path, SCENARIO)).simulate()
+    res = simulate_file(load_scenario(write(tmp_path, SCENARIO)))
     path = tmp_path / "run.nc"
     res.save(path)
     monkeypatch.setattr(sys, "path", [p for p in sys.path if p != str(user_module)])

@@ -19,6 +19,7 @@ from encircle.studies.sweep import load_sweep
 from encircle.studies.tune import Param, load_tune, pareto_mask, statistic, tune
 from encircle.studies.tune.evaluation import Executor, evaluate
 from encircle.studies.tune.outputs import toml_text
+from encircle.run.simulation import simulate_file
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ROWS = [[18.2249, 71.4778, 8.0, 0.0], [-11.6509, 97.6854, 8.5, 0.7854],
@@ -114,7 +115,7 @@ def test_best_toml_rerun_alone_meets_every_constraint(small_run):
         for key in problem.keys:
             sect, name = key.split(".")
             assert getattr(getattr(spec.scenario, sect), name) == pytest.approx(row[key], rel=0, abs=0)
-        runs = [load_scenario(path, [f"initial.sample={s}"]).simulate(parallel=False).metrics()
+        runs = [simulate_file(path, [f"initial.sample={s}"], parallel=False).metrics()
                 for s in range(4)]
         peak = max(m["peak_dv"] for m in runs)
         disc = max(m["disconnections"] for m in runs)
