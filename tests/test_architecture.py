@@ -2,10 +2,10 @@
 private name across modules, ``__all__`` everywhere.
 
 The layers, bottom to top, are the folders of ``src/encircle`` (``docs/architecture.md``).
-A module may import from its own layer and from the layers below it. TYPE_CHECKING-only
-imports (annotations) do not count. One documented exception: the convenience methods of
-:class:`encircle.Result` (``plot``, ``save``, ``load``, the notebook card) reach the files and
-outputs layers inside the methods, since a Result is the object users hold.
+A module may import from its own layer and from the layers below it. Every import counts:
+at the top, inside functions and under TYPE_CHECKING (annotations). One documented
+exception: :meth:`encircle.Result.plot` and the result's notebook card reach the outputs
+layer (the figure, the palette) inside the methods, since a Result is the object users hold.
 """
 
 from __future__ import annotations
@@ -26,15 +26,15 @@ LAYERS = [
     {"engine"},
     {"measure"},
     {"paper"},
-    {"run"},
     {"io"},
+    {"run"},
     {"outputs"},
     {"studies"},
     {"explore"},
     {"cli", "warmup", "__main__", ""},   # "" is encircle/__init__.py: the public API
 ]
 #: (importing module, imported layer) pairs allowed to go up, each documented above
-EXCEPTIONS = {("encircle.run.result", "io"), ("encircle.run.result", "outputs")}
+EXCEPTIONS = {("encircle.run.result", "outputs")}
 
 
 def _modules() -> dict[str, tuple[Path, bool]]:
@@ -51,26 +51,13 @@ def _modules() -> dict[str, tuple[Path, bool]]:
 MODULES = _modules()
 
 
-def _type_checking_nodes(tree) -> set[int]:
-    skip = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for sub in node.body:
-                for inner in ast.walk(sub):
-                    skip.add(id(inner))
-    return skip
-
-
 def _imports(mod: str) -> list[tuple[str, str | None, int]]:
-    """``(imported module, imported name or None, line)`` of every runtime import of the
-    package's own modules in ``mod``, at any depth (functions included)."""
+    """``(imported module, imported name or None, line)`` of every import of the package's
+    own modules in ``mod``, at any depth (functions and TYPE_CHECKING blocks included)."""
     path, ispkg = MODULES[mod]
     tree = ast.parse(path.read_text())
-    skip = _type_checking_nodes(tree)
     found = []
     for node in ast.walk(tree):
-        if id(node) in skip:
-            continue
         if isinstance(node, ast.ImportFrom):
             if node.level:
                 base = mod.split(".")
@@ -184,3 +171,23 @@ def test_the_checks_see_a_violation(tmp_path, monkeypatch):
             test_no_private_names_across_modules()
     finally:
         del MODULES[fake]
+
+
+def test_annotation_imports_count(tmp_path):
+    """An import under TYPE_CHECKING is an edge like any other: a cycle closed by one, or an
+    upward one, is caught."""
+    a, b = "encircle.model._probe_a", "encircle.model._probe_b"
+    MODULES[a] = (tmp_path / "a.py", False)
+    MODULES[b] = (tmp_path / "b.py", False)
+    (tmp_path / "a.py").write_text("from encircle.model import _probe_b\n")
+    (tmp_path / "b.py").write_text("from typing import TYPE_CHECKING\n"
+                                   "if TYPE_CHECKING:\n"
+                                   "    from encircle.model import _probe_a\n"
+                                   "    from encircle.run.result import Result\n")
+    try:
+        with pytest.raises(AssertionError, match="import cycles"):
+            test_no_import_cycles()
+        with pytest.raises(AssertionError, match="upward"):
+            test_no_import_from_a_layer_above()
+    finally:
+        del MODULES[a], MODULES[b]
