@@ -78,7 +78,8 @@ def test_refused_exactly_when_two_slots_are_closer_than_the_tolerance(n, scale, 
     size = np.max(np.hypot(off[:, 0], off[:, 1]))
     d = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
     close = [(a, b) for a in range(n) for b in range(a + 1, n) if d[a, b] <= COINCIDE_RTOL * size]
-    assert coinciding(off) == (close[0] if close else None)
+    nearest = min(((a, b) for a in range(n) for b in range(a + 1, n)), key=lambda p: d[p])
+    assert coinciding(off) == (nearest if close else None)  # the closest pair is named
     if close:
         with pytest.raises(ValidationError, match="formation.offsets"):
             Formation(n, offsets=off)

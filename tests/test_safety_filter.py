@@ -243,7 +243,7 @@ def test_validation_names_the_keys():
 def test_the_closest_slots_at_any_size():
     # every pair up to 64 slots, a k-d tree beyond: the same pair and distance as a plain
     # all-pairs search (the oracle), and a 16,384-slot lattice without its 2 GB of pairs
-    from encircle.model.safety import closest_slots
+    from encircle.model.formation import closest_slots
 
     rng = np.random.default_rng(3)
     for n in (2, 5, 64, 65, 300):

@@ -32,30 +32,51 @@ from encircle.model.limits import (
     check_magnitude,
 )
 
-__all__ = ["Formation", "COINCIDE_RTOL", "coinciding", "check_orbit_rate"]
+__all__ = ["Formation", "COINCIDE_RTOL", "closest_slots", "coinciding", "check_orbit_rate"]
 
 #: two slots closer than this fraction of the formation's size coincide: far below any
 #: spacing a mission uses, far above the rounding of ``delta [cos psi, sin psi]``
 COINCIDE_RTOL = 1e-9
 
 
-def coinciding(offsets: np.ndarray) -> tuple[int, int] | None:
-    """The first pair ``(i, j)``, ``i < j``, of slots (rows of ``offsets (n, 2)``) closer
-    than :data:`COINCIDE_RTOL` times the formation's size, or None when all are distinct."""
-    off = np.asarray(offsets, dtype=float)
+def closest_slots(offsets: np.ndarray) -> tuple[tuple[int, int], float] | None:
+    """The closest two slots of ``offsets (n, 2)``, ``((i, j), distance)`` with ``i < j``
+    (the first such pair in row order where several tie), or None for
+    fewer than two. Every pair up to 64 slots; beyond, a k-d tree's nearest neighbours, in
+    O(n log n) time and O(n) memory (every pair of a 16,384-slot lattice would be 2 GB)."""
+    off = np.asarray(offsets, float)
     n = off.shape[0]
     if n < 2:
         return None
-    tol = COINCIDE_RTOL * float(np.max(np.hypot(off[:, 0], off[:, 1])))
-    if n <= 64:  # all pairs at once: cheaper than a tree for the formations of the paper
-        d = np.hypot(off[:, None, 0] - off[None, :, 0], off[:, None, 1] - off[None, :, 1])
-        i, j = np.triu_indices(n, 1)
-        close = np.flatnonzero(d[i, j] <= tol)
-        return (int(i[close[0]]), int(j[close[0]])) if close.size else None
-    from scipy.spatial import cKDTree  # a large swarm: O(n log n)
+    if n <= 64:
+        gap = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
+        gap[np.diag_indices_from(gap)] = np.inf
+        i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+        return (int(i), int(j)), float(gap[i, j])
+    from scipy.spatial import cKDTree
 
-    pairs = cKDTree(off).query_pairs(tol)
-    return tuple(int(x) for x in min(pairs)) if pairs else None
+    tree = cKDTree(off)
+    dist, _ = tree.query(off, k=2)  # each slot's own row and its nearest other slot
+    # every pair at the least distance (a few: ties), measured as the dense path does, the
+    # first in row order kept (a duplicated slot may be listed before the slot itself)
+    pairs = np.array(sorted(tree.query_pairs(float(dist[:, 1].min()) * (1 + 1e-12))))
+    gap = np.hypot(*(off[pairs[:, 0]] - off[pairs[:, 1]]).T)
+    k = int(np.argmin(gap))
+    return (int(pairs[k, 0]), int(pairs[k, 1])), float(gap[k])
+
+
+def coinciding(offsets: np.ndarray) -> tuple[int, int] | None:
+    """The closest pair ``(i, j)``, ``i < j``, of slots (rows of ``offsets (n, 2)``, found by
+    :func:`closest_slots`) when they are closer than :data:`COINCIDE_RTOL` times the
+    formation's size, or so close that the squared distance the engine forms their
+    distance from (``r_ij`` of ``eqn:adj``) underflows to zero, or None when all are distinct."""
+    pair = closest_slots(offsets)
+    if pair is None:
+        return None
+    off = np.asarray(offsets, dtype=float)
+    tol = COINCIDE_RTOL * float(np.max(np.hypot(off[:, 0], off[:, 1])))
+    (i, j), gap = pair
+    return (i, j) if gap <= tol or gap * gap == 0.0 else None
 
 
 def _distinct(field: str, value, offsets: np.ndarray, what: str) -> None:

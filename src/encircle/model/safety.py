@@ -88,10 +88,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from encircle.errors import ValidationError
+from encircle.model.formation import closest_slots
 from encircle.model.limits import POSITION_MAX
 from encircle.model.parameters import Component, param
 
-__all__ = ["Safety", "FILTERS", "SafetyWarning", "auto_gamma", "closest_slots"]
+__all__ = ["Safety", "FILTERS", "SafetyWarning", "auto_gamma"]
 
 #: the filters (``safety.filter``), in engine order (``"none"`` is 0)
 FILTERS = ("none", "cbf", "potential")
@@ -102,28 +103,6 @@ _GAIN_MAX = 1e6
 
 class SafetyWarning(UserWarning):
     """A formation whose slots are closer than the filter's distance."""
-
-
-def closest_slots(offsets) -> tuple[tuple[int, int], float] | None:
-    """The closest two slots of ``offsets (n, 2)``, ``((i, j), distance)`` with ``i < j``
-    (the first such pair in row order where several tie, up to 64 slots), or None for
-    fewer than two. Every pair up to 64 slots; beyond, a k-d tree's nearest neighbours, in
-    O(n log n) time and O(n) memory (every pair of a 16,384-slot lattice would be 2 GB)."""
-    off = np.asarray(offsets, float)
-    n = off.shape[0]
-    if n < 2:
-        return None
-    if n <= 64:
-        gap = np.hypot(*(off[:, None, :] - off[None, :, :]).transpose(2, 0, 1))
-        gap[np.diag_indices_from(gap)] = np.inf
-        i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        return (int(i), int(j)), float(gap[i, j])
-    from scipy.spatial import cKDTree
-
-    dist, idx = cKDTree(off).query(off, k=2)
-    i = int(np.argmin(dist[:, 1]))
-    j = int(idx[i, 1])
-    return (min(i, j), max(i, j)), float(dist[i, 1])
 
 
 def auto_gamma(v_max: float, distance: float) -> float:
