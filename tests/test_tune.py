@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from encircle import simulate
+from encircle import simulate_file
 from encircle.cli import main
 from encircle.io.checking import ConfigError
 from encircle.io.scenario_file import load_scenario
@@ -19,7 +19,6 @@ from encircle.studies.sweep import load_sweep
 from encircle.studies.tune import Param, load_tune, pareto_mask, statistic, tune
 from encircle.studies.tune.evaluation import Executor, evaluate
 from encircle.studies.tune.outputs import toml_text
-from encircle.run.simulation import simulate_file
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ROWS = [[18.2249, 71.4778, 8.0, 0.0], [-11.6509, 97.6854, 8.5, 0.7854],

@@ -85,8 +85,6 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
-import numpy as np
-
 from encircle.errors import ValidationError
 from encircle.model.formation import closest_slots
 from encircle.model.limits import POSITION_MAX

@@ -6,7 +6,6 @@ Data flows one way: ``Scenario -> simulate -> Result -> metrics, plots, report``
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
