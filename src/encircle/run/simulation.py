@@ -144,8 +144,9 @@ def simulate_file(file: str | os.PathLike | RunSpec, overrides: Iterable[str] = 
         if not isinstance(spec, RunSpec):
             raise ValidationError("file", type(spec).__name__, "a scenario file's path or the "
                                   "RunSpec encircle.load_scenario returns")
-        if tuple(overrides):
-            raise ValidationError("overrides", list(overrides), "empty when file is a RunSpec "
+        extra = list(overrides)  # read once: it may be an iterator
+        if extra:
+            raise ValidationError("overrides", extra, "empty when file is a RunSpec "
                                   "(give the path, or load_scenario(path, overrides))")
     return simulate(spec.scenario, parallel=parallel, progress=progress,
                     **spec.simulate_kwargs())
