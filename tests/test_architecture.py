@@ -101,9 +101,7 @@ def test_no_import_cycles():
         g.add_node(mod)
         for target, _, _ in _imports(mod):
             if target != mod and not target.startswith(mod + "."):  # a package's own members
-                if (mod, target.split(".")[1] if "." in target else "") in EXCEPTIONS:
-                    continue  # inside methods, documented: never run at import
-                g.add_edge(mod, target)
+                g.add_edge(mod, target)  # the documented exceptions too: no cycle through them
     cycles = [sorted(c) for c in nx.strongly_connected_components(g) if len(c) > 1]
     assert cycles == [], f"import cycles: {cycles}"
 
